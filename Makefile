@@ -1,0 +1,39 @@
+# relume: two commands on a fresh machine, `make demo` and `make test`.
+# Each creates the environment (.venv, plus the apt packages the renderer needs) first.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# Mitsuba's fast llvm_ad_rgb variant needs LLVM 19 (relume points DRJIT_LIBLLVM_PATH at it
+# when present, and falls back to scalar_rgb without it).
+LIBLLVM := /usr/lib/x86_64-linux-gnu/libLLVM-19.so
+# Tests and the demo use both cores; keep BLAS from oversubscribing them.
+export OMP_NUM_THREADS ?= 2
+
+.PHONY: env demo test bench ground-truth clean
+
+env: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@if [ ! -e $(LIBLLVM) ] && command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	  echo "installing libllvm19 (for Mitsuba's llvm variant)" >&2; \
+	  apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null \
+	  || echo "libllvm19 not installed: Mitsuba will use scalar_rgb" >&2; \
+	fi
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e ".[all]"
+	touch $(STAMP)
+
+demo: env
+	$(BIN)/relume demo
+
+test: env
+	$(BIN)/python -m pytest tests
+
+bench: env
+	$(BIN)/python benchmarks/bench_reconstruct.py
+
+clean:
+	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -1,0 +1,34 @@
+"""relume: capture light transport from a few hundred images and relight it.
+
+The kernel Nyström method (Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light
+transport", ACM TOG 28(3):29, 2009, doi:10.1145/1531326.1531335).
+
+Main entry points
+-----------------
+- :func:`kernel_nystrom` (samples -> :class:`Model`), :func:`fit` (a given γ; 1 is plain Nyström)
+- :class:`Samples`, :func:`take_samples`, :func:`uniform_random_samples`
+- :func:`estimate_gamma` (``"auto"``: held-out, ``"paper"``: eq 12-14)
+- :func:`relative_error` (eq 15), :func:`rank_at_energy` (section 5.1)
+- :func:`load_dataset`, :func:`save_dataset`, :class:`MatrixRig`
+"""
+
+from .errors import InputError
+from .kernel import GammaEstimate, estimate_gamma_paper, inverse_kernel_map, kernel_map, rank_factor
+from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
+from .method import estimate_gamma, kernel_nystrom
+from .metrics import model_relative_error, rank_at_energy, relative_error
+from .nystrom import Model, fit, nystrom_matrix, symmetric_nystrom_matrix
+from .rigs import MatrixRig, Rig
+from .samples import Samples
+from .sampling import take_samples, uniform_random_samples
+from .store import Dataset, load_dataset, save_dataset
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "InputError", "GammaEstimate", "estimate_gamma_paper", "inverse_kernel_map", "kernel_map", "rank_factor",
+    "DEFAULT_TRUNCATION", "Truncation", "truncated_pinv", "estimate_gamma", "kernel_nystrom",
+    "model_relative_error", "rank_at_energy", "relative_error", "Model", "fit", "nystrom_matrix",
+    "symmetric_nystrom_matrix", "MatrixRig", "Rig", "Samples", "take_samples", "uniform_random_samples",
+    "Dataset", "load_dataset", "save_dataset",
+]

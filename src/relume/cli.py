@@ -1,0 +1,118 @@
+"""The ``relume`` command: thin commands over library functions (DESIGN.md, CLI conventions).
+
+Data go to stdout (JSON with ``--json``), progress and logs to stderr. Every user error prints one
+line on stderr and exits with code 2. Each area registers its commands from its own module
+(``relume.commands.*``) so this file stays a table of contents.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Optional
+
+import typer
+
+from .errors import InputError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Capture light transport from a few hundred images and relight it (kernel Nyström).")
+
+
+def fail(message: str) -> None:
+    """Print one error line on stderr and exit with code 2."""
+    typer.echo(f"relume: error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+def _clean(x):
+    """JSON cannot hold NaN or Inf: write them as null."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_clean(v) for v in x]
+    return x
+
+
+def print_json(obj) -> None:
+    sys.stdout.write(json.dumps(_clean(obj)) + "\n")
+
+
+@app.command()
+def evaluate(
+    dataset: str = typer.Argument(..., help="A dataset file (.npz or Zarr store)."),
+    samples: int = typer.Option(..., "--samples", help="S: pixels and lights sampled at random per trial."),
+    method: str = typer.Option("kernel-nystrom", "--method", help="kernel-nystrom or nystrom."),
+    gamma: str = typer.Option("auto", "--gamma", help="auto (held-out estimate), paper (eq 12-14) or a number."),
+    trials: int = typer.Option(1, "--trials", help="Trials, each with its own seed (seed, seed+1, ...)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
+    truncation: str = typer.Option("holdout:10", "--truncation", help="Pseudoinverse rule RULE:VALUE (holdout, relative, energy, noise)."),
+    symmetric: bool = typer.Option(False, "--symmetric", help="Symmetric dataset (light_shape == (H, W)): sample columns only."),
+    as_json: bool = typer.Option(False, "--json", help="Print the evaluation record as JSON on stdout."),
+):
+    """Simulate a capture (section 5.1) on a known matrix and report the eq 15 error."""
+    from .evaluate import evaluate_dataset
+    from .linalg import Truncation
+    from .store import load_dataset
+
+    try:
+        ds = load_dataset(dataset)
+        record = evaluate_dataset(
+            ds, samples, method=method, gamma=gamma, trials=trials, seed=seed, truncation=Truncation.parse(truncation),
+            symmetric=symmetric,
+            progress=lambda k, n, t: typer.echo(f"trial {k}/{n}: error {t.relative_error:.4f} gamma {t.gamma:.3g}", err=True),
+        )
+    except InputError as exc:
+        fail(str(exc))
+    if as_json:
+        print_json(record)
+        return
+    typer.echo(f"{record['dataset']}  method {record['method']}  samples {record['samples']}")
+    typer.echo(f"{'seed':>6} {'error':>9} {'estimate':>9} {'gamma':>8} {'rank f(A)':>9} {'seconds':>8}")
+    for t in record["trials"]:
+        typer.echo(f"{t['seed']:>6} {t['relative_error']:>9.4f} {t['estimated_error']:>9.4f} {t['gamma']:>8.3g} {t['rank_fA']:>9} {t['seconds']:>8.2f}")
+    typer.echo(f"mean relative error {record['mean_relative_error']:.4f}")
+
+
+@app.command()
+def demo(
+    out: str = typer.Option("demo", "--out", help="Folder for the demo's outputs."),
+):
+    """The main job on the built-in scene: ground truth, simulated capture, error table, images."""
+    from .demo import run_demo
+
+    try:
+        run_demo(out)
+    except InputError as exc:
+        fail(str(exc))
+
+
+def _register_optional_commands() -> None:
+    """Commands of other areas, each in ``relume.commands.<area>`` exposing ``register(app)``."""
+    import importlib
+    import pkgutil
+
+    from . import commands
+
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(app)
+
+
+_register_optional_commands()
+
+
+def main() -> None:
+    """Entry point of the ``relume`` script."""
+    try:
+        app()
+    except InputError as exc:  # raised outside a command's own handler
+        typer.echo(f"relume: error: {exc}", err=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,297 @@
+"""The light transport kernel f(x) = x^γ and its estimation (paper, section 3.2-3.3).
+
+Values are first normalised by a stored ``scale`` (the largest sampled value, all a real capture
+knows), so the kernel acts on ``[0, 1]``: ``f(x) = (x / scale)^γ`` and
+``f^{-1}(k) = scale * max(k, 0)^{1/γ}``.
+
+The paper's estimator (eq 12-14) picks γ minimising ``g(γ) = e_r(γ) · e_s(γ)``:
+the rank factor ``e_r = ||f(A)||_* / ||f(A)||_2`` (eq 12) times the slope term
+``e_s = ∫ p(x) / f'(x) dx`` (eq 13), by golden-section search over ``log γ`` in
+``[log 0.001, log 1000]``.
+
+References
+----------
+Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
+doi:10.1145/1531326.1531335, equations 8-14.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+from scipy.special import logsumexp
+
+from .errors import require
+
+#: The paper's search interval for γ (section 3.3).
+GAMMA_BOUNDS = (1e-3, 1e3)
+
+#: Bins of the histogram estimating p(x), the distribution of A's normalised entries on [0, 1]
+#: (eq 13). The paper does not say how many; 256 bins resolve the low end (bin centre 1/512),
+#: where light transport values concentrate, while keeping a few entries per bin at r, c ~ 20.
+SLOPE_HISTOGRAM_BINS = 256
+
+#: Points of the coarse grid over log γ that brackets the minimum before the golden-section search.
+#: g(γ) is usually unimodal in log γ, but the grid keeps the search from being trapped when it is not.
+GAMMA_GRID_POINTS = 13
+
+
+@dataclass(frozen=True)
+class GammaEstimate:
+    """The result of a γ search.
+
+    Attributes
+    ----------
+    gamma : float
+        The chosen kernel exponent.
+    objective : float
+        The objective at ``gamma`` (``g(γ)`` of eq 14 for the paper's estimator, the held-out
+        relative error for the held-out one).
+    rank_factor : float
+        ``e_r`` of eq 12 at ``gamma``.
+    slope : float
+        ``e_s`` of eq 13 at ``gamma``.
+    evaluations : int
+        Objective evaluations the search used.
+    method : str
+        ``"paper"``, ``"holdout"`` or ``"fixed"``.
+    truncation : str
+        The pseudoinverse rule chosen with γ (the held-out estimator chooses both), else "".
+    """
+
+    gamma: float
+    objective: float
+    rank_factor: float
+    slope: float
+    evaluations: int
+    method: str
+    truncation: str = ""
+
+
+def check_gamma(gamma: float) -> float:
+    """Return ``gamma`` as a float, or raise :class:`~relume.errors.InputError` unless it is finite and > 0."""
+    g = float(gamma)
+    require(np.isfinite(g) and g > 0, f"gamma must be a finite number > 0, got {gamma}")
+    return g
+
+
+def sample_scale(*arrays: np.ndarray) -> float:
+    """The kernel's normalisation: the largest value among the sampled arrays (C and R).
+
+    Raises
+    ------
+    InputError
+        If every sampled value is zero (nothing was lit: the kernel has no scale).
+    """
+    scale = max(float(np.max(a)) if a.size else 0.0 for a in arrays)
+    require(scale > 0, f"samples must contain a positive value (the kernel's scale), got maximum {scale}")
+    return scale
+
+
+def kernel_map(x: np.ndarray, gamma: float, scale: float, *, dtype=np.float32) -> np.ndarray:
+    """Apply the light transport kernel ``f(x) = (x / scale)^γ`` elementwise (eq 8).
+
+    Parameters
+    ----------
+    x : ndarray, non-negative
+    gamma : float > 0
+    scale : float > 0
+    dtype : numpy dtype, keyword-only
+        Output precision (float32 for images, float64 for A's pseudoinverse).
+
+    Returns
+    -------
+    ndarray of the same shape as ``x``
+    """
+    out = np.multiply(x, dtype(1.0 / scale), dtype=dtype)
+    if gamma != 1.0:
+        power_inplace(out, gamma)
+    return out
+
+
+def inverse_kernel_map(k: np.ndarray, gamma: float, scale: float, *, out: np.ndarray | None = None) -> np.ndarray:
+    """Invert the kernel: ``f^{-1}(k) = scale * max(k, 0)^{1/γ}`` (section 3.2).
+
+    Negative reconstructed values (which no radiance has) are clamped to 0 first, so that the
+    fractional power is defined.
+
+    Parameters
+    ----------
+    k : ndarray
+        Kernel-space values, e.g. a block of ``K`` of eq 8.
+    out : ndarray, optional
+        Where to write (may be ``k`` itself).
+    """
+    out = np.maximum(k, 0, out=out)
+    if gamma != 1.0:
+        power_inplace(out, 1.0 / gamma)
+    if scale != 1.0:
+        out *= out.dtype.type(scale)
+    return out
+
+
+def power_inplace(x: np.ndarray, p: float) -> np.ndarray:
+    """``x **= p`` in place for non-negative ``x``, with fast paths for p in {1, 2, 1/2}."""
+    if p == 1.0:
+        return x
+    if p == 2.0:
+        return np.multiply(x, x, out=x)
+    if p == 0.5:
+        return np.sqrt(x, out=x)
+    return np.power(x, x.dtype.type(p), out=x)
+
+
+def singular_values(X: np.ndarray) -> np.ndarray:
+    """Singular values of ``X`` in float64, largest first."""
+    X = np.asarray(X, dtype=np.float64)
+    if X.size == 0:
+        return np.zeros(0)
+    return np.linalg.svd(X, compute_uv=False)
+
+
+def rank_factor(fA: np.ndarray) -> float:
+    """The rank factor ``e_r = ||f(A)||_* / ||f(A)||_2`` (eq 12).
+
+    Parameters
+    ----------
+    fA : ndarray of shape (r, c)
+        The kernel-mapped intersection ``f(A)``.
+
+    Returns
+    -------
+    float
+        ``Σ σ_i / max σ_i``, between 1 and ``min(r, c)``; ``inf`` if ``f(A) = 0``.
+    """
+    s = singular_values(fA)
+    return float(s.sum() / s[0]) if s.size and s[0] > 0 else float("inf")
+
+
+def slope_histogram(x: np.ndarray, *, bins: int = SLOPE_HISTOGRAM_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """The histogram estimate of p(x) for eq 13: bin centres and the fraction of entries in each.
+
+    Parameters
+    ----------
+    x : ndarray
+        Normalised entries of A, in ``[0, 1]``.
+
+    Returns
+    -------
+    centres : ndarray of shape (k,)
+        Centres of the non-empty bins.
+    weights : ndarray of shape (k,)
+        ``p(x_b) Δx``: the fraction of entries in each non-empty bin (sums to 1).
+    """
+    counts, edges = np.histogram(np.clip(x, 0.0, 1.0), bins=bins, range=(0.0, 1.0))
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    keep = counts > 0
+    return centres[keep], counts[keep] / counts.sum()
+
+
+def log_slope_term(centres: np.ndarray, weights: np.ndarray, gamma: float) -> float:
+    """``log e_s`` with ``e_s = ∫ p(x) / f'(x) dx = Σ_b p_b Δx · x_b^{1-γ} / γ`` (eq 13).
+
+    Evaluated in log space (``logsumexp``), since ``x^{1-γ}`` overflows for large γ.
+    """
+    return float(logsumexp(np.log(weights) + (1.0 - gamma) * np.log(centres)) - np.log(gamma))
+
+
+def paper_objective(A_normalised: np.ndarray, gamma: float, histogram=None) -> tuple[float, float, float]:
+    """``log g(γ)`` of eq 14 and its two factors.
+
+    Parameters
+    ----------
+    A_normalised : ndarray of shape (r, c)
+        The intersection A divided by the kernel's scale (entries in ``[0, 1]``).
+    gamma : float
+    histogram : (centres, weights), optional
+        A precomputed :func:`slope_histogram` of ``A_normalised``.
+
+    Returns
+    -------
+    log_g : float
+    e_r : float
+    e_s : float
+    """
+    centres, weights = histogram if histogram is not None else slope_histogram(A_normalised)
+    fA = np.power(A_normalised, gamma)
+    e_r = rank_factor(fA)
+    log_es = log_slope_term(centres, weights, gamma)
+    return float(np.log(e_r) + log_es), e_r, float(np.exp(min(log_es, 700.0)))
+
+
+def estimate_gamma_paper(A: np.ndarray, *, scale: float | None = None, bounds: tuple[float, float] = GAMMA_BOUNDS) -> GammaEstimate:
+    """Estimate γ as the paper does: minimise ``g(γ) = e_r · e_s`` (eq 12-14).
+
+    A coarse grid over ``log γ`` brackets the minimum; ``scipy.optimize.minimize_scalar``'s
+    golden-section search refines it (Brent's bounded search where the minimum sits at an end of
+    the interval, which a golden bracket cannot hold).
+
+    Parameters
+    ----------
+    A : ndarray of shape (r, c)
+        The sampled intersection, non-negative.
+    scale : float, keyword-only, optional
+        The kernel's normalisation; default ``A.max()``.
+    bounds : (float, float), keyword-only
+        The search interval for γ, default the paper's ``[0.001, 1000]``.
+
+    Returns
+    -------
+    GammaEstimate
+        With ``objective = g(γ)``.
+
+    Notes
+    -----
+    .. math:: g(\\gamma) = \\frac{\\|f(A)\\|_*}{\\|f(A)\\|_2} \\int_0^1 \\frac{p(x)}{f'(x)}\\,dx
+
+    References
+    ----------
+    Wang et al. 2009, equations 12-14.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    scale = sample_scale(A) if scale is None else float(scale)
+    An = np.clip(A / scale, 0.0, 1.0)
+    histogram = slope_histogram(An)
+    cache: dict[float, float] = {}
+
+    def objective(t: float) -> float:
+        if t not in cache:
+            cache[t] = paper_objective(An, float(np.exp(t)), histogram)[0]
+        return cache[t]
+
+    lo, hi = np.log(bounds[0]), np.log(bounds[1])
+    t_best = golden_minimum(objective, lo, hi)
+    gamma = float(np.exp(t_best))
+    log_g, e_r, e_s = paper_objective(An, gamma, histogram)
+    return GammaEstimate(gamma, float(np.exp(min(log_g, 700.0))), e_r, e_s, len(cache), "paper")
+
+
+def golden_minimum(objective, lo: float, hi: float, *, grid_points: int = GAMMA_GRID_POINTS, xtol: float = 1e-4) -> float:
+    """Minimise a scalar function on ``[lo, hi]``: coarse grid, then scipy's golden-section search.
+
+    Parameters
+    ----------
+    objective : callable float -> float
+    lo, hi : float
+        The interval (``log γ`` here).
+
+    Returns
+    -------
+    float
+        The minimiser, within ``[lo, hi]``.
+    """
+    grid = np.linspace(lo, hi, grid_points)
+    values = np.array([objective(float(t)) for t in grid])
+    i = int(np.nanargmin(values))
+    if 0 < i < grid_points - 1:
+        res = optimize.minimize_scalar(
+            objective, bracket=(grid[i - 1], grid[i], grid[i + 1]), method="golden", options={"xtol": xtol}
+        )
+        t = float(np.clip(res.x, lo, hi))
+    else:
+        a, b = (grid[0], grid[1]) if i == 0 else (grid[-2], grid[-1])
+        res = optimize.minimize_scalar(objective, bounds=(a, b), method="bounded", options={"xatol": xtol})
+        t = float(res.x)
+    return t if objective(t) <= values[i] else float(grid[i])

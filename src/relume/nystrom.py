@@ -1,0 +1,387 @@
+"""Generalized (eq 3-7) and symmetric (eq 2) Nyström reconstruction, with the light transport
+kernel (eq 8), and the :class:`Model` that relights without forming the ``m x n`` matrix.
+
+Vocabulary (DESIGN.md): the flat matrix ``T`` is ``(m, n)`` with ``m = H·W·C`` rows (row
+``(y·W + x)·C + ch``) and ``n`` lights. ``r`` pixels are sampled (each gives its C rows), ``c``
+lights. ``C`` is ``(m, c)``, ``R`` is ``(r·C, n)``, ``A`` is ``(r·C, c)``.
+
+The reconstruction is ``T ≈ f⁻¹(f(C) · Q)`` with ``Q = f(A)⁺ f(R)`` of shape ``(c, n)`` (eq 5, 8):
+``Q`` says how each light's kernel-space column combines the sampled ones. For a symmetric
+(subsurface) matrix each channel has its own ``Q_ch = f(A_ch)⁺ f(C_ch)ᵀ`` (eq 2).
+
+References
+----------
+Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
+doi:10.1145/1531326.1531335, equations 2-8.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .errors import InputError, require
+from .kernel import check_gamma, inverse_kernel_map, kernel_map, sample_scale
+from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
+from .holdout import select_truncation
+from .samples import Samples, sampled_rows, symmetric_rows
+
+#: Rows of the flat matrix per block in blockwise products: 256 rows x 4096 lights of float32 is
+#: 4 MiB, a block that stays in cache between the product and the inverse kernel map.
+BLOCK_ROWS = 256
+
+
+@dataclass(frozen=True)
+class Model:
+    """A reconstructed light transport matrix, held as factors (never as ``m x n``).
+
+    ``T ≈ f⁻¹(f(C) · Q)`` with sampled entries as measured: rows at sampled pixels are ``R``,
+    columns at sampled lights are ``C`` (C wins at their intersection).
+
+    Attributes
+    ----------
+    columns : ndarray of shape (m, c), float32
+        Measured ``C``.
+    rows : ndarray of shape (r·C, n), float32
+        Measured ``R`` (by symmetry from C for a symmetric model).
+    coefficients : ndarray of shape (G, c, n), float32
+        ``Q = f(A)⁺ f(R)``; ``G = 1``, or ``G = C`` (one per channel) for a symmetric model.
+    pixels : ndarray of shape (r,), int64
+    lights : ndarray of shape (c,), int64
+    gamma : float
+        The kernel exponent (1 is plain Nyström).
+    scale : float
+        The kernel's normalisation (largest sampled value).
+    image_shape : (H, W, C)
+    light_shape : (Ly, Lx) or (L,)
+    symmetric : bool
+    rank : int
+        Singular values of ``f(A)`` kept by the pseudoinverse (the smallest over channels if symmetric).
+    truncation : str
+        The pseudoinverse rule used.
+    """
+
+    columns: np.ndarray
+    rows: np.ndarray
+    coefficients: np.ndarray
+    pixels: np.ndarray
+    lights: np.ndarray
+    gamma: float
+    scale: float
+    image_shape: tuple[int, int, int]
+    light_shape: tuple[int, ...]
+    symmetric: bool = False
+    rank: int = 0
+    truncation: str = str(DEFAULT_TRUNCATION)
+    info: dict = field(default_factory=dict, compare=False)
+
+    # ---- shapes -------------------------------------------------------------------------
+    @property
+    def m(self) -> int:
+        H, W, C = self.image_shape
+        return H * W * C
+
+    @property
+    def n(self) -> int:
+        return int(np.prod(self.light_shape))
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.image_shape[2])
+
+    # ---- derived factors (computed once, on first use) -----------------------------------
+    @cached_property
+    def kernel_columns(self) -> np.ndarray:
+        """``f(C)``, ``(m, c)`` float32."""
+        return kernel_map(self.columns, self.gamma, self.scale)
+
+    @cached_property
+    def _folded(self) -> tuple[np.ndarray, float]:
+        """``(Q · scale^γ, post_scale)``: the scale folded into Q where float32 can hold scale^γ.
+
+        ``scale · k^{1/γ} = (scale^γ · k)^{1/γ}``, so folding saves a pass over each block.
+        """
+        log_fold = self.gamma * np.log(self.scale)
+        if abs(log_fold) < 60.0:  # e^60 ~ 1e26: far inside float32's range either way
+            return (self.coefficients * np.float32(np.exp(log_fold))).astype(np.float32), 1.0
+        return self.coefficients, self.scale
+
+    @cached_property
+    def _sampled_rows_sorted(self) -> tuple[np.ndarray, np.ndarray]:
+        """Sampled flat rows in increasing order, and each one's position in ``rows``."""
+        flat = sampled_rows(self.pixels, self.n_channels)
+        order = np.argsort(flat)
+        return flat[order], order
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the factors (C, f(C), R, Q)."""
+        return int(self.columns.nbytes * 2 + self.rows.nbytes + self.coefficients.nbytes)
+
+    # ---- blockwise products ---------------------------------------------------------------
+    def block(self, start: int, stop: int, lights: np.ndarray | None = None) -> np.ndarray:
+        """Rows ``start:stop`` of the reconstructed flat matrix, at ``lights`` (all by default).
+
+        Parameters
+        ----------
+        start, stop : int
+            A range of flat rows, ``0 <= start <= stop <= m``.
+        lights : ndarray of shape (k,), int, optional
+            Flat light indices; all ``n`` lights if omitted.
+
+        Returns
+        -------
+        ndarray of shape (stop - start, k), float32
+        """
+        require(0 <= start <= stop <= self.m, f"block rows must satisfy 0 <= start <= stop <= m={self.m}, got {start}:{stop}")
+        lights = None if lights is None else _as_index(lights, self.n, "lights")
+        Q, post = self._folded
+        fC = self.kernel_columns[start:stop]
+        Qs = Q if lights is None else Q[:, :, lights]
+        if Qs.shape[0] == 1:
+            K = fC @ Qs[0]
+        else:  # symmetric: row (pixel, ch) uses channel ch's coefficients
+            K = np.empty((stop - start, Qs.shape[2]), dtype=np.float32)
+            C = self.n_channels
+            for ch in range(C):
+                first = (ch - start) % C
+                K[first::C] = fC[first::C] @ Qs[ch]
+        inverse_kernel_map(K, self.gamma, post, out=K)
+        self._overwrite_measured(K, start, stop, lights)
+        return K
+
+    def _overwrite_measured(self, K: np.ndarray, start: int, stop: int, lights: np.ndarray | None) -> None:
+        """Put the measured entries back: sampled rows from R, then sampled columns from C."""
+        flat, position = self._sampled_rows_sorted
+        lo, hi = np.searchsorted(flat, [start, stop])
+        if hi > lo:
+            measured = self.rows[position[lo:hi]]
+            K[flat[lo:hi] - start] = measured if lights is None else measured[:, lights]
+        if lights is None:
+            K[:, self.lights] = self.columns[start:stop]
+        else:
+            hit = np.flatnonzero(np.isin(lights, self.lights))
+            if hit.size:
+                q = np.searchsorted(self.lights, lights[hit], sorter=np.argsort(self.lights))
+                K[:, hit] = self.columns[start:stop][:, np.argsort(self.lights)[q]]
+
+    def matrix(self) -> np.ndarray:
+        """The whole reconstructed flat matrix (only for matrices that fit in memory).
+
+        Returns
+        -------
+        ndarray of shape (m, n), float32
+        """
+        out = np.empty((self.m, self.n), dtype=np.float32)
+        self._for_blocks(lambda a, b: out.__setitem__(slice(a, b), self.block(a, b)))
+        return out
+
+    def columns_at(self, lights) -> np.ndarray:
+        """Reconstructed images under single lights (the interactive path: ``(m x c)(c x k)``).
+
+        Returns
+        -------
+        ndarray of shape (k, H, W, C), float32
+        """
+        idx = _as_index(lights, self.n, "lights")
+        flat = self.block(0, self.m, idx)
+        return np.ascontiguousarray(flat.T).reshape((idx.size,) + tuple(self.image_shape))
+
+    def rows_at(self, pixels) -> np.ndarray:
+        """Reconstructed responses of pixels to every light.
+
+        Returns
+        -------
+        ndarray of shape (k, C) + light_shape, float32
+        """
+        H, W, C = self.image_shape
+        idx = _as_index(pixels, H * W, "pixels")
+        out = np.empty((idx.size, C, self.n), dtype=np.float32)
+        for k, p in enumerate(idx):
+            out[k] = self.block(int(p) * C, int(p) * C + C)
+        return out.reshape((idx.size, C) + tuple(self.light_shape))
+
+    def relight(self, L: np.ndarray) -> np.ndarray:
+        """``T · L`` for a light vector or a batch of them, block by block (eq 1).
+
+        Parameters
+        ----------
+        L : ndarray of shape (n,) or (n, q)
+            Light intensities (unit power per light at 1.0).
+
+        Returns
+        -------
+        ndarray of shape (m,) or (m, q), float32
+
+        Notes
+        -----
+        Peak memory is the factors plus one ``(BLOCK_ROWS, n)`` block per worker thread.
+        """
+        L = np.asarray(L, dtype=np.float32)
+        vector = L.ndim == 1
+        L2 = L[:, None] if vector else L
+        require(L2.ndim == 2 and L2.shape[0] == self.n, f"lights must have shape (n,) or (n, q) with n={self.n}, got {L.shape}")
+        require(bool(np.all(np.isfinite(L2))), "lights must be finite")
+        out = np.empty((self.m, L2.shape[1]), dtype=np.float32)
+
+        def work(a: int, b: int) -> None:
+            np.matmul(self.block(a, b), L2, out=out[a:b])
+
+        self._for_blocks(work)
+        return out[:, 0] if vector else out
+
+    def _for_blocks(self, work) -> None:
+        """Run ``work(start, stop)`` over row blocks on all cores, BLAS single-threaded per block."""
+        from threadpoolctl import threadpool_limits
+
+        bounds = [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)]
+        workers = max(1, min(len(bounds), os.cpu_count() or 1))
+        _ = self.kernel_columns, self._folded, self._sampled_rows_sorted  # compute once, outside the threads
+        if workers == 1:
+            for a, b in bounds:
+                work(a, b)
+            return
+        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(workers) as pool:
+            for f in [pool.submit(work, a, b) for a, b in bounds]:
+                f.result()
+
+
+def _as_index(idx, size: int, name: str) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(idx))
+    if not np.issubdtype(a.dtype, np.integer) and a.size:
+        raise InputError(f"{name} must be integer indices, got dtype {a.dtype}")
+    a = a.astype(np.int64)
+    require(a.ndim == 1, f"{name} must be a 1-D index array, got shape {a.shape}")
+    require(a.size == 0 or (a.min() >= 0 and a.max() < size), f"{name} must be in [0, {size}), got range [{a.min() if a.size else 0}, {a.max() if a.size else 0}]")
+    return a
+
+
+# ---- fitting -------------------------------------------------------------------------------
+
+def nystrom_coefficients(fA: np.ndarray, fR: np.ndarray, truncation: Truncation = DEFAULT_TRUNCATION) -> tuple[np.ndarray, int]:
+    """``Q = f(A)⁺ f(R)`` (eq 4-5 in kernel space, eq 8).
+
+    Parameters
+    ----------
+    fA : ndarray of shape (r, c)
+    fR : ndarray of shape (r, n)
+
+    Returns
+    -------
+    Q : ndarray of shape (c, n), float64
+    kept : int
+        Singular values kept by the pseudoinverse.
+    """
+    W, kept = truncated_pinv(fA, truncation)
+    return W @ np.asarray(fR, dtype=np.float64), kept
+
+
+def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAULT_TRUNCATION, seed: int = 0,
+        validate: bool = True) -> Model:
+    """Reconstruct from samples with a given kernel exponent (generalized or symmetric Nyström).
+
+    Parameters
+    ----------
+    samples : Samples
+    gamma : float, keyword-only
+        The kernel exponent; 1 is plain Nyström (eq 5), other values the kernel Nyström method (eq 8).
+    truncation : Truncation, keyword-only
+        The pseudoinverse rule (eq 7). The default ``holdout`` rule is resolved here to the relative
+        cutoff that best predicts held-out samples (:func:`relume.holdout.select_truncation`); its
+        held-out error is kept in ``model.info["estimated_error"]``.
+    seed : int, keyword-only
+        Seeds the held-out folds.
+
+    Returns
+    -------
+    Model
+
+    Notes
+    -----
+    Generalized (eq 5, 8): :math:`f(T) \\approx f(C)\\, f(A)^+ f(R)`. Symmetric (eq 2), per channel:
+    :math:`f(T_{ch}) \\approx f(C_{ch})\\, f(A_{ch})^+ f(C_{ch})^T` with :math:`A_{ch}` symmetrised.
+    """
+    if validate:
+        samples.validate()
+    gamma = check_gamma(gamma)
+    info = {}
+    if truncation.rule == "holdout":
+        chosen = select_truncation(samples, gamma, folds=int(truncation.value), seed=seed)
+        truncation = Truncation("relative", chosen.cutoff)
+        info["estimated_error"] = chosen.relative_error
+    R = samples.measured_rows()
+    scale = sample_scale(samples.columns, R)
+    rows_idx = samples.row_index
+    Cn = samples.n_channels
+    if samples.symmetric:
+        Qs, ranks = [], []
+        for ch in range(Cn):
+            A_ch = samples.columns[samples.pixels * Cn + ch].astype(np.float64)
+            A_ch = 0.5 * (A_ch + A_ch.T)
+            fA = kernel_map(A_ch, gamma, scale, dtype=np.float64)
+            fR = kernel_map(R[ch::Cn], gamma, scale, dtype=np.float64)
+            Q, kept = nystrom_coefficients(fA, fR, truncation)
+            Qs.append(Q)
+            ranks.append(kept)
+        coefficients = np.stack(Qs).astype(np.float32)
+        rank = min(ranks)
+    else:
+        fA = kernel_map(samples.columns[rows_idx], gamma, scale, dtype=np.float64)
+        fR = kernel_map(R, gamma, scale, dtype=np.float64)
+        Q, rank = nystrom_coefficients(fA, fR, truncation)
+        coefficients = Q[None].astype(np.float32)
+    return Model(
+        columns=np.ascontiguousarray(samples.columns, dtype=np.float32),
+        rows=np.ascontiguousarray(R, dtype=np.float32),
+        coefficients=np.ascontiguousarray(coefficients),
+        pixels=np.asarray(samples.pixels, dtype=np.int64),
+        lights=np.asarray(samples.lights, dtype=np.int64),
+        gamma=gamma,
+        scale=scale,
+        image_shape=tuple(int(s) for s in samples.image_shape),
+        light_shape=tuple(int(s) for s in samples.light_shape),
+        symmetric=samples.symmetric,
+        rank=int(rank),
+        truncation=str(truncation),
+        info=info,
+    )
+
+
+# ---- dense reference formulas (small matrices, tests and teaching) --------------------------
+
+def nystrom_matrix(C: np.ndarray, A: np.ndarray, R: np.ndarray, *, truncation: Truncation = DEFAULT_TRUNCATION) -> np.ndarray:
+    """``C A⁺ R``: the generalized Nyström estimate of every entry (eq 4-5), dense.
+
+    Parameters
+    ----------
+    C : ndarray of shape (m, c)
+    A : ndarray of shape (r, c)
+    R : ndarray of shape (r, n)
+
+    Returns
+    -------
+    ndarray of shape (m, n), float64
+    """
+    W, _ = truncated_pinv(A, truncation)
+    return np.asarray(C, dtype=np.float64) @ (W @ np.asarray(R, dtype=np.float64))
+
+
+def symmetric_nystrom_matrix(C: np.ndarray, A: np.ndarray, *, truncation: Truncation = DEFAULT_TRUNCATION) -> np.ndarray:
+    """``C A⁺ Cᵀ``: the symmetric Nyström estimate (eq 2), dense.
+
+    Parameters
+    ----------
+    C : ndarray of shape (n, c)
+    A : ndarray of shape (c, c)
+
+    Returns
+    -------
+    ndarray of shape (n, n), float64
+    """
+    W, _ = truncated_pinv(A, truncation)
+    C = np.asarray(C, dtype=np.float64)
+    return C @ W @ C.T
