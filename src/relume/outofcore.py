@@ -1,0 +1,287 @@
+"""Out-of-core relighting and reconstruction: stream a stored model one window of pixels at a time.
+
+A model store (:mod:`relume.modelstore`) keeps ``columns`` (C, ``m x c``) chunked by row blocks.
+:class:`StoredModel` holds only what every row needs in memory (``Q``, the sampled indices, γ and
+the scale) and reads C — and the few rows of R that fall in a window — when a window is made.
+:func:`window_model` turns rows ``[start, stop)`` into an ordinary in-memory
+:class:`~relume.nystrom.Model` of ``(stop - start) / C`` pixels, so the numbers come from the very
+same :meth:`Model.block` as the in-memory path, on the same global block boundaries: the streamed
+result is bit-for-bit the in-memory one.
+
+Memory: ``Q`` (``c x n``) plus, per window, its C rows, their ``f(C)``, the folded ``Q`` the engine
+makes per model (``c x n``), and one block of ``K`` per thread; never ``m x c`` or ``m x n``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import require
+from .nystrom import Model
+from .render import as_light_batch, block_rows_for, flat_to_images, light_support, lights_to_vector, relight_rows
+from .samples import sampled_rows
+
+#: Rows of C read per window: 65536 rows is one chunk of the model store (MODEL_CHUNK_ROWS), about
+#: 40 MB at c = 150 lights; a window is rounded to a whole number of blocks.
+WINDOW_ROWS = 65536
+
+
+@dataclass(frozen=True)
+class StoredModel:
+    """A model whose C (and R) stay on disk: the factors every row needs, and lazy arrays.
+
+    Attributes
+    ----------
+    columns : zarr.Array or ndarray of shape (m, c)
+        Read by row windows.
+    rows : zarr.Array or ndarray of shape (r·C, n)
+        Read only at the sampled pixels inside a window.
+    coefficients : ndarray of shape (G, c, n), float32
+    pixels : ndarray of shape (r,), int64
+    lights : ndarray of shape (c,), int64
+    gamma, scale : float
+    image_shape : (H, W, C)
+    light_shape : tuple
+    symmetric : bool
+    path : str
+        The store ("" for one wrapped around an in-memory model).
+    """
+
+    columns: object
+    rows: object
+    coefficients: np.ndarray
+    pixels: np.ndarray
+    lights: np.ndarray
+    gamma: float
+    scale: float
+    image_shape: tuple[int, int, int]
+    light_shape: tuple[int, ...]
+    symmetric: bool = False
+    rank: int = 0
+    truncation: str = ""
+    path: str = ""
+
+    @property
+    def m(self) -> int:
+        H, W, C = self.image_shape
+        return H * W * C
+
+    @property
+    def n(self) -> int:
+        return int(np.prod(self.light_shape))
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.image_shape[2])
+
+
+def open_stored_model(path) -> StoredModel:
+    """Open a model store for streaming (validated by :func:`relume.modelstore.open_model_store`).
+
+    Reads ``coefficients``, ``pixels`` and ``lights`` now; ``columns`` and ``rows`` stay on disk.
+
+    Raises
+    ------
+    InputError
+        If the store is missing, foreign, of another version, or malformed.
+    """
+    from .modelstore import open_model_store
+
+    group = open_model_store(path)
+    a = dict(group.attrs)
+    return StoredModel(
+        columns=group["columns"], rows=group["rows"],
+        coefficients=np.asarray(group["coefficients"][...]), pixels=np.asarray(group["pixels"][...]),
+        lights=np.asarray(group["lights"][...]), gamma=float(a["gamma"]), scale=float(a["scale"]),
+        image_shape=tuple(int(s) for s in a["image_shape"]), light_shape=tuple(int(s) for s in a["light_shape"]),
+        symmetric=bool(a["symmetric"]), rank=int(a.get("rank", 0)), truncation=str(a.get("truncation", "")), path=str(path),
+    )
+
+
+def stored_from_model(model: Model) -> StoredModel:
+    """Wrap an in-memory model (its arrays are sliced the same way a store's would be read)."""
+    return StoredModel(model.columns, model.rows, model.coefficients, model.pixels, model.lights, model.gamma,
+                       model.scale, tuple(model.image_shape), tuple(model.light_shape), model.symmetric, model.rank,
+                       model.truncation)
+
+
+def _read_rows(array, index: np.ndarray) -> np.ndarray:
+    """``array[index]`` for sorted integer rows of a Zarr array or an ndarray, as float32."""
+    if index.size == 0:
+        return np.zeros((0,) + tuple(array.shape[1:]), dtype=np.float32)
+    if isinstance(array, np.ndarray):
+        return np.ascontiguousarray(array[index], dtype=np.float32)
+    return np.ascontiguousarray(array.get_orthogonal_selection((index, slice(None))), dtype=np.float32)
+
+
+def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndarray | None = None) -> Model:
+    """The in-memory :class:`Model` of flat rows ``[start, stop)`` (whole pixels) of a stored model.
+
+    Parameters
+    ----------
+    source : StoredModel
+    start, stop : int
+        Multiples of C with ``0 <= start < stop <= m``.
+    columns : ndarray of shape (stop - start, c), optional
+        C's rows, if already read (a Dask block).
+
+    Returns
+    -------
+    Model
+        With ``image_shape = ((stop - start) / C, 1, C)``; its row ``i`` is the source's row
+        ``start + i``, sampled rows and columns included.
+    """
+    C = source.n_channels
+    require(start % C == 0 and stop % C == 0 and 0 <= start < stop <= source.m,
+            f"window rows must be whole pixels inside [0, m={source.m}], got {start}:{stop}")
+    p0, p1 = start // C, stop // C
+    inside = np.flatnonzero((source.pixels >= p0) & (source.pixels < p1))
+    rows = _read_rows(source.rows, sampled_rows(inside, C))  # R row k·C + ch is sampled pixel k's channel ch
+    cols = np.asarray(source.columns[start:stop], dtype=np.float32) if columns is None else np.asarray(columns, dtype=np.float32)
+    require(cols.shape == (stop - start, source.lights.size), f"window columns must have shape {(stop - start, source.lights.size)}, got {cols.shape}")
+    return Model(
+        columns=np.ascontiguousarray(cols), rows=rows, coefficients=source.coefficients,
+        pixels=(source.pixels[inside] - p0).astype(np.int64), lights=source.lights, gamma=source.gamma, scale=source.scale,
+        image_shape=(p1 - p0, 1, C), light_shape=tuple(source.light_shape), symmetric=source.symmetric,
+        rank=source.rank, truncation=source.truncation,
+    )
+
+
+def window_bounds(m: int, block_rows: int, *, window_rows: int = WINDOW_ROWS) -> list[tuple[int, int]]:
+    """Windows of whole blocks covering ``[0, m)``: each about ``window_rows`` rows, a multiple of ``block_rows``."""
+    per = max(1, window_rows // block_rows) * block_rows
+    return [(a, min(a + per, m)) for a in range(0, m, per)]
+
+
+def relight_stored(source, lights, *, block_rows: int | None = None, window_rows: int = WINDOW_ROWS,
+                   workers: int | None = None, progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+    """:func:`relume.render.relight` streaming C from disk one window of rows at a time.
+
+    Parameters
+    ----------
+    source : StoredModel, path of a model store, or Model
+    lights : as for :func:`relume.render.relight`
+    block_rows : int, keyword-only, optional
+        As for :func:`relume.render.relight`; the same value gives the same bits.
+    window_rows : int, keyword-only
+        Rows of C held at once (rounded down to whole blocks, at least one block).
+    progress : callable (done, total), keyword-only, optional
+
+    Returns
+    -------
+    ndarray of shape (H, W, C) or (q, H, W, C), float32
+        Identical to the in-memory result with the same ``block_rows``.
+    """
+    if isinstance(source, Model):
+        source = stored_from_model(source)
+    elif not isinstance(source, StoredModel):
+        source = open_stored_model(source)
+    L, batch = as_light_batch(lights_to_vector(source, lights), source.n, source.n_channels)
+    support = light_support(L)
+    block_rows = block_rows or block_rows_for(L.shape[2] if support is None else support.size, source.n_channels)
+    out = np.empty((source.m, L.shape[0]), dtype=np.float32)
+    windows = window_bounds(source.m, block_rows, window_rows=window_rows)
+    for k, (a, b) in enumerate(windows):
+        relight_rows(window_model(source, a, b), L, out[a:b], offset=a, block_rows=block_rows, workers=workers)
+        if progress is not None:
+            progress(k + 1, len(windows))
+    return flat_to_images(out, source.image_shape, batch)
+
+
+def image_row_windows(image_shape, n: int, *, window_bytes: int = 64 << 20) -> list[tuple[int, int]]:
+    """Ranges of image rows ``[y0, y1)`` whose reconstruction (``rows x n`` float32) is about ``window_bytes``."""
+    H, W, C = image_shape
+    per_row = W * C * n * 4
+    step = max(1, min(H, window_bytes // max(1, per_row)))
+    return [(y, min(y + step, H)) for y in range(0, H, step)]
+
+
+def reconstruct_to_zarr(source, path, *, block_rows: int | None = None, workers: int | None = None,
+                        progress: Callable[[int, int], None] | None = None, description: str = "") -> None:
+    """Write the whole reconstructed transport ``T`` as a Zarr dataset (:mod:`relume.store`), window by window.
+
+    Parameters
+    ----------
+    source : StoredModel, path of a model store, or Model
+    path : str or PathLike
+        A ``.zarr`` folder, written exactly there through a temporary folder and a rename.
+
+    Notes
+    -----
+    The array ``T`` has shape ``(H, W, C) + light_shape`` and chunks of whole image rows
+    (:func:`image_row_windows`); each chunk is made by :meth:`Model.block` on blocks of
+    ``block_rows`` rows, so :func:`relume.distributed.reconstruct_dask` writes the same bits.
+    """
+    if isinstance(source, Model):
+        source = stored_from_model(source)
+    elif not isinstance(source, StoredModel):
+        source = open_stored_model(source)
+    windows = image_row_windows(source.image_shape, source.n)
+    block_rows = block_rows or block_rows_for(source.n, source.n_channels)
+    with zarr_dataset_output(path, source, rows_per_chunk=windows[0][1] - windows[0][0], description=description) as T:
+        H, W, C = source.image_shape
+        for k, (y0, y1) in enumerate(windows):
+            T[y0:y1] = reconstruct_window(source, y0 * W * C, y1 * W * C, block_rows=block_rows, workers=workers).reshape(
+                (y1 - y0, W, C) + tuple(source.light_shape))
+            if progress is not None:
+                progress(k + 1, len(windows))
+
+
+def reconstruct_window(source: StoredModel, start: int, stop: int, *, block_rows: int, workers: int | None = None,
+                       columns: np.ndarray | None = None) -> np.ndarray:
+    """Reconstructed flat rows ``[start, stop)`` (whole pixels): ``(stop - start, n)`` float32."""
+    from .render import block_bounds, run_blocks
+
+    model = window_model(source, start, stop, columns=columns)
+    out = np.empty((stop - start, source.n), dtype=np.float32)
+    model.block(0, 0)
+
+    def work(a: int, b: int) -> None:
+        out[a - start : b - start] = model.block(a - start, b - start)
+
+    run_blocks(work, block_bounds(start, stop, block_rows), workers=workers)
+    return out
+
+
+class zarr_dataset_output:
+    """Context manager: a Zarr dataset group at a temporary folder, renamed to ``path`` on success.
+
+    Yields the array ``T`` (``(H, W, C) + light_shape`` float32, chunks of ``rows_per_chunk`` image rows).
+    """
+
+    def __init__(self, path, source: StoredModel, *, rows_per_chunk: int, description: str = ""):
+        p = Path(path)
+        parent = p.parent if str(p.parent) else Path(".")
+        require(parent.is_dir(), f"output folder {str(parent)!r} must exist, no such folder")
+        require(p.suffix == ".zarr", f"reconstruction output {str(p)!r} must be a .zarr folder, got {p.suffix or 'no suffix'!r}")
+        self.path, self.parent, self.source = p, parent, source
+        self.rows_per_chunk, self.description = rows_per_chunk, description
+        self.tmp: Path | None = None
+
+    def __enter__(self):
+        import zarr
+
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.parent))
+        group = zarr.open_group(str(self.tmp), mode="w")
+        H, W, C = self.source.image_shape
+        shape = (H, W, C) + tuple(self.source.light_shape)
+        self.group = group
+        T = group.create_array("T", shape=shape, dtype=np.float32, chunks=(self.rows_per_chunk,) + shape[1:])
+        group.attrs["description"] = self.description or f"reconstructed by relume from {self.source.path or 'a model'}"
+        return T
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return False
+        if self.path.exists():
+            shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
+        os.replace(self.tmp, self.path)
+        return False
