@@ -109,10 +109,18 @@ def atomic_output(path: str | os.PathLike):
     os.close(fd)
     try:
         yield tmp
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def current_umask() -> int:
+    """The process's umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 # ---- writing ----------------------------------------------------------------------------------
@@ -258,6 +266,7 @@ class FrameWriter:
             finally:
                 self._writer = None
             if ok:
+                os.chmod(self._tmp, 0o666 & ~current_umask())
                 os.replace(self._tmp, self.path)
             else:
                 Path(self._tmp).unlink(missing_ok=True)

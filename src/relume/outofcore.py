@@ -281,6 +281,9 @@ class zarr_dataset_output:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
+        from .images import current_umask
+
+        os.chmod(self.tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700
         if self.path.exists():
             shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
         os.replace(self.tmp, self.path)

@@ -1,0 +1,286 @@
+"""Relighting jobs, from a model on disk to files: what ``relume render``, ``compare`` and
+``reconstruct`` run (the I/O around the pure functions of :mod:`relume.render`).
+
+Each job checks every input and the output path first, computes, then writes through a temporary
+file and a rename, so a user error leaves nothing at ``-o``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import require
+from .render import (IndexLight, PointLight, as_light_batch, index_lights_vector, load_sequence, pattern_vector,
+                     point_lights_vector, relight, transport_product)
+
+#: Models whose columns hold at most this many bytes are loaded whole; larger ones are streamed
+#: from the store (:mod:`relume.outofcore`). 2 GiB keeps C and f(C) under a third of a 16 GB machine.
+IN_MEMORY_COLUMNS_BYTES = 2 << 30
+
+#: Frames relit together in an animation: a batch shares one pass over the reconstruction, and
+#: 16 frames of 1752x1168 RGB float32 are ~400 MB.
+FRAME_BATCH = 16
+
+#: The percentile of the ground truth that the automatic exposure of a comparison maps to 1.0:
+#: the 99th leaves the brightest 1 % (highlights, caustics) to clip, as a photographer would.
+AUTO_EXPOSURE_PERCENTILE = 99.0
+
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """What to light a model with, as the CLI gives it.
+
+    Attributes
+    ----------
+    lights : tuple of PointLight
+    indices : tuple of IndexLight
+    pattern : str
+        An image file, or "".
+    """
+
+    lights: tuple = ()
+    indices: tuple = ()
+    pattern: str = ""
+
+    def is_empty(self) -> bool:
+        return not (self.lights or self.indices or self.pattern)
+
+
+def lighting_vector(lighting: Lighting, light_shape, n_channels: int) -> np.ndarray:
+    """The ``(Ch, n)`` light vector of point lights, list lights and a pattern switched on together."""
+    from .images import read_image
+
+    n = int(np.prod(light_shape))
+    parts = []
+    if lighting.lights:
+        parts.append(point_lights_vector(lighting.lights, light_shape, n_channels))
+    if lighting.indices:
+        parts.append(index_lights_vector(lighting.indices, n, n_channels))
+    if lighting.pattern:
+        parts.append(pattern_vector(read_image(lighting.pattern), light_shape, n_channels, name=f"pattern {lighting.pattern!r}"))
+    require(parts, "lighting must name at least one --light, --light-index or --pattern")
+    Ch = max(p.shape[0] for p in parts)
+    return np.sum([np.broadcast_to(p, (Ch, n)) for p in parts], axis=0).astype(np.float32)
+
+
+# ---- models ---------------------------------------------------------------------------------
+
+def open_model(path, *, stream: bool = False):
+    """A model store as an in-memory Model, or as a :class:`~relume.outofcore.StoredModel` to stream.
+
+    Streams when ``stream`` is set or the columns exceed :data:`IN_MEMORY_COLUMNS_BYTES`.
+    """
+    from .modelstore import load_model
+    from .outofcore import open_stored_model
+
+    stored = open_stored_model(path)
+    if stream or stored.columns.nbytes > IN_MEMORY_COLUMNS_BYTES:
+        return stored
+    return load_model(path)
+
+
+@contextlib.contextmanager
+def _client(dask: str | None):
+    if not dask:
+        yield None
+        return
+    from .distributed import dask_client
+
+    with dask_client(dask) as client:
+        yield client
+
+
+def relight_any(model, L: np.ndarray, *, client=None, path=None, progress: Progress = _quiet) -> np.ndarray:
+    """Relight an in-memory or stored model, locally, streamed, or on a Dask client.
+
+    With a client, the workers read the store at ``path`` themselves when it is given.
+    """
+    from .nystrom import Model
+    from .outofcore import relight_stored
+
+    if client is not None:
+        from .distributed import relight_dask
+
+        return relight_dask(str(path) if path else model, L, client)
+    if isinstance(model, Model):
+        return relight(model, L)
+    return relight_stored(model, L, progress=lambda k, n: progress(f"window {k}/{n}"))
+
+
+# ---- jobs -----------------------------------------------------------------------------------
+
+def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, dask: str | None = None,
+                 stream: bool = False, progress: Progress = _quiet) -> np.ndarray:
+    """Relight a stored model and write one image at ``out`` (``.exr`` linear, ``.png`` tone-mapped).
+
+    Returns
+    -------
+    ndarray of shape (H, W, C), float32
+        The relit image.
+    """
+    from .images import check_output_path, write_image
+
+    check_output_path(out)
+    require(np.isfinite(exposure), f"--exposure must be a finite number of stops, got {exposure}")
+    model = open_model(model_path, stream=stream)
+    L = lighting_vector(lighting, model.light_shape, model.n_channels)
+    with _client(dask) as client:
+        image = relight_any(model, L, client=client, path=model_path, progress=progress)
+    write_image(out, image, exposure=exposure)
+    return image
+
+
+def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:
+    """One ``(Ch, n)`` light vector per frame of an :class:`~relume.render.Animation`."""
+    from .images import read_image
+
+    out = []
+    for frame in spec.frames:
+        if isinstance(frame, str):
+            out.append(pattern_vector(read_image(frame), light_shape, n_channels, name=f"pattern {frame!r}"))
+        else:
+            out.append(point_lights_vector(frame, light_shape, n_channels))
+    return out
+
+
+def render_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, dask: str | None = None,
+                    stream: bool = False, progress: Progress = _quiet) -> int:
+    """Relight a stored model for every frame of a sequence (JSON) and write an MP4 or numbered images.
+
+    Frames are relit :data:`FRAME_BATCH` at a time (one pass over the reconstruction per batch).
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    from .images import FrameWriter, check_sequence_output
+
+    check_sequence_output(out)
+    spec = load_sequence(sequence_path)
+    model = open_model(model_path, stream=stream)
+    vectors = sequence_lightings(spec, model.light_shape, model.n_channels)  # checks every frame before writing
+    Ch = max(v.shape[0] for v in vectors)
+    total = len(vectors)
+    with _client(dask) as client, FrameWriter(out, fps=spec.fps, exposure=exposure) as writer:
+        for a in range(0, total, FRAME_BATCH):
+            batch = np.stack([np.broadcast_to(v, (Ch, v.shape[1])) for v in vectors[a : a + FRAME_BATCH]])
+            for image in relight_any(model, batch, client=client, path=model_path):
+                writer.write(image)
+            progress(f"frame {min(a + FRAME_BATCH, total)}/{total}")
+    return total
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Ground truth and relit image under one lighting, with the eq 15 error.
+
+    Attributes
+    ----------
+    truth, relit : ndarray of shape (H, W, C), float32
+    relative_error : float
+        Eq 15 over the pixels that were not sampled (sampled rows are measured, not reconstructed).
+    """
+
+    truth: np.ndarray
+    relit: np.ndarray
+    relative_error: float
+
+
+def compare_lighting(model, T_flat: np.ndarray, L: np.ndarray) -> Comparison:
+    """Relight ``model`` and the full matrix ``T_flat`` (``(m, n)``) with the same ``(Ch, n)`` lighting.
+
+    Returns
+    -------
+    Comparison
+        ``relative_error`` is eq 15 on the relit images (``(m, 1)`` columns of ``T·l``), excluding
+        the rows of sampled pixels.
+    """
+    from .metrics import relative_error
+    from .samples import sampled_rows
+
+    truth = transport_product(T_flat, L, model.image_shape)
+    relit = relight(model, L)
+    err = relative_error(truth.reshape(-1, 1), relit.reshape(-1, 1), sampled_rows=sampled_rows(model.pixels, model.n_channels))
+    return Comparison(truth, relit, err)
+
+
+def auto_exposure(image: np.ndarray) -> float:
+    """Stops that bring the image's 99th percentile to 1.0 (0 for a black image)."""
+    level = float(np.percentile(image, AUTO_EXPOSURE_PERCENTILE))
+    return float(-np.log2(level)) if level > 0 else 0.0
+
+
+def comparison_figure(comparison: Comparison, out, *, exposure: float | None = None, title: str = "") -> None:
+    """Truth, relit and the difference x10 side by side (Figure 12), as a PNG at ``out`` (atomically).
+
+    All three panels share one tone map; ``exposure=None`` picks it from the truth (:func:`auto_exposure`).
+    """
+    from .images import atomic_output, check_output_path, tone_map
+
+    check_output_path(out, suffixes=(".png",))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if exposure is None:
+        exposure = auto_exposure(comparison.truth)
+    diff = np.abs(comparison.truth - comparison.relit) * 10.0
+    panels = [("ground truth", comparison.truth), ("relit (kernel Nyström)", comparison.relit), ("|difference| x 10", diff)]
+    H, W = comparison.truth.shape[:2]
+    fig, axes = plt.subplots(1, 3, figsize=(3 * 3.2, 3.2 * H / W + 0.6), dpi=120)
+    for ax, (name, img) in zip(axes, panels):
+        px = tone_map(img, exposure=exposure)
+        ax.imshow(px[:, :, 0] if px.shape[2] == 1 else px, cmap="gray" if px.shape[2] == 1 else None, interpolation="nearest")
+        ax.set_title(name, fontsize=9)
+        ax.axis("off")
+    fig.suptitle(f"{title}  relative error (eq 15) {comparison.relative_error:.4f}".strip(), fontsize=9)
+    fig.tight_layout()
+    with atomic_output(out) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, exposure: float | None = None) -> Comparison:
+    """``relume compare``: relight a stored model and a ground-truth dataset, write the figure."""
+    from .images import check_output_path
+    from .modelstore import load_model
+    from .store import load_dataset
+
+    check_output_path(out, suffixes=(".png",))
+    model = load_model(model_path)
+    ds = load_dataset(dataset_path)
+    require(ds.image_shape == tuple(model.image_shape) and ds.light_shape == tuple(model.light_shape),
+            f"--truth {str(dataset_path)!r} must match the model's image {tuple(model.image_shape)} and lights {tuple(model.light_shape)}, "
+            f"got {ds.image_shape} and {ds.light_shape}")
+    L = lighting_vector(lighting, model.light_shape, model.n_channels)
+    comparison = compare_lighting(model, ds.matrix(), L)
+    comparison_figure(comparison, out, exposure=exposure, title=Path(str(dataset_path)).name)
+    return comparison
+
+
+def reconstruct(model_path, out, *, dask: str | None = None, progress: Progress = _quiet) -> None:
+    """``relume reconstruct``: the model's whole transport ``T`` as a Zarr dataset at ``out``."""
+    from .outofcore import open_stored_model, reconstruct_to_zarr, zarr_dataset_output
+
+    source = open_stored_model(model_path)
+    zarr_dataset_output(out, source, rows_per_chunk=1)  # checks the output path before any work
+    if dask:
+        from .distributed import dask_client, reconstruct_dask
+
+        with dask_client(dask) as client:
+            reconstruct_dask(source, out, client)
+        return
+    reconstruct_to_zarr(source, out, progress=lambda k, n: progress(f"rows {k}/{n}"))
