@@ -1,13 +1,21 @@
 """Held-out estimates from the samples themselves: the expected error of a capture without ground
 truth, and the choice of γ and of the pseudoinverse cutoff that minimise it.
 
-The samples are split into folds. Holding out a fold of sampled pixels, the remaining samples
-predict those pixels' rows at the unsampled lights; holding out a fold of sampled lights, they
-predict those columns at the unsampled pixels. Both predictions are entries of the block ``B`` of
-eq 15, so the pooled relative error of the predictions estimates eq 15's error. It is slightly
-pessimistic: each prediction uses one fold fewer samples than the full reconstruction.
+The samples are split into ``K`` folds of sampled pixels and ``K`` folds of sampled lights, paired.
+Holding out pixel fold ``i`` *and* light fold ``i`` leaves a smaller capture of the same shape
+(``r' = r - r/K`` pixels, ``c' = c - c/K`` lights, the same aspect ``r/c``). Every measured entry
+that this smaller capture did not see is an entry of its block ``B`` (eq 15): the held-out pixels'
+rows at every light it did not sample, and the held-out lights' columns at every unsampled pixel.
+Predicting them and pooling the squared errors over the folds estimates eq 15's error of a capture
+of ``(1 - 1/K)`` the size. Keeping the aspect matters: Nyström's error peaks where ``r = c``
+(the pseudoinverse is worst conditioned there), so a hold-out that drops only pixels or only lights
+predicts from a better-conditioned ``A`` than the capture has, and is optimistic.
 
-One SVD of each fold's ``f(A)`` serves every candidate cutoff, so choosing the cutoff costs little
+The estimate is of a smaller capture, so it is pessimistic. :func:`extrapolated_error` corrects it:
+scoring with two fold counts gives the error at two capture sizes, and a power law through them
+(errors of sampled reconstructions fall as a power of the sample count) is read at the full size.
+
+One SVD of each fold's ``f(A')`` serves every candidate cutoff, so choosing the cutoff costs little
 more than scoring one.
 
 References
@@ -18,18 +26,29 @@ Wang et al. 2009, equation 15 (the error estimated) and section 3.3 (the paper's
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import optimize
 
-from .kernel import GammaEstimate, golden_minimum, inverse_kernel_map, kernel_map, rank_factor, sample_scale
+from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale
 from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
 from .metrics import ratio_error
 from .samples import Samples
 
-#: Default folds. Ten folds hold out a tenth of the samples, so predictions use 90 % of them and
-#: the estimate's pessimism stays small.
+#: Default folds. Ten folds hold out a tenth of the samples, so predictions use 90 % of them.
 HOLDOUT_FOLDS = 10
+
+#: The second fold count of the extrapolation (:func:`extrapolated_error`): predictions from 80 %
+#: of the samples, far enough from 90 % for the ratio of the two errors to stand above the noise of
+#: the split, near enough for a power law to hold between them and the full capture.
+EXTRAPOLATION_FOLDS = 5
+
+#: Bounds on the power-law exponent ``a`` of ``error ∝ S^-a`` fitted through two fold counts.
+#: Errors of sampled reconstructions do not grow with more samples (a >= 0) and fall no faster than
+#: an exact low-rank recovery in the measured range (a <= 2); outside, the difference of the two
+#: estimates is noise of the fold split and extrapolating it would amplify that noise.
+EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 2.0)
 
 #: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
 #: cost independent of the image size (the error is a mean over rows; 20000 rows give it to ~1 %).
@@ -39,10 +58,13 @@ HOLDOUT_MAX_ROWS = 20000
 #: round-off into visible error (γ = 0.01 raises to the 100th power) or flattens the kernel.
 AUTO_GAMMA_BOUNDS = (0.01, 10.0)
 
-#: Grid points over log γ before the golden-section refinement, and its tolerance in log γ
-#: (0.03: γ to 3 %, finer than the error curve's flat bottom).
-AUTO_GAMMA_GRID = 9
-AUTO_GAMMA_XTOL = 0.03
+#: Points of the coarse grid over log γ (γ = 1 is one of them). The held-out error is smooth in
+#: log γ, so a coarse grid brackets its minimum and Brent's parabolic steps refine it.
+AUTO_GAMMA_GRID = 7
+
+#: Tolerance of the refinement in log γ: 0.05 is γ to 5 %, finer than the flat bottom of the
+#: error curve (the error changes by well under 1 % across it).
+AUTO_GAMMA_XTOL = 0.05
 
 
 @dataclass(frozen=True)
@@ -56,21 +78,35 @@ class HoldoutScore:
     squared_error, squared_truth : float
         Sums over every predicted entry.
     entries : int
+    extrapolated : float or None
+        The error extrapolated to the full capture (:func:`extrapolated_error`), if computed.
     """
 
     cutoff: float
     squared_error: float
     squared_truth: float
     entries: int
+    extrapolated: float | None = None
+
+    @property
+    def holdout_error(self) -> float:
+        """The pooled relative error of the held-out predictions (a capture of ``1 - 1/K`` the size)."""
+        return ratio_error(self.squared_error, self.squared_truth)
 
     @property
     def relative_error(self) -> float:
-        return ratio_error(self.squared_error, self.squared_truth)
+        """The estimate of eq 15: extrapolated to the full capture where computed, else :attr:`holdout_error`."""
+        return self.holdout_error if self.extrapolated is None else self.extrapolated
 
 
-def _folds(count: int, folds: int, rng: np.random.Generator) -> list[np.ndarray]:
-    k = max(2, min(folds, count))
-    return [f for f in np.array_split(rng.permutation(count), k) if f.size]
+def _split(count: int, k: int, rng: np.random.Generator) -> list[np.ndarray]:
+    return np.array_split(rng.permutation(count), k)
+
+
+def fold_count(samples: Samples, folds: int) -> int:
+    """The folds actually used: at least 2, at most the number of sampled pixels or lights."""
+    r, c = len(samples.pixels), len(samples.lights)
+    return int(max(2, min(folds, r, c)))
 
 
 class _Accumulator:
@@ -83,25 +119,44 @@ class _Accumulator:
         self.st = 0.0
         self.entries = 0
 
-    def add(self, fA: np.ndarray, f_left: np.ndarray, f_right: np.ndarray, truth: np.ndarray) -> None:
-        """Score ``f⁻¹(f_left · f(A)⁺_k · f_right)`` against ``truth`` for every cutoff's rank k."""
+    def add(self, fA: np.ndarray, targets) -> None:
+        """Score ``f⁻¹(left · f(A)⁺_k · right)`` against ``truth`` for every cutoff's rank k.
+
+        Parameters
+        ----------
+        fA : ndarray of shape (p, q)
+            The reduced capture's kernel-mapped intersection.
+        targets : iterable of (left (h, q), right (p, w), truth (h, w))
+        """
         U, s, Vt = np.linalg.svd(fA, full_matrices=False)
         if s.size == 0 or s[0] <= 0:
             ks = np.zeros(len(self.cutoffs), int)
         else:
             ks = np.array([np.count_nonzero(s > max(c, FLOAT64_FLOOR) * s[0]) for c in self.cutoffs])
         kmax = int(ks.max()) if ks.size else 0
-        P = f_left @ Vt[:kmax].T  # (h, kmax)
-        Z = (U[:, :kmax].T @ f_right) / s[:kmax, None] if kmax else np.zeros((0, f_right.shape[1]))
-        t = np.asarray(truth, dtype=np.float64)
-        self.st += float(np.sum(t**2))
-        self.entries += t.size
-        done: dict[int, float] = {}
-        for i, k in enumerate(ks):
-            if k not in done:
-                pred = inverse_kernel_map(P[:, :k] @ Z[:k], self.gamma, self.scale)
-                done[k] = float(np.sum((pred - t) ** 2))
-            self.se[i] += done[k]
+        order = np.argsort(ks, kind="stable")
+        for left, right, truth in targets:
+            t = np.asarray(truth, dtype=np.float64)
+            if t.size == 0:
+                continue
+            P = left @ Vt[:kmax].T  # (h, kmax)
+            Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
+            self.st += float(np.sum(t**2))
+            self.entries += t.size
+            # Predictions for increasing ranks, each the previous plus the next singular triplets.
+            K = np.zeros(t.shape)
+            k_done, scored, err = 0, -1, 0.0
+            for i in order:
+                k = int(ks[i])
+                if k != scored:
+                    K += P[:, k_done:k] @ Z[k_done:k]
+                    k_done = scored = k
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        pred = inverse_kernel_map(K, self.gamma, self.scale)
+                        err = float(np.sum((pred - t) ** 2))
+                    if not np.isfinite(err):
+                        err = float("inf")
+                self.se[i] += err
 
     def scores(self) -> list[HoldoutScore]:
         return [HoldoutScore(float(c), float(e), self.st, self.entries) for c, e in zip(self.cutoffs, self.se)]
@@ -118,6 +173,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
     cutoffs : sequence of float, keyword-only
         Relative pseudoinverse cutoffs to score.
     folds : int, keyword-only
+        ``K``: each fold holds out ``1/K`` of the sampled pixels and of the sampled lights.
     seed : int, keyword-only
         Seeds the fold split and the subset of rows scored.
     scale : float, keyword-only, optional
@@ -125,7 +181,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
 
     Returns
     -------
-    list of HoldoutScore, one per cutoff
+    list of HoldoutScore, one per cutoff (``extrapolated`` unset)
     """
     rng = np.random.default_rng(seed)
     R = samples.measured_rows()
@@ -133,88 +189,170 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
     Cn = samples.n_channels
     f = lambda x: kernel_map(x, gamma, scale, dtype=np.float64)  # noqa: E731
     acc = _Accumulator(cutoffs, gamma, scale)
+    K = fold_count(samples, folds)
 
     def unsampled_subset(mask: np.ndarray, limit: int) -> np.ndarray:
         idx = np.flatnonzero(mask)
         return np.sort(rng.choice(idx, limit, replace=False)) if idx.size > limit else idx
 
     if samples.symmetric:
-        # Holding out a point removes both its column and (by symmetry) its row.
+        # Holding out a point removes both its column and (by symmetry) its row: the reduced
+        # capture keeps the square shape of the full one.
         pts = samples.pixels
         c = len(pts)
         HW = samples.m // Cn
         mask = np.ones(HW, bool)
         mask[pts] = False
         targets = unsampled_subset(mask, max(1, HOLDOUT_MAX_ROWS // Cn))
-        for held in _folds(c, folds, rng):
+        for held in _split(c, K, rng):
             rest = np.setdiff1d(np.arange(c), held)
             for ch in range(Cn):
                 C_ch = samples.columns[ch::Cn]  # (HW, c)
                 A = C_ch[pts[rest]][:, rest]
-                acc.add(f(0.5 * (A + A.T)), f(C_ch[targets][:, rest]), f(C_ch[pts[rest]][:, held]), C_ch[targets][:, held])
+                acc.add(f(0.5 * (A + A.T)), [
+                    (f(C_ch[targets][:, rest]), f(C_ch[pts[rest]][:, held]), C_ch[targets][:, held]),
+                    (f(C_ch[pts[held]][:, rest]), f(C_ch[pts[rest]][:, held]), C_ch[pts[held]][:, held]),
+                ])
         return acc.scores()
 
-    A = samples.columns[samples.row_index]  # (rC, c)
+    r, c = len(samples.pixels), len(samples.lights)
+    fR = f(R)  # (rC, n)
+    fA = fR[:, samples.lights]  # (rC, c), column j is light lights[j]
+    A = R[:, samples.lights]
     light_mask = np.ones(samples.n, bool)
     light_mask[samples.lights] = False
-    unsampled_lights = np.flatnonzero(light_mask)
     row_mask = np.ones(samples.m, bool)
     row_mask[samples.row_index] = False
     unsampled_rows = unsampled_subset(row_mask, HOLDOUT_MAX_ROWS)
-    r, c = len(samples.pixels), len(samples.lights)
-    if unsampled_lights.size:  # held-out pixels: their rows at unsampled lights
-        fR_unsampled = f(R[:, unsampled_lights])
-        fA_all = f(A)
-        for held in _folds(r, folds, rng):
-            keep = np.setdiff1d(np.arange(r), held)
-            keep_rows = (keep[:, None] * Cn + np.arange(Cn)).ravel()
-            held_rows = (held[:, None] * Cn + np.arange(Cn)).ravel()
-            acc.add(fA_all[keep_rows], fA_all[held_rows], fR_unsampled[keep_rows], R[held_rows][:, unsampled_lights])
-    if unsampled_rows.size:  # held-out lights: their columns at unsampled pixels
-        C_unsampled = samples.columns[unsampled_rows]
-        fC_unsampled = f(C_unsampled)
-        fA_all = f(A)
-        fR_sampled_lights = f(R[:, samples.lights])
-        for held in _folds(c, folds, rng):
-            keep = np.setdiff1d(np.arange(c), held)
-            acc.add(fA_all[:, keep], fC_unsampled[:, keep], fR_sampled_lights[:, held], C_unsampled[:, held])
+    C_unsampled = samples.columns[unsampled_rows]
+    fC_unsampled = f(C_unsampled)
+    for held_px, held_l in zip(_split(r, K, rng), _split(c, K, rng)):
+        keep_px = np.setdiff1d(np.arange(r), held_px)
+        keep_l = np.setdiff1d(np.arange(c), held_l)
+        keep_rows = (keep_px[:, None] * Cn + np.arange(Cn)).ravel()
+        held_rows = (held_px[:, None] * Cn + np.arange(Cn)).ravel()
+        unseen = light_mask.copy()
+        unseen[samples.lights[held_l]] = True  # lights the reduced capture did not sample
+        unseen_lights = np.flatnonzero(unseen)
+        acc.add(fA[keep_rows][:, keep_l], [
+            # held-out pixels' rows at every unseen light
+            (fA[held_rows][:, keep_l], fR[keep_rows][:, unseen_lights], R[held_rows][:, unseen_lights]),
+            # held-out lights' columns at the unsampled pixels
+            (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l]),
+        ])
+    del A
     return acc.scores()
 
 
-def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FOLDS, seed: int = 0) -> HoldoutScore:
-    """The relative cutoff (among :data:`~relume.linalg.HOLDOUT_CUTOFFS`) with the least held-out error."""
-    scores = holdout_scores(samples, gamma, folds=folds, seed=seed)
-    return min(scores, key=lambda s: (s.relative_error, -s.cutoff))
+def best_score(scores: list[HoldoutScore]) -> HoldoutScore:
+    """The score with the least held-out error (the larger cutoff on ties: the more stable inverse)."""
+    return min(scores, key=lambda s: (s.holdout_error, -s.cutoff))
+
+
+def extrapolated_error(near: HoldoutScore, far: HoldoutScore, near_fraction: float, far_fraction: float) -> float:
+    """Read a power law through two held-out errors at the full capture size.
+
+    Parameters
+    ----------
+    near, far : HoldoutScore
+        Held-out errors of captures ``near_fraction`` and ``far_fraction`` of the full size
+        (``1 - 1/K`` for ``K`` folds), ``far_fraction < near_fraction < 1``.
+
+    Returns
+    -------
+    float
+        ``e_near · (1 / near_fraction)^(-a)`` with ``a = log(e_far / e_near) / log(near / far)``
+        clipped to :data:`EXTRAPOLATION_EXPONENT_BOUNDS`.
+
+    Notes
+    -----
+    .. math:: \\epsilon(S) \\approx \\epsilon(\\phi_1 S)\\, \\phi_1^{a},\\qquad
+              a = \\frac{\\log \\epsilon(\\phi_2 S) - \\log \\epsilon(\\phi_1 S)}{\\log \\phi_1 - \\log \\phi_2}
+    """
+    e1, e2 = near.holdout_error, far.holdout_error
+    if not (np.isfinite(e1) and np.isfinite(e2) and e1 > 0 and e2 > 0):
+        return e1
+    a = np.log(e2 / e1) / np.log(near_fraction / far_fraction)
+    a = float(np.clip(a, *EXTRAPOLATION_EXPONENT_BOUNDS))
+    return float(e1 * near_fraction**a)
+
+
+def fraction_kept(samples: Samples, folds: int) -> float:
+    """The size of each fold's reduced capture relative to the full one, ``1 - 1/K``."""
+    return 1.0 - 1.0 / fold_count(samples, folds)
+
+
+def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, folds: int, seed: int,
+                       scale: float) -> HoldoutScore:
+    """``chosen`` (scored with ``folds``) with its error extrapolated to the full capture.
+
+    Scores the same cutoff with :data:`EXTRAPOLATION_FOLDS` folds (fewer, so a smaller capture)
+    and applies :func:`extrapolated_error`. Returns ``chosen`` unchanged when the two fold counts
+    coincide (tiny captures).
+    """
+    far_folds = min(EXTRAPOLATION_FOLDS, folds - 1)
+    if far_folds < 2 or fold_count(samples, far_folds) >= fold_count(samples, folds):
+        return chosen
+    far = holdout_scores(samples, gamma, cutoffs=(chosen.cutoff,), folds=far_folds, seed=seed, scale=scale)[0]
+    value = extrapolated_error(chosen, far, fraction_kept(samples, folds), fraction_kept(samples, far_folds))
+    return replace(chosen, extrapolated=value)
+
+
+def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
+                      extrapolate: bool = True) -> HoldoutScore:
+    """The relative cutoff (among :data:`~relume.linalg.HOLDOUT_CUTOFFS`) with the least held-out error.
+
+    Its ``relative_error`` is the estimate of eq 15 for the full capture (extrapolated unless
+    ``extrapolate=False``).
+    """
+    scale = sample_scale(samples.columns, samples.measured_rows())
+    chosen = best_score(holdout_scores(samples, gamma, folds=folds, seed=seed, scale=scale))
+    if extrapolate:
+        chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
+    return chosen
+
+
+def _minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int, xtol: float) -> float:
+    """Minimise a smooth function of ``t = log γ``: a grid containing 0, then Brent on the bracket."""
+    grid = np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))
+    values = np.array([objective(float(t)) for t in grid])
+    i = int(np.nanargmin(values))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+    res = optimize.minimize_scalar(objective, bounds=(a, b), method="bounded", options={"xatol": xtol})
+    t = float(res.x)
+    return t if objective(t) <= values[i] else float(grid[i])
 
 
 def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, bounds: tuple[float, float] = AUTO_GAMMA_BOUNDS,
-                           seed: int = 0) -> GammaEstimate:
+                           seed: int = 0, extrapolate: bool = True) -> GammaEstimate:
     """Choose γ and the pseudoinverse cutoff minimising the held-out error (the ``auto`` estimator).
 
-    A coarse grid over ``log γ`` and scipy's golden-section refinement, as for the paper's
-    estimator; at each γ the best cutoff is taken. γ = 1 (plain Nyström) is always a candidate.
+    A coarse grid over ``log γ`` (with γ = 1, plain Nyström, always on it) brackets the minimum and
+    scipy's bounded Brent search refines it; at each γ the best cutoff is taken. The chosen γ's
+    error is then extrapolated to the full capture (:func:`with_extrapolation`).
 
     Returns
     -------
     GammaEstimate
-        ``objective`` is the held-out relative error at ``gamma`` (an estimate of eq 15),
-        ``truncation`` the chosen rule, ``rank_factor`` eq 12's ``e_r`` of ``f(A)``.
+        ``objective`` is the estimate of eq 15 at ``gamma``, ``truncation`` the chosen rule,
+        ``rank_factor`` eq 12's ``e_r`` of ``f(A)``, ``evaluations`` the γ values scored.
     """
     scale = sample_scale(samples.columns, samples.measured_rows())
     cache: dict[float, HoldoutScore] = {}
 
     def best(t: float) -> HoldoutScore:
         if t not in cache:
-            scores = holdout_scores(samples, float(np.exp(t)), folds=folds, seed=seed, scale=scale)
-            cache[t] = min(scores, key=lambda s: (s.relative_error, -s.cutoff))
+            cache[t] = best_score(holdout_scores(samples, float(np.exp(t)), folds=folds, seed=seed, scale=scale))
         return cache[t]
 
-    t = golden_minimum(lambda t: best(t).relative_error, np.log(bounds[0]), np.log(bounds[1]),
-                       grid_points=AUTO_GAMMA_GRID, xtol=AUTO_GAMMA_XTOL)
-    if best(0.0).relative_error <= best(t).relative_error:
+    t = _minimise_log_gamma(lambda t: best(t).holdout_error, np.log(bounds[0]), np.log(bounds[1]),
+                            grid_points=AUTO_GAMMA_GRID, xtol=AUTO_GAMMA_XTOL)
+    if best(0.0).holdout_error <= best(t).holdout_error:
         t = 0.0
     gamma = float(np.exp(t))
-    fA = kernel_map(samples.columns[samples.row_index], gamma, scale, dtype=np.float64)
     chosen = best(t)
+    if extrapolate:
+        chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
+    fA = kernel_map(samples.columns[samples.row_index], gamma, scale, dtype=np.float64)
     return GammaEstimate(gamma, chosen.relative_error, rank_factor(fA), float("nan"), len(cache), "holdout",
                          truncation=str(Truncation("relative", chosen.cutoff)))

@@ -108,8 +108,9 @@ FLOAT64_FLOOR = 1e-13
 DEFAULT_TRUNCATION = Truncation("holdout", 10)
 
 #: Relative cutoffs the held-out rule chooses among: from float32-level (exactly low-rank data)
-#: to 10 % (heavily noisy samples), about half a decade apart.
-HOLDOUT_CUTOFFS = (1e-6, 1e-5, 1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
+#: to 10 % (heavily noisy samples): decades where the error is flat, finer steps around 1e-2,
+#: where rendered data put the best cutoff.
+HOLDOUT_CUTOFFS = (1e-6, 1e-5, 1e-4, 1e-3, 2e-3, 3e-3, 5e-3, 7e-3, 1e-2, 1.5e-2, 2e-2, 3e-2, 5e-2, 1e-1)
 
 
 def truncated_pinv(A: np.ndarray, truncation: Truncation = DEFAULT_TRUNCATION) -> tuple[np.ndarray, int]:
