@@ -1,0 +1,469 @@
+"""The adaptive capture of the paper's Figure 3, over any :class:`~relume.rigs.Rig`.
+
+Each batch first captures ``c'`` columns (lights uniformly distributed on the light plane,
+:func:`relume.sampling.next_lights`), then ``r'`` rows (pixels chosen by k-means on the pixels'
+values under every light sampled so far, :func:`relume.sampling.kmeans_pixels`). After each batch
+the kernel f is estimated from the intersection ``A`` and the loop stops when the rank factor of
+``f(A)`` is much less than the number of samples::
+
+    e_r / min(r, c) < ε,        e_r = ||f(A)||_* / ||f(A)||_2   (eq 12)
+
+with ``r`` the sampled pixels (each gives C rows) and ``c`` the sampled lights. A symmetric rig
+(subsurface scattering, section 5.3) samples columns only: ``r = c``.
+
+The stopping rule's kernel is the paper's (eq 12-14, ``stop_gamma="paper"``): the rule's
+``e_r`` is defined on ``f(A)`` with the f the paper estimates. The final model is reconstructed
+with :func:`relume.method.kernel_nystrom` and its own ``gamma`` choice (default ``"auto"``).
+
+The loop is resumable: :class:`AcquisitionState` (the samples so far and the history) can be
+saved after every iteration with :func:`save_checkpoint` and passed back as ``resume``; since the
+light and pixel choices are deterministic given the seed and what is already sampled, a resumed
+loop continues exactly as an uninterrupted one would.
+
+References
+----------
+Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
+doi:10.1145/1531326.1531335, Figure 3, equation 12 and section 4.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import InputError, require
+from .kernel import kernel_map, sample_scale
+from .method import estimate_gamma, kernel_nystrom, parse_gamma
+from .metrics import rank_at_energy
+from .nystrom import Model
+from .samples import Samples
+from .sampling import kmeans_pixels, next_lights, pixel_features
+
+#: The paper's batch sizes and threshold (section 5: "we capture a batch of 10 rows and 10 columns
+#: in each adaptive capture step and experimentally set the threshold as ε = 0.05").
+DEFAULT_BATCH = 10
+DEFAULT_EPS = 0.05
+
+STOPPED_THRESHOLD = "threshold"
+STOPPED_MAX_SAMPLES = "max-samples"
+
+#: Format tag and version of a loop checkpoint (the samples so far, not a model).
+CHECKPOINT_FORMAT = "relume-acquire-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Iteration:
+    """One pass of Figure 3's loop: the samples after a batch and the stopping statistics.
+
+    Attributes
+    ----------
+    iteration : int
+        1 for the first batch.
+    rows : int
+        ``r``: pixels sampled so far (each gives C rows of the matrix).
+    cols : int
+        ``c``: lights sampled so far.
+    gamma : float
+        The kernel exponent the stopping rule estimated from ``A``.
+    rank_factor : float
+        ``e_r`` of ``f(A)`` (eq 12).
+    ratio : float
+        ``e_r / min(r, c)``, compared with ε.
+    rank_fA : int
+        Rank of ``f(A)`` at 95 % energy (section 5.1).
+    seconds : float
+        Wall time of this iteration: capture, pixel selection and kernel estimation.
+    capture_seconds : float
+        The part spent in the rig's ``columns`` and ``rows``.
+    """
+
+    iteration: int
+    rows: int
+    cols: int
+    gamma: float
+    rank_factor: float
+    ratio: float
+    rank_fA: int
+    seconds: float
+    capture_seconds: float
+
+    def record(self) -> dict:
+        """The iteration as a JSON-ready dict (the ``iterations`` entries of ``acquire --json``)."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class AcquisitionState:
+    """What a loop has measured so far: enough to resume it.
+
+    Attributes
+    ----------
+    samples : Samples or None
+        None before the first batch.
+    history : tuple of Iteration
+    """
+
+    samples: Samples | None = None
+    history: tuple = ()
+
+
+@dataclass(frozen=True)
+class Acquisition:
+    """The outcome of :func:`acquire`.
+
+    Attributes
+    ----------
+    samples : Samples
+        Everything captured.
+    history : tuple of Iteration
+    stopped : {"threshold", "max-samples"}
+        Why the loop ended: the rule held, or the budget (or the rig's size) was reached.
+    model : Model or None
+        The reconstruction, unless ``fit_model=False``.
+    """
+
+    samples: Samples
+    history: tuple
+    stopped: str
+    model: Model | None = None
+
+    @property
+    def rows(self) -> int:
+        """``r``, pixels sampled."""
+        return len(self.samples.pixels)
+
+    @property
+    def cols(self) -> int:
+        """``c``, lights sampled."""
+        return len(self.samples.lights)
+
+    @property
+    def images(self) -> int:
+        """``r + c``: one HDR image per light, one dual-camera image per pixel (DESIGN.md)."""
+        return self.rows + self.cols if not self.samples.symmetric else self.cols
+
+
+@dataclass(frozen=True)
+class StopStatistics:
+    """The stopping rule's figures for one sample set (see :func:`stopping_statistics`)."""
+
+    gamma: float
+    rank_factor: float
+    ratio: float
+    rank_fA: int
+
+
+def stopping_statistics(samples: Samples, *, gamma="paper", seed: int = 0) -> StopStatistics:
+    """Estimate f from ``A`` and compute ``e_r`` of ``f(A)`` and ``e_r / min(r, c)`` (Figure 3).
+
+    Parameters
+    ----------
+    samples : Samples
+    gamma : {"paper", "auto"} or float, keyword-only
+        How f is estimated; the paper's rule uses its own estimator (eq 12-14).
+    seed : int, keyword-only
+        For the held-out estimator (``"auto"``).
+
+    Returns
+    -------
+    StopStatistics
+
+    Notes
+    -----
+    .. math:: e_r = \\frac{\\|f(A)\\|_*}{\\|f(A)\\|_2}, \\qquad \\text{stop when } \\frac{e_r}{\\min(r, c)} < \\varepsilon
+    """
+    estimate = estimate_gamma(samples, gamma, seed=seed)
+    A = samples.intersection
+    fA = kernel_map(A, estimate.gamma, sample_scale(samples.columns, samples.measured_rows()), dtype=np.float64)
+    r, c = len(samples.pixels), len(samples.lights)
+    e_r = float(estimate.rank_factor)
+    return StopStatistics(float(estimate.gamma), e_r, e_r / min(r, c), rank_at_energy(fA))
+
+
+def merge_samples(old: Samples | None, new: Samples) -> Samples:
+    """The union of two disjoint sample sets of one rig (old first).
+
+    Returns
+    -------
+    Samples
+        Columns ``(m, c_old + c_new)``, rows ``((r_old + r_new)·C, n)``.
+    """
+    if old is None:
+        return new
+    columns = np.concatenate([old.columns, new.columns], axis=1)
+    lights = np.concatenate([old.lights, new.lights])
+    if new.symmetric:
+        return Samples(columns, None, lights.copy(), lights, old.image_shape, old.light_shape, True)
+    rows = np.concatenate([old.rows, new.rows], axis=0)
+    pixels = np.concatenate([old.pixels, new.pixels])
+    return Samples(columns, rows, pixels, lights, old.image_shape, old.light_shape, False)
+
+
+def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: int = 0, iteration: int = 1,
+                  symmetric: bool = False, light_positions: np.ndarray | None = None) -> Samples:
+    """Capture one batch: ``cols`` new lights, then ``rows`` new pixels chosen from all columns.
+
+    Parameters
+    ----------
+    rig : Rig
+    current : Samples or None
+        What is already sampled (never sampled again).
+    rows, cols : int, keyword-only
+        ``r'`` pixels and ``c'`` lights to add (``rows`` is ignored for a symmetric rig).
+    seed : int, keyword-only
+        The light sequence's scrambling; k-means is seeded with ``seed + iteration``.
+    iteration : int, keyword-only
+    symmetric : bool, keyword-only
+    light_positions : ndarray of shape light_shape + (d,), optional
+        For farthest-point selection in a light list.
+
+    Returns
+    -------
+    Samples
+        ``current`` extended by the batch.
+    """
+    H, W, C = rig.image_shape
+    light_shape = tuple(rig.light_shape)
+    taken_lights = np.zeros(0, np.int64) if current is None else current.lights
+    lights = next_lights(light_shape, cols, taken=taken_lights, seed=seed, light_positions=light_positions)
+    images = np.asarray(rig.columns(lights), dtype=np.float32)
+    require(images.shape == (len(lights), H, W, C),
+            f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
+    new_columns = np.ascontiguousarray(images.reshape(len(lights), H * W * C).T)
+    if symmetric:
+        batch = Samples(new_columns, None, lights.copy(), lights, (H, W, C), light_shape, True)
+        return merge_samples(current, batch)
+    columns = new_columns if current is None else np.concatenate([current.columns, new_columns], axis=1)
+    taken_pixels = np.zeros(0, np.int64) if current is None else current.pixels
+    pixels = kmeans_pixels(pixel_features(columns, C), rows, taken=taken_pixels, seed=seed + iteration)
+    n = int(np.prod(light_shape))
+    measured = np.asarray(rig.rows(pixels), dtype=np.float32)
+    require(measured.shape == (len(pixels), C) + light_shape,
+            f"rig rows must have shape (k, C) + light_shape = {(len(pixels), C) + light_shape}, got {measured.shape}")
+    batch = Samples(new_columns, np.ascontiguousarray(measured.reshape(len(pixels) * C, n)), pixels, lights,
+                    (H, W, C), light_shape, False)
+    return merge_samples(current, batch)
+
+
+def sample_limits(rig, max_samples: int | None, *, symmetric: bool) -> tuple[int, int]:
+    """The most pixels and lights the loop may sample: the budget, within the rig's size.
+
+    At least one light and one pixel stay unsampled, so that eq 15's block ``B`` is not empty.
+
+    Returns
+    -------
+    (max_rows, max_cols) : (int, int)
+    """
+    H, W, _ = rig.image_shape
+    n = int(np.prod(rig.light_shape))
+    max_cols = n - 1
+    max_rows = H * W - 1
+    if symmetric:
+        max_rows = max_cols = min(max_rows, max_cols)
+    if max_samples is not None:
+        max_rows, max_cols = min(max_rows, int(max_samples)), min(max_cols, int(max_samples))
+    return max_rows, max_cols
+
+
+def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_BATCH, eps: float = DEFAULT_EPS,
+            max_samples: int | None = None, seed: int = 0, stop_gamma="paper", gamma="auto",
+            symmetric: bool = False, light_positions: np.ndarray | None = None,
+            resume: AcquisitionState | None = None,
+            on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
+            fit_model: bool = True) -> Acquisition:
+    """Run the adaptive capture of Figure 3 on a rig, then reconstruct the matrix.
+
+    Parameters
+    ----------
+    rig : Rig
+        Any source of rows and columns (``image_shape``, ``light_shape``, ``columns``, ``rows``).
+    batch_rows, batch_cols : int, keyword-only
+        ``r'`` pixels and ``c'`` lights per batch (default 10 and 10, as the paper).
+    eps : float, keyword-only
+        ε of the stopping rule ``e_r / min(r, c) < ε`` (default 0.05, as the paper).
+    max_samples : int, keyword-only, optional
+        Budget: the loop stops once ``r`` or ``c`` reaches it (batches are trimmed to fit).
+        Without it the rig's size bounds the loop (all but one light, all but one pixel).
+    seed : int, keyword-only
+        Seeds the light sequence, k-means and the held-out estimators.
+    stop_gamma : {"paper", "auto"} or float, keyword-only
+        The kernel of the stopping rule; the paper's estimator (eq 12-14) by default.
+    gamma : {"auto", "paper"} or float, keyword-only
+        The kernel of the final model (:func:`relume.method.kernel_nystrom`).
+    symmetric : bool, keyword-only
+        Sample columns only (``light_shape == (H, W)``, section 5.3).
+    light_positions : ndarray of shape light_shape + (d,), optional
+        Light positions for farthest-point selection in a light list ``(L,)``.
+    resume : AcquisitionState, keyword-only, optional
+        Continue a loop from a checkpoint (same rig, seed and batch sizes).
+    on_iteration : callable (Iteration, AcquisitionState) -> None, keyword-only, optional
+        Called after every iteration (progress lines, checkpoints).
+    fit_model : bool, keyword-only
+        Reconstruct the final model (False: only the samples and history).
+
+    Returns
+    -------
+    Acquisition
+
+    Raises
+    ------
+    InputError
+        For a bad batch size, ε or budget, a symmetric rig whose ``light_shape`` is not ``(H, W)``,
+        or a checkpoint that does not fit the rig.
+    """
+    require(int(batch_cols) >= 1, f"batch of lights (columns) must be >= 1, got {batch_cols}")
+    require(symmetric or int(batch_rows) >= 1, f"batch of pixels (rows) must be >= 1, got {batch_rows}")
+    require(np.isfinite(eps) and eps > 0, f"eps must be a finite number > 0, got {eps}")
+    require(max_samples is None or int(max_samples) >= 1, f"max-samples must be >= 1, got {max_samples}")
+    parse_gamma(stop_gamma), parse_gamma(gamma)
+    H, W, C = rig.image_shape
+    if symmetric:
+        require(tuple(rig.light_shape) == (H, W),
+                f"a symmetric rig must have light_shape == (H, W) = {(H, W)}, got {tuple(rig.light_shape)}")
+    max_rows, max_cols = sample_limits(rig, max_samples, symmetric=symmetric)
+    require(max_rows >= 1 and max_cols >= 1,
+            f"rig must have at least 2 pixels and 2 lights to leave one unsampled, got image {(H, W)} and lights {tuple(rig.light_shape)}")
+    state = resume or AcquisitionState()
+    if state.samples is not None:
+        check_resume(state, rig, symmetric=symmetric)
+    stopped = None
+    if state.history:
+        last = state.history[-1]
+        if last.ratio < eps:
+            stopped = STOPPED_THRESHOLD
+        elif last.rows >= max_rows or last.cols >= max_cols:
+            stopped = STOPPED_MAX_SAMPLES
+    while stopped is None:
+        t0 = time.perf_counter()
+        current = state.samples
+        r = 0 if current is None else len(current.pixels)
+        c = 0 if current is None else len(current.lights)
+        add_cols = min(int(batch_cols), max_cols - c)
+        add_rows = 0 if symmetric else min(int(batch_rows), max_rows - r)
+        iteration = len(state.history) + 1
+        capture_time = _CaptureClock(rig)
+        samples = capture_batch(capture_time, current, rows=add_rows, cols=add_cols, seed=seed, iteration=iteration,
+                                symmetric=symmetric, light_positions=light_positions)
+        stats = stopping_statistics(samples, gamma=stop_gamma, seed=seed)
+        record = Iteration(iteration, len(samples.pixels), len(samples.lights), stats.gamma, stats.rank_factor,
+                           stats.ratio, stats.rank_fA, time.perf_counter() - t0, capture_time.seconds)
+        state = AcquisitionState(samples, state.history + (record,))
+        if on_iteration is not None:
+            on_iteration(record, state)
+        if record.ratio < eps:
+            stopped = STOPPED_THRESHOLD
+        elif record.rows >= max_rows or record.cols >= max_cols:
+            stopped = STOPPED_MAX_SAMPLES
+    model = kernel_nystrom(state.samples, gamma=gamma, seed=seed) if fit_model else None
+    return Acquisition(state.samples, state.history, stopped, model)
+
+
+class _CaptureClock:
+    """A rig wrapper that adds up the time spent in its ``columns`` and ``rows``."""
+
+    def __init__(self, rig):
+        self._rig = rig
+        self.image_shape = tuple(rig.image_shape)
+        self.light_shape = tuple(rig.light_shape)
+        self.seconds = 0.0
+
+    def columns(self, lights):
+        t0 = time.perf_counter()
+        try:
+            return self._rig.columns(lights)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def rows(self, pixels):
+        t0 = time.perf_counter()
+        try:
+            return self._rig.rows(pixels)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def check_resume(state: AcquisitionState, rig, *, symmetric: bool) -> None:
+    """Raise :class:`InputError` unless a checkpoint's samples fit the rig."""
+    s = state.samples
+    require(tuple(s.image_shape) == tuple(rig.image_shape) and tuple(s.light_shape) == tuple(rig.light_shape),
+            f"checkpoint must match the rig's image {tuple(rig.image_shape)} and lights {tuple(rig.light_shape)}, "
+            f"got image {tuple(s.image_shape)} and lights {tuple(s.light_shape)}")
+    require(bool(s.symmetric) == bool(symmetric), f"checkpoint must have symmetric={symmetric}, got {s.symmetric}")
+    require(len(state.history) >= 1 and state.history[-1].cols == len(s.lights),
+            "checkpoint history must end at its samples' light count")
+
+
+# ---- checkpoints ---------------------------------------------------------------------------
+
+def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = None) -> None:
+    """Write the loop's state to ``path`` (``.npz``) atomically: temporary file, fsync, rename.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    state : AcquisitionState
+        Must hold samples (after at least one iteration).
+    settings : dict, optional
+        The loop's settings (seed, batches, ...), checked on resume by the caller.
+    """
+    s = state.samples
+    require(s is not None, "checkpoint needs at least one captured batch")
+    p = Path(path)
+    meta = {
+        "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+        "image_shape": list(s.image_shape), "light_shape": list(s.light_shape), "symmetric": bool(s.symmetric),
+        "history": [it.record() for it in state.history], "settings": settings or {},
+    }
+    arrays = {"columns": s.columns, "pixels": s.pixels, "lights": s.lights, "meta": np.asarray(json.dumps(meta))}
+    if not s.symmetric:
+        arrays["rows"] = s.rows
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent if str(p.parent) else ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
+    """Read a checkpoint written by :func:`save_checkpoint`.
+
+    Returns
+    -------
+    state : AcquisitionState
+    settings : dict
+
+    Raises
+    ------
+    InputError
+        If the file is not a checkpoint of this version or is damaged.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            columns = np.asarray(z["columns"], dtype=np.float32)
+            pixels = np.asarray(z["pixels"], dtype=np.int64)
+            lights = np.asarray(z["lights"], dtype=np.int64)
+            rows = np.asarray(z["rows"], dtype=np.float32) if "rows" in z.files else None
+    except Exception as exc:
+        raise InputError(f"checkpoint {str(path)!r} must be an acquire checkpoint (.npz), could not read it ({exc})") from exc
+    require(meta.get("format") == CHECKPOINT_FORMAT and meta.get("version") == CHECKPOINT_VERSION,
+            f"checkpoint {str(path)!r} must be {CHECKPOINT_FORMAT!r} version {CHECKPOINT_VERSION}, "
+            f"got {meta.get('format')!r} version {meta.get('version')!r}")
+    samples = Samples(columns, rows, pixels, lights, tuple(meta["image_shape"]), tuple(meta["light_shape"]),
+                      bool(meta["symmetric"]))
+    samples.validate()
+    history = tuple(Iteration(**it) for it in meta["history"])
+    return AcquisitionState(samples, history), meta.get("settings", {})
