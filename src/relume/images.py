@@ -27,6 +27,8 @@ from .errors import InputError, require
 
 #: Suffixes the image writers understand.
 IMAGE_SUFFIXES = (".exr", ".png")
+#: The first 8 bytes of every PNG file.
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: Suffixes of video outputs.
 VIDEO_SUFFIXES = (".mp4",)
 #: A numbered sequence names its frame number with a printf field such as ``%04d``.
@@ -321,13 +323,15 @@ def read_png(path: str | os.PathLike) -> np.ndarray:
     InputError
         If the file cannot be read as PNG, or it has a non-opaque alpha channel.
     """
-    iio = attempt_import("imageio.v3")
+    cv2 = attempt_import("cv2")
     p = Path(path)
     require(p.is_file(), f"image {str(path)!r} must exist, no such file")
-    try:
-        a = np.asarray(iio.imread(str(p), extension=".png"))
-    except Exception as exc:
-        raise InputError(f"image {str(path)!r} must be a PNG file, could not read it ({exc})") from exc
+    with open(p, "rb") as fh:
+        magic = fh.read(8)
+    a = cv2.imread(str(p), cv2.IMREAD_UNCHANGED) if magic == PNG_MAGIC else None  # keeps 16 bits and alpha
+    require(a is not None, f"image {str(path)!r} must be a PNG file, could not read it")
+    if a.ndim == 3:  # OpenCV's BGR(A) order to RGB(A)
+        a = a[:, :, [2, 1, 0, 3][: a.shape[2]]] if a.shape[2] in (3, 4) else a
     require(a.dtype in (np.uint8, np.uint16), f"image {str(path)!r} must be an 8- or 16-bit PNG, got dtype {a.dtype}")
     full = float(np.iinfo(a.dtype).max)
     if a.ndim == 2:
