@@ -262,7 +262,7 @@ def _as_index(idx, size: int, name: str) -> np.ndarray:
 
 # ---- fitting -------------------------------------------------------------------------------
 
-def nystrom_coefficients(fA: np.ndarray, fR: np.ndarray, truncation: Truncation = DEFAULT_TRUNCATION) -> tuple[np.ndarray, int]:
+def nystrom_coefficients(fA: np.ndarray, fR: np.ndarray, truncation: Truncation) -> tuple[np.ndarray, int]:
     """``Q = f(A)⁺ f(R)`` (eq 4-5 in kernel space, eq 8).
 
     Parameters
@@ -353,7 +353,11 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
 
 # ---- dense reference formulas (small matrices, tests and teaching) --------------------------
 
-def nystrom_matrix(C: np.ndarray, A: np.ndarray, R: np.ndarray, *, truncation: Truncation = DEFAULT_TRUNCATION) -> np.ndarray:
+#: The dense formulas' default: the plain Moore-Penrose pseudoinverse (only round-off is cut).
+PLAIN_PINV = Truncation("relative", 1e-12)
+
+
+def nystrom_matrix(C: np.ndarray, A: np.ndarray, R: np.ndarray, *, truncation: Truncation = PLAIN_PINV) -> np.ndarray:
     """``C A⁺ R``: the generalized Nyström estimate of every entry (eq 4-5), dense.
 
     Parameters
@@ -370,7 +374,7 @@ def nystrom_matrix(C: np.ndarray, A: np.ndarray, R: np.ndarray, *, truncation: T
     return np.asarray(C, dtype=np.float64) @ (W @ np.asarray(R, dtype=np.float64))
 
 
-def symmetric_nystrom_matrix(C: np.ndarray, A: np.ndarray, *, truncation: Truncation = DEFAULT_TRUNCATION) -> np.ndarray:
+def symmetric_nystrom_matrix(C: np.ndarray, A: np.ndarray, *, truncation: Truncation = PLAIN_PINV) -> np.ndarray:
     """``C A⁺ Cᵀ``: the symmetric Nyström estimate (eq 2), dense.
 
     Parameters
