@@ -29,7 +29,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import optimize
 
 from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale
 from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
@@ -45,10 +44,18 @@ HOLDOUT_FOLDS = 10
 EXTRAPOLATION_FOLDS = 5
 
 #: Bounds on the power-law exponent ``a`` of ``error ∝ S^-a`` fitted through two fold counts.
-#: Errors of sampled reconstructions do not grow with more samples (a >= 0) and fall no faster than
-#: an exact low-rank recovery in the measured range (a <= 2); outside, the difference of the two
-#: estimates is noise of the fold split and extrapolating it would amplify that noise.
-EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 2.0)
+#: Errors of sampled reconstructions do not grow with more samples (a >= 0); on rendered data the
+#: measured exponents are below 1, and a cap of 4 (a 10 % larger capture at most a third less
+#: error) keeps the noise of the fold split from being amplified where the two errors differ by
+#: chance. Exactly low-rank data, whose error falls off a cliff once S exceeds the rank, exceed it:
+#: there the estimate stays pessimistic.
+EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 4.0)
+
+#: Held-out errors within this fraction of the least count as equal when choosing the cutoff
+#: (:func:`best_score`): 2 %, about the spread of the held-out error between fold splits, and the
+#: size of the gain that a smaller cutoff shows on held-out samples but loses, on rendered data, to
+#: blow-ups at unsampled entries (measured: ``benchmarks/bench_estimators.py``).
+CUTOFF_TOLERANCE = 0.02
 
 #: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
 #: cost independent of the image size (the error is a mean over rows; 20000 rows give it to ~1 %).
@@ -58,40 +65,65 @@ HOLDOUT_MAX_ROWS = 20000
 #: round-off into visible error (γ = 0.01 raises to the 100th power) or flattens the kernel.
 AUTO_GAMMA_BOUNDS = (0.01, 10.0)
 
-#: Points of the coarse grid over log γ (γ = 1 is one of them). The held-out error is smooth in
-#: log γ, so a coarse grid brackets its minimum and Brent's parabolic steps refine it.
+#: Points of the coarse grid over log γ: half a decade apart over the bounds, so γ = 1 is one of
+#: them. The held-out error is smooth in log γ, so a coarse grid brackets its minimum and parabolic
+#: steps refine it.
 AUTO_GAMMA_GRID = 7
 
 #: Tolerance of the refinement in log γ: 0.05 is γ to 5 %, finer than the flat bottom of the
 #: error curve (the error changes by well under 1 % across it).
 AUTO_GAMMA_XTOL = 0.05
 
+#: Parabolic refinement steps after the grid (each one held-out scoring).
+AUTO_GAMMA_STEPS = 3
+
+#: Folds used while searching γ: each γ costs one SVD per fold, and five folds rank the γ values as
+#: ten do (measured: ``benchmarks/bench_estimators.py``); the final choice uses the full count.
+SEARCH_FOLDS = 5
+
 
 @dataclass(frozen=True)
 class HoldoutScore:
-    """Pooled held-out prediction errors for one (γ, cutoff).
+    """Held-out prediction errors for one (γ, cutoff).
 
     Attributes
     ----------
     cutoff : float
         The relative pseudoinverse cutoff.
-    squared_error, squared_truth : float
-        Sums over every predicted entry.
+    squared_error, squared_truth : tuple of float
+        Sums over the predicted entries of each side: held-out pixels' rows (at the lights the
+        reduced capture did not sample), then held-out lights' columns (at the unsampled pixels).
+        One side only for symmetric samples.
     entries : int
     extrapolated : float or None
         The error extrapolated to the full capture (:func:`extrapolated_error`), if computed.
     """
 
     cutoff: float
-    squared_error: float
-    squared_truth: float
+    squared_error: tuple
+    squared_truth: tuple
     entries: int
     extrapolated: float | None = None
 
     @property
+    def side_errors(self) -> tuple[float, ...]:
+        """The relative error of each side's predictions."""
+        return tuple(ratio_error(e, t) for e, t in zip(self.squared_error, self.squared_truth) if t > 0)
+
+    @property
     def holdout_error(self) -> float:
-        """The pooled relative error of the held-out predictions (a capture of ``1 - 1/K`` the size)."""
-        return ratio_error(self.squared_error, self.squared_truth)
+        """The root mean square of the sides' relative errors (a capture of ``1 - 1/K`` the size).
+
+        Eq 15's block pairs unsampled pixels with unsampled lights. The rows side sees exactly the
+        unsampled lights, through the sampled pixels; the columns side exactly the unsampled
+        pixels, through the sampled lights. Each stands in for the block with the sampling noise of
+        the other, so they are weighted equally (pooling the sums would let the columns side, with
+        far more entries, outweigh the rows side whatever its noise).
+        """
+        sides = self.side_errors
+        if not sides:
+            return 0.0
+        return float(np.sqrt(np.mean(np.square(sides))))
 
     @property
     def relative_error(self) -> float:
@@ -112,11 +144,11 @@ def fold_count(samples: Samples, folds: int) -> int:
 class _Accumulator:
     """Sums of squared error and truth per cutoff over the folds."""
 
-    def __init__(self, cutoffs, gamma, scale):
+    def __init__(self, cutoffs, gamma, scale, sides: int):
         self.cutoffs = np.asarray(cutoffs, dtype=np.float64)
         self.gamma, self.scale = gamma, scale
-        self.se = np.zeros(len(cutoffs))
-        self.st = 0.0
+        self.se = np.zeros((sides, len(cutoffs)))
+        self.st = np.zeros(sides)
         self.entries = 0
 
     def add(self, fA: np.ndarray, targets) -> None:
@@ -126,7 +158,7 @@ class _Accumulator:
         ----------
         fA : ndarray of shape (p, q)
             The reduced capture's kernel-mapped intersection.
-        targets : iterable of (left (h, q), right (p, w), truth (h, w))
+        targets : sequence of (left (h, q), right (p, w), truth (h, w)), one per side
         """
         U, s, Vt = np.linalg.svd(fA, full_matrices=False)
         if s.size == 0 or s[0] <= 0:
@@ -135,13 +167,13 @@ class _Accumulator:
             ks = np.array([np.count_nonzero(s > max(c, FLOAT64_FLOOR) * s[0]) for c in self.cutoffs])
         kmax = int(ks.max()) if ks.size else 0
         order = np.argsort(ks, kind="stable")
-        for left, right, truth in targets:
+        for side, (left, right, truth) in enumerate(targets):
             t = np.asarray(truth, dtype=np.float64)
             if t.size == 0:
                 continue
             P = left @ Vt[:kmax].T  # (h, kmax)
             Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
-            self.st += float(np.sum(t**2))
+            self.st[side] += float(np.sum(t**2))
             self.entries += t.size
             # Predictions for increasing ranks, each the previous plus the next singular triplets.
             K = np.zeros(t.shape)
@@ -156,10 +188,12 @@ class _Accumulator:
                         err = float(np.sum((pred - t) ** 2))
                     if not np.isfinite(err):
                         err = float("inf")
-                self.se[i] += err
+                self.se[side, i] += err
 
     def scores(self) -> list[HoldoutScore]:
-        return [HoldoutScore(float(c), float(e), self.st, self.entries) for c, e in zip(self.cutoffs, self.se)]
+        st = tuple(float(x) for x in self.st)
+        return [HoldoutScore(float(c), tuple(float(x) for x in self.se[:, i]), st, self.entries)
+                for i, c in enumerate(self.cutoffs)]
 
 
 def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, folds: int = HOLDOUT_FOLDS,
@@ -188,7 +222,6 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
     scale = sample_scale(samples.columns, R) if scale is None else scale
     Cn = samples.n_channels
     f = lambda x: kernel_map(x, gamma, scale, dtype=np.float64)  # noqa: E731
-    acc = _Accumulator(cutoffs, gamma, scale)
     K = fold_count(samples, folds)
 
     def unsampled_subset(mask: np.ndarray, limit: int) -> np.ndarray:
@@ -196,6 +229,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         return np.sort(rng.choice(idx, limit, replace=False)) if idx.size > limit else idx
 
     if samples.symmetric:
+        acc = _Accumulator(cutoffs, gamma, scale, sides=1)
         # Holding out a point removes both its column and (by symmetry) its row: the reduced
         # capture keeps the square shape of the full one.
         pts = samples.pixels
@@ -209,16 +243,15 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
             for ch in range(Cn):
                 C_ch = samples.columns[ch::Cn]  # (HW, c)
                 A = C_ch[pts[rest]][:, rest]
-                acc.add(f(0.5 * (A + A.T)), [
-                    (f(C_ch[targets][:, rest]), f(C_ch[pts[rest]][:, held]), C_ch[targets][:, held]),
-                    (f(C_ch[pts[held]][:, rest]), f(C_ch[pts[rest]][:, held]), C_ch[pts[held]][:, held]),
-                ])
+                left = np.concatenate([C_ch[targets][:, rest], C_ch[pts[held]][:, rest]])
+                truth = np.concatenate([C_ch[targets][:, held], C_ch[pts[held]][:, held]])
+                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth)])
         return acc.scores()
 
+    acc = _Accumulator(cutoffs, gamma, scale, sides=2)
     r, c = len(samples.pixels), len(samples.lights)
     fR = f(R)  # (rC, n)
     fA = fR[:, samples.lights]  # (rC, c), column j is light lights[j]
-    A = R[:, samples.lights]
     light_mask = np.ones(samples.n, bool)
     light_mask[samples.lights] = False
     row_mask = np.ones(samples.m, bool)
@@ -240,13 +273,19 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
             # held-out lights' columns at the unsampled pixels
             (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l]),
         ])
-    del A
     return acc.scores()
 
 
-def best_score(scores: list[HoldoutScore]) -> HoldoutScore:
-    """The score with the least held-out error (the larger cutoff on ties: the more stable inverse)."""
-    return min(scores, key=lambda s: (s.holdout_error, -s.cutoff))
+def best_score(scores: list[HoldoutScore], *, tolerance: float = CUTOFF_TOLERANCE) -> HoldoutScore:
+    """The largest cutoff whose held-out error is within ``1 + tolerance`` of the least one.
+
+    Cross-validation's "one standard error" rule: among cutoffs that predict the held-out samples
+    about equally well, the larger one inverts fewer small singular values, and so is the less
+    likely to blow up at the unsampled entries, which the held-out ones cannot show.
+    """
+    least = min(s.holdout_error for s in scores)
+    ok = [s for s in scores if s.holdout_error <= least * (1.0 + tolerance)]
+    return max(ok, key=lambda s: s.cutoff)
 
 
 def extrapolated_error(near: HoldoutScore, far: HoldoutScore, near_fraction: float, far_fraction: float) -> float:
@@ -312,47 +351,85 @@ def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FO
     return chosen
 
 
-def _minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int, xtol: float) -> float:
-    """Minimise a smooth function of ``t = log γ``: a grid containing 0, then Brent on the bracket."""
-    grid = np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))
-    values = np.array([objective(float(t)) for t in grid])
-    i = int(np.nanargmin(values))
-    a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-    res = optimize.minimize_scalar(objective, bounds=(a, b), method="bounded", options={"xatol": xtol})
-    t = float(res.x)
-    return t if objective(t) <= values[i] else float(grid[i])
+def _parabola_vertex(t: np.ndarray, v: np.ndarray) -> float:
+    """The vertex of the parabola through three points, or NaN where it opens downwards or is undefined."""
+    (t0, t1, t2), (f0, f1, f2) = t, v
+    num = (t1 - t0) ** 2 * (f1 - f2) - (t1 - t2) ** 2 * (f1 - f0)
+    den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
+    if not (np.isfinite(num) and np.isfinite(den)) or den >= 0:
+        return float("nan")
+    return float(t1 - 0.5 * num / den)
+
+
+def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AUTO_GAMMA_GRID,
+                       xtol: float = AUTO_GAMMA_XTOL, steps: int = AUTO_GAMMA_STEPS) -> float:
+    """Minimise a smooth function of ``t = log γ`` with few evaluations.
+
+    A grid over ``[lo, hi]`` (``t = 0``, γ = 1, always on it) brackets the minimum; each step then
+    evaluates the vertex of the parabola through the best point and its two neighbours (or, where
+    the three points do not open upwards, the middle of the wider side), until a step moves less
+    than ``xtol``.
+
+    Returns
+    -------
+    float
+        The evaluated ``t`` with the least objective.
+    """
+    points = {float(t): objective(float(t)) for t in np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))}
+    for _ in range(steps):
+        ts = np.array(sorted(points))
+        vs = np.array([points[t] for t in ts])
+        i = int(np.argmin(np.where(np.isfinite(vs), vs, np.inf)))
+        if i == 0 or i == ts.size - 1:
+            break  # the minimum sits at an end of the interval: nothing outside it is allowed
+        tri, vals = ts[i - 1 : i + 2], vs[i - 1 : i + 2]
+        v = _parabola_vertex(tri, vals)
+        if not np.isfinite(v):
+            wide = 0 if tri[1] - tri[0] >= tri[2] - tri[1] else 1
+            v = 0.5 * (tri[wide] + tri[wide + 1])
+        v = float(np.clip(v, tri[0] + xtol / 2, tri[2] - xtol / 2))
+        if min(abs(v - t) for t in ts) < xtol:
+            break
+        points[v] = objective(v)
+    return min(points, key=lambda t: (points[t] if np.isfinite(points[t]) else np.inf, abs(t)))
 
 
 def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, bounds: tuple[float, float] = AUTO_GAMMA_BOUNDS,
                            seed: int = 0, extrapolate: bool = True) -> GammaEstimate:
     """Choose γ and the pseudoinverse cutoff minimising the held-out error (the ``auto`` estimator).
 
-    A coarse grid over ``log γ`` (with γ = 1, plain Nyström, always on it) brackets the minimum and
-    scipy's bounded Brent search refines it; at each γ the best cutoff is taken. The chosen γ's
-    error is then extrapolated to the full capture (:func:`with_extrapolation`).
+    The search over ``log γ`` (:func:`minimise_log_gamma`) scores each γ with
+    :data:`SEARCH_FOLDS` folds (half the SVDs of ``folds``); the γ found and γ = 1 (plain Nyström)
+    are then scored with ``folds`` folds and the better kept, with its best cutoff, so that ``auto``
+    falls back to exactly what ``nystrom`` does where the kernel does not help. The chosen error is
+    extrapolated to the full capture from the two fold counts (:func:`extrapolated_error`).
 
     Returns
     -------
     GammaEstimate
         ``objective`` is the estimate of eq 15 at ``gamma``, ``truncation`` the chosen rule,
-        ``rank_factor`` eq 12's ``e_r`` of ``f(A)``, ``evaluations`` the γ values scored.
+        ``rank_factor`` eq 12's ``e_r`` of ``f(A)``, ``evaluations`` the (γ, fold count) pairs scored.
     """
     scale = sample_scale(samples.columns, samples.measured_rows())
-    cache: dict[float, HoldoutScore] = {}
+    cache: dict[tuple[float, int], list[HoldoutScore]] = {}
 
-    def best(t: float) -> HoldoutScore:
-        if t not in cache:
-            cache[t] = best_score(holdout_scores(samples, float(np.exp(t)), folds=folds, seed=seed, scale=scale))
-        return cache[t]
+    def scores(t: float, k: int) -> list[HoldoutScore]:
+        if (t, k) not in cache:
+            cache[t, k] = holdout_scores(samples, float(np.exp(t)), folds=k, seed=seed, scale=scale)
+        return cache[t, k]
 
-    t = _minimise_log_gamma(lambda t: best(t).holdout_error, np.log(bounds[0]), np.log(bounds[1]),
-                            grid_points=AUTO_GAMMA_GRID, xtol=AUTO_GAMMA_XTOL)
-    if best(0.0).holdout_error <= best(t).holdout_error:
+    search_folds = min(SEARCH_FOLDS, folds)
+    t = minimise_log_gamma(lambda t: best_score(scores(t, search_folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
+    final = {u: best_score(scores(u, folds)) for u in {t, 0.0}}
+    if final[0.0].holdout_error <= final[t].holdout_error:
         t = 0.0
     gamma = float(np.exp(t))
-    chosen = best(t)
-    if extrapolate:
-        chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
+    chosen = final[t]
+    far_folds = EXTRAPOLATION_FOLDS
+    if extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds):
+        far = next(s for s in scores(t, far_folds) if s.cutoff == chosen.cutoff)
+        chosen = replace(chosen, extrapolated=extrapolated_error(chosen, far, fraction_kept(samples, folds),
+                                                                 fraction_kept(samples, far_folds)))
     fA = kernel_map(samples.columns[samples.row_index], gamma, scale, dtype=np.float64)
     return GammaEstimate(gamma, chosen.relative_error, rank_factor(fA), float("nan"), len(cache), "holdout",
                          truncation=str(Truncation("relative", chosen.cutoff)))
