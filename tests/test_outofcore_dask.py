@@ -1,0 +1,91 @@
+"""Relighting and reconstruction on a Dask LocalCluster equal the local path, bit for bit."""
+
+import numpy as np
+import pytest
+
+from relume import render
+from relume.errors import InputError
+from relume.linalg import Truncation
+from relume.modelstore import save_model
+from relume.nystrom import fit
+from relume.rigs import MatrixRig
+from relume.sampling import uniform_random_samples
+from relume.synthetic import synthetic_transport
+
+distributed = pytest.importorskip("distributed")
+from relume import distributed as rdist  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def stored(tmp_path_factory):
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 10), rank=6, shadows=1, seed=5)
+    model = fit(uniform_random_samples(MatrixRig(T), 20, seed=3), gamma=0.25, truncation=Truncation("relative", 1e-6))
+    path = tmp_path_factory.mktemp("dask") / "m.zarr"
+    save_model(path, model)
+    return model, path
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None, processes=True, silence_logs=40)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def test_dask_relight_from_the_store_equals_local(stored, client):
+    model, path = stored
+    L = np.random.default_rng(0).random((2, 3, model.n)).astype(np.float32)
+    ref = render.relight(model, L, block_rows=30)
+    got = rdist.relight_dask(path, L, client, block_rows=30, window_rows=120)
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_dask_relight_of_an_in_memory_model_and_a_point_light(stored, client):
+    model, _ = stored
+    light = render.PointLight(0.25, 0.8)
+    np.testing.assert_array_equal(rdist.relight_dask(model, light, client, window_rows=99), render.relight(model, light))
+
+
+def test_dask_reconstruction_writes_the_same_dataset(stored, client, tmp_path):
+    from relume.outofcore import reconstruct_to_zarr
+    from relume.store import load_dataset
+
+    model, path = stored
+    rdist.reconstruct_dask(path, tmp_path / "a.zarr", client, block_rows=30)
+    reconstruct_to_zarr(path, tmp_path / "b.zarr", block_rows=30)
+    a, b = load_dataset(tmp_path / "a.zarr"), load_dataset(tmp_path / "b.zarr")
+    np.testing.assert_array_equal(a.matrix(), b.matrix())
+    np.testing.assert_array_equal(a.matrix(), model.matrix())
+
+
+@pytest.mark.parametrize("spec, kind", [("local", ("local", 2)), ("local:3", ("local", 3)), ("tcp://h:8786", ("remote", "tcp://h:8786"))])
+def test_parse_dask_spec(spec, kind):
+    assert rdist.parse_dask_spec(spec) == kind
+
+
+@pytest.mark.parametrize("spec", ["local:0", "local:x", "h:8786", "tcp://nohost"])
+def test_bad_dask_spec(spec):
+    with pytest.raises(InputError, match="--dask"):
+        rdist.parse_dask_spec(spec)
+
+
+def test_unreachable_scheduler_is_one_clear_error():
+    with pytest.raises(InputError, match="could not be reached"):
+        with rdist.dask_client("tcp://127.0.0.1:9"):
+            pass
+
+
+def test_cli_render_on_a_local_cluster_equals_local(stored, tmp_path):
+    from typer.testing import CliRunner
+
+    from relume import images
+    from relume.cli import app
+
+    model, path = stored
+    out = tmp_path / "a.exr"
+    r = CliRunner().invoke(app, ["render", str(path), "--light", "0.4,0.4", "--light", "0.9,0.1,0,1,0", "--dask", "local:2", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    expect = render.relight(model, [render.PointLight(0.4, 0.4), render.PointLight(0.9, 0.1, (0.0, 1.0, 0.0))])
+    np.testing.assert_array_equal(images.read_exr(out), expect)
