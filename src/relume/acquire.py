@@ -467,3 +467,96 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     samples.validate()
     history = tuple(Iteration(**it) for it in meta["history"])
     return AcquisitionState(samples, history), meta.get("settings", {})
+
+
+# ---- end to end: a rig spec in, a model on disk out (what ``relume acquire`` runs) -----------
+
+def progress_line(it: Iteration, eps: float) -> str:
+    """One line per iteration for stderr."""
+    return (f"iteration {it.iteration}: r={it.rows} c={it.cols} gamma={it.gamma:.4g} e_r={it.rank_factor:.4g} "
+            f"e_r/min(r,c)={it.ratio:.4f} (eps {eps:g}) rank f(A)={it.rank_fA} {it.seconds:.2f} s")
+
+
+def run_acquire(rig_spec: str, out, *, batch: int = DEFAULT_BATCH, eps: float = DEFAULT_EPS,
+                max_samples: int | None = None, seed: int = 0, gamma="auto", stop_gamma="paper",
+                truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
+                progress: Callable[[str], None] | None = None) -> dict:
+    """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
+
+    Parameters
+    ----------
+    rig_spec : str
+        ``dataset:PATH``, ``scene:NAME[,...]`` or ``session:DIR`` (:func:`relume.rigs.registry.open_rig`).
+    out : str or PathLike
+        The model store to write (atomically, by :func:`relume.modelstore.save_model`).
+    batch : int, keyword-only
+        Pixels and lights per batch.
+    truth : str, keyword-only, optional
+        A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it).
+    symmetric : bool or None, keyword-only
+        Override the rig's own symmetric flag.
+    checkpoint : str, keyword-only, optional
+        A ``.npz`` file saved after every iteration; if it exists the loop resumes from it.
+    progress : callable str -> None, keyword-only, optional
+
+    Returns
+    -------
+    dict
+        ``{"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}``
+        (``relative_error`` None when no full matrix is known).
+    """
+    from .metrics import model_relative_error
+    from .modelstore import save_model
+    from .rigs.registry import open_rig
+
+    gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma)
+    outp = Path(out)
+    parent = outp.parent if str(outp.parent) else Path(".")
+    require(parent.is_dir(), f"model output folder {str(parent)!r} must exist")
+    opened = open_rig(rig_spec)
+    rig = opened.rig
+    sym = opened.symmetric if symmetric is None else bool(symmetric)
+    truth_matrix = None
+    if truth is not None:
+        from .store import load_dataset
+
+        ds = load_dataset(truth)
+        require(ds.image_shape == tuple(rig.image_shape) and ds.light_shape == tuple(rig.light_shape),
+                f"truth {truth!r} must match the rig's image {tuple(rig.image_shape)} and lights {tuple(rig.light_shape)}, "
+                f"got image {ds.image_shape} and lights {ds.light_shape}")
+        truth_matrix = ds.matrix
+    elif opened.truth is not None:
+        truth_matrix = opened.truth
+    settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
+                "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym}
+    resume = None
+    if checkpoint is not None and Path(checkpoint).exists():
+        resume, saved = load_checkpoint(checkpoint)
+        require(saved == settings, f"checkpoint {checkpoint!r} must come from the same rig and settings {settings}, got {saved}")
+        if progress is not None:
+            progress(f"resuming from {checkpoint}: {len(resume.history)} iterations, "
+                     f"r={len(resume.samples.pixels)} c={len(resume.samples.lights)}")
+
+    def on_iteration(it: Iteration, state: AcquisitionState) -> None:
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, state, settings=settings)
+        if progress is not None:
+            progress(progress_line(it, eps))
+
+    result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
+                     stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
+                     resume=resume, on_iteration=on_iteration)
+    model = result.model
+    history = [it.record() for it in result.history]
+    provenance = {"rig": rig_spec, "rig_description": opened.description, "seed": int(seed), "batch": int(batch),
+                  "eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma, "gamma": gamma,
+                  "stopped": result.stopped, "method": "kernel-nystrom", "truncation": model.truncation}
+    if progress is not None:
+        progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
+    save_model(out, model, history=history, provenance=provenance)
+    error = None
+    if truth_matrix is not None:
+        error = model_relative_error(model, truth_matrix())
+    return {"rig": rig_spec, "iterations": history, "stopped": result.stopped, "rows": result.rows,
+            "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
+            "relative_error": error}

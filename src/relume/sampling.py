@@ -335,9 +335,16 @@ def kmeans_pixels(features: np.ndarray, count: int, *, taken=(), seed: int = 0) 
 
 def _cluster(features: np.ndarray, k: int, *, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Full k-means (one init, seeded): labels ``(P,)`` int64 and centres ``(k, d)`` float32."""
-    from sklearn.cluster import KMeans
+    import warnings
 
-    km = KMeans(n_clusters=k, n_init=1, random_state=seed).fit(features)
+    from sklearn.cluster import KMeans
+    from sklearn.exceptions import ConvergenceWarning
+
+    with warnings.catch_warnings():
+        # Fewer distinct pixels than clusters (black background) leaves clusters empty; the
+        # caller's filling loop handles that, so the warning says nothing useful here.
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        km = KMeans(n_clusters=k, n_init=1, random_state=seed).fit(features)
     return km.labels_.astype(np.int64), km.cluster_centers_.astype(np.float32)
 
 

@@ -1,0 +1,46 @@
+"""``relume acquire``: the adaptive capture of Figure 3 on any rig, written as a model."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from ..errors import InputError
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def acquire(
+        rig: str = typer.Option(..., "--rig", help="dataset:PATH, scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N] or session:DIR."),
+        out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
+        batch: int = typer.Option(10, "--batch", help="Pixels (rows) and lights (columns) per batch."),
+        eps: float = typer.Option(0.05, "--eps", help="Stop when e_r / min(r, c) < eps (Figure 3)."),
+        max_samples: Optional[int] = typer.Option(None, "--max-samples", help="Stop once r or c reaches N."),
+        seed: int = typer.Option(0, "--seed", help="Seeds the light sequence, k-means and held-out folds."),
+        gamma: str = typer.Option("auto", "--gamma", help="The final model's kernel: auto, paper or a number."),
+        stop_gamma: str = typer.Option("paper", "--stop-gamma", help="The stopping rule's kernel: paper (eq 12-14), auto or a number."),
+        truth: Optional[str] = typer.Option(None, "--truth", help="Ground-truth dataset for the eq 15 error."),
+        symmetric: Optional[bool] = typer.Option(None, "--symmetric/--no-symmetric", help="Sample columns only (default: the rig says)."),
+        checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Save the loop after every iteration here (.npz); resume from it if it exists."),
+        as_json: bool = typer.Option(False, "--json", help="Print the acquisition record as JSON on stdout."),
+    ):
+        """Capture adaptively (Figure 3) until e_r / min(r, c) < eps, then write the model."""
+        from ..acquire import run_acquire
+        from ..cli import fail, print_json
+
+        try:
+            record = run_acquire(rig, out, batch=batch, eps=eps, max_samples=max_samples, seed=seed, gamma=gamma,
+                                 stop_gamma=stop_gamma, truth=truth, symmetric=symmetric, checkpoint=checkpoint,
+                                 progress=lambda line: typer.echo(line, err=True))
+        except InputError as exc:
+            fail(str(exc))
+        except KeyboardInterrupt:
+            fail("interrupted" + (f"; the loop's samples are in {checkpoint}, run again to resume" if checkpoint else ""))
+        if as_json:
+            print_json(record)
+            return
+        err = record["relative_error"]
+        typer.echo(f"{record['rig']}: stopped ({record['stopped']}) after {len(record['iterations'])} iterations, "
+                   f"r={record['rows']} c={record['cols']} images={record['images']} gamma={record['gamma']:.4g}"
+                   + (f" relative error {err:.4f}" if err is not None else "") + f"; model {record['model']}")
