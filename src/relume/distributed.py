@@ -59,7 +59,8 @@ def dask_client(spec: str):
     distributed = attempt_import("distributed")
     kind, arg = parse_dask_spec(spec)
     if kind == "local":
-        cluster = distributed.LocalCluster(n_workers=arg, threads_per_worker=1, dashboard_address=None,
+        # ":0": any free port, so that two runs (or a test cluster) never clash on 8787.
+        cluster = distributed.LocalCluster(n_workers=arg, threads_per_worker=1, dashboard_address=":0",
                                            processes=True, silence_logs=40)
         client = distributed.Client(cluster)
         try:
