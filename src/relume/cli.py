@@ -42,42 +42,6 @@ def print_json(obj) -> None:
 
 
 @app.command()
-def evaluate(
-    dataset: str = typer.Argument(..., help="A dataset file (.npz or Zarr store)."),
-    samples: int = typer.Option(..., "--samples", help="S: pixels and lights sampled at random per trial."),
-    method: str = typer.Option("kernel-nystrom", "--method", help="kernel-nystrom or nystrom."),
-    gamma: str = typer.Option("auto", "--gamma", help="auto (held-out estimate), paper (eq 12-14) or a number."),
-    trials: int = typer.Option(1, "--trials", help="Trials, each with its own seed (seed, seed+1, ...)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
-    truncation: str = typer.Option("holdout:10", "--truncation", help="Pseudoinverse rule RULE:VALUE (holdout, relative, energy, noise)."),
-    symmetric: bool = typer.Option(False, "--symmetric", help="Symmetric dataset (light_shape == (H, W)): sample columns only."),
-    as_json: bool = typer.Option(False, "--json", help="Print the evaluation record as JSON on stdout."),
-):
-    """Simulate a capture (section 5.1) on a known matrix and report the eq 15 error."""
-    from .evaluate import evaluate_dataset
-    from .linalg import Truncation
-    from .store import load_dataset
-
-    try:
-        ds = load_dataset(dataset)
-        record = evaluate_dataset(
-            ds, samples, method=method, gamma=gamma, trials=trials, seed=seed, truncation=Truncation.parse(truncation),
-            symmetric=symmetric,
-            progress=lambda k, n, t: typer.echo(f"trial {k}/{n}: error {t.relative_error:.4f} gamma {t.gamma:.3g}", err=True),
-        )
-    except InputError as exc:
-        fail(str(exc))
-    if as_json:
-        print_json(record)
-        return
-    typer.echo(f"{record['dataset']}  method {record['method']}  samples {record['samples']}")
-    typer.echo(f"{'seed':>6} {'error':>9} {'estimate':>9} {'gamma':>8} {'rank f(A)':>9} {'seconds':>8}")
-    for t in record["trials"]:
-        typer.echo(f"{t['seed']:>6} {t['relative_error']:>9.4f} {t['estimated_error']:>9.4f} {t['gamma']:>8.3g} {t['rank_fA']:>9} {t['seconds']:>8.2f}")
-    typer.echo(f"mean relative error {record['mean_relative_error']:.4f}")
-
-
-@app.command()
 def demo(
     out: str = typer.Option("demo", "--out", help="Folder for the demo's outputs."),
 ):
