@@ -105,3 +105,9 @@ def test_streamed_relight_under_a_memory_limit_far_below_the_dense_matrix(tmp_pa
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "DENSE-REFUSED" in proc.stdout  # the limit is real: m x n cannot even be allocated
     np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), render.relight(model, L))
+
+
+def test_streamed_light_tiles_are_bit_identical(stored):
+    model, path = stored
+    L = np.random.default_rng(5).random((1, 3, model.n)).astype(np.float32)
+    np.testing.assert_array_equal(outofcore.relight_stored(path, L, block_rows=30000), render.relight(model, L, block_rows=30000))

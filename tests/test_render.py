@@ -240,3 +240,12 @@ def test_keyframes_interpolate_linearly():
     assert frames[2][0].color == pytest.approx((1.0, 0.5, 0.5))
     with pytest.raises(InputError, match="same number"):
         render.interpolate_keyframes([(0, [render.PointLight(0, 0)]), (1, [])], 3)
+
+
+def test_light_tiles_sum_to_the_untiled_product(model, dense):
+    """Blocks of 30000 rows tile the 80 lights in tiles of 34 (light_tile_size): same sums up to rounding."""
+    assert render.light_tile_size(30000) < model.n
+    L = np.random.default_rng(4).random((2, 3, model.n)).astype(np.float32)
+    tiled = render.relight(model, L, block_rows=30000)
+    np.testing.assert_allclose(tiled, render.transport_product(dense, L, model.image_shape), rtol=1e-5, atol=1e-6)
+    assert len(render.light_tiles(L, None, 34)) == 3

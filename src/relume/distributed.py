@@ -23,7 +23,7 @@ from .errors import InputError, require
 from .nystrom import Model
 from .outofcore import (WINDOW_ROWS, StoredModel, image_row_windows, open_stored_model, reconstruct_window,
                         stored_from_model, window_bounds, zarr_dataset_output)
-from .render import as_light_batch, block_rows_for, flat_to_images, light_support, lights_to_vector, relight_rows
+from .render import as_light_batch, block_rows_for, reconstruction_block_rows, flat_to_images, light_support, lights_to_vector, relight_rows
 
 #: Seconds to wait for a remote scheduler before giving up with one error line.
 CONNECT_TIMEOUT_S = 5
@@ -172,7 +172,7 @@ def reconstruct_dask(source, path, client, *, block_rows: int | None = None, des
     source = _as_source(source)
     H, W, Cn = source.image_shape
     windows = image_row_windows(source.image_shape, source.n)
-    block_rows = block_rows or block_rows_for(source.n, source.n_channels)
+    block_rows = block_rows or reconstruction_block_rows(source.n, source.n_channels)
     C = _columns_array(source, [(y1 - y0) * W * Cn for y0, y1 in windows])
     (meta,) = client.scatter([_shippable(source)], broadcast=True, hash=False)
     flat = C.map_blocks(_reconstruct_chunk, meta, block_rows, dtype=np.float32, chunks=(C.chunks[0], (source.n,)))

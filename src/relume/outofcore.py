@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import require
 from .nystrom import Model
-from .render import as_light_batch, block_rows_for, flat_to_images, light_support, lights_to_vector, relight_rows
+from .render import as_light_batch, block_rows_for, reconstruction_block_rows, flat_to_images, light_support, lights_to_vector, relight_rows
 from .samples import sampled_rows
 
 #: Rows of C read per window: 65536 rows is one chunk of the model store (MODEL_CHUNK_ROWS), about
@@ -224,7 +224,7 @@ def reconstruct_to_zarr(source, path, *, block_rows: int | None = None, workers:
     elif not isinstance(source, StoredModel):
         source = open_stored_model(source)
     windows = image_row_windows(source.image_shape, source.n)
-    block_rows = block_rows or block_rows_for(source.n, source.n_channels)
+    block_rows = block_rows or reconstruction_block_rows(source.n, source.n_channels)
     with zarr_dataset_output(path, source, rows_per_chunk=windows[0][1] - windows[0][0], description=description) as T:
         H, W, C = source.image_shape
         for k, (y0, y1) in enumerate(windows):

@@ -42,6 +42,13 @@ import numpy as np
 
 from .errors import InputError, require
 
+#: Lit lights up to which a block of K spans all of them; beyond (the paper's 1024x768 lights), K
+#: is made in tiles of rows x lights so that each element of a tile of Q read from memory serves
+#: TILED_BLOCK_ROWS rows: a full-width block of 3 rows would read all of Q (470 MB) per 3 rows.
+MAX_UNTILED_LIGHTS = 8192
+#: Rows of a block when lights are tiled: 1024 rows x 1024 lights of float32 is BLOCK_BYTES.
+TILED_BLOCK_ROWS = 1024
+
 #: Bytes of one block of reconstructed rows (``rows x k`` float32 entries of K) made at once.
 #: 4 MiB: 256 rows x 4096 lights, the engine's own block (nystrom.BLOCK_ROWS), which stays in
 #: cache between the product, the inverse kernel map and the light sum.
@@ -371,9 +378,27 @@ def lights_to_vector(model, lights) -> np.ndarray:
 
 
 def block_rows_for(k: int, n_channels: int, *, block_bytes: int = BLOCK_BYTES) -> int:
-    """Rows of a block of ``K`` with ``k`` lights: about ``block_bytes``, a whole number of pixels."""
+    """Rows of a block of ``K`` for a lighting with ``k`` lit lights (a whole number of pixels).
+
+    Up to :data:`MAX_UNTILED_LIGHTS` lights a block holds all of them in about ``block_bytes``;
+    beyond, blocks are :data:`TILED_BLOCK_ROWS` rows and the lights are split into tiles of
+    ``block_bytes`` (:func:`light_tile_size`), so that each tile of Q is used by many rows.
+    """
+    if k > MAX_UNTILED_LIGHTS:
+        return max(n_channels, TILED_BLOCK_ROWS // n_channels * n_channels)
     rows = max(1, block_bytes // (4 * max(1, k)))
     return max(n_channels, rows // n_channels * n_channels)
+
+
+def reconstruction_block_rows(n: int, n_channels: int, *, block_bytes: int = BLOCK_BYTES) -> int:
+    """Rows of a block of the full reconstruction (every light): about ``block_bytes``, whole pixels."""
+    rows = max(1, block_bytes // (4 * max(1, n)))
+    return max(n_channels, rows // n_channels * n_channels)
+
+
+def light_tile_size(block_rows: int, *, block_bytes: int = BLOCK_BYTES) -> int:
+    """Lights per tile so that a ``block_rows x tile`` block of K is about ``block_bytes``."""
+    return max(1, block_bytes // (4 * block_rows))
 
 
 def light_support(L: np.ndarray) -> np.ndarray | None:
@@ -451,16 +476,38 @@ def relight_rows(model, L: np.ndarray, out: np.ndarray, *, offset: int = 0, bloc
     if k == 0:
         out[...] = 0
         return
-    Ls = L if support is None else L[:, :, support]
-    Lk = np.ascontiguousarray(Ls.transpose(1, 2, 0))  # (Ch, k, q)
     block_rows = block_rows or block_rows_for(k, C)
     require(block_rows % C == 0 and offset % C == 0, f"block_rows and offset must be multiples of C={C}, got {block_rows}, {offset}")
+    tiles = light_tiles(L, support, light_tile_size(block_rows))
     model.block(0, 0)  # compute the model's cached factors once, outside the threads
 
     def work(a: int, b: int) -> None:
-        out[a - offset : b - offset] = block_product(model, a - offset, b - offset, Lk, support)
+        dest = out[a - offset : b - offset]
+        for t, (lights, Lt) in enumerate(tiles):
+            part = block_product(model, a - offset, b - offset, Lt, lights)
+            if t == 0:
+                dest[...] = part
+            else:
+                dest += part
 
     run_blocks(work, block_bounds(offset, offset + model.m, block_rows), workers=workers)
+
+
+def light_tiles(L: np.ndarray, support: np.ndarray | None, tile: int) -> list[tuple[np.ndarray | None, np.ndarray]]:
+    """Split a batch ``(q, Ch, n)`` into tiles of at most ``tile`` lit lights.
+
+    Returns
+    -------
+    list of (lights, L_tile)
+        ``lights``: flat indices ``(k_t,)`` (None for all ``n`` lights in one tile); ``L_tile``:
+        ``(Ch, k_t, q)`` float32, contiguous.
+    """
+    n = L.shape[2]
+    lit = np.arange(n) if support is None else support
+    if lit.size <= tile:
+        Ls = L if support is None else L[:, :, support]
+        return [(support, np.ascontiguousarray(Ls.transpose(1, 2, 0)))]
+    return [(lit[i : i + tile], np.ascontiguousarray(L[:, :, lit[i : i + tile]].transpose(1, 2, 0))) for i in range(0, lit.size, tile)]
 
 
 def flat_to_images(flat: np.ndarray, image_shape, batch: bool) -> np.ndarray:
