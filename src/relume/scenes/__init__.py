@@ -1,0 +1,18 @@
+"""The virtual rig's scenes on Mitsuba 3 (issues 3 and 4).
+
+- :data:`SCENES`, :func:`get_scene`: the built-in procedural scenes (``caustic``, ``shadow``,
+  ``interreflection``, ``general``, ``marble``) and the estimators that render them;
+- :class:`LightPlane`: the diffuser's grid of unit-power dots (extent and dot size documented there);
+- :class:`SceneRenderer`: columns (one dot moved with ``mi.traverse``) and rows by reciprocity;
+- :func:`render_ground_truth`: every column into a ``.npz`` or Zarr dataset, resumable, optionally
+  on a dask.distributed cluster.
+
+Mitsuba is imported lazily (the ``render`` extra); importing this package does not load it.
+"""
+
+from .library import SCENES, Camera, SceneSpec, get_scene
+from .lightplane import EXTENT, HEIGHT, LightPlane, parse_grid
+from .render import SceneRenderer, dual_spp, pixel_area, row_scale
+
+__all__ = ["SCENES", "Camera", "SceneSpec", "get_scene", "EXTENT", "HEIGHT", "LightPlane", "parse_grid",
+           "SceneRenderer", "dual_spp", "pixel_area", "row_scale"]

@@ -1,0 +1,249 @@
+"""Ground truth: every column of a scene into a dataset, resumable, locally or on dask.distributed.
+
+Columns are rendered batch by batch (a batch = whole rows of the light grid) into a Zarr store
+``OUT.partial.zarr`` beside the output, whose ``done`` array marks finished batches; an interrupted
+render resumes there when run again with the same parameters. When every batch is done the store
+is renamed to ``OUT`` (``.zarr``) or converted to ``OUT`` (``.npz``, written atomically by
+:func:`relume.store.save_dataset`), so ``OUT`` never holds a partial dataset. If ``OUT`` already
+holds a render with the same parameters nothing is rendered (a cache for ``make ground-truth``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import InputError, require
+from .render import SceneRenderer
+
+#: Version of the partial-store layout; a store of another version is rendered again.
+FORMAT = 1
+
+
+@dataclass(frozen=True)
+class RenderJob:
+    """Everything that determines a ground-truth render (and so its cache key)."""
+
+    scene: str
+    size: tuple[int, int]
+    lights: tuple[int, int]
+    spp: int
+    seed: int
+    independent_noise: bool = False
+
+    def renderer(self) -> SceneRenderer:
+        return SceneRenderer(self.scene, size=tuple(self.size), lights=tuple(self.lights), spp=self.spp, seed=self.seed,
+                             independent_noise=self.independent_noise)
+
+    def key(self) -> dict:
+        d = asdict(self)
+        d["size"], d["lights"], d["format"] = list(self.size), list(self.lights), FORMAT
+        return d
+
+
+@dataclass(frozen=True)
+class RenderReport:
+    """What :func:`render_ground_truth` did."""
+
+    path: str
+    columns: int
+    rendered: int
+    cached: bool
+
+
+def _key_of_existing(path: Path) -> dict | None:
+    """The render key stored in an existing dataset, or None."""
+    try:
+        if path.suffix == ".zarr" or path.is_dir():
+            import zarr
+
+            return dict(zarr.open_group(str(path), mode="r").attrs.get("relume_render", {})) or None
+        with np.load(path, allow_pickle=False) as z:
+            desc = json.loads(str(z["description"])) if "description" in z.files else {}
+        return desc.get("render")
+    except Exception:  # a foreign or damaged file: not our cache
+        return None
+
+
+def _open_partial(path: Path, job: RenderJob, image_shape, light_shape):
+    import zarr
+
+    key = job.key()
+    if path.exists():
+        try:
+            g = zarr.open_group(str(path), mode="r+")
+            if dict(g.attrs.get("relume_render", {})) == key and "T" in g and "done" in g:
+                return g
+        except Exception:
+            pass
+        shutil.rmtree(path, ignore_errors=True)
+    g = zarr.open_group(str(path), mode="w")
+    H, W, C = image_shape
+    Ly, Lx = light_shape
+    g.create_array("T", shape=(H, W, C, Ly, Lx), chunks=(H, W, C, 1, Lx), dtype="float32", fill_value=0.0,
+                   compressors=zarr.codecs.BloscCodec(cname="zstd", clevel=3, shuffle="bitshuffle"))
+    g.create_array("done", shape=(Ly,), chunks=(Ly,), dtype="uint8", fill_value=0)
+    g.attrs["relume_render"] = key
+    return g
+
+
+# --------------------------------------------------------------------- workers
+_WORKER_RENDERERS: dict[str, SceneRenderer] = {}
+
+
+def render_columns(job: RenderJob, lights) -> np.ndarray:
+    """Columns ``lights`` of ``job``, ``(k, H, W, C)``; the renderer is kept per process."""
+    key = json.dumps(job.key(), sort_keys=True)
+    if key not in _WORKER_RENDERERS:
+        _WORKER_RENDERERS.clear()
+        _WORKER_RENDERERS[key] = job.renderer()
+    r = _WORKER_RENDERERS[key]
+    return np.stack([r.column(int(j)) for j in lights])
+
+
+def parse_dask(spec: str):
+    """``local``, ``local:N`` or ``tcp://HOST:PORT`` -> a dask.distributed Client (and its cluster)."""
+    from .._optional import attempt_import
+
+    attempt_import("distributed")
+    from distributed import Client, LocalCluster
+
+    if spec == "local" or spec.startswith("local:"):
+        n = spec.partition(":")[2] or "2"
+        require(n.isdigit() and int(n) >= 1, f"--dask local:N must have an integer N >= 1, got {spec!r}")
+        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None)
+        return Client(cluster), cluster
+    require(spec.startswith("tcp://") and ":" in spec[6:], f"--dask must be local, local:N or tcp://HOST:PORT, got {spec!r}")
+    try:
+        return Client(spec, timeout="10s"), None
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--dask scheduler {spec!r} must be reachable, could not connect ({exc})") from None
+
+
+def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: int = 1, dask: str | None = None,
+                        progress: Callable[[int, int], None] | None = None) -> RenderReport:
+    """Render every column of ``job`` into the dataset ``out`` (``.zarr`` store or ``.npz``).
+
+    Parameters
+    ----------
+    out : path
+        Written exactly there, only once complete; the partial store is ``out + ".partial.zarr"``.
+    job : RenderJob
+    batch_rows : int, keyword-only
+        Rows of the light grid per batch (``batch_rows · Lx`` columns per write).
+    dask : str, optional, keyword-only
+        ``local``, ``local:N`` or ``tcp://HOST:PORT``: render batches on a dask.distributed cluster.
+    progress : callable (done, total), optional
+        Called after each batch with columns done so far; raising from it stops the render
+        (finished batches are kept).
+
+    Returns
+    -------
+    RenderReport
+    """
+    out = Path(out)
+    require(out.parent.exists() or str(out.parent) in ("", "."), f"output folder {str(out.parent)!r} must exist")
+    require(batch_rows >= 1, f"batch must be >= 1, got {batch_rows}")
+    renderer = job.renderer()  # validates the parameters before anything is touched
+    image_shape, light_shape = renderer.image_shape, renderer.light_shape
+    n = renderer.n_lights
+    if out.exists() and _key_of_existing(out) == job.key():
+        return RenderReport(str(out), n, 0, True)
+
+    partial = out.with_name(out.name + ".partial.zarr")
+    g = _open_partial(partial, job, image_shape, light_shape)
+    Ly, Lx = light_shape
+    done = np.asarray(g["done"][...]).astype(bool)
+    todo = [ly for ly in range(Ly) if not done[ly]]
+    batches = [todo[i : i + batch_rows] for i in range(0, len(todo), batch_rows)]
+    count = int(done.sum()) * Lx
+    rendered = 0
+    if progress is not None:
+        progress(count, n)
+
+    def write(rows, cols):
+        nonlocal count, rendered
+        block = np.moveaxis(cols.reshape((len(rows), Lx) + image_shape), (0, 1), (3, 4))  # (H, W, C, k, Lx)
+        for i, ly in enumerate(rows):
+            g["T"][:, :, :, ly : ly + 1, :] = block[:, :, :, i : i + 1, :]
+            g["done"][ly] = 1
+        count += len(rows) * Lx
+        rendered += len(rows) * Lx
+        if progress is not None:
+            progress(count, n)
+
+    def lights_of(rows):
+        return [ly * Lx + lx for ly in rows for lx in range(Lx)]
+
+    if dask:
+        client, cluster = parse_dask(dask)
+        try:
+            from distributed import as_completed
+
+            futures = {client.submit(render_columns, job, lights_of(rows), pure=False): rows for rows in batches}
+            for fut in as_completed(futures):
+                write(futures[fut], fut.result())
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    else:
+        for rows in batches:
+            write(rows, np.stack([renderer.column(j) for j in lights_of(rows)]))
+
+    _finish(g, partial, out, renderer, job)
+    return RenderReport(str(out), n, rendered, False)
+
+
+def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob) -> None:
+    import zarr
+
+    from ..store import save_dataset
+
+    desc = renderer.description()
+    desc["render"] = job.key()
+    positions = _light_positions(renderer)
+    if out.suffix == ".zarr":
+        g.create_array("light_positions", data=positions, overwrite=True)
+        g.attrs["description"] = json.dumps(desc)
+        if out.exists():
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        os.replace(partial, out)
+    else:
+        save_dataset(out, np.asarray(g["T"][...]), light_positions=positions, description=json.dumps(desc))
+        shutil.rmtree(partial, ignore_errors=True)
+
+
+def _light_positions(renderer: SceneRenderer) -> np.ndarray:
+    """Dot centres on the plane, or (marble) the surface points the pixels see."""
+    if renderer.plane is not None:
+        return renderer.plane.positions()
+    return renderer.surface_points()
+
+
+def progress_bar(label: str):
+    """A rich progress bar on stderr as a ``progress(done, total)`` callable, and its closer."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                   console=Console(stderr=True), transient=False)
+    task = None
+
+    def update(done: int, total: int) -> None:
+        nonlocal task
+        if task is None:
+            bar.start()
+            task = bar.add_task(label, total=total)
+        bar.update(task, completed=done)
+
+    return update, bar.stop
+
+
+__all__ = ["RenderJob", "RenderReport", "render_ground_truth", "render_columns", "parse_dask", "progress_bar"]

@@ -1,0 +1,56 @@
+"""Small PNG previews of linear renders (tone mapped for display only, never for data)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .._optional import attempt_import
+from ..errors import require
+
+#: Percentile of a panel's values mapped to white: bright dots and caustics may clip, the rest shows.
+WHITE_PERCENTILE = 99.5
+
+
+def tonemap(img: np.ndarray, white: float | None = None) -> np.ndarray:
+    """Linear ``(H, W, 3)`` -> sRGB uint8, scaled so the ``WHITE_PERCENTILE`` value is white."""
+    img = np.asarray(img, dtype=np.float64)
+    if white is None:
+        white = float(np.percentile(img, WHITE_PERCENTILE)) if img.size else 1.0
+    x = np.clip(img / (white if white > 0 else 1.0), 0.0, 1.0)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return (srgb * 255 + 0.5).astype(np.uint8)
+
+
+def side_by_side(images, *, gap: int = 2, whites=None) -> np.ndarray:
+    """Tone-map each image and join them left to right with a black gap, ``(H, ΣW + gaps, 3)`` uint8."""
+    whites = whites or [None] * len(images)
+    panels = [tonemap(im, w) for im, w in zip(images, whites)]
+    H = max(p.shape[0] for p in panels)
+    out = []
+    for i, p in enumerate(panels):
+        if i:
+            out.append(np.zeros((H, gap, 3), np.uint8))
+        out.append(np.pad(p, ((0, H - p.shape[0]), (0, 0), (0, 0))))
+    return np.concatenate(out, axis=1)
+
+
+def write_png(path, rgb8: np.ndarray, *, scale: int = 1) -> None:
+    """Write ``(H, W, 3)`` uint8 as PNG exactly at ``path`` (temporary file, then rename)."""
+    Image = attempt_import("PIL.Image")
+    p = Path(path)
+    require(p.parent.exists() or str(p.parent) in ("", "."), f"output folder {str(p.parent)!r} must exist")
+    img = Image.fromarray(np.ascontiguousarray(rgb8))
+    if scale > 1:
+        img = img.resize((img.width * scale, img.height * scale), Image.NEAREST)
+    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent if str(p.parent) else ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            img.save(fh, format="PNG")
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,113 @@
+"""The light plane: the paper's diffuser (section 4) with a grid of projector dots.
+
+Geometry (scene units, y up; every grid scene shares it):
+
+- The plane is horizontal at height ``y = HEIGHT`` (2.0), centred over the scene at ``x = z = 0``,
+  above every object; nothing in the scenes reaches above it.
+- An ``Lx x Ly`` grid of **square cells** of side ``s = EXTENT / max(Lx, Ly)`` (``EXTENT`` = 2.0)
+  tiles a ``Lx·s x Ly·s`` rectangle (the whole 2 x 2 square for a square grid). Light ``(ly, lx)``
+  is the cell centred at ``x = (lx + 0.5)·s - Lx·s/2``, ``z = (ly + 0.5)·s - Ly·s/2``.
+- Each light is a **dot the size of its cell** (like the paper's 5x5 projector-pixel blocks, the
+  dots tile the diffuser): a one-sided, downward-facing Lambertian area emitter of side ``s``
+  (0.0625 at 32x32 lights, 0.0078 at 256x256) with **unit power**: radiance
+  ``1 / (π s²)`` in each RGB channel, so ``Φ = π · L · s² = 1``. The dot's top side and the rest of
+  the plane do not exist for the scene (light going up leaves it).
+
+Because the dots tile the plane, the light plane seen from above is also an exact measuring grid
+for rows by reciprocity (:mod:`relume.scenes.render`): the dual camera's pixel ``(ly, lx)`` is
+cell ``(ly, lx)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import require
+
+#: Height of the diffuser above the floor (y = 0), scene units.
+HEIGHT = 2.0
+#: Side of the square that holds the grid (its longer side), scene units.
+EXTENT = 2.0
+#: The largest grid accepted along each axis (the issue asks at least 256x256).
+MAX_LIGHTS_PER_AXIS = 4096
+
+
+@dataclass(frozen=True)
+class LightPlane:
+    """An ``Lx x Ly`` grid of unit-power diffuse dots on the diffuser.
+
+    Attributes
+    ----------
+    lx, ly : int
+        Lights across (x) and in depth (z).
+    height : float
+        The plane's height ``y`` (``HEIGHT``).
+    side : float, optional
+        Cell side ``s``; default ``EXTENT / max(Lx, Ly)``. (Marble's laser spots use the pixels'
+        footprints on the slab instead.)
+    """
+
+    lx: int
+    ly: int
+    height: float = HEIGHT
+    side: float | None = None
+
+    def __post_init__(self):
+        for name, v in (("Lx", self.lx), ("Ly", self.ly)):
+            require(isinstance(v, (int, np.integer)) and 1 <= v <= MAX_LIGHTS_PER_AXIS,
+                    f"lights {name} must be an integer in [1, {MAX_LIGHTS_PER_AXIS}], got {v!r}")
+
+    @property
+    def light_shape(self) -> tuple[int, int]:
+        """``(Ly, Lx)``."""
+        return (int(self.ly), int(self.lx))
+
+    @property
+    def n_lights(self) -> int:
+        return int(self.lx * self.ly)
+
+    @property
+    def cell(self) -> float:
+        """``s``: side of a cell and of its dot."""
+        return float(self.side) if self.side is not None else EXTENT / max(self.lx, self.ly)
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """``(Lx·s, Ly·s)``: the plane's extent in x and z."""
+        return (self.lx * self.cell, self.ly * self.cell)
+
+    @property
+    def radiance(self) -> float:
+        """Radiance of a unit-power Lambertian dot: ``1 / (π s²)``."""
+        return 1.0 / (np.pi * self.cell**2)
+
+    def positions(self) -> np.ndarray:
+        """Centres of the dots.
+
+        Returns
+        -------
+        ndarray of shape (Ly, Lx, 3), float64
+        """
+        s = self.cell
+        wx, wz = self.size
+        x = (np.arange(self.lx) + 0.5) * s - wx / 2
+        z = (np.arange(self.ly) + 0.5) * s - wz / 2
+        X, Z = np.meshgrid(x, z)
+        return np.stack([X, np.full_like(X, self.height), Z], axis=-1)
+
+    def position(self, light: int) -> np.ndarray:
+        """Centre of flat light ``light = ly·Lx + lx``, ``(3,)``."""
+        ly, lx = divmod(int(light), self.lx)
+        return self.positions()[ly, lx]
+
+
+def parse_grid(text: str, name: str = "lights") -> tuple[int, int]:
+    """``"LXxLY"`` (width x height) -> ``(LX, LY)``; raise InputError otherwise."""
+    parts = str(text).lower().split("x")
+    ok = len(parts) == 2 and all(p.strip().isdigit() for p in parts)
+    require(ok, f"{name} must be WIDTHxHEIGHT with positive integers (e.g. 32x32), got {text!r}")
+    a, b = (int(p) for p in parts)
+    require(a >= 1 and b >= 1, f"{name} must be WIDTHxHEIGHT with positive integers (e.g. 32x32), got {text!r}")
+    return a, b

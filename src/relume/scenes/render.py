@@ -1,0 +1,314 @@
+"""Rendering columns and rows of a scene's transport matrix with Mitsuba 3.
+
+Columns
+-------
+The column scene holds the scene's shapes, the camera and **one** dot emitter (a
+:class:`~relume.scenes.lightplane.LightPlane` cell). It is loaded once; light ``j`` is rendered by
+moving the dot there through ``mi.traverse`` (``dot.to_world``), so a 32x32 grid is 1024 renders of
+one loaded scene. ``marble``'s dot is the laser spot: a unit-power Lambertian patch, pixel ``j``'s
+footprint on the slab, just inside its diffuser skin (the camera looks straight down, so the
+footprints are a regular ``W x H`` grid on the top face and ``light_shape == (H, W)``).
+
+Rows by reciprocity (the paper's dual setup)
+--------------------------------------------
+The dual scene holds the same shapes, a **laser**: a ``projector`` emitter at the camera's pinhole
+with the camera's field of view and a one-hot ``H x W`` texture lighting pixel ``p``'s footprint,
+and the **diffuser**: the light plane as a thin Lambertian transmitter (``difftrans``,
+transmittance 1) watched from above by a **dual camera** whose ``Lx x Ly`` pixels are exactly the
+plane's cells. One render gives pixel ``p``'s response to all lights, ``(C, Ly, Lx)``.
+
+The global scale, derived (Mitsuba's conventions, box pixel filter):
+
+- A camera pixel's value is the mean radiance over its footprint on the film plane at ``z = 1``;
+  its importance is ``W_p(ω) = 1 / (A_pix cos³θ)`` inside the pixel's cone, with
+  ``A_pix = (2 tan(fov_x / 2) / W)²`` the pixel's area on that plane; ``∫ W_p dω = 1``.
+- The projector with texture value ``t`` at pixel ``p`` has intensity ``I(ω) = π t / cos³θ`` in
+  that cone (``projector.cpp``: ``π · scale · E / (z² cos θ)`` over distance², with
+  ``dist² cos³θ = z² cos θ``). With ``t = 1``, ``I = π A_pix · W_p``.
+- A dot of area ``A_j = s²`` at unit power has radiance ``1 / (π A_j)``, so by reciprocity
+  ``T[p, j] = Φ_j / (π A_j)``, with ``Φ_j`` the flux that a source of intensity ``W_p`` at the pinhole
+  delivers to cell ``j`` from below.
+- The diffuser (transmittance 1) turns irradiance ``E`` from below into radiance ``E / π`` above;
+  the dual camera's pixel ``j`` reads the mean over cell ``j``: ``D_j = Φ_j^I / (π A_j)``.
+
+Hence ``T[p, j] = D_j / (π A_pix)``: **row scale** ``1 / (π A_pix)``, independent of the light grid.
+For ``marble``, rows are columns: the spot at ``j`` enters through a Lambertian skin and pixel ``p``
+sees its footprint through the same skin, so ``T[p, j] = (1/π)(1/(a_p a_j)) ∫∫ G(x, y) dx dy`` with
+``G`` the (reciprocal) interior transport between cosine-weighted ends: symmetric in ``p, j``.
+
+Noise
+-----
+Every column (and every row) is rendered with the same sampler seed by default: the Monte Carlo
+error is frozen, the same pattern for every light, so it adds no rank. ``independent_noise=True``
+gives light ``j`` the seed ``seed + 1 + j`` (row ``p``: ``seed + 1 + p``), like a real camera.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import require
+from ._difftrans import register as register_difftrans
+from ._mitsuba import mitsuba
+from .library import MARBLE_MEDIUM, SceneSpec, get_scene
+from .lightplane import HEIGHT, LightPlane
+
+#: Height of the dual camera above the diffuser; any height works (the diffuser is Lambertian).
+DUAL_CAMERA_DISTANCE = 1.0
+#: Height of marble's top face, and how far below it the laser spot's patch sits (a numerical
+#: offset only: far below a mean free path, 1/8, and clear of the face for ray intersection).
+MARBLE_TOP = 0.0
+MARBLE_SPOT_DEPTH = 1e-4
+#: The largest image accepted along each axis.
+MAX_IMAGE_SIDE = 8192
+
+
+def pixel_area(fov_x: float, width: int) -> float:
+    """``A_pix``: a pixel's area on the camera's film plane at ``z = 1``."""
+    return (2.0 * math.tan(math.radians(fov_x) / 2.0) / width) ** 2
+
+
+def row_scale(fov_x: float, width: int) -> float:
+    """``1 / (π A_pix)``: dual-camera readings to transport values (derived in the module notes)."""
+    return 1.0 / (math.pi * pixel_area(fov_x, width))
+
+
+def dual_spp(spp: int, image_shape, light_shape) -> int:
+    """Light paths per dual-camera pixel so that a row traces as many paths as a column (W·H·spp)."""
+    H, W = image_shape[:2]
+    n = int(np.prod(light_shape))
+    return max(1, int(math.ceil(spp * H * W / n)))
+
+
+@dataclass
+class SceneRenderer:
+    """A loaded scene that renders columns and rows (state: the Mitsuba scenes, loaded lazily).
+
+    Parameters
+    ----------
+    scene : str
+        A name from :data:`relume.scenes.SCENES`.
+    size : (W, H)
+        Image width and height in pixels.
+    lights : (Lx, Ly)
+        The light grid (ignored for symmetric scenes, whose lights are the ``H x W`` pixels).
+    spp : int
+        Samples per pixel of a column; a row traces the same number of paths.
+    seed : int
+    independent_noise : bool
+        Seed each light (row) differently instead of freezing the noise.
+    """
+
+    scene: str
+    size: tuple[int, int]
+    lights: tuple[int, int] = (32, 32)
+    spp: int = 64
+    seed: int = 0
+    independent_noise: bool = False
+    _col: object = field(default=None, init=False, repr=False)
+    _dual: object = field(default=None, init=False, repr=False)
+
+    def __post_init__(self):
+        self.spec: SceneSpec = get_scene(self.scene)
+        W, H = self.size
+        for name, v in (("width", W), ("height", H)):
+            require(isinstance(v, (int, np.integer)) and 1 <= v <= MAX_IMAGE_SIDE,
+                    f"size {name} must be an integer in [1, {MAX_IMAGE_SIDE}], got {v!r}")
+        require(isinstance(self.spp, (int, np.integer)) and self.spp >= 1, f"spp must be an integer >= 1, got {self.spp!r}")
+        require(isinstance(self.seed, (int, np.integer)) and 0 <= self.seed < 2**31, f"seed must be an integer in [0, 2^31), got {self.seed!r}")
+        if self.spec.symmetric:  # laser spots: the pixels' footprints on the slab's top face (y = 0)
+            cam = self.spec.camera
+            footprint = 2.0 * (cam.origin[1] - MARBLE_TOP) * math.tan(math.radians(cam.fov) / 2.0) / W
+            self.plane = LightPlane(int(W), int(H), height=MARBLE_TOP - MARBLE_SPOT_DEPTH, side=footprint)
+        else:
+            self.plane = LightPlane(*self.lights)
+
+    # ---------------------------------------------------------------- shapes
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        W, H = self.size
+        return (int(H), int(W), 3)
+
+    @property
+    def light_shape(self) -> tuple[int, int]:
+        return self.plane.light_shape
+
+    @property
+    def n_lights(self) -> int:
+        return int(np.prod(self.light_shape))
+
+    @property
+    def scale(self) -> float:
+        """``1 / (π A_pix)`` (module notes): dual-camera readings to transport values."""
+        return row_scale(self.spec.camera.fov, self.image_shape[1])
+
+    def description(self) -> dict:
+        """Provenance for a dataset's ``description``."""
+        from ._mitsuba import variant
+
+        d = {"scene": self.scene, "summary": self.spec.summary, "size": list(self.size), "spp": int(self.spp),
+             "seed": int(self.seed), "independent_noise": bool(self.independent_noise), "variant": variant(),
+             "column_integrator": self.spec.column_integrator, "column_estimator": self.spec.column_estimator,
+             "row_estimator": self.spec.row_estimator}
+        d["light_plane"] = {"lights": [self.plane.lx, self.plane.ly], "height": self.plane.height, "extent": list(self.plane.size),
+                            "dot_side": self.plane.cell, "dot_radiance": self.plane.radiance, "power": 1.0}
+        if self.spec.symmetric:
+            d["lights"] = "laser spots on the footprints of the H x W pixels on the slab (symmetric)"
+        return d
+
+    # ---------------------------------------------------------------- scene dicts
+    def _transform(self, cam):
+        mi = mitsuba()
+        return mi.ScalarTransform4f().look_at(origin=list(cam.origin), target=list(cam.target), up=list(cam.up))
+
+    def _sensor(self, to_world, fov, width, height) -> dict:
+        return {"type": "perspective", "fov": float(fov), "fov_axis": "x", "to_world": to_world,
+                "film": {"type": "hdrfilm", "width": int(width), "height": int(height), "rfilter": {"type": "box"},
+                         "pixel_format": "rgb"},
+                "sampler": {"type": "independent", "sample_count": int(self.spp)}}
+
+    def _laser(self) -> dict:
+        mi = mitsuba()
+        H, W, _ = self.image_shape
+        tex = np.zeros((H, W, 3), np.float32)
+        tex[H // 2, W // 2] = 1.0
+        return {"type": "projector", "fov": float(self.spec.camera.fov), "fov_axis": "x",
+                "to_world": self._transform(self.spec.camera),
+                "irradiance": {"type": "bitmap", "data": mi.TensorXf(tex), "filter_type": "nearest", "raw": True,
+                               "wrap_mode": "clamp"}}
+
+    def _dot_transform(self, light: int):
+        """Dot ``light``: a square of side ``s`` at its cell's centre, facing down."""
+        mi = mitsuba()
+        s = self.plane.cell
+        p = self.plane.position(light)
+        return mi.ScalarTransform4f().translate(p.tolist()).rotate([1, 0, 0], 90).scale([s / 2, s / 2, 1.0])
+
+    def column_scene_dict(self, *, all_lights: bool = False) -> dict:
+        """The column scene: shapes, camera, and one dot (or the whole plane lit, for previews)."""
+        mi = mitsuba()
+        W, H = self.size
+        d = {"type": "scene", "integrator": dict(self.spec.column_integrator)}
+        d.update(self.spec.content(mi))
+        d["sensor"] = self._sensor(self._transform(self.spec.camera), self.spec.camera.fov, W, H)
+        if all_lights:  # the sum of all columns: the whole plane at the dots' radiance
+            wx, wz = self.plane.size
+            tf = mi.ScalarTransform4f().translate([0.0, self.plane.height, 0.0]).rotate([1, 0, 0], 90).scale([wx / 2, wz / 2, 1.0])
+        else:
+            tf = self._dot_transform(0)
+        d["dot"] = {"type": "rectangle", "to_world": tf, "bsdf": {"type": "diffuse", "reflectance": _black()},
+                    "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [self.plane.radiance] * 3}}}
+        if self.spec.symmetric:  # the spot lies inside the medium: transparent, and the medium on both sides
+            ref = {"type": "ref", "id": MARBLE_MEDIUM}
+            d["dot"].update(bsdf={"type": "null"}, interior=ref, exterior=ref)
+        return d
+
+    def dual_scene_dict(self) -> dict:
+        """The dual scene: shapes, the laser at the camera, the diffuser and the dual camera."""
+        mi = mitsuba()
+        require(self.spec.row_integrator is not None, f"scene {self.scene!r} is symmetric: its rows are its columns")
+        d = {"type": "scene", "integrator": dict(self.spec.row_integrator)}
+        d.update(self.spec.content(mi))
+        wx, wz = self.plane.size
+        d["diffuser"] = {"type": "rectangle",
+                         "to_world": mi.ScalarTransform4f().translate([0.0, HEIGHT, 0.0]).rotate([1, 0, 0], -90).scale([wx / 2, wz / 2, 1.0]),
+                         "bsdf": {"type": register_difftrans(), "transmittance": 1.0}}
+        fov = math.degrees(2.0 * math.atan((wx / 2) / DUAL_CAMERA_DISTANCE))
+        dual_tf = mi.ScalarTransform4f().look_at(origin=[0.0, HEIGHT + DUAL_CAMERA_DISTANCE, 0.0], target=[0.0, HEIGHT, 0.0],
+                                                 up=[0.0, 0.0, -1.0])
+        d["sensor"] = self._sensor(dual_tf, fov, self.plane.lx, self.plane.ly)
+        d["laser"] = self._laser()
+        return d
+
+    # ---------------------------------------------------------------- rendering
+    def _seed(self, index: int) -> int:
+        return int(self.seed + 1 + index) % 2**31 if self.independent_noise else int(self.seed)
+
+    def _column_scene(self):
+        if self._col is None:
+            mi = mitsuba()
+            scene = mi.load_dict(self.column_scene_dict())
+            self._col = (scene, mi.traverse(scene))
+        return self._col
+
+    def _dual_scene(self):
+        if self._dual is None:
+            mi = mitsuba()
+            scene = mi.load_dict(self.dual_scene_dict())
+            self._dual = (scene, mi.traverse(scene))
+        return self._dual
+
+    def _set_laser(self, params, pixel: int) -> None:
+        mi = mitsuba()
+        H, W, _ = self.image_shape
+        tex = np.zeros((H, W, 3), np.float32)
+        y, x = divmod(int(pixel), W)
+        tex[y, x] = 1.0
+        params["laser.irradiance.data"] = mi.TensorXf(tex)
+        params.update()
+
+    def column(self, light: int) -> np.ndarray:
+        """The image under light ``light`` alone at unit power, ``(H, W, 3)`` float32."""
+        mi = mitsuba()
+        scene, params = self._column_scene()
+        params["dot.to_world"] = self._dot_transform(light)
+        params.update()
+        img = mi.render(scene, spp=int(self.spp), seed=self._seed(int(light)))
+        return _finite_nonneg(np.asarray(img, dtype=np.float32)[..., :3])
+
+    def row(self, pixel: int) -> np.ndarray:
+        """Pixel ``pixel``'s response to every light, ``(3,) + light_shape`` float32."""
+        if self.spec.symmetric:  # T[p, :] = T[:, p] by reciprocity
+            return np.ascontiguousarray(np.moveaxis(self.column(pixel), -1, 0))
+        mi = mitsuba()
+        scene, params = self._dual_scene()
+        self._set_laser(params, pixel)
+        spp = dual_spp(self.spp, self.image_shape, self.light_shape)
+        img = mi.render(scene, spp=spp, seed=self._seed(int(pixel)))
+        vals = np.asarray(img, dtype=np.float32)[..., :3] * np.float32(self.scale)
+        return np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))
+
+    def surface_points(self) -> np.ndarray:
+        """The points the pixel centres see (marble's laser spots), ``(H, W, 3)``; NaN where none."""
+        mi = mitsuba()
+        scene, _ = self._column_scene()
+        H, W, _ = self.image_shape
+        u = (np.arange(W) + 0.5) / W
+        v = (np.arange(H) + 0.5) / H
+        U, V = (a.ravel() for a in np.meshgrid(u, v))
+        sensor = scene.sensors()[0]
+        out = np.full((H * W, 3), np.nan)
+        if mi.variant().startswith("scalar"):
+            for k in range(H * W):
+                ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U[k], V[k]), mi.Point2f(0.5, 0.5))
+                si = scene.ray_intersect(ray)
+                if si.is_valid():
+                    out[k] = np.array(si.p)
+        else:
+            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U, V), mi.Point2f(0.5, 0.5))
+            si = scene.ray_intersect(ray)
+            p = np.array(si.p).reshape(3, -1).T if np.array(si.p).shape[0] == 3 else np.array(si.p)
+            valid = np.array(si.is_valid()).astype(bool)
+            out[valid] = p[valid]
+        return out.reshape(H, W, 3)
+
+    def preview(self) -> tuple[np.ndarray, np.ndarray]:
+        """Images under all lights at once and under the centre light, each ``(H, W, 3)``."""
+        mi = mitsuba()
+        scene = mi.load_dict(self.column_scene_dict(all_lights=True))
+        everything = np.asarray(mi.render(scene, spp=int(self.spp), seed=int(self.seed)), np.float32)[..., :3]
+        ly, lx = self.plane.ly // 2, self.plane.lx // 2
+        return _finite_nonneg(everything), self.column(ly * self.plane.lx + lx)
+
+
+def _black():
+    return {"type": "rgb", "value": [0.0, 0.0, 0.0]}
+
+
+def _finite_nonneg(a: np.ndarray) -> np.ndarray:
+    """Renderer output as float32; NaN/Inf (a rare numerical failure in a path) count as no light."""
+    a = np.nan_to_num(np.asarray(a, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    return np.maximum(a, 0.0, out=a)
