@@ -96,15 +96,20 @@ class Model:
     # ---- derived factors (computed once, on first use) -----------------------------------
     @cached_property
     def kernel_columns(self) -> np.ndarray:
-        """``f(C)``, ``(m, c)`` float32."""
+        """``f(C)``, ``(m, c)`` float32 (for γ = 1, C itself: no copy, see :attr:`_folded`)."""
+        if self.gamma == 1.0:
+            return self.columns
         return kernel_map(self.columns, self.gamma, self.scale)
 
     @cached_property
     def _folded(self) -> tuple[np.ndarray, float]:
         """``(Q · scale^γ, post_scale)``: the scale folded into Q where float32 can hold scale^γ.
 
-        ``scale · k^{1/γ} = (scale^γ · k)^{1/γ}``, so folding saves a pass over each block.
+        ``scale · k^{1/γ} = (scale^γ · k)^{1/γ}``, so folding saves a pass over each block. For
+        γ = 1, ``scale · (C / scale) Q = C Q``: Q as it is, against C itself.
         """
+        if self.gamma == 1.0:
+            return self.coefficients, 1.0
         log_fold = self.gamma * np.log(self.scale)
         if abs(log_fold) < 60.0:  # e^60 ~ 1e26: far inside float32's range either way
             return (self.coefficients * np.float32(np.exp(log_fold))).astype(np.float32), 1.0
@@ -119,8 +124,9 @@ class Model:
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the factors (C, f(C), R, Q)."""
-        return int(self.columns.nbytes * 2 + self.rows.nbytes + self.coefficients.nbytes)
+        """Bytes held by the factors (C, f(C) unless γ = 1, R, Q)."""
+        copies = 1 if self.gamma == 1.0 else 2
+        return int(self.columns.nbytes * copies + self.rows.nbytes + self.coefficients.nbytes)
 
     # ---- blockwise products ---------------------------------------------------------------
     def block(self, start: int, stop: int, lights: np.ndarray | None = None) -> np.ndarray:
