@@ -1,0 +1,263 @@
+"""Relighting benchmarks (issue 6): speed against plain float32 products measured in the same run,
+peak memory against the factors, the interactive point light, and the paper's scale on a LocalCluster.
+
+    .venv/bin/python benchmarks/bench_relight.py patterns [--gamma 0.4] [--repeat 3]
+    .venv/bin/python benchmarks/bench_relight.py point [--gamma 0.4]
+    .venv/bin/python benchmarks/bench_relight.py paper [--store /tmp/relume-paper.zarr] [--windows 4]
+    .venv/bin/python benchmarks/bench_relight.py interp [--dataset /work/shared/data/dev.npz]
+
+Each part prints one JSON record on stdout (progress on stderr). Models come from
+:func:`relume.synthetic_models.lowrank_samples` (factors only, T is never formed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def best_of(fn, repeat: int) -> tuple[float, list[float]]:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times), times
+
+
+def make_model(image_shape, light_shape, *, samples: int, gamma: float, rank: int = 16, seed: int = 0):
+    from relume.linalg import Truncation
+    from relume.nystrom import fit
+    from relume.synthetic_models import lowrank_samples
+
+    s = lowrank_samples(image_shape=image_shape, light_shape=light_shape, pixels=samples, lights=samples, rank=rank,
+                        gamma0=gamma, seed=seed)
+    return fit(s, gamma=gamma, truncation=Truncation("relative", 1e-5), validate=False)
+
+
+# ---- q = 16 patterns ---------------------------------------------------------------------------
+
+def bench_patterns(args) -> dict:
+    """q patterns at m = 256·192·3, n = 64·64, 150 + 150 samples, against the two plain products."""
+    from relume import render
+
+    image, lights = (192, 256, 3), (64, 64)
+    model = make_model(image, lights, samples=150, gamma=args.gamma)
+    rng = np.random.default_rng(1)
+    Lc = rng.random((args.q, 3, model.n)).astype(np.float32)  # coloured: per-channel vectors
+    Lw = Lc[:, :1].copy()  # white: one vector for all channels
+    render.relight(model, Lw[:1])  # computes the model's cached f(C) and folded Q once
+    factors = model.nbytes + model.coefficients.nbytes  # C, f(C), R, Q and the engine's folded copy of Q
+
+    tracemalloc.start()
+    base = tracemalloc.get_traced_memory()[0]
+    render.relight(model, Lc)
+    peak = tracemalloc.get_traced_memory()[1] - base
+    tracemalloc.stop()
+
+    t_white, all_white = best_of(lambda: render.relight(model, Lw), args.repeat)
+    t_colour, all_colour = best_of(lambda: render.relight(model, Lc), args.repeat)
+
+    # The reference: the same shapes as two plain float32 products through the same BLAS.
+    fC = model.kernel_columns
+    Q = np.ascontiguousarray(model.coefficients[0])
+    K = np.empty((model.m, model.n), dtype=np.float32)
+    L2 = np.ascontiguousarray(Lw[:, 0].T)  # (n, q)
+    out = np.empty((model.m, args.q), dtype=np.float32)
+    t_mc_cn, all1 = best_of(lambda: np.matmul(fC, Q, out=K), args.repeat)
+    t_mn_nq, all2 = best_of(lambda: np.matmul(K, L2, out=out), args.repeat)
+    del K
+    reference = t_mc_cn + t_mn_nq
+    return {
+        "part": "patterns", "m": model.m, "n": model.n, "c": int(model.lights.size), "r": int(model.pixels.size), "q": args.q,
+        "gamma": model.gamma, "threads": os.cpu_count(),
+        "relight_white_s": t_white, "relight_coloured_s": t_colour,
+        "product_mc_cn_s": t_mc_cn, "product_mn_nq_s": t_mn_nq, "reference_s": reference,
+        "ratio_white": t_white / reference, "ratio_coloured": t_colour / reference,
+        "runs": {"white": all_white, "coloured": all_colour, "mc_cn": all1, "mn_nq": all2},
+        "factors_MiB": factors / 2**20, "relight_peak_extra_MiB": peak / 2**20,
+        "memory_goal_MiB": factors / 2**20 + 256, "peak_total_MiB": (factors + peak) / 2**20,
+    }
+
+
+# ---- one point light --------------------------------------------------------------------------
+
+def bench_point(args) -> dict:
+    """One point light (four reconstructed columns, bilinear) at 512x384 RGB."""
+    from relume import render
+
+    model = make_model((384, 512, 3), (64, 64), samples=150, gamma=args.gamma)
+    light = render.PointLight(0.431, 0.617)
+    render.relight(model, light)  # warm the cached factors
+    t_point, runs = best_of(lambda: render.relight(model, light), args.repeat * 10)
+    on_grid = render.PointLight((10 + 0.5) / 64, (20 + 0.5) / 64)
+    t_grid, _ = best_of(lambda: render.relight(model, on_grid), args.repeat * 10)
+    fC = model.kernel_columns
+    Q4 = np.ascontiguousarray(model.coefficients[0][:, :4])
+    t_ref, _ = best_of(lambda: fC @ Q4, args.repeat * 10)
+    t_read, _ = best_of(lambda: fC.sum(axis=0), args.repeat * 10)  # one pass over f(C): the memory-bandwidth floor
+    return {"part": "point", "image": "512x384x3", "m": model.m, "n": model.n, "c": int(model.lights.size),
+            "gamma": model.gamma, "point_light_ms": t_point * 1e3, "grid_light_ms": t_grid * 1e3,
+            "product_mc_c4_ms": t_ref * 1e3, "read_fC_once_ms": t_read * 1e3, "fC_MiB": fC.nbytes / 2**20, "runs_ms": [t * 1e3 for t in runs]}
+
+
+# ---- bilinear interpolation against rendered lights ---------------------------------------------
+
+def bench_interp(args) -> dict:
+    """How well bilinear interpolation between grid lights predicts a rendered light (dev.npz).
+
+    The even lights (ly, lx both even) of the 16x16 dev grid form a coarse grid of spacing 2; the
+    light at (2i+1, 2j+1) is rendered exactly midway between four of them, where bilinear
+    interpolation weighs each by 1/4; the light at (2i, 2j+1) midway between two (1/2 each).
+    """
+    from relume.metrics import ratio_error
+    from relume.store import load_dataset
+
+    T = np.asarray(load_dataset(args.dataset).T, dtype=np.float64)  # (H, W, C, Ly, Lx)
+    Ly, Lx = T.shape[3:]
+    centre_num = centre_den = edge_num = edge_den = near_num = 0.0
+    for y in range(1, Ly - 1, 2):
+        for x in range(1, Lx - 1, 2):
+            truth = T[..., y, x]
+            pred = 0.25 * (T[..., y - 1, x - 1] + T[..., y - 1, x + 1] + T[..., y + 1, x - 1] + T[..., y + 1, x + 1])
+            centre_num += np.sum((truth - pred) ** 2)
+            centre_den += np.sum(truth ** 2)
+            near_num += np.sum((truth - T[..., y - 1, x - 1]) ** 2)  # nearest coarse light alone
+    for y in range(0, Ly, 2):
+        for x in range(1, Lx - 1, 2):
+            truth = T[..., y, x]
+            edge_num += np.sum((truth - 0.5 * (T[..., y, x - 1] + T[..., y, x + 1])) ** 2)
+            edge_den += np.sum(truth ** 2)
+    return {"part": "interp", "dataset": args.dataset, "grid": f"{Lx}x{Ly}",
+            "midway_between_4_relative_error": ratio_error(centre_num, centre_den),
+            "midway_between_2_relative_error": ratio_error(edge_num, edge_den),
+            "nearest_light_only_relative_error": ratio_error(near_num, centre_den)}
+
+
+# ---- paper scale ----------------------------------------------------------------------------
+
+PAPER_IMAGE = (1168, 1752, 3)
+PAPER_LIGHTS = (768, 1024)
+
+
+def write_paper_store(path: Path, *, gamma: float, samples: int = 150, rank: int = 16, seed: int = 0) -> None:
+    """A model store at 1752x1168 px and 1024x768 lights, written chunk by chunk (C is 3.7 GB)."""
+    import zarr
+
+    from relume.kernel import kernel_map, sample_scale
+    from relume.linalg import Truncation, truncated_pinv
+    from relume.modelstore import MODEL_CHUNK_ROWS, MODEL_FORMAT, MODEL_FORMAT_VERSION, open_model_store
+    from relume.synthetic_models import lowrank_samples
+
+    H, W, C = PAPER_IMAGE
+    m, n = H * W * C, int(np.prod(PAPER_LIGHTS))
+    tmp = path.with_name(path.name + ".partial")
+    group = zarr.open_group(str(tmp), mode="w")
+    cols = group.create_array("columns", shape=(m, samples), dtype=np.float32, chunks=(MODEL_CHUNK_ROWS, samples))
+    t = time.perf_counter()
+    s = lowrank_samples(image_shape=PAPER_IMAGE, light_shape=PAPER_LIGHTS, pixels=samples, lights=samples, rank=rank,
+                        gamma0=gamma, seed=seed, row_chunk=MODEL_CHUNK_ROWS, columns_out=cols)
+    log(f"paper store: C written in {time.perf_counter() - t:.1f} s")
+    A = np.asarray(cols.get_orthogonal_selection((s.row_index, slice(None))))
+    scale = sample_scale(A, s.rows)  # the sampled maximum (C's maximum is 1 by construction, in A's rows or not)
+    scale = max(scale, float(max(np.max(cols[a : a + MODEL_CHUNK_ROWS]) for a in range(0, m, MODEL_CHUNK_ROWS))))
+    Wp, rank_kept = truncated_pinv(kernel_map(A, gamma, scale, dtype=np.float64), Truncation("relative", 1e-5))
+    Q = group.create_array("coefficients", shape=(1, samples, n), dtype=np.float32, chunks=(1, samples, 65536))
+    for j in range(0, n, 65536):  # Q = f(A)^+ f(R), a slab of lights at a time (f(R) in float64 is 2.8 GB)
+        Q[0, :, j : j + 65536] = (Wp @ kernel_map(s.rows[:, j : j + 65536], gamma, scale, dtype=np.float64)).astype(np.float32)
+    group.create_array("rows", data=s.rows, chunks=(s.rows.shape[0], 65536))
+    group.create_array("pixels", data=s.pixels)
+    group.create_array("lights", data=s.lights)
+    group.attrs.update({"format": MODEL_FORMAT, "version": MODEL_FORMAT_VERSION, "gamma": gamma, "scale": scale,
+                        "image_shape": list(PAPER_IMAGE), "light_shape": list(PAPER_LIGHTS), "symmetric": False,
+                        "rank": int(rank_kept), "truncation": "relative:1e-05", "history": [],
+                        "provenance": {"synthetic": "relume.synthetic_models.lowrank_samples", "rank": rank, "seed": seed},
+                        "estimated_error": None})
+    os.replace(tmp, path)
+    open_model_store(path)
+    log(f"paper store: done in {time.perf_counter() - t:.1f} s at {path}")
+
+
+def _worker_peak_rss_mib() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def bench_paper(args) -> dict:
+    """Time a fixed slice of row windows of one full-resolution pattern on a LocalCluster; extrapolate."""
+    import distributed
+
+    from relume.distributed import relight_dask_flat
+    from relume.outofcore import open_stored_model
+    from relume.render import as_light_batch, block_rows_for
+
+    path = Path(args.store)
+    if not path.exists():
+        write_paper_store(path, gamma=args.gamma)
+    source = open_stored_model(path)
+    L, _ = as_light_batch(np.random.default_rng(2).random(source.n).astype(np.float32), source.n, 3)  # one grey pattern
+    block_rows = block_rows_for(source.n, 3)
+    window_rows = args.window_blocks * block_rows
+    windows_total = math.ceil(source.m / window_rows)
+    cluster = distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1, dashboard_address=None, processes=True)
+    client = distributed.Client(cluster)
+    try:
+        flat = relight_dask_flat(str(path), L, client, block_rows=block_rows, window_rows=window_rows,
+                                 rows=slice(0, args.windows * window_rows))
+        with distributed.get_task_stream(client) as stream:
+            t = time.perf_counter()
+            result = client.compute(flat).result()
+            wall = time.perf_counter() - t
+        tasks = [d for d in stream.data if "relight_chunk" in str(d.get("key"))]
+        per_task = [sum(s["stop"] - s["start"] for s in d["startstops"] if s["action"] == "compute") for d in tasks]
+        rss = client.run(_worker_peak_rss_mib)
+    finally:
+        client.close()
+        cluster.close()
+    assert result.shape == (args.windows * window_rows, 1) and np.all(np.isfinite(result))
+    mean_task = float(np.mean(per_task))
+    flop_per_window = 2.0 * window_rows * source.lights.size * source.n + 2.0 * window_rows * source.n
+    return {
+        "part": "paper", "image": "1752x1168x3", "lights": "1024x768", "m": source.m, "n": source.n,
+        "c": int(source.lights.size), "r": int(source.pixels.size), "gamma": source.gamma,
+        "workers": args.workers, "block_rows": block_rows, "window_rows": window_rows, "windows_timed": args.windows,
+        "windows_total": windows_total, "wall_s": wall, "task_compute_s": per_task, "mean_task_s": mean_task,
+        "gflops_per_worker": flop_per_window / mean_task / 1e9,
+        "worker_peak_rss_MiB": list(rss.values()),
+        "EXTRAPOLATED_whole_image_s_this_machine": wall / args.windows * windows_total,
+        "EXTRAPOLATED_whole_image_s_per_N_workers": {str(N): mean_task * windows_total / N for N in (1, 2, 8, 32, 128)},
+        "total_flop": flop_per_window * windows_total,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("part", choices=["patterns", "point", "paper", "interp"])
+    p.add_argument("--dataset", default="/work/shared/data/dev.npz", help="Rendered dataset for the interp part.")
+    p.add_argument("--gamma", type=float, default=0.4, help="Kernel exponent of the synthetic model (1/γ = 2.5: a general power).")
+    p.add_argument("--q", type=int, default=16)
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--store", default="/tmp/relume-paper.zarr", help="Paper-scale model store (written if missing, 3.7 GB).")
+    p.add_argument("--windows", type=int, default=4, help="Row windows timed at paper scale.")
+    p.add_argument("--window-blocks", type=int, default=2, help="Blocks of rows per window (task).")
+    p.add_argument("--workers", type=int, default=2)
+    args = p.parse_args()
+    record = {"patterns": bench_patterns, "point": bench_point, "paper": bench_paper, "interp": bench_interp}[args.part](args)
+    print(json.dumps(record))
+
+
+if __name__ == "__main__":
+    main()
