@@ -58,8 +58,9 @@ EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 4.0)
 CUTOFF_TOLERANCE = 0.02
 
 #: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
-#: cost independent of the image size (the error is a mean over rows; 20000 rows give it to ~1 %).
-HOLDOUT_MAX_ROWS = 20000
+#: cost independent of the image size. The error is a mean over rows, and 6000 rows (2000 RGB
+#: pixels) give it to about 2 %, well under the noise of which lights were sampled.
+HOLDOUT_MAX_ROWS = 6000
 
 #: The interval searched by the held-out γ estimator. Beyond it, f⁻¹ = x^{1/γ} turns float32
 #: round-off into visible error (γ = 0.01 raises to the 100th power) or flattens the kernel.
@@ -75,11 +76,9 @@ AUTO_GAMMA_GRID = 7
 AUTO_GAMMA_XTOL = 0.05
 
 #: Parabolic refinement steps after the grid (each one held-out scoring).
-AUTO_GAMMA_STEPS = 3
+AUTO_GAMMA_STEPS = 4
 
-#: Folds used while searching γ: each γ costs one SVD per fold, and five folds rank the γ values as
-#: ten do (measured: ``benchmarks/bench_estimators.py``); the final choice uses the full count.
-SEARCH_FOLDS = 5
+
 
 
 @dataclass(frozen=True)
@@ -367,8 +366,8 @@ def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AU
 
     A grid over ``[lo, hi]`` (``t = 0``, γ = 1, always on it) brackets the minimum; each step then
     evaluates the vertex of the parabola through the best point and its two neighbours (or, where
-    the three points do not open upwards, the middle of the wider side), until a step moves less
-    than ``xtol``.
+    the three points do not open upwards, or the vertex was scored already, the middle between the
+    best point and its better neighbour), until a step would move less than ``xtol``.
 
     Returns
     -------
@@ -384,9 +383,11 @@ def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AU
             break  # the minimum sits at an end of the interval: nothing outside it is allowed
         tri, vals = ts[i - 1 : i + 2], vs[i - 1 : i + 2]
         v = _parabola_vertex(tri, vals)
-        if not np.isfinite(v):
-            wide = 0 if tri[1] - tri[0] >= tri[2] - tri[1] else 1
-            v = 0.5 * (tri[wide] + tri[wide + 1])
+        if not np.isfinite(v) or min(abs(v - t) for t in ts) < xtol:
+            # No useful parabola step (it opens downwards, or lands on a point already scored):
+            # halve the interval between the best point and its better neighbour instead.
+            side = 0 if vals[0] <= vals[2] else 2
+            v = 0.5 * (tri[1] + tri[side])
         v = float(np.clip(v, tri[0] + xtol / 2, tri[2] - xtol / 2))
         if min(abs(v - t) for t in ts) < xtol:
             break
@@ -398,11 +399,12 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
                            seed: int = 0, extrapolate: bool = True) -> GammaEstimate:
     """Choose γ and the pseudoinverse cutoff minimising the held-out error (the ``auto`` estimator).
 
-    The search over ``log γ`` (:func:`minimise_log_gamma`) scores each γ with
-    :data:`SEARCH_FOLDS` folds (half the SVDs of ``folds``); the γ found and γ = 1 (plain Nyström)
-    are then scored with ``folds`` folds and the better kept, with its best cutoff, so that ``auto``
-    falls back to exactly what ``nystrom`` does where the kernel does not help. The chosen error is
-    extrapolated to the full capture from the two fold counts (:func:`extrapolated_error`).
+    The search over ``log γ`` (:func:`minimise_log_gamma`, about ten held-out scorings) has
+    γ = 1 (plain Nyström) on its grid, and ``auto`` keeps γ = 1 unless another γ predicts the held-out
+    samples better, so it falls back to exactly what ``nystrom`` does (the same cutoff) where the
+    kernel does not help. (Searching with fewer folds is cheaper but biased: a smaller reduced
+    capture prefers a smaller γ, measured 0.32 against 0.5 on ``dev.npz`` at S = 40.) The chosen
+    error is extrapolated to the full capture from a second fold count (:func:`extrapolated_error`).
 
     Returns
     -------
@@ -418,8 +420,7 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
             cache[t, k] = holdout_scores(samples, float(np.exp(t)), folds=k, seed=seed, scale=scale)
         return cache[t, k]
 
-    search_folds = min(SEARCH_FOLDS, folds)
-    t = minimise_log_gamma(lambda t: best_score(scores(t, search_folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
+    t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
     final = {u: best_score(scores(u, folds)) for u in {t, 0.0}}
     if final[0.0].holdout_error <= final[t].holdout_error:
         t = 0.0
