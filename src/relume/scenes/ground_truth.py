@@ -117,7 +117,7 @@ def parse_dask(spec: str):
     if spec == "local" or spec.startswith("local:"):
         n = spec.partition(":")[2] or "2"
         require(n.isdigit() and int(n) >= 1, f"--dask local:N must have an integer N >= 1, got {spec!r}")
-        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=":0")
         return Client(cluster), cluster
     require(spec.startswith("tcp://") and ":" in spec[6:], f"--dask must be local, local:N or tcp://HOST:PORT, got {spec!r}")
     try:
