@@ -35,5 +35,12 @@ test: env
 bench: env
 	$(BIN)/python benchmarks/bench_reconstruct.py
 
+# Ground truth of every built-in scene (32x32 lights, 64x48 px) into data/<scene>.zarr: resumable
+# (run again after an interruption) and cached (a finished store is not rendered again).
+GROUND_TRUTH_SCENES := shadow interreflection caustic general marble
+ground-truth: env
+	mkdir -p data
+	for s in $(GROUND_TRUTH_SCENES); do $(BIN)/relume scene render $$s --lights 32x32 --size 64x48 -o data/$$s.zarr || exit 1; done
+
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache
