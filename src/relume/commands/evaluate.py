@@ -3,6 +3,7 @@ the baselines, figures and report of issue 7."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Optional
 
 import typer
@@ -45,6 +46,8 @@ def register(app: typer.Typer) -> None:
             counts = [samples] if samples is not None else parse_sweep(sweep)
             methods = parse_methods(method)
             rule = Truncation.parse(truncation)
+            if report is not None and Path(report).exists() and not Path(report).is_dir():
+                raise InputError(f"--report must be a folder, got an existing file {report!r}")
             ds = load_dataset(dataset)
             result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
                                     symmetric=symmetric, progress=progress)
