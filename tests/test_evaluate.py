@@ -112,3 +112,16 @@ def test_adaptive_stop_is_the_first_count_below_epsilon():
     rec = lambda S, er: {"samples": S, "trials": [{"rank_factor": er}]}  # noqa: E731
     assert adaptive_stop([rec(20, 2.0), rec(40, 2.1), rec(60, 2.4)]) == 60  # 2.1/40 = 0.0525, 2.4/60 = 0.04
     assert adaptive_stop([rec(20, 2.0)]) is None
+
+
+def test_symmetric_dataset_is_evaluated_from_columns_only():
+    rng = np.random.default_rng(0)
+    X = rng.random((6 * 8, 3))
+    M = (X @ X.T) ** 2
+    T = np.repeat(M.reshape(6, 8, 1, 6, 8), 3, axis=2).astype(np.float32)
+    out = evaluate_sweep(Dataset(T=T, path="sym.npz"), [10], methods=["kernel-nystrom", "interpolation"], symmetric=True)
+    kn, interp = out["results"]
+    t = kn["trials"][0]
+    assert t["images"] == 10  # columns only
+    assert t["relative_error"] < 1e-3  # f(T) = T^0.5 has rank 6 < 10: recovered up to round-off
+    assert interp["trials"][0]["relative_error"] > 10 * t["relative_error"]
