@@ -4,6 +4,7 @@ peak memory against the factors, the interactive point light, and the paper's sc
     .venv/bin/python benchmarks/bench_relight.py patterns [--gamma 0.4] [--repeat 3]
     .venv/bin/python benchmarks/bench_relight.py point [--gamma 0.4]
     .venv/bin/python benchmarks/bench_relight.py paper [--store /tmp/relume-paper.zarr] [--windows 4]
+    .venv/bin/python benchmarks/bench_relight.py profile [--gamma 0.4]
     .venv/bin/python benchmarks/bench_relight.py interp [--dataset /work/shared/data/dev.npz]
 
 Each part prints one JSON record on stdout (progress on stderr). Models come from
@@ -90,6 +91,33 @@ def bench_patterns(args) -> dict:
         "factors_MiB": factors / 2**20, "relight_peak_extra_MiB": peak / 2**20,
         "memory_goal_MiB": factors / 2**20 + 256, "peak_total_MiB": (factors + peak) / 2**20,
     }
+
+
+def bench_profile(args) -> dict:
+    """Where a pattern relight spends its time: the pieces of Model.block, single-threaded, summed over all blocks."""
+    from threadpoolctl import threadpool_limits
+
+    from relume import render
+    from relume.kernel import inverse_kernel_map
+
+    model = make_model((192, 256, 3), (64, 64), samples=150, gamma=args.gamma)
+    Lw = np.ascontiguousarray(np.random.default_rng(1).random((model.n, args.q)).astype(np.float32))
+    render.relight(model, Lw[:, :1].T)  # warm the caches
+    rows = render.block_rows_for(model.n, 3)
+    Q = np.ascontiguousarray(model._folded[0][0])  # the engine's folded Q (private: read only, for the profile)
+    fC = model.kernel_columns
+    t = dict(block_total=0.0, product_fC_Q=0.0, inverse_kernel_map=0.0, light_sum=0.0)
+    with threadpool_limits(limits=1, user_api="blas"):
+        for a in range(0, model.m, rows):
+            b = min(a + rows, model.m)
+            t0 = time.perf_counter(); K = model.block(a, b); t1 = time.perf_counter()
+            K @ Lw; t2 = time.perf_counter()
+            K2 = fC[a:b] @ Q; t3 = time.perf_counter()
+            inverse_kernel_map(K2, model.gamma, 1.0, out=K2); t4 = time.perf_counter()
+            t["block_total"] += t1 - t0; t["light_sum"] += t2 - t1; t["product_fC_Q"] += t3 - t2; t["inverse_kernel_map"] += t4 - t3
+    t["overwrite_measured_and_rest"] = t["block_total"] - t["product_fC_Q"] - t["inverse_kernel_map"]
+    return {"part": "profile", "m": model.m, "n": model.n, "c": int(model.lights.size), "q": args.q, "gamma": model.gamma,
+            "block_rows": rows, "seconds_single_thread": t}
 
 
 # ---- one point light --------------------------------------------------------------------------
@@ -190,18 +218,46 @@ def write_paper_store(path: Path, *, gamma: float, samples: int = 150, rank: int
     log(f"paper store: done in {time.perf_counter() - t:.1f} s at {path}")
 
 
+def _timed_chunk(cols, meta, L, block_rows, block_info=None):
+    """Run the library's window task and return ``[[wall_s, cpu_s]]`` for it."""
+    from relume.distributed import _relight_chunk
+
+    t, c = time.perf_counter(), time.process_time()
+    rows = _relight_chunk(cols, meta, L, block_rows, block_info=block_info)
+    out = np.array([[time.perf_counter() - t, time.process_time() - c]])
+    assert np.all(np.isfinite(rows))
+    return out
+
+
 def _worker_peak_rss_mib() -> float:
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def _worker_reference_gflops(rows: int = 1023, c: int = 150, lights: int = 1024, repeat: int = 20) -> float:
+    """GFLOP/s of the plain float32 product of one tile, (rows x c)(c x lights), single-threaded, on this worker."""
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.default_rng(0)
+    A = rng.random((rows, c), dtype=np.float32)
+    B = rng.random((c, lights), dtype=np.float32)
+    out = np.empty((rows, lights), dtype=np.float32)
+    with threadpool_limits(limits=1, user_api="blas"):
+        np.matmul(A, B, out=out)
+        t = time.perf_counter()
+        for _ in range(repeat):
+            np.matmul(A, B, out=out)
+        dt = time.perf_counter() - t
+    return 2.0 * rows * c * lights * repeat / dt / 1e9
+
+
 def bench_paper(args) -> dict:
     """Time a fixed slice of row windows of one full-resolution pattern on a LocalCluster; extrapolate."""
     import distributed
 
-    from relume.distributed import relight_dask_flat
-    from relume.outofcore import open_stored_model
+    from relume.distributed import _columns_array, _shippable
+    from relume.outofcore import open_stored_model, window_bounds
     from relume.render import as_light_batch, block_rows_for
 
     path = Path(args.store)
@@ -215,37 +271,42 @@ def bench_paper(args) -> dict:
     cluster = distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1, dashboard_address=None, processes=True)
     client = distributed.Client(cluster)
     try:
-        flat = relight_dask_flat(str(path), L, client, block_rows=block_rows, window_rows=window_rows,
-                                 rows=slice(0, args.windows * window_rows))
-        with distributed.get_task_stream(client) as stream:
-            t = time.perf_counter()
-            result = client.compute(flat).result()
-            wall = time.perf_counter() - t
-        tasks = [d for d in stream.data if "relight_chunk" in str(d.get("key"))]
-        per_task = [sum(s["stop"] - s["start"] for s in d["startstops"] if s["action"] == "compute") for d in tasks]
+        # The library's own task (relume.distributed._relight_chunk) on each window, wrapped to
+        # report its wall and CPU seconds instead of its rows (checked finite on the worker).
+        windows = window_bounds(source.m, block_rows, window_rows=window_rows)
+        C = _columns_array(source, [b - a for a, b in windows])[: args.windows * window_rows]
+        meta, Lf = client.scatter([_shippable(source), L], broadcast=True, hash=False)
+        times = C.map_blocks(_timed_chunk, meta, Lf, block_rows, dtype=np.float64, chunks=((1,) * args.windows, (2,)))
+        t = time.perf_counter()
+        per_task = np.asarray(client.compute(times).result())
+        wall = time.perf_counter() - t
         rss = client.run(_worker_peak_rss_mib)
+        ref = client.run(_worker_reference_gflops)  # both workers at once, as during the slice
     finally:
         client.close()
         cluster.close()
-    assert result.shape == (args.windows * window_rows, 1) and np.all(np.isfinite(result))
-    mean_task = float(np.mean(per_task))
+    task_wall, task_cpu = per_task[:, 0], per_task[:, 1]
+    mean_task, mean_cpu = float(task_wall.mean()), float(task_cpu.mean())
     flop_per_window = 2.0 * window_rows * source.lights.size * source.n + 2.0 * window_rows * source.n
     return {
         "part": "paper", "image": "1752x1168x3", "lights": "1024x768", "m": source.m, "n": source.n,
         "c": int(source.lights.size), "r": int(source.pixels.size), "gamma": source.gamma,
         "workers": args.workers, "block_rows": block_rows, "window_rows": window_rows, "windows_timed": args.windows,
-        "windows_total": windows_total, "wall_s": wall, "task_compute_s": per_task, "mean_task_s": mean_task,
-        "gflops_per_worker": flop_per_window / mean_task / 1e9,
+        "windows_total": windows_total, "wall_s": wall, "task_wall_s": task_wall.tolist(), "task_cpu_s": task_cpu.tolist(),
+        "mean_task_wall_s": mean_task, "mean_task_cpu_s": mean_cpu,
+        "gflops_per_worker_wall": flop_per_window / mean_task / 1e9, "gflops_per_worker_cpu": flop_per_window / mean_cpu / 1e9,
+        "reference_tile_gflops_per_worker": list(ref.values()),
+        "ratio_cpu_to_plain_tile_products": float(np.mean(list(ref.values()))) / (flop_per_window / mean_cpu / 1e9),
         "worker_peak_rss_MiB": list(rss.values()),
         "EXTRAPOLATED_whole_image_s_this_machine": wall / args.windows * windows_total,
-        "EXTRAPOLATED_whole_image_s_per_N_workers": {str(N): mean_task * windows_total / N for N in (1, 2, 8, 32, 128)},
+        "EXTRAPOLATED_whole_image_s_per_N_workers_from_cpu": {str(N): mean_cpu * windows_total / N for N in (1, 2, 8, 32, 128)},
         "total_flop": flop_per_window * windows_total,
     }
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("part", choices=["patterns", "point", "paper", "interp"])
+    p.add_argument("part", choices=["patterns", "point", "paper", "interp", "profile"])
     p.add_argument("--dataset", default="/work/shared/data/dev.npz", help="Rendered dataset for the interp part.")
     p.add_argument("--gamma", type=float, default=0.4, help="Kernel exponent of the synthetic model (1/γ = 2.5: a general power).")
     p.add_argument("--q", type=int, default=16)
@@ -255,7 +316,7 @@ def main() -> None:
     p.add_argument("--window-blocks", type=int, default=2, help="Blocks of rows per window (task).")
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args()
-    record = {"patterns": bench_patterns, "point": bench_point, "paper": bench_paper, "interp": bench_interp}[args.part](args)
+    record = {"patterns": bench_patterns, "point": bench_point, "paper": bench_paper, "interp": bench_interp, "profile": bench_profile}[args.part](args)
     print(json.dumps(record))
 
 
