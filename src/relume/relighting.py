@@ -81,12 +81,12 @@ def open_model(path, *, stream: bool = False):
 
     Streams when ``stream`` is set or the columns exceed :data:`IN_MEMORY_COLUMNS_BYTES`.
     """
-    from .modelstore import load_model
+    from .modelstore import load_model, open_model_store
     from .outofcore import open_stored_model
 
-    stored = open_stored_model(path)
-    if stream or stored.columns.nbytes > IN_MEMORY_COLUMNS_BYTES:
-        return stored
+    columns = open_model_store(path)["columns"]  # validated, nothing read yet
+    if stream or columns.nbytes > IN_MEMORY_COLUMNS_BYTES:
+        return open_stored_model(path)
     return load_model(path)
 
 
