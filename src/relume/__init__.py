@@ -10,6 +10,7 @@ Main entry points
 - :func:`estimate_gamma` (``"auto"``: held-out, ``"paper"``: eq 12-14)
 - :func:`relative_error` (eq 15), :func:`rank_at_energy` (section 5.1)
 - :func:`load_dataset`, :func:`save_dataset`, :class:`MatrixRig`
+- :func:`relight` (a model under point lights, patterns, batches; :mod:`relume.render`)
 """
 
 from .errors import InputError
@@ -18,6 +19,7 @@ from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
 from .method import estimate_gamma, kernel_nystrom
 from .metrics import model_relative_error, rank_at_energy, relative_error
 from .nystrom import Model, fit, nystrom_matrix, symmetric_nystrom_matrix
+from .render import IndexLight, PointLight, relight
 from .rigs import MatrixRig, Rig
 from .samples import Samples
 from .sampling import take_samples, uniform_random_samples
@@ -30,5 +32,5 @@ __all__ = [
     "DEFAULT_TRUNCATION", "Truncation", "truncated_pinv", "estimate_gamma", "kernel_nystrom",
     "model_relative_error", "rank_at_energy", "relative_error", "Model", "fit", "nystrom_matrix",
     "symmetric_nystrom_matrix", "MatrixRig", "Rig", "Samples", "take_samples", "uniform_random_samples",
-    "Dataset", "load_dataset", "save_dataset",
+    "Dataset", "load_dataset", "save_dataset", "relight", "PointLight", "IndexLight",
 ]
