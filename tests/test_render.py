@@ -249,3 +249,9 @@ def test_light_tiles_sum_to_the_untiled_product(model, dense):
     tiled = render.relight(model, L, block_rows=30000)
     np.testing.assert_allclose(tiled, render.transport_product(dense, L, model.image_shape), rtol=1e-5, atol=1e-6)
     assert len(render.light_tiles(L, None, 34)) == 3
+
+
+def test_top_level_api():
+    import relume
+
+    assert relume.relight is render.relight and relume.PointLight is render.PointLight
