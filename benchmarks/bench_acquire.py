@@ -1,0 +1,130 @@
+"""Where the paper's stopping rule stops, and what the error is there and beyond; k-means speed.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_acquire.py [DATASET ...] [--max-samples 150] [--kmeans]
+
+For each dataset (default: /work/shared/data/dev.npz and two synthetic ones), the loop of
+Figure 3 runs with the paper's rule (batches of 10 + 10, ε = 0.05) and is then continued to
+``--max-samples`` with the rule switched off, and at every iteration the model is fitted with the
+paper's γ (eq 12-14) and with the held-out γ ("auto") at the stopping point; eq 15 is measured
+against the full matrix. Prints one JSON object per dataset on stdout and a table on stderr.
+
+``--kmeans`` times the pixel selection on a million pixels (10 and 150 sampled lights, 3 channels),
+against a reference in the same process: one float32 product of the pixel features with 150
+centres (the assignment step k-means repeats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from relume.acquire import acquire
+from relume.method import kernel_nystrom
+from relume.metrics import model_relative_error
+from relume.rigs import MatrixRig
+from relume.rigs.registry import dataset_is_symmetric, _description
+from relume.store import load_dataset
+from relume.synthetic import synthetic_transport
+
+DEV = "/work/shared/data/dev.npz"
+
+
+def datasets(paths):
+    if not paths:
+        if Path(DEV).exists():
+            paths = [DEV]
+        yield "synthetic(rank 8, gamma0 0.25)", synthetic_transport(seed=0), False
+        yield "synthetic(rank 8, 4 shadows)", synthetic_transport(shadows=4, seed=1), False
+    for p in paths:
+        ds = load_dataset(p)
+        yield p, np.asarray(ds.T), dataset_is_symmetric(_description(ds.description), ds.image_shape, ds.light_shape)
+
+
+def study(name, T, symmetric, *, max_samples, seed=0):
+    rig = MatrixRig(T)
+    truth = T.reshape(-1, rig.n_lights)
+    t0 = time.perf_counter()
+    stop = acquire(rig, seed=seed, gamma="paper", symmetric=symmetric)
+    stop_seconds = time.perf_counter() - t0
+    auto = kernel_nystrom(stop.samples, gamma="auto", seed=seed)
+    longer = acquire(rig, seed=seed, eps=1e-9, max_samples=max_samples, symmetric=symmetric, fit_model=False)
+    curve = []
+    for it in longer.history:
+        s = subset(longer.samples, it.rows, it.cols)
+        model = kernel_nystrom(s, gamma="paper", seed=seed)
+        curve.append({"rows": it.rows, "cols": it.cols, "ratio": it.ratio, "rank_fA": it.rank_fA,
+                      "relative_error_paper_gamma": model_relative_error(model, truth)})
+    return {
+        "dataset": name, "shape": list(T.shape), "symmetric": symmetric,
+        "stopped": stop.stopped, "rows": stop.rows, "cols": stop.cols, "images": stop.images,
+        "iterations": len(stop.history), "ratio": stop.history[-1].ratio, "stop_gamma": stop.history[-1].gamma,
+        "relative_error_paper_gamma": model_relative_error(stop.model, truth),
+        "relative_error_auto_gamma": model_relative_error(auto, truth), "auto_gamma": auto.gamma,
+        "loop_seconds": stop_seconds, "curve": curve,
+    }
+
+
+def subset(samples, r, c):
+    """The first r pixels and c lights of a loop's samples (the loop appends batch after batch)."""
+    from relume.samples import Samples
+
+    C = samples.n_channels
+    if samples.symmetric:
+        return Samples(samples.columns[:, :c], None, samples.lights[:c].copy(), samples.lights[:c],
+                       samples.image_shape, samples.light_shape, True)
+    return Samples(samples.columns[:, :c], samples.rows[: r * C], samples.pixels[:r], samples.lights[:c],
+                   samples.image_shape, samples.light_shape, False)
+
+
+def bench_kmeans():
+    from relume.sampling import kmeans_pixels
+
+    rng = np.random.default_rng(0)
+    out = []
+    for lights, taken in ((10, 0), (150, 140)):
+        X = rng.random((1_000_000, 3 * lights), dtype=np.float32)
+        centres = rng.random((150, 3 * lights), dtype=np.float32)
+        t0 = time.perf_counter()
+        _ = X @ centres.T
+        ref = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        got = kmeans_pixels(X, 10, taken=np.arange(taken), seed=0)
+        sec = time.perf_counter() - t0
+        assert np.unique(got).size == 10
+        out.append({"pixels": 1_000_000, "features": 3 * lights, "clusters": taken + 10, "seconds": sec,
+                    "reference_matmul_seconds": ref, "ratio": sec / ref})
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("datasets", nargs="*")
+    ap.add_argument("--max-samples", type=int, default=150)
+    ap.add_argument("--kmeans", action="store_true")
+    args = ap.parse_args(argv)
+    for name, T, symmetric in datasets(args.datasets):
+        rec = study(name, T, symmetric, max_samples=args.max_samples)
+        print(json.dumps(rec), flush=True)
+        best = min(rec["curve"], key=lambda p: p["relative_error_paper_gamma"])
+        print(f"{name}: stops ({rec['stopped']}) at r={rec['rows']} c={rec['cols']} images={rec['images']} "
+              f"e_r/min={rec['ratio']:.4f} error(paper gamma {rec['stop_gamma']:.3g})={rec['relative_error_paper_gamma']:.4f} "
+              f"error(auto gamma {rec['auto_gamma']:.3g})={rec['relative_error_auto_gamma']:.4f}; "
+              f"curve: " + ", ".join(f"{p['cols']}:{p['relative_error_paper_gamma']:.3f}" for p in rec["curve"]),
+              file=sys.stderr, flush=True)
+    if args.kmeans:
+        for rec in bench_kmeans():
+            print(json.dumps({"kmeans": rec}), flush=True)
+            print(f"k-means pixel selection: {rec['pixels']} pixels x {rec['features']} features, {rec['clusters']} clusters: "
+                  f"{rec['seconds']:.2f} s ({rec['ratio']:.1f}x one {rec['pixels']}x{rec['features']}x150 float32 product)",
+                  file=sys.stderr, flush=True)
+
+
+if __name__ == "__main__":
+    main()
