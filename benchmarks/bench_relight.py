@@ -235,8 +235,8 @@ def _worker_peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _worker_reference_gflops(rows: int = 1023, c: int = 150, lights: int = 1024, repeat: int = 20) -> float:
-    """GFLOP/s of the plain float32 product of one tile, (rows x c)(c x lights), single-threaded, on this worker."""
+def _worker_reference_gflops(rows: int = 1023, c: int = 150, lights: int = 1024, repeat: int = 200) -> float:
+    """GFLOP/s (per CPU second) of the plain float32 product of one tile, (rows x c)(c x lights), single-threaded."""
     from threadpoolctl import threadpool_limits
 
     rng = np.random.default_rng(0)
@@ -245,10 +245,10 @@ def _worker_reference_gflops(rows: int = 1023, c: int = 150, lights: int = 1024,
     out = np.empty((rows, lights), dtype=np.float32)
     with threadpool_limits(limits=1, user_api="blas"):
         np.matmul(A, B, out=out)
-        t = time.perf_counter()
+        t = time.process_time()
         for _ in range(repeat):
             np.matmul(A, B, out=out)
-        dt = time.perf_counter() - t
+        dt = time.process_time() - t
     return 2.0 * rows * c * lights * repeat / dt / 1e9
 
 
@@ -295,7 +295,7 @@ def bench_paper(args) -> dict:
         "windows_total": windows_total, "wall_s": wall, "task_wall_s": task_wall.tolist(), "task_cpu_s": task_cpu.tolist(),
         "mean_task_wall_s": mean_task, "mean_task_cpu_s": mean_cpu,
         "gflops_per_worker_wall": flop_per_window / mean_task / 1e9, "gflops_per_worker_cpu": flop_per_window / mean_cpu / 1e9,
-        "reference_tile_gflops_per_worker": list(ref.values()),
+        "reference_tile_gflops_per_worker_cpu": list(ref.values()),
         "ratio_cpu_to_plain_tile_products": float(np.mean(list(ref.values()))) / (flop_per_window / mean_cpu / 1e9),
         "worker_peak_rss_MiB": list(rss.values()),
         "EXTRAPOLATED_whole_image_s_this_machine": wall / args.windows * windows_total,
