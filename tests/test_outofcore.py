@@ -111,3 +111,25 @@ def test_streamed_light_tiles_are_bit_identical(stored):
     model, path = stored
     L = np.random.default_rng(5).random((1, 3, model.n)).astype(np.float32)
     np.testing.assert_array_equal(outofcore.relight_stored(path, L, block_rows=30000), render.relight(model, L, block_rows=30000))
+
+
+def symmetric_transport(H=6, W=8, C=3, rank=3, seed=0):
+    """Each channel a symmetric (H·W, H·W) matrix (U Uᵀ)^2 with U ≥ 0: light (ly, lx) is surface point (y, x)."""
+    rng = np.random.default_rng(seed)
+    T = np.empty((H * W, C, H * W), np.float32)
+    for ch in range(C):
+        U = rng.random((H * W, rank))
+        X = U @ U.T
+        T[:, ch, :] = (X / X.max()) ** 2
+    return T.reshape(H, W, C, H, W)
+
+
+def test_symmetric_model_streams_bit_identically(tmp_path):
+    T = symmetric_transport()
+    model = fit(uniform_random_samples(MatrixRig(T), 12, seed=0, symmetric=True), gamma=0.5, truncation=Truncation("relative", 1e-6))
+    assert model.symmetric and model.coefficients.shape[0] == 3
+    save_model(tmp_path / "s.zarr", model)
+    L = np.random.default_rng(1).random((2, 3, model.n)).astype(np.float32)
+    ref = render.relight(model, L, block_rows=12)
+    np.testing.assert_allclose(ref, render.transport_product(model.matrix(), L, model.image_shape), rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(outofcore.relight_stored(tmp_path / "s.zarr", L, block_rows=12, window_rows=36), ref)

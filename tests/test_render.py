@@ -255,3 +255,16 @@ def test_top_level_api():
     import relume
 
     assert relume.relight is render.relight and relume.PointLight is render.PointLight
+
+
+def test_light_list_model_takes_index_lights_not_points():
+    T = synthetic_transport(image_shape=(6, 8, 3), light_shape=(40,), rank=4, seed=1)
+    model = fit(uniform_random_samples(MatrixRig(T), 10, seed=0), gamma=0.25, truncation=Truncation("relative", 1e-6))
+    img = render.relight(model, render.IndexLight(7, (1.0, 0.0, 1.0)))
+    col = model.columns_at([7])[0]
+    np.testing.assert_allclose(img[..., 0], col[..., 0], rtol=1e-6)
+    assert np.all(img[..., 1] == 0)
+    with pytest.raises(InputError, match="light-index"):
+        render.relight(model, render.PointLight(0.5, 0.5))
+    with pytest.raises(InputError, match="grid of lights"):
+        render.pattern_vector(np.ones((4, 4)), model.light_shape, 3)
