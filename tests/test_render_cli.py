@@ -181,3 +181,20 @@ def test_no_lighting_and_mixed_sequence(files, tmp_path):
     (tmp_path / "s.json").write_text("{}")
     assert_one_line_error(run("render", files / "m.zarr", "--sequence", tmp_path / "s.json", "--light", "0.5,0.5", "-o", tmp_path / "a.mp4"), "alone")
     assert_one_line_error(run("render", files / "m.zarr", "--sequence", tmp_path / "s.json", "-o", tmp_path / "a.mp4"), "keyframes")
+
+
+def test_compare_reads_a_zarr_truth_by_rows(files, tmp_path):
+    from relume.relighting import compare_lighting
+
+    ds = load_dataset(files / "truth.npz")
+    save_dataset(tmp_path / "truth.zarr", ds.T)
+    z = load_dataset(tmp_path / "truth.zarr")
+    model = load_model(files / "m.zarr")
+    L = render.point_lights_vector([render.PointLight(0.2, 0.9, (1.0, 0.3, 0.0))], LIGHTS, 3)
+    a = compare_lighting(model, z.T, L)
+    b = compare_lighting(model, ds.matrix(), L)
+    np.testing.assert_allclose(a.truth, b.truth, rtol=1e-6)
+    assert a.relative_error == pytest.approx(b.relative_error, rel=1e-6)
+    from relume.relighting import dataset_light_sum
+
+    np.testing.assert_allclose(dataset_light_sum(z.T, L, rows_per_read=5), a.truth, rtol=1e-6)

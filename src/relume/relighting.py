@@ -198,8 +198,32 @@ class Comparison:
     relative_error: float
 
 
-def compare_lighting(model, T_flat: np.ndarray, L: np.ndarray) -> Comparison:
-    """Relight ``model`` and the full matrix ``T_flat`` (``(m, n)``) with the same ``(Ch, n)`` lighting.
+def dataset_light_sum(T, L: np.ndarray, *, rows_per_read: int | None = None) -> np.ndarray:
+    """``T · L`` of a dataset array ``(H, W, C) + light_shape`` (ndarray or Zarr), a few image rows at a time.
+
+    Returns
+    -------
+    ndarray of shape (H, W, C), float32
+    """
+    H, W, C = (int(s) for s in T.shape[:3])
+    n = int(np.prod(T.shape[3:]))
+    step = rows_per_read or max(1, (64 << 20) // max(1, W * C * n * 4))
+    out = np.empty((H, W, C), dtype=np.float32)
+    for y in range(0, H, step):
+        block = np.asarray(T[y : y + step], dtype=np.float32)
+        out[y : y + step] = transport_product(block.reshape(-1, n), L, block.shape[:3])
+    return out
+
+
+def compare_lighting(model, T, L: np.ndarray) -> Comparison:
+    """Relight ``model`` and the ground truth ``T`` with the same ``(Ch, n)`` lighting.
+
+    Parameters
+    ----------
+    model : Model
+    T : ndarray or zarr.Array of shape (H, W, C) + light_shape, or ndarray (m, n)
+        The ground truth (a Zarr array is read a few image rows at a time).
+    L : ndarray of shape (Ch, n)
 
     Returns
     -------
@@ -210,7 +234,9 @@ def compare_lighting(model, T_flat: np.ndarray, L: np.ndarray) -> Comparison:
     from .metrics import relative_error
     from .samples import sampled_rows
 
-    truth = transport_product(T_flat, L, model.image_shape)
+    if T.ndim == 2:
+        T = T.reshape(tuple(model.image_shape) + tuple(model.light_shape))
+    truth = dataset_light_sum(T, L)
     relit = relight(model, L)
     err = relative_error(truth.reshape(-1, 1), relit.reshape(-1, 1), sampled_rows=sampled_rows(model.pixels, model.n_channels))
     return Comparison(truth, relit, err)
@@ -266,7 +292,7 @@ def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, expos
             f"--truth {str(dataset_path)!r} must match the model's image {tuple(model.image_shape)} and lights {tuple(model.light_shape)}, "
             f"got {ds.image_shape} and {ds.light_shape}")
     L = lighting_vector(lighting, model.light_shape, model.n_channels)
-    comparison = compare_lighting(model, ds.matrix(), L)
+    comparison = compare_lighting(model, ds.T, L)
     comparison_figure(comparison, out, exposure=exposure, title=Path(str(dataset_path)).name)
     return comparison
 
