@@ -10,12 +10,12 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 
 from .errors import require
-from .render import (IndexLight, PointLight, as_light_batch, index_lights_vector, load_sequence, pattern_vector,
+from .render import (index_lights_vector, load_sequence, pattern_vector,
                      point_lights_vector, relight, transport_product)
 
 #: Models whose columns hold at most this many bytes are loaded whole; larger ones are streamed
