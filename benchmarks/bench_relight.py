@@ -68,26 +68,37 @@ def bench_patterns(args) -> dict:
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
 
-    t_white, all_white = best_of(lambda: render.relight(model, Lw), args.repeat)
-    t_colour, all_colour = best_of(lambda: render.relight(model, Lc), args.repeat)
-
     # The reference: the same shapes as two plain float32 products through the same BLAS.
     fC = model.kernel_columns
     Q = np.ascontiguousarray(model.coefficients[0])
     K = np.empty((model.m, model.n), dtype=np.float32)
     L2 = np.ascontiguousarray(Lw[:, 0].T)  # (n, q)
     out = np.empty((model.m, args.q), dtype=np.float32)
-    t_mc_cn, all1 = best_of(lambda: np.matmul(fC, Q, out=K), args.repeat)
-    t_mn_nq, all2 = best_of(lambda: np.matmul(K, L2, out=out), args.repeat)
+    np.matmul(fC, Q, out=K)  # touch K's pages once, outside the timings
+    # Interleaved, so that the relight and the reference see the same load from other processes;
+    # wall and CPU seconds (all threads of this process), best of `repeat` each.
+    runs = {"white": [], "coloured": [], "mc_cn": [], "mn_nq": []}
+    jobs = {"white": lambda: render.relight(model, Lw), "coloured": lambda: render.relight(model, Lc),
+            "mc_cn": lambda: np.matmul(fC, Q, out=K), "mn_nq": lambda: np.matmul(K, L2, out=out)}
+    for _ in range(args.repeat):
+        for name, job in jobs.items():
+            t, c = time.perf_counter(), time.process_time()
+            job()
+            runs[name].append((time.perf_counter() - t, time.process_time() - c))
     del K
-    reference = t_mc_cn + t_mn_nq
+    wall = {k: min(w for w, _ in v) for k, v in runs.items()}
+    cpu = {k: min(c for _, c in v) for k, v in runs.items()}
+    reference, reference_cpu = wall["mc_cn"] + wall["mn_nq"], cpu["mc_cn"] + cpu["mn_nq"]
+    t_white, t_colour = wall["white"], wall["coloured"]
+    t_mc_cn, t_mn_nq = wall["mc_cn"], wall["mn_nq"]
     return {
         "part": "patterns", "m": model.m, "n": model.n, "c": int(model.lights.size), "r": int(model.pixels.size), "q": args.q,
         "gamma": model.gamma, "threads": os.cpu_count(),
         "relight_white_s": t_white, "relight_coloured_s": t_colour,
         "product_mc_cn_s": t_mc_cn, "product_mn_nq_s": t_mn_nq, "reference_s": reference,
         "ratio_white": t_white / reference, "ratio_coloured": t_colour / reference,
-        "runs": {"white": all_white, "coloured": all_colour, "mc_cn": all1, "mn_nq": all2},
+        "cpu_s": cpu, "ratio_white_cpu": cpu["white"] / reference_cpu, "ratio_coloured_cpu": cpu["coloured"] / reference_cpu,
+        "runs_wall_cpu": runs,
         "factors_MiB": factors / 2**20, "relight_peak_extra_MiB": peak / 2**20,
         "memory_goal_MiB": factors / 2**20 + 256, "peak_total_MiB": (factors + peak) / 2**20,
     }
