@@ -196,9 +196,11 @@ def _ingest_killed_at(path, folder, call, name):
     ingest(Session(path), folder)
 
 
-def check_intact(session):
-    """The session reloads; every data file present is complete and readable."""
+def check_intact(session, before, target):
+    """The session reloads; nothing that was in is lost; every data file is complete and readable."""
     s = Session(session.path)
+    now = set(p.name for p in s.data_dir.glob("batch-*.npz"))
+    assert now in (before, before | {target.name})
     for p in s.data_dir.glob("batch-*.npz"):
         with np.load(p, allow_pickle=False) as z:
             for k in z.files:
@@ -223,6 +225,8 @@ def test_fault_injection_kill_ingest_anywhere(T, sim, calibration_file, tmp_path
         assert (step_s.batch, step_s.kind) == (step.batch, step.kind)
         shutil.rmtree(folder_s)
         shutil.copytree(folder, folder_s)
+        before = set(p.name for p in session.data_dir.glob("batch-*.npz"))
+        target = session.data_file(step.batch, step.kind)
         # Kills at random times during the ingest ...
         for _ in range(12):
             p = ctx.Process(target=_ingest_child, args=(session.path, folder_s))
@@ -230,7 +234,7 @@ def test_fault_injection_kill_ingest_anywhere(T, sim, calibration_file, tmp_path
             time.sleep(rng.uniform(0, 1.2 * duration))
             os.kill(p.pid, signal.SIGKILL)
             p.join()
-            check_intact(session)
+            check_intact(session, before, target)
             trials += 1
         # ... and exactly at each step of the commit: before/after each fsync and the rename.
         for name, calls in (("fsync", 3), ("replace", 2)):
@@ -238,7 +242,7 @@ def test_fault_injection_kill_ingest_anywhere(T, sim, calibration_file, tmp_path
                 p = ctx.Process(target=_ingest_killed_at, args=(session.path, folder_s, call, name))
                 p.start()
                 p.join()
-                check_intact(session)
+                check_intact(session, before, target)
                 trials += 1
         # Whatever happened, ingesting again completes and gives what an uninterrupted ingest gave.
         ingest(Session(session.path), folder_s)

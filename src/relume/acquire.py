@@ -122,7 +122,7 @@ class Acquisition:
     Attributes
     ----------
     samples : Samples
-        Everything captured.
+        Everything captured (rows aligned to the columns when ``align_rows``).
     history : tuple of Iteration
     stopped : {"threshold", "max-samples"}
         Why the loop ended: the rule held, or the budget (or the rig's size) was reached.
@@ -186,6 +186,41 @@ def stopping_statistics(samples: Samples, *, gamma="paper", seed: int = 0) -> St
     r, c = len(samples.pixels), len(samples.lights)
     e_r = float(estimate.rank_factor)
     return StopStatistics(float(estimate.gamma), e_r, e_r / min(r, c), rank_at_energy(fA))
+
+
+def row_scale(samples: Samples) -> np.ndarray:
+    """Per-channel scale ``s_ch`` that brings the rows to the columns' scale on their overlap ``A``.
+
+    ``s_ch = <A_cols, A_rows> / <A_rows, A_rows>`` over channel ``ch``'s entries at sampled pixels
+    and lights: the least-squares fit of the columns' ``A`` by the rows' (section 4: "we scale the
+    sampled columns so that the matrix element values captured by both rows and columns become
+    the same"; we scale the rows, so the columns keep the rig's unit-power units). Exactly 1 for a
+    rig whose rows and columns come from one matrix.
+
+    Returns
+    -------
+    ndarray of shape (C,), float64 (ones for symmetric samples)
+    """
+    C = samples.n_channels
+    if samples.symmetric:
+        return np.ones(C)
+    r = len(samples.pixels)
+    A_cols = samples.intersection.reshape(r, C, -1).astype(np.float64)
+    A_rows = samples.rows.reshape(r, C, -1)[:, :, samples.lights].astype(np.float64)
+    num = np.einsum("rcl,rcl->c", A_cols, A_rows)
+    den = np.einsum("rcl,rcl->c", A_rows, A_rows)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
+
+
+def aligned(samples: Samples) -> Samples:
+    """The samples with rows scaled per channel by :func:`row_scale` (unchanged where it is 1)."""
+    scale = row_scale(samples)
+    if np.all(scale == 1.0):
+        return samples
+    C = samples.n_channels
+    rows = (samples.rows.reshape(len(samples.pixels), C, -1) * scale[None, :, None]).astype(np.float32)
+    return Samples(samples.columns, np.ascontiguousarray(rows.reshape(samples.rows.shape)), samples.pixels,
+                   samples.lights, samples.image_shape, samples.light_shape, samples.symmetric)
 
 
 def merge_samples(old: Samples | None, new: Samples) -> Samples:
@@ -278,7 +313,7 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
             symmetric: bool = False, light_positions: np.ndarray | None = None,
             resume: AcquisitionState | None = None,
             on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
-            fit_model: bool = True) -> Acquisition:
+            fit_model: bool = True, align_rows: bool = True) -> Acquisition:
     """Run the adaptive capture of Figure 3 on a rig, then reconstruct the matrix.
 
     Parameters
@@ -308,6 +343,9 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
         Called after every iteration (progress lines, checkpoints).
     fit_model : bool, keyword-only
         Reconstruct the final model (False: only the samples and history).
+    align_rows : bool, keyword-only
+        Scale the rows per channel to the columns on ``A`` (:func:`row_scale`) before the stopping
+        rule and the fit, as the paper does for its device; a no-op for a rig over one matrix.
 
     Returns
     -------
@@ -352,7 +390,7 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
         capture_time = _CaptureClock(rig)
         samples = capture_batch(capture_time, current, rows=add_rows, cols=add_cols, seed=seed, iteration=iteration,
                                 symmetric=symmetric, light_positions=light_positions)
-        stats = stopping_statistics(samples, gamma=stop_gamma, seed=seed)
+        stats = stopping_statistics(aligned(samples) if align_rows else samples, gamma=stop_gamma, seed=seed)
         record = Iteration(iteration, len(samples.pixels), len(samples.lights), stats.gamma, stats.rank_factor,
                            stats.ratio, stats.rank_fA, time.perf_counter() - t0, capture_time.seconds)
         state = AcquisitionState(samples, state.history + (record,))
@@ -362,8 +400,9 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
             stopped = STOPPED_THRESHOLD
         elif record.rows >= max_rows or record.cols >= max_cols:
             stopped = STOPPED_MAX_SAMPLES
-    model = kernel_nystrom(state.samples, gamma=gamma, seed=seed) if fit_model else None
-    return Acquisition(state.samples, state.history, stopped, model)
+    final = aligned(state.samples) if align_rows else state.samples
+    model = kernel_nystrom(final, gamma=gamma, seed=seed) if fit_model else None
+    return Acquisition(final, state.history, stopped, model)
 
 
 class _CaptureClock:

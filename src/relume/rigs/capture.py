@@ -513,22 +513,19 @@ def _read_npz(path: Path, keys) -> dict:
 
 
 def align_rows_to_columns(columns: np.ndarray, rows: np.ndarray, pixels: np.ndarray, lights: np.ndarray, C: int) -> np.ndarray:
-    """Per-channel scale ``s_ch`` that brings rows to the columns' scale on their overlap ``A``.
-
-    ``s_ch = argmin_s Σ (A_cols - s · A_rows)² = <A_cols, A_rows> / <A_rows, A_rows>`` over the
-    entries of channel ``ch`` at sampled pixels and sampled lights (section 4: "we scale the sampled
-    columns so that the matrix element values captured by both rows and columns become the same").
+    """Per-channel scale that brings rows to the columns' scale on their overlap ``A``
+    (:func:`relume.acquire.row_scale` on these arrays).
 
     Returns
     -------
     ndarray of shape (C,), float64
     """
-    r = len(pixels)
-    A_cols = columns[(pixels[:, None] * C + np.arange(C)).ravel()].reshape(r, C, -1).astype(np.float64)  # (r, C, c)
-    A_rows = rows.reshape(r, C, -1)[:, :, lights].astype(np.float64)
-    num = np.einsum("rcl,rcl->c", A_cols, A_rows)
-    den = np.einsum("rcl,rcl->c", A_rows, A_rows)
-    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
+    from ..acquire import row_scale
+    from ..samples import Samples
+
+    H_W = columns.shape[0] // C
+    s = Samples(columns, rows, np.asarray(pixels, np.int64), np.asarray(lights, np.int64), (1, H_W, C), (rows.shape[1],), False)
+    return row_scale(s)
 
 
 def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], channels: int = 3,

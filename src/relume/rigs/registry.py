@@ -148,11 +148,12 @@ def _open_scene(text: str, spec: str) -> OpenedRig:
             require(options[key].isdigit(), f"rig {spec!r}: {key} must be a non-negative integer, got {options[key]!r}")
             kwargs[key] = int(options[key])
     rig = MitsubaRig(name, **kwargs)
+    _ = rig.image_shape, rig.light_shape  # checks the scene name, size, spp and seed now (no rendering)
     symmetric = bool(getattr(rig, "symmetric", False))
-    positions = getattr(rig, "light_positions", None)
-    positions = positions() if callable(positions) else positions
-    describe = getattr(rig, "description", None)
-    desc = describe() if callable(describe) else (describe if isinstance(describe, dict) else {"scene": name})
+    renderer = getattr(rig, "renderer", None)
+    desc = renderer.description() if hasattr(renderer, "description") else {"scene": name}
+    plane = getattr(renderer, "plane", None)
+    positions = plane.positions() if plane is not None and hasattr(plane, "positions") else None
     return OpenedRig(rig=rig, spec=spec, symmetric=symmetric, light_positions=positions, truth=None, description=desc)
 
 
