@@ -6,6 +6,11 @@ For each sample count: mean eq 15 error of ``kernel-nystrom --gamma auto`` again
 the time auto takes.
 
     python benchmarks/bench_estimators.py DATASET|synthetic [--sweep 50:150:10] [--trials 3] [--paper]
+    python benchmarks/bench_estimators.py DATASET --timing REV [--samples 150]
+
+``--timing REV`` times ``estimate_gamma_holdout`` against the one in git revision REV (loaded from
+``git show REV:src/relume/holdout.py`` into the same process, same samples, runs interleaved, best
+of five) and prints the ratio, the γ scorings each made and the error each reached.
 
 ``synthetic`` is ``relume.synthetic.synthetic_transport`` at 36x48 px, 16x16 lights, rank 12, six
 shadows and 2 % noise (seed 3).
@@ -15,6 +20,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
+import time
+import types
 
 import numpy as np
 
@@ -31,6 +40,41 @@ def synthetic_dataset() -> Dataset:
     return Dataset(T=T, path="synthetic")
 
 
+def holdout_module_at(rev: str):
+    """``relume.holdout`` as it was at git revision ``rev`` (relative imports resolve in today's package)."""
+    src = subprocess.check_output(["git", "show", f"{rev}:src/relume/holdout.py"], text=True)
+    mod = types.ModuleType(f"relume._holdout_{rev}")
+    mod.__package__ = "relume"
+    sys.modules[mod.__name__] = mod  # dataclasses look their module up
+    exec(compile(src, f"holdout.py@{rev}", "exec"), mod.__dict__)
+    return mod
+
+
+def timing(ds, rev: str, S: int, seeds=(0, 1, 2)) -> None:
+    from relume import holdout
+    from relume.linalg import Truncation
+    from relume.metrics import model_relative_error
+    from relume.nystrom import fit
+    from relume.rigs import MatrixRig
+    from relume.sampling import uniform_random_samples
+
+    old = holdout_module_at(rev)
+    rig, truth = MatrixRig(ds.T), ds.matrix()
+    print(f"{'seed':>4} {'old s':>7} {'new s':>7} {'ratio':>6} {'old evals':>9} {'new evals':>9} {'old err':>8} {'new err':>8}")
+    for seed in seeds:
+        s = uniform_random_samples(rig, S, seed=seed)
+        best = {"old": np.inf, "new": np.inf}
+        est = {}
+        for _ in range(5):
+            for name, mod in (("old", old), ("new", holdout)):
+                t0 = time.perf_counter()
+                est[name] = mod.estimate_gamma_holdout(s, seed=seed)
+                best[name] = min(best[name], time.perf_counter() - t0)
+        err = {k: model_relative_error(fit(s, gamma=e.gamma, truncation=Truncation.parse(e.truncation)), truth) for k, e in est.items()}
+        print(f"{seed:>4} {best['old']:>7.2f} {best['new']:>7.2f} {best['old'] / best['new']:>6.2f} "
+              f"{est['old'].evaluations:>9} {est['new'].evaluations:>9} {err['old']:>8.4f} {err['new']:>8.4f}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dataset")
@@ -38,8 +82,13 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--paper", action="store_true", help="Also run --gamma paper.")
     ap.add_argument("--json", dest="json_out", help="Write the raw results here.")
+    ap.add_argument("--timing", metavar="REV", help="Time auto against holdout.py at git revision REV.")
+    ap.add_argument("--samples", type=int, default=150, help="S for --timing.")
     args = ap.parse_args()
     ds = synthetic_dataset() if args.dataset == "synthetic" else load_dataset(args.dataset)
+    if args.timing:
+        timing(ds, args.timing, args.samples)
+        return
     counts = parse_sweep(args.sweep)
     auto = evaluate_sweep(ds, counts, methods=["kernel-nystrom", "nystrom"], trials=args.trials)["results"]
     paper = evaluate_sweep(ds, counts, methods=["kernel-nystrom"], gamma="paper", trials=args.trials)["results"] if args.paper else []

@@ -58,9 +58,10 @@ EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 4.0)
 CUTOFF_TOLERANCE = 0.02
 
 #: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
-#: cost independent of the image size. The error is a mean over rows, and 6000 rows (2000 RGB
-#: pixels) give it to about 2 %, well under the noise of which lights were sampled.
-HOLDOUT_MAX_ROWS = 6000
+#: cost independent of the image size (scoring them dominates each fold's cost). The error is a
+#: mean over rows: 3000 rows (1000 RGB pixels) give it to a few per cent, already more pixels than
+#: the rows side sees (the r sampled ones), and well under the noise of which lights were sampled.
+HOLDOUT_MAX_ROWS = 3000
 
 #: The interval searched by the held-out γ estimator. Beyond it, f⁻¹ = x^{1/γ} turns float32
 #: round-off into visible error (γ = 0.01 raises to the 100th power) or flattens the kernel.
