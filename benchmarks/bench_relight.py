@@ -4,6 +4,7 @@ peak memory against the factors, the interactive point light, and the paper's sc
     .venv/bin/python benchmarks/bench_relight.py patterns [--gamma 0.4] [--repeat 3]
     .venv/bin/python benchmarks/bench_relight.py point [--gamma 0.4]
     .venv/bin/python benchmarks/bench_relight.py paper [--store /tmp/relume-paper.zarr] [--windows 4]
+    .venv/bin/python benchmarks/bench_relight.py window [--store ...] [--window-blocks 2]
     .venv/bin/python benchmarks/bench_relight.py profile [--gamma 0.4]
     .venv/bin/python benchmarks/bench_relight.py interp [--dataset /work/shared/data/dev.npz]
 
@@ -315,9 +316,41 @@ def bench_paper(args) -> dict:
     }
 
 
+def bench_window(args) -> dict:
+    """One paper-scale window in this process, single-threaded: setup (read C, R rows; the engine folds Q) and compute."""
+    from threadpoolctl import threadpool_limits
+
+    from relume import render
+    from relume.outofcore import open_stored_model, window_model
+
+    path = Path(args.store)
+    if not path.exists():
+        write_paper_store(path, gamma=args.gamma)
+    source = open_stored_model(path)
+    L = np.random.default_rng(2).random((1, 1, source.n)).astype(np.float32)
+    block_rows = render.block_rows_for(source.n, 3)
+    rows = args.window_blocks * block_rows
+    with threadpool_limits(limits=1, user_api="blas"):
+        t, c = time.perf_counter(), time.process_time()
+        model = window_model(source, 0, rows)
+        model.block(0, 0)  # the engine's cached f(C) and folded Q of this window model
+        setup = (time.perf_counter() - t, time.process_time() - c)
+        out = np.empty((rows, 1), dtype=np.float32)
+        t, c = time.perf_counter(), time.process_time()
+        render.relight_rows(model, L, out, block_rows=block_rows, workers=1)
+        compute = (time.perf_counter() - t, time.process_time() - c)
+    tiles = args.window_blocks * math.ceil(source.n / render.light_tile_size(block_rows))
+    ref = _worker_reference_gflops(rows=block_rows, c=source.lights.size, lights=render.light_tile_size(block_rows))
+    flop = 2.0 * rows * source.lights.size * source.n
+    return {"part": "window", "rows": rows, "block_rows": block_rows, "tiles": tiles,
+            "setup_wall_s": setup[0], "setup_cpu_s": setup[1], "compute_wall_s": compute[0], "compute_cpu_s": compute[1],
+            "cpu_ms_per_tile": compute[1] / tiles * 1e3, "gflops_cpu": flop / compute[1] / 1e9,
+            "reference_tile_gflops_cpu": ref, "ratio_cpu_to_plain_tile_products": ref / (flop / compute[1] / 1e9)}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("part", choices=["patterns", "point", "paper", "interp", "profile"])
+    p.add_argument("part", choices=["patterns", "point", "paper", "interp", "profile", "window"])
     p.add_argument("--dataset", default="/work/shared/data/dev.npz", help="Rendered dataset for the interp part.")
     p.add_argument("--gamma", type=float, default=0.4, help="Kernel exponent of the synthetic model (1/γ = 2.5: a general power).")
     p.add_argument("--q", type=int, default=16)
@@ -327,7 +360,7 @@ def main() -> None:
     p.add_argument("--window-blocks", type=int, default=2, help="Blocks of rows per window (task).")
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args()
-    record = {"patterns": bench_patterns, "point": bench_point, "paper": bench_paper, "interp": bench_interp, "profile": bench_profile}[args.part](args)
+    record = {"patterns": bench_patterns, "point": bench_point, "paper": bench_paper, "interp": bench_interp, "profile": bench_profile, "window": bench_window}[args.part](args)
     print(json.dumps(record))
 
 
