@@ -20,11 +20,10 @@ from relume.nystrom import fit
 from relume.rigs import MatrixRig
 from relume.sampling import uniform_random_samples
 from relume.store import load_dataset
-from relume.synthetic import synthetic_transport
 
 RULES = [Truncation("relative", v) for v in (1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1)] + [
     Truncation("energy", v) for v in (0.999, 0.9999, 0.99999)
-] + [Truncation("noise", v) for v in (0.5, 1.0, 2.0)]
+] + [Truncation("noise", v) for v in (0.5, 1.0, 2.0)] + [Truncation("holdout", 10)]
 
 
 def table(rig, truth, counts, trials, label):
@@ -59,8 +58,10 @@ def main():
     args = ap.parse_args()
     ds = load_dataset(args.dataset)
     table(MatrixRig(ds.T), ds.matrix(), (40, 70, 100, 150), args.trials, f"rendered: {args.dataset}")
-    T = synthetic_transport(image_shape=(24, 32, 3), light_shape=(16, 16), rank=8, noise=0.0, seed=1)
-    table(MatrixRig(T), T.reshape(24 * 32 * 3, -1), (20, 40, 80), args.trials, "noise-free synthetic x^(1/0.25), rank 8")
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 1, (24 * 32 * 3, 8)) @ rng.uniform(0, 1, (8, 256))
+    T = ((X / X.max()) ** 4).astype(np.float32).reshape(24, 32, 3, 16, 16)
+    table(MatrixRig(T), T.reshape(24 * 32 * 3, -1), (20, 40, 80), args.trials, "noise-free synthetic X^(1/0.25), X rank 8")
 
 
 if __name__ == "__main__":
