@@ -28,7 +28,7 @@ from .errors import InputError, require
 from .kernel import check_gamma, inverse_kernel_map, kernel_map, sample_scale
 from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
 from .holdout import select_truncation
-from .samples import Samples, sampled_rows, symmetric_rows
+from .samples import Samples, TransportShape, sampled_rows, symmetric_rows
 
 #: Rows of the flat matrix per block in blockwise products: 256 rows x 4096 lights of float32 is
 #: 4 MiB, a block that stays in cache between the product and the inverse kernel map.
@@ -36,7 +36,7 @@ BLOCK_ROWS = 256
 
 
 @dataclass(frozen=True)
-class Model:
+class Model(TransportShape):
     """A reconstructed light transport matrix, held as factors (never as ``m x n``).
 
     ``T ≈ f⁻¹(f(C) · Q)`` with sampled entries as measured: rows at sampled pixels are ``R``,
@@ -78,20 +78,6 @@ class Model:
     rank: int = 0
     truncation: str = str(DEFAULT_TRUNCATION)
     info: dict = field(default_factory=dict, compare=False)
-
-    # ---- shapes -------------------------------------------------------------------------
-    @property
-    def m(self) -> int:
-        H, W, C = self.image_shape
-        return H * W * C
-
-    @property
-    def n(self) -> int:
-        return int(np.prod(self.light_shape))
-
-    @property
-    def n_channels(self) -> int:
-        return int(self.image_shape[2])
 
     # ---- derived factors (computed once, on first use) -----------------------------------
     @cached_property

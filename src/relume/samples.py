@@ -24,8 +24,34 @@ def sampled_rows(pixels: np.ndarray, n_channels: int) -> np.ndarray:
     return (pixels[:, None] * n_channels + np.arange(n_channels)).ravel()
 
 
+class TransportShape:
+    """The flat matrix's sizes from ``image_shape`` ``(H, W, C)`` and ``light_shape``.
+
+    A mixin for values that carry both shapes (:class:`Samples`, :class:`~relume.nystrom.Model`).
+    """
+
+    image_shape: tuple[int, int, int]
+    light_shape: tuple[int, ...]
+
+    @property
+    def m(self) -> int:
+        """Rows of the flat matrix, ``H·W·C``."""
+        H, W, C = self.image_shape
+        return H * W * C
+
+    @property
+    def n(self) -> int:
+        """Lights, ``prod(light_shape)``."""
+        return int(np.prod(self.light_shape))
+
+    @property
+    def n_channels(self) -> int:
+        """``C``."""
+        return int(self.image_shape[2])
+
+
 @dataclass(frozen=True)
-class Samples:
+class Samples(TransportShape):
     """What a capture measured: sampled columns and rows of the flat transport matrix.
 
     Attributes
@@ -52,19 +78,6 @@ class Samples:
     image_shape: tuple[int, int, int]
     light_shape: tuple[int, ...]
     symmetric: bool = False
-
-    @property
-    def m(self) -> int:
-        H, W, C = self.image_shape
-        return H * W * C
-
-    @property
-    def n(self) -> int:
-        return int(np.prod(self.light_shape))
-
-    @property
-    def n_channels(self) -> int:
-        return int(self.image_shape[2])
 
     @property
     def row_index(self) -> np.ndarray:
