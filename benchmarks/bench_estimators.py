@@ -10,7 +10,7 @@ the time auto takes.
 
 ``--timing REV`` times ``estimate_gamma_holdout`` against the one in git revision REV (loaded from
 ``git show REV:src/relume/holdout.py`` into the same process, same samples, runs interleaved, best
-of five) and prints the ratio, the γ scorings each made and the error each reached.
+of three) and prints the ratio, the γ scorings each made and the error each reached.
 
 ``synthetic`` is ``relume.synthetic.synthetic_transport`` at 36x48 px, 16x16 lights, rank 12, six
 shadows and 2 % noise (seed 3).
@@ -50,7 +50,7 @@ def holdout_module_at(rev: str):
     return mod
 
 
-def timing(ds, rev: str, S: int, seeds=(0, 1, 2)) -> None:
+def timing(ds, rev: str, S: int, seeds=(0, 1)) -> None:
     from relume import holdout
     from relume.linalg import Truncation
     from relume.metrics import model_relative_error
@@ -65,7 +65,7 @@ def timing(ds, rev: str, S: int, seeds=(0, 1, 2)) -> None:
         s = uniform_random_samples(rig, S, seed=seed)
         best = {"old": np.inf, "new": np.inf}
         est = {}
-        for _ in range(5):
+        for _ in range(3):
             for name, mod in (("old", old), ("new", holdout)):
                 t0 = time.perf_counter()
                 est[name] = mod.estimate_gamma_holdout(s, seed=seed)

@@ -1,9 +1,11 @@
 """Sample choice: uniform random (section 5.1), the paper's (uniform lights, k-means pixels) and
 volume-maximising (pivoted QR on the kernel-mapped f(R), f(C)), in batches of 10 like Figure 3.
 
-For each strategy and sample count: eq 15 error of kernel Nyström (``--gamma auto``), its held-out
-estimate over the true error, and the best any method could do with those lights (the projection
-of the missing columns onto the span of the sampled ones, all pixels known).
+For each strategy and sample count: eq 15 error of kernel Nyström (``--gamma auto``), the error
+over the whole matrix (sampled entries exact; eq 15 leaves out the sampled rows, so a strategy
+that samples the hardest pixels would flatter itself on eq 15 alone), its held-out estimate over
+the true error, and the best any method could do with those lights (the projection of the
+missing columns onto the span of the sampled ones, all pixels known).
 
     python benchmarks/bench_sampling_volume.py DATASET [--counts 50,100,150] [--seeds 2]
 """
@@ -71,17 +73,18 @@ def main():
     rig, truth = MatrixRig(ds.T), ds.matrix()
     counts = [int(c) for c in args.counts.split(",")]
     print(f"{args.dataset}: mean over {args.seeds} seeds")
-    print(f"{'strategy':>8} {'S':>4} {'error':>8} {'est/true':>14} {'projection':>10} {'gamma':>6}")
+    print(f"{'strategy':>8} {'S':>4} {'error':>8} {'whole':>8} {'est/true':>14} {'projection':>10} {'gamma':>6}")
     for strategy in ("random", "paper", "volume"):
         per = {S: [] for S in counts}
         for seed in range(args.seeds):
             for S, s in run(rig, truth, counts, strategy, seed).items():
                 model = kernel_nystrom(s, gamma="auto", seed=seed)
                 e = model_relative_error(model, truth)
-                per[S].append((e, model.info["estimated_error"] / e, projection_error(truth, s.lights, s.row_index), model.gamma))
+                full = float(np.linalg.norm(model.matrix() - truth) / np.linalg.norm(truth))
+                per[S].append((e, model.info["estimated_error"] / e, projection_error(truth, s.lights, s.row_index), model.gamma, full))
         for S in counts:
             a = np.array(per[S])
-            print(f"{strategy:>8} {S:>4} {a[:, 0].mean():>8.4f} {a[:, 1].min():>6.3f}-{a[:, 1].max():<7.3f} {a[:, 2].mean():>10.4f} {np.median(a[:, 3]):>6.3f}", flush=True)
+            print(f"{strategy:>8} {S:>4} {a[:, 0].mean():>8.4f} {a[:, 4].mean():>8.4f} {a[:, 1].min():>6.3f}-{a[:, 1].max():<7.3f} {a[:, 2].mean():>10.4f} {np.median(a[:, 3]):>6.3f}", flush=True)
 
 
 if __name__ == "__main__":
