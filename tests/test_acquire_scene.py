@@ -37,3 +37,22 @@ def test_scene_spec_errors():
         res = runner.invoke(app, ["acquire", "--rig", spec, "-o", "unused.zarr"])
         assert res.exit_code == 2, res.output
         assert needle in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not __import__("os").environ.get("RELUME_SLOW"), reason="renders 104 images (~30 s of CPU); set RELUME_SLOW=1")
+def test_scene_rows_by_reciprocity_match_the_ground_truth_as_a_dataset(tmp_path):
+    """The issue's check: acquiring a scene through its rows by reciprocity, measured against its
+    brute-force ground truth, is within 1.5x + 0.02 of acquiring that ground truth as a dataset with
+    the same settings (measured: 0.271 vs 0.197 at this size, docs/acquisition.md)."""
+    runner = CliRunner()
+    gt = tmp_path / "gt.npz"
+    res = runner.invoke(app, ["scene", "render", "shadow", "--lights", "8x8", "--size", "24x18", "--spp", "16", "-o", str(gt)])
+    assert res.exit_code == 0, res.output
+    errors = []
+    for spec in ("scene:shadow,lights=8x8,size=24x18,spp=16", f"dataset:{gt}"):
+        res = runner.invoke(app, ["acquire", "--rig", spec, "--truth", str(gt), "--batch", "5", "--max-samples", "20",
+                                  "--gamma", "paper", "-o", str(tmp_path / "m.zarr"), "--json"])
+        assert res.exit_code == 0, res.output
+        errors.append(json.loads(res.stdout)["relative_error"])
+    scene_error, dataset_error = errors
+    assert scene_error <= 1.5 * dataset_error + 0.02, errors
