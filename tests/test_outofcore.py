@@ -83,7 +83,7 @@ CHILD = textwrap.dedent("""
     except MemoryError:
         print("DENSE-REFUSED")
     L = np.load(sys.argv[2])
-    np.save(sys.argv[3], outofcore.relight_stored(src, L, window_rows=4096))
+    np.save(sys.argv[3], outofcore.relight_stored(src, L, window_rows=4096, workers=2))
 """)
 
 
@@ -98,8 +98,9 @@ def test_streamed_relight_under_a_memory_limit_far_below_the_dense_matrix(tmp_pa
     np.save(tmp_path / "L.npy", L)
     script = tmp_path / "child.py"
     script.write_text(CHILD.format(limit=LIMIT_MIB))
-    # Two malloc arenas: glibc reserves 64 MiB of address space per thread arena otherwise.
-    env = dict(os.environ, MALLOC_ARENA_MAX="2")
+    # Address space, not memory, is limited: keep what threads reserve independent of the core count
+    # (glibc reserves 64 MiB per malloc arena, OpenBLAS a buffer per thread).
+    env = dict(os.environ, MALLOC_ARENA_MAX="2", OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     proc = subprocess.run([sys.executable, str(script), str(tmp_path / "big.zarr"), str(tmp_path / "L.npy"), str(tmp_path / "out.npy")],
                           capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
