@@ -98,7 +98,7 @@ class Model(TransportShape):
             return self.coefficients, 1.0
         log_fold = self.gamma * np.log(self.scale)
         if abs(log_fold) < 60.0:  # e^60 ~ 1e26: far inside float32's range either way
-            return (self.coefficients * np.float32(np.exp(log_fold))).astype(np.float32), 1.0
+            return self.coefficients * np.float32(np.exp(log_fold)), 1.0
         return self.coefficients, self.scale
 
     @cached_property
