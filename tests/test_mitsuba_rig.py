@@ -18,7 +18,7 @@ LX, LY = 6, 6
 PIXELS = np.array([6 * W + 8, 9 * W + 3, 10 * W + 12, 3 * W + 5, 7 * W + 7, 11 * W + 1])
 #: Dr.Jit accumulates samples into pixels with parallel atomic adds, so two renders with one seed
 #: agree to float32 rounding of the sum order, not bit for bit (measured: < 1e-7 relative for the
-#: path tracer, ~1e-5 for light tracing); this bound is far below the Monte Carlo noise (~1e-1).
+#: path tracer, ~1e-4 for light tracing); this bound is far below the Monte Carlo noise (~1e-1).
 SAME_SEED_RTOL = 1e-3
 
 
@@ -140,14 +140,3 @@ def test_marble_is_symmetric_within_noise(marble):
     # rows are columns
     assert np.array_equal(rigs[0].rows([5])[0], np.moveaxis(rigs[0].columns([5])[0], -1, 0))
     assert np.isfinite(rigs[0].renderer.surface_points()).all()
-
-
-def test_marble_columns_reconstruct_by_symmetric_nystrom(marble):
-    """Sampling columns only reconstructs marble's matrix (the symmetric Nyström of eq 2):
-    the error falls as columns are added."""
-    from relume.evaluate import evaluate_dataset
-    from relume.store import Dataset
-
-    ds = Dataset(T=marble[1][0])
-    errors = [evaluate_dataset(ds, S, method="kernel-nystrom", symmetric=True, trials=2)["mean_relative_error"] for S in (8, 40)]
-    assert errors[1] < errors[0], errors

@@ -42,8 +42,11 @@ class RenderJob:
                              independent_noise=self.independent_noise)
 
     def key(self) -> dict:
+        from .library import get_scene, scene_version
+
         d = asdict(self)
         d["size"], d["lights"], d["format"] = list(self.size), list(self.lights), FORMAT
+        d["scene_version"] = scene_version(get_scene(self.scene))
         return d
 
 

@@ -45,6 +45,10 @@ class SceneSpec:
         What each estimator captures and leaves out.
     symmetric : bool
         Lights are laser spots on the surface points the pixels see (``light_shape == (H, W)``).
+    glass_view_integrator : dict, optional
+        A second column estimator for the pixels that see a delta (glass) surface first: the
+        column is ``(1 - m)·column_integrator + m·glass_view_integrator`` with ``m`` the pixel's
+        glass coverage (``caustic``: the light tracer cannot reach the camera through glass).
     """
 
     name: str
@@ -57,9 +61,12 @@ class SceneSpec:
     row_estimator: str
     symmetric: bool = False
     tags: tuple[str, ...] = field(default_factory=tuple)
+    glass_view_integrator: dict | None = None
 
 
 FRONT = Camera(origin=(0.0, 1.0, 3.4), target=(0.0, 0.45, 0.0), fov=38.0)
+#: Higher and steeper, for the floor's shadows (still below the plane and not seeing it).
+ABOVE = Camera(origin=(0.0, 1.6, 2.6), target=(0.0, 0.1, 0.0), fov=40.0)
 
 
 def _rgb(v):
@@ -122,10 +129,11 @@ def interreflection_content(mi) -> dict:
 
 
 def caustic_content(mi) -> dict:
-    """Glass spheres and a glass slab focusing light onto a diffuse floor."""
+    """Glass spheres and a glass puck focusing light onto a diffuse floor, before a back wall."""
     T = mi.ScalarTransform4f
     return {
         "floor": _floor(mi, 0.7),
+        "back": _box(mi, (0.0, 1.0, -1.01), (1.6, 1.0, 0.01), _diffuse(0.6)),
         "lens": _sphere((-0.4, 0.55, 0.0), 0.3, GLASS),
         "bead": _sphere((0.45, 0.4, -0.2), 0.2, GLASS),
         "puck": {"type": "cylinder", "radius": 0.22, "p0": [0.15, 0.5, 0.5], "p1": [0.15, 0.62, 0.5], "bsdf": GLASS},
@@ -189,7 +197,7 @@ def _add(spec: SceneSpec) -> None:
 
 _add(SceneSpec(
     name="shadow", summary="fine occluders (a grille of bars, thin posts) casting detailed shadows on a white floor",
-    content=shadow_content, camera=FRONT,
+    content=shadow_content, camera=ABOVE,
     column_integrator={"type": "path", "max_depth": 3, "rr_depth": 3},
     row_integrator={"type": "ptracer", "max_depth": 4, "rr_depth": 4},
     column_estimator=_NO_DELTA_COLUMN.format(d=3) + " (direct light and one bounce)",
@@ -205,11 +213,16 @@ _add(SceneSpec(
     name="caustic", summary="glass spheres and a glass puck focusing light into caustics on a diffuse floor",
     content=caustic_content, camera=FRONT,
     column_integrator={"type": "ptracer", "max_depth": 8, "rr_depth": 8},
+    glass_view_integrator={"type": "path", "max_depth": 8, "rr_depth": 8},
     row_integrator={"type": "ptracer", "max_depth": 9, "rr_depth": 9},
-    column_estimator=("light tracer (ptracer) from the dot, connected to the camera at every non-delta vertex: caustics and "
-                      "diffuse paths are captured; paths whose last bounce before the camera is on glass (the glass seen "
-                      "directly, and what is seen through or mirrored in it) are left out, so the glass looks black"),
-    row_estimator=_PTRACER_ROW + "; so rows hold the glass-seen paths that columns leave out", tags=("caustic",)))
+    column_estimator=("a mix by pixel: where the pixel sees a diffuse surface first, the light tracer (ptracer) from the "
+                      "dot, connected to the camera at every non-delta vertex (caustics and diffuse paths); where it sees "
+                      "glass first, the path tracer with next-event estimation (what is seen through and mirrored in the "
+                      "glass, lit directly or after diffuse bounces), blended by the pixel's glass coverage (4x4 rays). "
+                      "Left out: caustics seen through glass (dot -> glass -> diffuse -> glass -> camera), which the path "
+                      "tracer reaches only by rare BSDF hits of the tiny dot"),
+    row_estimator=_PTRACER_ROW + "; so rows also hold the caustics seen through glass that columns leave out",
+    tags=("caustic",)))
 _add(SceneSpec(
     name="general", summary="glossy gold, glass, diffuse objects on a checkerboard and a cube of fog",
     content=general_content, camera=FRONT,
@@ -230,6 +243,17 @@ _add(SceneSpec(
                       "depth 48; no Fresnel (the skin is a Lambertian transmitter)"),
     row_estimator="rows are columns: with Lambertian coupling on both ends T is symmetric by reciprocity",
     symmetric=True, tags=("subsurface",)))
+
+
+def scene_version(spec: SceneSpec) -> str:
+    """A short hash of everything that defines a scene's renders (geometry code, camera,
+    integrators), so cached ground truth of an older version of a scene is not reused."""
+    import hashlib
+    import inspect
+
+    text = "|".join([inspect.getsource(spec.content), repr(spec.camera), repr(spec.column_integrator),
+                     repr(spec.row_integrator), repr(spec.glass_view_integrator)])
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 def get_scene(name: str) -> SceneSpec:

@@ -62,6 +62,8 @@ DUAL_CAMERA_DISTANCE = 1.0
 #: offset only: far below a mean free path, 1/8, and clear of the face for ray intersection).
 MARBLE_TOP = 0.0
 MARBLE_SPOT_DEPTH = 1e-4
+#: Rays per pixel side when measuring which pixels see glass first (caustic's mixed estimator).
+GLASS_COVERAGE_RAYS = 4
 #: The largest image accepted along each axis.
 MAX_IMAGE_SIDE = 8192
 
@@ -110,6 +112,7 @@ class SceneRenderer:
     independent_noise: bool = False
     _col: object = field(default=None, init=False, repr=False)
     _dual: object = field(default=None, init=False, repr=False)
+    _glass: object = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         self.spec: SceneSpec = get_scene(self.scene)
@@ -232,7 +235,36 @@ class SceneRenderer:
             mi = mitsuba()
             scene = mi.load_dict(self.column_scene_dict())
             self._col = (scene, mi.traverse(scene))
+            if self.spec.glass_view_integrator is not None:
+                self._glass = (mi.load_dict(dict(self.spec.glass_view_integrator)), self.glass_coverage(scene))
         return self._col
+
+    def glass_coverage(self, scene=None) -> np.ndarray:
+        """Fraction of each pixel whose first hit is a delta (glass or mirror) surface, ``(H, W, 1)``.
+
+        Measured with ``GLASS_COVERAGE_RAYS²`` stratified rays per pixel.
+        """
+        mi = mitsuba()
+        scene = scene if scene is not None else self._column_scene()[0]
+        H, W, _ = self.image_shape
+        k = GLASS_COVERAGE_RAYS
+        sub = (np.arange(k) + 0.5) / k
+        u = ((np.arange(W)[:, None] + sub[None, :]).ravel()) / W  # (W·k,)
+        v = ((np.arange(H)[:, None] + sub[None, :]).ravel()) / H  # (H·k,)
+        U, V = (a.ravel() for a in np.meshgrid(u, v))  # rows of the supersampled film
+        sensor = scene.sensors()[0]
+        if mi.variant().startswith("scalar"):
+            delta = np.zeros(U.size, bool)
+            for i in range(U.size):
+                ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U[i], V[i]), mi.Point2f(0.5, 0.5))
+                si = scene.ray_intersect(ray)
+                delta[i] = bool(si.is_valid()) and mi.has_flag(si.bsdf().flags(), mi.BSDFFlags.Delta)
+        else:
+            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U, V), mi.Point2f(0.5, 0.5))
+            si = scene.ray_intersect(ray)
+            flags = si.bsdf().flags()
+            delta = np.array(si.is_valid() & mi.has_flag(flags, mi.BSDFFlags.Delta)).astype(bool)
+        return delta.reshape(H, k, W, k).mean(axis=(1, 3))[..., None].astype(np.float32)
 
     def _dual_scene(self):
         if self._dual is None:
@@ -256,8 +288,18 @@ class SceneRenderer:
         scene, params = self._column_scene()
         params["dot.to_world"] = self._dot_transform(light)
         params.update()
-        img = mi.render(scene, spp=int(self.spp), seed=self._seed(int(light)))
-        return _finite_nonneg(np.asarray(img, dtype=np.float32)[..., :3])
+        return self._render_image(scene, self._seed(int(light)))
+
+    def _render_image(self, scene, seed: int) -> np.ndarray:
+        """One camera image of a column scene, ``(H, W, 3)``, mixing estimators where the scene says."""
+        mi = mitsuba()
+        self._column_scene()  # the glass mix, if any, is set up with the column scene
+        img = _finite_nonneg(np.asarray(mi.render(scene, spp=int(self.spp), seed=seed), dtype=np.float32)[..., :3])
+        if self._glass is not None:  # pixels that see glass: the path tracer (SceneSpec.glass_view_integrator)
+            integrator, m = self._glass
+            through = np.asarray(mi.render(scene, integrator=integrator, spp=int(self.spp), seed=seed), dtype=np.float32)
+            img = (1 - m) * img + m * _finite_nonneg(through[..., :3])
+        return img
 
     def row(self, pixel: int) -> np.ndarray:
         """Pixel ``pixel``'s response to every light, ``(3,) + light_shape`` float32."""
@@ -299,9 +341,9 @@ class SceneRenderer:
         """Images under all lights at once and under the centre light, each ``(H, W, 3)``."""
         mi = mitsuba()
         scene = mi.load_dict(self.column_scene_dict(all_lights=True))
-        everything = np.asarray(mi.render(scene, spp=int(self.spp), seed=int(self.seed)), np.float32)[..., :3]
+        everything = self._render_image(scene, int(self.seed))
         ly, lx = self.plane.ly // 2, self.plane.lx // 2
-        return _finite_nonneg(everything), self.column(ly * self.plane.lx + lx)
+        return everything, self.column(ly * self.plane.lx + lx)
 
 
 def _black():
