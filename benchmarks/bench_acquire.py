@@ -10,7 +10,7 @@ Figure 3 runs with the paper's rule (batches of 10 + 10, ε = 0.05) and is then 
 paper's γ (eq 12-14) and with the held-out γ ("auto") at the stopping point; eq 15 is measured
 against the full matrix. Prints one JSON object per dataset on stdout and a table on stderr.
 
-``--kmeans`` times the pixel selection on a million pixels (10 and 150 sampled lights, 3 channels),
+``--kmeans`` (alone: only this) times the pixel selection on a million pixels (10 and 150 sampled lights, 3 channels),
 against a reference in the same process: one float32 product of the pixel features with 150
 centres (the assignment step k-means repeats).
 """
@@ -109,7 +109,8 @@ def main(argv=None):
     ap.add_argument("--max-samples", type=int, default=150)
     ap.add_argument("--kmeans", action="store_true")
     args = ap.parse_args(argv)
-    for name, T, symmetric in datasets(args.datasets):
+    studies = [] if (args.kmeans and not args.datasets) else datasets(args.datasets)
+    for name, T, symmetric in studies:
         rec = study(name, T, symmetric, max_samples=args.max_samples)
         print(json.dumps(rec), flush=True)
         best = min(rec["curve"], key=lambda p: p["relative_error_paper_gamma"])
