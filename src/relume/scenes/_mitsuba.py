@@ -50,7 +50,12 @@ def mitsuba(*, quiet: bool = False):
             mi.set_variant(variant)
         _chosen = variant
         if not quiet:
-            reason = f"libLLVM at {os.environ.get('DRJIT_LIBLLVM_PATH')}" if variant.startswith("llvm") else "no libLLVM 19"
+            if os.environ.get("RELUME_MITSUBA_VARIANT"):
+                reason = "RELUME_MITSUBA_VARIANT"
+            elif variant.startswith("llvm"):
+                reason = f"libLLVM at {os.environ.get('DRJIT_LIBLLVM_PATH')}"
+            else:
+                reason = "no libLLVM 19"
             print(f"relume: mitsuba {mi.__version__} variant {variant} ({reason})", file=sys.stderr)
     return mi
 
