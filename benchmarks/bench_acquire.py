@@ -10,6 +10,10 @@ Figure 3 runs with the paper's rule (batches of 10 + 10, ε = 0.05) and is then 
 paper's γ (eq 12-14) and with the held-out γ ("auto") at the stopping point; eq 15 is measured
 against the full matrix. Prints one JSON object per dataset on stdout and a table on stderr.
 
+``--capture DATASET...`` runs a capture session on a simulated physical rig over each dataset
+(:mod:`relume.rigs.capture_sim`) and compares its eq 15 error with acquiring the dataset directly
+with the same counts.
+
 ``--kmeans`` (alone: only this) times the pixel selection on a million pixels (10 and 150 sampled lights, 3 channels),
 against a reference in the same process: one float32 product of the pixel features with 150
 centres (the assignment step k-means repeats).
@@ -103,12 +107,56 @@ def bench_kmeans():
     return out
 
 
+def simulated_capture(path, *, seed=0):
+    """A capture session on a simulated physical rig over a dataset, against acquiring the dataset."""
+    import tempfile
+
+    from relume.metrics import model_relative_error
+    from relume.modelstore import load_model
+    from relume.rigs.capture import finish, ingest, init_session, plan, save_calibration
+    from relume.rigs.capture_sim import SimulatedCapture
+
+    T = np.asarray(load_dataset(path).T)
+    H, W, C, Ly, Lx = T.shape
+    sim = SimulatedCapture(T, seed=seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        save_calibration(tmp / "cal.npz", sim.calibration())
+        session = init_session(tmp / "s", image=(W, H), lights=(Lx, Ly), calibration=str(tmp / "cal.npz"), seed=seed)
+        while True:
+            step, folder = plan(session)
+            if folder is None:
+                break
+            sim.capture(folder)
+            ingest(session, folder)
+        rec = finish(session, tmp / "m.zarr", gamma="paper")
+        truth = T.reshape(-1, Lx * Ly)
+        s = session.samples()
+        col_err = np.median(np.abs(s.columns / np.maximum(truth[:, s.lights], 1e-30) - 1)[truth[:, s.lights] > 0.05 * truth.max()])
+        row_err = np.median(np.abs(s.rows / np.maximum(truth[s.row_index], 1e-30) - 1)[truth[s.row_index] > 0.05 * truth.max()])
+        error = model_relative_error(load_model(tmp / "m.zarr"), truth)
+    direct = acquire(MatrixRig(T), gamma="paper", seed=seed, max_samples=rec["cols"], eps=1e-9)
+    return {"dataset": str(path), "stopped": rec["stopped"], "rows": rec["rows"], "cols": rec["cols"],
+            "relative_error_session": error, "relative_error_dataset": model_relative_error(direct.model, truth),
+            "median_column_deviation": float(col_err), "median_row_deviation": float(row_err)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("datasets", nargs="*")
     ap.add_argument("--max-samples", type=int, default=150)
     ap.add_argument("--kmeans", action="store_true")
+    ap.add_argument("--capture", action="store_true", help="a simulated physical capture session per dataset instead")
     args = ap.parse_args(argv)
+    if args.capture:
+        for path in args.datasets:
+            rec = simulated_capture(path)
+            print(json.dumps(rec), flush=True)
+            print(f"simulated capture of {path}: stopped ({rec['stopped']}) at r={rec['rows']} c={rec['cols']}; eq 15 "
+                  f"{rec['relative_error_session']:.4f} vs {rec['relative_error_dataset']:.4f} acquiring the dataset; "
+                  f"median deviation columns {rec['median_column_deviation']:.4f} rows {rec['median_row_deviation']:.4f}",
+                  file=sys.stderr, flush=True)
+        return
     studies = [] if (args.kmeans and not args.datasets) else datasets(args.datasets)
     for name, T, symmetric in studies:
         rec = study(name, T, symmetric, max_samples=args.max_samples)
