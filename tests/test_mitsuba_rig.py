@@ -140,3 +140,11 @@ def test_marble_is_symmetric_within_noise(marble):
     # rows are columns
     assert np.array_equal(rigs[0].rows([5])[0], np.moveaxis(rigs[0].columns([5])[0], -1, 0))
     assert np.isfinite(rigs[0].renderer.surface_points()).all()
+
+
+def test_caustic_glass_coverage():
+    """The mix's weights: a fraction per pixel, 1 inside the glass, 0 on the floor and wall."""
+    m = MitsubaRig("caustic", size=(W, H), lights=(LX, LY), spp=4).renderer.glass_coverage()
+    assert m.shape == (H, W, 1) and m.min() >= 0 and m.max() <= 1
+    assert (m == 1).sum() >= 4 and (m == 0).mean() > 0.5
+    assert MitsubaRig("shadow", size=(W, H), spp=4).renderer.glass_coverage().max() == 0

@@ -244,27 +244,14 @@ class SceneRenderer:
 
         Measured with ``GLASS_COVERAGE_RAYS²`` stratified rays per pixel.
         """
-        mi = mitsuba()
         scene = scene if scene is not None else self._column_scene()[0]
         H, W, _ = self.image_shape
         k = GLASS_COVERAGE_RAYS
         sub = (np.arange(k) + 0.5) / k
-        u = ((np.arange(W)[:, None] + sub[None, :]).ravel()) / W  # (W·k,)
-        v = ((np.arange(H)[:, None] + sub[None, :]).ravel()) / H  # (H·k,)
-        U, V = (a.ravel() for a in np.meshgrid(u, v))  # rows of the supersampled film
-        sensor = scene.sensors()[0]
-        if mi.variant().startswith("scalar"):
-            delta = np.zeros(U.size, bool)
-            for i in range(U.size):
-                ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U[i], V[i]), mi.Point2f(0.5, 0.5))
-                si = scene.ray_intersect(ray)
-                delta[i] = bool(si.is_valid()) and mi.has_flag(si.bsdf().flags(), mi.BSDFFlags.Delta)
-        else:
-            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U, V), mi.Point2f(0.5, 0.5))
-            si = scene.ray_intersect(ray)
-            flags = si.bsdf().flags()
-            delta = np.array(si.is_valid() & mi.has_flag(flags, mi.BSDFFlags.Delta)).astype(bool)
-        return delta.reshape(H, k, W, k).mean(axis=(1, 3))[..., None].astype(np.float32)
+        u = (np.arange(W)[:, None] + sub[None, :]).ravel() / W  # (W·k,)
+        v = (np.arange(H)[:, None] + sub[None, :]).ravel() / H  # (H·k,)
+        _, valid, delta = _first_hits(scene, u, v)
+        return (valid & delta).reshape(H, k, W, k).mean(axis=(1, 3))[..., None].astype(np.float32)
 
     def _dual_scene(self):
         if self._dual is None:
@@ -315,27 +302,10 @@ class SceneRenderer:
 
     def surface_points(self) -> np.ndarray:
         """The points the pixel centres see (marble's laser spots), ``(H, W, 3)``; NaN where none."""
-        mi = mitsuba()
-        scene, _ = self._column_scene()
         H, W, _ = self.image_shape
-        u = (np.arange(W) + 0.5) / W
-        v = (np.arange(H) + 0.5) / H
-        U, V = (a.ravel() for a in np.meshgrid(u, v))
-        sensor = scene.sensors()[0]
-        out = np.full((H * W, 3), np.nan)
-        if mi.variant().startswith("scalar"):
-            for k in range(H * W):
-                ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U[k], V[k]), mi.Point2f(0.5, 0.5))
-                si = scene.ray_intersect(ray)
-                if si.is_valid():
-                    out[k] = np.array(si.p)
-        else:
-            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U, V), mi.Point2f(0.5, 0.5))
-            si = scene.ray_intersect(ray)
-            p = np.array(si.p).reshape(3, -1).T if np.array(si.p).shape[0] == 3 else np.array(si.p)
-            valid = np.array(si.is_valid()).astype(bool)
-            out[valid] = p[valid]
-        return out.reshape(H, W, 3)
+        points, valid, _ = _first_hits(self._column_scene()[0], (np.arange(W) + 0.5) / W, (np.arange(H) + 0.5) / H)
+        points[~valid] = np.nan
+        return points.reshape(H, W, 3)
 
     def preview(self) -> tuple[np.ndarray, np.ndarray]:
         """Images under all lights at once and under the centre light, each ``(H, W, 3)``."""
@@ -344,6 +314,35 @@ class SceneRenderer:
         everything = self._render_image(scene, int(self.seed))
         ly, lx = self.plane.ly // 2, self.plane.lx // 2
         return everything, self.column(ly * self.plane.lx + lx)
+
+
+def _first_hits(scene, u, v):
+    """First surface hit of the camera ray through film points ``(u[i], v[j])`` (a grid, row-major).
+
+    Returns
+    -------
+    points : ndarray of shape (len(v)·len(u), 3)
+    valid, delta : ndarray of bool, same length
+        Whether the ray hit something, and whether that surface's BSDF is a delta (glass, mirror).
+    """
+    mi = mitsuba()
+    U, V = (a.ravel() for a in np.meshgrid(u, v))
+    sensor = scene.sensors()[0]
+    if mi.variant().startswith("scalar"):  # one ray at a time
+        points, valid, delta = np.zeros((U.size, 3)), np.zeros(U.size, bool), np.zeros(U.size, bool)
+        for i in range(U.size):
+            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U[i], V[i]), mi.Point2f(0.5, 0.5))
+            si = scene.ray_intersect(ray)
+            if si.is_valid():
+                points[i], valid[i] = np.array(si.p), True
+                delta[i] = mi.has_flag(si.bsdf().flags(), mi.BSDFFlags.Delta)
+        return points, valid, delta
+    ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(U, V), mi.Point2f(0.5, 0.5))
+    si = scene.ray_intersect(ray)
+    points = np.array(si.p).reshape(3, -1).T
+    valid = np.array(si.is_valid()).astype(bool)
+    delta = np.array(mi.has_flag(si.bsdf().flags(), mi.BSDFFlags.Delta)).astype(bool)
+    return points, valid, delta
 
 
 def _black():
