@@ -81,6 +81,7 @@ def main() -> None:
     ap.add_argument("--sweep", default="50:150:10")
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--paper", action="store_true", help="Also run --gamma paper.")
+    ap.add_argument("--symmetric", action="store_true", help="A symmetric dataset (marble): columns only.")
     ap.add_argument("--json", dest="json_out", help="Write the raw results here.")
     ap.add_argument("--timing", metavar="REV", help="Time auto against holdout.py at git revision REV.")
     ap.add_argument("--samples", type=int, default=150, help="S for --timing.")
@@ -90,8 +91,9 @@ def main() -> None:
         timing(ds, args.timing, args.samples)
         return
     counts = parse_sweep(args.sweep)
-    auto = evaluate_sweep(ds, counts, methods=["kernel-nystrom", "nystrom"], trials=args.trials)["results"]
-    paper = evaluate_sweep(ds, counts, methods=["kernel-nystrom"], gamma="paper", trials=args.trials)["results"] if args.paper else []
+    auto = evaluate_sweep(ds, counts, methods=["kernel-nystrom", "nystrom"], trials=args.trials, symmetric=args.symmetric)["results"]
+    paper = (evaluate_sweep(ds, counts, methods=["kernel-nystrom"], gamma="paper", trials=args.trials, symmetric=args.symmetric)["results"]
+             if args.paper else [])
     by = {(r["method"], r["samples"]): r for r in auto}
     print(f"{args.dataset}: {args.trials} trials per count")
     print(f"{'S':>4} {'nystrom':>8} {'auto':>8} {'auto/N':>7} {'paper':>8} {'est/true auto':>16} {'est/true N':>16} {'gamma':>6} {'auto s':>7}")
