@@ -148,3 +148,17 @@ def test_caustic_glass_coverage():
     assert m.shape == (H, W, 1) and m.min() >= 0 and m.max() <= 1
     assert (m == 1).sum() >= 4 and (m == 0).mean() > 0.5
     assert MitsubaRig("shadow", size=(W, H), spp=4).renderer.glass_coverage().max() == 0
+
+
+def test_a_list_of_directions():
+    """A light stage: distant lights; columns only."""
+    dirs = np.array([[0.0, 1.0, 0.0], [0.5, 1.0, 0.3], [-0.4, 0.8, 0.4]])
+    rig = MitsubaRig("interreflection", size=(8, 6), spp=16, seed=0, directions=dirs)
+    assert rig.light_shape == (3,)
+    c = rig.columns([0, 1, 2])
+    assert c.shape == (3, 6, 8, 3) and c.min() >= 0 and c[0].sum() > 0
+    assert not np.allclose(c[0], c[1])
+    with pytest.raises(InputError, match="grid"):
+        rig.rows([0])
+    with pytest.raises(InputError, match="directions"):
+        MitsubaRig("shadow", size=(8, 6), directions=np.zeros((2, 3))).columns([0])

@@ -34,6 +34,9 @@ class MitsubaRig:
         Sampler seed, the same for every column and row (frozen noise) unless
         ``independent_noise``.
     independent_noise : bool, keyword-only
+    directions : array of shape (L, 3), optional, keyword-only
+        Distant lights instead of the plane (unit irradiance each, ``light_shape == (L,)``);
+        columns only.
 
     Notes
     -----
@@ -48,13 +51,15 @@ class MitsubaRig:
     spp: int = 64
     seed: int = 0
     independent_noise: bool = False
+    directions: object = None
     _renderer: SceneRenderer | None = field(default=None, init=False, repr=False)
 
     @property
     def renderer(self) -> SceneRenderer:
         if self._renderer is None:
             self._renderer = SceneRenderer(self.scene, size=tuple(self.size), lights=tuple(self.lights), spp=self.spp,
-                                           seed=self.seed, independent_noise=self.independent_noise)
+                                           seed=self.seed, independent_noise=self.independent_noise,
+                                           directions=self.directions)
         return self._renderer
 
     @property

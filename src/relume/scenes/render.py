@@ -102,6 +102,10 @@ class SceneRenderer:
     seed : int
     independent_noise : bool
         Seed each light (row) differently instead of freezing the noise.
+    directions : array of shape (L, 3), optional
+        A list of distant lights instead of the plane (a light stage): unit vectors from the scene
+        towards each light, each a ``directional`` emitter of unit irradiance (on a plane facing
+        it); ``light_shape == (L,)``. Columns only: rows by reciprocity need the plane's grid.
     """
 
     scene: str
@@ -110,6 +114,7 @@ class SceneRenderer:
     spp: int = 64
     seed: int = 0
     independent_noise: bool = False
+    directions: object = None
     _col: object = field(default=None, init=False, repr=False)
     _dual: object = field(default=None, init=False, repr=False)
     _glass: object = field(default=None, init=False, repr=False)
@@ -128,6 +133,14 @@ class SceneRenderer:
             self.plane = LightPlane(int(W), int(H), height=MARBLE_TOP - MARBLE_SPOT_DEPTH, side=footprint)
         else:
             self.plane = LightPlane(*self.lights)
+        if self.directions is not None:
+            require(not self.spec.symmetric, f"scene {self.scene!r} is lit by laser spots, not by a list of directions")
+            d = np.asarray(self.directions, dtype=np.float64)
+            require(d.ndim == 2 and d.shape[1] == 3 and len(d) >= 1,
+                    f"directions must have shape (L, 3) with L >= 1, got {d.shape}")
+            norms = np.linalg.norm(d, axis=1)
+            require(bool(np.all(np.isfinite(d))) and bool(np.all(norms > 0)), "directions must be finite and non-zero")
+            self.directions = d / norms[:, None]
 
     # ---------------------------------------------------------------- shapes
     @property
@@ -136,8 +149,8 @@ class SceneRenderer:
         return (int(H), int(W), 3)
 
     @property
-    def light_shape(self) -> tuple[int, int]:
-        return self.plane.light_shape
+    def light_shape(self) -> tuple[int, ...]:
+        return (len(self.directions),) if self.directions is not None else self.plane.light_shape
 
     @property
     def n_lights(self) -> int:
@@ -156,8 +169,12 @@ class SceneRenderer:
              "seed": int(self.seed), "independent_noise": bool(self.independent_noise), "variant": variant(),
              "column_integrator": self.spec.column_integrator, "column_estimator": self.spec.column_estimator,
              "row_estimator": self.spec.row_estimator}
-        d["light_plane"] = {"lights": [self.plane.lx, self.plane.ly], "height": self.plane.height, "extent": list(self.plane.size),
-                            "dot_side": self.plane.cell, "dot_radiance": self.plane.radiance, "power": 1.0}
+        if self.directions is not None:
+            d["directions"] = self.directions.tolist()
+        else:
+            d["light_plane"] = {"lights": [self.plane.lx, self.plane.ly], "height": self.plane.height,
+                                "extent": list(self.plane.size), "dot_side": self.plane.cell,
+                                "dot_radiance": self.plane.radiance, "power": 1.0}
         if self.spec.symmetric:
             d["lights"] = "laser spots on the footprints of the H x W pixels on the slab (symmetric)"
         return d
@@ -190,6 +207,13 @@ class SceneRenderer:
         p = self.plane.position(light)
         return mi.ScalarTransform4f().translate(p.tolist()).rotate([1, 0, 0], 90).scale([s / 2, s / 2, 1.0])
 
+    def _sun_transform(self, light: int):
+        """Directional light ``light``: its local +z is the travel direction, minus ``directions[light]``."""
+        mi = mitsuba()
+        d = -self.directions[int(light)]
+        up = [0.0, 0.0, 1.0] if abs(d[1]) > 0.99 else [0.0, 1.0, 0.0]
+        return mi.ScalarTransform4f().look_at(origin=[0.0, 0.0, 0.0], target=d.tolist(), up=up)
+
     def column_scene_dict(self, *, all_lights: bool = False) -> dict:
         """The column scene: shapes, camera, and one dot (or the whole plane lit, for previews)."""
         mi = mitsuba()
@@ -197,6 +221,10 @@ class SceneRenderer:
         d = {"type": "scene", "integrator": dict(self.spec.column_integrator)}
         d.update(self.spec.content(mi))
         d["sensor"] = self._sensor(self._transform(self.spec.camera), self.spec.camera.fov, W, H)
+        if self.directions is not None:
+            require(not all_lights, "a list of directions has no all-lights preview")
+            d["sun"] = {"type": "directional", "to_world": self._sun_transform(0), "irradiance": {"type": "rgb", "value": [1.0] * 3}}
+            return d
         if all_lights:  # the sum of all columns: the whole plane at the dots' radiance
             wx, wz = self.plane.size
             tf = mi.ScalarTransform4f().translate([0.0, self.plane.height, 0.0]).rotate([1, 0, 0], 90).scale([wx / 2, wz / 2, 1.0])
@@ -273,7 +301,10 @@ class SceneRenderer:
         """The image under light ``light`` alone at unit power, ``(H, W, 3)`` float32."""
         mi = mitsuba()
         scene, params = self._column_scene()
-        params["dot.to_world"] = self._dot_transform(light)
+        if self.directions is not None:
+            params["sun.to_world"] = self._sun_transform(light)
+        else:
+            params["dot.to_world"] = self._dot_transform(light)
         params.update()
         return self._render_image(scene, self._seed(int(light)))
 
@@ -292,6 +323,7 @@ class SceneRenderer:
         """Pixel ``pixel``'s response to every light, ``(3,) + light_shape`` float32."""
         if self.spec.symmetric:  # T[p, :] = T[:, p] by reciprocity
             return np.ascontiguousarray(np.moveaxis(self.column(pixel), -1, 0))
+        require(self.directions is None, "rows by reciprocity need the light plane's grid, not a list of directions")
         mi = mitsuba()
         scene, params = self._dual_scene()
         self._set_laser(params, pixel)
