@@ -321,3 +321,15 @@ def test_cli_session_flow(T, sim, calibration_file, tmp_path):
                          (["capture", "ingest", str(d), str(tmp_path)], "batch.json")):
         res = runner.invoke(app, args)
         assert res.exit_code == 2 and needle in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_cli_acquire_on_a_session_uses_its_settings(T, sim, calibration_file, tmp_path):
+    session = new_session(tmp_path, T, calibration_file, batch=7, seed=3)
+    run_loop(session, sim)
+    res = CliRunner().invoke(app, ["acquire", "--rig", f"session:{session.path}", "--gamma", "paper",
+                                   "-o", str(tmp_path / "m.zarr"), "--json"])
+    assert res.exit_code == 0, res.output
+    record = json.loads(res.stdout)
+    assert record["stopped"] == "threshold" and record["relative_error"] is None
+    assert [it["cols"] for it in record["iterations"]] == [it["cols"] for it in status(session)["iterations"]]
+    assert record["cols"] % 7 == 0 or record["cols"] == 99

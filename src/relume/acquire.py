@@ -516,8 +516,8 @@ def progress_line(it: Iteration, eps: float) -> str:
             f"e_r/min(r,c)={it.ratio:.4f} (eps {eps:g}) rank f(A)={it.rank_fA} {it.seconds:.2f} s")
 
 
-def run_acquire(rig_spec: str, out, *, batch: int = DEFAULT_BATCH, eps: float = DEFAULT_EPS,
-                max_samples: int | None = None, seed: int = 0, gamma="auto", stop_gamma="paper",
+def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | None = None,
+                max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
                 truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
                 progress: Callable[[str], None] | None = None) -> dict:
     """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
@@ -528,8 +528,9 @@ def run_acquire(rig_spec: str, out, *, batch: int = DEFAULT_BATCH, eps: float = 
         ``dataset:PATH``, ``scene:NAME[,...]`` or ``session:DIR`` (:func:`relume.rigs.registry.open_rig`).
     out : str or PathLike
         The model store to write (atomically, by :func:`relume.modelstore.save_model`).
-    batch : int, keyword-only
-        Pixels and lights per batch.
+    batch, eps, seed : keyword-only, optional
+        Pixels and lights per batch, ε, seed; when None, the rig's own settings (a capture
+        session's) or the paper's defaults (10, 0.05) and seed 0.
     truth : str, keyword-only, optional
         A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it).
     symmetric : bool or None, keyword-only
@@ -554,6 +555,9 @@ def run_acquire(rig_spec: str, out, *, batch: int = DEFAULT_BATCH, eps: float = 
     require(parent.is_dir(), f"model output folder {str(parent)!r} must exist")
     opened = open_rig(rig_spec)
     rig = opened.rig
+    batch = int(opened.settings.get("batch", DEFAULT_BATCH)) if batch is None else int(batch)
+    eps = float(opened.settings.get("eps", DEFAULT_EPS)) if eps is None else float(eps)
+    seed = int(opened.settings.get("seed", 0)) if seed is None else int(seed)
     sym = opened.symmetric if symmetric is None else bool(symmetric)
     truth_matrix = None
     if truth is not None:

@@ -14,10 +14,10 @@ def register(app: typer.Typer) -> None:
     def acquire(
         rig: str = typer.Option(..., "--rig", help="dataset:PATH, scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N] or session:DIR."),
         out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
-        batch: int = typer.Option(10, "--batch", help="Pixels (rows) and lights (columns) per batch."),
-        eps: float = typer.Option(0.05, "--eps", help="Stop when e_r / min(r, c) < eps (Figure 3)."),
+        batch: Optional[int] = typer.Option(None, "--batch", help="Pixels (rows) and lights (columns) per batch [default: 10, or a session's]."),
+        eps: Optional[float] = typer.Option(None, "--eps", help="Stop when e_r / min(r, c) < eps (Figure 3) [default: 0.05, or a session's]."),
         max_samples: Optional[int] = typer.Option(None, "--max-samples", help="Stop once r or c reaches N."),
-        seed: int = typer.Option(0, "--seed", help="Seeds the light sequence, k-means and held-out folds."),
+        seed: Optional[int] = typer.Option(None, "--seed", help="Seeds the light sequence, k-means and held-out folds [default: 0, or a session's]."),
         gamma: str = typer.Option("auto", "--gamma", help="The final model's kernel: auto, paper or a number."),
         stop_gamma: str = typer.Option("paper", "--stop-gamma", help="The stopping rule's kernel: paper (eq 12-14), auto or a number."),
         truth: Optional[str] = typer.Option(None, "--truth", help="Ground-truth dataset for the eq 15 error."),

@@ -848,4 +848,5 @@ def open_session_rig(path: str, spec: str):
 
     session = Session(path)
     return OpenedRig(rig=SessionRig(session), spec=spec, symmetric=False, light_positions=None, truth=None,
-                     description={"session": session.config})
+                     description={"session": session.config},
+                     settings={"batch": session.batch, "seed": session.seed, "eps": session.eps})

@@ -33,6 +33,9 @@ class OpenedRig:
         Loads the full flat matrix, when the rig knows it (a dataset).
     description : dict
         Provenance (the dataset's description, the scene's parameters).
+    settings : dict
+        Loop settings the rig carries (a capture session's ``batch``, ``seed``, ``eps``): the
+        defaults of ``relume acquire`` on it, so that it replays the session's own loop.
     """
 
     rig: object
@@ -41,6 +44,7 @@ class OpenedRig:
     light_positions: np.ndarray | None = None
     truth: Callable[[], np.ndarray] | None = None
     description: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
 
 
 #: scheme -> opener(rest_of_spec, spec) -> OpenedRig
