@@ -333,3 +333,17 @@ def test_cli_acquire_on_a_session_uses_its_settings(T, sim, calibration_file, tm
     assert record["stopped"] == "threshold" and record["relative_error"] is None
     assert [it["cols"] for it in record["iterations"]] == [it["cols"] for it in status(session)["iterations"]]
     assert record["cols"] % 7 == 0 or record["cols"] == 99
+
+
+def test_dual_camera_brackets_calibrate_their_own_response(T, calibration_file, tmp_path):
+    # Rows as 8-bit brackets: the session calibrates the dual camera's response from the first rows
+    # batch (the calibration file has none), keeps it, and the rows still align to the columns.
+    sim = SimulatedCapture(T, seed=2, dual_brackets=True)
+    session = new_session(tmp_path, T, calibration_file, max_samples=20)
+    run_loop(session, sim)
+    assert (session.data_dir / "response-dual.npy").is_file()
+    s = session.samples()
+    truth = T.reshape(-1, T.shape[3] * T.shape[4])[s.row_index]
+    big = truth > 0.05 * truth.max()
+    # Measured median deviation 0.3 % (90th percentile 0.7 %): 0.5 DN noise at 100-250 DN; 2 % leaves seed margin.
+    assert np.median(np.abs(s.rows[big] / truth[big] - 1)) < 0.02

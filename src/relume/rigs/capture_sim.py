@@ -49,6 +49,9 @@ class SimulatedCapture:
     coarse : int
         Nodes per side of the calibration's light grid.
     seed : int
+    dual_brackets : bool
+        Write the dual camera's images as 8-bit brackets (its response then calibrated by the
+        session from the first rows batch) instead of HDR EXR files.
     """
 
     T: np.ndarray
@@ -57,6 +60,7 @@ class SimulatedCapture:
     dual_scale: float = 3.7
     coarse: int = 5
     seed: int = 0
+    dual_brackets: bool = False
 
     def __post_init__(self):
         H, W, C, Ly, Lx = self.T.shape
@@ -109,6 +113,18 @@ class SimulatedCapture:
         H_measured = homography_from_points(uv, p[:, :2] / p[:, 2:])
         return Calibration(gains=gains, homography=H_measured, dual_size=self.dual_size, response=response)
 
+    @staticmethod
+    def _write_brackets(bdir: Path, imgs, times) -> None:
+        import cv2
+
+        bdir.mkdir(exist_ok=True)
+        names = {}
+        for k, (im, t) in enumerate(zip(imgs, times)):
+            name = f"exposure-{k}.png"
+            cv2.imwrite(str(bdir / name), np.ascontiguousarray(im[..., ::-1]))
+            names[name] = float(t)
+        (bdir / "exposures.json").write_text(json.dumps(names))
+
     # -- the operator
     def capture(self, folder) -> int:
         """Capture what ``folder/batch.json`` asks for; return the number of images written."""
@@ -126,14 +142,7 @@ class SimulatedCapture:
                 g = self.true_gain(np.array(it["plane"], float))
                 radiance = np.repeat(np.repeat(self.T[:, :, :, ly, lx] * g, f, axis=0), f, axis=1)
                 imgs, times = self._brackets(radiance, self._column_t0())
-                bdir = folder / it["name"]
-                bdir.mkdir(exist_ok=True)
-                names = {}
-                for k, (im, t) in enumerate(zip(imgs, times)):
-                    name = f"exposure-{k}.png"
-                    cv2.imwrite(str(bdir / name), np.ascontiguousarray(im[..., ::-1]))
-                    names[name] = float(t)
-                (bdir / "exposures.json").write_text(json.dumps(names))
+                self._write_brackets(folder / it["name"], imgs, times)
             else:
                 y, x = divmod(int(it["pixel"]), W)
                 row = np.moveaxis(self.T[y, x], 0, -1) * self.dual_scale  # (Ly, Lx, C)
@@ -141,5 +150,11 @@ class SimulatedCapture:
                 M = self.homography @ S
                 dual = cv2.warpPerspective(np.ascontiguousarray(row, np.float32), M, self.dual_size, flags=cv2.INTER_NEAREST,
                                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-                write_exr(folder / f"{it['name']}.exr", dual.reshape(self.dual_size[1], self.dual_size[0], C))
+                dual = dual.reshape(self.dual_size[1], self.dual_size[0], C)
+                if not self.dual_brackets:
+                    write_exr(folder / f"{it['name']}.exr", dual)
+                    continue
+                # One exposure series for every row (as a fixed camera setting would be).
+                imgs, times = self._brackets(dual, 0.9 / (self.t_max * self.dual_scale))
+                self._write_brackets(folder / it["name"], imgs, times)
         return len(spec["items"])
