@@ -10,7 +10,6 @@ import pytest
 from typer.testing import CliRunner
 
 from relume.acquire import (
-    AcquisitionState,
     acquire,
     load_checkpoint,
     save_checkpoint,
