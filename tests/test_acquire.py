@@ -26,7 +26,7 @@ from relume.rigs.registry import open_rig
 from relume.store import save_dataset
 from relume.synthetic import synthetic_transport
 
-DEV = Path("/work/shared/data/dev.npz")
+DEV = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dev.npz"  # as conftest.py
 JSON_KEYS = {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}
 
 

@@ -43,7 +43,7 @@ from relume.synthetic import synthetic_transport
 # maximum to 0.03, where 8-bit brackets hold only quantisation noise: a capture cannot reach the
 # exact-structure ideal that sampling the matrix itself reaches.)
 SHAPE = dict(image_shape=(12, 16, 3), light_shape=(10, 10), rank=5, shadows=1, seed=4, gamma0=0.5, noise=0.03)
-DEV = Path("/work/shared/data/dev.npz")
+DEV = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dev.npz"  # as conftest.py
 
 
 @pytest.fixture(scope="module")
