@@ -176,6 +176,19 @@ def _unsampled_light(samples, n: int, seed: int) -> int:
     return int(np.random.default_rng(seed).choice(free))
 
 
+def json_clean(x):
+    """JSON has no NaN or Inf: write them as null (as ``relume.cli.print_json`` does)."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, (np.floating, np.integer)):
+        return json_clean(x.item())
+    if isinstance(x, dict):
+        return {k: json_clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_clean(v) for v in x]
+    return x
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Write through a temporary file and a rename (DESIGN.md: no partial outputs)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -337,8 +350,6 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
         ``{"dataset", "results", "report"}``: the sweep's result with the report's numbers, as
         written to ``results.json``.
     """
-    from .cli import _clean
-
     out = Path(out_dir)
     require(not out.exists() or out.is_dir(), f"--report must be a folder, got an existing file {str(out)!r}")
     out.mkdir(parents=True, exist_ok=True)
@@ -348,5 +359,5 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
     for key, png in figures.items():
         write_atomic(out / f"{key}.png", png)
     write_atomic(out / "report.html", render_html(result, info, figures).encode("utf-8"))
-    write_atomic(out / "results.json", (json.dumps(_clean(full)) + "\n").encode("utf-8"))
+    write_atomic(out / "results.json", (json.dumps(json_clean(full)) + "\n").encode("utf-8"))
     return full
