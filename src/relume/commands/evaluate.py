@@ -28,8 +28,8 @@ def register(app: typer.Typer) -> None:
     ):
         """Simulate captures (section 5.1) on a known matrix and report the eq 15 error.
 
-        One count and one method print the evaluation record; a sweep or several methods print
-        {"dataset", "results": [record, ...]}.
+        One count and one method print the evaluation record; a sweep, several methods or a
+        report print {"dataset", "results"} with one record per count and method.
         """
         from ..cli import fail, print_json
         from ..evaluate import evaluate_sweep, parse_methods, parse_sweep
