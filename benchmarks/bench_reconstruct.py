@@ -71,8 +71,9 @@ def main() -> None:
 
     t_mc_cn = best_time(lambda: np.matmul(fC, Q, out=K), args.repeat)
     t_mn_nq = best_time(lambda: K @ L, args.repeat)
+    # Both write into the same preallocated (m, n) buffer, so neither pays for fresh pages.
+    t_matrix = best_time(lambda: model.matrix(out=K), args.repeat)
     del K
-    t_matrix = best_time(model.matrix, args.repeat)
     t_relight = best_time(lambda: model.relight(L), args.repeat)
 
     tracemalloc.start()

@@ -115,7 +115,7 @@ class Model(TransportShape):
         return int(self.columns.nbytes * copies + self.rows.nbytes + self.coefficients.nbytes)
 
     # ---- blockwise products ---------------------------------------------------------------
-    def block(self, start: int, stop: int, lights: np.ndarray | None = None) -> np.ndarray:
+    def block(self, start: int, stop: int, lights: np.ndarray | None = None, *, out: np.ndarray | None = None) -> np.ndarray:
         """Rows ``start:stop`` of the reconstructed flat matrix, at ``lights`` (all by default).
 
         Parameters
@@ -124,6 +124,8 @@ class Model(TransportShape):
             A range of flat rows, ``0 <= start <= stop <= m``.
         lights : ndarray of shape (k,), int, optional
             Flat light indices; all ``n`` lights if omitted.
+        out : ndarray of shape (stop - start, k), float32, C-contiguous, keyword-only, optional
+            Where to write the block (saves a copy when filling a larger array).
 
         Returns
         -------
@@ -134,10 +136,16 @@ class Model(TransportShape):
         Q, post = self._folded
         fC = self.kernel_columns[start:stop]
         Qs = Q if lights is None else Q[:, :, lights]
+        shape = (stop - start, Qs.shape[2])
+        if out is None:
+            K = np.empty(shape, dtype=np.float32)
+        else:
+            require(out.shape == shape and out.dtype == np.float32 and out.flags.c_contiguous,
+                    f"out must be a C-contiguous float32 array of shape {shape}, got {out.dtype} {out.shape}")
+            K = out
         if Qs.shape[0] == 1:
-            K = fC @ Qs[0]
+            np.matmul(fC, Qs[0], out=K)
         else:  # symmetric: row (pixel, ch) uses channel ch's coefficients
-            K = np.empty((stop - start, Qs.shape[2]), dtype=np.float32)
             C = self.n_channels
             for ch in range(C):
                 first = (ch - start) % C
@@ -161,15 +169,23 @@ class Model(TransportShape):
                 q = np.searchsorted(self.lights, lights[hit], sorter=np.argsort(self.lights))
                 K[:, hit] = self.columns[start:stop][:, np.argsort(self.lights)[q]]
 
-    def matrix(self) -> np.ndarray:
+    def matrix(self, *, out: np.ndarray | None = None) -> np.ndarray:
         """The whole reconstructed flat matrix (only for matrices that fit in memory).
+
+        Parameters
+        ----------
+        out : ndarray of shape (m, n), float32, C-contiguous, keyword-only, optional
+            Where to write it.
 
         Returns
         -------
         ndarray of shape (m, n), float32
         """
-        out = np.empty((self.m, self.n), dtype=np.float32)
-        self._for_blocks(lambda a, b: out.__setitem__(slice(a, b), self.block(a, b)))
+        if out is None:
+            out = np.empty((self.m, self.n), dtype=np.float32)
+        require(out.shape == (self.m, self.n) and out.dtype == np.float32 and out.flags.c_contiguous,
+                f"out must be a C-contiguous float32 array of shape {(self.m, self.n)}, got {out.dtype} {out.shape}")
+        self._for_blocks(lambda a, b: self.block(a, b, out=out[a:b]))
         return out
 
     def columns_at(self, lights) -> np.ndarray:
