@@ -57,6 +57,14 @@ EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 4.0)
 #: blow-ups at unsampled entries (measured: ``benchmarks/bench_estimators.py``).
 CUTOFF_TOLERANCE = 0.02
 
+#: Reconstructed values above this multiple of the largest measured value count as blow-ups
+#: (:func:`blow_up_error`). The measured samples hold every pixel at the sampled lights and every
+#: light at the sampled pixels, so an unsampled entry twice as bright as all of them is implausible:
+#: on the rendered scenes the whole matrix's maximum is at most 1.5x the sampled one (general,
+#: 32x32 lights, S = 60), while a kernel with small γ can turn a small overshoot in kernel space
+#: into a value 14x the sampled maximum (the same capture: 6 such entries made 66 % of the squared error).
+PLAUSIBLE_FACTOR = 2.0
+
 #: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
 #: cost independent of the image size (scoring them dominates each fold's cost). The error is a
 #: mean over rows: 3000 rows (1000 RGB pixels) give it to a few per cent, already more pixels than
@@ -337,17 +345,54 @@ def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, 
     return replace(chosen, extrapolated=value)
 
 
+def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float) -> float:
+    """A lower bound on eq 15's error from implausibly bright reconstructed entries.
+
+    Held-out samples cannot show a blow-up at a few unsampled entries (where ``f⁻¹ = x^{1/γ}``
+    magnifies an overshoot of ``f(C) Q``), but the reconstruction itself can: every unsampled entry
+    above ``b = PLAUSIBLE_FACTOR · scale`` is wrong by at least its excess over ``b`` (if the
+    truth is at most ``b``).
+
+    Returns
+    -------
+    float
+        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over eq 15's block of the reconstruction ``x``
+        (the denominator stands in for the block's unknown energy).
+    """
+    from .nystrom import fit
+
+    model = fit(samples, gamma=gamma, truncation=Truncation("relative", cutoff), validate=False)
+    bound = PLAUSIBLE_FACTOR * scale
+    light_mask = np.ones(samples.n, bool)
+    light_mask[samples.lights] = False
+    row_mask = np.ones(samples.m, bool)
+    row_mask[samples.row_index] = False
+    excess = energy = 0.0
+    step = 4096
+    for a in range(0, samples.m, step):
+        b = min(a + step, samples.m)
+        X = model.block(a, b)[row_mask[a:b]][:, light_mask].astype(np.float64)
+        excess += float(np.sum(np.maximum(X - bound, 0.0) ** 2))
+        energy += float(np.sum(np.minimum(X, bound) ** 2))
+    return ratio_error(excess, energy)
+
+
+def _combined(error: float, blow_up: float) -> float:
+    return float(np.hypot(error, blow_up))
+
+
 def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
                       extrapolate: bool = True) -> HoldoutScore:
     """The relative cutoff (among :data:`~relume.linalg.HOLDOUT_CUTOFFS`) with the least held-out error.
 
-    Its ``relative_error`` is the estimate of eq 15 for the full capture (extrapolated unless
-    ``extrapolate=False``).
+    Its ``relative_error`` is the estimate of eq 15 for the full capture: extrapolated, and combined
+    with :func:`blow_up_error` (both unless ``extrapolate=False``).
     """
     scale = sample_scale(samples.columns, samples.measured_rows())
     chosen = best_score(holdout_scores(samples, gamma, folds=folds, seed=seed, scale=scale))
     if extrapolate:
         chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
+        chosen = replace(chosen, extrapolated=_combined(chosen.relative_error, blow_up_error(samples, gamma, chosen.cutoff, scale)))
     return chosen
 
 
@@ -406,6 +451,8 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     kernel does not help. (Searching with fewer folds is cheaper but biased: a smaller reduced
     capture prefers a smaller γ, measured 0.32 against 0.5 on ``dev.npz`` at S = 40.) The chosen
     error is extrapolated to the full capture from a second fold count (:func:`extrapolated_error`).
+    Both candidates' reconstructions are checked for blow-ups (:func:`blow_up_error`), which count
+    in the comparison and in the estimate.
 
     Returns
     -------
@@ -423,15 +470,27 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
 
     t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
     final = {u: best_score(scores(u, folds)) for u in {t, 0.0}}
-    if final[0.0].holdout_error <= final[t].holdout_error:
-        t = 0.0
-    gamma = float(np.exp(t))
-    chosen = final[t]
     far_folds = EXTRAPOLATION_FOLDS
-    if extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds):
-        far = next(s for s in scores(t, far_folds) if s.cutoff == chosen.cutoff)
-        chosen = replace(chosen, extrapolated=extrapolated_error(chosen, far, fraction_kept(samples, folds),
-                                                                 fraction_kept(samples, far_folds)))
+    can_extrapolate = extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds)
+
+    blow = {u: blow_up_error(samples, float(np.exp(u)), final[u].cutoff, scale) for u in final}
+
+    def estimate(u: float) -> HoldoutScore:
+        chosen = final[u]
+        if not extrapolate:
+            return chosen
+        value = chosen.holdout_error
+        if can_extrapolate:
+            far = next(s for s in scores(u, far_folds) if s.cutoff == chosen.cutoff)
+            value = extrapolated_error(chosen, far, fraction_kept(samples, folds), fraction_kept(samples, far_folds))
+        return replace(chosen, extrapolated=_combined(value, blow[u]))
+
+    # Keep γ = 1 unless the other γ predicts better, blow-ups counted (what held-out samples miss).
+    if _combined(final[0.0].holdout_error, blow[0.0]) <= _combined(final[t].holdout_error, blow[t]):
+        t = 0.0
+    estimates = {t: estimate(t)}
+    gamma = float(np.exp(t))
+    chosen = estimates[t]
     fA = kernel_map(samples.columns[samples.row_index], gamma, scale, dtype=np.float64)
     return GammaEstimate(gamma, chosen.relative_error, rank_factor(fA), float("nan"), len(cache), "holdout",
                          truncation=str(Truncation("relative", chosen.cutoff)))
