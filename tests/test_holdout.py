@@ -111,3 +111,29 @@ def test_minimise_log_gamma_survives_blow_ups():
     f = lambda t: np.inf if t < -3 else (t + 1.0) ** 2  # noqa: E731
     t = H.minimise_log_gamma(f, np.log(0.01), np.log(10.0))
     assert abs(t + 1.0) < 0.3
+
+
+def test_blow_up_error_is_zero_for_an_exact_reconstruction():
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=4, gamma0=0.25, seed=1)
+    s = _samples(T, 16)
+    scale = H.sample_scale(s.columns, s.rows)
+    assert H.blow_up_error(s, 0.25, 1e-6, scale) == 0.0
+
+
+def test_blow_up_error_counts_values_above_twice_the_largest_sample():
+    # A tiny cutoff at a tiny γ on shadowed data overshoots somewhere; whatever it finds is >= 0
+    # and vanishes when the bound is raised past every reconstructed value.
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=6, shadows=3, seed=2)
+    s = _samples(T, 12)
+    scale = H.sample_scale(s.columns, s.rows)
+    e = H.blow_up_error(s, 0.05, 1e-6, scale)
+    assert e >= 0.0
+    assert H.blow_up_error(s, 0.05, 1e-6, scale * 1e12) == 0.0
+
+
+def test_select_truncation_estimate_includes_blow_ups():
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=6, shadows=3, seed=2)
+    s = _samples(T, 12)
+    chosen = H.select_truncation(s, 1.0)
+    scale = H.sample_scale(s.columns, s.rows)
+    assert chosen.relative_error >= H.blow_up_error(s, 1.0, chosen.cutoff, scale) - 1e-12
