@@ -8,6 +8,11 @@ the time auto takes.
     python benchmarks/bench_estimators.py DATASET|synthetic [--sweep 50:150:10] [--trials 3] [--paper]
     python benchmarks/bench_estimators.py DATASET --timing REV [--samples 150]
 
+    python benchmarks/bench_estimators.py DATASET --diagnose S:SEED:GAMMA
+
+``--diagnose`` prints, for one sample set and γ, every cutoff's held-out error, true eq 15 error,
+blow-up bound and largest reconstructed value over the largest sample.
+
 ``--timing REV`` times ``estimate_gamma_holdout`` against the one in git revision REV (loaded from
 ``git show REV:src/relume/holdout.py`` into the same process, same samples, runs interleaved, best
 of three) and prints the ratio, the γ scorings each made and the error each reached.
@@ -50,6 +55,31 @@ def holdout_module_at(rev: str):
     return mod
 
 
+def diagnose(ds, spec: str) -> None:
+    from relume import holdout as H
+    from relume.linalg import Truncation
+    from relume.metrics import model_relative_error
+    from relume.nystrom import fit
+    from relume.rigs import MatrixRig
+    from relume.sampling import uniform_random_samples
+
+    S, seed, gamma = spec.split(":")
+    S, seed, gamma = int(S), int(seed), float(gamma)
+    truth = ds.matrix()
+    s = uniform_random_samples(MatrixRig(ds.T), S, seed=seed)
+    scale = H.sample_scale(s.columns, s.rows)
+    scores = H.holdout_scores(s, gamma, folds=H.HOLDOUT_FOLDS, seed=seed, scale=scale)
+    chosen = H.best_score(scores)
+    least = min(scores, key=lambda x: x.holdout_error)
+    print(f"S={S} seed={seed} gamma={gamma}: truth max / largest sample {float(np.max(truth)) / scale:.3f}")
+    print(f"{'cutoff':>8} {'held-out':>9} {'true':>8} {'blow-up':>8} {'max/sample':>10}")
+    for x in scores:
+        model = fit(s, gamma=gamma, truncation=Truncation("relative", x.cutoff))
+        mark = (" <- rule" if x is chosen else "") + (" <- least" if x is least else "")
+        print(f"{x.cutoff:>8g} {x.holdout_error:>9.4f} {model_relative_error(model, truth):>8.4f} "
+              f"{H.blow_up_error(s, gamma, x.cutoff, scale):>8.4f} {float(model.matrix().max()) / scale:>10.2f}{mark}")
+
+
 def timing(ds, rev: str, S: int, seeds=(0, 1)) -> None:
     from relume import holdout
     from relume.linalg import Truncation
@@ -85,8 +115,12 @@ def main() -> None:
     ap.add_argument("--json", dest="json_out", help="Write the raw results here.")
     ap.add_argument("--timing", metavar="REV", help="Time auto against holdout.py at git revision REV.")
     ap.add_argument("--samples", type=int, default=150, help="S for --timing.")
+    ap.add_argument("--diagnose", metavar="S:SEED:GAMMA", help="Per-cutoff held-out, true and blow-up errors.")
     args = ap.parse_args()
     ds = synthetic_dataset() if args.dataset == "synthetic" else load_dataset(args.dataset)
+    if args.diagnose:
+        diagnose(ds, args.diagnose)
+        return
     if args.timing:
         timing(ds, args.timing, args.samples)
         return

@@ -60,9 +60,9 @@ CUTOFF_TOLERANCE = 0.02
 #: Reconstructed values above this multiple of the largest measured value count as blow-ups
 #: (:func:`blow_up_error`). The measured samples hold every pixel at the sampled lights and every
 #: light at the sampled pixels, so an unsampled entry twice as bright as all of them is implausible:
-#: on the rendered scenes the whole matrix's maximum is at most 1.5x the sampled one (general,
-#: 32x32 lights, S = 60), while a kernel with small γ can turn a small overshoot in kernel space
-#: into a value 14x the sampled maximum (the same capture: 6 such entries made 66 % of the squared error).
+#: the whole matrix's maximum is 1.5x the sampled one on general (32x32 lights, S = 60, seed 0),
+#: while a kernel with small γ turned a small overshoot in kernel space into a value 14x the sampled
+#: maximum there (``benchmarks/bench_estimators.py data/general.npz --diagnose 60:0:0.2896``).
 PLAUSIBLE_FACTOR = 2.0
 
 #: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
@@ -346,7 +346,7 @@ def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, 
 
 
 def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float) -> float:
-    """A lower bound on eq 15's error from implausibly bright reconstructed entries.
+    """The part of eq 15's error that implausibly bright reconstructed entries make, seen without truth.
 
     Held-out samples cannot show a blow-up at a few unsampled entries (where ``f⁻¹ = x^{1/γ}``
     magnifies an overshoot of ``f(C) Q``), but the reconstruction itself can: every unsampled entry
@@ -356,8 +356,9 @@ def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float) -
     Returns
     -------
     float
-        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over eq 15's block of the reconstruction ``x``
-        (the denominator stands in for the block's unknown energy).
+        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over eq 15's block of the reconstruction ``x``.
+        The numerator is a lower bound on those entries' squared error; the denominator stands in
+        for the block's unknown energy, so the ratio is an estimate, not a bound.
     """
     from .nystrom import fit
 
