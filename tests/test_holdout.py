@@ -78,7 +78,7 @@ def test_holdout_error_weights_the_two_sides_equally():
     assert s.holdout_error == pytest.approx(np.sqrt((0.01 + 0.04) / 2))
 
 
-@pytest.mark.parametrize("a", [0.0, 0.5, 1.0, 3.0])
+@pytest.mark.parametrize("a", [0.0, 0.5, 1.0])
 def test_extrapolation_is_exact_on_a_power_law(a):
     # error(φ S) = φ^-a: scores at φ = 0.9 and 0.8 extrapolate to 1 at φ = 1.
     near = H.HoldoutScore(1e-3, (0.9 ** (-2 * a),), (1.0,), 1)

@@ -44,12 +44,14 @@ HOLDOUT_FOLDS = 10
 EXTRAPOLATION_FOLDS = 5
 
 #: Bounds on the power-law exponent ``a`` of ``error ∝ S^-a`` fitted through two fold counts.
-#: Errors of sampled reconstructions do not grow with more samples (a >= 0); on rendered data the
-#: measured exponents are below 1, and a cap of 4 (a 10 % larger capture at most a third less
-#: error) keeps the noise of the fold split from being amplified where the two errors differ by
-#: chance. Exactly low-rank data, whose error falls off a cliff once S exceeds the rank, exceed it:
-#: there the estimate stays pessimistic.
-EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 4.0)
+#: Errors of sampled reconstructions do not grow with more samples (a >= 0). On the rendered
+#: scenes the swept error curves fall with a below 0.5 between 50 and 150 samples (docs/validation.md),
+#: so a cap of 1 (a 10 % larger capture at most 10 % less error) leaves a factor 2 of margin while
+#: keeping the noise of a small fold's error from being amplified (with a cap of 4, a noisy 5-fold
+#: score cut one estimate on the spp-16 general render to 0.52 of its true error). Exactly low-rank
+#: data, whose error falls off a cliff once S exceeds the rank, exceed it: there the estimate stays
+#: pessimistic.
+EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 1.0)
 
 #: Held-out errors within this fraction of the least count as equal when choosing the cutoff
 #: (:func:`best_score`): 2 %, about the spread of the held-out error between fold splits, and the
