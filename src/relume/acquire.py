@@ -29,8 +29,6 @@ doi:10.1145/1531326.1531335, Figure 3, equation 12 and section 4.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -38,6 +36,7 @@ from typing import Callable
 
 import numpy as np
 
+from .atomic import atomic_save_npz
 from .errors import InputError, require
 from .kernel import kernel_map, sample_scale
 from .method import estimate_gamma, kernel_nystrom, parse_gamma
@@ -464,16 +463,7 @@ def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = No
     arrays = {"columns": s.columns, "pixels": s.pixels, "lights": s.lights, "meta": np.asarray(json.dumps(meta))}
     if not s.symmetric:
         arrays["rows"] = s.rows
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent if str(p.parent) else ".")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_save_npz(p, **arrays)
 
 
 def load_checkpoint(path) -> tuple[AcquisitionState, dict]:

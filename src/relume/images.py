@@ -14,7 +14,6 @@ Everything a command writes goes through a temporary file beside the target and 
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
 import tempfile
@@ -24,6 +23,7 @@ import numpy as np
 
 from ._optional import attempt_import
 from .errors import InputError, require
+from .atomic import atomic_output, current_umask  # noqa: F401 (re-exported)
 
 #: Suffixes the image writers understand.
 IMAGE_SUFFIXES = (".exr", ".png")
@@ -97,32 +97,6 @@ def check_output_path(path: str | os.PathLike, *, suffixes=IMAGE_SUFFIXES, what:
     require(p.suffix.lower() in suffixes, f"{what} {str(p)!r} must end with one of {', '.join(suffixes)}, got {p.suffix or 'no suffix'!r}")
     require(not p.is_dir(), f"{what} {str(p)!r} must be a file path, it is a folder")
     return p
-
-
-@contextlib.contextmanager
-def atomic_output(path: str | os.PathLike):
-    """Yield a temporary path beside ``path`` (same suffix); rename it to ``path`` on success.
-
-    On any exception the temporary file is removed and nothing appears at ``path``.
-    """
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".tmp{p.suffix}", dir=parent)
-    os.close(fd)
-    try:
-        yield tmp
-        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def current_umask() -> int:
-    """The process's umask (read by setting and restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 # ---- writing ----------------------------------------------------------------------------------

@@ -28,7 +28,7 @@ from .errors import InputError, require
 from .kernel import check_gamma, inverse_kernel_map, kernel_map, sample_scale
 from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
 from .holdout import select_truncation
-from .samples import Samples, TransportShape, sampled_rows, symmetric_rows
+from .samples import Samples, TransportShape, sampled_rows
 
 #: Rows of the flat matrix per block in blockwise products: 256 rows x 4096 lights of float32 is
 #: 4 MiB, a block that stays in cache between the product and the inverse kernel map.
@@ -243,19 +243,27 @@ class Model(TransportShape):
         return out[:, 0] if vector else out
 
     def _for_blocks(self, work) -> None:
-        """Run ``work(start, stop)`` over row blocks on all cores, BLAS single-threaded per block."""
-        from threadpoolctl import threadpool_limits
-
-        bounds = [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)]
-        workers = max(1, min(len(bounds), os.cpu_count() or 1))
+        """Run ``work(start, stop)`` over row blocks of :data:`BLOCK_ROWS` on all cores."""
         _ = self.kernel_columns, self._folded, self._sampled_rows_sorted  # compute once, outside the threads
-        if workers == 1:
-            for a, b in bounds:
-                work(a, b)
-            return
-        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(workers) as pool:
-            for f in [pool.submit(work, a, b) for a, b in bounds]:
-                f.result()
+        run_blocks(work, [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)])
+
+
+def run_blocks(work, bounds: list[tuple[int, int]], *, workers: int | None = None) -> None:
+    """Run ``work(a, b)`` for each row range on ``workers`` threads (all cores by default).
+
+    BLAS is limited to one thread meanwhile: the blocks, not the products, are the parallel unit,
+    so each core runs its block's product and elementwise kernel map back to back on cached data.
+    """
+    from threadpoolctl import threadpool_limits
+
+    workers = max(1, min(len(bounds), workers or os.cpu_count() or 1))
+    if workers == 1:
+        for a, b in bounds:
+            work(a, b)
+        return
+    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(workers) as pool:
+        for f in [pool.submit(work, a, b) for a, b in bounds]:
+            f.result()
 
 
 def _as_index(idx, size: int, name: str) -> np.ndarray:

@@ -25,6 +25,7 @@ import numpy as np
 
 from .errors import require
 from .nystrom import Model
+from .samples import TransportShape
 from .render import as_light_batch, block_rows_for, reconstruction_block_rows, flat_to_images, light_support, lights_to_vector, relight_rows
 from .samples import sampled_rows
 
@@ -34,7 +35,7 @@ WINDOW_ROWS = 65536
 
 
 @dataclass(frozen=True)
-class StoredModel:
+class StoredModel(TransportShape):
     """A model whose C (and R) stay on disk: the factors every row needs, and lazy arrays.
 
     Attributes
@@ -68,18 +69,6 @@ class StoredModel:
     truncation: str = ""
     path: str = ""
 
-    @property
-    def m(self) -> int:
-        H, W, C = self.image_shape
-        return H * W * C
-
-    @property
-    def n(self) -> int:
-        return int(np.prod(self.light_shape))
-
-    @property
-    def n_channels(self) -> int:
-        return int(self.image_shape[2])
 
 
 def open_stored_model(path) -> StoredModel:

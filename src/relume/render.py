@@ -34,13 +34,14 @@ doi:10.1145/1531326.1531335, equations 1 and 8, Figure 13.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+
 from dataclasses import dataclass
-from typing import Callable, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
 from .errors import InputError, require
+from .nystrom import run_blocks
 
 #: Lit lights up to which a block of K spans all of them; beyond (the paper's 1024x768 lights), K
 #: is made in tiles of rows x lights so that each element of a tile of Q read from memory serves
@@ -437,20 +438,6 @@ def block_bounds(start: int, stop: int, block_rows: int) -> list[tuple[int, int]
     """Consecutive ``[a, b)`` row ranges of ``block_rows`` covering ``[start, stop)``, on global multiples."""
     first = start - start % block_rows
     return [(max(a, start), min(a + block_rows, stop)) for a in range(first, stop, block_rows)]
-
-
-def run_blocks(work: Callable[[int, int], None], bounds: list[tuple[int, int]], *, workers: int | None = None) -> None:
-    """Run ``work(a, b)`` over row blocks on ``workers`` threads (all cores by default), BLAS single-threaded in each."""
-    from threadpoolctl import threadpool_limits
-
-    workers = max(1, min(len(bounds), workers or os.cpu_count() or 1))
-    if workers == 1:
-        for a, b in bounds:
-            work(a, b)
-        return
-    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(workers) as pool:
-        for f in [pool.submit(work, a, b) for a, b in bounds]:
-            f.result()
 
 
 def relight_rows(model, L: np.ndarray, out: np.ndarray, *, offset: int = 0, block_rows: int | None = None,

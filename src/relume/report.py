@@ -16,12 +16,11 @@ import base64
 import html
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write_bytes
 from .errors import require
 from .evaluate import ADAPTIVE_EPSILON, adaptive_stop, evaluate_sweep, light_coordinates_of
 from .kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, sample_scale, slope_histogram
@@ -189,19 +188,6 @@ def json_clean(x):
     return x
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write through a temporary file and a rename (DESIGN.md: no partial outputs)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def report_data(dataset, result: dict, *, gamma="auto", seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
                 symmetric: bool = False, progress=None) -> tuple[dict, dict[str, bytes]]:
     """The report's numbers and figures (PNG bytes) for a sweep's result.
@@ -357,7 +343,7 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
                                 progress=progress)
     full = {"dataset": result["dataset"], "results": result["results"], "report": info}
     for key, png in figures.items():
-        write_atomic(out / f"{key}.png", png)
-    write_atomic(out / "report.html", render_html(result, info, figures).encode("utf-8"))
-    write_atomic(out / "results.json", (json.dumps(json_clean(full)) + "\n").encode("utf-8"))
+        atomic_write_bytes(out / f"{key}.png", png)
+    atomic_write_bytes(out / "report.html", render_html(result, info, figures).encode("utf-8"))
+    atomic_write_bytes(out / "results.json", (json.dumps(json_clean(full)) + "\n").encode("utf-8"))
     return full

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_save_npz
 from .errors import InputError, require
 
 #: Rows of the flat matrix checked at a time when validating a large (Zarr) dataset.
@@ -212,16 +213,7 @@ def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.
     arrays = {"T": T, "description": np.asarray(description)}
     if light_positions is not None:
         arrays["light_positions"] = np.asarray(light_positions, dtype=np.float64)
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent or ".")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_save_npz(p, **arrays)
 
 
 def _zarr_chunks(shape: tuple[int, ...]) -> tuple[int, ...]:

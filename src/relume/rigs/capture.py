@@ -44,14 +44,13 @@ Debevec and Malik 1997 (HDR from exposure brackets).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, require
+from ..atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json
 
 SESSION_FORMAT = "relume-capture-session"
 SESSION_VERSION = 1
@@ -72,46 +71,6 @@ BATCH_FILE = "batch.json"
 
 
 # ---- small file helpers -----------------------------------------------------------------------
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(str(path), os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` at ``path``: temporary file beside it, fsync, rename, fsync the folder."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def atomic_save_npz(path: Path, **arrays) -> None:
-    """``np.savez`` at ``path``, atomically (see :func:`atomic_write_bytes`)."""
-    import io
-
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def atomic_write_json(path: Path, obj) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=1) + "\n").encode())
-
 
 def parse_size(text: str, name: str) -> tuple[int, int]:
     """``"WxH"`` -> ``(W, H)`` positive integers, or :class:`InputError`."""
