@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from .._optional import attempt_import
+from ..atomic import atomic_open
 from ..errors import require
+from ..images import srgb_encode
 
 #: Percentile of a panel's values mapped to white: bright dots and caustics may clip, the rest shows.
 WHITE_PERCENTILE = 99.5
@@ -20,9 +20,7 @@ def tonemap(img: np.ndarray, white: float | None = None) -> np.ndarray:
     img = np.asarray(img, dtype=np.float64)
     if white is None:
         white = float(np.percentile(img, WHITE_PERCENTILE)) if img.size else 1.0
-    x = np.clip(img / (white if white > 0 else 1.0), 0.0, 1.0)
-    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return (srgb * 255 + 0.5).astype(np.uint8)
+    return (srgb_encode(img / (white if white > 0 else 1.0)) * 255 + 0.5).astype(np.uint8)
 
 
 def side_by_side(images, *, gap: int = 2, whites=None) -> np.ndarray:
@@ -46,11 +44,5 @@ def write_png(path, rgb8: np.ndarray, *, scale: int = 1) -> None:
     img = Image.fromarray(np.ascontiguousarray(rgb8))
     if scale > 1:
         img = img.resize((img.width * scale, img.height * scale), Image.NEAREST)
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent if str(p.parent) else ".")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            img.save(fh, format="PNG")
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(p) as fh:
+        img.save(fh, format="PNG")
