@@ -133,14 +133,23 @@ def inverse_kernel_map(k: np.ndarray, gamma: float, scale: float, *, out: np.nda
 
 
 def power_inplace(x: np.ndarray, p: float) -> np.ndarray:
-    """``x **= p`` in place for non-negative ``x``, with fast paths for p in {1, 2, 1/2}."""
+    """``x **= p`` in place for non-negative ``x``, with fast paths for p in {1, 2, 1/2}.
+
+    Other exponents use ``exp(p · log x)``: numpy's SIMD ``log`` and ``exp`` together take about
+    half the time of its ``power`` on this hardware (``benchmarks/bench_power.py``), at a relative
+    error of a few float32 ulps (about 2e-6 at most), far below any reconstruction error. ``x = 0``
+    maps to ``exp(-inf) = 0`` as it should.
+    """
     if p == 1.0:
         return x
     if p == 2.0:
         return np.multiply(x, x, out=x)
     if p == 0.5:
         return np.sqrt(x, out=x)
-    return np.power(x, x.dtype.type(p), out=x)
+    with np.errstate(divide="ignore"):
+        np.log(x, out=x)
+    np.multiply(x, x.dtype.type(p), out=x)
+    return np.exp(x, out=x)
 
 
 def singular_values(X: np.ndarray) -> np.ndarray:
