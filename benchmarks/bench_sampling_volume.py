@@ -7,7 +7,11 @@ that samples the hardest pixels would flatter itself on eq 15 alone), its held-o
 the true error, and the best any method could do with those lights (the projection of the
 missing columns onto the span of the sampled ones, all pixels known).
 
-    python benchmarks/bench_sampling_volume.py DATASET [--counts 50,100,150] [--seeds 2]
+    python benchmarks/bench_sampling_volume.py DATASET [--counts 50,100,150] [--seeds 2] [--symmetric]
+
+The paper and volume rows run :func:`relume.acquire.acquire` itself (``relume acquire --selection
+paper|volume``), with the stopping rule's γ (``--stop-gamma``, default the paper's) as the volume
+choice's kernel.
 """
 
 from __future__ import annotations
@@ -16,50 +20,30 @@ import argparse
 
 import numpy as np
 
-from relume.acquire import capture_batch
+from relume.acquire import acquire
 from relume.baselines import projection_error
-from relume.kernel import kernel_map, sample_scale
 from relume.method import kernel_nystrom
 from relume.metrics import model_relative_error
 from relume.rigs import MatrixRig
-from relume.sampling import take_samples, uniform_random_samples
+from relume.sampling import uniform_random_samples
 from relume.store import load_dataset
-from relume.volume_sampling import next_lights_by_volume, next_pixels_by_volume
 
 BATCH = 10
 
 
-def volume_step(rig, s, gamma: float):
-    """Add BATCH lights then BATCH pixels chosen by volume on the current kernel-mapped samples."""
-    scale = sample_scale(s.columns, s.rows)
-    lights = np.sort(np.concatenate([s.lights, next_lights_by_volume(kernel_map(s.rows, gamma, scale, dtype=np.float64), s.lights, BATCH)]))
-    with_lights = take_samples(rig, s.pixels, lights)
-    fC = kernel_map(with_lights.columns, gamma, scale, dtype=np.float64)
-    pixels = np.sort(np.concatenate([s.pixels, next_pixels_by_volume(fC, s.n_channels, s.pixels, BATCH)]))
-    return take_samples(rig, pixels, lights)
-
-
-def run(rig, truth, counts, strategy: str, seed: int):
-    out = {}
-    top = max(counts)
+def run(rig, counts, strategy: str, seed: int, stop_gamma="paper", symmetric: bool = False):
+    """Samples at each count: uniform random draws, or the acquisition loop of ``relume acquire``
+    (batches of BATCH lights and pixels, never stopping early) with ``--selection paper|volume``."""
     if strategy == "random":
-        for S in counts:
-            out[S] = uniform_random_samples(rig, S, seed=seed)
-        return out
-    s = uniform_random_samples(rig, BATCH, seed=seed) if strategy == "volume" else None
-    if strategy == "paper":
-        s = capture_batch(rig, None, rows=BATCH, cols=BATCH, seed=seed, iteration=1)
-    it = 1
-    gamma = 1.0
-    while len(s.lights) < top:
-        it += 1
-        if strategy == "paper":
-            s = capture_batch(rig, s, rows=BATCH, cols=BATCH, seed=seed, iteration=it)  # s extended
-        else:
-            gamma = kernel_nystrom(s, gamma="auto", seed=seed).gamma
-            s = volume_step(rig, s, gamma)
-        if len(s.lights) in counts:
-            out[len(s.lights)] = s
+        return {S: uniform_random_samples(rig, S, seed=seed, symmetric=symmetric) for S in counts}
+    out = {}
+
+    def keep(it, state):
+        if it.cols in counts:
+            out[it.cols] = state.samples
+
+    acquire(rig, batch_rows=BATCH, batch_cols=BATCH, eps=1e-12, max_samples=max(counts), seed=seed,
+            stop_gamma=stop_gamma, fit_model=False, selection=strategy, on_iteration=keep, symmetric=symmetric)
     return out
 
 
@@ -68,6 +52,8 @@ def main():
     ap.add_argument("dataset")
     ap.add_argument("--counts", default="50,100,150")
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--stop-gamma", default="paper", help="the loop's stopping-rule kernel, also the volume choice's f")
+    ap.add_argument("--symmetric", action="store_true", help="a symmetric dataset (marble): columns only")
     args = ap.parse_args()
     ds = load_dataset(args.dataset)
     rig, truth = MatrixRig(ds.T), ds.matrix()
@@ -77,7 +63,7 @@ def main():
     for strategy in ("random", "paper", "volume"):
         per = {S: [] for S in counts}
         for seed in range(args.seeds):
-            for S, s in run(rig, truth, counts, strategy, seed).items():
+            for S, s in run(rig, counts, strategy, seed, args.stop_gamma, args.symmetric).items():
                 model = kernel_nystrom(s, gamma="auto", seed=seed)
                 e = model_relative_error(model, truth)
                 full = float(np.linalg.norm(model.matrix() - truth) / np.linalg.norm(truth))

@@ -44,11 +44,19 @@ from .metrics import rank_at_energy
 from .nystrom import Model
 from .samples import Samples
 from .sampling import kmeans_pixels, next_lights, pixel_features
+from .volume_sampling import next_lights_by_volume, next_pixels_by_volume
 
 #: The paper's batch sizes and threshold (section 5: "we capture a batch of 10 rows and 10 columns
 #: in each adaptive capture step and experimentally set the threshold as ε = 0.05").
 DEFAULT_BATCH = 10
 DEFAULT_EPS = 0.05
+
+#: How the next lights and pixels are chosen: the paper's (lights spread uniformly over the plane,
+#: pixels by k-means on the columns) or volume-maximising on the kernel-mapped samples
+#: (:mod:`relume.volume_sampling`: pivoted QR on f(R) for lights, on f(C) for pixels).
+SELECTION_PAPER = "paper"
+SELECTION_VOLUME = "volume"
+SELECTIONS = (SELECTION_PAPER, SELECTION_VOLUME)
 
 STOPPED_THRESHOLD = "threshold"
 STOPPED_MAX_SAMPLES = "max-samples"
@@ -241,8 +249,15 @@ def merge_samples(old: Samples | None, new: Samples) -> Samples:
     return Samples(columns, rows, pixels, lights, old.image_shape, old.light_shape, False)
 
 
+def check_selection(selection: str) -> str:
+    """``selection`` if it names a sample choice (:data:`SELECTIONS`), else an InputError."""
+    require(selection in SELECTIONS, f"selection must be one of {', '.join(SELECTIONS)}, got {selection!r}")
+    return selection
+
+
 def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: int = 0, iteration: int = 1,
-                  symmetric: bool = False, light_positions: np.ndarray | None = None) -> Samples:
+                  symmetric: bool = False, light_positions: np.ndarray | None = None,
+                  selection: str = SELECTION_PAPER, gamma: float = 1.0, align_rows: bool = True) -> Samples:
     """Capture one batch: ``cols`` new lights, then ``rows`` new pixels chosen from all columns.
 
     Parameters
@@ -258,16 +273,37 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
     symmetric : bool, keyword-only
     light_positions : ndarray of shape light_shape + (d,), optional
         For farthest-point selection in a light list.
+    selection : {"paper", "volume"}, keyword-only
+        ``"volume"``: once something is sampled, the lights whose columns of ``f(R)`` (for a
+        symmetric rig: whose rows of ``f(C)``) and the pixels whose rows of ``f(C)`` lie farthest
+        from the span of those already sampled, i.e. the greedy choice that most enlarges the volume
+        of ``f(A)`` (Goreinov et al. 1997; :mod:`relume.volume_sampling`). The first batch, with no
+        values to go on, is the paper's choice.
+    gamma : float, keyword-only
+        The kernel ``f`` of the volume choice (the loop passes the last stopping rule's γ).
+    align_rows : bool, keyword-only
+        Scale the rows to the columns (:func:`aligned`) before the volume choice.
 
     Returns
     -------
     Samples
         ``current`` extended by the batch.
     """
+    check_selection(selection)
     H, W, C = rig.image_shape
     light_shape = tuple(rig.light_shape)
     taken_lights = np.zeros(0, np.int64) if current is None else current.lights
-    lights = next_lights(light_shape, cols, taken=taken_lights, seed=seed, light_positions=light_positions)
+    guide = None
+    if selection == SELECTION_VOLUME and current is not None:
+        guide = aligned(current) if align_rows and not symmetric else current
+        scale = sample_scale(guide.columns, guide.rows) if guide.rows is not None else sample_scale(guide.columns)
+    if guide is not None and symmetric:  # light j is pixel j: its row of f(C) is f(T[j, sampled])
+        fC = kernel_map(guide.columns, gamma, scale, dtype=np.float64)
+        lights = next_pixels_by_volume(fC, C, taken_lights, cols)
+    elif guide is not None:
+        lights = next_lights_by_volume(kernel_map(guide.rows, gamma, scale, dtype=np.float64), taken_lights, cols)
+    else:
+        lights = next_lights(light_shape, cols, taken=taken_lights, seed=seed, light_positions=light_positions)
     images = np.asarray(rig.columns(lights), dtype=np.float32)
     require(images.shape == (len(lights), H, W, C),
             f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
@@ -277,7 +313,10 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
         return merge_samples(current, batch)
     columns = new_columns if current is None else np.concatenate([current.columns, new_columns], axis=1)
     taken_pixels = np.zeros(0, np.int64) if current is None else current.pixels
-    pixels = kmeans_pixels(pixel_features(columns, C), rows, taken=taken_pixels, seed=seed + iteration)
+    if guide is not None:
+        pixels = next_pixels_by_volume(kernel_map(columns, gamma, scale, dtype=np.float64), C, taken_pixels, rows)
+    else:
+        pixels = kmeans_pixels(pixel_features(columns, C), rows, taken=taken_pixels, seed=seed + iteration)
     n = int(np.prod(light_shape))
     measured = np.asarray(rig.rows(pixels), dtype=np.float32)
     require(measured.shape == (len(pixels), C) + light_shape,
@@ -312,7 +351,7 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
             symmetric: bool = False, light_positions: np.ndarray | None = None,
             resume: AcquisitionState | None = None,
             on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
-            fit_model: bool = True, align_rows: bool = True) -> Acquisition:
+            fit_model: bool = True, align_rows: bool = True, selection: str = SELECTION_PAPER) -> Acquisition:
     """Run the adaptive capture of Figure 3 on a rig, then reconstruct the matrix.
 
     Parameters
@@ -345,6 +384,9 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
     align_rows : bool, keyword-only
         Scale the rows per channel to the columns on ``A`` (:func:`row_scale`) before the stopping
         rule and the fit, as the paper does for its device; a no-op for a rig over one matrix.
+    selection : {"paper", "volume"}, keyword-only
+        How the next lights and pixels are chosen (:func:`capture_batch`); ``"volume"`` uses the
+        previous iteration's stopping-rule γ as its kernel.
 
     Returns
     -------
@@ -361,6 +403,7 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
     require(np.isfinite(eps) and eps > 0, f"eps must be a finite number > 0, got {eps}")
     require(max_samples is None or int(max_samples) >= 1, f"max-samples must be >= 1, got {max_samples}")
     parse_gamma(stop_gamma), parse_gamma(gamma)
+    check_selection(selection)
     H, W, C = rig.image_shape
     if symmetric:
         require(tuple(rig.light_shape) == (H, W),
@@ -387,8 +430,10 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
         add_rows = 0 if symmetric else min(int(batch_rows), max_rows - r)
         iteration = len(state.history) + 1
         capture_time = _CaptureClock(rig)
+        guide_gamma = state.history[-1].gamma if state.history else 1.0
         samples = capture_batch(capture_time, current, rows=add_rows, cols=add_cols, seed=seed, iteration=iteration,
-                                symmetric=symmetric, light_positions=light_positions)
+                                symmetric=symmetric, light_positions=light_positions, selection=selection,
+                                gamma=guide_gamma, align_rows=align_rows)
         stats = stopping_statistics(aligned(samples) if align_rows else samples, gamma=stop_gamma, seed=seed)
         record = Iteration(iteration, len(samples.pixels), len(samples.lights), stats.gamma, stats.rank_factor,
                            stats.ratio, stats.rank_fA, time.perf_counter() - t0, capture_time.seconds)
@@ -509,7 +554,7 @@ def progress_line(it: Iteration, eps: float) -> str:
 def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | None = None,
                 max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
                 truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
-                progress: Callable[[str], None] | None = None) -> dict:
+                selection: str = SELECTION_PAPER, progress: Callable[[str], None] | None = None) -> dict:
     """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
 
     Parameters
@@ -527,6 +572,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         Override the rig's own symmetric flag.
     checkpoint : str, keyword-only, optional
         A ``.npz`` file saved after every iteration; if it exists the loop resumes from it.
+    selection : {"paper", "volume"}, keyword-only
+        How the next lights and pixels are chosen (:func:`capture_batch`).
     progress : callable str -> None, keyword-only, optional
 
     Returns
@@ -540,6 +587,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     from .rigs.registry import open_rig
 
     gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma)
+    check_selection(selection)
     outp = Path(out)
     parent = outp.parent if str(outp.parent) else Path(".")
     require(parent.is_dir(), f"model output folder {str(parent)!r} must exist")
@@ -561,7 +609,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     elif opened.truth is not None:
         truth_matrix = opened.truth
     settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
-                "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym}
+                "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym, "selection": selection}
     resume = None
     if checkpoint is not None and Path(checkpoint).exists():
         resume, saved = load_checkpoint(checkpoint)
@@ -578,12 +626,13 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
 
     result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
                      stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
-                     resume=resume, on_iteration=on_iteration)
+                     resume=resume, on_iteration=on_iteration, selection=selection)
     model = result.model
     history = [it.record() for it in result.history]
     provenance = {"rig": rig_spec, "rig_description": opened.description, "seed": int(seed), "batch": int(batch),
                   "eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma, "gamma": gamma,
-                  "stopped": result.stopped, "method": "kernel-nystrom", "truncation": model.truncation}
+                  "stopped": result.stopped, "method": "kernel-nystrom", "truncation": model.truncation,
+                  "selection": selection}
     if progress is not None:
         progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
     save_model(out, model, history=history, provenance=provenance)

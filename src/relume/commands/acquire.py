@@ -23,6 +23,7 @@ def register(app: typer.Typer) -> None:
         truth: Optional[str] = typer.Option(None, "--truth", help="Ground-truth dataset for the eq 15 error."),
         symmetric: Optional[bool] = typer.Option(None, "--symmetric/--no-symmetric", help="Sample columns only (default: the rig says)."),
         checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Save the loop after every iteration here (.npz); resume from it if it exists."),
+        selection: str = typer.Option("paper", "--selection", help="Next lights and pixels: paper (uniform lights, k-means pixels) or volume (pivoted QR on f(R), f(C))."),
         as_json: bool = typer.Option(False, "--json", help="Print the acquisition record as JSON on stdout."),
     ):
         """Capture adaptively (Figure 3) until e_r / min(r, c) < eps, then write the model."""
@@ -32,7 +33,7 @@ def register(app: typer.Typer) -> None:
         try:
             record = run_acquire(rig, out, batch=batch, eps=eps, max_samples=max_samples, seed=seed, gamma=gamma,
                                  stop_gamma=stop_gamma, truth=truth, symmetric=symmetric, checkpoint=checkpoint,
-                                 progress=lambda line: typer.echo(line, err=True))
+                                 selection=selection, progress=lambda line: typer.echo(line, err=True))
         except InputError as exc:
             fail(str(exc))
         except KeyboardInterrupt:
