@@ -116,7 +116,7 @@ def bench_profile(args) -> dict:
     Lw = np.ascontiguousarray(np.random.default_rng(1).random((model.n, args.q)).astype(np.float32))
     render.relight(model, Lw[:, :1].T)  # warm the caches
     rows = render.block_rows_for(model.n, 3)
-    Q = np.ascontiguousarray(model._folded[0][0])  # the engine's folded Q (private: read only, for the profile)
+    Q = np.ascontiguousarray(model.coefficients[0])  # the engine's Q (its scale is folded into kernel_columns)
     fC = model.kernel_columns
     t = dict(block_total=0.0, product_fC_Q=0.0, inverse_kernel_map=0.0, light_sum=0.0)
     with threadpool_limits(limits=1, user_api="blas"):

@@ -82,24 +82,24 @@ class Model(TransportShape):
     # ---- derived factors (computed once, on first use) -----------------------------------
     @cached_property
     def kernel_columns(self) -> np.ndarray:
-        """``f(C)``, ``(m, c)`` float32 (for γ = 1, C itself: no copy, see :attr:`_folded`)."""
-        if self.gamma == 1.0:
-            return self.columns
-        return kernel_map(self.columns, self.gamma, self.scale)
+        """The left factor of every block product, ``(m, c)`` float32: ``scale^γ · f(C) = C^γ``.
 
-    @cached_property
-    def _folded(self) -> tuple[np.ndarray, float]:
-        """``(Q · scale^γ, post_scale)``: the scale folded into Q where float32 can hold scale^γ.
-
-        ``scale · k^{1/γ} = (scale^γ · k)^{1/γ}``, so folding saves a pass over each block. For
-        γ = 1, ``scale · (C / scale) Q = C Q``: Q as it is, against C itself.
+        ``scale · k^{1/γ} = (scale^γ · k)^{1/γ}``, so with the scale folded into this factor the
+        inverse kernel map needs no scaling pass, and ``Q`` is used as stored (a model over a
+        window of rows folds only its own rows). Where float32 cannot hold ``scale^γ`` it is
+        ``f(C)`` and :attr:`_post_scale` scales after the power; for γ = 1, C itself (no copy:
+        ``scale · (C / scale) Q = C Q``).
         """
         if self.gamma == 1.0:
-            return self.coefficients, 1.0
-        log_fold = self.gamma * np.log(self.scale)
-        if abs(log_fold) < 60.0:  # e^60 ~ 1e26: far inside float32's range either way
-            return self.coefficients * np.float32(np.exp(log_fold)), 1.0
-        return self.coefficients, self.scale
+            return self.columns
+        return kernel_map(self.columns, self.gamma, 1.0 if self._post_scale == 1.0 else self.scale)
+
+    @cached_property
+    def _post_scale(self) -> float:
+        """The scale left for the inverse kernel map: 1 where it is folded into :attr:`kernel_columns`."""
+        if self.gamma == 1.0 or abs(self.gamma * np.log(self.scale)) < 60.0:  # e^60 ~ 1e26: inside float32
+            return 1.0
+        return self.scale
 
     @cached_property
     def _sampled_rows_sorted(self) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +133,7 @@ class Model(TransportShape):
         """
         require(0 <= start <= stop <= self.m, f"block rows must satisfy 0 <= start <= stop <= m={self.m}, got {start}:{stop}")
         lights = None if lights is None else _as_index(lights, self.n, "lights")
-        Q, post = self._folded
+        Q, post = self.coefficients, self._post_scale
         fC = self.kernel_columns[start:stop]
         Qs = Q if lights is None else Q[:, :, lights]
         shape = (stop - start, Qs.shape[2])
@@ -244,7 +244,7 @@ class Model(TransportShape):
 
     def _for_blocks(self, work) -> None:
         """Run ``work(start, stop)`` over row blocks of :data:`BLOCK_ROWS` on all cores."""
-        _ = self.kernel_columns, self._folded, self._sampled_rows_sorted  # compute once, outside the threads
+        _ = self.kernel_columns, self._sampled_rows_sorted  # compute once, outside the threads
         run_blocks(work, [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)])
 
 
