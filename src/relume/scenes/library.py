@@ -49,6 +49,8 @@ class SceneSpec:
         A second column estimator for the pixels that see a delta (glass) surface first: the
         column is ``(1 - m)·column_integrator + m·glass_view_integrator`` with ``m`` the pixel's
         glass coverage (``caustic``: the light tracer cannot reach the camera through glass).
+    spot_depth : float, optional
+        Symmetric scenes: how far below the top face the laser spot's patch sits.
     """
 
     name: str
@@ -62,6 +64,7 @@ class SceneSpec:
     symmetric: bool = False
     tags: tuple[str, ...] = field(default_factory=tuple)
     glass_view_integrator: dict | None = None
+    spot_depth: float | None = None
 
 
 FRONT = Camera(origin=(0.0, 1.0, 3.4), target=(0.0, 0.45, 0.0), fov=38.0)
@@ -161,20 +164,27 @@ def general_content(mi) -> dict:
 
 #: Id of marble's medium, shared by the slab and the laser spot that sits inside it.
 MARBLE_MEDIUM = "marble_medium"
+#: Marble's extinction coefficient (isotropic phase function, so the reduced one σt' is the same).
+MARBLE_SIGMA_T = 8.0
+#: Depth of the laser spot's patch: one transport mean free path, 1/σt', where the diffusion
+#: theory of Jensen et al. 2001 (whose R_d Goesele et al. 2004 fit to such measurements) places
+#: the source equivalent to a beam entering at the surface.
+MARBLE_SPOT_DEPTH = 1.0 / MARBLE_SIGMA_T
 
 
 def marble_content(mi) -> dict:
     """A slab of scattering material under a thin Lambertian diffuser skin, larger than the view.
 
-    The top face is at ``y = 0``. The boundary is the diffuse transmitter of the dual setup: light
-    entering and leaving is spread over the hemisphere, so the laser spot's entry and the camera's
-    view of a point couple to the interior in the same (cosine) way, which makes the transport
-    exactly symmetric.
+    The top face is at ``y = 0``; light leaves through a diffuse transmitter (the dual setup's
+    BSDF), spread over the hemisphere. The laser spots sit at :data:`MARBLE_SPOT_DEPTH` inside
+    (the render module places them). The slab is homogeneous and three times wider than the view,
+    so the transport from a spot to a pixel depends on their offset only, the same both ways:
+    the matrix is symmetric within the Monte Carlo noise.
     """
     from ._difftrans import register
 
     T = mi.ScalarTransform4f
-    medium = {"type": "homogeneous", "albedo": _rgb((0.97, 0.93, 0.85)), "sigma_t": 8.0}
+    medium = {"type": "homogeneous", "albedo": _rgb((0.97, 0.93, 0.85)), "sigma_t": MARBLE_SIGMA_T}
     return {
         MARBLE_MEDIUM: medium,
         "slab": {"type": "cube", "to_world": T().translate([0.0, -0.25, 0.0]).scale([1.5, 0.25, 1.5]),
@@ -237,12 +247,15 @@ _add(SceneSpec(
     content=marble_content, camera=Camera(origin=(0.0, 2.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov=32.0),
     column_integrator={"type": "volpath", "max_depth": 48, "rr_depth": 48},
     row_integrator=None,
-    column_estimator=("volumetric path tracer; the laser spot on the point pixel j sees is modelled after the diffuser skin: "
-                      "a unit-power Lambertian patch (pixel j's footprint) just inside the top face, emitting into the "
-                      "slab, reached by next-event estimation from every scattering vertex; multiple scattering up to "
-                      "depth 48; no Fresnel (the skin is a Lambertian transmitter)"),
-    row_estimator="rows are columns: with Lambertian coupling on both ends T is symmetric by reciprocity",
-    symmetric=True, tags=("subsurface",)))
+    column_estimator=("volumetric path tracer; the laser beam entering at the point pixel j sees is modelled by the "
+                      "diffusion theory's equivalent source: a unit-power Lambertian patch (pixel j's footprint) one "
+                      "transport mean free path (1/8) under the top face, emitting down into the slab, reached by "
+                      "next-event estimation from every scattering vertex; multiple scattering up to depth 48; light "
+                      "leaves through a Lambertian skin (no Fresnel). Left out: the beam's first mean free path, i.e. "
+                      "the single-scattering spike where entry and exit coincide (not part of R_d, and a pixel-sized "
+                      "delta on the diagonal that no sampled column predicts)"),
+    row_estimator="rows are columns: in the homogeneous slab, larger than the view, T[p, j] depends on the offset of p and j only",
+    symmetric=True, tags=("subsurface",), spot_depth=MARBLE_SPOT_DEPTH))
 
 
 def scene_version(spec: SceneSpec) -> str:
@@ -252,7 +265,8 @@ def scene_version(spec: SceneSpec) -> str:
     import inspect
 
     text = "|".join([inspect.getsource(spec.content), repr(spec.camera), repr(spec.column_integrator),
-                     repr(spec.row_integrator), repr(spec.glass_view_integrator)])
+                     repr(spec.row_integrator), repr(spec.glass_view_integrator)]
+                    + ([] if spec.spot_depth is None else [repr(spec.spot_depth)]))
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 

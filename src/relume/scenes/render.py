@@ -5,9 +5,10 @@ Columns
 The column scene holds the scene's shapes, the camera and **one** dot emitter (a
 :class:`~relume.scenes.lightplane.LightPlane` cell). It is loaded once; light ``j`` is rendered by
 moving the dot there through ``mi.traverse`` (``dot.to_world``), so a 32x32 grid is 1024 renders of
-one loaded scene. ``marble``'s dot is the laser spot: a unit-power Lambertian patch, pixel ``j``'s
-footprint on the slab, just inside its diffuser skin (the camera looks straight down, so the
-footprints are a regular ``W x H`` grid on the top face and ``light_shape == (H, W)``).
+one loaded scene. ``marble``'s dot is the laser spot: a unit-power Lambertian patch of pixel
+``j``'s footprint, facing down at the scene's ``spot_depth`` (one transport mean free path) under
+the top face (the camera looks straight down, so the footprints are a regular ``W x H`` grid and
+``light_shape == (H, W)``).
 
 Rows by reciprocity (the paper's dual setup)
 --------------------------------------------
@@ -32,9 +33,9 @@ The global scale, derived (Mitsuba's conventions, box pixel filter):
   the dual camera's pixel ``j`` reads the mean over cell ``j``: ``D_j = Φ_j^I / (π A_j)``.
 
 Hence ``T[p, j] = D_j / (π A_pix)``: **row scale** ``1 / (π A_pix)``, independent of the light grid.
-For ``marble``, rows are columns: the spot at ``j`` enters through a Lambertian skin and pixel ``p``
-sees its footprint through the same skin, so ``T[p, j] = (1/π)(1/(a_p a_j)) ∫∫ G(x, y) dx dy`` with
-``G`` the (reciprocal) interior transport between cosine-weighted ends: symmetric in ``p, j``.
+For ``marble``, rows are columns: ``T[p, j]`` is the light of the spot under ``j`` leaving through
+pixel ``p``'s footprint, a function of the offset between the two in a homogeneous slab much larger
+than the view (its ``R_d(x_p, x_j)``, section 5.3), the same for ``(p, j)`` and ``(j, p)``.
 
 Noise
 -----
@@ -58,10 +59,8 @@ from .lightplane import HEIGHT, LightPlane
 
 #: Height of the dual camera above the diffuser; any height works (the diffuser is Lambertian).
 DUAL_CAMERA_DISTANCE = 1.0
-#: Height of marble's top face, and how far below it the laser spot's patch sits (a numerical
-#: offset only: far below a mean free path, 1/8, and clear of the face for ray intersection).
+#: Height of marble's top face (the laser spot's depth below it is the scene's ``spot_depth``).
 MARBLE_TOP = 0.0
-MARBLE_SPOT_DEPTH = 1e-4
 #: Rays per pixel side when measuring which pixels see glass first (caustic's mixed estimator).
 GLASS_COVERAGE_RAYS = 4
 #: The largest image accepted along each axis.
@@ -130,7 +129,7 @@ class SceneRenderer:
         if self.spec.symmetric:  # laser spots: the pixels' footprints on the slab's top face (y = 0)
             cam = self.spec.camera
             footprint = 2.0 * (cam.origin[1] - MARBLE_TOP) * math.tan(math.radians(cam.fov) / 2.0) / W
-            self.plane = LightPlane(int(W), int(H), height=MARBLE_TOP - MARBLE_SPOT_DEPTH, side=footprint)
+            self.plane = LightPlane(int(W), int(H), height=MARBLE_TOP - self.spec.spot_depth, side=footprint)
         else:
             self.plane = LightPlane(*self.lights)
         if self.directions is not None:
