@@ -34,6 +34,10 @@ from .samples import Samples, TransportShape, sampled_rows
 #: 4 MiB, a block that stays in cache between the product and the inverse kernel map.
 BLOCK_ROWS = 256
 
+#: Use the rank-k form of Q in blocks (:attr:`Model._low_rank`) when its multiply-adds are at most
+#: this share of the direct product's.
+LOW_RANK_GAIN = 0.8
+
 
 @dataclass(frozen=True)
 class Model(TransportShape):
@@ -102,6 +106,31 @@ class Model(TransportShape):
         return self.scale
 
     @cached_property
+    def _low_rank(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(V, Z)``, ``Q = V Z`` with V ``(c, k)`` and Z ``(k, n)`` float32, k the model's rank.
+
+        Q = f(A)⁺ f(R) has the rank k of the truncated pseudoinverse, so a block
+        ``f(C)[rows] · Q`` can be formed as ``(f(C)[rows] · V) · Z`` in ``k (c + n)`` instead of
+        ``c n`` multiply-adds per row (for a few lights, q < k, the direct form stays cheaper and
+        :meth:`block` uses it). None where that saves less than a fifth
+        (:data:`LOW_RANK_GAIN`), for symmetric models (one Q per channel) and for a rank not
+        recorded. V spans Q's rows' space: the top-k eigenvectors of ``Q Qᵀ`` (float64, one BLAS
+        thread, so every process that loads the model gets the same bits).
+        """
+        G, c, n = self.coefficients.shape
+        k = int(self.rank)
+        if G != 1 or not 0 < k < c or k * (c + n) > LOW_RANK_GAIN * c * n:
+            return None
+        from threadpoolctl import threadpool_limits
+
+        Q = self.coefficients[0].astype(np.float64)
+        with threadpool_limits(limits=1, user_api="blas"):
+            _, vectors = np.linalg.eigh(Q @ Q.T)  # ascending eigenvalues
+            V = np.ascontiguousarray(vectors[:, ::-1][:, :k])
+            Z = V.T @ Q
+        return V.astype(np.float32), np.ascontiguousarray(Z, dtype=np.float32)
+
+    @cached_property
     def _sampled_rows_sorted(self) -> tuple[np.ndarray, np.ndarray]:
         """Sampled flat rows in increasing order, and each one's position in ``rows``."""
         flat = sampled_rows(self.pixels, self.n_channels)
@@ -143,7 +172,12 @@ class Model(TransportShape):
             require(out.shape == shape and out.dtype == np.float32 and out.flags.c_contiguous,
                     f"out must be a C-contiguous float32 array of shape {shape}, got {out.dtype} {out.shape}")
             K = out
-        if Qs.shape[0] == 1:
+        low_rank = self._low_rank
+        c, q = Qs.shape[1], Qs.shape[2]
+        if low_rank is not None and low_rank[0].shape[1] * (c + q) <= LOW_RANK_GAIN * c * q:  # (b, c)(c, k)(k, q)
+            V, Z = low_rank
+            np.matmul(fC @ V, Z if lights is None else Z[:, lights], out=K)
+        elif Qs.shape[0] == 1:
             np.matmul(fC, Qs[0], out=K)
         else:  # symmetric: row (pixel, ch) uses channel ch's coefficients
             C = self.n_channels
@@ -244,7 +278,7 @@ class Model(TransportShape):
 
     def _for_blocks(self, work) -> None:
         """Run ``work(start, stop)`` over row blocks of :data:`BLOCK_ROWS` on all cores."""
-        _ = self.kernel_columns, self._sampled_rows_sorted  # compute once, outside the threads
+        _ = self.kernel_columns, self._low_rank, self._sampled_rows_sorted  # compute once, outside the threads
         run_blocks(work, [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)])
 
 
