@@ -181,6 +181,30 @@ def test_blockwise_products_equal_the_dense_reconstruction():
     assert np.allclose(model.relight(L[:, 0]), dense @ L[:, 0], rtol=1e-5, atol=1e-6)
 
 
+def test_rank_k_blocks_equal_the_direct_product():
+    """Blocks use Q = V Z when the pseudoinverse's rank k is below c; same values to float32 rounding."""
+    from dataclasses import replace
+
+    from relume.kernel import inverse_kernel_map
+
+    T = power_law_transport(rank=4, seed=3)
+    s = uniform_random_samples(MatrixRig(T), 40, seed=0)
+    model = fit(s, gamma=0.25, truncation=Truncation("relative", 1e-4))
+    assert 4 <= model.rank < 40 and model._low_rank is not None
+    V, Z = model._low_rank
+    assert V.shape == (40, model.rank) and Z.shape == (model.rank, model.n)
+    direct = replace(model, rank=0)  # rank unknown: the direct product f(C) Q
+    assert direct._low_rank is None
+    K, D = model.matrix(), direct.matrix()
+    assert np.linalg.norm(K - D) / np.linalg.norm(D) < 1e-5
+    unclamped = inverse_kernel_map(model.kernel_columns @ model.coefficients[0], model.gamma, 1.0)
+    free = np.setdiff1d(np.arange(model.n), model.lights)
+    assert np.allclose(K[:, free][~np.isin(np.arange(model.m), s.row_index)],
+                       unclamped[:, free][~np.isin(np.arange(model.m), s.row_index)], rtol=1e-4, atol=1e-6)
+    lights = np.array([1, 2, 3])  # few lights: the direct form is cheaper and is used
+    assert np.allclose(model.block(0, 100, lights), K[:100, lights], rtol=1e-5, atol=1e-7)
+
+
 def test_light_lists_work_like_grids():
     T = low_rank_transport(Ly=1, Lx=30, rank=4).reshape(12, 16, 3, 30)
     s = uniform_random_samples(MatrixRig(T), 6, seed=0)
