@@ -36,11 +36,14 @@ bench: env
 	$(BIN)/python benchmarks/bench_reconstruct.py
 
 # Ground truth of every built-in scene (32x32 lights, 64x48 px) into data/<scene>.zarr: resumable
-# (run again after an interruption) and cached (a finished store is not rendered again).
-GROUND_TRUTH_SCENES := shadow interreflection caustic general marble
+# (run again after an interruption) and cached (a finished store is not rendered again). Marble's
+# lights are its pixels and its deep laser spots need thousands of spp: 16x12 px at 8192 spp
+# (192 renders, docs/virtual-rig.md).
+GROUND_TRUTH_SCENES := shadow interreflection caustic general
 ground-truth: env
 	mkdir -p data
 	for s in $(GROUND_TRUTH_SCENES); do $(BIN)/relume scene render $$s --lights 32x32 --size 64x48 -o data/$$s.zarr || exit 1; done
+	$(BIN)/relume scene render marble --size 16x12 --spp 8192 -o data/marble.zarr
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

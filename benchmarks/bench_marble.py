@@ -51,9 +51,17 @@ def main() -> None:
     ap.add_argument("--counts", default="20,40,60,100")
     ap.add_argument("--trials", type=int, default=2)
     ap.add_argument("--save", help="write the two renders here (.npz: A, B as (H, W, C, H, W))")
+    ap.add_argument("--load", help="read the two renders from a --save file instead of rendering")
     args = ap.parse_args()
     W, H = parse_grid(args.size, "size")
-    (TA, sec), (TB, _) = render((W, H), args.spp, 0), render((W, H), args.spp, 1)
+    if args.load:  # renders saved by --save (or any two seeds' (H, W, C, H, W) renders)
+        with np.load(args.load) as z:
+            TA, TB, sec = z["A"], z["B"], float("nan")
+        require_shape = (H, W, 3, H, W)
+        if TA.shape != require_shape or TB.shape != require_shape:
+            raise SystemExit(f"--load {args.load}: A and B must have shape {require_shape}, got {TA.shape}, {TB.shape}")
+    else:
+        (TA, sec), (TB, _) = render((W, H), args.spp, 0), render((W, H), args.spp, 1)
     if args.save:
         np.savez(args.save, A=TA, B=TB)
     C, n = TA.shape[2], H * W
