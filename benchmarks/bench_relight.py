@@ -56,12 +56,16 @@ def bench_patterns(args) -> dict:
     from relume import render
 
     image, lights = (192, 256, 3), (64, 64)
-    model = make_model(image, lights, samples=150, gamma=args.gamma)
+    model = make_model(image, lights, samples=150, gamma=args.gamma, rank=args.rank)
+    if args.direct:  # rank not recorded: the engine multiplies by Q itself, not by its rank-k form
+        from dataclasses import replace
+
+        model = replace(model, rank=0)
     rng = np.random.default_rng(1)
     Lc = rng.random((args.q, 3, model.n)).astype(np.float32)  # coloured: per-channel vectors
     Lw = Lc[:, :1].copy()  # white: one vector for all channels
-    render.relight(model, Lw[:1])  # computes the model's cached f(C) and folded Q once
-    factors = model.nbytes + model.coefficients.nbytes  # C, f(C), R, Q and the engine's folded copy of Q
+    render.relight(model, Lw[:1])  # computes the model's cached f(C) and rank-k form of Q once
+    factors = model.nbytes + sum(a.nbytes for a in (model._low_rank or ()))  # C, f(C), R, Q, and V, Z
 
     tracemalloc.start()
     base = tracemalloc.get_traced_memory()[0]
@@ -93,7 +97,7 @@ def bench_patterns(args) -> dict:
     t_white, t_colour = wall["white"], wall["coloured"]
     t_mc_cn, t_mn_nq = wall["mc_cn"], wall["mn_nq"]
     return {
-        "part": "patterns", "m": model.m, "n": model.n, "c": int(model.lights.size), "r": int(model.pixels.size), "q": args.q,
+        "part": "patterns", "model_rank": int(model.rank), "rank_k_form": model._low_rank is not None, "m": model.m, "n": model.n, "c": int(model.lights.size), "r": int(model.pixels.size), "q": args.q,
         "gamma": model.gamma, "threads": os.cpu_count(),
         "relight_white_s": t_white, "relight_coloured_s": t_colour,
         "product_mc_cn_s": t_mc_cn, "product_mn_nq_s": t_mn_nq, "reference_s": reference,
@@ -354,6 +358,8 @@ def main() -> None:
     p.add_argument("--dataset", default="/work/shared/data/dev.npz", help="Rendered dataset for the interp part.")
     p.add_argument("--gamma", type=float, default=0.4, help="Kernel exponent of the synthetic model (1/γ = 2.5: a general power).")
     p.add_argument("--q", type=int, default=16)
+    p.add_argument("--rank", type=int, default=16, help="Rank of the synthetic transport (patterns: the model's rank k follows it).")
+    p.add_argument("--direct", action="store_true", help="patterns: without the rank-k form of Q (as a model of rank k = c).")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--store", default="/tmp/relume-paper.zarr", help="Paper-scale model store (written if missing, 3.7 GB).")
     p.add_argument("--windows", type=int, default=4, help="Row windows timed at paper scale.")

@@ -201,7 +201,7 @@ def test_rank_k_blocks_equal_the_direct_product():
     free = np.setdiff1d(np.arange(model.n), model.lights)
     assert np.allclose(K[:, free][~np.isin(np.arange(model.m), s.row_index)],
                        unclamped[:, free][~np.isin(np.arange(model.m), s.row_index)], rtol=1e-4, atol=1e-6)
-    lights = np.array([1, 2, 3])  # few lights: the direct form is cheaper and is used
+    lights = np.array([1, 2, 3])  # a few lights: L[rows] · Z[:, lights]
     assert np.allclose(model.block(0, 100, lights), K[:100, lights], rtol=1e-5, atol=1e-7)
 
 

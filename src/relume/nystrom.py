@@ -37,6 +37,8 @@ BLOCK_ROWS = 256
 #: Use the rank-k form of Q in blocks (:attr:`Model._low_rank`) when its multiply-adds are at most
 #: this share of the direct product's.
 LOW_RANK_GAIN = 0.8
+#: Lights per slab when factoring Q (bounds the float64 temporaries at c x 65536).
+LOW_RANK_CHUNK = 65536
 
 
 @dataclass(frozen=True)
@@ -110,25 +112,32 @@ class Model(TransportShape):
         """``(V, Z)``, ``Q = V Z`` with V ``(c, k)`` and Z ``(k, n)`` float32, k the model's rank.
 
         Q = f(A)⁺ f(R) has the rank k of the truncated pseudoinverse, so a block
-        ``f(C)[rows] · Q`` can be formed as ``(f(C)[rows] · V) · Z`` in ``k (c + n)`` instead of
-        ``c n`` multiply-adds per row (for a few lights, q < k, the direct form stays cheaper and
-        :meth:`block` uses it). None where that saves less than a fifth
+        ``f(C)[rows] · Q`` is ``L[rows] · Z`` with ``L = f(C) V`` (:attr:`_low_rank_left`, made
+        once): ``k n`` instead of ``c n`` multiply-adds per row, ``k`` instead of ``c`` values read
+        per row for a few lights. None where that saves less than a fifth
         (:data:`LOW_RANK_GAIN`), for symmetric models (one Q per channel) and for a rank not
         recorded. V spans Q's rows' space: the top-k eigenvectors of ``Q Qᵀ`` (float64, one BLAS
         thread, so every process that loads the model gets the same bits).
         """
         G, c, n = self.coefficients.shape
         k = int(self.rank)
-        if G != 1 or not 0 < k < c or k * (c + n) > LOW_RANK_GAIN * c * n:
+        if G != 1 or not 0 < k < c or k > LOW_RANK_GAIN * c:
             return None
         from threadpoolctl import threadpool_limits
 
-        Q = self.coefficients[0].astype(np.float64)
+        Q = self.coefficients[0]
+        chunks = [(a, min(a + LOW_RANK_CHUNK, n)) for a in range(0, n, LOW_RANK_CHUNK)]
         with threadpool_limits(limits=1, user_api="blas"):
-            _, vectors = np.linalg.eigh(Q @ Q.T)  # ascending eigenvalues
+            gram = np.zeros((c, c))
+            for a, b in chunks:  # Q Qᵀ in float64, a slab of lights at a time (Q may be large)
+                q64 = Q[:, a:b].astype(np.float64)
+                gram += q64 @ q64.T
+            _, vectors = np.linalg.eigh(gram)  # ascending eigenvalues
             V = np.ascontiguousarray(vectors[:, ::-1][:, :k])
-            Z = V.T @ Q
-        return V.astype(np.float32), np.ascontiguousarray(Z, dtype=np.float32)
+            Z = np.empty((k, n), dtype=np.float32)
+            for a, b in chunks:
+                Z[:, a:b] = V.T @ Q[:, a:b].astype(np.float64)
+        return V.astype(np.float32), Z
 
     @cached_property
     def _sampled_rows_sorted(self) -> tuple[np.ndarray, np.ndarray]:
@@ -139,9 +148,28 @@ class Model(TransportShape):
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the factors (C, f(C) unless γ = 1, R, Q)."""
-        copies = 1 if self.gamma == 1.0 else 2
-        return int(self.columns.nbytes * copies + self.rows.nbytes + self.coefficients.nbytes)
+        """Bytes held by the factors the blocks use: C, R, Q, and either the rank-k left factor
+        ``f(C) V`` with V and Z (:attr:`_low_rank`) or ``f(C)`` itself (unless γ = 1)."""
+        held = self.columns.nbytes + self.rows.nbytes + self.coefficients.nbytes
+        if self._low_rank is not None:
+            V, Z = self._low_rank
+            return int(held + V.nbytes + Z.nbytes + self.m * V.shape[1] * 4)
+        return int(held + (0 if self.gamma == 1.0 else self.columns.nbytes))
+
+    @cached_property
+    def _low_rank_left(self) -> np.ndarray:
+        """``scale^γ f(C) V``, ``(m, k)`` float32: the left factor of every block in the rank-k form.
+
+        Made block by block from C, so ``f(C)`` itself is never held; a block of the matrix is
+        then ``f⁻¹(L[rows] · Z)``, and a few lights read ``k`` values per row instead of ``c``.
+        """
+        V, _ = self._low_rank
+        L = np.empty((self.m, V.shape[1]), dtype=np.float32)
+        scale = 1.0 if self._post_scale == 1.0 else self.scale
+        for a in range(0, self.m, BLOCK_ROWS):
+            b = min(a + BLOCK_ROWS, self.m)
+            np.matmul(kernel_map(self.columns[a:b], self.gamma, scale), V, out=L[a:b])
+        return L
 
     # ---- blockwise products ---------------------------------------------------------------
     def block(self, start: int, stop: int, lights: np.ndarray | None = None, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -163,7 +191,6 @@ class Model(TransportShape):
         require(0 <= start <= stop <= self.m, f"block rows must satisfy 0 <= start <= stop <= m={self.m}, got {start}:{stop}")
         lights = None if lights is None else _as_index(lights, self.n, "lights")
         Q, post = self.coefficients, self._post_scale
-        fC = self.kernel_columns[start:stop]
         Qs = Q if lights is None else Q[:, :, lights]
         shape = (stop - start, Qs.shape[2])
         if out is None:
@@ -172,14 +199,13 @@ class Model(TransportShape):
             require(out.shape == shape and out.dtype == np.float32 and out.flags.c_contiguous,
                     f"out must be a C-contiguous float32 array of shape {shape}, got {out.dtype} {out.shape}")
             K = out
-        low_rank = self._low_rank
-        c, q = Qs.shape[1], Qs.shape[2]
-        if low_rank is not None and low_rank[0].shape[1] * (c + q) <= LOW_RANK_GAIN * c * q:  # (b, c)(c, k)(k, q)
-            V, Z = low_rank
-            np.matmul(fC @ V, Z if lights is None else Z[:, lights], out=K)
+        if self._low_rank is not None:
+            Z = self._low_rank[1]
+            np.matmul(self._low_rank_left[start:stop], Z if lights is None else Z[:, lights], out=K)
         elif Qs.shape[0] == 1:
-            np.matmul(fC, Qs[0], out=K)
+            np.matmul(self.kernel_columns[start:stop], Qs[0], out=K)
         else:  # symmetric: row (pixel, ch) uses channel ch's coefficients
+            fC = self.kernel_columns[start:stop]
             C = self.n_channels
             for ch in range(C):
                 first = (ch - start) % C
@@ -278,7 +304,11 @@ class Model(TransportShape):
 
     def _for_blocks(self, work) -> None:
         """Run ``work(start, stop)`` over row blocks of :data:`BLOCK_ROWS` on all cores."""
-        _ = self.kernel_columns, self._low_rank, self._sampled_rows_sorted  # compute once, outside the threads
+        if self._low_rank is None:  # compute the factors once, outside the threads
+            _ = self.kernel_columns
+        else:
+            _ = self._low_rank_left
+        _ = self._sampled_rows_sorted
         run_blocks(work, [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)])
 
 
