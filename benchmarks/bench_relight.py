@@ -65,7 +65,7 @@ def bench_patterns(args) -> dict:
     Lc = rng.random((args.q, 3, model.n)).astype(np.float32)  # coloured: per-channel vectors
     Lw = Lc[:, :1].copy()  # white: one vector for all channels
     render.relight(model, Lw[:1])  # computes the model's cached f(C) and rank-k form of Q once
-    factors = model.nbytes + sum(a.nbytes for a in (model._low_rank or ()))  # C, f(C), R, Q, and V, Z
+    factors = model.nbytes  # what the blocks use: C, R, Q, and f(C) or the rank-k form (f(C) V, V, Z)
 
     tracemalloc.start()
     base = tracemalloc.get_traced_memory()[0]
