@@ -101,13 +101,14 @@ def test_rig_size_bounds_the_loop():
     assert result.cols == 11 and result.rows == 15  # one light and some pixels stay unsampled
 
 
+def symmetric_transport(H=6, W=7, C=3, rank=3, seed=0):
+    """A symmetric matrix per channel, ``T_ch = X_ch X_chᵀ`` of rank ``rank``, light_shape == (H, W)."""
+    X = np.random.default_rng(seed).random((C, H * W, rank))
+    return np.einsum("cpk,cqk->pcq", X, X).reshape(H, W, C, H, W).astype(np.float32)
+
+
 def test_symmetric_rig_samples_columns_only():
-    # A symmetric matrix per channel: T_ch = X_ch X_chᵀ, light_shape == (H, W).
-    rng = np.random.default_rng(0)
-    H, W, C = 6, 7, 3
-    X = rng.random((C, H * W, 3))
-    T = np.einsum("cpk,cqk->pcq", X, X).reshape(H, W, C, H, W).astype(np.float32)
-    rig = CountingRig(T)
+    rig = CountingRig(symmetric_transport())
     result = acquire(rig, eps=0.05, batch_cols=5, gamma=1.0, symmetric=True)
     assert rig.asked["pixels"] == []
     assert result.samples.symmetric and np.array_equal(result.samples.pixels, result.samples.lights)
@@ -269,10 +270,8 @@ def test_volume_choice_is_the_pivoted_qr_of_the_kernel_mapped_rows(small_T):
 
 
 def test_volume_choice_on_a_symmetric_rig():
-    rng = np.random.default_rng(0)
     H, W, C = 6, 7, 3
-    X = rng.random((C, H * W, 3))
-    T = np.einsum("cpk,cqk->pcq", X, X).reshape(H, W, C, H, W).astype(np.float32)
+    T = symmetric_transport(H, W, C)
     rig = CountingRig(T)
     result = acquire(rig, eps=1e-9, batch_cols=5, max_samples=15, gamma=1.0, symmetric=True, selection="volume")
     assert rig.asked["pixels"] == [] and len(set(rig.asked["lights"])) == 15
