@@ -98,7 +98,12 @@ class Model(TransportShape):
         """
         if self.gamma == 1.0:
             return self.columns
-        return kernel_map(self.columns, self.gamma, 1.0 if self._post_scale == 1.0 else self.scale)
+        return kernel_map(self.columns, self.gamma, self._left_scale)
+
+    @property
+    def _left_scale(self) -> float:
+        """The scale the left factor is mapped with: 1 (``C^γ``, the scale folded in) or ``scale``."""
+        return 1.0 if self._post_scale == 1.0 else self.scale
 
     @cached_property
     def _post_scale(self) -> float:
@@ -165,10 +170,9 @@ class Model(TransportShape):
         """
         V, _ = self._low_rank
         L = np.empty((self.m, V.shape[1]), dtype=np.float32)
-        scale = 1.0 if self._post_scale == 1.0 else self.scale
         for a in range(0, self.m, BLOCK_ROWS):
             b = min(a + BLOCK_ROWS, self.m)
-            np.matmul(kernel_map(self.columns[a:b], self.gamma, scale), V, out=L[a:b])
+            np.matmul(kernel_map(self.columns[a:b], self.gamma, self._left_scale), V, out=L[a:b])
         return L
 
     # ---- blockwise products ---------------------------------------------------------------
