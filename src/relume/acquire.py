@@ -296,7 +296,7 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
     guide = None
     if selection == SELECTION_VOLUME and current is not None:
         guide = aligned(current) if align_rows and not symmetric else current
-        scale = sample_scale(guide.columns, guide.rows) if guide.rows is not None else sample_scale(guide.columns)
+        scale = sample_scale(guide.columns, guide.measured_rows())
     if guide is not None and symmetric:  # light j is pixel j: its row of f(C) is f(T[j, sampled])
         fC = kernel_map(guide.columns, gamma, scale, dtype=np.float64)
         lights = next_pixels_by_volume(fC, C, taken_lights, cols)
