@@ -41,6 +41,44 @@ LOW_RANK_GAIN = 0.8
 LOW_RANK_CHUNK = 65536
 
 
+def rank_k_factors(Q, rank: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The rank-k form of the coefficients, ``Q = V Z``, where it saves work.
+
+    ``Q = f(A)⁺ f(R)`` has the rank k of the truncated pseudoinverse; V ``(c, k)`` spans its
+    rows' space (the top-k eigenvectors of ``Q Qᵀ``, in float64, a slab of
+    :data:`LOW_RANK_CHUNK` lights at a time, on one BLAS thread so that every process gets the same
+    bits) and ``Z = Vᵀ Q`` ``(k, n)``.
+
+    Parameters
+    ----------
+    Q : array of shape (G, c, n), float32 (an ndarray, or anything sliced like one)
+    rank : int
+        k; 0 where unknown.
+
+    Returns
+    -------
+    (V, Z) float32, or None for G > 1 (symmetric models), an unknown rank, or ``k > LOW_RANK_GAIN · c``.
+    """
+    G, c, n = Q.shape
+    k = int(rank)
+    if G != 1 or not 0 < k < c or k > LOW_RANK_GAIN * c:
+        return None
+    from threadpoolctl import threadpool_limits
+
+    chunks = [(a, min(a + LOW_RANK_CHUNK, n)) for a in range(0, n, LOW_RANK_CHUNK)]
+    with threadpool_limits(limits=1, user_api="blas"):
+        gram = np.zeros((c, c))
+        for a, b in chunks:
+            q64 = np.asarray(Q[0, :, a:b], dtype=np.float64)
+            gram += q64 @ q64.T
+        _, vectors = np.linalg.eigh(gram)  # ascending eigenvalues
+        V = np.ascontiguousarray(vectors[:, ::-1][:, :k])
+        Z = np.empty((k, n), dtype=np.float32)
+        for a, b in chunks:
+            Z[:, a:b] = V.T @ np.asarray(Q[0, :, a:b], dtype=np.float64)
+    return V.astype(np.float32), Z
+
+
 @dataclass(frozen=True)
 class Model(TransportShape):
     """A reconstructed light transport matrix, held as factors (never as ``m x n``).
@@ -69,6 +107,9 @@ class Model(TransportShape):
         Singular values of ``f(A)`` kept by the pseudoinverse (the smallest over channels if symmetric).
     truncation : str
         The pseudoinverse rule used.
+    factors : (V, Z) or None
+        The rank-k form of Q (:func:`rank_k_factors`) when already made, e.g. by the stored model
+        a window model is cut from; made on first use otherwise.
     """
 
     columns: np.ndarray
@@ -84,6 +125,7 @@ class Model(TransportShape):
     rank: int = 0
     truncation: str = str(DEFAULT_TRUNCATION)
     info: dict = field(default_factory=dict, compare=False)
+    factors: tuple | None = field(default=None, compare=False, repr=False)
 
     # ---- derived factors (computed once, on first use) -----------------------------------
     @cached_property
@@ -114,35 +156,13 @@ class Model(TransportShape):
 
     @cached_property
     def _low_rank(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(V, Z)``, ``Q = V Z`` with V ``(c, k)`` and Z ``(k, n)`` float32, k the model's rank.
+        """``(V, Z)``, the rank-k form ``Q = V Z`` (:func:`rank_k_factors`), or None.
 
-        Q = f(A)⁺ f(R) has the rank k of the truncated pseudoinverse, so a block
-        ``f(C)[rows] · Q`` is ``L[rows] · Z`` with ``L = f(C) V`` (:attr:`_low_rank_left`, made
-        once): ``k n`` instead of ``c n`` multiply-adds per row, ``k`` instead of ``c`` values read
-        per row for a few lights. None where that saves less than a fifth
-        (:data:`LOW_RANK_GAIN`), for symmetric models (one Q per channel) and for a rank not
-        recorded. V spans Q's rows' space: the top-k eigenvectors of ``Q Qᵀ`` (float64, one BLAS
-        thread, so every process that loads the model gets the same bits).
+        A block ``f(C)[rows] · Q`` is then ``L[rows] · Z`` with ``L = f(C) V``
+        (:attr:`_low_rank_left`, made once): ``k n`` instead of ``c n`` multiply-adds per row, ``k``
+        instead of ``c`` values read per row for a few lights.
         """
-        G, c, n = self.coefficients.shape
-        k = int(self.rank)
-        if G != 1 or not 0 < k < c or k > LOW_RANK_GAIN * c:
-            return None
-        from threadpoolctl import threadpool_limits
-
-        Q = self.coefficients[0]
-        chunks = [(a, min(a + LOW_RANK_CHUNK, n)) for a in range(0, n, LOW_RANK_CHUNK)]
-        with threadpool_limits(limits=1, user_api="blas"):
-            gram = np.zeros((c, c))
-            for a, b in chunks:  # Q Qᵀ in float64, a slab of lights at a time (Q may be large)
-                q64 = Q[:, a:b].astype(np.float64)
-                gram += q64 @ q64.T
-            _, vectors = np.linalg.eigh(gram)  # ascending eigenvalues
-            V = np.ascontiguousarray(vectors[:, ::-1][:, :k])
-            Z = np.empty((k, n), dtype=np.float32)
-            for a, b in chunks:
-                Z[:, a:b] = V.T @ Q[:, a:b].astype(np.float64)
-        return V.astype(np.float32), Z
+        return self.factors if self.factors is not None else rank_k_factors(self.coefficients, self.rank)
 
     @cached_property
     def _sampled_rows_sorted(self) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -53,6 +53,9 @@ class StoredModel(TransportShape):
     symmetric : bool
     path : str
         The store ("" for one wrapped around an in-memory model).
+    factors : (V, Z) or None
+        The rank-k form of the coefficients (:func:`relume.nystrom.rank_k_factors`), made once
+        here so that every window model (and every Dask task) shares it.
     """
 
     columns: object
@@ -68,7 +71,13 @@ class StoredModel(TransportShape):
     rank: int = 0
     truncation: str = ""
     path: str = ""
+    factors: tuple | None = None
 
+    def with_factors(self) -> "StoredModel":
+        """This model with its rank-k form of Q made (unchanged where there is none)."""
+        from .nystrom import rank_k_factors
+
+        return replace(self, factors=rank_k_factors(self.coefficients, self.rank))
 
 
 def open_stored_model(path) -> StoredModel:
@@ -91,14 +100,14 @@ def open_stored_model(path) -> StoredModel:
         lights=np.asarray(group["lights"][...]), gamma=float(a["gamma"]), scale=float(a["scale"]),
         image_shape=tuple(int(s) for s in a["image_shape"]), light_shape=tuple(int(s) for s in a["light_shape"]),
         symmetric=bool(a["symmetric"]), rank=int(a.get("rank", 0)), truncation=str(a.get("truncation", "")), path=str(path),
-    )
+    ).with_factors()
 
 
 def stored_from_model(model: Model) -> StoredModel:
     """Wrap an in-memory model (its arrays are sliced the same way a store's would be read)."""
     return StoredModel(model.columns, model.rows, model.coefficients, model.pixels, model.lights, model.gamma,
                        model.scale, tuple(model.image_shape), tuple(model.light_shape), model.symmetric, model.rank,
-                       model.truncation)
+                       model.truncation, factors=model._low_rank)
 
 
 def _read_rows(array, index: np.ndarray) -> np.ndarray:
@@ -139,7 +148,7 @@ def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndar
         columns=np.ascontiguousarray(cols), rows=rows, coefficients=source.coefficients,
         pixels=(source.pixels[inside] - p0).astype(np.int64), lights=source.lights, gamma=source.gamma, scale=source.scale,
         image_shape=(p1 - p0, 1, C), light_shape=tuple(source.light_shape), symmetric=source.symmetric,
-        rank=source.rank, truncation=source.truncation,
+        rank=source.rank, truncation=source.truncation, factors=source.factors,
     )
 
 
