@@ -321,7 +321,9 @@ def bench_paper(args) -> dict:
 
 
 def bench_window(args) -> dict:
-    """One paper-scale window in this process, single-threaded: setup (read C, R rows; the engine folds Q) and compute."""
+    """One paper-scale window in this process, single-threaded: setup (read C, R rows; the window's left factor) and compute.
+
+    The stored model's rank-k form of Q is made when the store is opened, once for all windows."""
     from threadpoolctl import threadpool_limits
 
     from relume import render
@@ -337,7 +339,7 @@ def bench_window(args) -> dict:
     with threadpool_limits(limits=1, user_api="blas"):
         t, c = time.perf_counter(), time.process_time()
         model = window_model(source, 0, rows)
-        model.block(0, 0)  # the engine's cached f(C) and folded Q of this window model
+        model.block(0, 0)  # the window model's cached left factor, f(C) V (or f(C))
         setup = (time.perf_counter() - t, time.process_time() - c)
         out = np.empty((rows, 1), dtype=np.float32)
         t, c = time.perf_counter(), time.process_time()
