@@ -6,12 +6,10 @@ held-out error replaced by the pooling over the folds without the best and the w
 (``estimate × trimmed / pooled``, at the chosen γ and cutoff, 10 folds). An experiment, not a
 mode of the library: the answer was no (docs/validation.md).
 
-    .venv/bin/python benchmarks/bench_estimate_trim.py data/interreflection.npz data/shadow.npz ...
+    .venv/bin/python benchmarks/bench_estimate_trim.py data/interreflection.npz data/shadow.npz ... [--outlier 4]
 """
 
 from __future__ import annotations
-
-import sys
 
 import numpy as np
 
@@ -40,20 +38,27 @@ def per_fold(s, gamma, cutoff, seed, folds=10):
         H._Accumulator = orig
     return np.array(out_se).T, np.array(out_st).T   # (sides, folds)
 
-def side_err(se, st, trim):
+def side_err(se, st, trim, outlier=0.0):
     errs = []
     for a, b in zip(se, st):
         if b.sum() <= 0: continue
         if trim and len(a) >= 4:
             r = a / np.maximum(b, 1e-300)
-            keep = np.argsort(r)[1:-1]
+            keep = r <= outlier * np.median(r) if outlier else np.argsort(r)[1:-1]
             a, b = a[keep], b[keep]
         errs.append(np.sqrt(a.sum() / b.sum()))
     return float(np.sqrt(np.mean(np.square(errs))))
 
 
 def main() -> None:
-    for path in sys.argv[1:]:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("datasets", nargs="+")
+    ap.add_argument("--outlier", type=float, default=0.0,
+                    help="instead of the best and worst fold, drop only folds above this multiple of the median fold")
+    args = ap.parse_args()
+    for path in args.datasets:
         ds = load_dataset(path)
         rig, truth = MatrixRig(ds.T), ds.matrix()
         rows = []
@@ -63,7 +68,7 @@ def main() -> None:
                 m = kernel_nystrom(s, seed=seed)
                 cutoff = float(m.truncation.split(":")[1])
                 se, st = per_fold(s, m.gamma, cutoff, seed)
-                pooled, trimmed = side_err(se, st, False), side_err(se, st, True)
+                pooled, trimmed = side_err(se, st, False), side_err(se, st, True, args.outlier)
                 est, true = m.info["estimated_error"], model_relative_error(m, truth)
                 rows.append((S, seed, est / true, est * trimmed / pooled / true))
         a = np.array(rows)
