@@ -48,7 +48,12 @@ def test_window_model_rows_are_the_models_rows(stored):
     C = model.n_channels
     a, b = 30 * C, 77 * C  # holds some sampled pixels, starts mid-image
     assert np.any((model.pixels >= 30) & (model.pixels < 77))
-    np.testing.assert_array_equal(outofcore.window_model(source, a, b).block(0, b - a), model.block(a, b))
+    window = outofcore.window_model(source, a, b)
+    np.testing.assert_array_equal(window.block(0, b - a), model.block(a, b))
+    # The rank-k form of Q is made once, when the store is opened, and shared by every window.
+    assert model._low_rank is not None and source.factors is not None
+    assert window._low_rank is source.factors
+    np.testing.assert_array_equal(source.factors[1], model._low_rank[1])
 
 
 def test_reconstruct_to_zarr_streams_whole_image_rows(stored, tmp_path):
