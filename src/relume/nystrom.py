@@ -214,27 +214,27 @@ class Model(TransportShape):
         """
         require(0 <= start <= stop <= self.m, f"block rows must satisfy 0 <= start <= stop <= m={self.m}, got {start}:{stop}")
         lights = None if lights is None else _as_index(lights, self.n, "lights")
-        Q, post = self.coefficients, self._post_scale
-        Qs = Q if lights is None else Q[:, :, lights]
-        shape = (stop - start, Qs.shape[2])
+        shape = (stop - start, self.n if lights is None else lights.size)
         if out is None:
             K = np.empty(shape, dtype=np.float32)
         else:
             require(out.shape == shape and out.dtype == np.float32 and out.flags.c_contiguous,
                     f"out must be a C-contiguous float32 array of shape {shape}, got {out.dtype} {out.shape}")
             K = out
+        Q = self.coefficients
         if self._low_rank is not None:
             Z = self._low_rank[1]
             np.matmul(self._low_rank_left[start:stop], Z if lights is None else Z[:, lights], out=K)
-        elif Qs.shape[0] == 1:
-            np.matmul(self.kernel_columns[start:stop], Qs[0], out=K)
+        elif Q.shape[0] == 1:
+            np.matmul(self.kernel_columns[start:stop], Q[0] if lights is None else Q[0][:, lights], out=K)
         else:  # symmetric: row (pixel, ch) uses channel ch's coefficients
+            Qs = Q if lights is None else Q[:, :, lights]
             fC = self.kernel_columns[start:stop]
             C = self.n_channels
             for ch in range(C):
                 first = (ch - start) % C
                 K[first::C] = fC[first::C] @ Qs[ch]
-        inverse_kernel_map(K, self.gamma, post, out=K)
+        inverse_kernel_map(K, self.gamma, self._post_scale, out=K)
         self._overwrite_measured(K, start, stop, lights)
         return K
 
