@@ -30,8 +30,17 @@ from relume.sampling import uniform_random_samples
 from relume.scenes import parse_grid
 
 
-def render(size, spp: int, seed: int) -> tuple[np.ndarray, float]:
-    """All columns as a transport array ``(H, W, C, H, W)`` and the seconds per column."""
+def render(size, spp: int, seed: int, spot_depth: float | None = None) -> tuple[np.ndarray, float]:
+    """All columns as a transport array ``(H, W, C, H, W)`` and the seconds per column.
+
+    ``spot_depth`` renders a variant of the scene with the laser spot at that depth (an experiment:
+    1e-4 is the earlier marble, its patch just under the surface)."""
+    if spot_depth is not None:
+        from dataclasses import replace
+
+        from relume.scenes.library import SCENES
+
+        SCENES["marble"] = replace(SCENES["marble"], spot_depth=float(spot_depth))
     rig = MitsubaRig("marble", size=size, spp=spp, seed=seed)
     rig.columns([0])  # load and compile
     t0 = time.perf_counter()
@@ -52,6 +61,7 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=2)
     ap.add_argument("--save", help="write the two renders here (.npz: A, B as (H, W, C, H, W))")
     ap.add_argument("--load", help="read the two renders from a --save file instead of rendering")
+    ap.add_argument("--spot-depth", type=float, help="render with the laser spot at this depth (1e-4: the earlier marble)")
     args = ap.parse_args()
     W, H = parse_grid(args.size, "size")
     if args.load:  # renders saved by --save (or any two seeds' (H, W, C, H, W) renders)
@@ -61,7 +71,7 @@ def main() -> None:
         if TA.shape != require_shape or TB.shape != require_shape:
             raise SystemExit(f"--load {args.load}: A and B must have shape {require_shape}, got {TA.shape}, {TB.shape}")
     else:
-        (TA, sec), (TB, _) = render((W, H), args.spp, 0), render((W, H), args.spp, 1)
+        (TA, sec), (TB, _) = (render((W, H), args.spp, seed, args.spot_depth) for seed in (0, 1))
     if args.save:
         np.savez(args.save, A=TA, B=TB)
     C, n = TA.shape[2], H * W
