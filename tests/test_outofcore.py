@@ -14,17 +14,12 @@ from relume.modelstore import save_model
 from relume.nystrom import fit
 from relume.rigs import MatrixRig
 from relume.sampling import uniform_random_samples
-from relume.synthetic import synthetic_transport
 from relume.synthetic_models import lowrank_samples
 
 
 @pytest.fixture(scope="module")
-def stored(tmp_path_factory):
-    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 10), rank=6, shadows=1, seed=4)
-    model = fit(uniform_random_samples(MatrixRig(T), 20, seed=2), gamma=0.25, truncation=Truncation("relative", 1e-6))
-    path = tmp_path_factory.mktemp("ooc") / "m.zarr"
-    save_model(path, model)
-    return model, path
+def stored(make_stored_model):
+    return make_stored_model(4)
 
 
 @pytest.mark.parametrize("window_rows, block_rows", [(96, 24), (100, 33), (10 ** 6, 48)])

@@ -5,24 +5,14 @@ import pytest
 
 from relume import render
 from relume.errors import InputError
-from relume.linalg import Truncation
-from relume.modelstore import save_model
-from relume.nystrom import fit
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.synthetic import synthetic_transport
 
 distributed = pytest.importorskip("distributed")
 from relume import distributed as rdist  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def stored(tmp_path_factory):
-    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 10), rank=6, shadows=1, seed=5)
-    model = fit(uniform_random_samples(MatrixRig(T), 20, seed=3), gamma=0.25, truncation=Truncation("relative", 1e-6))
-    path = tmp_path_factory.mktemp("dask") / "m.zarr"
-    save_model(path, model)
-    return model, path
+def stored(make_stored_model):
+    return make_stored_model(5)
 
 
 @pytest.fixture(scope="module")

@@ -205,8 +205,6 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
 
 
 def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob) -> None:
-    import zarr
-
     from ..store import save_dataset
 
     desc = renderer.description()
