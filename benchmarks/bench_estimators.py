@@ -5,7 +5,7 @@ For each sample count: mean eq 15 error of ``kernel-nystrom --gamma auto`` again
 ``relative_error`` (requirement: within [2/3, 1.5]); also the paper's estimator for comparison and
 the time auto takes.
 
-    python benchmarks/bench_estimators.py DATASET|synthetic [--sweep 50:150:10] [--trials 3] [--paper]
+    python benchmarks/bench_estimators.py DATASET|synthetic [--sweep 50:150:10] [--trials 3] [--seed 0] [--paper]
     python benchmarks/bench_estimators.py DATASET --timing REV [--samples 150]
 
     python benchmarks/bench_estimators.py DATASET --diagnose S:SEED:GAMMA
@@ -110,6 +110,7 @@ def main() -> None:
     ap.add_argument("dataset")
     ap.add_argument("--sweep", default="50:150:10")
     ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0, help="The first trial's seed (trials use seed, seed + 1, ...).")
     ap.add_argument("--paper", action="store_true", help="Also run --gamma paper.")
     ap.add_argument("--symmetric", action="store_true", help="A symmetric dataset (marble): columns only.")
     ap.add_argument("--json", dest="json_out", help="Write the raw results here.")
@@ -125,11 +126,13 @@ def main() -> None:
         timing(ds, args.timing, args.samples)
         return
     counts = parse_sweep(args.sweep)
-    auto = evaluate_sweep(ds, counts, methods=["kernel-nystrom", "nystrom"], trials=args.trials, symmetric=args.symmetric)["results"]
-    paper = (evaluate_sweep(ds, counts, methods=["kernel-nystrom"], gamma="paper", trials=args.trials, symmetric=args.symmetric)["results"]
+    auto = evaluate_sweep(ds, counts, methods=["kernel-nystrom", "nystrom"], trials=args.trials, seed=args.seed,
+                          symmetric=args.symmetric)["results"]
+    paper = (evaluate_sweep(ds, counts, methods=["kernel-nystrom"], gamma="paper", trials=args.trials, seed=args.seed,
+                            symmetric=args.symmetric)["results"]
              if args.paper else [])
     by = {(r["method"], r["samples"]): r for r in auto}
-    print(f"{args.dataset}: {args.trials} trials per count")
+    print(f"{args.dataset}: {args.trials} trials per count, seeds {args.seed}-{args.seed + args.trials - 1}")
     print(f"{'S':>4} {'nystrom':>8} {'auto':>8} {'auto/N':>7} {'paper':>8} {'est/true auto':>16} {'est/true N':>16} {'gamma':>6} {'auto s':>7}")
     worst_ratio, ratios_all = 0.0, []
     for S in counts:

@@ -65,6 +65,31 @@ def test_same_seed_same_estimate():
     assert (a.gamma, a.objective, a.truncation, a.evaluations) == (b.gamma, b.objective, b.truncation, b.evaluations)
 
 
+def test_cell_weights_of_an_even_sampling_are_equal():
+    # Samples at the centres of the four 3x3 quadrants of a 6x6 grid: each stands for its quadrant.
+    sampled = np.ravel_multi_index(([1, 1, 4, 4], [1, 4, 1, 4]), (6, 6))
+    w = H.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=1.0)
+    np.testing.assert_array_equal(w, [9, 9, 9, 9])
+
+
+def test_cell_weights_favour_isolated_samples_and_are_flattened():
+    sampled = np.ravel_multi_index(([0, 0, 1, 5], [0, 1, 0, 5]), (6, 6))  # three in a corner, one alone
+    full = H.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=1.0)
+    assert full.sum() == 36  # the cells partition the grid
+    assert full[3] > full[:3].max()
+    np.testing.assert_allclose(H.cell_weights(sampled, (6, 6), np.random.default_rng(0)), full**H.CELL_WEIGHT_POWER)
+    np.testing.assert_array_equal(H.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=0.0), [1, 1, 1, 1])
+
+
+def test_cell_weights_from_a_subset_estimate_the_full_cells():
+    rng = np.random.default_rng(2)
+    sampled = np.sort(rng.choice(64 * 48, 40, replace=False))
+    full = H.cell_weights(sampled, (64, 48), rng, power=1.0)
+    sub = H.cell_weights(sampled, (64, 48), rng, power=1.0, limit=1500)
+    assert sub.sum() == pytest.approx(full.sum())
+    assert np.corrcoef(full, sub)[0, 1] > 0.9
+
+
 def test_best_score_prefers_the_larger_cutoff_within_tolerance():
     mk = lambda c, e: H.HoldoutScore(c, (e**2,), (1.0,), 1)  # noqa: E731
     scores = [mk(1e-4, 0.100), mk(1e-3, 0.1015), mk(1e-2, 0.103), mk(1e-1, 0.2)]

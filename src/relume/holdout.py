@@ -11,6 +11,13 @@ of ``(1 - 1/K)`` the size. Keeping the aspect matters: Nyström's error peaks wh
 (the pseudoinverse is worst conditioned there), so a hold-out that drops only pixels or only lights
 predicts from a better-conditioned ``A`` than the capture has, and is optimistic.
 
+The held-out pixels and lights are the sampled ones, and eq 15 sums over the unsampled ones, so
+each held-out pixel (light) is weighted by the share of the image (light plane) it stands for: the
+size of its nearest-neighbour cell among the sampled pixels (lights), flattened to its square root
+(:func:`cell_weights`). Without it, a draw that happened to sample several lights on the edge of
+the light plane, where the transport is extrapolated and hardest to predict, scores them at their
+count in the draw instead of their share of the plane, and overstates the error.
+
 The estimate is of a smaller capture, so it is pessimistic. :func:`extrapolated_error` corrects it:
 scoring with two fold counts gives the error at two capture sizes, and a power law through them
 (errors of sampled reconstructions fall as a power of the sample count) is read at the full size.
@@ -73,6 +80,19 @@ PLAUSIBLE_FACTOR = 2.0
 #: the rows side sees (the r sampled ones), and well under the noise of which lights were sampled.
 HOLDOUT_MAX_ROWS = 3000
 
+#: Exponent ``λ`` of the flattened cell weights ``w^λ`` (:func:`cell_weights`). The size of a
+#: nearest-neighbour cell among r random points is a noisy estimate of the share a point stands
+#: for (in the plane its spread is about half its mean), so the full weight (λ = 1) trades the
+#: bias of unequal sampling for that noise; importance-weighted cross-validation flattens its
+#: weights in the same way (Sugiyama, Krauledat and Müller 2007, JMLR 8). Measured on the 32x32-light renders (docs/validation.md):
+#: λ = 1 makes interreflection's estimates range over 0.666-1.405 of the true error, λ = 1/2 over
+#: 0.709-1.426, λ = 0 (unweighted) over 0.749-1.601.
+CELL_WEIGHT_POWER = 0.5
+
+#: Points placed in cells (:func:`cell_weights`): all of them up to this many, else a uniform
+#: random subset, so the weights of a megapixel image cost a fraction of a second.
+CELL_WEIGHT_POINTS = 1 << 20
+
 #: The interval searched by the held-out γ estimator. Beyond it, f⁻¹ = x^{1/γ} turns float32
 #: round-off into visible error (γ = 0.01 raises to the 100th power) or flattens the kernel.
 AUTO_GAMMA_BOUNDS = (0.01, 10.0)
@@ -101,8 +121,9 @@ class HoldoutScore:
     cutoff : float
         The relative pseudoinverse cutoff.
     squared_error, squared_truth : tuple of float
-        Sums over the predicted entries of each side: held-out pixels' rows (at the lights the
-        reduced capture did not sample), then held-out lights' columns (at the unsampled pixels).
+        Sums over the predicted entries of each side, weighted by the held-out pixel's or light's
+        cell weight (:func:`cell_weights`): held-out pixels' rows (at the lights the reduced
+        capture did not sample), then held-out lights' columns (at the unsampled pixels).
         One side only for symmetric samples.
     entries : int
     extrapolated : float or None
@@ -141,6 +162,52 @@ class HoldoutScore:
         return self.holdout_error if self.extrapolated is None else self.extrapolated
 
 
+def grid_coordinates(index: np.ndarray, shape) -> np.ndarray:
+    """The grid coordinates of flat indices into an array of ``shape``, shape ``(len(index), len(shape))``."""
+    return np.stack(np.unravel_index(np.asarray(index), tuple(shape)), axis=1).astype(np.float64)
+
+
+def cell_weights(sampled: np.ndarray, shape, rng: np.random.Generator, *, power: float = CELL_WEIGHT_POWER,
+                 limit: int = CELL_WEIGHT_POINTS) -> np.ndarray:
+    """How much of a grid each sampled point stands for: its nearest-neighbour cell's size, flattened.
+
+    Parameters
+    ----------
+    sampled : ndarray of int, shape (k,)
+        Flat indices of the sampled points (pixels into ``(H, W)``, lights into ``light_shape``).
+    shape : tuple of int
+        The grid: ``(H, W)`` for pixels, the light shape for lights. Distances are in grid steps
+        (pixels and light dots are square).
+    rng : numpy.random.Generator
+        Draws the subset of points placed when the grid has more than ``limit``.
+    power : float, keyword-only
+        ``λ``: the weight is ``size^λ`` (0: every point weighs 1).
+
+    Returns
+    -------
+    ndarray of shape (k,)
+        ``(1 + u_j)^λ`` where ``u_j`` is the number of unsampled grid points nearer to point ``j``
+        than to any other sampled point (ties go to one of them), scaled up from the subset when
+        one is used.
+    """
+    from scipy.spatial import cKDTree
+
+    sampled = np.asarray(sampled)
+    sizes = np.ones(sampled.size)
+    if power == 0 or sampled.size == 0:
+        return sizes
+    free = np.ones(int(np.prod(shape)), bool)
+    free[sampled] = False
+    others = np.flatnonzero(free)
+    total = others.size
+    if total > limit:
+        others = rng.choice(others, limit, replace=False)
+    if others.size:
+        _, nearest = cKDTree(grid_coordinates(sampled, shape)).query(grid_coordinates(others, shape))
+        sizes += np.bincount(nearest, minlength=sampled.size) * (total / others.size)
+    return sizes**power
+
+
 def _split(count: int, k: int, rng: np.random.Generator) -> list[np.ndarray]:
     return np.array_split(rng.permutation(count), k)
 
@@ -168,7 +235,8 @@ class _Accumulator:
         ----------
         fA : ndarray of shape (p, q)
             The reduced capture's kernel-mapped intersection.
-        targets : sequence of (left (h, q), right (p, w), truth (h, w)), one per side
+        targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,)), one per side
+            Each entry's squared error and truth count with its row's weight times its column's.
         """
         U, s, Vt = np.linalg.svd(fA, full_matrices=False)
         if s.size == 0 or s[0] <= 0:
@@ -177,13 +245,14 @@ class _Accumulator:
             ks = np.array([np.count_nonzero(s > max(c, FLOAT64_FLOOR) * s[0]) for c in self.cutoffs])
         kmax = int(ks.max()) if ks.size else 0
         order = np.argsort(ks, kind="stable")
-        for side, (left, right, truth) in enumerate(targets):
+        for side, (left, right, truth, row_w, col_w) in enumerate(targets):
             t = np.asarray(truth, dtype=np.float64)
             if t.size == 0:
                 continue
+            w = np.outer(row_w, col_w)
             P = left @ Vt[:kmax].T  # (h, kmax)
             Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
-            self.st[side] += float(np.sum(t**2))
+            self.st[side] += float(np.sum(w * t**2))
             self.entries += t.size
             # Predictions for increasing ranks, each the previous plus the next singular triplets.
             K = np.zeros(t.shape)
@@ -195,7 +264,7 @@ class _Accumulator:
                     k_done = scored = k
                     with np.errstate(over="ignore", invalid="ignore"):
                         pred = inverse_kernel_map(K, self.gamma, self.scale)
-                        err = float(np.sum((pred - t) ** 2))
+                        err = float(np.sum(w * (pred - t) ** 2))
                     if not np.isfinite(err):
                         err = float("inf")
                 self.se[side, i] += err
@@ -248,6 +317,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         mask = np.ones(HW, bool)
         mask[pts] = False
         targets = unsampled_subset(mask, max(1, HOLDOUT_MAX_ROWS // Cn))
+        point_w = cell_weights(pts, samples.image_shape[:2], np.random.default_rng([seed, 1]))
         for held in _split(c, K, rng):
             rest = np.setdiff1d(np.arange(c), held)
             for ch in range(Cn):
@@ -255,7 +325,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
                 A = C_ch[pts[rest]][:, rest]
                 left = np.concatenate([C_ch[targets][:, rest], C_ch[pts[held]][:, rest]])
                 truth = np.concatenate([C_ch[targets][:, held], C_ch[pts[held]][:, held]])
-                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth)])
+                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth, np.ones(len(left)), point_w[held])])
         return acc.scores()
 
     acc = _Accumulator(cutoffs, gamma, scale, sides=2)
@@ -269,6 +339,9 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
     unsampled_rows = unsampled_subset(row_mask, HOLDOUT_MAX_ROWS)
     C_unsampled = samples.columns[unsampled_rows]
     fC_unsampled = f(C_unsampled)
+    cell_rng = np.random.default_rng([seed, 1])  # its own stream: the fold split stays that of the seed
+    pixel_w = np.repeat(cell_weights(samples.pixels, samples.image_shape[:2], cell_rng), Cn)  # (rC,)
+    light_w = cell_weights(samples.lights, samples.light_shape, cell_rng)  # (c,)
     for held_px, held_l in zip(_split(r, K, rng), _split(c, K, rng)):
         keep_px = np.setdiff1d(np.arange(r), held_px)
         keep_l = np.setdiff1d(np.arange(c), held_l)
@@ -279,9 +352,11 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         unseen_lights = np.flatnonzero(unseen)
         acc.add(fA[keep_rows][:, keep_l], [
             # held-out pixels' rows at every unseen light
-            (fA[held_rows][:, keep_l], fR[keep_rows][:, unseen_lights], R[held_rows][:, unseen_lights]),
+            (fA[held_rows][:, keep_l], fR[keep_rows][:, unseen_lights], R[held_rows][:, unseen_lights],
+             pixel_w[held_rows], np.ones(unseen_lights.size)),
             # held-out lights' columns at the unsampled pixels
-            (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l]),
+            (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l],
+             np.ones(len(unsampled_rows)), light_w[held_l]),
         ])
     return acc.scores()
 
