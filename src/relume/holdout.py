@@ -81,17 +81,19 @@ PLAUSIBLE_FACTOR = 2.0
 HOLDOUT_MAX_ROWS = 3000
 
 #: Exponent ``λ`` of the flattened cell weights ``w^λ`` (:func:`cell_weights`). The size of a
-#: nearest-neighbour cell among r random points is a noisy estimate of the share a point stands
+#: nearest-neighbour cell among r random points is a noisy measure of the share a point stands
 #: for (in the plane its spread is about half its mean), so the full weight (λ = 1) trades the
 #: bias of unequal sampling for that noise; importance-weighted cross-validation flattens its
-#: weights in the same way (Sugiyama, Krauledat and Müller 2007, JMLR 8). Measured on the 32x32-light renders (docs/validation.md):
-#: λ = 1 makes interreflection's estimates range over 0.666-1.405 of the true error, λ = 1/2 over
-#: 0.709-1.426, λ = 0 (unweighted) over 0.749-1.601.
+#: weights in the same way (Sugiyama, Krauledat and Müller 2007, JMLR 8). Measured
+#: (docs/validation.md, ``benchmarks/bench_cell_weights.py``, ``bench_estimators.py``): on
+#: interreflection (32x32 lights, 50:150:25, 2 trials) estimate / true 0.696-1.409 with λ = 1/2
+#: against 0.749-1.601 unweighted.
 CELL_WEIGHT_POWER = 0.5
 
 #: Points placed in cells (:func:`cell_weights`): all of them up to this many, else a uniform
-#: random subset, so the weights of a megapixel image cost a fraction of a second.
-CELL_WEIGHT_POINTS = 1 << 20
+#: random subset. With 150 samples each cell then gets about 440 points, its size to 5 % (2.5 %
+#: after flattening), for a few tens of milliseconds per scoring on a megapixel image.
+CELL_WEIGHT_POINTS = 1 << 16
 
 #: The interval searched by the held-out γ estimator. Beyond it, f⁻¹ = x^{1/γ} turns float32
 #: round-off into visible error (γ = 0.01 raises to the 100th power) or flattens the kernel.
