@@ -90,6 +90,18 @@ def test_cell_weights_from_a_subset_estimate_the_full_cells():
     assert np.corrcoef(full, sub)[0, 1] > 0.9
 
 
+def test_held_out_units_add_up_to_the_sides():
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=5, shadows=2, noise=0.02, seed=3)
+    s = _samples(T, 16, seed=1)
+    plain, recorded = H.holdout_scores(s, 0.5)[3], H.holdout_scores(s, 0.5, units=True)[3]
+    assert plain.units is None
+    rows, cols = recorded.units
+    assert len(rows) == 16 and len(cols) == 16  # each sampled pixel and light is held out once
+    np.testing.assert_allclose([rows[:, 0].sum(), cols[:, 0].sum()], recorded.squared_error, rtol=1e-9)
+    np.testing.assert_allclose([rows[:, 1].sum(), cols[:, 1].sum()], recorded.squared_truth, rtol=1e-9)
+    assert recorded.squared_error == plain.squared_error
+
+
 def test_best_score_prefers_the_larger_cutoff_within_tolerance():
     mk = lambda c, e: H.HoldoutScore(c, (e**2,), (1.0,), 1)  # noqa: E731
     scores = [mk(1e-4, 0.100), mk(1e-3, 0.1015), mk(1e-2, 0.103), mk(1e-1, 0.2)]

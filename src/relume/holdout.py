@@ -130,6 +130,10 @@ class HoldoutScore:
     entries : int
     extrapolated : float or None
         The error extrapolated to the full capture (:func:`extrapolated_error`), if computed.
+    units : tuple of ndarray of shape (u, 2), or None
+        Per side, each held-out unit's (weighted squared error, weighted squared truth): the
+        held-out pixels on the rows side, the held-out lights on the columns side (and the
+        held-out points of symmetric samples). Recorded by ``holdout_scores(..., units=True)``.
     """
 
     cutoff: float
@@ -137,6 +141,7 @@ class HoldoutScore:
     squared_truth: tuple
     entries: int
     extrapolated: float | None = None
+    units: tuple | None = None
 
     @property
     def side_errors(self) -> tuple[float, ...]:
@@ -223,12 +228,14 @@ def fold_count(samples: Samples, folds: int) -> int:
 class _Accumulator:
     """Sums of squared error and truth per cutoff over the folds."""
 
-    def __init__(self, cutoffs, gamma, scale, sides: int):
+    def __init__(self, cutoffs, gamma, scale, sides: int, units: bool = False):
         self.cutoffs = np.asarray(cutoffs, dtype=np.float64)
         self.gamma, self.scale = gamma, scale
         self.se = np.zeros((sides, len(cutoffs)))
         self.st = np.zeros(sides)
         self.entries = 0
+        # Per cutoff and side, the per-unit sums of each fold (lists of (u, 2) arrays).
+        self.units = [[[] for _ in range(sides)] for _ in cutoffs] if units else None
 
     def add(self, fA: np.ndarray, targets) -> None:
         """Score ``f⁻¹(left · f(A)⁺_k · right)`` against ``truth`` for every cutoff's rank k.
@@ -237,8 +244,10 @@ class _Accumulator:
         ----------
         fA : ndarray of shape (p, q)
             The reduced capture's kernel-mapped intersection.
-        targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,)), one per side
+        targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,), unit), one per side
             Each entry's squared error and truth count with its row's weight times its column's.
+            ``unit`` groups entries into held-out units: ``g > 0`` for ``g`` consecutive rows
+            each (a pixel's channels), 0 for one column each.
         """
         U, s, Vt = np.linalg.svd(fA, full_matrices=False)
         if s.size == 0 or s[0] <= 0:
@@ -247,7 +256,7 @@ class _Accumulator:
             ks = np.array([np.count_nonzero(s > max(c, FLOAT64_FLOOR) * s[0]) for c in self.cutoffs])
         kmax = int(ks.max()) if ks.size else 0
         order = np.argsort(ks, kind="stable")
-        for side, (left, right, truth, row_w, col_w) in enumerate(targets):
+        for side, (left, right, truth, row_w, col_w, unit) in enumerate(targets):
             t = np.asarray(truth, dtype=np.float64)
             if t.size == 0:
                 continue
@@ -269,16 +278,31 @@ class _Accumulator:
                         err = float(np.sum(w * (pred - t) ** 2))
                     if not np.isfinite(err):
                         err = float("inf")
+                    if self.units is not None:
+                        per_unit = _unit_sums(w * (pred - t) ** 2, w * t**2, unit)
                 self.se[side, i] += err
+                if self.units is not None:
+                    self.units[i][side].append(per_unit)
 
     def scores(self) -> list[HoldoutScore]:
         st = tuple(float(x) for x in self.st)
-        return [HoldoutScore(float(c), tuple(float(x) for x in self.se[:, i]), st, self.entries)
+        units = [None] * len(self.cutoffs) if self.units is None else [
+            tuple(np.concatenate(side) if side else np.zeros((0, 2)) for side in per_cutoff) for per_cutoff in self.units]
+        return [HoldoutScore(float(c), tuple(float(x) for x in self.se[:, i]), st, self.entries, units=units[i])
                 for i, c in enumerate(self.cutoffs)]
 
 
+def _unit_sums(error2: np.ndarray, truth2: np.ndarray, unit: int) -> np.ndarray:
+    """Sums of (h, w) squared errors and truths per unit: ``unit`` rows each, or one column each (0), shape (u, 2)."""
+    if unit:
+        e, t = error2.sum(1).reshape(-1, unit).sum(1), truth2.sum(1).reshape(-1, unit).sum(1)
+    else:
+        e, t = error2.sum(0), truth2.sum(0)
+    return np.stack([e, t], axis=1)
+
+
 def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, folds: int = HOLDOUT_FOLDS,
-                   seed: int = 0, scale: float | None = None) -> list[HoldoutScore]:
+                   seed: int = 0, scale: float | None = None, units: bool = False) -> list[HoldoutScore]:
     """Predict held-out sampled rows and columns from the rest, for each relative cutoff.
 
     Parameters
@@ -293,6 +317,8 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         Seeds the fold split and the subset of rows scored.
     scale : float, keyword-only, optional
         The kernel's normalisation (default: the largest sample).
+    units : bool, keyword-only
+        Also record each held-out pixel's and light's sums (:attr:`HoldoutScore.units`).
 
     Returns
     -------
@@ -310,7 +336,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         return np.sort(rng.choice(idx, limit, replace=False)) if idx.size > limit else idx
 
     if samples.symmetric:
-        acc = _Accumulator(cutoffs, gamma, scale, sides=1)
+        acc = _Accumulator(cutoffs, gamma, scale, sides=1, units=units)
         # Holding out a point removes both its column and (by symmetry) its row: the reduced
         # capture keeps the square shape of the full one.
         pts = samples.pixels
@@ -327,10 +353,10 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
                 A = C_ch[pts[rest]][:, rest]
                 left = np.concatenate([C_ch[targets][:, rest], C_ch[pts[held]][:, rest]])
                 truth = np.concatenate([C_ch[targets][:, held], C_ch[pts[held]][:, held]])
-                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth, np.ones(len(left)), point_w[held])])
+                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth, np.ones(len(left)), point_w[held], 0)])
         return acc.scores()
 
-    acc = _Accumulator(cutoffs, gamma, scale, sides=2)
+    acc = _Accumulator(cutoffs, gamma, scale, sides=2, units=units)
     r, c = len(samples.pixels), len(samples.lights)
     fR = f(R)  # (rC, n)
     fA = fR[:, samples.lights]  # (rC, c), column j is light lights[j]
@@ -355,10 +381,10 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         acc.add(fA[keep_rows][:, keep_l], [
             # held-out pixels' rows at every unseen light
             (fA[held_rows][:, keep_l], fR[keep_rows][:, unseen_lights], R[held_rows][:, unseen_lights],
-             pixel_w[held_rows], np.ones(unseen_lights.size)),
+             pixel_w[held_rows], np.ones(unseen_lights.size), Cn),
             # held-out lights' columns at the unsampled pixels
             (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l],
-             np.ones(len(unsampled_rows)), light_w[held_l]),
+             np.ones(len(unsampled_rows)), light_w[held_l], 0),
         ])
     return acc.scores()
 
