@@ -261,9 +261,10 @@ class _Accumulator:
             if t.size == 0:
                 continue
             w = np.outer(row_w, col_w)
+            truth2 = w * t**2
             P = left @ Vt[:kmax].T  # (h, kmax)
             Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
-            self.st[side] += float(np.sum(w * t**2))
+            self.st[side] += float(np.sum(truth2))
             self.entries += t.size
             # Predictions for increasing ranks, each the previous plus the next singular triplets.
             K = np.zeros(t.shape)
@@ -274,12 +275,12 @@ class _Accumulator:
                     K += P[:, k_done:k] @ Z[k_done:k]
                     k_done = scored = k
                     with np.errstate(over="ignore", invalid="ignore"):
-                        pred = inverse_kernel_map(K, self.gamma, self.scale)
-                        err = float(np.sum(w * (pred - t) ** 2))
+                        error2 = w * (inverse_kernel_map(K, self.gamma, self.scale) - t) ** 2
+                        err = float(np.sum(error2))
                     if not np.isfinite(err):
                         err = float("inf")
                     if self.units is not None:
-                        per_unit = _unit_sums(w * (pred - t) ** 2, w * t**2, unit)
+                        per_unit = _unit_sums(error2, truth2, unit)
                 self.se[side, i] += err
                 if self.units is not None:
                     self.units[i][side].append(per_unit)
