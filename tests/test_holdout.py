@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from relume import holdout as H
+from relume.linalg import Truncation
+from relume.nystrom import fit
 from relume.rigs import MatrixRig
 from relume.sampling import uniform_random_samples
 from relume.synthetic import synthetic_transport
@@ -42,6 +44,9 @@ def test_auto_keeps_gamma_one_where_the_matrix_is_linear_low_rank():
     T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=3, gamma0=1.0, seed=2)
     s = _samples(T, 12)
     est = H.estimate_gamma_holdout(s)
+    assert est.gamma == 1.0
+    # Exact but for float32 round-off of T (relative 6e-8; measured 3e-8).
+    assert est.objective < 1e-6
     assert est.objective <= H.select_truncation(s, 1.0).relative_error + 1e-9
 
 
@@ -157,20 +162,110 @@ def test_blow_up_error_is_zero_for_an_exact_reconstruction():
     assert H.blow_up_error(s, 0.25, 1e-6, scale) == 0.0
 
 
-def test_blow_up_error_counts_values_above_twice_the_largest_sample():
-    # A tiny cutoff at a tiny γ on shadowed data overshoots somewhere; whatever it finds is >= 0
-    # and vanishes when the bound is raised past every reconstructed value.
-    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=6, shadows=3, seed=2)
-    s = _samples(T, 12)
+def _near_singular_samples(eta: float, zeta: float, delta: float, gamma: float):
+    """Two sampled pixels and lights of a 3-pixel, 3-light transport whose kernel-space intersection
+    ``f(A) ∝ [[1, 1], [1, 1 + δ]]`` is nearly singular, and the unsampled entry's Nyström prediction.
+
+    In kernel space (every channel alike) the sampled pixels' rows are ``(1, 1, 1)`` and
+    ``(1, 1 + δ, 1 + ζ)``, the unsampled pixel's columns at the sampled lights ``(1, 1 + η)``, and
+    its entry at the unsampled light 1 (exactly rank 1 but for the three perturbations). With every
+    singular value of ``f(A)`` inverted, ``f(c) f(A)⁻¹ f(r) = (1 + ηζ/δ) / f_max`` (the kernel's scale
+    cancels), so the reconstructed entry is ``(1 + ηζ/δ)^{1/γ}``, where the truth is 1: a noise of
+    ``η, ζ`` over a gap ``δ`` of the singular values, raised to the power ``1/γ``. Truncating ``f(A)``
+    to rank 1 (a cutoff above ``σ₂/σ₁ ≈ δ/4``) predicts about the largest sample instead.
+
+    Returns
+    -------
+    samples : Samples
+    predicted : float
+        ``(1 + ηζ/δ)^{1/γ}``, the unsampled entry reconstructed with no truncation.
+    """
+    from relume.sampling import take_samples
+
+    k = np.array([[1, 1, 1], [1, 1 + delta, 1 + zeta], [1, 1 + eta, 1]], float)  # pixel x light
+    t = (k ** (1 / gamma)).astype(np.float32)
+    T = np.repeat(t[None, :, None, None, :], 3, axis=2)  # (1, 3, 3, 1, 3)
+    # The perturbations as stored (float32 rounds δ = 1e-4 by up to 1e-3 of itself); the 1s are exact.
+    eta, zeta, delta = (float(t[i, j]) ** gamma - 1 for i, j in ((2, 1), (1, 2), (1, 1)))
+    return take_samples(MatrixRig(T), np.array([0, 1]), np.array([0, 1])), (1 + eta * zeta / delta) ** (1 / gamma)
+
+
+def test_blow_up_error_of_an_inverted_noise_gap_is_its_excess_over_the_plausible_bound():
+    # η = ζ = 0.1 over δ = 0.01: kernel-space prediction 2 where the truth is 1, and 2^(1/0.5) = 4 in
+    # value space, while the largest sample is (1 + η)^2 = 1.21. The block of eq 15 is that entry
+    # (in each channel), so the error is (4 - b) / b with b = 2 · 1.21: 0.653.
+    s, predicted = _near_singular_samples(0.1, 0.1, 0.01, gamma=0.5)
     scale = H.sample_scale(s.columns, s.rows)
-    e = H.blow_up_error(s, 0.05, 1e-6, scale)
-    assert e >= 0.0
-    assert H.blow_up_error(s, 0.05, 1e-6, scale * 1e12) == 0.0
+    assert scale == pytest.approx(1.21) and predicted == pytest.approx(4.0)
+    b = H.PLAUSIBLE_FACTOR * scale
+    assert H.blow_up_error(s, 0.5, 1e-6, scale) == pytest.approx((predicted - b) / b, rel=1e-5)
+    # σ₂/σ₁ of f(A) is 2.5e-3: a cutoff of 1e-2 keeps rank 1, which predicts about the largest sample.
+    assert H.blow_up_error(s, 0.5, 1e-2, scale) == 0.0
+
+
+def test_blow_up_error_of_an_explosion_is_large_whether_or_not_reconstructions_are_bounded():
+    # δ = 1e-4: 1 + ηζ/δ = 101 in kernel space, 101^2 = 10201 in value space, 8400 times the largest
+    # sample. Unbounded, the error is (10201 - b) / b = 4214; a model that clamps its reconstructions
+    # to ``bound`` (issue 13) gives (bound - b) / b. The detector sees one or the other.
+    s, predicted = _near_singular_samples(0.1, 0.1, 1e-4, gamma=0.5)
+    scale = H.sample_scale(s.columns, s.rows)
+    b = H.PLAUSIBLE_FACTOR * scale
+    bound = min(predicted, getattr(fit(s, gamma=0.5, truncation=Truncation("relative", 1e-6)), "bound", np.inf))
+    e = H.blow_up_error(s, 0.5, 1e-6, scale)
+    assert (bound - b) / b * (1 - 1e-5) <= e <= (predicted - b) / b * (1 + 1e-5)
+    assert e > 1.0  # wrong by more than the whole block's energy
+    assert H.blow_up_error(s, 0.5, 1e-2, scale) == 0.0
+
+
+def _unsampled_reconstruction(s, gamma: float, cutoff: float) -> np.ndarray:
+    """Eq 8 in float64 straight from the samples, on eq 15's block (unsampled pixels x unsampled
+    lights): ``scale · max(f(C) f(A)⁺ f(R), 0)^{1/γ}``, with the singular values of ``f(A)`` above
+    ``cutoff · σ₁`` inverted. Unbounded."""
+    R = s.measured_rows()
+    scale = H.sample_scale(s.columns, R)
+    fC, fR = (s.columns.astype(np.float64) / scale) ** gamma, (R.astype(np.float64) / scale) ** gamma
+    U, sv, Vt = np.linalg.svd(fC[s.row_index], full_matrices=False)
+    k = np.count_nonzero(sv > cutoff * sv[0])
+    X = scale * np.maximum(fC @ ((Vt[:k].T / sv[:k]) @ (U[:, :k].T @ fR)), 0.0) ** (1.0 / gamma)
+    rows = np.setdiff1d(np.arange(s.m), s.row_index)
+    return X[rows][:, np.setdiff1d(np.arange(s.n), s.lights)]
+
+
+def _blow_up_of(X: np.ndarray, b: float) -> float:
+    return float(np.sqrt(np.sum(np.maximum(X - b, 0) ** 2) / np.sum(np.minimum(X, b) ** 2)))
+
+
+def test_blow_up_error_fires_on_noisy_data_inverted_to_round_off_and_not_when_truncated():
+    # 3 % noise, 16 samples, γ = 0.1: with every singular value above 1e-6 σ₁ inverted, f⁻¹ = x^10
+    # turns the inverted noise into unsampled entries up to 5e12 times the largest sample (computed
+    # here from the samples, independently of the model); a cutoff of 1e-3 leaves none above 1.3.
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=5, shadows=2, noise=0.03, seed=3)
+    s = _samples(T, 16)
+    scale = H.sample_scale(s.columns, s.measured_rows())
+    b = H.PLAUSIBLE_FACTOR * scale
+    X = _unsampled_reconstruction(s, 0.1, 1e-6)
+    assert X.max() > 1e6 * scale
+    bound = getattr(fit(s, gamma=0.1, truncation=Truncation("relative", 1e-6)), "bound", np.inf)
+    e = H.blow_up_error(s, 0.1, 1e-6, scale)
+    assert _blow_up_of(np.minimum(X, bound), b) * (1 - 1e-3) <= e <= _blow_up_of(X, b) * (1 + 1e-3)
+    assert e > 1.0
+    sane = _unsampled_reconstruction(s, 0.1, 1e-3)
+    assert sane.max() < b and H.blow_up_error(s, 0.1, 1e-3, scale) == 0.0
 
 
 def test_select_truncation_estimate_includes_blow_ups():
-    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=6, shadows=3, seed=2)
-    s = _samples(T, 12)
-    chosen = H.select_truncation(s, 1.0)
-    scale = H.sample_scale(s.columns, s.rows)
-    assert chosen.relative_error >= H.blow_up_error(s, 1.0, chosen.cutoff, scale) - 1e-12
+    # A draw whose held-out choice of cutoff (1e-4 at γ = 0.1) blows up at unsampled entries, which
+    # the held-out samples cannot show: the estimate must carry the blow-up (computed here from
+    # the samples) on top of the extrapolated held-out error.
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 8), rank=6, shadows=3, noise=0.03, seed=2)
+    s = _samples(T, 12, seed=5)
+    scale = H.sample_scale(s.columns, s.measured_rows())
+    chosen = H.select_truncation(s, 0.1)
+    held_out = H.with_extrapolation(s, 0.1, H.best_score(H.holdout_scores(s, 0.1, scale=scale)),
+                                    folds=H.HOLDOUT_FOLDS, seed=0, scale=scale).relative_error
+    X = _unsampled_reconstruction(s, 0.1, chosen.cutoff)
+    bound = getattr(fit(s, gamma=0.1, truncation=Truncation("relative", chosen.cutoff)), "bound", np.inf)
+    blow_up = _blow_up_of(np.minimum(X, bound), H.PLAUSIBLE_FACTOR * scale)
+    assert blow_up > held_out  # the case: the blow-up dominates the error
+    assert chosen.relative_error >= np.hypot(held_out, blow_up) * (1 - 1e-3)
+    assert chosen.relative_error == pytest.approx(np.hypot(held_out, H.blow_up_error(s, 0.1, chosen.cutoff, scale)))
