@@ -69,7 +69,7 @@ def write_npz(path, **arrays):
         (lambda p: write_npz(p / "nan.npz", T=np.full((2, 2, 3, 2), np.nan, dtype=np.float32)), "must be finite"),
         (lambda p: write_npz(p / "neg.npz", T=-np.ones((2, 2, 3, 2), dtype=np.float32)), "must be non-negative"),
         (lambda p: write_npz(p / "pos.npz", T=np.ones((2, 2, 3, 2), dtype=np.float32), light_positions=np.zeros((3, 3))), "light_positions must have shape"),
-        (lambda p: write_npz(p / "obj.npz", T=np.array([object()], dtype=object)), "could not read it"),
+        (lambda p: write_npz(p / "obj.npz", T=np.array([object()], dtype=object)), "pickled objects are refused"),
     ],
 )
 def test_bad_dataset_files(tmp_path, make, words):

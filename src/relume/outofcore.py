@@ -28,6 +28,7 @@ from .nystrom import Model
 from .samples import TransportShape
 from .render import as_light_batch, block_rows_for, reconstruction_block_rows, flat_to_images, light_support, lights_to_vector, relight_rows
 from .samples import sampled_rows
+from .validation import ZARR_WRITE_CONFIG
 
 #: Rows of C read per window: 65536 rows is one chunk of the model store (MODEL_CHUNK_ROWS), about
 #: 40 MB at c = 150 lights; a window is rounded to a whole number of blocks.
@@ -90,14 +91,14 @@ def open_stored_model(path) -> StoredModel:
     InputError
         If the store is missing, foreign, of another version, or malformed.
     """
-    from .modelstore import open_model_store
+    from .modelstore import read_model_store
 
-    group = open_model_store(path)
-    a = dict(group.attrs)
+    store = read_model_store(path)
+    group, a = store.group, store.attrs
     return StoredModel(
         columns=group["columns"], rows=group["rows"],
-        coefficients=np.asarray(group["coefficients"][...]), pixels=np.asarray(group["pixels"][...]),
-        lights=np.asarray(group["lights"][...]), gamma=float(a["gamma"]), scale=float(a["scale"]),
+        coefficients=store.coefficients, pixels=store.pixels,
+        lights=store.lights, gamma=float(a["gamma"]), scale=float(a["scale"]),
         image_shape=tuple(int(s) for s in a["image_shape"]), light_shape=tuple(int(s) for s in a["light_shape"]),
         symmetric=bool(a["symmetric"]), rank=int(a.get("rank", 0)), truncation=str(a.get("truncation", "")), path=str(path),
     ).with_factors()
@@ -110,13 +111,31 @@ def stored_from_model(model: Model) -> StoredModel:
                        model.truncation, factors=model._low_rank)
 
 
-def _read_rows(array, index: np.ndarray) -> np.ndarray:
-    """``array[index]`` for sorted integer rows of a Zarr array or an ndarray, as float32."""
+def _read_rows(array, index: np.ndarray, source: "StoredModel | None" = None) -> np.ndarray:
+    """``array[index]`` for sorted integer rows of a Zarr array or an ndarray, as float32.
+
+    From a store (``source.path``), decoding errors and damaged values (NaN, negative, above the
+    scale) raise InputError naming the store (:func:`_checked_read`).
+    """
     if index.size == 0:
         return np.zeros((0,) + tuple(array.shape[1:]), dtype=np.float32)
     if isinstance(array, np.ndarray):
         return np.ascontiguousarray(array[index], dtype=np.float32)
-    return np.ascontiguousarray(array.get_orthogonal_selection((index, slice(None))), dtype=np.float32)
+    return _checked_read(array, index, source, index)
+
+
+def _checked_read(array, selection, source: "StoredModel | None", offset) -> np.ndarray:
+    """Read part of a stored model's ``columns`` or ``rows`` while streaming: a damaged chunk
+    (truncated, garbage, unknown codec) or damaged values raise InputError, never a traceback or
+    a wrong image. The store's chunk completeness was checked when it was opened."""
+    from .modelstore import check_sampled_values
+    from .validation import read_zarr
+
+    where = f"model {source.path!r}" if source is not None and source.path else "model"
+    block = np.ascontiguousarray(read_zarr(array, where, selection), dtype=np.float32)
+    if source is not None:
+        check_sampled_values(block, f"{where}: {array.basename}", source.scale, offset=offset)
+    return block
 
 
 def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndarray | None = None) -> Model:
@@ -141,8 +160,17 @@ def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndar
             f"window rows must be whole pixels inside [0, m={source.m}], got {start}:{stop}")
     p0, p1 = start // C, stop // C
     inside = np.flatnonzero((source.pixels >= p0) & (source.pixels < p1))
-    rows = _read_rows(source.rows, sampled_rows(inside, C))  # R row k·C + ch is sampled pixel k's channel ch
-    cols = np.asarray(source.columns[start:stop], dtype=np.float32) if columns is None else np.asarray(columns, dtype=np.float32)
+    rows = _read_rows(source.rows, sampled_rows(inside, C), source)  # R row k·C + ch is sampled pixel k's channel ch
+    if columns is not None:
+        cols = np.asarray(columns, dtype=np.float32)
+        if source.path:  # read from the store elsewhere (a Dask worker): its values are checked here
+            from .modelstore import check_sampled_values
+
+            check_sampled_values(cols, f"model {source.path!r}: columns", source.scale, offset=start)
+    elif isinstance(source.columns, np.ndarray):
+        cols = np.asarray(source.columns[start:stop], dtype=np.float32)
+    else:
+        cols = _checked_read(source.columns, slice(start, stop), source, start)
     require(cols.shape == (stop - start, source.lights.size), f"window columns must have shape {(stop - start, source.lights.size)}, got {cols.shape}")
     return Model(
         columns=np.ascontiguousarray(cols), rows=rows, coefficients=source.coefficients,
@@ -271,7 +299,8 @@ class zarr_dataset_output:
         H, W, C = self.source.image_shape
         shape = (H, W, C) + tuple(self.source.light_shape)
         self.group = group
-        T = group.create_array("T", shape=shape, dtype=np.float32, chunks=(self.rows_per_chunk,) + shape[1:])
+        T = group.create_array("T", shape=shape, dtype=np.float32, chunks=(self.rows_per_chunk,) + shape[1:],
+                               config=ZARR_WRITE_CONFIG)  # every chunk stored (relume.validation)
         group.attrs["description"] = self.description or f"reconstructed by relume from {self.source.path or 'a model'}"
         return T
 

@@ -18,6 +18,8 @@ import numpy as np
 
 from .atomic import atomic_save_npz
 from .errors import InputError, require
+from .validation import (array_nbytes, check_chunks_complete, chunk_grid, check_fits_in_memory, check_values, max_chunk_bytes,
+                         npz_member_header, open_zarr_group, read_npz_member, read_zarr, zarr_array, ZARR_WRITE_CONFIG)
 
 #: Rows of the flat matrix checked at a time when validating a large (Zarr) dataset.
 _VALIDATE_BLOCK_ROWS = 65536
@@ -72,11 +74,18 @@ class Dataset:
         -------
         ndarray of shape (m, n), float32
         """
-        return np.ascontiguousarray(np.asarray(self.T[...], dtype=np.float32).reshape(self.n_rows, self.n_lights))
+        where = f"dataset {self.path!r}" if self.path else "dataset"
+        if isinstance(self.T, np.ndarray):
+            return np.ascontiguousarray(np.asarray(self.T, dtype=np.float32).reshape(self.n_rows, self.n_lights))
+        check_fits_in_memory(array_nbytes(self.T.shape, np.float32), f"{where}: T of shape {tuple(self.T.shape)} as float32")
+        return np.ascontiguousarray(np.asarray(read_zarr(self.T, where), dtype=np.float32).reshape(self.n_rows, self.n_lights))
 
 
 def check_transport_array(T, name: str = "T") -> None:
     """Validate a transport array's shape, dtype and values.
+
+    A Zarr array is read block by block (never whole), each block's decoding errors as
+    InputError naming the chunk.
 
     Raises
     ------
@@ -84,25 +93,40 @@ def check_transport_array(T, name: str = "T") -> None:
         Unless ``T`` has shape ``(H, W, C) + light_shape`` with 1 or 2 light dimensions, a floating
         dtype, and only finite, non-negative values.
     """
+    check_transport_shape(T, name)
+    shape = tuple(T.shape)
+    if isinstance(T, np.ndarray):
+        # Block by block (a few MiB each), so the temporaries of the checks stay small.
+        step = max(1, _VALIDATE_BLOCK_ROWS // max(1, int(np.prod(shape[1:3]))))
+        regions = [(slice(y0, y0 + step),) for y0 in range(0, shape[0], step)]
+    else:  # one stored chunk at a time: each is read once and the memory held is one chunk
+        grid, unit = chunk_grid(T)
+        regions = (tuple(slice(c * u, (c + 1) * u) for c, u in zip(coords, unit)) for coords in np.ndindex(*grid))
+    for region in regions:
+        block = np.asarray(T[region] if isinstance(T, np.ndarray) else read_zarr(T, name, region))
+        _check_block(block, name, tuple(s.start for s in region))
+
+
+def _check_block(block: np.ndarray, name: str, origin: tuple[int, ...]) -> None:
+    """Finite and non-negative, or InputError naming the element's index in the whole array."""
+    def at(mask) -> str:
+        local = np.argwhere(mask)[0]
+        index = tuple(int(i) + (origin[k] if k < len(origin) else 0) for k, i in enumerate(local))
+        return f"{block[tuple(local)]:g} at T{list(index)}"
+
+    finite = np.isfinite(block)
+    if not finite.all():
+        raise InputError(f"{name} must be finite, found {at(~finite)}")
+    if block.size and block.min() < 0:
+        raise InputError(f"{name} must be non-negative (linear radiance), found {at(block < 0)}")
+
+
+def check_transport_shape(T, name: str = "T") -> None:
+    """The shape and dtype part of :func:`check_transport_array` (reads no values)."""
     shape = tuple(T.shape)
     require(len(shape) in (4, 5), f"{name} must have shape (H, W, C, Ly, Lx) or (H, W, C, L), got {shape}")
     require(all(s >= 1 for s in shape), f"{name} must have no empty dimension, got shape {shape}")
     require(np.issubdtype(np.dtype(T.dtype), np.floating), f"{name} must be floating point, got dtype {T.dtype}")
-    H, W, C = shape[:3]
-    n = int(np.prod(shape[3:]))
-    rows_per_pixel = W * C
-    # Validate block by block so a large Zarr dataset is never loaded whole.
-    step = max(1, _VALIDATE_BLOCK_ROWS // max(1, rows_per_pixel))
-    for y0 in range(0, H, step):
-        block = np.asarray(T[y0 : y0 + step]).reshape(-1, n)
-        if not np.all(np.isfinite(block)):
-            bad = np.argwhere(~np.isfinite(block))[0]
-            raise InputError(
-                f"{name} must be finite, found {block[tuple(bad)]} at flat row {y0 * rows_per_pixel + bad[0]}, light {bad[1]}"
-            )
-        low = block.min()
-        if low < 0:
-            raise InputError(f"{name} must be non-negative (linear radiance), found minimum {low:g}")
 
 
 def _is_zarr_path(path: Path) -> bool:
@@ -112,12 +136,18 @@ def _is_zarr_path(path: Path) -> bool:
 def load_dataset(path: str | os.PathLike, *, validate: bool = True) -> Dataset:
     """Load a dataset from ``.npz`` (key ``T``) or a Zarr store (array ``T``).
 
+    Checked before anything large is read: ``T`` is present and an array (not a group) of shape
+    ``(H, W, C) + light_shape`` and a floating dtype; an ``.npz`` member's claimed size against
+    the memory available and the bytes it holds; every chunk of a Zarr array stored (a missing
+    chunk would read as zeros) and one chunk's size against memory; ``light_positions`` of shape
+    ``light_shape + (3,)``, finite. Then, with ``validate``, every value of ``T`` (block by block).
+
     Parameters
     ----------
     path : str or PathLike
         A ``.npz`` file or a Zarr store directory.
     validate : bool, keyword-only
-        Check shape, dtype and that every value is finite and non-negative (block by block).
+        Check that every value is finite and non-negative (block by block).
 
     Returns
     -------
@@ -127,54 +157,81 @@ def load_dataset(path: str | os.PathLike, *, validate: bool = True) -> Dataset:
     Raises
     ------
     InputError
-        If the file is missing, not a dataset, or holds invalid values.
+        If the file is missing, not a dataset, damaged, or holds invalid values.
     """
     p = Path(path)
     require(p.exists(), f"dataset {str(path)!r} must exist, no such file or folder")
-    if _is_zarr_path(p):
-        ds = _load_zarr(p)
-    else:
-        ds = _load_npz(p)
+    where = f"dataset {str(path)!r}"
+    ds = _load_zarr(p) if _is_zarr_path(p) else _load_npz(p)
     if validate:
-        check_transport_array(ds.T, name=f"dataset {str(path)!r}: T")
-        if ds.light_positions is not None:
-            want = ds.light_shape + (3,)
-            require(
-                tuple(ds.light_positions.shape) == want,
-                f"dataset {str(path)!r}: light_positions must have shape {want}, got {tuple(ds.light_positions.shape)}",
-            )
+        check_transport_array(ds.T, name=f"{where}: T")
     return ds
 
 
+def _check_light_positions(pos: np.ndarray | None, light_shape: tuple[int, ...], where: str) -> np.ndarray | None:
+    if pos is None:
+        return None
+    want = tuple(light_shape) + (3,)
+    require(tuple(pos.shape) == want, f"{where}: light_positions must have shape {want}, got {tuple(pos.shape)}")
+    require(pos.dtype.kind in "fiu", f"{where}: light_positions must be numbers, got dtype {pos.dtype}")
+    pos = np.asarray(pos, dtype=np.float64)
+    check_values(pos, f"{where}: light_positions", non_negative=False)
+    return pos
+
+
 def _load_npz(p: Path) -> Dataset:
+    where = f"dataset {str(p)!r}"
     try:
         with np.load(p, allow_pickle=False) as z:
-            require("T" in z.files, f"dataset {str(p)!r} must hold an array named 'T', found {sorted(z.files)}")
-            T = np.asarray(z["T"])
-            pos = np.asarray(z["light_positions"], dtype=np.float64) if "light_positions" in z.files else None
-            desc = str(z["description"]) if "description" in z.files else ""
+            require("T" in z.files, f"{where} must hold an array named 'T', found {sorted(z.files)}")
+            shape, dtype = npz_member_header(z, "T", where)
+            check_transport_shape(_Claim(shape, dtype), f"{where}: T")  # before T is read
+            T = read_npz_member(z, "T", where)
+            pos = read_npz_member(z, "light_positions", where) if "light_positions" in z.files else None
+            desc = read_npz_member(z, "description", where) if "description" in z.files else ""
     except InputError:
         raise
     except Exception as exc:  # zipfile.BadZipFile, ValueError (pickled object), OSError, EOFError
-        raise InputError(f"dataset {str(p)!r} must be a .npz file or a Zarr store holding T, could not read it ({exc})") from exc
-    if T.dtype != np.float32 and np.issubdtype(T.dtype, np.floating):
+        raise InputError(f"{where} must be a .npz file or a Zarr store holding T, could not read it ({exc})") from exc
+    pos = _check_light_positions(pos, tuple(T.shape[3:]), where)
+    if T.dtype != np.float32:
         T = T.astype(np.float32)
-    return Dataset(T=T, light_positions=pos, description=desc, path=str(p))
+    return Dataset(T=T, light_positions=pos, description=_description(desc, where), path=str(p))
+
+
+@dataclass(frozen=True)
+class _Claim:
+    """The shape and dtype an array's header claims (for the checks that read no values)."""
+
+    shape: tuple
+    dtype: object
+
+
+def _description(value, where: str) -> str:
+    """A dataset's ``description``: a string (a 0-d string array in ``.npz``)."""
+    if isinstance(value, np.ndarray):
+        require(value.ndim == 0 and value.dtype.kind in "US", f"{where}: description must be a string, got an array of shape {value.shape}")
+        value = str(value)
+    require(isinstance(value, str), f"{where}: description must be a string, got {type(value).__name__}")
+    return value
 
 
 def _load_zarr(p: Path) -> Dataset:
-    import zarr
-
-    try:
-        group = zarr.open_group(str(p), mode="r")
-        require("T" in group, f"dataset {str(p)!r} must hold an array named 'T'")
-        T = group["T"]
-        pos = np.asarray(group["light_positions"][...], dtype=np.float64) if "light_positions" in group else None
-        desc = str(group.attrs.get("description", ""))
-    except InputError:
-        raise
-    except Exception as exc:
-        raise InputError(f"dataset {str(p)!r} must be a Zarr store holding an array T, could not read it ({exc})") from exc
+    where = f"dataset {str(p)!r}"
+    group = open_zarr_group(p, where)
+    T = zarr_array(group, "T", where)
+    check_transport_shape(T, f"{where}: T")
+    check_fits_in_memory(max_chunk_bytes(T), f"{where}: one chunk of T, {tuple(T.shards or T.chunks)}")
+    check_chunks_complete(T, where)
+    pos = None
+    if "light_positions" in group:
+        a = zarr_array(group, "light_positions", where)
+        require(tuple(a.shape) == tuple(T.shape[3:]) + (3,),
+                f"{where}: light_positions must have shape {tuple(T.shape[3:]) + (3,)}, got {tuple(a.shape)}")
+        check_chunks_complete(a, where)
+        pos = read_zarr(a, where)
+    pos = _check_light_positions(pos, tuple(T.shape[3:]), where)
+    desc = _description(group.attrs.get("description", ""), where)
     return Dataset(T=T, light_positions=pos, description=desc, path=str(p))
 
 
@@ -199,9 +256,9 @@ def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.
         tmp = Path(tempfile.mkdtemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent or "."))
         try:
             group = zarr.open_group(str(tmp), mode="w")
-            group.create_array("T", data=T, chunks=_zarr_chunks(T.shape))
+            group.create_array("T", data=T, chunks=_zarr_chunks(T.shape), config=ZARR_WRITE_CONFIG)
             if light_positions is not None:
-                group.create_array("light_positions", data=np.asarray(light_positions, dtype=np.float64))
+                group.create_array("light_positions", data=np.asarray(light_positions, dtype=np.float64), config=ZARR_WRITE_CONFIG)
             group.attrs["description"] = description
             if p.exists():
                 shutil.rmtree(p)

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError, require
+from ..validation import ZARR_WRITE_CONFIG
 from .render import SceneRenderer
 
 #: Version of the partial-store layout; a store of another version is rendered again.
@@ -89,7 +90,7 @@ def _open_partial(path: Path, job: RenderJob, image_shape, light_shape):
     g = zarr.open_group(str(path), mode="w")
     H, W, C = image_shape
     Ly, Lx = light_shape
-    g.create_array("T", shape=(H, W, C, Ly, Lx), chunks=(H, W, C, 1, Lx), dtype="float32", fill_value=0.0,
+    g.create_array("T", shape=(H, W, C, Ly, Lx), chunks=(H, W, C, 1, Lx), dtype="float32", fill_value=0.0, config=ZARR_WRITE_CONFIG,
                    compressors=zarr.codecs.BloscCodec(cname="zstd", clevel=3, shuffle="bitshuffle"))
     g.create_array("done", shape=(Ly,), chunks=(Ly,), dtype="uint8", fill_value=0)
     g.attrs["relume_render"] = key
@@ -174,7 +175,7 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
         nonlocal count, rendered
         block = np.moveaxis(cols.reshape((len(rows), Lx) + image_shape), (0, 1), (3, 4))  # (H, W, C, k, Lx)
         for i, ly in enumerate(rows):
-            g["T"][:, :, :, ly : ly + 1, :] = block[:, :, :, i : i + 1, :]
+            g["T"].with_config(ZARR_WRITE_CONFIG)[:, :, :, ly : ly + 1, :] = block[:, :, :, i : i + 1, :]
             g["done"][ly] = 1
         count += len(rows) * Lx
         rendered += len(rows) * Lx
@@ -211,7 +212,7 @@ def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob
     desc["render"] = job.key()
     positions = _light_positions(renderer)
     if out.suffix == ".zarr":
-        g.create_array("light_positions", data=positions, overwrite=True)
+        g.create_array("light_positions", data=positions, overwrite=True, config=ZARR_WRITE_CONFIG)
         g.attrs["description"] = json.dumps(desc)
         if out.exists():
             shutil.rmtree(out) if out.is_dir() else out.unlink()
