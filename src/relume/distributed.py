@@ -162,7 +162,8 @@ def _reconstruct_chunk(cols, meta, block_rows, block_info=None):
     return reconstruct_window(_on_worker(meta), start, stop, block_rows=block_rows, workers=1, columns=cols)
 
 
-def reconstruct_dask(source, path, client, *, block_rows: int | None = None, description: str = "") -> None:
+def reconstruct_dask(source, path, client, *, block_rows: int | None = None, description: str = "",
+                     force: bool = False) -> None:
     """:func:`relume.outofcore.reconstruct_to_zarr` on a Dask cluster: the full ``T`` as a Zarr dataset.
 
     Each task makes whole image rows (one chunk of the output) and writes them itself; the output
@@ -180,5 +181,6 @@ def reconstruct_dask(source, path, client, *, block_rows: int | None = None, des
     blocks = flat.map_blocks(lambda b: b.reshape((-1, W, Cn) + tuple(source.light_shape)), dtype=np.float32,
                              chunks=(tuple(y1 - y0 for y0, y1 in windows),) + tuple((s,) for s in shape[1:]),
                              new_axis=list(range(2, len(shape))))
-    with zarr_dataset_output(path, source, rows_per_chunk=windows[0][1] - windows[0][0], description=description) as T:
+    with zarr_dataset_output(path, source, rows_per_chunk=windows[0][1] - windows[0][0], description=description,
+                             force=force) as T:
         client.compute(da.store(blocks, T, lock=False, compute=False)).result()

@@ -1,7 +1,14 @@
 """Images in and out at the edge of relume: EXR (linear), PNG (sRGB), MP4 and numbered sequences.
 
-Everything a command writes goes through a temporary file beside the target and a rename
-(:func:`atomic_output`), so a failed command leaves no partial file at the ``-o`` path.
+Everything a command writes goes through :func:`relume.atomic.publish` (a temporary file beside the
+target, marked as relume's, then renamed over it), so a failed or killed command leaves the old file
+or nothing at the ``-o`` path, and a file relume did not write (a photo) is never replaced without
+``force``. Numbered sequences go through :func:`relume.atomic.publish_frames`: the frames are
+written into a temporary folder and replace the old sequence all at once.
+
+- Markers (what makes a file "an image written by relume"): a PNG ``tEXt`` chunk
+  ``relume_output=image``, an EXR header string attribute ``relume_output``, MP4 metadata
+  ``comment=relume_output=video``.
 
 - EXR: linear float32 radiance, channels ``R, G, B`` (``Y`` for one channel), no alpha, written
   and read with the ``openexr`` package (imageio would write a TIFF named ``.exr``).
@@ -15,15 +22,13 @@ Everything a command writes goes through a temporary file beside the target and 
 from __future__ import annotations
 
 import os
-import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ._optional import attempt_import
 from .errors import InputError, require
-from .atomic import atomic_output, current_umask  # noqa: F401 (re-exported)
+from .atomic import FRAME_FIELD, VIDEO_MARKER, atomic_output, current_umask, publish, publish_frames  # noqa: F401 (re-exported)
 
 #: Suffixes the image writers understand.
 IMAGE_SUFFIXES = (".exr", ".png")
@@ -31,8 +36,8 @@ IMAGE_SUFFIXES = (".exr", ".png")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: Suffixes of video outputs.
 VIDEO_SUFFIXES = (".mp4",)
-#: A numbered sequence names its frame number with a printf field such as ``%04d``.
-FRAME_FIELD = re.compile(r"%0?\d*d")
+#: The EXR header attribute that marks an image written by relume.
+EXR_MARKER = {"relume_output": "image"}
 
 
 # ---- colour ---------------------------------------------------------------------------------
@@ -118,49 +123,87 @@ def channel_names(n_channels: int) -> list[str]:
     return [f"C{i}" for i in range(n_channels)]
 
 
-def write_exr(path: str | os.PathLike, image: np.ndarray) -> None:
+def _exr_file(path, image: np.ndarray) -> None:
+    """Write an EXR file at ``path`` (no temporary, no check): ZIP compression, the relume marker."""
+    OpenEXR = attempt_import("OpenEXR")
+    a = _as_image(image)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, **EXR_MARKER}
+    channels = {name: np.ascontiguousarray(a[:, :, i]) for i, name in enumerate(channel_names(a.shape[2]))}
+    with OpenEXR.File(header, channels) as f:
+        f.write(str(path))
+
+
+def _png_file(path, image: np.ndarray, *, exposure: float = 0.0) -> None:
+    """Write a tone-mapped PNG at ``path`` (no temporary, no check; the marker is added on publishing)."""
+    iio = attempt_import("imageio.v3")
+    pixels = tone_map(_as_image(image), exposure=exposure)
+    if pixels.shape[2] == 1:
+        pixels = pixels[:, :, 0]
+    iio.imwrite(str(path), pixels, extension=".png")
+
+
+def _image_file(path, image: np.ndarray, *, exposure: float = 0.0) -> None:
+    if Path(path).suffix.lower() == ".exr":
+        _exr_file(path, image)
+    else:
+        _png_file(path, image, exposure=exposure)
+
+
+def write_exr(path: str | os.PathLike, image: np.ndarray, *, force: bool = False) -> None:
     """Write linear float32 radiance as an OpenEXR file (ZIP compression, no alpha), atomically.
 
     Parameters
     ----------
     path : str or PathLike
-        Exactly where to write.
+        Exactly where to write: absent or an image relume wrote, unless ``force``.
     image : ndarray of shape (H, W, C) or (H, W), linear
+    force : bool, keyword-only
+        Replace a file relume did not write (:func:`relume.atomic.check_output`).
     """
-    OpenEXR = attempt_import("OpenEXR")
     a = _as_image(image)
     p = check_output_path(path, suffixes=(".exr",))
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    channels = {name: np.ascontiguousarray(a[:, :, i]) for i, name in enumerate(channel_names(a.shape[2]))}
-    with atomic_output(p) as tmp:
-        with OpenEXR.File(header, channels) as f:
-            f.write(tmp)
+    with publish(p, "image", force=force) as tmp:
+        _exr_file(tmp, a)
 
 
-def write_png(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0) -> None:
+def write_png(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, force: bool = False) -> None:
     """Write linear radiance as a tone-mapped 8-bit sRGB PNG (:func:`tone_map`), atomically."""
-    iio = attempt_import("imageio.v3")
     a = _as_image(image)
     p = check_output_path(path, suffixes=(".png",))
-    pixels = tone_map(a, exposure=exposure)
-    if pixels.shape[2] == 1:
-        pixels = pixels[:, :, 0]
-    with atomic_output(p) as tmp:
-        iio.imwrite(tmp, pixels, extension=".png")
+    require(np.isfinite(exposure), f"exposure must be a finite number of stops, got {exposure}")
+    with publish(p, "image", force=force) as tmp:
+        _png_file(tmp, a, exposure=exposure)
 
 
-def write_image(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0) -> None:
+def write_image(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, force: bool = False) -> None:
     """Write an image by suffix: ``.exr`` linear float32, ``.png`` tone-mapped sRGB."""
     p = check_output_path(path)
     if p.suffix.lower() == ".exr":
-        write_exr(p, image)
+        write_exr(p, image, force=force)
     else:
-        write_png(p, image, exposure=exposure)
+        write_png(p, image, exposure=exposure, force=force)
 
 
 def is_frame_pattern(path: str | os.PathLike) -> bool:
     """Whether ``path`` names a numbered sequence (a printf field such as ``%04d`` in its name)."""
     return bool(FRAME_FIELD.search(Path(path).name))
+
+
+def check_frame_pattern(path: str | os.PathLike) -> Path:
+    """Check a numbered pattern: exactly one field ``%d``, ``%4d`` or ``%04d`` in the file name and
+    no other ``%`` (``f_%d_%d.png`` would need two numbers).
+
+    Raises
+    ------
+    InputError
+    """
+    p = Path(path)
+    fields = FRAME_FIELD.findall(p.name)
+    rest = FRAME_FIELD.sub("", p.name, count=1)
+    require(len(fields) == 1 and "%" not in rest,
+            f"sequence output {str(p)!r} must hold exactly one frame number field such as %04d and no other %, "
+            f"got {len(fields)} fields" + (" and a stray %" if len(fields) == 1 else ""))
+    return p
 
 
 def check_sequence_output(path: str | os.PathLike) -> Path:
@@ -176,11 +219,11 @@ def check_sequence_output(path: str | os.PathLike) -> Path:
         return check_output_path(p, suffixes=VIDEO_SUFFIXES)
     check_output_path(p, suffixes=IMAGE_SUFFIXES + VIDEO_SUFFIXES, what="sequence output")
     require(is_frame_pattern(p), f"sequence output {str(p)!r} must be an .mp4 or a numbered image pattern such as frame_%04d.png, got no %d field")
-    return p
+    return check_frame_pattern(p)
 
 
 class FrameWriter:
-    """Write frames one at a time to an MP4 (atomically, on :meth:`close`) or a numbered sequence.
+    """Write frames one at a time to an MP4 or a numbered sequence, published on :meth:`close`.
 
     Parameters
     ----------
@@ -189,19 +232,30 @@ class FrameWriter:
     fps : float
     exposure : float
         Stops of the tone map (PNG and MP4).
+    force : bool, keyword-only
+        Replace a video, or frames of the pattern, that relume did not write.
 
     Notes
     -----
-    Use as a context manager; an exception inside removes the unfinished video.
+    Use as a context manager; an exception inside (Ctrl-C included) leaves the old video or the old
+    sequence as it was. A sequence's frames go to a temporary folder and replace the old sequence
+    (every file the pattern names) all at once (:func:`relume.atomic.publish_frames`); a video to a
+    temporary file renamed over the old one (:func:`relume.atomic.publish`).
     """
 
-    def __init__(self, path: str | os.PathLike, *, fps: float = 24.0, exposure: float = 0.0):
+    def __init__(self, path: str | os.PathLike, *, fps: float = 24.0, exposure: float = 0.0, force: bool = False):
+        from .atomic import check_output
+
         self.path = check_sequence_output(path)
         require(np.isfinite(fps) and fps > 0, f"fps must be > 0, got {fps}")
+        require(np.isfinite(exposure), f"exposure must be a finite number of stops, got {exposure}")
+        check_output(self.path, "video" if self.is_video else "frames", force=force)
         self.fps = float(fps)
         self.exposure = float(exposure)
+        self.force = force
         self.count = 0
         self._writer = None
+        self._publish = None
         self._tmp = None
 
     @property
@@ -209,13 +263,20 @@ class FrameWriter:
         return self.path.suffix.lower() in VIDEO_SUFFIXES
 
     def frame_path(self, k: int) -> Path:
-        """The file of frame ``k`` in a numbered sequence."""
+        """The file of frame ``k`` in a numbered sequence (its final path)."""
         return self.path.with_name(self.path.name % k)
+
+    def _open(self) -> None:
+        if self._publish is None:
+            self._publish = (publish(self.path, "video", force=self.force) if self.is_video
+                             else publish_frames(self.path, force=self.force))
+            self._tmp = self._publish.__enter__()
 
     def write(self, image: np.ndarray) -> None:
         """Append one linear ``(H, W, C)`` frame."""
+        self._open()
         if not self.is_video:
-            write_image(self.frame_path(self.count), image, exposure=self.exposure)
+            _image_file(self._tmp / (self.path.name % self.count), image, exposure=self.exposure)
             self.count += 1
             return
         frame = tone_map(_as_image(image), exposure=self.exposure)
@@ -224,29 +285,34 @@ class FrameWriter:
         if self._writer is None:
             iio2 = attempt_import("imageio.v2")
             attempt_import("imageio_ffmpeg")
-            fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp.mp4", dir=self.path.parent)
-            os.close(fd)
             H, W = frame.shape[:2]
             # libx264's 4:2:0 subsampling needs even sizes; 4:4:4 keeps odd sizes exact.
             pix = "yuv420p" if H % 2 == 0 and W % 2 == 0 else "yuv444p"
-            self._writer = iio2.get_writer(self._tmp, format="FFMPEG", mode="I", fps=self.fps, codec="libx264",
-                                           macro_block_size=1, pixelformat=pix, quality=8)
+            self._writer = iio2.get_writer(str(self._tmp), format="FFMPEG", mode="I", fps=self.fps, codec="libx264",
+                                           macro_block_size=1, pixelformat=pix, quality=8,
+                                           output_params=["-metadata", f"comment={VIDEO_MARKER}"])
         self._writer.append_data(frame)
         self.count += 1
 
     def close(self, ok: bool = True) -> None:
-        """Finish the video and rename it into place (or remove it when ``ok`` is False)."""
+        """Finish and publish the video or the sequence (or drop it when ``ok`` is False)."""
+        error = None
         if self._writer is not None:
             try:
                 self._writer.close()
+            except BaseException as exc:  # an unfinished video is not published
+                error, ok = exc, False
             finally:
                 self._writer = None
+        if self._publish is not None:
+            pub, self._publish = self._publish, None
             if ok:
-                os.chmod(self._tmp, 0o666 & ~current_umask())
-                os.replace(self._tmp, self.path)
+                pub.__exit__(None, None, None)
             else:
-                Path(self._tmp).unlink(missing_ok=True)
-            self._tmp = None
+                exc = error or RuntimeError("frames not published")
+                pub.__exit__(type(exc), exc, exc.__traceback__)
+        if error is not None:
+            raise error
 
     def __enter__(self):
         return self

@@ -1,8 +1,9 @@
 """Relighting jobs, from a model on disk to files: what ``relume render``, ``compare`` and
 ``reconstruct`` run (the I/O around the pure functions of :mod:`relume.render`).
 
-Each job checks every input and the output path first, computes, then writes through a temporary
-file and a rename, so a user error leaves nothing at ``-o``.
+Each job checks every input and the output path first (:func:`relume.atomic.check_output`: a file
+relume did not write is refused unless ``force``), computes, then writes through
+:func:`relume.atomic.publish`, so a user error or a kill leaves the old output or nothing at ``-o``.
 """
 
 from __future__ import annotations
@@ -121,7 +122,7 @@ def relight_any(model, L: np.ndarray, *, client=None, path=None, progress: Progr
 # ---- jobs -----------------------------------------------------------------------------------
 
 def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, dask: str | None = None,
-                 stream: bool = False, progress: Progress = _quiet) -> np.ndarray:
+                 stream: bool = False, progress: Progress = _quiet, force: bool = False) -> np.ndarray:
     """Relight a stored model and write one image at ``out`` (``.exr`` linear, ``.png`` tone-mapped).
 
     Returns
@@ -129,22 +130,31 @@ def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, 
     ndarray of shape (H, W, C), float32
         The relit image.
     """
+    from .atomic import check_output
     from .images import check_output_path, write_image
 
     check_output_path(out)
+    check_output(out, "image", inputs=(("MODEL", model_path), ("--pattern", lighting.pattern or None)), force=force)
     require(np.isfinite(exposure), f"--exposure must be a finite number of stops, got {exposure}")
     model = open_model(model_path, stream=stream)
     L = lighting_vector(lighting, model.light_shape, model.n_channels)
     with _client(dask) as client:
         image = relight_any(model, L, client=client, path=model_path, progress=progress)
-    write_image(out, image, exposure=exposure)
+    write_image(out, image, exposure=exposure, force=force)
     return image
 
 
 def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:
-    """One ``(Ch, n)`` light vector per frame of an :class:`~relume.render.Animation`."""
-    from .images import read_image
+    """One ``(Ch, n)`` light vector per frame of an :class:`~relume.render.Animation`.
 
+    Their size (frames x C x n float32) is checked against the memory available before any is made.
+    """
+    from .images import read_image
+    from .validation import check_fits_in_memory
+
+    n = int(np.prod(light_shape))
+    check_fits_in_memory(len(spec.frames) * int(n_channels) * n * 4,
+                         f"sequence: the light vectors of {len(spec.frames)} frames x {n_channels} channels x {n} lights")
     out = []
     for frame in spec.frames:
         if isinstance(frame, str):
@@ -155,7 +165,7 @@ def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:
 
 
 def render_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, dask: str | None = None,
-                    stream: bool = False, progress: Progress = _quiet) -> int:
+                    stream: bool = False, progress: Progress = _quiet, force: bool = False) -> int:
     """Relight a stored model for every frame of a sequence (JSON) and write an MP4 or numbered images.
 
     Frames are relit :data:`FRAME_BATCH` at a time (one pass over the reconstruction per batch).
@@ -165,15 +175,18 @@ def render_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, da
     int
         Frames written.
     """
-    from .images import FrameWriter, check_sequence_output
+    from .atomic import check_output
+    from .images import FrameWriter, check_sequence_output, is_frame_pattern
 
     check_sequence_output(out)
+    check_output(out, "frames" if is_frame_pattern(out) else "video",
+                 inputs=(("MODEL", model_path), ("--sequence", sequence_path)), force=force)
     spec = load_sequence(sequence_path)
     model = open_model(model_path, stream=stream)
     vectors = sequence_lightings(spec, model.light_shape, model.n_channels)  # checks every frame before writing
     Ch = max(v.shape[0] for v in vectors)
     total = len(vectors)
-    with _client(dask) as client, FrameWriter(out, fps=spec.fps, exposure=exposure) as writer:
+    with _client(dask) as client, FrameWriter(out, fps=spec.fps, exposure=exposure, force=force) as writer:
         for a in range(0, total, FRAME_BATCH):
             batch = np.stack([np.broadcast_to(v, (Ch, v.shape[1])) for v in vectors[a : a + FRAME_BATCH]])
             for image in relight_any(model, batch, client=client, path=model_path):
@@ -248,12 +261,14 @@ def auto_exposure(image: np.ndarray) -> float:
     return float(-np.log2(level)) if level > 0 else 0.0
 
 
-def comparison_figure(comparison: Comparison, out, *, exposure: float | None = None, title: str = "") -> None:
+def comparison_figure(comparison: Comparison, out, *, exposure: float | None = None, title: str = "",
+                      force: bool = False) -> None:
     """Truth, relit and the difference x10 side by side (Figure 12), as a PNG at ``out`` (atomically).
 
     All three panels share one tone map; ``exposure=None`` picks it from the truth (:func:`auto_exposure`).
     """
-    from .images import atomic_output, check_output_path, tone_map
+    from .atomic import publish
+    from .images import check_output_path, tone_map
 
     check_output_path(out, suffixes=(".png",))
     import matplotlib
@@ -274,18 +289,24 @@ def comparison_figure(comparison: Comparison, out, *, exposure: float | None = N
         ax.axis("off")
     fig.suptitle(f"{title}  relative error (eq 15) {comparison.relative_error:.4f}".strip(), fontsize=9)
     fig.tight_layout()
-    with atomic_output(out) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    try:
+        with publish(out, "image", force=force) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
 
 
-def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, exposure: float | None = None) -> Comparison:
+def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, exposure: float | None = None,
+                     force: bool = False) -> Comparison:
     """``relume compare``: relight a stored model and a ground-truth dataset, write the figure."""
+    from .atomic import check_output
     from .images import check_output_path
     from .modelstore import load_model
     from .store import load_dataset
 
     check_output_path(out, suffixes=(".png",))
+    check_output(out, "image", inputs=(("MODEL", model_path), ("--truth", dataset_path), ("--pattern", lighting.pattern or None)),
+                 force=force)
     model = load_model(model_path)
     ds = load_dataset(dataset_path)
     require(ds.image_shape == tuple(model.image_shape) and ds.light_shape == tuple(model.light_shape),
@@ -293,20 +314,23 @@ def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, expos
             f"got {ds.image_shape} and {ds.light_shape}")
     L = lighting_vector(lighting, model.light_shape, model.n_channels)
     comparison = compare_lighting(model, ds.T, L)
-    comparison_figure(comparison, out, exposure=exposure, title=Path(str(dataset_path)).name)
+    comparison_figure(comparison, out, exposure=exposure, title=Path(str(dataset_path)).name, force=force)
     return comparison
 
 
-def reconstruct(model_path, out, *, dask: str | None = None, progress: Progress = _quiet) -> None:
+def reconstruct(model_path, out, *, dask: str | None = None, progress: Progress = _quiet, force: bool = False) -> None:
     """``relume reconstruct``: the model's whole transport ``T`` as a Zarr dataset at ``out``."""
-    from .outofcore import open_stored_model, reconstruct_to_zarr, zarr_dataset_output
+    from .atomic import check_output
+    from .outofcore import open_stored_model, reconstruct_to_zarr
 
+    outp = Path(out)
+    require(outp.suffix == ".zarr", f"reconstruction output {str(outp)!r} must be a .zarr folder, got {outp.suffix or 'no suffix'!r}")
+    check_output(out, "dataset", inputs=(("MODEL", model_path),), force=force)  # before any work
     source = open_stored_model(model_path)
-    zarr_dataset_output(out, source, rows_per_chunk=1)  # checks the output path before any work
     if dask:
         from .distributed import dask_client, reconstruct_dask
 
         with dask_client(dask) as client:
-            reconstruct_dask(source, out, client)
+            reconstruct_dask(source, out, client, force=force)
         return
-    reconstruct_to_zarr(source, out, progress=lambda k, n: progress(f"rows {k}/{n}"))
+    reconstruct_to_zarr(source, out, progress=lambda k, n: progress(f"rows {k}/{n}"), force=force)

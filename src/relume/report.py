@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write_bytes
 from .errors import require
 from .evaluate import ADAPTIVE_EPSILON, adaptive_stop, evaluate_sweep, light_coordinates_of
 from .kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, sample_scale, slope_histogram
@@ -327,8 +326,13 @@ def render_html(result: dict, info: dict, figures: dict[str, bytes]) -> str:
 
 
 def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
-                 symmetric: bool = False, progress=None) -> dict:
-    """Write ``report.html``, ``results.json`` and each figure as a PNG into ``out_dir`` (created if missing).
+                 symmetric: bool = False, progress=None, force: bool = False) -> dict:
+    """Write ``report.html``, ``results.json`` and each figure as a PNG into the folder ``out_dir``.
+
+    The folder is made whole in a temporary folder beside it, marked as a relume report (a file
+    ``.relume-output``) and published in one step (:func:`relume.atomic.publish`): an existing
+    report is replaced, an empty folder too; a folder holding anything else is refused unless
+    ``force`` (checked before any figure is computed).
 
     Returns
     -------
@@ -336,14 +340,17 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
         ``{"dataset", "results", "report"}``: the sweep's result with the report's numbers, as
         written to ``results.json``.
     """
+    from .atomic import check_output, publish
+
     out = Path(out_dir)
-    require(not out.exists() or out.is_dir(), f"--report must be a folder, got an existing file {str(out)!r}")
-    out.mkdir(parents=True, exist_ok=True)
+    check_output(out, "report", force=force, what="--report", make_parents=True)
     info, figures = report_data(dataset, result, gamma=gamma, seed=seed, truncation=truncation, symmetric=symmetric,
                                 progress=progress)
     full = {"dataset": result["dataset"], "results": result["results"], "report": info}
-    for key, png in figures.items():
-        atomic_write_bytes(out / f"{key}.png", png)
-    atomic_write_bytes(out / "report.html", render_html(result, info, figures).encode("utf-8"))
-    atomic_write_bytes(out / "results.json", (json.dumps(json_clean(full)) + "\n").encode("utf-8"))
+    with publish(out, "report", force=force, what="--report") as tmp:
+        tmp.mkdir()
+        for key, png in figures.items():
+            (tmp / f"{key}.png").write_bytes(png)
+        (tmp / "report.html").write_bytes(render_html(result, info, figures).encode("utf-8"))
+        (tmp / "results.json").write_bytes((json.dumps(json_clean(full)) + "\n").encode("utf-8"))
     return full

@@ -7,6 +7,7 @@ from typing import Optional
 import typer
 
 from ..errors import InputError
+from . import FORCE_HELP
 
 
 def register(app: typer.Typer) -> None:
@@ -25,15 +26,18 @@ def register(app: typer.Typer) -> None:
         checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Save the loop after every iteration here (.npz); resume from it if it exists."),
         selection: str = typer.Option("paper", "--selection", help="Next lights and pixels: paper (uniform lights, k-means pixels) or volume (pivoted QR on f(R), f(C))."),
         as_json: bool = typer.Option(False, "--json", help="Print the acquisition record as JSON on stdout."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Capture adaptively (Figure 3) until e_r / min(r, c) < eps, then write the model."""
         from ..acquire import run_acquire
+        from ..atomic import claims
         from ..cli import fail, print_json
 
         try:
-            record = run_acquire(rig, out, batch=batch, eps=eps, max_samples=max_samples, seed=seed, gamma=gamma,
-                                 stop_gamma=stop_gamma, truth=truth, symmetric=symmetric, checkpoint=checkpoint,
-                                 selection=selection, progress=lambda line: typer.echo(line, err=True))
+            with claims():
+                record = run_acquire(rig, out, batch=batch, eps=eps, max_samples=max_samples, seed=seed, gamma=gamma,
+                                     stop_gamma=stop_gamma, truth=truth, symmetric=symmetric, checkpoint=checkpoint,
+                                     selection=selection, progress=lambda line: typer.echo(line, err=True), force=force)
         except InputError as exc:
             fail(str(exc))
         except KeyboardInterrupt:

@@ -7,6 +7,7 @@ from typing import Optional
 import typer
 
 from ..errors import InputError
+from . import FORCE_HELP
 
 
 def register(app: typer.Typer) -> None:
@@ -29,14 +30,17 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Seeds the light sequence and k-means."),
         max_samples: Optional[int] = typer.Option(None, "--max-samples", help="Stop once r or c reaches N."),
         projector: str = typer.Option("1024x768", "--projector", help="Projector resolution WxH for the pattern images."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Create a capture session."""
+        from ..atomic import claims
         from ..rigs.capture import init_session, parse_size
 
         try:
-            s = init_session(folder, image=parse_size(image, "--image"), lights=parse_size(lights, "--lights"),
-                             calibration=calibration, batch=batch, eps=eps, seed=seed, max_samples=max_samples,
-                             projector=parse_size(projector, "--projector"))
+            with claims():
+                s = init_session(folder, image=parse_size(image, "--image"), lights=parse_size(lights, "--lights"),
+                                 calibration=calibration, batch=batch, eps=eps, seed=seed, max_samples=max_samples,
+                                 projector=parse_size(projector, "--projector"), force=force)
         except InputError as exc:
             _fail(exc)
         typer.echo(f"session {s.path}: image {image}, lights {lights}; next: relume capture plan {folder}", err=True)
@@ -107,14 +111,17 @@ def register(app: typer.Typer) -> None:
         out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
         gamma: str = typer.Option("auto", "--gamma", help="The model's kernel: auto, paper or a number."),
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Reconstruct the model from every complete batch."""
+        from ..atomic import claims
         from ..cli import print_json
         from ..method import parse_gamma
         from ..rigs.capture import Session, finish
 
         try:
-            result = finish(Session(folder), out, gamma=parse_gamma(gamma))
+            with claims():
+                result = finish(Session(folder), out, gamma=parse_gamma(gamma), force=force)
         except InputError as exc:
             _fail(exc)
         if as_json:

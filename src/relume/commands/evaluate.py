@@ -3,12 +3,12 @@ the baselines, figures and report of issue 7."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Optional
 
 import typer
 
 from ..errors import InputError
+from . import FORCE_HELP
 
 
 def register(app: typer.Typer) -> None:
@@ -25,12 +25,14 @@ def register(app: typer.Typer) -> None:
         symmetric: bool = typer.Option(False, "--symmetric", help="Symmetric dataset (light_shape == (H, W)): sample columns only."),
         report: Optional[str] = typer.Option(None, "--report", help="Write report.html (figures 7-10, 12, baselines) and results.json here."),
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        force: bool = typer.Option(False, "--force", help="With --report: " + FORCE_HELP),
     ):
         """Simulate captures (section 5.1) on a known matrix and report the eq 15 error.
 
         One count and one method print the evaluation record; a sweep, several methods or a
         report print {"dataset", "results"} with one record per count and method.
         """
+        from ..atomic import check_output, claims
         from ..cli import fail, print_json
         from ..evaluate import evaluate_sweep, parse_methods, parse_sweep
         from ..linalg import Truncation
@@ -41,21 +43,22 @@ def register(app: typer.Typer) -> None:
                        f"gamma {t.gamma:.3g} ({t.seconds:.2f} s)", err=True)
 
         try:
-            if (samples is None) == (sweep is None):
-                raise InputError(f"give exactly one of --samples S or --sweep START:STOP:STEP, got samples={samples}, sweep={sweep}")
-            counts = [samples] if samples is not None else parse_sweep(sweep)
-            methods = parse_methods(method)
-            rule = Truncation.parse(truncation)
-            if report is not None and Path(report).exists() and not Path(report).is_dir():
-                raise InputError(f"--report must be a folder, got an existing file {report!r}")
-            ds = load_dataset(dataset)
-            result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
-                                    symmetric=symmetric, progress=progress)
-            if report is not None:
-                from ..report import write_report
+            with claims():
+                if (samples is None) == (sweep is None):
+                    raise InputError(f"give exactly one of --samples S or --sweep START:STOP:STEP, got samples={samples}, sweep={sweep}")
+                counts = [samples] if samples is not None else parse_sweep(sweep)
+                methods = parse_methods(method)
+                rule = Truncation.parse(truncation)
+                if report is not None:
+                    check_output(report, "report", inputs=(("DATASET", dataset),), force=force, what="--report", make_parents=True)
+                ds = load_dataset(dataset)
+                result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
+                                        symmetric=symmetric, progress=progress)
+                if report is not None:
+                    from ..report import write_report
 
-                result = write_report(ds, result, report, gamma=gamma, seed=seed, truncation=rule, symmetric=symmetric,
-                                      progress=lambda line: typer.echo(line, err=True))
+                    result = write_report(ds, result, report, gamma=gamma, seed=seed, truncation=rule, symmetric=symmetric,
+                                          progress=lambda line: typer.echo(line, err=True), force=force)
         except InputError as exc:
             fail(str(exc))
         single = samples is not None and len(methods) == 1 and report is None

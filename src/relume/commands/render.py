@@ -7,6 +7,7 @@ from typing import List, Optional
 import typer
 
 from ..errors import InputError
+from . import FORCE_HELP
 
 
 def _lighting(light, light_index, pattern):
@@ -33,22 +34,26 @@ def register(app: typer.Typer) -> None:
         exposure: float = typer.Option(0.0, "--exposure", help="Stops of exposure for PNG and MP4 output."),
         dask: Optional[str] = typer.Option(None, "--dask", help="Run on Dask: local, local:N or tcp://HOST:PORT."),
         stream: bool = typer.Option(False, "--stream", help="Stream the model's columns from disk (bounded memory)."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Relight a model: point lights, list lights, a pattern, or an animation."""
+        from ..atomic import claims
         from ..relighting import render_image, render_sequence
 
         try:
-            if sequence:
-                if light or light_index or pattern:
-                    raise InputError("--sequence must be used alone, without --light, --light-index or --pattern")
-                frames = render_sequence(model, sequence, out, exposure=exposure, dask=dask, stream=stream, progress=_progress)
-                typer.echo(f"wrote {frames} frames to {out}", err=True)
-                return
-            lighting = _lighting(light, light_index, pattern)
-            if lighting.is_empty():
-                raise InputError("render needs lighting: --light X,Y, --light-index J, --pattern IMAGE or --sequence FILE")
-            render_image(model, lighting, out, exposure=exposure, dask=dask, stream=stream, progress=_progress)
-            typer.echo(f"wrote {out}", err=True)
+            with claims():
+                if sequence:
+                    if light or light_index or pattern:
+                        raise InputError("--sequence must be used alone, without --light, --light-index or --pattern")
+                    frames = render_sequence(model, sequence, out, exposure=exposure, dask=dask, stream=stream, progress=_progress,
+                                             force=force)
+                    typer.echo(f"wrote {frames} frames to {out}", err=True)
+                    return
+                lighting = _lighting(light, light_index, pattern)
+                if lighting.is_empty():
+                    raise InputError("render needs lighting: --light X,Y, --light-index J, --pattern IMAGE or --sequence FILE")
+                render_image(model, lighting, out, exposure=exposure, dask=dask, stream=stream, progress=_progress, force=force)
+                typer.echo(f"wrote {out}", err=True)
         except InputError as exc:
             from ..cli import fail
 
@@ -64,16 +69,19 @@ def register(app: typer.Typer) -> None:
         pattern: Optional[str] = typer.Option(None, "--pattern", help="An illumination pattern image."),
         exposure: Optional[float] = typer.Option(None, "--exposure", help="Stops of exposure for the figure (default: the truth's 99th percentile at 1.0)."),
         as_json: bool = typer.Option(False, "--json", help="Print {\"relative_error\": ...} on stdout."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Ground truth, relit image and difference x10 side by side, with the eq 15 error (Figure 12)."""
         from ..cli import fail, print_json
+        from ..atomic import claims
         from ..relighting import compare_to_truth
 
         try:
-            lighting = _lighting(light, light_index, pattern)
-            if lighting.is_empty():
-                raise InputError("compare needs lighting: --light X,Y, --light-index J or --pattern IMAGE")
-            result = compare_to_truth(model, truth, lighting, out, exposure=exposure)
+            with claims():
+                lighting = _lighting(light, light_index, pattern)
+                if lighting.is_empty():
+                    raise InputError("compare needs lighting: --light X,Y, --light-index J or --pattern IMAGE")
+                result = compare_to_truth(model, truth, lighting, out, exposure=exposure, force=force)
         except InputError as exc:
             fail(str(exc))
         if as_json:
@@ -86,12 +94,15 @@ def register(app: typer.Typer) -> None:
         model: str = typer.Argument(..., help="A model store (MODEL.zarr)."),
         out: str = typer.Option(..., "-o", "--out", help="The reconstructed dataset (a .zarr folder)."),
         dask: Optional[str] = typer.Option(None, "--dask", help="Run on Dask: local, local:N or tcp://HOST:PORT."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Write the model's whole light transport T as a Zarr dataset, block by block."""
+        from ..atomic import claims
         from ..relighting import reconstruct as run
 
         try:
-            run(model, out, dask=dask, progress=_progress)
+            with claims():
+                run(model, out, dask=dask, progress=_progress, force=force)
             typer.echo(f"wrote {out}", err=True)
         except InputError as exc:
             from ..cli import fail

@@ -7,6 +7,7 @@ from typing import Optional
 import typer
 
 from ..errors import InputError
+from . import FORCE_HELP
 
 
 def register(app: typer.Typer) -> None:
@@ -29,16 +30,20 @@ def register(app: typer.Typer) -> None:
         size: str = typer.Option("256x192", "--size", help="Image WxH."),
         spp: int = typer.Option(64, "--spp", help="Samples per pixel."),
         seed: int = typer.Option(0, "--seed", help="Sampler seed."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Render the scene under all lights at once and under the centre light, side by side."""
+        from ..atomic import check_output, claims
         from ..cli import fail
         from ..scenes import SceneRenderer, parse_grid
         from ..scenes.images import side_by_side, write_png
 
         try:
-            r = SceneRenderer(name, size=parse_grid(size, "size"), lights=parse_grid(lights, "lights"), spp=spp, seed=seed)
-            everything, centre = r.preview()
-            write_png(out, side_by_side([everything, centre]))
+            with claims():
+                check_output(out, "image", force=force)
+                r = SceneRenderer(name, size=parse_grid(size, "size"), lights=parse_grid(lights, "lights"), spp=spp, seed=seed)
+                everything, centre = r.preview()
+                write_png(out, side_by_side([everything, centre]), force=force)
         except InputError as exc:
             fail(str(exc))
         typer.echo(f"wrote {out}: {name} under all {r.n_lights} lights | under the centre light", err=True)
@@ -54,18 +59,26 @@ def register(app: typer.Typer) -> None:
         independent_noise: bool = typer.Option(False, "--independent-noise", help="A different seed per column (camera-like noise)."),
         batch: int = typer.Option(1, "--batch", help="Rows of the light grid per batch (written, and resumable, batch by batch)."),
         dask: Optional[str] = typer.Option(None, "--dask", help="local, local:N or tcp://HOST:PORT: render batches on dask.distributed."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Render every column into a dataset (ground truth); an interrupted render resumes."""
+        from pathlib import Path
+
+        from ..atomic import check_output, claims
         from ..cli import fail
         from ..scenes import parse_grid
         from ..scenes.ground_truth import RenderJob, progress_bar, render_ground_truth
 
         stop = None
         try:
-            job = RenderJob(name, parse_grid(size, "size"), parse_grid(lights, "lights"), spp, seed, independent_noise)
-            job.renderer()  # validate every argument before starting
-            update, stop = progress_bar(f"{name}")
-            report = render_ground_truth(out, job, batch_rows=batch, dask=dask, progress=update)
+            with claims():
+                check_output(out, "dataset", force=force)  # before any rendering
+                check_output(Path(out).with_name(Path(out).name + ".partial.zarr"), "partial", force=force,
+                             what="the partial store of output")
+                job = RenderJob(name, parse_grid(size, "size"), parse_grid(lights, "lights"), spp, seed, independent_noise)
+                job.renderer()  # validate every argument before starting
+                update, stop = progress_bar(f"{name}")
+                report = render_ground_truth(out, job, batch_rows=batch, dask=dask, progress=update, force=force)
         except InputError as exc:
             if stop:
                 stop()

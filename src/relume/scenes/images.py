@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .._optional import attempt_import
-from ..atomic import atomic_open
+from ..atomic import publish
 from ..errors import require
 from ..images import srgb_encode
 
@@ -36,13 +36,14 @@ def side_by_side(images, *, gap: int = 2, whites=None) -> np.ndarray:
     return np.concatenate(out, axis=1)
 
 
-def write_png(path, rgb8: np.ndarray, *, scale: int = 1) -> None:
-    """Write ``(H, W, 3)`` uint8 as PNG exactly at ``path`` (temporary file, then rename)."""
+def write_png(path, rgb8: np.ndarray, *, scale: int = 1, force: bool = False) -> None:
+    """Write ``(H, W, 3)`` uint8 as PNG exactly at ``path`` (:func:`relume.atomic.publish`: absent or
+    an image relume wrote, unless ``force``; a temporary file, then a rename)."""
     Image = attempt_import("PIL.Image")
     p = Path(path)
     require(p.parent.exists() or str(p.parent) in ("", "."), f"output folder {str(p.parent)!r} must exist")
     img = Image.fromarray(np.ascontiguousarray(rgb8))
     if scale > 1:
         img = img.resize((img.width * scale, img.height * scale), Image.NEAREST)
-    with atomic_open(p) as fh:
-        img.save(fh, format="PNG")
+    with publish(p, "image", force=force) as tmp:
+        img.save(tmp, format="PNG")
