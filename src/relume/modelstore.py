@@ -2,16 +2,17 @@
 
 Layout of ``MODEL.zarr`` (format ``relume-model``, version :data:`MODEL_FORMAT_VERSION`)::
 
-    attrs:  format, version, gamma, scale, image_shape, light_shape, symmetric, rank,
-            truncation, history (capture iterations), provenance (free JSON)
+    attrs:  format, version, relume_output ("model"), gamma, scale, image_shape, light_shape,
+            symmetric, rank, truncation, history (capture iterations), provenance (free JSON)
     columns       (m, c)      float32   measured C, chunked by row blocks (streamable)
     rows          (r*C, n)    float32   measured R
     coefficients  (G, c, n)   float32   Q = f(A)^+ f(R)
     pixels        (r,)        int64
     lights        (c,)        int64
 
-Written to a temporary folder beside the target and renamed into place, so a failed write leaves
-nothing at the path.
+Written through :func:`relume.atomic.publish` (a temporary folder beside the target, renamed into
+place), so a failed or killed write leaves the old store or nothing at the path, and a folder relume
+did not write is never replaced without ``force``.
 """
 
 from __future__ import annotations
@@ -19,8 +20,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,25 +60,27 @@ def _jsonable(x):
     return x
 
 
-def save_model(path, model: Model, *, history: list | None = None, provenance: dict | None = None) -> None:
-    """Write a model as a Zarr store exactly at ``path`` (atomically).
+def save_model(path, model: Model, *, history: list | None = None, provenance: dict | None = None,
+               force: bool = False) -> None:
+    """Write a model as a Zarr store exactly at ``path``, through :func:`relume.atomic.publish`.
 
     Parameters
     ----------
     path : str or PathLike
+        Absent or a relume model store (the ``relume_output`` marker), unless ``force``.
     model : Model
     history : list of dict, keyword-only, optional
         The capture loop's iterations.
     provenance : dict, keyword-only, optional
         Where the samples came from (rig, seed, software version...).
+    force : bool, keyword-only
+        Replace whatever is at ``path`` (see :func:`relume.atomic.check_output` for what is never replaced).
     """
     import zarr
 
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    require(parent.is_dir(), f"model output folder {str(parent)!r} must exist")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent))
-    try:
+    from .atomic import publish
+
+    with publish(path, "model", force=force) as tmp:
         group = zarr.open_group(str(tmp), mode="w")
         for name, dtype in _ARRAYS.items():
             data = np.ascontiguousarray(getattr(model, name), dtype=dtype)
@@ -88,6 +89,7 @@ def save_model(path, model: Model, *, history: list | None = None, provenance: d
         group.attrs.update(_jsonable({
             "format": MODEL_FORMAT,
             "version": MODEL_FORMAT_VERSION,
+            "relume_output": "model",
             "gamma": model.gamma,
             "scale": model.scale,
             "image_shape": list(model.image_shape),
@@ -99,12 +101,6 @@ def save_model(path, model: Model, *, history: list | None = None, provenance: d
             "provenance": provenance if provenance is not None else model.info.get("provenance", {}),
             "estimated_error": model.info.get("estimated_error"),
         }))
-        if p.exists():
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
-        os.replace(tmp, p)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 #: The range of γ a stored model may have: the search interval of the estimators

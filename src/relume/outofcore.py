@@ -15,8 +15,6 @@ makes per model (``c x n``), and one block of ``K`` per thread; never ``m x c`` 
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
@@ -230,14 +228,16 @@ def image_row_windows(image_shape, n: int, *, window_bytes: int = 64 << 20) -> l
 
 
 def reconstruct_to_zarr(source, path, *, block_rows: int | None = None, workers: int | None = None,
-                        progress: Callable[[int, int], None] | None = None, description: str = "") -> None:
+                        progress: Callable[[int, int], None] | None = None, description: str = "",
+                        force: bool = False) -> None:
     """Write the whole reconstructed transport ``T`` as a Zarr dataset (:mod:`relume.store`), window by window.
 
     Parameters
     ----------
     source : StoredModel, path of a model store, or Model
     path : str or PathLike
-        A ``.zarr`` folder, written exactly there through a temporary folder and a rename.
+        A ``.zarr`` folder, written exactly there through :class:`zarr_dataset_output`: absent, an
+        empty folder or a relume dataset, unless ``force``.
 
     Notes
     -----
@@ -251,7 +251,8 @@ def reconstruct_to_zarr(source, path, *, block_rows: int | None = None, workers:
         source = open_stored_model(source)
     windows = image_row_windows(source.image_shape, source.n)
     block_rows = block_rows or reconstruction_block_rows(source.n, source.n_channels)
-    with zarr_dataset_output(path, source, rows_per_chunk=windows[0][1] - windows[0][0], description=description) as T:
+    with zarr_dataset_output(path, source, rows_per_chunk=windows[0][1] - windows[0][0], description=description,
+                             force=force) as T:
         H, W, C = source.image_shape
         for k, (y0, y1) in enumerate(windows):
             T[y0:y1] = reconstruct_window(source, y0 * W * C, y1 * W * C, block_rows=block_rows, workers=workers).reshape(
@@ -277,41 +278,45 @@ def reconstruct_window(source: StoredModel, start: int, stop: int, *, block_rows
 
 
 class zarr_dataset_output:
-    """Context manager: a Zarr dataset group at a temporary folder, renamed to ``path`` on success.
+    """Context manager: a Zarr dataset group at a temporary folder, published to ``path`` on success
+    (:func:`relume.atomic.publish`: an existing relume dataset is replaced crash-safely, anything
+    else is refused unless ``force``; a killed run's temporary is removed by the next writer).
 
+    Constructing it checks the output (:func:`relume.atomic.check_output`) before any work.
     Yields the array ``T`` (``(H, W, C) + light_shape`` float32, chunks of ``rows_per_chunk`` image rows).
     """
 
-    def __init__(self, path, source: StoredModel, *, rows_per_chunk: int, description: str = ""):
+    def __init__(self, path, source: StoredModel, *, rows_per_chunk: int, description: str = "", force: bool = False):
+        from .atomic import check_output
+
         p = Path(path)
-        parent = p.parent if str(p.parent) else Path(".")
-        require(parent.is_dir(), f"output folder {str(parent)!r} must exist, no such folder")
         require(p.suffix == ".zarr", f"reconstruction output {str(p)!r} must be a .zarr folder, got {p.suffix or 'no suffix'!r}")
-        self.path, self.parent, self.source = p, parent, source
+        inputs = (("MODEL", source.path),) if source.path else ()
+        check_output(p, "dataset", inputs=inputs, force=force)
+        self.path, self.source, self.force = p, source, force
         self.rows_per_chunk, self.description = rows_per_chunk, description
-        self.tmp: Path | None = None
+        self._publish = None
 
     def __enter__(self):
         import zarr
 
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.parent))
-        group = zarr.open_group(str(self.tmp), mode="w")
-        H, W, C = self.source.image_shape
-        shape = (H, W, C) + tuple(self.source.light_shape)
-        self.group = group
-        T = group.create_array("T", shape=shape, dtype=np.float32, chunks=(self.rows_per_chunk,) + shape[1:],
-                               config=ZARR_WRITE_CONFIG)  # every chunk stored (relume.validation)
-        group.attrs["description"] = self.description or f"reconstructed by relume from {self.source.path or 'a model'}"
+        from .atomic import publish
+
+        self._publish = publish(self.path, "dataset", force=self.force)
+        tmp = self._publish.__enter__()
+        try:
+            group = zarr.open_group(str(tmp), mode="w")
+            H, W, C = self.source.image_shape
+            shape = (H, W, C) + tuple(self.source.light_shape)
+            self.group = group
+            T = group.create_array("T", shape=shape, dtype=np.float32, chunks=(self.rows_per_chunk,) + shape[1:],
+                                   config=ZARR_WRITE_CONFIG)  # every chunk stored (relume.validation)
+            group.attrs.update({"description": self.description or f"reconstructed by relume from {self.source.path or 'a model'}",
+                                "relume_output": "dataset"})
+        except BaseException as exc:
+            self._publish.__exit__(type(exc), exc, exc.__traceback__)
+            raise
         return T
 
     def __exit__(self, exc_type, exc, tb):
-        if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            return False
-        from .images import current_umask
-
-        os.chmod(self.tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700
-        if self.path.exists():
-            shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
-        os.replace(self.tmp, self.path)
-        return False
+        return self._publish.__exit__(exc_type, exc, tb)

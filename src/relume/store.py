@@ -9,14 +9,11 @@ plus optional ``light_positions`` of shape ``light_shape + (3,)`` and a ``descri
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_save_npz
 from .errors import InputError, require
 from .validation import (array_nbytes, check_chunks_complete, chunk_grid, check_fits_in_memory, check_values, max_chunk_bytes,
                          npz_member_header, open_zarr_group, read_npz_member, read_zarr, zarr_array, ZARR_WRITE_CONFIG)
@@ -235,42 +232,41 @@ def _load_zarr(p: Path) -> Dataset:
     return Dataset(T=T, light_positions=pos, description=desc, path=str(p))
 
 
-def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.ndarray | None = None, description: str = "") -> None:
-    """Write a dataset atomically (temporary file, then rename) as ``.npz`` or Zarr (by suffix).
+def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.ndarray | None = None, description: str = "",
+                 force: bool = False) -> None:
+    """Write a dataset as ``.npz`` or Zarr (by suffix) through :func:`relume.atomic.publish`.
 
     Parameters
     ----------
     path : str or PathLike
         Destination, written exactly there. A ``.zarr`` suffix writes a Zarr store, anything else ``.npz``.
+        It must be absent or a relume dataset (the ``relume_output`` marker), unless ``force``.
     T : ndarray of shape (H, W, C) + light_shape
     light_positions : ndarray of shape light_shape + (3,), optional
     description : str, optional
+    force : bool, keyword-only
+        Replace whatever is at ``path`` (see :func:`relume.atomic.check_output` for what is never replaced).
     """
+    from .atomic import marker_array, publish
+
     p = Path(path)
-    require(p.parent.exists() or str(p.parent) == "", f"output folder {str(p.parent)!r} must exist")
     T = np.asarray(T, dtype=np.float32)
     check_transport_array(T)
-    if p.suffix == ".zarr":
-        import zarr
+    with publish(p, "dataset", force=force) as tmp:
+        if p.suffix == ".zarr":
+            import zarr
 
-        tmp = Path(tempfile.mkdtemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent or "."))
-        try:
             group = zarr.open_group(str(tmp), mode="w")
             group.create_array("T", data=T, chunks=_zarr_chunks(T.shape), config=ZARR_WRITE_CONFIG)
             if light_positions is not None:
                 group.create_array("light_positions", data=np.asarray(light_positions, dtype=np.float64), config=ZARR_WRITE_CONFIG)
-            group.attrs["description"] = description
-            if p.exists():
-                shutil.rmtree(p)
-            os.replace(tmp, p)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return
-    arrays = {"T": T, "description": np.asarray(description)}
-    if light_positions is not None:
-        arrays["light_positions"] = np.asarray(light_positions, dtype=np.float64)
-    atomic_save_npz(p, **arrays)
+            group.attrs.update({"description": description, "relume_output": "dataset"})
+            return
+        arrays = {"T": T, "description": np.asarray(description), "relume_output": marker_array("dataset")}
+        if light_positions is not None:
+            arrays["light_positions"] = np.asarray(light_positions, dtype=np.float64)
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
 
 
 def _zarr_chunks(shape: tuple[int, ...]) -> tuple[int, ...]:
