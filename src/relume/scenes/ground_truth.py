@@ -3,9 +3,11 @@
 Columns are rendered batch by batch (a batch = whole rows of the light grid) into a Zarr store
 ``OUT.partial.zarr`` beside the output, whose ``done`` array marks finished batches; an interrupted
 render resumes there when run again with the same parameters. When every batch is done the store
-is renamed to ``OUT`` (``.zarr``) or converted to ``OUT`` (``.npz``, written atomically by
-:func:`relume.store.save_dataset`), so ``OUT`` never holds a partial dataset. If ``OUT`` already
-holds a render with the same parameters nothing is rendered (a cache for ``make ground-truth``).
+replaces ``OUT`` (``.zarr``, :func:`relume.atomic.commit`: the old one stays whole until then) or is
+converted to ``OUT`` (``.npz``, by :func:`relume.store.save_dataset`), so ``OUT`` never holds a
+partial dataset. If ``OUT`` already holds a render with the same parameters nothing is rendered (a
+cache for ``make ground-truth``). Both ``OUT`` and the partial store are checked before anything is
+rendered (:func:`relume.atomic.check_output`): a path that is not relume's is refused unless ``force``.
 """
 
 from __future__ import annotations
@@ -78,6 +80,8 @@ def _key_of_existing(path: Path) -> dict | None:
 def _open_partial(path: Path, job: RenderJob, image_shape, light_shape):
     import zarr
 
+    from ..atomic import publish
+
     key = job.key()
     if path.exists():
         try:
@@ -86,15 +90,21 @@ def _open_partial(path: Path, job: RenderJob, image_shape, light_shape):
                 return g
         except Exception:
             pass
-        shutil.rmtree(path, ignore_errors=True)
-    g = zarr.open_group(str(path), mode="w")
+    with publish(path, "partial", force=True) as tmp:  # checked by render_ground_truth (check_output)
+        _new_partial(zarr.open_group(str(tmp), mode="w"), key, image_shape, light_shape)
+    return zarr.open_group(str(path), mode="r+")
+
+
+def _new_partial(g, key: dict, image_shape, light_shape) -> None:
+    """Create the arrays ``T`` and ``done`` of an empty partial store in group ``g``."""
+    import zarr
+
     H, W, C = image_shape
     Ly, Lx = light_shape
     g.create_array("T", shape=(H, W, C, Ly, Lx), chunks=(H, W, C, 1, Lx), dtype="float32", fill_value=0.0, config=ZARR_WRITE_CONFIG,
                    compressors=zarr.codecs.BloscCodec(cname="zstd", clevel=3, shuffle="bitshuffle"))
     g.create_array("done", shape=(Ly,), chunks=(Ly,), dtype="uint8", fill_value=0)
-    g.attrs["relume_render"] = key
-    return g
+    g.attrs.update({"relume_render": key, "relume_output": "partial"})
 
 
 # --------------------------------------------------------------------- workers
@@ -131,7 +141,7 @@ def parse_dask(spec: str):
 
 
 def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: int = 1, dask: str | None = None,
-                        progress: Callable[[int, int], None] | None = None) -> RenderReport:
+                        progress: Callable[[int, int], None] | None = None, force: bool = False) -> RenderReport:
     """Render every column of ``job`` into the dataset ``out`` (``.zarr`` store or ``.npz``).
 
     Parameters
@@ -146,21 +156,29 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
     progress : callable (done, total), optional
         Called after each batch with columns done so far; raising from it stops the render
         (finished batches are kept).
+    force : bool, keyword-only
+        Replace ``out`` and the partial store even when they are not relume's
+        (:func:`relume.atomic.check_output`); both are checked before anything is rendered.
 
     Returns
     -------
     RenderReport
     """
+    from ..atomic import check_output, release
+
     out = Path(out)
-    require(out.parent.exists() or str(out.parent) in ("", "."), f"output folder {str(out.parent)!r} must exist")
     require(batch_rows >= 1, f"batch must be >= 1, got {batch_rows}")
     renderer = job.renderer()  # validates the parameters before anything is touched
     image_shape, light_shape = renderer.image_shape, renderer.light_shape
     n = renderer.n_lights
+    check_output(out, "dataset", force=force)
+    partial = out.with_name(out.name + ".partial.zarr")
+    check_output(partial, "partial", force=force, what="the partial store of output")
     if out.exists() and _key_of_existing(out) == job.key():
+        release(partial)
+        release(out)
         return RenderReport(str(out), n, 0, True)
 
-    partial = out.with_name(out.name + ".partial.zarr")
     g = _open_partial(partial, job, image_shape, light_shape)
     Ly, Lx = light_shape
     done = np.asarray(g["done"][...]).astype(bool)
@@ -202,10 +220,13 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
             write(rows, np.stack([renderer.column(j) for j in lights_of(rows)]))
 
     _finish(g, partial, out, renderer, job)
+    release(partial)
+    release(out)
     return RenderReport(str(out), n, rendered, False)
 
 
 def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob) -> None:
+    from ..atomic import commit
     from ..store import save_dataset
 
     desc = renderer.description()
@@ -214,9 +235,7 @@ def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob
     if out.suffix == ".zarr":
         g.create_array("light_positions", data=positions, overwrite=True, config=ZARR_WRITE_CONFIG)
         g.attrs["description"] = json.dumps(desc)
-        if out.exists():
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
-        os.replace(partial, out)
+        commit(partial, out, "dataset")  # under render_ground_truth's claim of out (check_output)
     else:
         save_dataset(out, np.asarray(g["T"][...]), light_positions=positions, description=json.dumps(desc))
         shutil.rmtree(partial, ignore_errors=True)
