@@ -36,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from .atomic import atomic_save_npz
+from .atomic import marker_array, publish
 from .errors import InputError, require
 from .kernel import kernel_map, sample_scale
 from .method import estimate_gamma, kernel_nystrom, parse_gamma
@@ -486,8 +486,10 @@ def check_resume(state: AcquisitionState, rig, *, symmetric: bool) -> None:
 
 # ---- checkpoints ---------------------------------------------------------------------------
 
-def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = None) -> None:
-    """Write the loop's state to ``path`` (``.npz``) atomically: temporary file, fsync, rename.
+def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = None, force: bool = False) -> None:
+    """Write the loop's state to ``path`` (``.npz``, marked ``relume_output = "checkpoint"``) through
+    :func:`relume.atomic.publish`: temporary file, fsync, rename; a file that is not a relume
+    checkpoint is refused unless ``force``.
 
     Parameters
     ----------
@@ -505,10 +507,13 @@ def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = No
         "image_shape": list(s.image_shape), "light_shape": list(s.light_shape), "symmetric": bool(s.symmetric),
         "history": [it.record() for it in state.history], "settings": settings or {},
     }
-    arrays = {"columns": s.columns, "pixels": s.pixels, "lights": s.lights, "meta": np.asarray(json.dumps(meta))}
+    arrays = {"columns": s.columns, "pixels": s.pixels, "lights": s.lights, "meta": np.asarray(json.dumps(meta)),
+              "relume_output": marker_array("checkpoint")}
     if not s.symmetric:
         arrays["rows"] = s.rows
-    atomic_save_npz(p, **arrays)
+    with publish(p, "checkpoint", force=force, what="--checkpoint") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
 
 
 def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
@@ -554,7 +559,8 @@ def progress_line(it: Iteration, eps: float) -> str:
 def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | None = None,
                 max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
                 truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
-                selection: str = SELECTION_PAPER, progress: Callable[[str], None] | None = None) -> dict:
+                selection: str = SELECTION_PAPER, progress: Callable[[str], None] | None = None,
+                force: bool = False) -> dict:
     """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
 
     Parameters
@@ -575,6 +581,10 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     selection : {"paper", "volume"}, keyword-only
         How the next lights and pixels are chosen (:func:`capture_batch`).
     progress : callable str -> None, keyword-only, optional
+    force : bool, keyword-only
+        Replace ``out`` (and the checkpoint) even when not relume's; ``out`` and the checkpoint are
+        checked before the rig is opened (:func:`relume.atomic.check_output`), and neither may be
+        an input (the rig's dataset or session, ``truth``) or the other.
 
     Returns
     -------
@@ -588,9 +598,14 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
 
     gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma)
     check_selection(selection)
-    outp = Path(out)
-    parent = outp.parent if str(outp.parent) else Path(".")
-    require(parent.is_dir(), f"model output folder {str(parent)!r} must exist")
+    from .atomic import check_output, is_output
+
+    scheme, _, where = str(rig_spec).partition(":")
+    inputs = [("--rig " + str(rig_spec), where)] if scheme in ("dataset", "session") else []
+    inputs.append(("--truth", truth))
+    check_output(out, "model", inputs=inputs + [("--checkpoint", checkpoint)], force=force)
+    if checkpoint is not None:
+        check_output(checkpoint, "checkpoint", inputs=inputs + [("-o", out)], force=force, what="--checkpoint")
     opened = open_rig(rig_spec)
     rig = opened.rig
     batch = int(opened.settings.get("batch", DEFAULT_BATCH)) if batch is None else int(batch)
@@ -611,7 +626,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
                 "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym, "selection": selection}
     resume = None
-    if checkpoint is not None and Path(checkpoint).exists():
+    if checkpoint is not None and is_output(checkpoint, "checkpoint"):  # else check_output refused it, or --force
         resume, saved = load_checkpoint(checkpoint)
         require(saved == settings, f"checkpoint {checkpoint!r} must come from the same rig and settings {settings}, got {saved}")
         if progress is not None:
@@ -620,7 +635,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
 
     def on_iteration(it: Iteration, state: AcquisitionState) -> None:
         if checkpoint is not None:
-            save_checkpoint(checkpoint, state, settings=settings)
+            save_checkpoint(checkpoint, state, settings=settings, force=force)
         if progress is not None:
             progress(progress_line(it, eps))
 
@@ -635,7 +650,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
                   "selection": selection}
     if progress is not None:
         progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
-    save_model(out, model, history=history, provenance=provenance)
+    save_model(out, model, history=history, provenance=provenance, force=force)
     error = None
     if truth_matrix is not None:
         error = model_relative_error(model, truth_matrix())
