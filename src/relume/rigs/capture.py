@@ -489,8 +489,14 @@ def align_rows_to_columns(columns: np.ndarray, rows: np.ndarray, pixels: np.ndar
 
 def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], channels: int = 3,
                  calibration: str | None = None, batch: int = 10, eps: float = 0.05, seed: int = 0,
-                 max_samples: int | None = None, projector: tuple[int, int] = DEFAULT_PROJECTOR) -> Session:
+                 max_samples: int | None = None, projector: tuple[int, int] = DEFAULT_PROJECTOR,
+                 force: bool = False) -> Session:
     """Create a session folder (refusing to overwrite a different existing one).
+
+    The folder is made whole in a temporary folder beside it and published in one step
+    (:func:`relume.atomic.publish`); an existing session with the same settings is returned as it
+    is; an existing path that is not an empty folder or a relume session (or a session with other
+    settings) is refused unless ``force``.
 
     Parameters
     ----------
@@ -508,17 +514,29 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
     cfg = {"format": SESSION_FORMAT, "version": SESSION_VERSION, "image": list(image), "lights": list(lights),
            "channels": int(channels), "batch": int(batch), "eps": float(eps), "seed": int(seed),
            "max_samples": max_samples, "projector": list(projector)}
-    if (p / "session.json").is_file():
-        old = Session(p).config
-        require(all(old.get(k) == v for k, v in cfg.items()),
-                f"session {str(path)!r} already exists with other settings; choose another folder")
-        return Session(p)
+    from ..atomic import check_output, is_output, publish, release
+
+    check_output(p, "session", inputs=(("--calibration", calibration),), force=force, what="session",
+                 make_parents=True)
+    if is_output(p, "session") and (p / "session.json").is_file():
+        try:
+            old = Session(p).config
+        except InputError:
+            if not force:
+                raise
+            old = None
+        if old is not None and all(old.get(k) == v for k, v in cfg.items()):
+            release(p)
+            return Session(p)
+        require(force, f"session {str(path)!r} already exists with other settings; choose another folder "
+                       f"or pass --force to replace it")
     cal = load_calibration(calibration, channels=channels) if calibration else None
-    p.mkdir(parents=True, exist_ok=True)
-    (p / "data").mkdir(exist_ok=True)
-    if cal is not None:
-        save_calibration(p / "calibration.npz", cal)
-    atomic_write_json(p / "session.json", cfg)  # written last: its presence marks a complete init
+    with publish(p, "session", force=force, what="session") as tmp:
+        tmp.mkdir()
+        (tmp / "data").mkdir()
+        if cal is not None:
+            save_calibration(tmp / "calibration.npz", cal)
+        atomic_write_json(tmp / "session.json", cfg)
     return Session(p)
 
 
@@ -740,17 +758,20 @@ def status(session: Session) -> dict:
             "next": {"batch": step.batch, "kind": step.kind, "stopped": step.reason or None}}
 
 
-def finish(session: Session, out, *, gamma="auto") -> dict:
-    """Reconstruct from every complete batch and write the model exactly at ``out``.
+def finish(session: Session, out, *, gamma="auto", force: bool = False) -> dict:
+    """Reconstruct from every complete batch and write the model exactly at ``out`` (absent or a
+    relume model, unless ``force``; never inside or over the session, checked before the work).
 
     Returns
     -------
     dict
         ``{"session", "stopped", "rows", "cols", "images", "gamma", "model", "iterations"}``.
     """
+    from ..atomic import check_output
     from ..method import kernel_nystrom
     from ..modelstore import save_model
 
+    check_output(out, "model", inputs=(("session", session.path),), force=force)
     s = session.samples()
     require(s is not None, f"session {str(session.path)!r} must have at least one complete batch (columns and rows) to finish")
     step = session.next_step()
@@ -758,7 +779,7 @@ def finish(session: Session, out, *, gamma="auto") -> dict:
     history = session.history()
     provenance = {"rig": f"session:{session.path}", "session": session.config, "stopped": step.reason or "unfinished",
                   "gamma": gamma, "method": "kernel-nystrom", "truncation": model.truncation}
-    save_model(out, model, history=history, provenance=provenance)
+    save_model(out, model, history=history, provenance=provenance, force=force)
     return {"session": str(session.path), "stopped": step.reason or None, "rows": len(s.pixels), "cols": len(s.lights),
             "images": len(s.pixels) + len(s.lights), "gamma": float(model.gamma), "model": str(out), "iterations": history}
 
