@@ -38,6 +38,7 @@ import numpy as np
 
 from .atomic import marker_array, publish
 from .errors import InputError, require
+from .validation import is_int
 from .kernel import kernel_map, sample_scale
 from .method import estimate_gamma, kernel_nystrom, parse_gamma
 from .metrics import rank_at_energy
@@ -516,8 +517,35 @@ def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = No
             np.savez(fh, **arrays)
 
 
+#: The fields of an :class:`Iteration` record and the JSON types a checkpoint may hold for them.
+_ITERATION_INTS = ("iteration", "rows", "cols", "rank_fA")
+_ITERATION_FLOATS = ("gamma", "rank_factor", "ratio", "seconds", "capture_seconds")
+
+
+def _iteration_from_record(record, k: int, where: str) -> Iteration:
+    """An :class:`Iteration` from a checkpoint's history entry ``k`` (0-based), checked."""
+    fields = set(_ITERATION_INTS + _ITERATION_FLOATS)
+    require(isinstance(record, dict) and set(record) == fields,
+            f"{where}: history entry {k + 1} must be an iteration record with fields {sorted(fields)}, got {str(record)[:120]}")
+    for key in _ITERATION_INTS:
+        require(is_int(record[key]) and record[key] >= 0, f"{where}: history entry {k + 1}: {key} must be an integer >= 0, got {record[key]!r}")
+    for key in _ITERATION_FLOATS:
+        v = record[key]
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (key in ("rank_factor", "ratio") or np.isfinite(v))
+        require(ok, f"{where}: history entry {k + 1}: {key} must be a number, got {v!r}")
+    require(record["iteration"] == k + 1, f"{where}: history entry {k + 1} must be iteration {k + 1}, got {record['iteration']}")
+    return Iteration(**{key: record[key] for key in _ITERATION_INTS + _ITERATION_FLOATS})
+
+
 def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
-    """Read a checkpoint written by :func:`save_checkpoint`.
+    """Read and validate a checkpoint written by :func:`save_checkpoint`.
+
+    Checked: the file is an ``.npz`` holding ``meta``, ``columns``, ``pixels``, ``lights`` (and
+    ``rows`` unless symmetric), each member's claimed size against memory before it is read; the
+    meta JSON (bounded depth) has this format and version, shapes, a history of iteration records
+    numbered 1, 2, ... whose last one counts the samples, and settings; the arrays have integer
+    indices in range and distinct, float values finite and non-negative, consistent shapes
+    (:meth:`Samples.validate`).
 
     Returns
     -------
@@ -529,23 +557,96 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     InputError
         If the file is not a checkpoint of this version or is damaged.
     """
+    from .validation import check_int_list, parse_json, read_npz_member
+
+    where = f"checkpoint {str(path)!r}"
+    require(Path(path).is_file(), f"{where} must be a file written by relume acquire --checkpoint")
     try:
         with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            columns = np.asarray(z["columns"], dtype=np.float32)
-            pixels = np.asarray(z["pixels"], dtype=np.int64)
-            lights = np.asarray(z["lights"], dtype=np.int64)
-            rows = np.asarray(z["rows"], dtype=np.float32) if "rows" in z.files else None
-    except Exception as exc:
-        raise InputError(f"checkpoint {str(path)!r} must be an acquire checkpoint (.npz), could not read it ({exc})") from exc
-    require(meta.get("format") == CHECKPOINT_FORMAT and meta.get("version") == CHECKPOINT_VERSION,
-            f"checkpoint {str(path)!r} must be {CHECKPOINT_FORMAT!r} version {CHECKPOINT_VERSION}, "
-            f"got {meta.get('format')!r} version {meta.get('version')!r}")
-    samples = Samples(columns, rows, pixels, lights, tuple(meta["image_shape"]), tuple(meta["light_shape"]),
-                      bool(meta["symmetric"]))
-    samples.validate()
-    history = tuple(Iteration(**it) for it in meta["history"])
+            missing = [k for k in ("meta", "columns", "pixels", "lights") if k not in z.files]
+            require(not missing, f"{where} must hold arrays meta, columns, pixels and lights, missing {missing}")
+            a = {k: read_npz_member(z, k, where) for k in ("meta", "columns", "pixels", "lights", "rows") if k in z.files}
+    except InputError:
+        raise
+    except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, ValueError
+        raise InputError(f"{where} must be an acquire checkpoint (.npz), could not read it ({exc})") from None
+    require(a["meta"].ndim == 0 and a["meta"].dtype.kind in "US", f"{where}: meta must be a JSON string")
+    meta = parse_json(str(a["meta"]), f"{where}: meta", constants=True)
+    require(isinstance(meta, dict) and meta.get("format") == CHECKPOINT_FORMAT and is_int(meta.get("version"))
+            and meta.get("version") == CHECKPOINT_VERSION,
+            f"{where} must be {CHECKPOINT_FORMAT!r} version {CHECKPOINT_VERSION}, "
+            f"got {meta.get('format') if isinstance(meta, dict) else meta!r} version {meta.get('version') if isinstance(meta, dict) else None!r}")
+    image_shape = check_int_list(meta.get("image_shape"), f"{where}: image_shape", lengths=(3,))
+    light_shape = check_int_list(meta.get("light_shape"), f"{where}: light_shape", lengths=(1, 2))
+    symmetric = meta.get("symmetric")
+    require(isinstance(symmetric, bool), f"{where}: symmetric must be true or false, got {symmetric!r}")
+    require(isinstance(meta.get("history"), list) and meta["history"], f"{where}: history must be a non-empty list of iterations")
+    require(isinstance(meta.get("settings", {}), dict), f"{where}: settings must be a JSON object")
+    history = tuple(_iteration_from_record(it, k, where) for k, it in enumerate(meta["history"]))
+    for name, kinds in (("columns", "f"), ("rows", "f"), ("pixels", "iu"), ("lights", "iu")):
+        if name in a:
+            require(a[name].dtype.kind in kinds, f"{where}: {name} must be {'floating point' if kinds == 'f' else 'integers'}, got dtype {a[name].dtype}")
+    require(symmetric or "rows" in a, f"{where} must hold rows (it is not symmetric)")
+    columns = np.asarray(a["columns"], dtype=np.float32)
+    rows = None if symmetric else np.asarray(a["rows"], dtype=np.float32)
+    pixels, lights = a["pixels"].astype(np.int64), a["lights"].astype(np.int64)
+    try:
+        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric).validate()
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+    last = history[-1]
+    require(last.cols == len(lights) and (symmetric or last.rows == len(pixels)),
+            f"{where}: its last iteration must count its samples (r={len(pixels)}, c={len(lights)}), got r={last.rows}, c={last.cols}")
     return AcquisitionState(samples, history), meta.get("settings", {})
+
+
+def rig_identity(rig_spec: str, opened) -> dict:
+    """What a checkpoint records to tell the rig it was made on from another of the same shape.
+
+    A dataset: its content hash (:func:`relume.store.dataset_identity`); a scene: its spec and
+    the renderer's parameters (scene, size, spp, seed, light plane); a capture session: its folder
+    and settings; any other rig: its spec and description.
+    """
+    scheme, _, rest = str(rig_spec).partition(":")
+    if scheme == "dataset":
+        from .store import dataset_identity
+
+        return dataset_identity(rest)
+    identity = {"kind": scheme, "spec": str(rig_spec), "description": opened.description}
+    if scheme == "session":
+        identity["path"] = str(Path(rest).resolve())
+    return json.loads(json.dumps(identity, default=str))
+
+
+def check_resume_settings(saved: dict, settings: dict, checkpoint) -> None:
+    """Raise :class:`InputError` unless a checkpoint's settings are this run's.
+
+    The rig's identity is compared without the dataset's path (a dataset moved or copied is the
+    same dataset); the message names what differs.
+    """
+    def comparable(d: dict) -> dict:
+        d = json.loads(json.dumps(d, default=str))
+        rig = d.get("rig")
+        if isinstance(rig, dict) and rig.get("kind") == "dataset":
+            d["rig"] = {k: v for k, v in rig.items() if k != "path"}
+        return d
+
+    a, b = comparable(saved), comparable(settings)
+    if a == b:
+        return
+    where = f"checkpoint {str(checkpoint)!r}"
+    old, new = saved.get("rig"), settings.get("rig")
+    if isinstance(new, dict) and comparable({"rig": old}) != comparable({"rig": new}):
+        if new.get("kind") == "dataset" and isinstance(old, dict) and old.get("kind") == "dataset":
+            raise InputError(f"{where} must resume on the dataset it was made on, {old.get('path')!r} (content "
+                             f"{str(old.get('content'))[:12]}), got {new.get('path')!r} (content {new['content'][:12]}); "
+                             "use another --checkpoint file")
+        what = old.get("spec", old.get("path", old)) if isinstance(old, dict) else old
+        raise InputError(f"{where} must resume on the rig it was made on, {str(what)[:120]!r}, got "
+                         f"{str(new.get('spec', new.get('path')))[:120]!r}; use another --checkpoint file")
+    keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    diffs = ", ".join(f"{k} {str(a.get(k))[:40]} (now {str(b.get(k))[:40]})" for k in keys)
+    raise InputError(f"{where} must come from the same rig and settings, got {diffs}; use another --checkpoint file")
 
 
 # ---- end to end: a rig spec in, a model on disk out (what ``relume acquire`` runs) -----------
@@ -625,10 +726,12 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         truth_matrix = opened.truth
     settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
                 "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym, "selection": selection}
+    if checkpoint is not None:
+        settings["rig"] = rig_identity(rig_spec, opened)
     resume = None
     if checkpoint is not None and is_output(checkpoint, "checkpoint"):  # else check_output refused it, or --force
         resume, saved = load_checkpoint(checkpoint)
-        require(saved == settings, f"checkpoint {checkpoint!r} must come from the same rig and settings {settings}, got {saved}")
+        check_resume_settings(saved, settings, checkpoint)
         if progress is not None:
             progress(f"resuming from {checkpoint}: {len(resume.history)} iterations, "
                      f"r={len(resume.samples.pixels)} c={len(resume.samples.lights)}")

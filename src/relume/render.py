@@ -603,16 +603,34 @@ def interpolate_keyframes(keyframes: list[tuple[float, list[PointLight]]], n_fra
     return frames
 
 
+#: Most frames a sequence file may describe: 10^5 frames is 69 minutes at 24 fps, and each frame
+#: is a full relighting plus an image or video frame written (about a second each at the paper's
+#: sizes, so a day's render). Frame times and light vectors are made for every frame before the
+#: first is rendered, so a larger count (a typo such as 10^9) is refused before any allocation.
+MAX_SEQUENCE_FRAMES = 100_000
+
+#: Highest frame rate a sequence may ask for (video players and encoders stop well below).
+MAX_SEQUENCE_FPS = 1000
+
+#: Most lights in one keyframe (each is splatted onto the light plane for every frame).
+MAX_KEYFRAME_LIGHTS = 4096
+
+
 def _as_point_light(entry, where: str) -> PointLight:
+    from .validation import is_number
+
     if isinstance(entry, dict):
-        entry = [entry.get("x"), entry.get("y")] + list(entry.get("color", []))
-    require(isinstance(entry, (list, tuple)) and len(entry) in (2, 5) and all(isinstance(v, (int, float)) for v in entry),
-            f"{where} must be [x, y] or [x, y, r, g, b] (or {{\"x\", \"y\", \"color\"}}), got {entry!r}")
-    return parse_point_light(",".join(str(float(v)) for v in entry))
+        color = entry.get("color", [])
+        entry = [entry.get("x"), entry.get("y")] + (list(color) if isinstance(color, list) else [color])
+    ok = isinstance(entry, (list, tuple)) and len(entry) in (2, 5) and all(is_number(v) for v in entry)
+    require(ok, f"{where} must be [x, y] or [x, y, r, g, b] of finite numbers (or {{\"x\", \"y\", \"color\"}}), got {str(entry)[:80]}")
+    color = tuple(float(v) for v in entry[2:]) if len(entry) == 5 else (1.0,)
+    require(min(color) >= 0, f"{where}: colour must be non-negative, got {list(color)}")
+    return PointLight(float(entry[0]), float(entry[1]), color)
 
 
 def load_sequence(path: str | os.PathLike) -> Animation:
-    """Read an animation description (JSON).
+    """Read and check an animation description (JSON).
 
     Two forms::
 
@@ -624,40 +642,54 @@ def load_sequence(path: str | os.PathLike) -> Animation:
     the first keyframe's ``t`` to the last's (:func:`interpolate_keyframes`). Pattern paths are
     relative to the JSON file's folder.
 
+    Checked before anything is made: the file's size and JSON depth
+    (:func:`relume.validation.read_json_file`), ``fps`` a finite number in (0,
+    :data:`MAX_SEQUENCE_FPS`], ``frames`` (or patterns times ``frames_per_pattern``) an integer in
+    [1, :data:`MAX_SEQUENCE_FRAMES`], every keyframe's ``t`` finite (two at one time make a cut), its lights
+    finite (at most :data:`MAX_KEYFRAME_LIGHTS`, the same count in every keyframe).
+
     Raises
     ------
     InputError
         If the file is missing, not JSON, or not one of the two forms.
     """
-    import json
     from pathlib import Path
 
+    from .validation import is_int, is_number, read_json_file
+
     p = Path(path)
-    require(p.is_file(), f"sequence {str(path)!r} must exist, no such file")
-    try:
-        spec = json.loads(p.read_text())
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise InputError(f"sequence {str(path)!r} must be JSON, could not parse it ({exc})") from exc
-    require(isinstance(spec, dict), f"sequence {str(path)!r} must be a JSON object, got {type(spec).__name__}")
+    where = f"sequence {str(path)!r}"
+    require(p.is_file(), f"{where} must exist, no such file")
+    spec = read_json_file(p, where)
+    require(isinstance(spec, dict), f"{where} must be a JSON object, got {type(spec).__name__}")
     fps = spec.get("fps", 24)
-    require(isinstance(fps, (int, float)) and fps > 0, f"sequence {str(path)!r}: fps must be a number > 0, got {fps!r}")
+    require(is_number(fps) and 0 < fps <= MAX_SEQUENCE_FPS, f"{where}: fps must be a number in (0, {MAX_SEQUENCE_FPS}], got {fps!r}")
     has_k, has_p = "keyframes" in spec, "patterns" in spec
-    require(has_k != has_p, f"sequence {str(path)!r} must have exactly one of 'keyframes' or 'patterns'")
+    require(has_k != has_p, f"{where} must have exactly one of 'keyframes' or 'patterns'")
+    limit = (f"an integer in [1, {MAX_SEQUENCE_FRAMES}] (10^5 frames is 69 minutes at 24 fps; every frame's "
+             "lighting is made before the first is rendered)")
     if has_p:
         pats = spec["patterns"]
         repeat = spec.get("frames_per_pattern", 1)
-        require(isinstance(pats, list) and pats and all(isinstance(s, str) for s in pats),
-                f"sequence {str(path)!r}: patterns must be a non-empty list of image paths")
-        require(isinstance(repeat, int) and repeat >= 1, f"sequence {str(path)!r}: frames_per_pattern must be an integer >= 1, got {repeat!r}")
+        require(isinstance(pats, list) and pats and all(isinstance(s, str) and s for s in pats),
+                f"{where}: patterns must be a non-empty list of image paths")
+        require(is_int(repeat) and repeat >= 1, f"{where}: frames_per_pattern must be an integer >= 1, got {repeat!r}")
+        require(len(pats) * repeat <= MAX_SEQUENCE_FRAMES,
+                f"{where}: patterns x frames_per_pattern must be {limit}, got {len(pats)} x {repeat} = {len(pats) * repeat}")
         frames = [str((p.parent / s)) for s in pats for _ in range(repeat)]
         return Animation(frames, float(fps))
     keys = spec["keyframes"]
-    require(isinstance(keys, list) and keys, f"sequence {str(path)!r}: keyframes must be a non-empty list")
+    require(isinstance(keys, list) and keys, f"{where}: keyframes must be a non-empty list")
+    require(len(keys) <= MAX_SEQUENCE_FRAMES, f"{where}: keyframes must be at most {MAX_SEQUENCE_FRAMES}, got {len(keys)}")
+    n_frames = spec.get("frames", len(keys))
+    require(is_int(n_frames) and 1 <= n_frames <= MAX_SEQUENCE_FRAMES, f"{where}: frames must be {limit}, got {n_frames!r}")
     parsed = []
     for i, k in enumerate(keys):
-        require(isinstance(k, dict) and isinstance(k.get("t", None), (int, float)) and isinstance(k.get("lights"), list),
-                f"sequence {str(path)!r}: keyframe {i} must be {{\"t\": number, \"lights\": [...]}}, got {k!r}")
-        parsed.append((float(k["t"]), [_as_point_light(e, f"sequence {str(path)!r}: keyframe {i} light") for e in k["lights"]]))
-    n_frames = spec.get("frames", len(keys))
-    require(isinstance(n_frames, int) and n_frames >= 1, f"sequence {str(path)!r}: frames must be an integer >= 1, got {n_frames!r}")
-    return Animation(interpolate_keyframes(parsed, n_frames), float(fps))
+        require(isinstance(k, dict) and is_number(k.get("t")) and isinstance(k.get("lights"), list),
+                f"{where}: keyframe {i} must be {{\"t\": finite number, \"lights\": [...]}}, got {str(k)[:80]}")
+        require(len(k["lights"]) <= MAX_KEYFRAME_LIGHTS,
+                f"{where}: keyframe {i} must have at most {MAX_KEYFRAME_LIGHTS} lights, got {len(k['lights'])}")
+        parsed.append((float(k["t"]), [_as_point_light(e, f"{where}: keyframe {i} light {j}") for j, e in enumerate(k["lights"])]))
+    counts = sorted({len(lights) for _, lights in parsed})
+    require(len(counts) == 1, f"{where}: keyframes must all have the same number of lights, got {counts}")
+    return Animation(interpolate_keyframes(parsed, int(n_frames)), float(fps))

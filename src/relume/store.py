@@ -165,6 +165,49 @@ def load_dataset(path: str | os.PathLike, *, validate: bool = True) -> Dataset:
     return ds
 
 
+#: A dataset file up to this size is hashed whole for its identity (:func:`dataset_identity`,
+#: ~0.1 s at SHA-256's ~1 GB/s); a larger one by its size, metadata and three samples of this size.
+_IDENTITY_WHOLE_BYTES = 128 << 20
+_IDENTITY_SAMPLE_BYTES = 4 << 20
+
+
+def dataset_identity(path) -> dict:
+    """What identifies a dataset's content, for a checkpoint to check it resumes on the same one.
+
+    Returns
+    -------
+    dict
+        ``{"kind": "dataset", "content": hex SHA-256, "bytes": int, "path": resolved path}``. The
+        content hash covers the whole file (or, for a Zarr store, every file's name, size and
+        bytes) up to :data:`_IDENTITY_WHOLE_BYTES`; beyond, every file's name and size, the
+        metadata files whole, and the first, middle and last :data:`_IDENTITY_SAMPLE_BYTES` of
+        the data. The path is for messages only: a dataset moved or copied keeps its identity.
+    """
+    import hashlib
+
+    p = Path(path).resolve()
+    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+    sizes = [f.stat().st_size for f in files]
+    total = sum(sizes)
+    h = hashlib.sha256()
+    whole = total <= _IDENTITY_WHOLE_BYTES
+    for f, size in zip(files, sizes):
+        name = f.relative_to(p).as_posix() if p.is_dir() else ""
+        h.update(f"{name}\0{size}\0".encode())
+        if whole or f.name in ("zarr.json", ".zarray", ".zattrs", ".zgroup"):
+            h.update(f.read_bytes())
+    if not whole:
+        data = [(f, size) for f, size in zip(files, sizes) if f.name not in ("zarr.json", ".zarray", ".zattrs", ".zgroup")]
+        picks = {0, len(data) // 2, len(data) - 1} if p.is_dir() else {0}
+        for k in sorted(picks):
+            f, size = data[k]
+            with open(f, "rb") as fh:
+                for offset in sorted({0, max(0, size // 2 - _IDENTITY_SAMPLE_BYTES // 2), max(0, size - _IDENTITY_SAMPLE_BYTES)}):
+                    fh.seek(offset)
+                    h.update(fh.read(_IDENTITY_SAMPLE_BYTES))
+    return {"kind": "dataset", "content": h.hexdigest(), "bytes": int(total), "path": str(p)}
+
+
 def _check_light_positions(pos: np.ndarray | None, light_shape: tuple[int, ...], where: str) -> np.ndarray | None:
     if pos is None:
         return None

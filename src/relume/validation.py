@@ -130,16 +130,17 @@ def check_json_depth(value, what: str, *, limit: int = MAX_JSON_DEPTH) -> None:
     require(d <= limit, f"{what} must nest JSON at most {limit} levels deep, got {d}")
 
 
-def parse_json(text: str | bytes, what: str, *, limit: int = MAX_JSON_DEPTH):
+def parse_json(text: str | bytes, what: str, *, limit: int = MAX_JSON_DEPTH, constants: bool = False):
     """``json.loads`` that raises :class:`InputError` (never RecursionError) and bounds the depth.
 
-    Non-finite numbers (``NaN``, ``Infinity``) are refused: no relume file holds them.
+    Non-finite numbers (``NaN``, ``Infinity``) are refused unless ``constants`` (a checkpoint's
+    history may hold a NaN statistic, which Python's JSON writes).
     """
     def no_constant(name):
         raise ValueError(f"{name} is not a JSON number")
 
     try:
-        value = json.loads(text, parse_constant=no_constant)
+        value = json.loads(text, **({} if constants else {"parse_constant": no_constant}))
     except RecursionError:
         raise InputError(f"{what} must nest JSON at most {limit} levels deep, got more than Python can parse") from None
     except (ValueError, UnicodeDecodeError, TypeError) as exc:

@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, require
+from ..validation import check_indices, check_int_list, is_int, is_number, read_json_file, read_npz_member, safe_child
 from ..atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json
 
 SESSION_FORMAT = "relume-capture-session"
@@ -68,6 +69,10 @@ DOT_SIDE = 5
 SATURATED = 255
 
 BATCH_FILE = "batch.json"
+
+#: Most exposures in one bracket set: cameras bracket 3 to 9 exposures; 64 is far beyond any, so
+#: a longer manifest is a mistake (and each PNG is read).
+MAX_BRACKETS = 64
 
 
 # ---- small file helpers -----------------------------------------------------------------------
@@ -280,21 +285,24 @@ class CapturedImage:
 
 def find_capture(folder: Path, name: str) -> CapturedImage:
     """Locate ``NAME.exr`` or ``NAME/`` (bracket PNGs listed in ``NAME/exposures.json``) in a batch folder."""
-    exr = folder / f"{name}.exr"
+    safe_child(folder, name, f"batch {str(folder)!r}: item name")
+    exr = safe_child(folder, f"{name}.exr", f"batch {str(folder)!r}: image")
     if exr.is_file():
         return CapturedImage(name, exr=exr)
-    bdir = folder / name
+    bdir = safe_child(folder, name, f"batch {str(folder)!r}: bracket folder")
     require(bdir.is_dir(), f"batch {str(folder)!r} must hold {name}.exr or a bracket folder {name}/, found neither")
-    manifest = bdir / "exposures.json"
+    manifest = safe_child(bdir, "exposures.json", f"bracket folder {str(bdir)!r}: manifest")
     require(manifest.is_file(), f"bracket folder {str(bdir)!r} must hold exposures.json (file name -> seconds)")
-    try:
-        exposures = json.loads(manifest.read_text())
-        items = sorted(exposures.items(), key=lambda kv: float(kv[1]))
-        times = np.asarray([float(t) for _, t in items], dtype=np.float32)
-    except Exception as exc:
-        raise InputError(f"bracket manifest {str(manifest)!r} must map PNG names to exposure seconds ({exc})") from exc
-    require(len(items) >= 2 and bool(np.all(times > 0)) and np.unique(times).size == times.size,
-            f"bracket manifest {str(manifest)!r} must list at least 2 distinct positive exposures, got {times.tolist()}")
+    exposures = read_json_file(manifest, f"bracket manifest {str(manifest)!r}")
+    require(isinstance(exposures, dict) and 2 <= len(exposures) <= MAX_BRACKETS,
+            f"bracket manifest {str(manifest)!r} must map 2 to {MAX_BRACKETS} PNG names to exposure seconds, got {str(exposures)[:80]}")
+    for f, t in exposures.items():
+        safe_child(bdir, f, f"bracket manifest {str(manifest)!r}: image")
+        require(is_number(t) and t > 0, f"bracket manifest {str(manifest)!r}: exposure of {f!r} must be a finite number of seconds > 0, got {t!r}")
+    items = sorted(exposures.items(), key=lambda kv: float(kv[1]))
+    times = np.asarray([float(t) for _, t in items], dtype=np.float32)
+    require(np.unique(times).size == times.size,
+            f"bracket manifest {str(manifest)!r} must list distinct exposures, got {times.tolist()}")
     return CapturedImage(name, brackets=tuple(bdir / f for f, _ in items), times=times)
 
 
@@ -338,6 +346,29 @@ class Step:
     reason: str = ""
 
 
+def check_session_config(cfg, where: str) -> dict:
+    """Check a session.json's settings (what :func:`init_session` writes); return them.
+
+    Raises
+    ------
+    InputError
+        Naming the file, the setting, the rule and the value.
+    """
+    require(isinstance(cfg, dict), f"session file {where!r} must be a JSON object, got {type(cfg).__name__}")
+    require(cfg.get("format") == SESSION_FORMAT and is_int(cfg.get("version")) and cfg.get("version") == SESSION_VERSION,
+            f"session file {where!r} must be {SESSION_FORMAT!r} version {SESSION_VERSION}, got {cfg.get('format')!r} {cfg.get('version')!r}")
+    check_int_list(cfg.get("image"), f"session file {where!r}: image", lengths=(2,))
+    check_int_list(cfg.get("lights"), f"session file {where!r}: lights", lengths=(2,))
+    check_int_list(cfg.get("projector", list(DEFAULT_PROJECTOR)), f"session file {where!r}: projector", lengths=(2,))
+    for key in ("channels", "batch"):
+        require(is_int(cfg.get(key)) and cfg[key] >= 1, f"session file {where!r}: {key} must be an integer >= 1, got {cfg.get(key)!r}")
+    require(is_number(cfg.get("eps")) and cfg["eps"] > 0, f"session file {where!r}: eps must be a finite number > 0, got {cfg.get('eps')!r}")
+    require(is_int(cfg.get("seed")) and 0 <= cfg["seed"] < 2**32, f"session file {where!r}: seed must be an integer in [0, 2^32), got {cfg.get('seed')!r}")
+    m = cfg.get("max_samples")
+    require(m is None or (is_int(m) and m >= 1), f"session file {where!r}: max_samples must be null or an integer >= 1, got {m!r}")
+    return cfg
+
+
 class Session:
     """A capture session folder (see the module notes). Cheap to open; every method reads the files."""
 
@@ -345,12 +376,7 @@ class Session:
         self.path = Path(path)
         cfg_path = self.path / "session.json"
         require(cfg_path.is_file(), f"session {str(path)!r} must be a capture session folder (no session.json; run relume capture init)")
-        try:
-            cfg = json.loads(cfg_path.read_text())
-        except Exception as exc:
-            raise InputError(f"session {str(path)!r}: session.json is not valid JSON ({exc})") from exc
-        require(cfg.get("format") == SESSION_FORMAT and cfg.get("version") == SESSION_VERSION,
-                f"session {str(path)!r} must be {SESSION_FORMAT!r} version {SESSION_VERSION}, got {cfg.get('format')!r} {cfg.get('version')!r}")
+        cfg = check_session_config(read_json_file(cfg_path, f"session file {str(cfg_path)!r}"), str(cfg_path))
         self.config = cfg
         W, H = cfg["image"]
         self.image_shape = (int(H), int(W), int(cfg["channels"]))
@@ -396,17 +422,26 @@ class Session:
         """Ingested batches in order: ``{"batch", "lights", "columns", "pixels", "rows", "iteration"}``."""
         out = []
         k = 1
+        H, W, C = self.image_shape
+        n = int(np.prod(self.light_shape))
         while self.data_file(k, "columns").is_file():
             entry = {"batch": k}
-            entry.update(_read_npz(self.data_file(k, "columns"), ("lights", "columns")))
+            f = self.data_file(k, "columns")
+            entry.update(_read_npz(f, ("lights", "columns")))
+            _check_data(f, entry["lights"], entry["columns"], n, (H * W * C, None))
             rows_file = self.data_file(k, "rows")
             if rows_file.is_file():
                 r = _read_npz(rows_file, ("pixels", "rows", "iteration"))
-                entry.update(pixels=r["pixels"], rows=r["rows"], iteration=json.loads(str(r["iteration"])))
+                _check_data(rows_file, r["pixels"], r["rows"], H * W, (None, n), per_index=C)
+                entry.update(pixels=r["pixels"], rows=r["rows"], iteration=_check_iteration(r["iteration"], rows_file))
             out.append(entry)
             if "rows" not in entry:
                 break
             k += 1
+        for key, size in (("lights", n), ("pixels", H * W)):
+            parts = [b[key] for b in out if key in b]
+            if parts:
+                check_indices(np.concatenate(parts), size, f"session {str(self.path)!r}: {key} of all batches")
         return out
 
     def history(self) -> list[dict]:
@@ -464,11 +499,43 @@ class Session:
 
 
 def _read_npz(path: Path, keys) -> dict:
+    where = f"session data {str(path)!r}"
     try:
         with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k]) for k in keys}
+            missing = [k for k in keys if k not in z.files]
+            require(not missing, f"{where} is damaged: it must hold {list(keys)}, missing {missing}")
+            return {k: read_npz_member(z, k, where) for k in keys}
+    except InputError:
+        raise
     except Exception as exc:
-        raise InputError(f"session data {str(path)!r} is damaged, could not read it ({exc})") from exc
+        raise InputError(f"{where} is damaged, could not read it ({exc})") from exc
+
+
+def _check_data(path: Path, index: np.ndarray, values: np.ndarray, size: int, shape: tuple, *, per_index: int = 1) -> None:
+    """A session data file's indices (in range, distinct) and values (shape, finite, >= 0)."""
+    from ..validation import check_values
+
+    where = f"session data {str(path)!r}"
+    check_indices(index, size, f"{where}: indices")
+    k = index.size * per_index
+    want = tuple(k if s is None else s for s in shape) if shape[0] is None else (shape[0], index.size)
+    require(values.dtype.kind == "f" and values.shape == want, f"{where} must hold values of shape {want}, got {values.shape} {values.dtype}")
+    check_values(values, where, non_negative=True)
+
+
+def _check_iteration(value: np.ndarray, path: Path) -> dict:
+    """The iteration record stored with a rows batch (what :func:`_iteration_record` wrote)."""
+    from ..validation import parse_json
+
+    where = f"session data {str(path)!r}: iteration"
+    require(value.ndim == 0 and value.dtype.kind in "US", f"{where} must be a JSON string")
+    record = parse_json(str(value), where, constants=True)
+    need = ("iteration", "rows", "cols", "ratio")
+    require(isinstance(record, dict) and all(k in record for k in need), f"{where} must be an iteration record with {list(need)}")
+    for key in ("iteration", "rows", "cols"):
+        require(is_int(record[key]) and record[key] >= 0, f"{where}: {key} must be an integer >= 0, got {record[key]!r}")
+    require(isinstance(record["ratio"], (int, float)) and not isinstance(record["ratio"], bool), f"{where}: ratio must be a number, got {record['ratio']!r}")
+    return record
 
 
 def align_rows_to_columns(columns: np.ndarray, rows: np.ndarray, pixels: np.ndarray, lights: np.ndarray, C: int) -> np.ndarray:
@@ -511,6 +578,7 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
     require(batch >= 1, f"batch must be >= 1, got {batch}")
     require(np.isfinite(eps) and eps > 0, f"eps must be a finite number > 0, got {eps}")
     require(max_samples is None or max_samples >= 1, f"max-samples must be >= 1, got {max_samples}")
+    require(is_int(seed) and 0 <= seed < 2**32, f"seed must be an integer in [0, 2^32), got {seed!r}")
     cfg = {"format": SESSION_FORMAT, "version": SESSION_VERSION, "image": list(image), "lights": list(lights),
            "channels": int(channels), "batch": int(batch), "eps": float(eps), "seed": int(seed),
            "max_samples": max_samples, "projector": list(projector)}
@@ -622,6 +690,46 @@ def _read_hdr(cap: CapturedImage, session: Session, which: str, size, *, allow_l
     return check_hdr(hdr, size, repr(str(cap.brackets[0].parent)), channels=C, allow_larger=allow_larger)
 
 
+def check_batch_header(spec, where: str) -> tuple[int, str, list]:
+    """``(batch, kind, items)`` of a batch.json, or :class:`InputError` naming the file."""
+    require(isinstance(spec, dict), f"batch file {where!r} must be a JSON object, got {type(spec).__name__}")
+    batch, kind, items = spec.get("batch"), spec.get("kind"), spec.get("items")
+    require(is_int(batch) and batch >= 1, f"batch file {where!r}: batch must be an integer >= 1, got {batch!r}")
+    require(kind in ("columns", "rows"), f"batch file {where!r}: kind must be 'columns' or 'rows', got {kind!r}")
+    require(isinstance(items, list) and items and all(isinstance(it, dict) for it in items),
+            f"batch file {where!r}: items must be a non-empty list of objects")
+    return int(batch), kind, items
+
+
+def check_batch_items(session: Session, items: list, kind: str, where: str) -> None:
+    """Refuse a batch's items before anything is read or committed.
+
+    Each item must have a plain ``name`` (distinct; a file or folder inside the batch folder, see
+    :func:`relume.validation.safe_child`) and an integer ``light`` (columns) or ``pixel`` (rows)
+    in range, distinct, not already ingested, and no more of them than the session still takes
+    (:meth:`Session.limits`). A refused batch leaves the session as it was.
+
+    Raises
+    ------
+    InputError
+        Naming the batch file, the item and the rule.
+    """
+    key, size = ("light", int(np.prod(session.light_shape))) if kind == "columns" else ("pixel", session.image_shape[0] * session.image_shape[1])
+    names = [it.get("name") for it in items]
+    for k, it in enumerate(items):
+        require(isinstance(it.get("name"), str), f"batch file {where!r}: item {k} must have a string 'name', got {it.get('name')!r}")
+        require(is_int(it.get(key)), f"batch file {where!r}: item {k} must have an integer {key!r}, got {it.get(key)!r}")
+    require(len(set(names)) == len(names), f"batch file {where!r}: item names must be distinct, got {sorted(n for n in names if names.count(n) > 1)[:3]} repeated")
+    index = check_indices(np.asarray([it[key] for it in items], dtype=np.int64), size, f"batch file {where!r}: {key}s")
+    taken_lights, taken_pixels = session.taken()
+    taken = taken_lights if kind == "columns" else taken_pixels
+    again = np.intersect1d(index, taken)
+    require(again.size == 0, f"batch file {where!r}: {key}s must not be ingested already, got {key} {int(again[0]) if again.size else ''}")
+    max_rows, max_cols = session.limits()
+    room = (max_cols - taken_lights.size) if kind == "columns" else (max_rows - taken_pixels.size)
+    require(len(items) <= room, f"batch file {where!r} must hold at most {room} {key}s (the session leaves at least one unsampled), got {len(items)}")
+
+
 def ingest(session: Session, folder) -> dict:
     """Read a capture folder written by :func:`plan` into the session (atomic, idempotent).
 
@@ -640,11 +748,8 @@ def ingest(session: Session, folder) -> dict:
     folder = Path(folder)
     spec_path = folder / BATCH_FILE
     require(spec_path.is_file(), f"batch folder {str(folder)!r} must hold {BATCH_FILE} (written by relume capture plan)")
-    try:
-        spec = json.loads(spec_path.read_text())
-        batch, kind, items = int(spec["batch"]), str(spec["kind"]), list(spec["items"])
-    except Exception as exc:
-        raise InputError(f"batch file {str(spec_path)!r} is not a relume batch description ({exc})") from exc
+    spec = read_json_file(spec_path, f"batch file {str(spec_path)!r}")
+    batch, kind, items = check_batch_header(spec, str(spec_path))
     target = session.data_file(batch, kind)
     if target.is_file():
         return {"batch": batch, "kind": kind, "ingested": False, "images": len(items), "iteration": None}
@@ -652,6 +757,7 @@ def ingest(session: Session, folder) -> dict:
     require((step.batch, step.kind) == (batch, kind),
             f"batch folder {str(folder)!r} holds batch {batch} {kind}, but the session expects "
             + ("nothing more (it is done)" if step.kind == "done" else f"batch {step.batch} {step.kind}"))
+    check_batch_items(session, items, kind, str(spec_path))
     for stray in session.data_dir.glob(".*.tmp"):  # left by a killed ingest
         stray.unlink(missing_ok=True)
     H, W, C = session.image_shape
