@@ -1,0 +1,460 @@
+"""Outputs never destroy what relume did not write (issue 13, items 1 and the data-loss cases of "Found").
+
+Every case goes through the CLI (typer's CliRunner, in a temporary working folder) or the public
+API; the killed-write cases are in test_faults.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from relume import atomic, images
+from relume.cli import app
+from relume.errors import InputError
+from relume.linalg import Truncation
+from relume.modelstore import load_model, save_model
+from relume.nystrom import fit
+from relume.rigs import MatrixRig
+from relume.sampling import uniform_random_samples
+from relume.store import load_dataset, save_dataset
+from relume.synthetic import synthetic_transport
+
+IMAGE, LIGHTS = (6, 8, 3), (5, 6)
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """A dataset (``d.npz``, ``d.zarr``) and a model of it (``m.zarr``, ``m2.zarr``), tiny."""
+    d = tmp_path_factory.mktemp("outputs")
+    T = synthetic_transport(image_shape=IMAGE, light_shape=LIGHTS, rank=4, shadows=1, seed=0)
+    save_dataset(d / "d.npz", T)
+    save_dataset(d / "d.zarr", T)
+    for name, seed in (("m.zarr", 1), ("m2.zarr", 2)):
+        save_model(d / name, fit(uniform_random_samples(MatrixRig(T), 10, seed=seed), gamma=0.25,
+                                 truncation=Truncation("relative", 1e-6)))
+    return d
+
+
+@pytest.fixture
+def work(base, tmp_path, monkeypatch):
+    """A working folder holding copies of the base files; the current folder for the test."""
+    import shutil
+
+    for p in base.iterdir():
+        (shutil.copytree if p.is_dir() else shutil.copy2)(p, tmp_path / p.name)
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def run(*args):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def ok(result):
+    assert result.exit_code == 0, result.output
+    return result
+
+
+def one_line_error(result, *matches):
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("relume: error:"), result.stderr
+    for m in matches:
+        assert m in lines[0], lines[0]
+    return lines[0]
+
+
+def tree(path: Path) -> dict:
+    """``relative path -> bytes`` of every file under ``path`` (or of the file itself)."""
+    path = Path(path)
+    if path.is_file():
+        return {"": path.read_bytes()}
+    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in Path(folder).iterdir() if ".relume-" in p.name)
+
+
+ACQUIRE = ("acquire", "--rig", "dataset:d.npz", "--max-samples", "6", "--batch", "3")
+
+
+def users_folder(path: Path) -> dict:
+    path.mkdir()
+    (path / "thesis.txt").write_text("four years of work\n")
+    return tree(path)
+
+
+# ---- a user's folder or file at -o -------------------------------------------------------------
+
+def test_acquire_keeps_a_users_folder_and_replaces_it_only_with_force(work):
+    before = users_folder(work / "v")
+    msg = one_line_error(run(*ACQUIRE, "-o", "v"), "'v'", "relume model store", "thesis.txt", "--force")
+    assert "must be" in msg and tree(work / "v") == before
+    ok(run(*ACQUIRE, "-o", "v", "--force"))
+    assert load_model(work / "v").pixels.size > 0 and not (work / "v" / "thesis.txt").exists()
+    assert leftovers(work) == []
+
+
+def test_reconstruct_and_scene_render_keep_a_users_folder(work):
+    before = users_folder(work / "DIR.zarr")
+    one_line_error(run("reconstruct", "m.zarr", "-o", "DIR.zarr"), "relume dataset", "thesis.txt")
+    # refused before any rendering: no Mitsuba scene is loaded, no partial store appears
+    one_line_error(run("scene", "render", "shadow", "--lights", "4x3", "--size", "8x6", "-o", "DIR.zarr"), "thesis.txt")
+    assert tree(work / "DIR.zarr") == before and not (work / "DIR.zarr.partial.zarr").exists()
+
+
+def test_scene_render_to_an_existing_folder_is_refused_before_rendering(work):
+    users_folder(work / "EXISTING_DIR")
+    one_line_error(run("scene", "render", "shadow", "--lights", "4x3", "--size", "8x6", "-o", "EXISTING_DIR"), "EXISTING_DIR")
+    assert sorted(p.name for p in work.iterdir() if "EXISTING" in p.name) == ["EXISTING_DIR"]
+
+
+def test_npz_whose_partial_store_is_a_users_folder_is_refused(work):
+    before = users_folder(work / "x.npz.partial.zarr")
+    one_line_error(run("scene", "render", "shadow", "--lights", "4x3", "--size", "8x6", "-o", "x.npz"),
+                   "partial store", "x.npz.partial.zarr", "thesis.txt")
+    assert tree(work / "x.npz.partial.zarr") == before and not (work / "x.npz").exists()
+
+
+@pytest.mark.parametrize("target", [".", "/", "~", "..", "sub/..", "./"])
+def test_the_working_folder_root_home_and_parents_are_refused_even_with_force(work, target):
+    before = sorted(p.name for p in work.iterdir())
+    target = os.path.expanduser(target)
+    (work / "sub").mkdir(exist_ok=True)
+    msg = one_line_error(run(*ACQUIRE, "-o", target, "--force"), "even with --force")
+    assert any(w in msg for w in ("working folder", "root folder", "home folder", "parent of the working folder"))
+    assert sorted(p.name for p in work.iterdir() if p.name != "sub") == before
+
+
+def test_a_parent_of_the_working_folder_is_refused(work, monkeypatch):
+    (work / "deep" / "er").mkdir(parents=True)
+    monkeypatch.chdir(work / "deep" / "er")
+    one_line_error(run("acquire", "--rig", f"dataset:{work / 'd.npz'}", "--max-samples", "6", "-o", work / "deep", "--force"),
+                   "parent of the working folder")
+    assert (work / "deep" / "er").is_dir()
+
+
+# ---- -o equal to an input ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("force", [(), ("--force",)])
+def test_output_equal_to_the_input_is_refused(work, force):
+    d_before, m_before = tree(work / "d.zarr"), tree(work / "m.zarr")
+    one_line_error(run("acquire", "--rig", "dataset:d.zarr", "--max-samples", "6", "-o", "d.zarr", *force),
+                   "must not be an input", "dataset:d.zarr")
+    one_line_error(run("reconstruct", "m.zarr", "-o", "m.zarr", *force), "must not be an input", "MODEL")
+    one_line_error(run("reconstruct", "./m.zarr", "-o", str(work / "m.zarr"), *force), "must not be an input")
+    os.symlink("m.zarr", "link.zarr")
+    one_line_error(run("reconstruct", "m.zarr", "-o", "link.zarr", *force), "must not be an input")
+    one_line_error(run(*ACQUIRE, "-o", "m3.zarr", "--checkpoint", "m3.zarr", *force), "must not be an input")
+    one_line_error(run("acquire", "--rig", "dataset:d.npz", "--max-samples", "6", "-o", "d.npz", *force), "must not be an input")
+    one_line_error(run("compare", "m.zarr", "--truth", "d.npz", "--light-index", "1", "-o", "d.npz", *force))
+    assert tree(work / "d.zarr") == d_before and tree(work / "m.zarr") == m_before and load_dataset("d.npz").n_lights == 30
+
+
+def test_a_folder_holding_an_input_is_refused(work):
+    (work / "sub.zarr").mkdir()
+    os.rename(work / "m.zarr", work / "sub.zarr" / "m.zarr")
+    one_line_error(run("reconstruct", "sub.zarr/m.zarr", "-o", "sub.zarr", "--force"), "a folder holding the input")
+    one_line_error(run("reconstruct", "sub.zarr/m.zarr", "-o", "sub.zarr/m.zarr/inside.zarr", "--force"), "inside the input store")
+    assert load_model(work / "sub.zarr" / "m.zarr").lights.size > 0
+
+
+def test_render_pattern_equal_to_output_is_refused(work):
+    images.write_png(work / "p.png", np.full((5, 6, 3), 0.5))
+    before = tree(work / "p.png")
+    one_line_error(run("render", "m.zarr", "--pattern", "p.png", "-o", "p.png", "--force"), "--pattern")
+    assert tree(work / "p.png") == before
+
+
+# ---- what relume wrote is replaced; what it did not is not -----------------------------------------
+
+def test_relume_outputs_of_the_same_kind_are_replaced_without_force(work):
+    ok(run("render", "m.zarr", "--light", "0.5,0.5", "-o", "a.png"))
+    first = tree(work / "a.png")
+    ok(run("render", "m.zarr", "--light", "0.5,0.5", "--exposure", "2", "-o", "a.png"))
+    assert tree(work / "a.png") != first
+    ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
+    ok(run("reconstruct", "m2.zarr", "-o", "r.zarr"))
+    np.testing.assert_array_equal(load_dataset("r.zarr").matrix(), load_model("m2.zarr").matrix())
+    ok(run(*ACQUIRE, "-o", "a.zarr"))
+    ok(run(*ACQUIRE, "--seed", "3", "-o", "a.zarr"))
+    assert load_model("a.zarr").info["provenance"]["seed"] == 3
+    assert leftovers(work) == []
+
+
+def test_a_photo_an_exr_and_a_video_relume_did_not_write_are_kept(work):
+    import imageio.v2 as iio2
+    import imageio.v3 as iio
+    import OpenEXR
+
+    iio.imwrite(work / "my_photo.png", np.zeros((4, 4, 3), np.uint8))
+    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                      {"R": np.ones((4, 4), np.float32)}) as f:
+        f.write(str(work / "their.exr"))
+    w = iio2.get_writer(str(work / "holiday.mp4"), format="FFMPEG", fps=4, macro_block_size=1)
+    w.append_data(np.zeros((8, 8, 3), np.uint8))
+    w.close()
+    seq = work / "s.json"
+    seq.write_text(json.dumps({"fps": 4, "frames": 2, "keyframes": [{"t": 0, "lights": [[0.2, 0.5]]}, {"t": 1, "lights": [[0.8, 0.5]]}]}))
+    before = {n: tree(work / n) for n in ("my_photo.png", "their.exr", "holiday.mp4")}
+    one_line_error(run("render", "m.zarr", "--light", "0.5,0.5", "-o", "my_photo.png"), "image written by relume", "--force")
+    one_line_error(run("render", "m.zarr", "--light", "0.5,0.5", "-o", "their.exr"), "a file relume did not write")
+    one_line_error(run("render", "m.zarr", "--sequence", seq, "-o", "holiday.mp4"), "video written by relume")
+    one_line_error(run("compare", "m.zarr", "--truth", "d.npz", "--light-index", "1", "-o", "my_photo.png"))
+    one_line_error(run("scene", "preview", "shadow", "--lights", "4x3", "--size", "8x6", "-o", "my_photo.png"))
+    assert {n: tree(work / n) for n in before} == before
+    ok(run("render", "m.zarr", "--light", "0.5,0.5", "-o", "my_photo.png", "--force"))
+    assert atomic.output_kind(work / "my_photo.png") == "image"
+    ok(run("render", "m.zarr", "--sequence", seq, "-o", "holiday.mp4", "--force"))
+    assert atomic.output_kind(work / "holiday.mp4") == "video"
+
+
+def test_an_output_of_another_kind_is_refused(work):
+    one_line_error(run(*ACQUIRE, "-o", "d.zarr"), "relume model store", "relume dataset")
+    one_line_error(run("reconstruct", "m.zarr", "-o", "m2.zarr"), "relume dataset", "relume model store")
+    ok(run(*ACQUIRE, "-o", "m3.zarr", "--checkpoint", "ck.npz"))
+    one_line_error(run("scene", "render", "shadow", "--lights", "4x3", "--size", "8x6", "-o", "ck.npz"), "acquire checkpoint")
+    assert atomic.output_kind("ck.npz") == "checkpoint" and atomic.output_kind("d.zarr") == "dataset"
+
+
+def test_a_symlink_at_the_output_is_refused_and_force_replaces_the_link_not_its_target(work):
+    before = users_folder(work / "target")
+    os.symlink("target", "link.zarr")
+    one_line_error(run("reconstruct", "m.zarr", "-o", "link.zarr"), "symlink")
+    ok(run("reconstruct", "m.zarr", "-o", "link.zarr", "--force"))
+    assert not (work / "link.zarr").is_symlink() and load_dataset("link.zarr").n_lights == 30
+    assert tree(work / "target") == before
+
+
+def test_an_empty_folder_is_replaced(work):
+    (work / "e.zarr").mkdir()
+    ok(run("reconstruct", "m.zarr", "-o", "e.zarr"))
+    assert atomic.output_kind("e.zarr") == "dataset"
+
+
+# ---- report folders, checkpoints, sessions ---------------------------------------------------------
+
+EVAL = ("evaluate", "d.npz", "--samples", "6", "--method", "kernel-nystrom")
+
+
+def test_report_keeps_a_users_folder_and_replaces_its_own_whole(work):
+    before = users_folder(work / "results")
+    one_line_error(run(*EVAL, "--report", "results"), "--report", "a relume report folder", "thesis.txt")
+    assert tree(work / "results") == before
+    (work / "empty").mkdir()
+    ok(run(*EVAL, "--report", "empty"))
+    assert atomic.output_kind("empty") == "report" and (work / "empty" / "report.html").is_file()
+    (work / "empty" / "fig_old.png").write_bytes(b"stale figure of an old report")
+    ok(run(*EVAL, "--report", "empty"))  # a relume report: replaced whole
+    assert not (work / "empty" / "fig_old.png").exists() and (work / "empty" / "results.json").is_file()
+    assert leftovers(work) == []
+
+
+def test_a_report_written_before_the_marker_is_recognised(work):
+    (work / "old").mkdir()
+    for name in ("report.html", "results.json", "fig7.png"):
+        (work / "old" / name).write_text("x")
+    assert atomic.output_kind("old") == "report"
+    (work / "old" / "notes.txt").write_text("mine")
+    assert atomic.output_kind("old") is None
+
+
+def test_a_checkpoint_path_holding_a_users_file_is_refused_before_the_capture(work):
+    np.savez(work / "notes.npz", x=np.arange(3))
+    before = tree(work / "notes.npz")
+    one_line_error(run(*ACQUIRE, "-o", "m3.zarr", "--checkpoint", "notes.npz"), "--checkpoint", "acquire checkpoint")
+    assert tree(work / "notes.npz") == before and not (work / "m3.zarr").exists()
+    ok(run(*ACQUIRE, "-o", "m3.zarr", "--checkpoint", "notes.npz", "--force"))  # not resumed from: replaced
+    assert atomic.output_kind("notes.npz") == "checkpoint"
+
+
+def test_capture_init_keeps_a_users_folder_and_finish_never_writes_over_the_session(work):
+    before = users_folder(work / "S")
+    one_line_error(run("capture", "init", "S", "--image", "8x6", "--lights", "6x5"), "relume capture session", "thesis.txt")
+    assert tree(work / "S") == before
+    ok(run("capture", "init", "T", "--image", "8x6", "--lights", "6x5"))
+    assert atomic.output_kind("T") == "session" and (work / "T" / "session.json").is_file()
+    session = tree(work / "T")
+    ok(run("capture", "init", "T", "--image", "8x6", "--lights", "6x5"))  # the same settings: nothing changes
+    assert tree(work / "T") == session
+    one_line_error(run("capture", "init", "T", "--image", "8x6", "--lights", "6x6"), "other settings", "--force")
+    one_line_error(run("capture", "finish", "T", "-o", "T", "--force"), "must not be an input", "session")
+    assert tree(work / "T") == session
+    ok(run("capture", "init", "T", "--image", "8x6", "--lights", "6x6", "--force"))
+    assert json.loads((work / "T" / "session.json").read_text())["lights"] == [6, 6]
+
+
+# ---- unwritable or missing output folders: refused before the work -----------------------------------
+
+@pytest.mark.parametrize("folder", ["/proc", "missing", "d.npz"])
+def test_unwritable_or_missing_output_folders_are_refused_before_the_work(work, folder):
+    seq = work / "s.json"
+    seq.write_text(json.dumps({"fps": 4, "frames": 2, "keyframes": [{"t": 0, "lights": [[0.2, 0.5]]}, {"t": 1, "lights": [[0.8, 0.5]]}]}))
+    f = f"{folder}/relume-test"
+    cases = [
+        ("render", "m.zarr", "--light", "0.5,0.5", "-o", f + ".png"),
+        ("render", "m.zarr", "--sequence", seq, "-o", f + "_%03d.png"),
+        ("render", "m.zarr", "--sequence", seq, "-o", f + ".mp4"),
+        ("compare", "m.zarr", "--truth", "d.npz", "--light-index", "1", "-o", f + ".png"),
+        ("reconstruct", "m.zarr", "-o", f + ".zarr"),
+        (*ACQUIRE, "-o", f + ".zarr"),
+        (*ACQUIRE, "-o", "ok.zarr", "--checkpoint", f + ".npz"),
+        ("scene", "render", "shadow", "--lights", "4x3", "--size", "8x6", "-o", f + ".zarr"),
+        ("scene", "preview", "shadow", "--lights", "4x3", "--size", "8x6", "-o", f + ".png"),
+    ]
+    if folder != "missing":  # --report and capture init create missing parent folders
+        cases += [(*EVAL, "--report", f), ("capture", "init", f, "--image", "8x6", "--lights", "6x5")]
+    for args in cases:
+        msg = one_line_error(run(*args))
+        assert ("must be writable" in msg or "must exist" in msg) and folder in msg, (args, msg)
+    assert not (work / "ok.zarr").exists() and leftovers(work) == []
+
+
+def test_a_read_only_folder_is_refused_unless_root(work):
+    ro = work / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        r = run("reconstruct", "m.zarr", "-o", "ro/r.zarr")
+        if os.geteuid() == 0:  # root writes anyway: the write must then succeed and be whole
+            ok(r)
+            assert load_dataset("ro/r.zarr").n_lights == 30
+        else:
+            one_line_error(r, "must be writable")
+    finally:
+        ro.chmod(0o755)
+
+
+# ---- leftovers of killed writers ---------------------------------------------------------------------
+
+def dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_a_killed_reconstructs_big_temporary_is_removed_by_the_next_run(work):
+    pid = dead_pid()
+    stale = work / f".r.zarr.relume-tmp.{pid}.0a1b2c3d.zarr"
+    (stale / "T" / "c").mkdir(parents=True)
+    (stale / "T" / "c" / "0").write_bytes(os.urandom(1 << 20))
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        busy = work / f".r.zarr.relume-tmp.{live.pid}.0a1b2c3e.zarr"  # a live writer's: kept
+        busy.mkdir()
+        ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
+        assert not stale.exists() and busy.exists()
+    finally:
+        live.kill()
+        live.wait()
+    ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
+    assert not busy.exists() and leftovers(work) == []
+
+
+def test_an_old_output_left_aside_by_a_kill_is_restored_by_the_next_load_or_write(work):
+    pid = dead_pid()
+    os.rename(work / "m.zarr", work / f".m.zarr.relume-old.{pid}")  # killed between the two renames
+    ok(run("render", "m.zarr", "--light", "0.5,0.5", "-o", "a.exr"))  # the next load of m.zarr
+    assert load_model(work / "m.zarr").lights.size > 0 and leftovers(work) == []
+    ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
+    os.rename(work / "r.zarr", work / f".r.zarr.relume-old.{pid}")
+    atomic.recover(work / "r.zarr")
+    assert load_dataset(work / "r.zarr").n_lights == 30
+    # the new one in and the old one still aside: the old one is deleted
+    ok(run("reconstruct", "m.zarr", "-o", "r2.zarr"))
+    os.rename(work / "r2.zarr", work / f".r.zarr.relume-old.{pid}")
+    ok(run("reconstruct", "m2.zarr", "-o", "r.zarr"))
+    assert leftovers(work) == []
+    np.testing.assert_array_equal(load_dataset("r.zarr").matrix(), load_model("m2.zarr").matrix())
+
+
+# ---- numbered sequences -------------------------------------------------------------------------------
+
+def keyframes(path: Path, frames: int, x: float = 0.2) -> Path:
+    path.write_text(json.dumps({"fps": 8, "frames": frames, "keyframes": [{"t": 0, "lights": [[x, 0.5]]},
+                                                                           {"t": 1, "lights": [[0.8, 0.5]]}]}))
+    return path
+
+
+def test_a_sequence_replaces_every_old_frame_of_its_pattern_and_nothing_else(work):
+    ok(run("render", "m.zarr", "--sequence", keyframes(work / "s6.json", 6), "-o", "f_%02d.png"))
+    assert [p.name for p in atomic.frame_files("f_%02d.png")] == [f"f_{k:02d}.png" for k in range(6)]
+    (work / "f_7.png").write_text("not a frame of f_%02d.png")
+    (work / "f_03.png.bak").write_text("a backup")
+    (work / "notes.txt").write_text("mine")
+    ok(run("render", "m.zarr", "--sequence", keyframes(work / "s3.json", 3, x=0.4), "-o", "f_%02d.png"))
+    assert [p.name for p in atomic.frame_files("f_%02d.png")] == ["f_00.png", "f_01.png", "f_02.png"]
+    for name in ("f_7.png", "f_03.png.bak", "notes.txt"):
+        assert (work / name).exists()
+    assert leftovers(work) == []
+
+
+def test_a_sequence_is_refused_where_a_frame_is_a_users_file(work):
+    ok(run("render", "m.zarr", "--sequence", keyframes(work / "s.json", 3), "-o", "f_%02d.png"))
+    (work / "f_01.png").write_bytes(b"\x89PNG\r\n\x1a\n a photo")
+    before = {p.name: p.read_bytes() for p in atomic.frame_files("f_%02d.png")}
+    one_line_error(run("render", "m.zarr", "--sequence", keyframes(work / "s.json", 3, 0.3), "-o", "f_%02d.png"), "f_01.png")
+    assert {p.name: p.read_bytes() for p in atomic.frame_files("f_%02d.png")} == before
+
+
+def test_an_interrupted_sequence_leaves_the_old_frames_whole(work):
+    from relume.relighting import FRAME_BATCH, render_sequence
+
+    ok(run("render", "m.zarr", "--sequence", keyframes(work / "s.json", 5), "-o", "f_%03d.exr"))
+    before = {p.name: p.read_bytes() for p in atomic.frame_files("f_%03d.exr")}
+
+    def interrupt(line):
+        raise KeyboardInterrupt  # Ctrl-C after the first batch of frames
+
+    with pytest.raises(KeyboardInterrupt):
+        render_sequence("m.zarr", keyframes(work / "long.json", 3 * FRAME_BATCH, 0.6), "f_%03d.exr", progress=interrupt)
+    assert {p.name: p.read_bytes() for p in atomic.frame_files("f_%03d.exr")} == before
+    assert leftovers(work) == []
+
+
+@pytest.mark.parametrize("pattern", ["f_%d_%d.png", "f_%d%%.png", "f_%s.png"])
+def test_a_bad_frame_pattern_is_one_line(work, pattern):
+    one_line_error(run("render", "m.zarr", "--sequence", keyframes(work / "s.json", 2), "-o", pattern), "sequence output")
+
+
+# ---- the library refuses too ------------------------------------------------------------------------
+
+def test_the_writers_refuse_a_users_path_through_the_api_and_ctrl_c_keeps_the_old(work):
+    T = load_dataset("d.npz").T
+    model = load_model("m.zarr")
+    users_folder(work / "u")
+    (work / "photo.png").write_bytes(b"\x89PNG\r\n\x1a\n a photo")
+    for call in (lambda: save_model("u", model), lambda: save_dataset("u", T), lambda: save_dataset("photo.png", T),
+                 lambda: images.write_png("photo.png", np.zeros((2, 2, 3)))):
+        with pytest.raises(InputError, match="--force"):
+            call()
+    assert (work / "u" / "thesis.txt").exists() and (work / "photo.png").read_bytes().endswith(b"a photo")
+    before = tree(work / "m.zarr")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic.publish("m.zarr", "model") as tmp:
+            tmp.mkdir()
+            (tmp / "zarr.json").write_text("{}")
+            raise KeyboardInterrupt
+    assert tree(work / "m.zarr") == before and leftovers(work) == []
+
+
+def test_every_writer_marks_its_output(work):
+    ok(run(*ACQUIRE, "-o", "a.zarr", "--checkpoint", "ck.npz"))
+    ok(run("reconstruct", "a.zarr", "-o", "r.zarr"))
+    ok(run("render", "a.zarr", "--light", "0.5,0.5", "-o", "a.png"))
+    ok(run("render", "a.zarr", "--light", "0.5,0.5", "-o", "a.exr"))
+    ok(run("render", "a.zarr", "--sequence", keyframes(work / "s.json", 2), "-o", "a.mp4"))
+    save_dataset("n.npz", load_dataset("d.npz").T)
+    kinds = {n: atomic.output_kind(n) for n in ("a.zarr", "ck.npz", "r.zarr", "a.png", "a.exr", "a.mp4", "n.npz", "d.zarr")}
+    assert kinds == {"a.zarr": "model", "ck.npz": "checkpoint", "r.zarr": "dataset", "a.png": "image", "a.exr": "image",
+                     "a.mp4": "video", "n.npz": "dataset", "d.zarr": "dataset"}
+    np.testing.assert_array_equal(images.read_png("a.png").shape, IMAGE)  # the marker keeps the PNG readable
