@@ -39,20 +39,43 @@ def test_scene_spec_errors():
         assert needle in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.skipif(not __import__("os").environ.get("RELUME_SLOW"), reason="renders 104 images (~30 s of CPU); set RELUME_SLOW=1")
-def test_scene_rows_by_reciprocity_match_the_ground_truth_as_a_dataset(tmp_path):
-    """The issue's check: acquiring a scene through its rows by reciprocity, measured against its
-    brute-force ground truth, is within 1.5x + 0.02 of acquiring that ground truth as a dataset with
-    the same settings (measured: 0.271 vs 0.197 at this size, docs/acquisition.md)."""
+def _scene_rows_vs_dataset(tmp_path, *, lights: str, size: str, spp: int, batch: int, max_samples: int) -> tuple[float, float]:
+    """eq 15 of acquiring ``shadow`` through its rows by reciprocity (``scene:``) and of acquiring its
+    brute-force ground truth as a dataset, with the same settings, both measured against that truth.
+
+    The columns are the same renders (frozen seed), so both loops see the same ``A`` and choose the
+    same lights and γ; only the rows differ: rendered by reciprocity or cut from every column."""
     runner = CliRunner()
     gt = tmp_path / "gt.npz"
-    res = runner.invoke(app, ["scene", "render", "shadow", "--lights", "8x8", "--size", "24x18", "--spp", "16", "-o", str(gt)])
+    res = runner.invoke(app, ["scene", "render", "shadow", "--lights", lights, "--size", size, "--spp", str(spp), "-o", str(gt)])
     assert res.exit_code == 0, res.output
-    errors = []
-    for spec in ("scene:shadow,lights=8x8,size=24x18,spp=16", f"dataset:{gt}"):
-        res = runner.invoke(app, ["acquire", "--rig", spec, "--truth", str(gt), "--batch", "5", "--max-samples", "20",
-                                  "--gamma", "paper", "-o", str(tmp_path / "m.zarr"), "--json"])
+    records = []
+    for name, spec in (("scene", f"scene:shadow,lights={lights},size={size},spp={spp}"), ("dataset", f"dataset:{gt}")):
+        res = runner.invoke(app, ["acquire", "--rig", spec, "--truth", str(gt), "--batch", str(batch), "--max-samples",
+                                  str(max_samples), "--gamma", "paper", "-o", str(tmp_path / f"{name}.zarr"), "--json"])
         assert res.exit_code == 0, res.output
-        errors.append(json.loads(res.stdout)["relative_error"])
-    scene_error, dataset_error = errors
-    assert scene_error <= 1.5 * dataset_error + 0.02, errors
+        records.append(json.loads(res.stdout))
+    scene, dataset = records
+    assert (scene["rows"], scene["cols"], scene["gamma"]) == (dataset["rows"], dataset["cols"], dataset["gamma"])
+    return scene["relative_error"], dataset["relative_error"]
+
+
+def test_scene_rows_by_reciprocity_match_the_ground_truth_as_a_dataset_small(tmp_path):
+    """The issue's check in a cheap form: through rows by reciprocity, eq 15 is within 1.5x + 0.02 of
+    acquiring the brute-force ground truth as a dataset. Fewer lights than the full form (6x6, 12
+    samples each way: 36 + 24 renders instead of 64 + 40), the same image and spp: at a tinier image
+    or fewer spp the reciprocal rows' Monte Carlo noise, independent of the columns' frozen noise
+    that the ground truth shares, decides the comparison (16x12 px at 8 spp fails it,
+    docs/acquisition.md), and a row entry here gets 16·432/36 = 192 light paths (108 in the full
+    form). Measured with --seed 0-3: ratios 1.15-1.30."""
+    scene_error, dataset_error = _scene_rows_vs_dataset(tmp_path, lights="6x6", size="24x18", spp=16, batch=4, max_samples=12)
+    assert 0 < dataset_error < 1
+    assert scene_error <= 1.5 * dataset_error + 0.02, (scene_error, dataset_error)
+
+
+@pytest.mark.skipif(not __import__("os").environ.get("RELUME_SLOW"), reason="the full form of the test above; set RELUME_SLOW=1")
+def test_scene_rows_by_reciprocity_match_the_ground_truth_as_a_dataset(tmp_path):
+    """The issue's check at 8x8 lights (104 renders): within 1.5x + 0.02 (measured: 0.271 vs 0.197
+    at this size, docs/acquisition.md)."""
+    scene_error, dataset_error = _scene_rows_vs_dataset(tmp_path, lights="8x8", size="24x18", spp=16, batch=5, max_samples=20)
+    assert scene_error <= 1.5 * dataset_error + 0.02, (scene_error, dataset_error)
