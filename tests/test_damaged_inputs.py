@@ -285,6 +285,28 @@ def test_damaged_zarr_dataset_is_refused(tmp_path, case):
     assert time.perf_counter() - t0 < 2.0  # the claimed 10^6 rows: refused at once, not read
 
 
+def test_zarr_chunk_damaged_after_load_fails_in_later_reads(tmp_path):
+    """The dataset rig reads T lazily: a chunk garbled after the load is an InputError there."""
+    from relume.rigs import MatrixRig
+
+    p = zarr_dataset(tmp_path / "d.zarr")
+    ds = load_dataset(p)
+    zarr_chunk(p, 1).write_bytes(b"\0" * 64)
+    with pytest.raises(InputError, match="T could not be decoded at chunk 'c/1/0/0/0/0'"):
+        MatrixRig(ds.T).columns([0])
+    with pytest.raises(InputError, match="T could not be decoded at chunk 'c/1/0/0/0/0'"):
+        MatrixRig(ds.T).rows([5 * 16])
+    with pytest.raises(InputError, match="could not be decoded"):
+        ds.matrix()
+
+
+def test_a_gamma_the_loader_refuses_cannot_be_made(tmp_path):
+    p = tmp_path / "d.npz"
+    save_dataset(p, T_SMALL)
+    assert_one_line_error(run("acquire", "--rig", f"dataset:{p}", "--gamma", "5000", "-o", tmp_path / "m.zarr"),
+                          "gamma must be 'auto', 'paper' or a number in [0.001, 1000], got")
+
+
 def write_npz_claiming(p: Path, shape) -> Path:
     """An .npz whose T.npy header claims ``shape`` over the data of T_SMALL."""
     import io

@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import InputError
 from .holdout import estimate_gamma_holdout
-from .kernel import GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor, sample_scale
+from .kernel import GAMMA_BOUNDS, GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor, sample_scale
 from .linalg import DEFAULT_TRUNCATION, Truncation
 from .nystrom import Model, Samples, fit
 
@@ -19,13 +19,22 @@ GAMMA_CHOICES = ("auto", "paper")
 
 
 def parse_gamma(value) -> str | float:
-    """``"auto"``, ``"paper"`` or a positive float, from a CLI or API value."""
+    """``"auto"``, ``"paper"`` or a float in :data:`relume.kernel.GAMMA_BOUNDS`, from a CLI or API value.
+
+    A fixed γ outside the estimators' interval [1e-3, 1e3] is refused here, since a model store
+    with such a γ is refused on load (:data:`relume.modelstore.MODEL_GAMMA_RANGE`): ``f`` is
+    numerically degenerate there in float32.
+    """
     if isinstance(value, str) and value in GAMMA_CHOICES:
         return value
     try:
-        return check_gamma(float(value))
+        g = check_gamma(float(value))
     except (TypeError, ValueError):
         raise InputError(f"gamma must be 'auto', 'paper' or a number > 0, got {value!r}") from None
+    lo, hi = GAMMA_BOUNDS
+    if not lo <= g <= hi:
+        raise InputError(f"gamma must be 'auto', 'paper' or a number in [{lo:g}, {hi:g}], got {value!r}")
+    return g
 
 
 def estimate_gamma(samples: Samples, gamma="auto", *, seed: int = 0) -> GammaEstimate:

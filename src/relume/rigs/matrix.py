@@ -56,8 +56,18 @@ class MatrixRig:
         """
         idx = check_light_indices(lights, self.n_lights)
         H, W, C = self.image_shape
-        flat = np.asarray(self.T[...] if not isinstance(self.T, np.ndarray) else self.T).reshape(H, W, C, self.n_lights)
+        flat = np.asarray(self.T if isinstance(self.T, np.ndarray) else self._read(slice(None), whole=True)).reshape(H, W, C, self.n_lights)
         return np.ascontiguousarray(np.moveaxis(flat[..., idx], -1, 0), dtype=np.float32)
+
+    def _read(self, selection, *, whole: bool = False) -> np.ndarray:
+        """Read part of a Zarr ``T``: decoding errors (a chunk damaged since the dataset was
+        loaded) as InputError, and the whole array's size checked against memory first."""
+        from ..validation import array_nbytes, check_fits_in_memory, read_zarr
+
+        where = f"dataset {str(getattr(self.T, 'store_path', ''))!r}"
+        if whole:
+            check_fits_in_memory(array_nbytes(self.T.shape, self.T.dtype), f"{where}: T of shape {tuple(self.T.shape)}")
+        return np.asarray(read_zarr(self.T, f"{where}: T", selection))
 
     def rows(self, pixels) -> np.ndarray:
         """Responses of single pixels to every light.
@@ -72,5 +82,5 @@ class MatrixRig:
         if isinstance(self.T, np.ndarray):
             out = self.T[ys, xs]
         else:  # zarr: read pixel by pixel (orthogonal reads of few rows)
-            out = np.stack([np.asarray(self.T[int(y), int(x)]) for y, x in zip(ys, xs)]) if idx.size else np.zeros((0, C) + self.light_shape)
+            out = np.stack([self._read((int(y), int(x))) for y, x in zip(ys, xs)]) if idx.size else np.zeros((0, C) + self.light_shape)
         return np.ascontiguousarray(out, dtype=np.float32).reshape((idx.size, C) + self.light_shape)
