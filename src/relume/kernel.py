@@ -33,6 +33,11 @@ GAMMA_BOUNDS = (1e-3, 1e3)
 #: where light transport values concentrate, while keeping a few entries per bin at r, c ~ 20.
 SLOPE_HISTOGRAM_BINS = 256
 
+#: The bound on reconstructed values as a multiple of the largest measured entry of C and R:
+#: ``f⁻¹(K)`` is clamped to ``[0, 8 · t_max]`` (:func:`reconstruction_bound`, where the value is
+#: justified: the largest whole-matrix entry measured on every scene at S >= 20 is 5.15 t_max).
+RECONSTRUCTION_MARGIN = 8.0
+
 #: Points of the coarse grid over log γ that brackets the minimum before the golden-section search.
 #: g(γ) is usually unimodal in log γ, but the grid keeps the search from being trapped when it is not.
 GAMMA_GRID_POINTS = 13
@@ -111,11 +116,14 @@ def kernel_map(x: np.ndarray, gamma: float, scale: float, *, dtype=np.float32) -
     return out
 
 
-def inverse_kernel_map(k: np.ndarray, gamma: float, scale: float, *, out: np.ndarray | None = None) -> np.ndarray:
-    """Invert the kernel: ``f^{-1}(k) = scale * max(k, 0)^{1/γ}`` (section 3.2).
+def inverse_kernel_map(k: np.ndarray, gamma: float, scale: float, *, out: np.ndarray | None = None,
+                       bound: float | None = None) -> np.ndarray:
+    """Invert the kernel: ``f^{-1}(k) = scale * min(max(k, 0), f(bound))^{1/γ}`` (section 3.2).
 
     Negative reconstructed values (which no radiance has) are clamped to 0 first, so that the
-    fractional power is defined.
+    fractional power is defined; with ``bound``, values above ``f(bound)`` are clamped to it, so
+    the result never exceeds ``bound`` (see :func:`reconstruction_bound` for the value the
+    reconstructions use).
 
     Parameters
     ----------
@@ -123,13 +131,96 @@ def inverse_kernel_map(k: np.ndarray, gamma: float, scale: float, *, out: np.nda
         Kernel-space values, e.g. a block of ``K`` of eq 8.
     out : ndarray, optional
         Where to write (may be ``k`` itself).
+    bound : float, keyword-only, optional
+        The largest value to return (value space, > 0); unbounded if omitted.
     """
-    out = np.maximum(k, 0, out=out)
+    if bound is None:
+        out = np.maximum(k, 0, out=out)
+    else:  # one pass (np.clip is faster here than np.maximum alone)
+        kb = kernel_space_bound(bound, gamma, scale, dtype=np.result_type(k, np.float32).type)
+        out = np.clip(k, 0, kb, out=out)
     if gamma != 1.0:
         power_inplace(out, 1.0 / gamma)
     if scale != 1.0:
         out *= out.dtype.type(scale)
     return out
+
+
+def reconstruction_bound(scale: float, *, margin: float = RECONSTRUCTION_MARGIN) -> float:
+    """The largest value a reconstruction may hold: ``margin · t_max`` (``t_max`` = ``scale``).
+
+    Parameters
+    ----------
+    scale : float > 0
+        The kernel's normalisation, the largest measured entry ``t_max`` of C and R
+        (:func:`sample_scale`).
+    margin : float >= 1, keyword-only
+        Default :data:`RECONSTRUCTION_MARGIN`.
+
+    Returns
+    -------
+    float
+
+    Notes
+    -----
+    The reconstruction of eq 8 is :math:`T \\approx f^{-1}(K)` with
+    :math:`K = f(C) f(A)^+ f(R)`, and :math:`f^{-1}(k) = t_{max} k^{1/\\gamma}` magnifies any
+    overshoot of ``K`` by the power ``1/γ``: with a small pseudoinverse cutoff (every singular value
+    of ``f(A)`` inverted, noise included) unsampled entries reach 1e15 to 4e24 times the largest
+    sample at γ = 0.05 on ``dev.npz`` (S = 40, ``relative:1e-6``), and up to 1.7e4 times on the
+    rendered scenes at the γ of the held-out search. Nothing the samples say supports such values.
+    Since ``f`` is increasing, clamping ``K`` to :math:`[0, f(b)]` before the power is the same as
+    clamping the result to :math:`[0, b]`, at the cost of one ``np.minimum`` in the existing clamp.
+
+    Which ``b`` holds on any scene? No bound from the samples alone is certain: an unsampled entry
+    (a pixel under a light, neither sampled) can be brighter than every measured one, e.g. a
+    caustic focused where no sampled light puts it, and even an exactly rank-1 ``f(T) = u vᵀ`` has
+    unsampled entries ``u_i v_j`` above every sampled ``u_i v_l``, ``u_p v_j``. So ``b = t_max``
+    would clip true light; the margin leaves room for it, sized by measurement
+    (``benchmarks/bench_bound.py ratio``: the whole matrix's largest entry over ``t_max`` of
+    uniformly random samples, 20 seeds per S). On ``dev.npz`` it is at most 1.27 (S = 10 to 80);
+    on the scenes rendered at 32x24 px, 16x16 lights, 16 spp, at S >= 20 it is at most 1.11
+    (shadow), 1.90 (general), 3.77 (caustic) and 5.15 (interreflection, 3.19 at S = 40); at
+    S = 10 (10 of 256 lights) it reaches 8.5 on the caustic scene. ``RECONSTRUCTION_MARGIN = 8``
+    lies above every figure at the sample counts the method is used with (S >= 20), and above
+    :data:`relume.holdout.PLAUSIBLE_FACTOR` (2), so the held-out blow-up score still sees values
+    between 2 and 8 ``t_max``. With the held-out cutoff it clipped nothing in 18 fits of dev,
+    caustic and general (S = 20, 40, 3 seeds); with ``relative:1e-6`` it cut the eq 15 error from
+    up to 3500 to at most 68 there (``bench_bound.py error``); a smaller margin would cut more, at
+    the risk of clipping true light.
+
+    The symmetric path (eq 2, subsurface transport) takes the same bound: its samples are columns
+    only, ``R`` is ``Cᵀ`` and ``t_max`` is the largest entry of C, which holds the diagonal entry
+    (a surface point lit by the laser at itself) of every sampled light. Where ``f(T_ch)`` is
+    positive semidefinite no entry exceeds the largest diagonal one (Cauchy-Schwarz), and the
+    symmetric estimate :math:`f(C) f(A)^+ f(C)^T` stays below the true diagonal (the Schur
+    complement is positive semidefinite), so the clamp acts only where that assumption fails or
+    an unsampled diagonal entry lies above ``8 t_max``.
+
+    Measured entries are reconstructed as measured (:meth:`relume.nystrom.Model.block` writes
+    them back) and never exceed ``t_max``: the bound acts on unsampled entries only, and those
+    clipped are counted (``Model.info["clipped_entries"]``).
+    """
+    s, g = float(scale), float(margin)
+    require(np.isfinite(s) and s > 0, f"scale must be a finite number > 0, got {scale}")
+    require(g >= 1, f"margin must be >= 1 (the bound must admit every measured value), got {margin}")
+    return g * s
+
+
+def kernel_space_bound(bound: float, gamma: float, scale: float, *, dtype=np.float32) -> float:
+    """``f(bound) = (bound / scale)^γ`` in ``dtype``, rounded down so that ``f^{-1}`` of it stays <= ``bound``.
+
+    Above the largest finite value of ``dtype`` it is that value (``K`` is then only kept finite:
+    ``f^{-1}`` of any finite value is below ``bound``).
+    """
+    kb = float(np.exp(float(gamma) * np.log(float(bound) / float(scale))))
+    finfo = np.finfo(dtype)
+    if not kb < float(finfo.max):
+        return dtype(finfo.max)
+    k = dtype(kb)
+    if float(k) > kb:
+        k = np.nextafter(k, dtype(0))
+    return k
 
 
 def power_inplace(x: np.ndarray, p: float) -> np.ndarray:

@@ -18,6 +18,7 @@ doi:10.1145/1531326.1531335, equations 2-8.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -25,7 +26,8 @@ from functools import cached_property
 import numpy as np
 
 from .errors import InputError, require
-from .kernel import check_gamma, inverse_kernel_map, kernel_map, sample_scale
+from .kernel import (RECONSTRUCTION_MARGIN, check_gamma, inverse_kernel_map, kernel_map, kernel_space_bound,
+                     reconstruction_bound, sample_scale)
 from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
 from .holdout import select_truncation
 from .samples import Samples, TransportShape, sampled_rows
@@ -39,6 +41,10 @@ BLOCK_ROWS = 256
 LOW_RANK_GAIN = 0.8
 #: Lights per slab when factoring Q (bounds the float64 temporaries at c x 65536).
 LOW_RANK_CHUNK = 65536
+
+#: Serialises the updates of ``info["clipped_entries"]`` by blocks made on several threads (taken
+#: only by a block that clipped something).
+_CLIP_LOCK = threading.Lock()
 
 
 def rank_k_factors(Q, rank: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -107,6 +113,13 @@ class Model(TransportShape):
         Singular values of ``f(A)`` kept by the pseudoinverse (the smallest over channels if symmetric).
     truncation : str
         The pseudoinverse rule used.
+    margin : float
+        Reconstructed values are clamped to ``[0, margin · scale]`` (:attr:`bound`,
+        :func:`relume.kernel.reconstruction_bound`); ``inf`` leaves them unbounded.
+    info : dict
+        What the fit found (``estimated_error``, a stored model's ``history`` and ``provenance``)
+        and ``clipped_entries``: unsampled entries the bound clipped in the blocks made so far
+        (window models share their stored model's dict, so it sums over windows).
     factors : (V, Z) or None
         The rank-k form of Q (:func:`rank_k_factors`) when already made, e.g. by the stored model
         a window model is cut from; made on first use otherwise.
@@ -126,6 +139,24 @@ class Model(TransportShape):
     truncation: str = str(DEFAULT_TRUNCATION)
     info: dict = field(default_factory=dict, compare=False)
     factors: tuple | None = field(default=None, compare=False, repr=False)
+    margin: float = RECONSTRUCTION_MARGIN
+
+    @property
+    def bound(self) -> float:
+        """The largest reconstructed value, ``margin · scale`` (inf for an unbounded model)."""
+        return float("inf") if self.margin == float("inf") else reconstruction_bound(self.scale, margin=self.margin)
+
+    @property
+    def clipped_entries(self) -> int:
+        """Unsampled entries the bound clipped in the blocks made so far (``info["clipped_entries"]``)."""
+        return int(self.info.get("clipped_entries", 0))
+
+    @cached_property
+    def _kernel_bound(self):
+        """:attr:`bound` in the space of the block products (``f(bound)`` with :attr:`_post_scale`), float32; None if unbounded."""
+        if self.margin == float("inf"):
+            return None
+        return kernel_space_bound(self.bound, self.gamma, self._post_scale)
 
     # ---- derived factors (computed once, on first use) -----------------------------------
     @cached_property
@@ -234,9 +265,44 @@ class Model(TransportShape):
             for ch in range(C):
                 first = (ch - start) % C
                 K[first::C] = fC[first::C] @ Qs[ch]
-        inverse_kernel_map(K, self.gamma, self._post_scale, out=K)
+        bounded = self._kernel_bound is not None
+        if bounded:
+            self._count_clipped(K, start, stop, lights)
+        inverse_kernel_map(K, self.gamma, self._post_scale, out=K, bound=self.bound if bounded else None)
         self._overwrite_measured(K, start, stop, lights)
         return K
+
+    def _count_clipped(self, K: np.ndarray, start: int, stop: int, lights: np.ndarray | None) -> None:
+        """Count the unsampled entries of a block of ``f(C) Q`` above :attr:`_kernel_bound` (into ``info``).
+
+        The hot path is one reduction (``K.max()``) over a block already in cache; only a block
+        holding a value above the bound (or NaN) pays for the comparison and the count. The clamp
+        itself is the ``np.clip`` of :func:`~relume.kernel.inverse_kernel_map`.
+        """
+        kb = self._kernel_bound
+        if K.size == 0 or K.max() <= kb:
+            return
+        over = K > kb
+        flat, _ = self._sampled_rows_sorted
+        lo, hi = np.searchsorted(flat, [start, stop])
+        over[flat[lo:hi] - start] = False  # measured rows are written back as measured
+        if lights is None:
+            over[:, self.lights] = False
+        else:
+            over[:, np.isin(lights, self.lights)] = False
+        clipped = int(np.count_nonzero(over))
+        if clipped:
+            with _CLIP_LOCK:
+                self.info["clipped_entries"] = self.info.get("clipped_entries", 0) + clipped
+
+    def count_clipped(self) -> int:
+        """Make every block once (discarding it) and return the unsampled entries the bound clipped.
+
+        Costs one full reconstruction (``m · n · k`` multiply-adds, one block per thread in memory).
+        """
+        before = self.clipped_entries
+        self._for_blocks(lambda a, b: self.block(a, b))
+        return self.clipped_entries - before
 
     def _overwrite_measured(self, K: np.ndarray, start: int, stop: int, lights: np.ndarray | None) -> None:
         """Put the measured entries back: sampled rows from R, then sampled columns from C."""
@@ -412,7 +478,7 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
     if validate:
         samples.validate()
     gamma = check_gamma(gamma)
-    info = {}
+    info = {"clipped_entries": 0}
     if truncation.rule == "holdout":
         chosen = select_truncation(samples, gamma, folds=int(truncation.value), seed=seed)
         truncation = Truncation("relative", chosen.cutoff)

@@ -15,13 +15,14 @@ makes per model (``c x n``), and one block of ``K`` per thread; never ``m x c`` 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from .errors import require
+from .kernel import RECONSTRUCTION_MARGIN
 from .nystrom import Model
 from .samples import TransportShape
 from .render import as_light_batch, block_rows_for, reconstruction_block_rows, flat_to_images, light_support, lights_to_vector, relight_rows
@@ -55,6 +56,11 @@ class StoredModel(TransportShape):
     factors : (V, Z) or None
         The rank-k form of the coefficients (:func:`relume.nystrom.rank_k_factors`), made once
         here so that every window model (and every Dask task) shares it.
+    margin : float
+        As :attr:`relume.nystrom.Model.margin`.
+    info : dict
+        Shared with every window model: ``info["clipped_entries"]`` sums the entries the bound
+        clipped over all windows (:attr:`relume.nystrom.Model.info`).
     """
 
     columns: object
@@ -71,6 +77,13 @@ class StoredModel(TransportShape):
     truncation: str = ""
     path: str = ""
     factors: tuple | None = None
+    info: dict = field(default_factory=dict, compare=False, repr=False)
+    margin: float = RECONSTRUCTION_MARGIN
+
+    @property
+    def clipped_entries(self) -> int:
+        """Unsampled entries the bound clipped in all windows made so far."""
+        return int(self.info.get("clipped_entries", 0))
 
     def with_factors(self) -> "StoredModel":
         """This model with its rank-k form of Q made (unchanged where there is none)."""
@@ -106,7 +119,8 @@ def stored_from_model(model: Model) -> StoredModel:
     """Wrap an in-memory model (its arrays are sliced the same way a store's would be read)."""
     return StoredModel(model.columns, model.rows, model.coefficients, model.pixels, model.lights, model.gamma,
                        model.scale, tuple(model.image_shape), tuple(model.light_shape), model.symmetric, model.rank,
-                       model.truncation, factors=model._low_rank)
+                       model.truncation, factors=model._low_rank, info=model.info,
+                       margin=model.margin)
 
 
 def _read_rows(array, index: np.ndarray, source: "StoredModel | None" = None) -> np.ndarray:
@@ -136,7 +150,8 @@ def _checked_read(array, selection, source: "StoredModel | None", offset) -> np.
     return block
 
 
-def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndarray | None = None) -> Model:
+def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndarray | None = None,
+                 info: dict | None = None) -> Model:
     """The in-memory :class:`Model` of flat rows ``[start, stop)`` (whole pixels) of a stored model.
 
     Parameters
@@ -146,6 +161,9 @@ def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndar
         Multiples of C with ``0 <= start < stop <= m``.
     columns : ndarray of shape (stop - start, c), optional
         C's rows, if already read (a Dask block).
+    info : dict, optional
+        The window model's ``info``; by default the source's own (so the clipped entries of all
+        windows add up there). A Dask task passes a fresh one and returns its count.
 
     Returns
     -------
@@ -175,6 +193,7 @@ def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndar
         pixels=(source.pixels[inside] - p0).astype(np.int64), lights=source.lights, gamma=source.gamma, scale=source.scale,
         image_shape=(p1 - p0, 1, C), light_shape=tuple(source.light_shape), symmetric=source.symmetric,
         rank=source.rank, truncation=source.truncation, factors=source.factors,
+        info=source.info if info is None else info, margin=source.margin,
     )
 
 
