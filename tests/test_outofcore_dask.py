@@ -79,3 +79,18 @@ def test_cli_render_on_a_local_cluster_equals_local(stored, tmp_path):
     assert r.exit_code == 0, r.output
     expect = render.relight(model, [render.PointLight(0.4, 0.4), render.PointLight(0.9, 0.1, (0.0, 1.0, 0.0))])
     np.testing.assert_array_equal(images.read_exr(out), expect)
+
+
+def test_dask_read_of_a_damaged_chunk_is_one_input_error(stored, client, tmp_path):
+    """A columns chunk garbled after the store was opened: the worker's read raises InputError
+    naming the store and the chunk (not the codec's RuntimeError)."""
+    import shutil
+
+    from relume.outofcore import open_stored_model
+
+    p = tmp_path / "m.zarr"
+    shutil.copytree(stored[1], p)
+    source = open_stored_model(p)
+    (p / "columns" / "c" / "0" / "0").write_bytes(b"\x28\xb5\x2f\xfd garbage")
+    with pytest.raises(InputError, match="columns could not be decoded at chunk 'c/0/0'"):
+        rdist.relight_dask(source, np.ones((1, source.n), np.float32), client, window_rows=120)

@@ -150,6 +150,34 @@ def _checked_read(array, selection, source: "StoredModel | None", offset) -> np.
     return block
 
 
+class CheckedColumns:
+    """A stored model's ``columns`` for :func:`dask.array.from_array`: read, on whichever process
+    reads it, through :func:`relume.validation.read_zarr`, so that a damaged chunk is an
+    InputError naming the store (a Dask worker re-raises it as it is), never a codec's error.
+
+    Pickles as its path; each process opens the store once.
+    """
+
+    def __init__(self, path: str, shape: tuple[int, int]):
+        self.path, self.shape, self.dtype, self.ndim = str(path), tuple(shape), np.dtype(np.float32), 2
+        self._array = None
+
+    def __getstate__(self):
+        return {"path": self.path, "shape": self.shape}
+
+    def __setstate__(self, state):
+        self.__init__(state["path"], state["shape"])
+
+    def __getitem__(self, key) -> np.ndarray:
+        from .validation import read_zarr
+
+        if self._array is None:
+            import zarr
+
+            self._array = zarr.open_group(self.path, mode="r")["columns"]
+        return np.asarray(read_zarr(self._array, f"model {self.path!r}", key), dtype=np.float32)
+
+
 def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndarray | None = None,
                  info: dict | None = None) -> Model:
     """The in-memory :class:`Model` of flat rows ``[start, stop)`` (whole pixels) of a stored model.
