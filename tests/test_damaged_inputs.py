@@ -617,6 +617,50 @@ def test_damaged_session_data_is_refused(session_copy):
         Session(session_dir).taken()
 
 
+CALIBRATION_CASES = {
+    "truncated": (lambda a, f: f.write_bytes(f.read_bytes()[:200]), "must be a .npz file, could not read it"),
+    "gains strings": (lambda a, f: np.savez(f, **{**a, "gains": np.array(["a", "b"])}), "gains must hold numbers"),
+    "gains NaN": (lambda a, f: np.savez(f, **{**a, "gains": a["gains"] * np.nan}), "gains must be finite and > 0"),
+    "response 1-D": (lambda a, f: np.savez(f, **{**a, "response": np.ones(256)}), "response must be a positive (256, 1, C)"),
+    "homography Inf": (lambda a, f: np.savez(f, **{**a, "homography": a["homography"] * np.inf}), "homography must be a finite 3x3"),
+    "dual_size 3 numbers": (lambda a, f: np.savez(f, **{**a, "dual_size": np.array([1, 2, 3])}), "dual_size must be 2 integers"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CALIBRATION_CASES))
+def test_damaged_calibration_is_refused(session_copy, case):
+    from relume.rigs.capture import Session
+
+    session_dir, _ = session_copy
+    f = session_dir / "calibration.npz"
+    with np.load(f) as z:
+        arrays = dict(z)
+    damage, words = CALIBRATION_CASES[case]
+    damage(arrays, f)
+    with pytest.raises(InputError, match="^calibration '") as e:
+        Session(session_dir).calibration()
+    assert words in str(e.value)
+
+
+def test_damaged_response_and_plan_files(session_copy):
+    from relume.rigs.capture import Session, plan
+
+    session_dir, folder = session_copy
+    spec = (folder / "batch.json").read_text()
+    (folder / "batch.json").write_text("[" * 100_000)  # relume's own plan file, damaged: plan writes it again
+    plan(Session(session_dir))
+    assert (folder / "batch.json").read_text() == spec
+    r = session_dir / "data" / "response-dual.npy"  # the dual camera's curve, calibrated by an earlier ingest
+    np.save(r, np.ones((256, 1, 3), np.float32))
+    assert Session(session_dir).response("dual").shape == (256, 1, 3)  # the control
+    r.write_bytes(r.read_bytes()[:60])
+    with pytest.raises(InputError, match="response-dual.npy' is damaged, could not read it"):
+        Session(session_dir).response("dual")
+    np.save(r, np.ones((256, 3), np.float32))
+    with pytest.raises(InputError, match="must be a positive \\(256, 1, C\\) response curve"):
+        Session(session_dir).response("dual")
+
+
 def test_capture_init_refuses_a_negative_seed(tmp_path):
     assert_one_line_error(run("capture", "init", tmp_path / "s", "--image", "16x12", "--lights", "10x10", "--seed", "-1"),
                           "seed must be an integer in [0, 2^32), got -1")

@@ -138,12 +138,18 @@ def load_calibration(path, *, channels: int | None = None) -> Calibration:
     InputError
         If the file is unreadable, or its arrays have the wrong shapes or values.
     """
+    where = f"calibration {str(path)!r}"
+    known = ("gains", "homography", "correspondence", "dual_size", "response", "dual_response")
     try:
         with np.load(path, allow_pickle=False) as z:
-            a = {k: np.asarray(z[k]) for k in z.files}
+            a = {k: read_npz_member(z, k, where) for k in z.files if k in known}
+    except InputError:
+        raise
     except Exception as exc:
-        raise InputError(f"calibration {str(path)!r} must be a .npz file, could not read it ({exc})") from exc
-    require("gains" in a, f"calibration {str(path)!r} must hold 'gains' (Gy, Gx, C)")
+        raise InputError(f"{where} must be a .npz file, could not read it ({exc})") from exc
+    require("gains" in a, f"{where} must hold 'gains' (Gy, Gx, C)")
+    for k, v in a.items():
+        require(v.dtype.kind in "fiu", f"{where}: {k} must hold numbers, got dtype {v.dtype}")
     g = a["gains"].astype(np.float32)
     require(g.ndim == 3 and g.shape[0] >= 2 and g.shape[1] >= 2,
             f"calibration {str(path)!r}: gains must have shape (Gy, Gx, C) with Gy, Gx >= 2, got {g.shape}")
@@ -152,12 +158,16 @@ def load_calibration(path, *, channels: int | None = None) -> Calibration:
     H = a.get("homography")
     require(H is None or H.shape == (3, 3) and np.all(np.isfinite(H)), f"calibration {str(path)!r}: homography must be a finite 3x3 matrix")
     corr = a.get("correspondence")
-    require(corr is None or (corr.ndim == 3 and corr.shape[2] == 2), f"calibration {str(path)!r}: correspondence must have shape (Ly, Lx, 2)")
+    require(corr is None or (corr.ndim == 3 and corr.shape[2] == 2 and bool(np.all(np.isfinite(corr)))),
+            f"calibration {str(path)!r}: correspondence must be finite, of shape (Ly, Lx, 2)")
     for name in ("response", "dual_response"):
         r = a.get(name)
-        require(r is None or (r.shape[0] == 256 and np.all(np.isfinite(r)) and r.min() > 0),
+        require(r is None or (r.ndim == 3 and r.shape[:2] == (256, 1) and bool(np.all(np.isfinite(r))) and r.min() > 0),
                 f"calibration {str(path)!r}: {name} must be a positive (256, 1, C) response curve")
-    dual = tuple(int(v) for v in a.get("dual_size", np.zeros(2, np.int64)))
+    d = a.get("dual_size", np.zeros(2, np.int64))
+    require(d.shape == (2,) and d.dtype.kind in "iu" and d.min() >= 0,
+            f"calibration {str(path)!r}: dual_size must be 2 integers (W, H) >= 0, got {d.tolist() if d.size <= 4 else d.shape}")
+    dual = tuple(int(v) for v in d)
     return Calibration(g, None if H is None else H.astype(np.float64), None if corr is None else corr.astype(np.float64),
                        dual, a.get("response"), a.get("dual_response"))
 
@@ -415,7 +425,15 @@ class Session:
         if stored is not None:
             return stored
         p = self.data_dir / f"response-{which}.npy"
-        return np.load(p, allow_pickle=False) if p.is_file() else None
+        if not p.is_file():
+            return None
+        try:
+            r = np.load(p, allow_pickle=False)
+        except Exception as exc:  # ValueError, OSError, EOFError: truncated or foreign
+            raise InputError(f"session data {str(p)!r} is damaged, could not read it ({exc})") from None
+        require(r.ndim == 3 and r.shape[:2] == (256, 1) and r.dtype.kind == "f" and bool(np.all(np.isfinite(r))) and r.min() > 0,
+                f"session data {str(p)!r} must be a positive (256, 1, C) response curve, got shape {r.shape}")
+        return r
 
     # -- state: which data files exist
     def batches(self) -> list[dict]:
@@ -650,9 +668,17 @@ def plan(session: Session) -> tuple[Step, Path | None]:
                                 "image of the diffuser as NAME.exr or NAME/ brackets"}
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / BATCH_FILE
-    if not target.is_file() or json.loads(target.read_text()) != spec:
+    if not target.is_file() or _read_plan(target) != spec:  # relume's own plan file: rewritten if damaged
         atomic_write_json(target, spec)
     return step, folder
+
+
+def _read_plan(path: Path):
+    """A batch.json that plan wrote, or None if it is damaged (then plan writes it again)."""
+    try:
+        return read_json_file(path, f"batch file {str(path)!r}")
+    except InputError:
+        return None
 
 
 def _write_patterns(folder: Path, items: list[dict], projector: tuple[int, int]) -> None:
