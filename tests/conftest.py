@@ -1,18 +1,99 @@
+"""Shared fixtures: a rendered scene dataset that the repository makes itself, and a stored model.
+
+The rendered dataset
+--------------------
+Tests that need *rendered* data (Monte Carlo noise, shadows, interreflection: what synthetic
+low-rank matrices lack) use :data:`SCENE_JOB`, rendered with relume's own virtual rig
+(:func:`relume.scenes.ground_truth.render_ground_truth`) on first use and cached:
+
+- the scene is ``interreflection``: an open box with red and green walls and white diffuse objects,
+  diffuse light bouncing between coloured walls (the character of the development scene these tests
+  were written on: diffuse objects between two coloured walls, 36x48 px, 16x16 lights, frozen noise);
+- 48x36 px and 16x16 lights, so every test can sample up to 150 pixels and 150 lights (S = 150 is the
+  largest capture they fit) out of 1728 pixels and 256 lights;
+- 128 spp with one seed for every column (frozen noise, as the development data's): the spp at which
+  an image's Monte Carlo noise matches the development data's 3.6 % at its central light (measured on
+  16 lights against 2048-spp renders: 3.8-4.4 % for lights away from the walls, 6 % at 64 spp, 3 % at
+  256; lights by the walls' tops, lit at grazing angles, tens of per cent);
+- cached under pytest's cache folder (``.pytest_cache/d/relume-test-data``; ``pytest --cache-clear``
+  renders it again), or ``$XDG_CACHE_HOME/relume/test-data`` when the cache plugin is off, in a file
+  named by a hash of the job, the source of :mod:`relume.scenes` and the Mitsuba version and variant,
+  so a change to any of them renders a new one. A lock serialises concurrent sessions.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import os
+from importlib import metadata
 from pathlib import Path
 
 import pytest
 
-DEV_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dev.npz"
+#: Parameters of the rendered test dataset (see the module notes for why these).
+SCENE_JOB = dict(scene="interreflection", size=(48, 36), lights=(16, 16), spp=128, seed=0)
+
+
+def scene_data_key(job) -> str:
+    """A short hash of everything that determines ``job``'s render: its key (scene version
+    included), every module of :mod:`relume.scenes` (renderer, light plane), Mitsuba's version and
+    the variant this process would render with."""
+    import relume.scenes as scenes
+    from relume.scenes._mitsuba import choose_variant
+
+    h = hashlib.sha256(json.dumps(job.key(), sort_keys=True).encode())
+    for path in sorted(Path(scenes.__file__).parent.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    h.update(metadata.version("mitsuba").encode() + b"\0" + choose_variant().encode())
+    return h.hexdigest()[:16]
+
+
+def _cache_dir(config) -> Path:
+    cache = getattr(config, "cache", None)
+    if cache is not None:
+        return Path(cache.mkdir("relume-test-data"))
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    path = base / "relume" / "test-data"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def rendered_dataset_path(config, params: dict = SCENE_JOB) -> Path:
+    """The cached render of ``params`` (a :class:`~relume.scenes.ground_truth.RenderJob`'s fields),
+    rendered first if absent or unreadable."""
+    pytest.importorskip("mitsuba", reason="the rendered test dataset needs the render extra (make env installs it)")
+    from relume.scenes.ground_truth import RenderJob, render_ground_truth
+    from relume.store import load_dataset
+
+    job = RenderJob(**params)
+    folder = _cache_dir(config)
+    path = folder / f"{job.scene}-{scene_data_key(job)}.npz"
+    with open(folder / f"{path.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another session rendering the same file: wait for it
+        if path.exists():
+            try:
+                load_dataset(path)
+                return path
+            except Exception:  # noqa: BLE001 - our own cache file, damaged in any way: render it again
+                path.unlink()
+        render_ground_truth(path, job, batch_rows=4)
+    return path
 
 
 @pytest.fixture(scope="session")
-def dev_dataset():
-    """The shared rendered development dataset (36x48 px, 16x16 lights)."""
-    if not DEV_DATA.exists():
-        pytest.skip(f"development data not found at {DEV_DATA}")
+def scene_dataset_path(pytestconfig) -> Path:
+    """The rendered test dataset's ``.npz`` (:data:`SCENE_JOB`), rendered on first use and cached."""
+    return rendered_dataset_path(pytestconfig)
+
+
+@pytest.fixture(scope="session")
+def scene_dataset(scene_dataset_path):
+    """The rendered test dataset (:data:`SCENE_JOB`) loaded: ``T`` of shape (36, 48, 3, 16, 16)."""
     from relume.store import load_dataset
 
-    return load_dataset(DEV_DATA)
+    return load_dataset(scene_dataset_path)
 
 
 @pytest.fixture(scope="session")

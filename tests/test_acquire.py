@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,10 +23,9 @@ from relume.metrics import model_relative_error
 from relume.modelstore import load_model
 from relume.rigs import MatrixRig
 from relume.rigs.registry import open_rig
-from relume.store import load_dataset, save_dataset
+from relume.store import save_dataset
 from relume.synthetic import synthetic_transport
 
-DEV = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dev.npz"  # as conftest.py
 JSON_KEYS = {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}
 
 
@@ -219,9 +217,8 @@ def test_registry_dataset_and_scene_spec(small_path):
     assert opened.truth().shape == (12 * 16 * 3, 144)
 
 
-@pytest.mark.skipif(not DEV.exists(), reason="dev data set not present")
-def test_dev_dataset_stops_by_the_paper_rule():
-    T = load_dataset(DEV).T
+def test_rendered_dataset_stops_by_the_paper_rule(scene_dataset):
+    T = scene_dataset.T
     result = acquire(MatrixRig(T), gamma="paper", seed=0)
     assert result.stopped == "threshold" and result.cols <= 100
     error = model_relative_error(result.model, T.reshape(result.model.m, -1))
@@ -280,11 +277,11 @@ def test_volume_choice_on_a_symmetric_rig():
     assert np.linalg.norm(result.model.matrix() - M) / np.linalg.norm(M) < 1e-4  # rank 3 per channel: exact
 
 
-@pytest.mark.skipif(not DEV.exists(), reason="dev data set not present")
-def test_volume_choice_beats_the_papers_on_the_dev_scene():
+def test_volume_choice_beats_the_papers_on_the_rendered_scene(scene_dataset):
     """At 100 images each way, over the whole matrix (sampled entries exact; see
-    benchmarks/bench_sampling_volume.py): volume 0.041, the paper's choice 0.074 when measured."""
-    T = load_dataset(DEV).T
+    benchmarks/bench_sampling_volume.py): volume 0.041, the paper's choice 0.074 when measured on
+    the former development data; 0.050 and 0.092 on the rendered test scene."""
+    T = scene_dataset.T
     truth = T.reshape(-1, int(np.prod(T.shape[3:])))
     errors = {}
     for selection in ("paper", "volume"):

@@ -43,7 +43,6 @@ from relume.synthetic import synthetic_transport
 # maximum to 0.03, where 8-bit brackets hold only quantisation noise: a capture cannot reach the
 # exact-structure ideal that sampling the matrix itself reaches.)
 SHAPE = dict(image_shape=(12, 16, 3), light_shape=(10, 10), rank=5, shadows=1, seed=4, gamma0=0.5, noise=0.03)
-DEV = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dev.npz"  # as conftest.py
 
 
 @pytest.fixture(scope="module")
@@ -107,11 +106,8 @@ def test_simulated_capture_matches_sampling_the_dataset(T, sim, calibration_file
     assert error <= 1.5 * direct_error, (error, direct_error)
 
 
-@pytest.mark.skipif(not DEV.exists(), reason="dev data set not present")
-def test_simulated_capture_of_the_rendered_dev_scene(tmp_path):
-    from relume.store import load_dataset
-
-    T = np.asarray(load_dataset(DEV).T)
+def test_simulated_capture_of_a_rendered_scene(scene_dataset, tmp_path):
+    T = np.asarray(scene_dataset.T)
     sim = SimulatedCapture(T, seed=1)
     save_calibration(tmp_path / "cal.npz", sim.calibration())
     test_simulated_capture_matches_sampling_the_dataset(T, sim, tmp_path / "cal.npz", tmp_path)
