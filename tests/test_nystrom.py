@@ -1,5 +1,7 @@
 """The engine (issue 2): exact recovery, the kernel, blockwise products, bad inputs."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -109,12 +111,14 @@ def test_auto_gamma_on_power_law_data_is_close_to_the_truth():
     assert 0.2 < model.gamma < 0.32
 
 
-def test_default_truncation_is_as_good_as_a_relative_cutoff_on_rendered_data(dev_dataset):
+def test_default_truncation_is_as_good_as_a_relative_cutoff_on_rendered_data(scene_dataset):
     # Measured (benchmarks/truncation.py, 4 seeds at S = 40, 100, 150): with the kernel the held-out
     # cutoff beats a fixed 1e-2 by 5 % on average; for plain Nyström, whose best fixed cutoff on this
     # scene is 1e-2 itself, it is 2.3 % worse, all of it at S = 40, where the held-out folds (36
-    # samples) favour heavier truncation than the full 40 need. The Nyström bound says so.
-    rig, truth = MatrixRig(dev_dataset.T), dev_dataset.matrix()
+    # samples) favour heavier truncation than the full 40 need. The Nyström bound says so. (Those
+    # figures are of the former development data; on the rendered test scene the held-out cutoff's
+    # mean error is 0.979 of the fixed one's with the kernel and 0.989 for plain Nyström.)
+    rig, truth = MatrixRig(scene_dataset.T), scene_dataset.matrix()
     for gamma, allowance in ((0.4, 1.0), (1.0, 1.03)):
         default, fixed = [], []
         for S in (40, 100, 150):
@@ -125,13 +129,17 @@ def test_default_truncation_is_as_good_as_a_relative_cutoff_on_rendered_data(dev
         assert np.mean(default) <= allowance * np.mean(fixed), (gamma, np.mean(default), np.mean(fixed))
 
 
-def test_tiny_cutoff_blows_up_with_the_kernel_on_noisy_data_but_the_default_does_not(dev_dataset):
-    rig, truth = MatrixRig(dev_dataset.T), dev_dataset.matrix()
+def test_tiny_cutoff_blows_up_with_the_kernel_on_noisy_data_but_the_default_does_not(scene_dataset):
+    rig, truth = MatrixRig(scene_dataset.T), scene_dataset.matrix()
     s = uniform_random_samples(rig, 70, seed=0)
-    tiny = model_relative_error(fit(s, gamma=0.27, truncation=Truncation("relative", 1e-6)), truth)
-    default = model_relative_error(fit(s, gamma=0.27), truth)
-    assert tiny > 1.0  # measured: several hundred per cent
-    assert default < 0.2
+    tiny_model, default_model = fit(s, gamma=0.27, truncation=Truncation("relative", 1e-6)), fit(s, gamma=0.27)
+    # Unbounded, f⁻¹ of the inverted noise is the blow-up itself (measured: several hundred per cent on
+    # the former development data, 1.59 on the rendered test scene) ...
+    assert model_relative_error(replace(tiny_model, margin=np.inf), truth) > 1.0
+    # ... which the reconstruction bound (8 t_max) clips: 35 entries here; the default needs no clipping.
+    tiny, default = model_relative_error(tiny_model, truth), model_relative_error(default_model, truth)
+    assert tiny_model.clipped_entries > 0 and default_model.clipped_entries == 0
+    assert default < 0.2 < tiny  # measured 0.129 and 0.878
 
 
 def test_symmetric_nystrom_on_psd_matrices():
