@@ -32,6 +32,21 @@ from pathlib import Path
 
 import pytest
 
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a longer form of a test that also runs in a cheap form; "
+                                       "collected only with RELUME_SLOW=1 (deselected, not skipped, otherwise)")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Deselect ``@pytest.mark.slow`` tests unless ``RELUME_SLOW`` is set, so ``make test`` skips nothing."""
+    if os.environ.get("RELUME_SLOW"):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker("slow")]
+
+
 #: Parameters of the rendered test dataset (see the module notes for why these).
 SCENE_JOB = dict(scene="interreflection", size=(48, 36), lights=(16, 16), spp=128, seed=0)
 

@@ -73,7 +73,7 @@ def test_scene_rows_by_reciprocity_match_the_ground_truth_as_a_dataset_small(tmp
     assert scene_error <= 1.5 * dataset_error + 0.02, (scene_error, dataset_error)
 
 
-@pytest.mark.skipif(not __import__("os").environ.get("RELUME_SLOW"), reason="the full form of the test above; set RELUME_SLOW=1")
+@pytest.mark.slow  # the full form of the test above: RELUME_SLOW=1 (conftest.py)
 def test_scene_rows_by_reciprocity_match_the_ground_truth_as_a_dataset(tmp_path):
     """The issue's check at 8x8 lights (104 renders): within 1.5x + 0.02 (measured: 0.271 vs 0.197
     at this size, docs/acquisition.md)."""
