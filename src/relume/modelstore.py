@@ -250,27 +250,35 @@ def open_model_store(path):
     return read_model_store(path).group
 
 
-def check_sampled_values(block: np.ndarray, what: str, scale: float, *, offset: int = 0) -> None:
+def check_sampled_values(block: np.ndarray, what: str, scale: float, *, offset: int = 0) -> float:
     """Raise :class:`InputError` unless a block of ``columns`` or ``rows`` is finite, non-negative
-    and at most the model's ``scale`` (the largest sampled value, within :data:`SCALE_TOLERANCE`)."""
-    check_values(block, what, non_negative=True, offset=offset)
-    if block.size:
-        top = float(block.max())
-        require(top <= scale * (1 + SCALE_TOLERANCE),
-                f"{what} must be at most the model's scale {scale:g} (the largest sampled value), found {top:g}")
+    and at most the model's ``scale`` (the largest sampled value, within :data:`SCALE_TOLERANCE`);
+    return the block's largest value (0 when empty)."""
+    _, top = check_values(block, what, non_negative=True, offset=offset)
+    require(top <= scale * (1 + SCALE_TOLERANCE),
+            f"{what} must be at most the model's scale {scale:g} (the largest sampled value), found {top:g}")
+    return top
 
 
 def read_chunked(array, what: str, *, check=None) -> np.ndarray:
     """Read a whole (validated) Zarr array one chunk row at a time, decoding errors as
-    InputError naming the chunk; ``check(block, offset)`` is called on each block."""
+    InputError naming the chunk; ``check(block, offset)`` is called on each block.
+
+    Returns
+    -------
+    out : ndarray
+    checked : list
+        What ``check`` returned for each block.
+    """
     out = np.empty(tuple(array.shape), dtype=np.dtype(array.dtype))
     step = max(1, int((array.shards or array.chunks)[0]))
+    checked = []
     for a in range(0, int(array.shape[0]), step):
         block = read_zarr(array, what, slice(a, a + step))
         if check is not None:
-            check(block, a)
+            checked.append(check(block, a))
         out[a : a + step] = block
-    return out
+    return out, checked
 
 
 def load_model(path) -> Model:
@@ -298,9 +306,10 @@ def load_model(path) -> Model:
                          f"{where}: columns and rows {tuple(big['columns'].shape)}, {tuple(big['rows'].shape)} "
                          "and their kernel-mapped copy")
     scale = float(attrs["scale"])
-    arrays = {name: read_chunked(a, where, check=lambda b, o, name=name: check_sampled_values(b, f"{where}: {name}", scale, offset=o))
-              for name, a in big.items()}
-    top = max(float(a.max()) for a in arrays.values())
+    arrays, top = {}, 0.0
+    for name, a in big.items():
+        arrays[name], tops = read_chunked(a, where, check=lambda b, o, name=name: check_sampled_values(b, f"{where}: {name}", scale, offset=o))
+        top = max([top] + tops)
     require(abs(top - scale) <= SCALE_TOLERANCE * scale,
             f"{where}: scale must be the largest sampled value {top:g}, got {scale:g}")
     return Model(

@@ -111,10 +111,12 @@ def _check_block(block: np.ndarray, name: str, origin: tuple[int, ...]) -> None:
         index = tuple(int(i) + (origin[k] if k < len(origin) else 0) for k, i in enumerate(local))
         return f"{block[tuple(local)]:g} at T{list(index)}"
 
-    finite = np.isfinite(block)
-    if not finite.all():
-        raise InputError(f"{name} must be finite, found {at(~finite)}")
-    if block.size and block.min() < 0:
+    if block.size == 0:
+        return
+    low, high = float(block.min()), float(block.max())  # NaN propagates: no temporaries on the good path
+    if not (np.isfinite(low) and np.isfinite(high)):
+        raise InputError(f"{name} must be finite, found {at(~np.isfinite(block))}")
+    if low < 0:
         raise InputError(f"{name} must be non-negative (linear radiance), found {at(block < 0)}")
 
 

@@ -428,25 +428,32 @@ def _bad_chunk(array, selection) -> str:
     return ""
 
 
-def check_values(block: np.ndarray, what: str, *, non_negative: bool, offset=0) -> None:
+def check_values(block: np.ndarray, what: str, *, non_negative: bool, offset=0) -> tuple[float, float]:
     """Raise :class:`InputError` unless every value of ``block`` is finite (and >= 0 if asked).
 
     ``offset`` is the first row of ``block`` in the whole array, or the array's row of each row
     of ``block`` (an index array), for the message.
+
+    Returns
+    -------
+    (min, max) : (float, float)
+        Of ``block`` ((0, 0) when empty). Two passes without temporaries (NaN propagates through
+        ``min`` and ``max``); the offending element is located only on the error path.
     """
     def index_of(bad) -> tuple:
         row = int(offset[bad[0]]) if isinstance(offset, np.ndarray) else int(bad[0]) + int(offset)
         return (row,) + tuple(int(b) for b in bad[1:])
 
-    finite = np.isfinite(block)
-    if not finite.all():
-        bad = np.argwhere(~finite)[0]
+    if block.size == 0:
+        return 0.0, 0.0
+    low, high = float(block.min()), float(block.max())
+    if not (math.isfinite(low) and math.isfinite(high)):
+        bad = np.argwhere(~np.isfinite(block))[0]
         raise InputError(f"{what} must be finite, found {block[tuple(bad)]} at index {index_of(bad)}")
-    if non_negative and block.size:
-        low = float(block.min())
-        if low < 0:
-            bad = np.argwhere(block < 0)[0]
-            raise InputError(f"{what} must be non-negative (linear radiance), found {low:g} at index {index_of(bad)}")
+    if non_negative and low < 0:
+        bad = np.argwhere(block < 0)[0]
+        raise InputError(f"{what} must be non-negative (linear radiance), found {low:g} at index {index_of(bad)}")
+    return low, high
 
 
 def check_indices(idx: np.ndarray, size: int, what: str) -> np.ndarray:
