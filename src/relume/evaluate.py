@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import require
+from .errors import check_int, check_seed, require
 from .kernel import kernel_map, rank_factor
 from .linalg import DEFAULT_TRUNCATION, Truncation
 from .method import kernel_nystrom, parse_gamma
@@ -29,6 +29,14 @@ from .store import Dataset
 #: Methods a trial can evaluate. ``interpolation`` is the baseline of Figure 11e
 #: (:func:`relume.baselines.interpolate_lights`): it uses the sampled lights' images only.
 METHODS = ("kernel-nystrom", "nystrom", "interpolation")
+
+#: The most sample counts a sweep may hold. Every count is at least one reconstruction, and S is at
+#: most min(pixels, lights) - 1 anyway: 1000 counts is 1000 reconstructions a trial, hours on the
+#: paper's datasets, while ``--sweep 5:1000000000:1`` would otherwise build a list of 10^9 counts
+#: before anything is checked.
+MAX_SWEEP_COUNTS = 1000
+#: The most trials per count (``--trials``): each is a simulated capture and a reconstruction.
+MAX_TRIALS = 1000
 
 #: The adaptive rule's threshold ε on ``e_r / min(r, c)`` (section 4, "experimentally set ... 0.05").
 ADAPTIVE_EPSILON = 0.05
@@ -57,6 +65,9 @@ class Trial:
         ``e_r`` of ``f(A)`` (eq 12); the adaptive rule stops once ``e_r / min(r, c) < ε``.
     images : int
         Images the capture took, r + c.
+    clipped_entries : int
+        Unsampled entries of the reconstruction the bound clipped
+        (:func:`relume.kernel.reconstruction_bound`; 0 for interpolation).
     """
 
     seed: int
@@ -68,6 +79,7 @@ class Trial:
     truncation: str
     rank_factor: float = float("nan")
     images: int = 0
+    clipped_entries: int = 0
 
     def record(self) -> dict:
         return {
@@ -80,6 +92,7 @@ class Trial:
             "truncation": self.truncation,
             "rank_factor": self.rank_factor,
             "images": self.images,
+            "clipped_entries": self.clipped_entries,
         }
 
 
@@ -129,9 +142,10 @@ def run_trial(rig, truth: np.ndarray, samples: int, *, method: str, gamma, seed:
     model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
     seconds = time.perf_counter() - t0
     fA = kernel_map(s.columns[s.row_index], model.gamma, model.scale, dtype=np.float64)
+    error = model_relative_error(model, truth)  # makes every block once: counts what the bound clipped
     return Trial(
         seed=seed,
-        relative_error=model_relative_error(model, truth),
+        relative_error=error,
         gamma=model.gamma,
         rank_fA=rank_at_energy(fA),
         seconds=seconds,
@@ -139,6 +153,7 @@ def run_trial(rig, truth: np.ndarray, samples: int, *, method: str, gamma, seed:
         truncation=model.truncation,
         rank_factor=rank_factor(fA),
         images=images,
+        clipped_entries=model.clipped_entries,
     )
 
 
@@ -158,7 +173,8 @@ def parse_sweep(text: str) -> list[int]:
     Raises
     ------
     InputError
-        Unless START, STOP, STEP are integers with 1 <= START <= STOP and STEP >= 1.
+        Unless START, STOP, STEP are integers with 1 <= START <= STOP and STEP >= 1, giving at most
+        :data:`MAX_SWEEP_COUNTS` counts (checked before the list is made).
     """
     parts = str(text).split(":")
     try:
@@ -170,6 +186,8 @@ def parse_sweep(text: str) -> list[int]:
         values = [values[0], values[0], 1]
     start, stop, step = values
     require(start >= 1 and stop >= start and step >= 1, f"sweep must have 1 <= START <= STOP and STEP >= 1, got {text!r}")
+    count = (stop - start) // step + 1
+    require(count <= MAX_SWEEP_COUNTS, f"sweep must hold at most {MAX_SWEEP_COUNTS} sample counts, got {count} in {text!r}")
     return list(range(start, stop + 1, step))
 
 
@@ -232,8 +250,10 @@ def evaluate_sweep(dataset: Dataset, counts, *, methods=("kernel-nystrom",), gam
     dict
         ``{"dataset", "results": [record, ...]}``, one record per (count, method), counts outer.
     """
-    require(trials >= 1, f"trials must be >= 1, got {trials}")
+    trials = check_int(trials, "trials", 1, MAX_TRIALS)
+    seed = check_seed(seed, "seed", count=trials)
     counts = [int(S) for S in counts]
+    require(len(counts) <= MAX_SWEEP_COUNTS, f"sweep must hold at most {MAX_SWEEP_COUNTS} sample counts, got {len(counts)}")
     require(bool(counts), "sweep must hold at least one sample count")
     limit = sample_limit(dataset)
     require(max(counts) <= limit and min(counts) >= 1,

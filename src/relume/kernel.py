@@ -213,10 +213,11 @@ def kernel_space_bound(bound: float, gamma: float, scale: float, *, dtype=np.flo
     Above the largest finite value of ``dtype`` it is that value (``K`` is then only kept finite:
     ``f^{-1}`` of any finite value is below ``bound``).
     """
-    kb = float(np.exp(float(gamma) * np.log(float(bound) / float(scale))))
+    log_kb = float(gamma) * float(np.log(float(bound) / float(scale)))
     finfo = np.finfo(dtype)
-    if not kb < float(finfo.max):
+    if not log_kb < float(np.log(finfo.max)):
         return dtype(finfo.max)
+    kb = float(np.exp(log_kb))
     k = dtype(kb)
     if float(k) > kb:
         k = np.nextafter(k, dtype(0))

@@ -50,6 +50,17 @@ MAX_UNTILED_LIGHTS = 8192
 #: Rows of a block when lights are tiled: 1024 rows x 1024 lights of float32 is BLOCK_BYTES.
 TILED_BLOCK_ROWS = 1024
 
+#: The largest light power per channel a lighting may ask for (1.0 is unit power). Light vectors are
+#: float32: with every value at most 1e6, a relit pixel ``Σ_j T_ij L_j`` over up to 2^24 lights stays
+#: below float32's 3.4e38 for any entry ``T_ij`` up to 1e25, far above the bound on reconstructed
+#: values (:func:`relume.kernel.reconstruction_bound`); brighter images are what ``--exposure`` is for.
+MAX_LIGHT_POWER = 1e6
+
+#: Stops of ``--exposure`` accepted either way. A gain of 2^64 (1.8e19) is far beyond the dynamic range
+#: of any capture, and keeps ``value · 2^exposure`` finite in float32 (2^128) for every value below
+#: 2^64; ``2^1e308`` is an OverflowError, not an image.
+MAX_EXPOSURE_STOPS = 64.0
+
 #: Bytes of one block of reconstructed rows (``rows x k`` float32 entries of K) made at once.
 #: 4 MiB: 256 rows x 4096 lights, the engine's own block (nystrom.BLOCK_ROWS), which stays in
 #: cache between the product, the inverse kernel map and the light sum.
@@ -92,6 +103,29 @@ class IndexLight:
     color: tuple[float, ...] = (1.0,)
 
 
+def check_exposure(stops, name: str = "--exposure") -> float:
+    """``stops`` as a float, or :class:`InputError` unless it is a finite number in ``[-64, 64]``."""
+    try:
+        e = float(stops)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number of stops in [-{MAX_EXPOSURE_STOPS:g}, {MAX_EXPOSURE_STOPS:g}], got {stops!r}") from None
+    require(np.isfinite(e) and abs(e) <= MAX_EXPOSURE_STOPS,
+            f"{name} must be a number of stops in [-{MAX_EXPOSURE_STOPS:g}, {MAX_EXPOSURE_STOPS:g}] (a gain of 2^stops), got {stops!r}")
+    return e
+
+
+def _check_color(color: tuple[float, ...], what: str, text: str) -> None:
+    require(min(color) >= 0 and max(color) <= MAX_LIGHT_POWER,
+            f"{what} colour must be in [0, {MAX_LIGHT_POWER:g}] (1.0 is unit power; use --exposure for brighter images), got {text!r}")
+
+
+def clipped_line(model) -> str:
+    """The log line saying how many entries the reconstruction bound clipped (``model.info``)."""
+    n = int(model.info.get("clipped_entries", 0))
+    return (f"bound: {n} reconstructed entr{'y' if n == 1 else 'ies'} above {model.margin:g} x the largest sample "
+            f"({model.margin * model.scale:.4g}) clipped")
+
+
 def _parse_numbers(text: str, what: str) -> list[float]:
     try:
         values = [float(v) for v in str(text).split(",")]
@@ -112,7 +146,7 @@ def parse_point_light(text: str) -> PointLight:
     v = _parse_numbers(text, "--light X,Y[,R,G,B]")
     require(len(v) in (2, 5), f"--light must be X,Y or X,Y,R,G,B, got {len(v)} numbers in {text!r}")
     color = tuple(v[2:]) if len(v) == 5 else (1.0,)
-    require(min(color) >= 0, f"--light colour must be non-negative, got {text!r}")
+    _check_color(color, "--light", text)
     return PointLight(v[0], v[1], color)
 
 
@@ -122,7 +156,7 @@ def parse_index_light(text: str) -> IndexLight:
     require(len(v) in (1, 4), f"--light-index must be J or J,R,G,B, got {len(v)} numbers in {text!r}")
     require(float(v[0]).is_integer(), f"--light-index J must be an integer, got {text!r}")
     color = tuple(v[1:]) if len(v) == 4 else (1.0,)
-    require(min(color) >= 0, f"--light-index colour must be non-negative, got {text!r}")
+    _check_color(color, "--light-index", text)
     return IndexLight(int(v[0]), color)
 
 
