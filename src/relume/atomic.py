@@ -802,6 +802,19 @@ def publish(path, kind: str, *, force: bool = False, suffix: str | None = None, 
         release(p)
 
 
+def discard(path) -> None:
+    """Delete an output relume wrote (a finished partial store), crash-safely: renamed to a
+    temporary name first (gone from its path at once), then removed; a kill while removing leaves
+    only a temporary, which :func:`recover` deletes. The caller holds the path's lock."""
+    p = Path(path)
+    if not os.path.lexists(p):
+        return
+    tmp = _tmp_name(p)
+    os.rename(p, tmp)
+    fsync_dir(_parent(p))
+    _remove(tmp)
+
+
 # ---- numbered sequences -------------------------------------------------------------------------
 
 #: A printf frame-number field: ``%d``, ``%4d``, ``%04d``.

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
@@ -226,7 +225,7 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
 
 
 def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob) -> None:
-    from ..atomic import commit
+    from ..atomic import commit, discard
     from ..store import save_dataset
 
     desc = renderer.description()
@@ -238,7 +237,7 @@ def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob
         commit(partial, out, "dataset")  # under render_ground_truth's claim of out (check_output)
     else:
         save_dataset(out, np.asarray(g["T"][...]), light_positions=positions, description=json.dumps(desc))
-        shutil.rmtree(partial, ignore_errors=True)
+        discard(partial)  # under render_ground_truth's claim of the partial store
 
 
 def _light_positions(renderer: SceneRenderer) -> np.ndarray:
