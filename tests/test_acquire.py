@@ -26,7 +26,8 @@ from relume.rigs.registry import open_rig
 from relume.store import save_dataset
 from relume.synthetic import synthetic_transport
 
-JSON_KEYS = {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}
+JSON_KEYS = {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error", "bound",
+             "clipped_entries"}
 
 
 @pytest.fixture(scope="module")

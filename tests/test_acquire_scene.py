@@ -24,7 +24,8 @@ def test_acquire_on_a_scene_with_its_ground_truth(tmp_path):
                               "--gamma", "paper", "-o", str(out), "--json"])
     assert res.exit_code == 0, res.output
     record = json.loads(res.stdout)
-    assert set(record) == {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}
+    assert set(record) == {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error",
+                           "bound", "clipped_entries"}
     assert record["rig"] == SPEC and record["cols"] <= 6 and record["images"] == record["rows"] + record["cols"]
     assert record["stopped"] in ("threshold", "max-samples")
     assert 0 < record["relative_error"] < 1 and out.is_dir()

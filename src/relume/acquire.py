@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 
 from .atomic import marker_array, publish
-from .errors import InputError, require
+from .errors import InputError, check_seed, require
 from .validation import is_int
 from .kernel import kernel_map, sample_scale
 from .method import estimate_gamma, kernel_nystrom, parse_gamma
@@ -711,7 +711,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     rig = opened.rig
     batch = int(opened.settings.get("batch", DEFAULT_BATCH)) if batch is None else int(batch)
     eps = float(opened.settings.get("eps", DEFAULT_EPS)) if eps is None else float(eps)
-    seed = int(opened.settings.get("seed", 0)) if seed is None else int(seed)
+    seed = check_seed(opened.settings.get("seed", 0) if seed is None else seed, "--seed")
     sym = opened.symmetric if symmetric is None else bool(symmetric)
     truth_matrix = None
     if truth is not None:
@@ -756,7 +756,9 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     save_model(out, model, history=history, provenance=provenance, force=force)
     error = None
     if truth_matrix is not None:
-        error = model_relative_error(model, truth_matrix())
+        error = model_relative_error(model, truth_matrix())  # makes every block once
+    else:
+        model.count_clipped()  # one pass over the reconstruction, as the held-out fit's blow-up score makes
     return {"rig": rig_spec, "iterations": history, "stopped": result.stopped, "rows": result.rows,
             "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
-            "relative_error": error}
+            "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries}

@@ -28,6 +28,11 @@ from .render import as_light_batch, block_rows_for, reconstruction_block_rows, f
 #: Seconds to wait for a remote scheduler before giving up with one error line.
 CONNECT_TIMEOUT_S = 5
 
+#: The interface a local cluster's scheduler, workers and dashboard listen on: the loopback only,
+#: so that nothing on the network can submit work to (or read the dashboard of) a local run.
+#: The port is any free one (``:0``), so that two runs (or a test cluster) never clash on 8787.
+LOCAL_HOST = "127.0.0.1"
+
 
 def parse_dask_spec(spec: str) -> tuple[str, int | str]:
     """``"local"``/``"local:N"`` -> ``("local", N)``; ``"tcp://HOST:PORT"`` -> ``("remote", address)``.
@@ -59,9 +64,8 @@ def dask_client(spec: str):
     distributed = attempt_import("distributed")
     kind, arg = parse_dask_spec(spec)
     if kind == "local":
-        # ":0": any free port, so that two runs (or a test cluster) never clash on 8787.
-        cluster = distributed.LocalCluster(n_workers=arg, threads_per_worker=1, dashboard_address=":0",
-                                           processes=True, silence_logs=40)
+        cluster = distributed.LocalCluster(n_workers=arg, threads_per_worker=1, host=LOCAL_HOST,
+                                           dashboard_address=f"{LOCAL_HOST}:0", processes=True, silence_logs=40)
         client = distributed.Client(cluster)
         try:
             yield client
@@ -117,27 +121,52 @@ def _columns_array(source: StoredModel, chunk_rows: list[int]):
     return da.from_array(np.asarray(source.columns), chunks=chunks)
 
 
+def _with_count(values: np.ndarray, clipped: int) -> np.ndarray:
+    """A task's result and the entries its bound clipped, as the ``(1, 1)`` object block of a pair array."""
+    pair = np.empty((1, 1), dtype=object)
+    pair[0, 0] = (values, int(clipped))
+    return pair
+
+
+def _split_pairs(pairs, chunks, dtype):
+    """The values (a dask array with ``chunks``) and the clipped counts (one per block) of a pair array."""
+    values = pairs.map_blocks(lambda b: b[0, 0][0], dtype=dtype, chunks=chunks, meta=np.empty((0,) * len(chunks), dtype))
+    counts = pairs.map_blocks(lambda b: np.array([[b[0, 0][1]]], dtype=np.int64), dtype=np.int64,
+                              chunks=pairs.chunks, meta=np.empty((0, 0), np.int64))
+    return values, counts
+
+
+def _add_clipped(info: dict, counts) -> None:
+    """Add the workers' clipped counts to the driver's ``info`` (as the local paths do)."""
+    info["clipped_entries"] = info.get("clipped_entries", 0) + int(np.sum(np.asarray(counts)))
+
+
 def _relight_chunk(cols, meta, L, block_rows, block_info=None):
     start, stop = block_info[0]["array-location"][0]
     source = _on_worker(meta)
     from .outofcore import window_model
 
     out = np.empty((stop - start, L.shape[0]), dtype=np.float32)
-    relight_rows(window_model(source, start, stop, columns=cols), L, out, offset=start, block_rows=block_rows, workers=1)
-    return out
+    window = window_model(source, start, stop, columns=cols, info={})
+    relight_rows(window, L, out, offset=start, block_rows=block_rows, workers=1)
+    return _with_count(out, window.clipped_entries)
 
 
 def relight_dask_flat(source, L: np.ndarray, client, *, block_rows: int, window_rows: int = WINDOW_ROWS,
                       rows: slice | None = None):
-    """The dask array of relit flat rows ``(m, q)`` (lazy), or its ``rows`` slice; see :func:`relight_dask`."""
+    """The dask arrays of relit flat rows ``(m, q)`` (or their ``rows`` slice) and of each task's
+    clipped entries (``(tasks, 1)``), both lazy; see :func:`relight_dask`."""
     windows = window_bounds(source.m, block_rows, window_rows=window_rows)
     C = _columns_array(source, [b - a for a, b in windows])
     meta, Lf = client.scatter([_shippable(source), L], broadcast=True, hash=False)
-    out = C.map_blocks(_relight_chunk, meta, Lf, block_rows, dtype=np.float32, chunks=(C.chunks[0], (L.shape[0],)))
-    return out if rows is None else out[rows]
+    pairs = C.map_blocks(_relight_chunk, meta, Lf, block_rows, dtype=object, chunks=((1,) * len(windows), (1,)),
+                         meta=np.empty((0, 0), dtype=object))
+    out, counts = _split_pairs(pairs, (C.chunks[0], (L.shape[0],)), np.float32)
+    return (out if rows is None else out[rows]), counts
 
 
-def relight_dask(source, lights, client, *, block_rows: int | None = None, window_rows: int = WINDOW_ROWS) -> np.ndarray:
+def relight_dask(source, lights, client, *, block_rows: int | None = None, window_rows: int = WINDOW_ROWS,
+                 info: dict | None = None) -> np.ndarray:
     """:func:`relume.render.relight` on a Dask cluster: one task per window of rows of C.
 
     Parameters
@@ -146,6 +175,9 @@ def relight_dask(source, lights, client, *, block_rows: int | None = None, windo
         A store is read by the workers themselves (they must see the same path).
     lights : as for :func:`relume.render.relight`
     client : distributed.Client
+    info : dict, keyword-only, optional
+        Where to add the entries the bound clipped (``info["clipped_entries"]``); by default the
+        source's own ``info``.
 
     Returns
     -------
@@ -156,21 +188,26 @@ def relight_dask(source, lights, client, *, block_rows: int | None = None, windo
     L, batch = as_light_batch(lights_to_vector(source, lights), source.n, source.n_channels)
     support = light_support(L)
     block_rows = block_rows or block_rows_for(L.shape[2] if support is None else support.size, source.n_channels)
-    flat = relight_dask_flat(source, L, client, block_rows=block_rows, window_rows=window_rows)
-    return flat_to_images(np.asarray(client.compute(flat).result()), source.image_shape, batch)
+    flat, counts = relight_dask_flat(source, L, client, block_rows=block_rows, window_rows=window_rows)
+    values, clipped = client.compute([flat, counts], sync=True)
+    _add_clipped(source.info if info is None else info, clipped)
+    return flat_to_images(np.asarray(values), source.image_shape, batch)
 
 
 def _reconstruct_chunk(cols, meta, block_rows, block_info=None):
     start, stop = block_info[0]["array-location"][0]
-    return reconstruct_window(_on_worker(meta), start, stop, block_rows=block_rows, workers=1, columns=cols)
+    info: dict = {}
+    values = reconstruct_window(_on_worker(meta), start, stop, block_rows=block_rows, workers=1, columns=cols, info=info)
+    return _with_count(values, info.get("clipped_entries", 0))
 
 
 def reconstruct_dask(source, path, client, *, block_rows: int | None = None, description: str = "",
-                     force: bool = False) -> None:
+                     force: bool = False, info: dict | None = None) -> None:
     """:func:`relume.outofcore.reconstruct_to_zarr` on a Dask cluster: the full ``T`` as a Zarr dataset.
 
     Each task makes whole image rows (one chunk of the output) and writes them itself; the output
-    folder must be visible to the workers at the same path.
+    folder must be visible to the workers at the same path. The entries the bound clipped are
+    added to ``info["clipped_entries"]`` (by default the source's own ``info``).
     """
     da = attempt_import("dask.array")
     source = _as_source(source)
@@ -179,11 +216,14 @@ def reconstruct_dask(source, path, client, *, block_rows: int | None = None, des
     block_rows = block_rows or reconstruction_block_rows(source.n, source.n_channels)
     C = _columns_array(source, [(y1 - y0) * W * Cn for y0, y1 in windows])
     (meta,) = client.scatter([_shippable(source)], broadcast=True, hash=False)
-    flat = C.map_blocks(_reconstruct_chunk, meta, block_rows, dtype=np.float32, chunks=(C.chunks[0], (source.n,)))
+    pairs = C.map_blocks(_reconstruct_chunk, meta, block_rows, dtype=object, chunks=((1,) * len(windows), (1,)),
+                         meta=np.empty((0, 0), dtype=object))
+    flat, counts = _split_pairs(pairs, (C.chunks[0], (source.n,)), np.float32)
     shape = (H, W, Cn) + tuple(source.light_shape)
     blocks = flat.map_blocks(lambda b: b.reshape((-1, W, Cn) + tuple(source.light_shape)), dtype=np.float32,
                              chunks=(tuple(y1 - y0 for y0, y1 in windows),) + tuple((s,) for s in shape[1:]),
                              new_axis=list(range(2, len(shape))))
     with zarr_dataset_output(path, source, rows_per_chunk=windows[0][1] - windows[0][0], description=description,
                              force=force) as T:
-        client.compute(da.store(blocks, T, lock=False, compute=False)).result()
+        _, clipped = client.compute([da.store(blocks, T, lock=False, compute=False), counts], sync=True)
+    _add_clipped(source.info if info is None else info, clipped)

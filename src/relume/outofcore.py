@@ -309,11 +309,14 @@ def reconstruct_to_zarr(source, path, *, block_rows: int | None = None, workers:
 
 
 def reconstruct_window(source: StoredModel, start: int, stop: int, *, block_rows: int, workers: int | None = None,
-                       columns: np.ndarray | None = None) -> np.ndarray:
-    """Reconstructed flat rows ``[start, stop)`` (whole pixels): ``(stop - start, n)`` float32."""
+                       columns: np.ndarray | None = None, info: dict | None = None) -> np.ndarray:
+    """Reconstructed flat rows ``[start, stop)`` (whole pixels): ``(stop - start, n)`` float32.
+
+    The entries the bound clipped are counted in ``info["clipped_entries"]`` (by default the source's).
+    """
     from .render import block_bounds, run_blocks
 
-    model = window_model(source, start, stop, columns=columns)
+    model = window_model(source, start, stop, columns=columns, info=info)
     out = np.empty((stop - start, source.n), dtype=np.float32)
     model.block(0, 0)
 

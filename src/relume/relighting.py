@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import require
-from .render import (index_lights_vector, load_sequence, pattern_vector,
+from .render import (clipped_line, index_lights_vector, load_sequence, pattern_vector,
                      point_lights_vector, relight, transport_product)
 
 #: Models whose columns hold at most this many bytes are loaded whole; larger ones are streamed
@@ -113,7 +113,7 @@ def relight_any(model, L: np.ndarray, *, client=None, path=None, progress: Progr
     if client is not None:
         from .distributed import relight_dask
 
-        return relight_dask(str(path) if path else model, L, client)
+        return relight_dask(str(path) if path else model, L, client, info=model.info)
     if isinstance(model, Model):
         return relight(model, L)
     return relight_stored(model, L, progress=lambda k, n: progress(f"window {k}/{n}"))
@@ -140,6 +140,7 @@ def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, 
     L = lighting_vector(lighting, model.light_shape, model.n_channels)
     with _client(dask) as client:
         image = relight_any(model, L, client=client, path=model_path, progress=progress)
+    progress(clipped_line(model))
     write_image(out, image, exposure=exposure, force=force)
     return image
 
@@ -192,6 +193,7 @@ def render_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, da
             for image in relight_any(model, batch, client=client, path=model_path):
                 writer.write(image)
             progress(f"frame {min(a + FRAME_BATCH, total)}/{total}")
+    progress(clipped_line(model))
     return total
 
 
@@ -332,5 +334,6 @@ def reconstruct(model_path, out, *, dask: str | None = None, progress: Progress 
 
         with dask_client(dask) as client:
             reconstruct_dask(source, out, client, force=force)
-        return
-    reconstruct_to_zarr(source, out, progress=lambda k, n: progress(f"rows {k}/{n}"), force=force)
+    else:
+        reconstruct_to_zarr(source, out, progress=lambda k, n: progress(f"rows {k}/{n}"), force=force)
+    progress(clipped_line(source))
