@@ -458,3 +458,40 @@ def test_every_writer_marks_its_output(work):
     assert kinds == {"a.zarr": "model", "ck.npz": "checkpoint", "r.zarr": "dataset", "a.png": "image", "a.exr": "image",
                      "a.mp4": "video", "n.npz": "dataset", "d.zarr": "dataset"}
     np.testing.assert_array_equal(images.read_png("a.png").shape, IMAGE)  # the marker keeps the PNG readable
+
+
+# ---- a full disk, a failed render ----------------------------------------------------------------------
+
+def test_a_full_disk_is_one_line_and_keeps_the_old_output(work):
+    """A file size limit (RLIMIT_FSIZE, SIGXFSZ ignored) makes every write past it fail with EFBIG,
+    as a full disk fails with ENOSPC: one line, exit 2, the old output whole, no temporary left."""
+    ok(run("reconstruct", "m2.zarr", "-o", "r.zarr"))
+    before = tree(work / "r.zarr")
+    code = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+            "resource.setrlimit(resource.RLIMIT_FSIZE, (200, 200)); sys.argv = ['relume'] + sys.argv[1:]; "
+            "from relume.cli import main; main()")
+    r = subprocess.run([sys.executable, "-c", code, "reconstruct", "m.zarr", "-o", "r.zarr"], capture_output=True, text=True)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "must be writable" in lines[0], r.stderr
+    assert tree(work / "r.zarr") == before and leftovers(work) == []
+
+
+def test_a_render_that_fails_before_its_first_batch_leaves_no_partial_store(work):
+    from relume.scenes.ground_truth import RenderJob, render_ground_truth
+
+    job = RenderJob("shadow", (8, 6), (4, 3), 2, 0)
+
+    def fail_at(after: int):
+        def progress(done, total):
+            if done >= after:
+                raise KeyboardInterrupt
+        return progress
+
+    with pytest.raises(KeyboardInterrupt):
+        render_ground_truth(work / "g.zarr", job, progress=fail_at(0))
+    assert not (work / "g.zarr.partial.zarr").exists() and leftovers(work) == []
+    with pytest.raises(KeyboardInterrupt):
+        render_ground_truth(work / "g.zarr", job, progress=fail_at(4))  # after the first batch: kept, resumable
+    assert atomic.output_kind(work / "g.zarr.partial.zarr") == "partial"
+    report = render_ground_truth(work / "g.zarr", job)
+    assert report.rendered == 8 and not (work / "g.zarr.partial.zarr").exists() and leftovers(work) == []

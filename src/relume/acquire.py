@@ -36,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from .atomic import marker_array, publish
+from .atomic import marker_array, publish, releasing_claims
 from .errors import InputError, check_seed, require
 from .validation import is_int
 from .kernel import kernel_map, sample_scale
@@ -657,6 +657,7 @@ def progress_line(it: Iteration, eps: float) -> str:
             f"e_r/min(r,c)={it.ratio:.4f} (eps {eps:g}) rank f(A)={it.rank_fA} {it.seconds:.2f} s")
 
 
+@releasing_claims
 def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | None = None,
                 max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
                 truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,

@@ -489,6 +489,19 @@ def claims():
             _release_key(key)
 
 
+def releasing_claims(fn):
+    """Decorator: run ``fn`` inside :func:`claims` (a library job that checks its outputs first
+    gives its locks back however it ends)."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with claims():
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
 @contextlib.contextmanager
 def _held(target: Path, what: str):
     """The lock of ``target`` for the duration (kept if this process already held it)."""

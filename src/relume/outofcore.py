@@ -21,6 +21,7 @@ from typing import Callable
 
 import numpy as np
 
+from .atomic import releasing_claims
 from .errors import require
 from .kernel import RECONSTRUCTION_MARGIN
 from .nystrom import Model
@@ -274,6 +275,7 @@ def image_row_windows(image_shape, n: int, *, window_bytes: int = 64 << 20) -> l
     return [(y, min(y + step, H)) for y in range(0, H, step)]
 
 
+@releasing_claims
 def reconstruct_to_zarr(source, path, *, block_rows: int | None = None, workers: int | None = None,
                         progress: Callable[[int, int], None] | None = None, description: str = "",
                         force: bool = False) -> None:

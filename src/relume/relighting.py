@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import require
+from .atomic import releasing_claims
 from .render import (clipped_line, index_lights_vector, load_sequence, pattern_vector,
                      point_lights_vector, relight, transport_product)
 
@@ -121,6 +122,7 @@ def relight_any(model, L: np.ndarray, *, client=None, path=None, progress: Progr
 
 # ---- jobs -----------------------------------------------------------------------------------
 
+@releasing_claims
 def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, dask: str | None = None,
                  stream: bool = False, progress: Progress = _quiet, force: bool = False) -> np.ndarray:
     """Relight a stored model and write one image at ``out`` (``.exr`` linear, ``.png`` tone-mapped).
@@ -165,6 +167,7 @@ def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:
     return out
 
 
+@releasing_claims
 def render_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, dask: str | None = None,
                     stream: bool = False, progress: Progress = _quiet, force: bool = False) -> int:
     """Relight a stored model for every frame of a sequence (JSON) and write an MP4 or numbered images.
@@ -298,6 +301,7 @@ def comparison_figure(comparison: Comparison, out, *, exposure: float | None = N
         plt.close(fig)
 
 
+@releasing_claims
 def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, exposure: float | None = None,
                      force: bool = False) -> Comparison:
     """``relume compare``: relight a stored model and a ground-truth dataset, write the figure."""
@@ -320,6 +324,7 @@ def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, expos
     return comparison
 
 
+@releasing_claims
 def reconstruct(model_path, out, *, dask: str | None = None, progress: Progress = _quiet, force: bool = False) -> None:
     """``relume reconstruct``: the model's whole transport ``T`` as a Zarr dataset at ``out``."""
     from .atomic import check_output

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import require
+from .atomic import releasing_claims
 from .evaluate import ADAPTIVE_EPSILON, adaptive_stop, evaluate_sweep, light_coordinates_of
 from .kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, sample_scale, slope_histogram
 from .linalg import DEFAULT_TRUNCATION, Truncation
@@ -325,6 +326,7 @@ def render_html(result: dict, info: dict, figures: dict[str, bytes]) -> str:
     return f"<!doctype html><html><head><meta charset='utf-8'><title>relume validation</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
 
 
+@releasing_claims
 def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
                  symmetric: bool = False, progress=None, force: bool = False) -> dict:
     """Write ``report.html``, ``results.json`` and each figure as a PNG into the folder ``out_dir``.

@@ -51,7 +51,7 @@ import numpy as np
 
 from ..errors import InputError, require
 from ..validation import check_indices, check_int_list, is_int, is_number, read_json_file, read_npz_member, safe_child
-from ..atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json
+from ..atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json, releasing_claims
 
 SESSION_FORMAT = "relume-capture-session"
 SESSION_VERSION = 1
@@ -572,6 +572,7 @@ def align_rows_to_columns(columns: np.ndarray, rows: np.ndarray, pixels: np.ndar
     return row_scale(s)
 
 
+@releasing_claims
 def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], channels: int = 3,
                  calibration: str | None = None, batch: int = 10, eps: float = 0.05, seed: int = 0,
                  max_samples: int | None = None, projector: tuple[int, int] = DEFAULT_PROJECTOR,
@@ -890,6 +891,7 @@ def status(session: Session) -> dict:
             "next": {"batch": step.batch, "kind": step.kind, "stopped": step.reason or None}}
 
 
+@releasing_claims
 def finish(session: Session, out, *, gamma="auto", force: bool = False) -> dict:
     """Reconstruct from every complete batch and write the model exactly at ``out`` (absent or a
     relume model, unless ``force``; never inside or over the session, checked before the work).
