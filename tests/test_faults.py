@@ -10,8 +10,10 @@ command and is killed at that point, then checks what the grandchild left, as th
 (``atomic.recover``), and restores the snapshot. Events before that fork (the output checks and
 their lock) are killed at one by one in whole runs.
 
-Kill points per command: 20 seeded random events of the writing phase, and every fsync, rename and
-replace that ``relume.atomic`` issues (before it), and every event before the first publication.
+Kill points per command (seeded): 20 random events of the writing phase (all of them when it has
+fewer), at least 8 random times of it (more when it has fewer than 20 events: the writes inside C
+code, OpenEXR, ffmpeg, zarr's codecs, are no events), every fsync, rename and replace that
+``relume.atomic`` issues (killed just before it), and every event before the first publication.
 After each kill: every output holds nothing (only when it held nothing before), the old or the new,
 each whole (loaded and validated; contents equal to a reference run's where deterministic); an old
 output left aside is restored; no temporary survives recovery. Reruns from saved killed states

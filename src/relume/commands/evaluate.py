@@ -32,7 +32,7 @@ def register(app: typer.Typer) -> None:
         One count and one method print the evaluation record; a sweep, several methods or a
         report print {"dataset", "results"} with one record per count and method.
         """
-        from ..atomic import check_output, claims
+        from ..atomic import check_output, claims, recover
         from ..cli import fail, print_json
         from ..evaluate import evaluate_sweep, parse_methods, parse_sweep
         from ..linalg import Truncation
@@ -51,6 +51,7 @@ def register(app: typer.Typer) -> None:
                 rule = Truncation.parse(truncation)
                 if report is not None:
                     check_output(report, "report", inputs=(("DATASET", dataset),), force=force, what="--report", make_parents=True)
+                recover(dataset)  # an old store a killed writer left aside is put back first
                 ds = load_dataset(dataset)
                 result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
                                         symmetric=symmetric, progress=progress)
