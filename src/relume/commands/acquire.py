@@ -40,8 +40,15 @@ def register(app: typer.Typer) -> None:
                                      selection=selection, progress=lambda line: typer.echo(line, err=True), force=force)
         except InputError as exc:
             fail(str(exc))
-        except KeyboardInterrupt:
-            fail("interrupted" + (f"; the loop's samples are in {checkpoint}, run again to resume" if checkpoint else ""))
+        except BaseException as exc:  # Ctrl-C (Dr.Jit may wrap it when the rig renders), or a bug
+            from ..cli import interrupted, is_interrupt
+
+            if is_interrupt(exc):
+                from pathlib import Path
+
+                kept = checkpoint is not None and Path(checkpoint).exists()
+                interrupted(f"the loop's samples are in {checkpoint}, run again to resume" if kept else "")
+            raise
         if as_json:
             print_json(record)
             return

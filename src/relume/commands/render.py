@@ -39,9 +39,11 @@ def register(app: typer.Typer) -> None:
         """Relight a model: point lights, list lights, a pattern, or an animation."""
         from ..atomic import claims
         from ..relighting import render_image, render_sequence
+        from ..render import check_exposure
 
         try:
             with claims():
+                check_exposure(exposure)
                 if sequence:
                     if light or light_index or pattern:
                         raise InputError("--sequence must be used alone, without --light, --light-index or --pattern")
@@ -78,6 +80,10 @@ def register(app: typer.Typer) -> None:
 
         try:
             with claims():
+                if exposure is not None:
+                    from ..render import check_exposure
+
+                    check_exposure(exposure)
                 lighting = _lighting(light, light_index, pattern)
                 if lighting.is_empty():
                     raise InputError("compare needs lighting: --light X,Y, --light-index J or --pattern IMAGE")

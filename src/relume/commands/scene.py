@@ -81,8 +81,16 @@ def register(app: typer.Typer) -> None:
                 report = render_ground_truth(out, job, batch_rows=batch, dask=dask, progress=update, force=force)
         except InputError as exc:
             if stop:
-                stop()
+                stop(keep=False)
             fail(str(exc))
+        except BaseException as exc:  # Ctrl-C (Dr.Jit may wrap it in its own error), or a bug
+            if stop:
+                stop(keep=False)
+            from ..cli import interrupted, is_interrupt
+
+            if is_interrupt(exc):
+                interrupted(f"the finished batches are kept in {out}.partial.zarr: run the same command again to resume")
+            raise
         stop()
         if report.cached:
             typer.echo(f"{out}: already rendered with these parameters ({report.columns} columns)", err=True)

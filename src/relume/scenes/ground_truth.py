@@ -130,7 +130,10 @@ def parse_dask(spec: str):
     if spec == "local" or spec.startswith("local:"):
         n = spec.partition(":")[2] or "2"
         require(n.isdigit() and int(n) >= 1, f"--dask local:N must have an integer N >= 1, got {spec!r}")
-        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=":0")
+        from ..distributed import LOCAL_HOST  # the loopback only: nothing on the network reaches a local run
+
+        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, host=LOCAL_HOST,
+                               dashboard_address=f"{LOCAL_HOST}:0")
         return Client(cluster), cluster
     require(spec.startswith("tcp://") and ":" in spec[6:], f"--dask must be local, local:N or tcp://HOST:PORT, got {spec!r}")
     try:
@@ -263,7 +266,16 @@ def progress_bar(label: str):
             task = bar.add_task(label, total=total)
         bar.update(task, completed=done)
 
-    return update, bar.stop
+    def close(keep: bool = True) -> None:
+        """Stop the bar: nothing if it never started; ``keep=False`` (an error) erases it, so that
+        the error's line is the only one."""
+        if task is None:
+            return
+        if not keep:
+            bar.live.transient = True
+        bar.stop()
+
+    return update, close
 
 
 __all__ = ["RenderJob", "RenderReport", "render_ground_truth", "render_columns", "parse_dask", "progress_bar"]

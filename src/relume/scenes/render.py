@@ -65,6 +65,12 @@ MARBLE_TOP = 0.0
 GLASS_COVERAGE_RAYS = 4
 #: The largest image accepted along each axis.
 MAX_IMAGE_SIDE = 8192
+#: The most samples per pixel accepted (2^20). Mitsuba's ``sample_count`` is a 32-bit integer and
+#: its JIT variants split a render of more than 2^32 samples into passes; at 2^20 spp the Monte
+#: Carlo noise (relative 1/√spp, 1e-3) is already below the 8-bit PNG step and the half-float EXR
+#: precision, while a 64x48 column takes 3·10^9 paths: ``--spp 1e12`` is a typo, refused before
+#: anything is loaded or rendered.
+MAX_SPP = 2**20
 
 
 def pixel_area(fov_x: float, width: int) -> float:
@@ -124,7 +130,8 @@ class SceneRenderer:
         for name, v in (("width", W), ("height", H)):
             require(isinstance(v, (int, np.integer)) and 1 <= v <= MAX_IMAGE_SIDE,
                     f"size {name} must be an integer in [1, {MAX_IMAGE_SIDE}], got {v!r}")
-        require(isinstance(self.spp, (int, np.integer)) and self.spp >= 1, f"spp must be an integer >= 1, got {self.spp!r}")
+        require(isinstance(self.spp, (int, np.integer)) and 1 <= self.spp <= MAX_SPP,
+                f"spp must be an integer in [1, {MAX_SPP}] (2^20), got {self.spp!r}")
         require(isinstance(self.seed, (int, np.integer)) and 0 <= self.seed < 2**31, f"seed must be an integer in [0, 2^31), got {self.seed!r}")
         if self.spec.symmetric:  # laser spots: the pixels' footprints on the slab's top face (y = 0)
             cam = self.spec.camera
