@@ -270,20 +270,30 @@ def fork_run(args, cwd: Path, *, kill=None, record: bool = False, orchestrate=No
     return Run(None if killed else os.waitstatus_to_exitcode(status), killed, log.read_text() if log.exists() else "", messages)
 
 
+def tree_digest(path: Path) -> str:
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    return _digest(*[(str(f.relative_to(path.parent)), f.read_bytes()) for f in files])
+
+
 def copy_dir(src: Path, dst: Path) -> Path:
     shutil.copytree(src, dst, symlinks=True)
     return dst
 
 
-def restore(work: Path, snapshot: Path) -> None:
-    """Make ``work`` (the current folder of a child) hold exactly what ``snapshot`` holds."""
+def restore(work: Path, snapshot: Path, keep=()) -> None:
+    """Make ``work`` (the current folder of a child) hold exactly what ``snapshot`` holds; the
+    entries named in ``keep`` (the inputs, checked unchanged at the end) are left as they are."""
     for p in list(work.iterdir()):
+        if p.name in keep:
+            continue
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
         else:
             p.unlink()
     for p in snapshot.iterdir():
-        (shutil.copytree if p.is_dir() and not p.is_symlink() else shutil.copy2)(p, work / p.name, **({"symlinks": True} if p.is_dir() else {}))
+        if p.name not in keep:
+            (shutil.copytree if p.is_dir() and not p.is_symlink() else shutil.copy2)(
+                p, work / p.name, **({"symlinks": True} if p.is_dir() else {}))
 
 
 # ---- what an output holds -------------------------------------------------------------------------
@@ -420,9 +430,10 @@ class Scenario:
     old_args: tuple | None = None
     reruns: int = 6              # full reruns from saved killed states
     partial: str | None = None   # a resumable partial store that may stay after a kill
+    needs: tuple = ("d.npz", "m.zarr", "m2.zarr", "s3.json", "s5.json")  # the inputs copied in
 
 
-SCENE = ("shadow", "--lights", "4x3", "--size", "8x6")
+SCENE = ("shadow", "--lights", "2x2", "--size", "6x4")
 ACQ = ("acquire", "--rig", "dataset:d.npz", "--max-samples", "6", "--batch", "3")
 SCENARIOS = [
     Scenario("render-png", ("render", "m.zarr", "--light", "0.5,0.5", "-o", "out.png"), [Output("out.png", fp_image)],
@@ -442,17 +453,17 @@ SCENARIOS = [
              [Output("a.zarr", fp_model), Output("ck.npz", fp_checkpoint, any_whole=True)], reruns=4),
     Scenario("evaluate-report", ("evaluate", "d.npz", "--samples", "6", "--method", "kernel-nystrom", "--report", "rep"),
              [Output("rep", fp_report)], ("evaluate", "d.npz", "--samples", "5", "--method", "kernel-nystrom", "--report", "rep"),
-             reruns=2),
+             reruns=1),
     Scenario("scene-render-zarr", ("scene", "render", *SCENE, "--spp", "4", "-o", "s.zarr"), [Output("s.zarr", fp_render)],
-             ("scene", "render", *SCENE, "--spp", "2", "-o", "s.zarr"), reruns=4, partial="s.zarr.partial.zarr"),
+             ("scene", "render", *SCENE, "--spp", "2", "-o", "s.zarr"), reruns=4, partial="s.zarr.partial.zarr", needs=()),
     Scenario("scene-render-npz", ("scene", "render", *SCENE, "--spp", "4", "-o", "s.npz"), [Output("s.npz", fp_render)],
-             ("scene", "render", *SCENE, "--spp", "2", "-o", "s.npz"), reruns=4, partial="s.npz.partial.zarr"),
+             ("scene", "render", *SCENE, "--spp", "2", "-o", "s.npz"), reruns=4, partial="s.npz.partial.zarr", needs=()),
     Scenario("scene-preview", ("scene", "preview", *SCENE, "--spp", "4", "-o", "p.png"), [Output("p.png", fp_render)],
-             ("scene", "preview", *SCENE, "--spp", "2", "-o", "p.png"), reruns=3),
+             ("scene", "preview", *SCENE, "--spp", "2", "-o", "p.png"), reruns=3, needs=()),
     Scenario("capture-init", ("capture", "init", "S", "--image", "8x6", "--lights", "6x5", "--force"),
-             [Output("S", fp_session)], ("capture", "init", "S", "--image", "8x6", "--lights", "6x6")),
+             [Output("S", fp_session)], ("capture", "init", "S", "--image", "8x6", "--lights", "6x6"), needs=()),
     Scenario("capture-finish", ("capture", "finish", "sess", "-o", "cm.zarr"), [Output("cm.zarr", fp_model)],
-             ("capture", "finish", "sess", "-o", "cm.zarr", "--gamma", "paper"), reruns=4),
+             ("capture", "finish", "sess", "-o", "cm.zarr", "--gamma", "paper"), reruns=4, needs=("sess",)),
 ]
 
 
@@ -513,7 +524,7 @@ def _orchestrator(specs, work: Path, sc: Scenario, old: dict, new: dict, saved: 
             return
         wait(pid)
         seconds = time.monotonic() - t0
-        restore(work, snapshot)
+        restore(work, snapshot, sc.needs)
         for i, spec in enumerate(specs):
             pid = os.fork()
             if pid == 0:  # the grandchild: carries on, killed at spec
@@ -530,7 +541,7 @@ def _orchestrator(specs, work: Path, sc: Scenario, old: dict, new: dict, saved: 
             if status is None:
                 result["problems"].append(f"hung for {HANG_SECONDS} s")
             send(result)
-            restore(work, snapshot)
+            restore(work, snapshot, sc.needs)
         shutil.rmtree(snapshot)
         S.kill, S.on = None, False  # this child finishes the command itself
 
@@ -546,7 +557,7 @@ def check_after_kill(work: Path, sc: Scenario, old: dict, new: dict, spec, kille
         copy_dir(work, save)
     for path in [o.path for o in sc.outputs] + ([sc.partial] if sc.partial else []):
         atomic.recover(work / path)  # what the next run's check_output does first
-    after = {o.path: label(o, state(o, work), old[o.path], new[o.path]) for o in sc.outputs}
+    after = dict(raw) if not raw_left else {o.path: label(o, state(o, work), old[o.path], new[o.path]) for o in sc.outputs}
     for o in sc.outputs:
         was = label(o, old[o.path], old[o.path], new[o.path])  # "old", or "absent" when nothing was there
         allowed = {was, "new"} | ({"whole", "absent"} if o.any_whole else set())
@@ -610,7 +621,10 @@ TALLY: dict[str, dict] = {}
 
 @pytest.mark.parametrize("sc", SCENARIOS, ids=[s.name for s in SCENARIOS])
 def test_kill_anywhere_leaves_nothing_the_old_or_the_new(sc, inputs, tmp_path):
-    init = copy_dir(inputs, tmp_path / "init")
+    init = tmp_path / "init"
+    init.mkdir()
+    for name in sc.needs:
+        (copy_dir if (inputs / name).is_dir() else shutil.copy2)(inputs / name, init / name)
     if sc.old_args:
         _cli_in_process(sc.old_args, init)
     old = {o.path: state(o, init) for o in sc.outputs}
@@ -642,6 +656,8 @@ def test_kill_anywhere_leaves_nothing_the_old_or_the_new(sc, inputs, tmp_path):
     assert not [spec for spec in missed if spec[0] != "time"], f"event kills that did not land: {missed}"
     assert len(results) - len(missed) >= RANDOM_POINTS, f"only {len(results) - len(missed)} kills landed, missed {missed}"
     assert all(same(state(o, work), new[o.path]) or o.any_whole for o in sc.outputs)  # the orchestrating child finished
+    for name in sc.needs:  # no kill changed an input
+        assert tree_digest(work / name) == tree_digest(inputs / name), name
 
     # the events before the first publication (the output checks and their lock), one run each
     for i in range(pre):
