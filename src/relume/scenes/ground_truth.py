@@ -21,6 +21,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError, require
+from ..atomic import releasing_claims
 from ..validation import ZARR_WRITE_CONFIG
 from .render import SceneRenderer
 
@@ -142,6 +143,7 @@ def parse_dask(spec: str):
         raise InputError(f"--dask scheduler {spec!r} must be reachable, could not connect ({exc})") from None
 
 
+@releasing_claims
 def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: int = 1, dask: str | None = None,
                         progress: Callable[[int, int], None] | None = None, force: bool = False) -> RenderReport:
     """Render every column of ``job`` into the dataset ``out`` (``.zarr`` store or ``.npz``).
@@ -188,8 +190,6 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
     batches = [todo[i : i + batch_rows] for i in range(0, len(todo), batch_rows)]
     count = int(done.sum()) * Lx
     rendered = 0
-    if progress is not None:
-        progress(count, n)
 
     def write(rows, cols):
         nonlocal count, rendered
@@ -205,6 +205,24 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
     def lights_of(rows):
         return [ly * Lx + lx for ly in rows for lx in range(Lx)]
 
+    try:
+        if progress is not None:
+            progress(count, n)
+        _render_batches(job, renderer, batches, write, lights_of, dask)
+    except BaseException:
+        if not done.any() and rendered == 0:  # nothing to resume from: no partial store left behind
+            from ..atomic import discard
+
+            discard(partial)
+        raise
+    _finish(g, partial, out, renderer, job)
+    release(partial)
+    release(out)
+    return RenderReport(str(out), n, rendered, False)
+
+
+def _render_batches(job: RenderJob, renderer: SceneRenderer, batches, write, lights_of, dask: str | None) -> None:
+    """Render every batch (rows of the light grid) and ``write`` it, locally or on dask.distributed."""
     if dask:
         client, cluster = parse_dask(dask)
         try:
@@ -220,11 +238,6 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
     else:
         for rows in batches:
             write(rows, np.stack([renderer.column(j) for j in lights_of(rows)]))
-
-    _finish(g, partial, out, renderer, job)
-    release(partial)
-    release(out)
-    return RenderReport(str(out), n, rendered, False)
 
 
 def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob) -> None:
