@@ -14,7 +14,6 @@ makes per model (``c x n``), and one block of ``K`` per thread; never ``m x c`` 
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
