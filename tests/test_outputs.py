@@ -377,6 +377,17 @@ def test_an_old_output_left_aside_by_a_kill_is_restored_by_the_next_load_or_writ
     np.testing.assert_array_equal(load_dataset("r.zarr").matrix(), load_model("m2.zarr").matrix())
 
 
+
+def test_a_plain_load_restores_an_output_a_kill_left_aside(work):
+    pid = dead_pid()
+    ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
+    want = load_dataset(work / "r.zarr").matrix()
+    for name in ("m.zarr", "r.zarr"):  # killed between the two renames: nothing at the path
+        os.rename(work / name, work / f".{name}.relume-old.{pid}")
+    assert load_model(work / "m.zarr").lights.size > 0
+    np.testing.assert_array_equal(load_dataset(work / "r.zarr").matrix(), want)
+    assert leftovers(work) == []
+
 # ---- numbered sequences -------------------------------------------------------------------------------
 
 def keyframes(path: Path, frames: int, x: float = 0.2) -> Path:

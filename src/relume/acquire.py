@@ -36,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from .atomic import marker_array, publish, releasing_claims
+from .atomic import marker_array, publish, recover_before_read, releasing_claims
 from .errors import InputError, check_seed, require
 from .validation import is_int
 from .kernel import kernel_map, sample_scale
@@ -560,6 +560,7 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     from .validation import check_int_list, parse_json, read_npz_member
 
     where = f"checkpoint {str(path)!r}"
+    recover_before_read(path)
     require(Path(path).is_file(), f"{where} must be a file written by relume acquire --checkpoint")
     try:
         with np.load(path, allow_pickle=False) as z:

@@ -536,6 +536,16 @@ def recover(path) -> None:
         return
 
 
+def recover_before_read(path) -> None:
+    """:func:`recover` for a loader: put back an output that a killed writer left aside, so a read
+    finds the old (or the new) whole; a folder the reader may not write to is left as it is.
+    """
+    try:
+        recover(path)
+    except OSError:  # read-only folder or medium: nothing can be restored, the loader reports what it finds
+        return
+
+
 def _recover_locked(p: Path, left) -> None:
     by = {}
     for entry, what, pid in left:

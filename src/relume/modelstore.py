@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import recover_before_read
 from .errors import InputError, require
 from .kernel import GAMMA_BOUNDS
 from .nystrom import Model
@@ -203,6 +204,7 @@ def read_model_store(path) -> StoreContents:
     """
     p = Path(path)
     where = f"model {str(path)!r}"
+    recover_before_read(p)
     require(p.exists(), f"{where} must exist, no such file or folder")
     group = open_zarr_group(p, f"{where} (a relume model)")
     attrs = check_model_attributes(dict(group.attrs), where)

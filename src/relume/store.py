@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import recover_before_read
 from .errors import InputError, require
 from .validation import (array_nbytes, check_chunks_complete, chunk_grid, check_fits_in_memory, check_values, max_chunk_bytes,
                          npz_member_header, open_zarr_group, read_npz_member, read_zarr, zarr_array, ZARR_WRITE_CONFIG)
@@ -159,6 +160,7 @@ def load_dataset(path: str | os.PathLike, *, validate: bool = True) -> Dataset:
         If the file is missing, not a dataset, damaged, or holds invalid values.
     """
     p = Path(path)
+    recover_before_read(p)
     require(p.exists(), f"dataset {str(path)!r} must exist, no such file or folder")
     where = f"dataset {str(path)!r}"
     ds = _load_zarr(p) if _is_zarr_path(p) else _load_npz(p)

@@ -51,7 +51,7 @@ import numpy as np
 
 from ..errors import InputError, require
 from ..validation import check_indices, check_int_list, is_int, is_number, read_json_file, read_npz_member, safe_child
-from ..atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json, releasing_claims
+from ..atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json, recover_before_read, releasing_claims
 
 SESSION_FORMAT = "relume-capture-session"
 SESSION_VERSION = 1
@@ -384,6 +384,7 @@ class Session:
 
     def __init__(self, path):
         self.path = Path(path)
+        recover_before_read(self.path)
         cfg_path = self.path / "session.json"
         require(cfg_path.is_file(), f"session {str(path)!r} must be a capture session folder (no session.json; run relume capture init)")
         cfg = check_session_config(read_json_file(cfg_path, f"session file {str(cfg_path)!r}"), str(cfg_path))
