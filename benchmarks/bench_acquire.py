@@ -11,7 +11,7 @@ paper's γ (eq 12-14) and with the held-out γ ("auto") at the stopping point; e
 against the full matrix. Prints one JSON object per dataset on stdout and a table on stderr.
 
 ``--capture DATASET...`` runs a capture session on a simulated physical rig over each dataset
-(:mod:`relume.rigs.capture_sim`) and compares its eq 15 error with acquiring the dataset directly
+(:mod:`relume.capture.rigs.simulator`) and compares its eq 15 error with acquiring the dataset directly
 with the same counts.
 
 ``--kmeans`` (alone: only this) times the pixel selection on a million pixels (10 and 150 sampled lights, 3 channels),
@@ -29,13 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
-from relume.acquire import acquire
-from relume.method import kernel_nystrom
-from relume.metrics import model_relative_error
-from relume.rigs import MatrixRig
-from relume.rigs.registry import dataset_is_symmetric, _description
-from relume.store import load_dataset
-from relume.synthetic import synthetic_transport
+from relume.capture.loop import acquire
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error
+from relume.capture.rigs import MatrixRig
+from relume.capture.rigs.registry import dataset_is_symmetric, _description
+from relume.io.datasets import load_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 DEV = "/work/shared/data/dev.npz"
 
@@ -77,7 +77,7 @@ def study(name, T, symmetric, *, max_samples, seed=0):
 
 def subset(samples, r, c):
     """The first r pixels and c lights of a loop's samples (the loop appends batch after batch)."""
-    from relume.samples import Samples
+    from relume.core.samples import Samples
 
     C = samples.n_channels
     if samples.symmetric:
@@ -88,7 +88,7 @@ def subset(samples, r, c):
 
 
 def bench_kmeans():
-    from relume.sampling import kmeans_pixels
+    from relume.capture.sampling import kmeans_pixels
 
     rng = np.random.default_rng(0)
     out = []
@@ -111,10 +111,10 @@ def simulated_capture(path, *, seed=0):
     """A capture session on a simulated physical rig over a dataset, against acquiring the dataset."""
     import tempfile
 
-    from relume.metrics import model_relative_error
-    from relume.modelstore import load_model
-    from relume.rigs.capture import finish, ingest, init_session, plan, save_calibration
-    from relume.rigs.capture_sim import SimulatedCapture
+    from relume.core.metrics import model_relative_error
+    from relume.io.models import load_model
+    from relume.capture.rigs.session import finish, ingest, init_session, plan, save_calibration
+    from relume.capture.rigs.simulator import SimulatedCapture
 
     T = np.asarray(load_dataset(path).T)
     H, W, C, Ly, Lx = T.shape

@@ -5,7 +5,7 @@
     .venv/bin/python benchmarks/bench_bound.py error DATASET... [--samples 20,40] [--seeds 3]
         [--truncation holdout:10,relative:1e-6] [--margins inf,2,4,8] [--gamma auto]
 
-``ratio``: for uniformly random samples (:func:`relume.sampling.uniform_random_samples`), the
+``ratio``: for uniformly random samples (:func:`relume.capture.sampling.uniform_random_samples`), the
 largest entry of the whole matrix over ``t_max``, the largest measured entry of C and R: how far
 above every sample the truth can lie, so how much room the bound must leave.
 
@@ -29,9 +29,9 @@ import numpy as np
 
 
 def ratios(path: str, counts: list[int], seeds: int) -> dict:
-    from relume.rigs import MatrixRig
-    from relume.sampling import uniform_random_samples
-    from relume.store import load_dataset
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import uniform_random_samples
+    from relume.io.datasets import load_dataset
 
     ds = load_dataset(path)
     rig, T = MatrixRig(ds.T), ds.matrix()
@@ -49,12 +49,12 @@ def ratios(path: str, counts: list[int], seeds: int) -> dict:
 
 
 def errors(path: str, counts: list[int], seeds: int, truncations: list[str], margins: list[float], gamma="auto") -> list[dict]:
-    from relume.linalg import Truncation
-    from relume.method import kernel_nystrom
-    from relume.metrics import model_relative_error
-    from relume.rigs import MatrixRig
-    from relume.sampling import uniform_random_samples
-    from relume.store import load_dataset
+    from relume.core.linalg import Truncation
+    from relume.core.method import kernel_nystrom
+    from relume.core.metrics import model_relative_error
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import uniform_random_samples
+    from relume.io.datasets import load_dataset
 
     ds = load_dataset(path)
     rig, T = MatrixRig(ds.T), ds.matrix()

@@ -3,7 +3,7 @@
 For each dataset, count and seed: kernel Nyström (``--gamma auto``) and plain Nyström on uniform
 random samples, fitted with the library's estimator. At the γ and cutoff each chose, the two held-out
 sides (10 and 5 folds) are scored again with cell weights flattened to λ = 0 (unweighted), 1/2 (the
-default, :data:`relume.holdout.CELL_WEIGHT_POWER`) and 1, and combined as the library does (root mean
+default, :data:`relume.core.holdout.CELL_WEIGHT_POWER`) and 1, and combined as the library does (root mean
 square), by their mean, geometric mean, or one side alone; each is extrapolated and combined with the
 blow-up term like ``estimated_error``. Prints, per variant, the range of estimate / true error, the
 share of trials inside [2/3, 1.5] and the standard deviation of the log ratio.
@@ -18,12 +18,12 @@ import argparse
 
 import numpy as np
 
-from relume import holdout as H
-from relume.method import kernel_nystrom
-from relume.metrics import model_relative_error
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.store import load_dataset
+from relume.core import holdout as H
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.io.datasets import load_dataset
 
 POWERS = (0.0, 0.5, 1.0)
 COMBINATIONS = {

@@ -16,13 +16,13 @@ import argparse
 
 import numpy as np
 
-from relume import holdout as H
-from relume.method import kernel_nystrom
-from relume.metrics import model_relative_error
-from relume.rigs import MatrixRig
-from relume.samples import Samples
-from relume.sampling import uniform_random_samples
-from relume.store import load_dataset
+from relume.core import holdout as H
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error
+from relume.capture.rigs import MatrixRig
+from relume.core.samples import Samples
+from relume.capture.sampling import uniform_random_samples
+from relume.io.datasets import load_dataset
 
 #: The interval's nominal coverage: the 5th to the 95th percentile of the bootstrap.
 ESTIMATE_INTERVAL_LEVEL = 0.9
@@ -38,13 +38,13 @@ def bootstrap_interval(units, *, level: float = ESTIMATE_INTERVAL_LEVEL, draws: 
     Parameters
     ----------
     units : tuple of ndarray of shape (u, 2)
-        Per side, each held-out unit's (squared error, squared truth) (:attr:`relume.holdout.HoldoutScore.units`).
+        Per side, each held-out unit's (squared error, squared truth) (:attr:`relume.core.holdout.HoldoutScore.units`).
         A unit held out in several folds appears once per fold.
 
     Returns
     -------
     (low, high) : float
-        The ``(1 - level) / 2`` and ``(1 + level) / 2`` quantiles of :attr:`relume.holdout.HoldoutScore.holdout_error`
+        The ``(1 - level) / 2`` and ``(1 + level) / 2`` quantiles of :attr:`relume.core.holdout.HoldoutScore.holdout_error`
         (root mean square of the sides' relative errors) when each side's units are drawn again
         with replacement, the sides independently.
 

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from relume import holdout as H
-from relume.store import load_dataset
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.method import kernel_nystrom
-from relume.metrics import model_relative_error
+from relume.core import holdout as H
+from relume.io.datasets import load_dataset
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error
 
 
 def per_fold(s, gamma, cutoff, seed, folds=10):

@@ -14,10 +14,10 @@ the time auto takes.
 blow-up bound and largest reconstructed value over the largest sample.
 
 ``--timing REV`` times ``estimate_gamma_holdout`` against the one in git revision REV (loaded from
-``git show REV:src/relume/holdout.py`` into the same process, same samples, runs interleaved, best
+``git show REV:src/relume/core/holdout.py`` into the same process, same samples, runs interleaved, best
 of three) and prints the ratio, the γ scorings each made and the error each reached.
 
-``synthetic`` is ``relume.synthetic.synthetic_transport`` at 36x48 px, 16x16 lights, rank 12, six
+``synthetic`` is ``relume.evaluation.synthetic.synthetic_transport`` at 36x48 px, 16x16 lights, rank 12, six
 shadows and 2 % noise (seed 3).
 """
 
@@ -32,9 +32,9 @@ import types
 
 import numpy as np
 
-from relume.evaluate import evaluate_sweep, parse_sweep
-from relume.store import Dataset, load_dataset
-from relume.synthetic import synthetic_transport
+from relume.evaluation.trials import evaluate_sweep, parse_sweep
+from relume.io.datasets import Dataset, load_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 ESTIMATE_BOUNDS = (2.0 / 3.0, 1.5)
 AUTO_OVER_NYSTROM = 1.02
@@ -46,8 +46,8 @@ def synthetic_dataset() -> Dataset:
 
 
 def holdout_module_at(rev: str):
-    """``relume.holdout`` as it was at git revision ``rev`` (relative imports resolve in today's package)."""
-    src = subprocess.check_output(["git", "show", f"{rev}:src/relume/holdout.py"], text=True)
+    """``relume.core.holdout`` as it was at git revision ``rev`` (relative imports resolve in today's package)."""
+    src = subprocess.check_output(["git", "show", f"{rev}:src/relume/core/holdout.py"], text=True)
     mod = types.ModuleType(f"relume._holdout_{rev}")
     mod.__package__ = "relume"
     sys.modules[mod.__name__] = mod  # dataclasses look their module up
@@ -56,12 +56,12 @@ def holdout_module_at(rev: str):
 
 
 def diagnose(ds, spec: str) -> None:
-    from relume import holdout as H
-    from relume.linalg import Truncation
-    from relume.metrics import model_relative_error
-    from relume.nystrom import fit
-    from relume.rigs import MatrixRig
-    from relume.sampling import uniform_random_samples
+    from relume.core import holdout as H
+    from relume.core.linalg import Truncation
+    from relume.core.metrics import model_relative_error
+    from relume.core.nystrom import fit
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import uniform_random_samples
 
     S, seed, gamma = spec.split(":")
     S, seed, gamma = int(S), int(seed), float(gamma)
@@ -81,12 +81,12 @@ def diagnose(ds, spec: str) -> None:
 
 
 def timing(ds, rev: str, S: int, seeds=(0, 1)) -> None:
-    from relume import holdout
-    from relume.linalg import Truncation
-    from relume.metrics import model_relative_error
-    from relume.nystrom import fit
-    from relume.rigs import MatrixRig
-    from relume.sampling import uniform_random_samples
+    from relume.core import holdout
+    from relume.core.linalg import Truncation
+    from relume.core.metrics import model_relative_error
+    from relume.core.nystrom import fit
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import uniform_random_samples
 
     old = holdout_module_at(rev)
     rig, truth = MatrixRig(ds.T), ds.matrix()

@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-from relume.method import kernel_nystrom
-from relume.rigs import MatrixRig
-from relume.rigs.mitsuba import MitsubaRig
-from relume.sampling import uniform_random_samples
+from relume.core.method import kernel_nystrom
+from relume.capture.rigs import MatrixRig
+from relume.capture.rigs.mitsuba import MitsubaRig
+from relume.capture.sampling import uniform_random_samples
 from relume.scenes import parse_grid
 
 

@@ -18,7 +18,7 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from relume.kernel import power_inplace
+from relume.core.kernel import power_inplace
 
 
 def ns_per_entry(f, size: int, repeat: int) -> float:

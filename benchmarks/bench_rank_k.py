@@ -14,10 +14,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from relume.method import kernel_nystrom
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.store import load_dataset
+from relume.core.method import kernel_nystrom
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.io.datasets import load_dataset
 
 
 def main() -> None:

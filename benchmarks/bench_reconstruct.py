@@ -20,9 +20,9 @@ import tracemalloc
 
 import numpy as np
 
-from relume.linalg import Truncation
-from relume.nystrom import fit
-from relume.samples import Samples
+from relume.core.linalg import Truncation
+from relume.core.nystrom import fit
+from relume.core.samples import Samples
 
 
 def best_time(fn, repeat: int) -> float:

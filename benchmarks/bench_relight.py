@@ -9,7 +9,7 @@ peak memory against the factors, the interactive point light, and the paper's sc
     .venv/bin/python benchmarks/bench_relight.py interp [--dataset /work/shared/data/dev.npz]
 
 Each part prints one JSON record on stdout (progress on stderr). Models come from
-:func:`relume.synthetic_models.lowrank_samples` (factors only, T is never formed).
+:func:`relume.evaluation.synthetic_models.lowrank_samples` (factors only, T is never formed).
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ def best_of(fn, repeat: int) -> tuple[float, list[float]]:
 
 
 def make_model(image_shape, light_shape, *, samples: int, gamma: float, rank: int = 16, seed: int = 0):
-    from relume.linalg import Truncation
-    from relume.nystrom import fit
-    from relume.synthetic_models import lowrank_samples
+    from relume.core.linalg import Truncation
+    from relume.core.nystrom import fit
+    from relume.evaluation.synthetic_models import lowrank_samples
 
     s = lowrank_samples(image_shape=image_shape, light_shape=light_shape, pixels=samples, lights=samples, rank=rank,
                         gamma0=gamma, seed=seed)
@@ -53,7 +53,7 @@ def make_model(image_shape, light_shape, *, samples: int, gamma: float, rank: in
 
 def bench_patterns(args) -> dict:
     """q patterns at m = 256·192·3, n = 64·64, 150 + 150 samples, against the two plain products."""
-    from relume import render
+    from relume.lighting import products as render
 
     image, lights = (192, 256, 3), (64, 64)
     model = make_model(image, lights, samples=150, gamma=args.gamma, rank=args.rank)
@@ -113,8 +113,8 @@ def bench_profile(args) -> dict:
     """Where a pattern relight spends its time: the pieces of Model.block, single-threaded, summed over all blocks."""
     from threadpoolctl import threadpool_limits
 
-    from relume import render
-    from relume.kernel import inverse_kernel_map
+    from relume.lighting import products as render
+    from relume.core.kernel import inverse_kernel_map
 
     model = make_model((192, 256, 3), (64, 64), samples=150, gamma=args.gamma)
     Lw = np.ascontiguousarray(np.random.default_rng(1).random((model.n, args.q)).astype(np.float32))
@@ -140,7 +140,7 @@ def bench_profile(args) -> dict:
 
 def bench_point(args) -> dict:
     """One point light (four reconstructed columns, bilinear) at 512x384 RGB."""
-    from relume import render
+    from relume.lighting import products as render
 
     model = make_model((384, 512, 3), (64, 64), samples=150, gamma=args.gamma)
     light = render.PointLight(0.431, 0.617)
@@ -166,8 +166,8 @@ def bench_interp(args) -> dict:
     light at (2i+1, 2j+1) is rendered exactly midway between four of them, where bilinear
     interpolation weighs each by 1/4; the light at (2i, 2j+1) midway between two (1/2 each).
     """
-    from relume.metrics import ratio_error
-    from relume.store import load_dataset
+    from relume.core.metrics import ratio_error
+    from relume.io.datasets import load_dataset
 
     T = np.asarray(load_dataset(args.dataset).T, dtype=np.float64)  # (H, W, C, Ly, Lx)
     Ly, Lx = T.shape[3:]
@@ -200,10 +200,10 @@ def write_paper_store(path: Path, *, gamma: float, samples: int = 150, rank: int
     """A model store at 1752x1168 px and 1024x768 lights, written chunk by chunk (C is 3.7 GB)."""
     import zarr
 
-    from relume.kernel import kernel_map, sample_scale
-    from relume.linalg import Truncation, truncated_pinv
-    from relume.modelstore import MODEL_CHUNK_ROWS, MODEL_FORMAT, MODEL_FORMAT_VERSION, open_model_store
-    from relume.synthetic_models import lowrank_samples
+    from relume.core.kernel import kernel_map, sample_scale
+    from relume.core.linalg import Truncation, truncated_pinv
+    from relume.io.models import MODEL_CHUNK_ROWS, MODEL_FORMAT, MODEL_FORMAT_VERSION, open_model_store
+    from relume.evaluation.synthetic_models import lowrank_samples
 
     H, W, C = PAPER_IMAGE
     m, n = H * W * C, int(np.prod(PAPER_LIGHTS))
@@ -227,7 +227,7 @@ def write_paper_store(path: Path, *, gamma: float, samples: int = 150, rank: int
     group.attrs.update({"format": MODEL_FORMAT, "version": MODEL_FORMAT_VERSION, "gamma": gamma, "scale": scale,
                         "image_shape": list(PAPER_IMAGE), "light_shape": list(PAPER_LIGHTS), "symmetric": False,
                         "rank": int(rank_kept), "truncation": "relative:1e-05", "history": [],
-                        "provenance": {"synthetic": "relume.synthetic_models.lowrank_samples", "rank": rank, "seed": seed},
+                        "provenance": {"synthetic": "relume.evaluation.synthetic_models.lowrank_samples", "rank": rank, "seed": seed},
                         "estimated_error": None})
     os.replace(tmp, path)
     open_model_store(path)
@@ -236,7 +236,7 @@ def write_paper_store(path: Path, *, gamma: float, samples: int = 150, rank: int
 
 def _timed_chunk(cols, meta, L, block_rows, block_info=None):
     """Run the library's window task and return ``[[wall_s, cpu_s]]`` for it."""
-    from relume.distributed import _relight_chunk
+    from relume.lighting.distributed import _relight_chunk
 
     t, c = time.perf_counter(), time.process_time()
     rows = _relight_chunk(cols, meta, L, block_rows, block_info=block_info)
@@ -272,9 +272,9 @@ def bench_paper(args) -> dict:
     """Time a fixed slice of row windows of one full-resolution pattern on a LocalCluster; extrapolate."""
     import distributed
 
-    from relume.distributed import _columns_array, _shippable
-    from relume.outofcore import open_stored_model, window_bounds
-    from relume.render import as_light_batch, block_rows_for
+    from relume.lighting.distributed import _columns_array, _shippable
+    from relume.lighting.outofcore import open_stored_model, window_bounds
+    from relume.lighting.products import as_light_batch, block_rows_for
 
     path = Path(args.store)
     if not path.exists():
@@ -287,7 +287,7 @@ def bench_paper(args) -> dict:
     cluster = distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1, dashboard_address=None, processes=True)
     client = distributed.Client(cluster)
     try:
-        # The library's own task (relume.distributed._relight_chunk) on each window, wrapped to
+        # The library's own task (relume.lighting.distributed._relight_chunk) on each window, wrapped to
         # report its wall and CPU seconds instead of its rows (checked finite on the worker).
         windows = window_bounds(source.m, block_rows, window_rows=window_rows)
         C = _columns_array(source, [b - a for a, b in windows])[: args.windows * window_rows]
@@ -326,8 +326,8 @@ def bench_window(args) -> dict:
     The stored model's rank-k form of Q is made when the store is opened, once for all windows."""
     from threadpoolctl import threadpool_limits
 
-    from relume import render
-    from relume.outofcore import open_stored_model, window_model
+    from relume.lighting import products as render
+    from relume.lighting.outofcore import open_stored_model, window_model
 
     path = Path(args.store)
     if not path.exists():

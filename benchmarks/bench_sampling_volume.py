@@ -9,7 +9,7 @@ missing columns onto the span of the sampled ones, all pixels known).
 
     python benchmarks/bench_sampling_volume.py DATASET [--counts 50,100,150] [--seeds 2] [--symmetric]
 
-The paper and volume rows run :func:`relume.acquire.acquire` itself (``relume acquire --selection
+The paper and volume rows run :func:`relume.capture.loop.acquire` itself (``relume acquire --selection
 paper|volume``), with the stopping rule's γ (``--stop-gamma``, default the paper's) as the volume
 choice's kernel.
 """
@@ -20,13 +20,13 @@ import argparse
 
 import numpy as np
 
-from relume.acquire import acquire
-from relume.baselines import projection_error
-from relume.method import kernel_nystrom
-from relume.metrics import model_relative_error
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.store import load_dataset
+from relume.capture.loop import acquire
+from relume.evaluation.baselines import projection_error
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.io.datasets import load_dataset
 
 BATCH = 10
 

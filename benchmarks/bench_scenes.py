@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from relume.metrics import rank_at_energy
-from relume.rigs.mitsuba import MitsubaRig
+from relume.core.metrics import rank_at_energy
+from relume.capture.rigs.mitsuba import MitsubaRig
 from relume.scenes import SCENES, parse_grid
 
 #: Fraction of the entries whose share of the energy is reported (the issue's 0.1 %).

@@ -22,16 +22,16 @@ import argparse
 
 import numpy as np
 
-from relume import holdout as H
-from relume.kernel import inverse_kernel_map, kernel_map
-from relume.linalg import Truncation, truncated_pinv
-from relume.method import kernel_nystrom
-from relume.metrics import model_relative_error
-from relume.nystrom import fit
-from relume.rigs import MatrixRig
-from relume.samples import sampled_rows
-from relume.sampling import take_samples, uniform_random_samples
-from relume.store import load_dataset
+from relume.core import holdout as H
+from relume.core.kernel import inverse_kernel_map, kernel_map
+from relume.core.linalg import Truncation, truncated_pinv
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error
+from relume.core.nystrom import fit
+from relume.capture.rigs import MatrixRig
+from relume.core.samples import sampled_rows
+from relume.capture.sampling import take_samples, uniform_random_samples
+from relume.io.datasets import load_dataset
 
 
 def main() -> None:

@@ -13,13 +13,13 @@ import argparse
 
 import numpy as np
 
-from relume.kernel import estimate_gamma_paper, sample_scale
-from relume.linalg import Truncation
-from relume.metrics import model_relative_error
-from relume.nystrom import fit
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.store import load_dataset
+from relume.core.kernel import estimate_gamma_paper, sample_scale
+from relume.core.linalg import Truncation
+from relume.core.metrics import model_relative_error
+from relume.core.nystrom import fit
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.io.datasets import load_dataset
 
 RULES = [Truncation("relative", v) for v in (1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1)] + [
     Truncation("energy", v) for v in (0.999, 0.9999, 0.99999)

@@ -80,7 +80,7 @@ def rendered_dataset_path(config, params: dict = SCENE_JOB) -> Path:
     rendered first if absent or unreadable."""
     pytest.importorskip("mitsuba", reason="the rendered test dataset needs the render extra (make env installs it)")
     from relume.scenes.ground_truth import RenderJob, render_ground_truth
-    from relume.store import load_dataset
+    from relume.io.datasets import load_dataset
 
     job = RenderJob(**params)
     folder = _cache_dir(config)
@@ -106,7 +106,7 @@ def scene_dataset_path(pytestconfig) -> Path:
 @pytest.fixture(scope="session")
 def scene_dataset(scene_dataset_path):
     """The rendered test dataset (:data:`SCENE_JOB`) loaded: ``T`` of shape (36, 48, 3, 16, 16)."""
-    from relume.store import load_dataset
+    from relume.io.datasets import load_dataset
 
     return load_dataset(scene_dataset_path)
 
@@ -115,12 +115,12 @@ def scene_dataset(scene_dataset_path):
 def make_stored_model(tmp_path_factory):
     """``make_stored_model(seed)`` -> ``(model, path)``: a small kernel Nyström model (γ = 0.25,
     20 samples of a 12x16 px, 8x10-light synthetic transport) and its Zarr store."""
-    from relume.linalg import Truncation
-    from relume.modelstore import save_model
-    from relume.nystrom import fit
-    from relume.rigs import MatrixRig
-    from relume.sampling import uniform_random_samples
-    from relume.synthetic import synthetic_transport
+    from relume.core.linalg import Truncation
+    from relume.io.models import save_model
+    from relume.core.nystrom import fit
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import uniform_random_samples
+    from relume.evaluation.synthetic import synthetic_transport
 
     def make(seed: int):
         T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 10), rank=6, shadows=1, seed=seed)

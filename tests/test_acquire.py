@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from relume.acquire import (
+from relume.capture.loop import (
     acquire,
     capture_batch,
     load_checkpoint,
@@ -17,14 +17,14 @@ from relume.acquire import (
 )
 from relume.cli import app
 from relume.errors import InputError
-from relume.kernel import kernel_map, rank_factor, sample_scale
-from relume.method import estimate_gamma, kernel_nystrom
-from relume.metrics import model_relative_error
-from relume.modelstore import load_model
-from relume.rigs import MatrixRig
-from relume.rigs.registry import open_rig
-from relume.store import save_dataset
-from relume.synthetic import synthetic_transport
+from relume.core.kernel import kernel_map, rank_factor, sample_scale
+from relume.core.method import estimate_gamma, kernel_nystrom
+from relume.core.metrics import model_relative_error
+from relume.io.models import load_model
+from relume.capture.rigs import MatrixRig
+from relume.capture.rigs.registry import open_rig
+from relume.io.datasets import save_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 JSON_KEYS = {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error", "bound",
              "clipped_entries"}

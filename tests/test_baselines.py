@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from relume import baselines as B
+from relume.evaluation import baselines as B
 
 
 def _linear_in_light_position(m=20, light_shape=(5, 6), seed=0):

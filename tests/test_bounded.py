@@ -6,16 +6,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from relume import kernel
+from relume.core import kernel
 from relume.errors import InputError
-from relume.linalg import Truncation
-from relume.metrics import model_relative_error
-from relume.nystrom import fit
-from relume.outofcore import reconstruct_to_zarr, relight_stored, stored_from_model
-from relume.render import relight
-from relume.rigs import MatrixRig
-from relume.sampling import take_samples, uniform_random_samples
-from relume.synthetic import synthetic_transport
+from relume.core.linalg import Truncation
+from relume.core.metrics import model_relative_error
+from relume.core.nystrom import fit
+from relume.lighting.outofcore import reconstruct_to_zarr, relight_stored, stored_from_model
+from relume.lighting.products import relight
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import take_samples, uniform_random_samples
+from relume.evaluation.synthetic import synthetic_transport
 
 #: ``power_inplace`` computes ``x^p`` as ``exp(p log x)`` in float32, within a few ulps (2e-6
 #: relative, its docstring): the clipped values sit at the bound to that precision.
@@ -69,7 +69,7 @@ def test_counts_add_up_over_calls_and_are_the_same_streamed(shadowed, tmp_path):
 
 
 def test_sane_cutoff_clips_nothing_and_recovers_exactly():
-    # f(T) = T^0.25 has rank 4 (relume.synthetic): the kernel Nyström method is exact, and some
+    # f(T) = T^0.25 has rank 4 (relume.evaluation.synthetic): the kernel Nyström method is exact, and some
     # unsampled entries lie above every sample (the truth's maximum is 1.08 t_max here).
     T = synthetic_transport(image_shape=IMAGE, light_shape=LIGHTS, rank=4, gamma0=0.25, seed=1)
     s = uniform_random_samples(MatrixRig(T), 16, seed=0)
@@ -126,7 +126,7 @@ def test_reconstruction_bound_refuses_a_margin_below_one():
 
 def test_dask_paths_count_what_their_workers_clip_and_listen_on_loopback_only(shadowed, tmp_path):
     pytest.importorskip("distributed")
-    from relume import distributed as rdist
+    from relume.lighting import distributed as rdist
 
     _, model = shadowed
     total = replace(model, info={}).count_clipped()

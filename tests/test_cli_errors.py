@@ -18,13 +18,13 @@ import pytest
 
 from relume import cli
 from relume.errors import MAX_SEED
-from relume.linalg import Truncation
-from relume.modelstore import save_model
-from relume.nystrom import fit
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.store import save_dataset
-from relume.synthetic import synthetic_transport
+from relume.core.linalg import Truncation
+from relume.io.models import save_model
+from relume.core.nystrom import fit
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.io.datasets import save_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 IMAGE, LIGHTS = (12, 16, 3), (8, 10)
 

@@ -21,14 +21,14 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from relume.acquire import load_checkpoint, run_acquire, save_checkpoint
+from relume.capture.loop import load_checkpoint, run_acquire, save_checkpoint
 from relume.cli import app
 from relume.errors import InputError
-from relume.modelstore import load_model, model_summary
-from relume.outofcore import open_stored_model, relight_stored
-from relume.render import load_sequence
-from relume.store import load_dataset, save_dataset
-from relume.synthetic import synthetic_transport
+from relume.io.models import load_model, model_summary
+from relume.lighting.outofcore import open_stored_model, relight_stored
+from relume.lighting.products import load_sequence
+from relume.io.datasets import load_dataset, save_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 #: A claimed image of 2e6 x 5e5 px: 12 TB for one float32 image of it, far beyond any machine.
 HUGE_IMAGE = [2_000_000, 500_000, 3]
@@ -180,7 +180,7 @@ def test_damaged_model_is_refused_by_every_model_loader(damaged, case):
 
 def test_pristine_model_loads_and_renders(pristine_model):
     """The control: the same fixture, undamaged, passes every check."""
-    from relume.render import relight
+    from relume.lighting.products import relight
 
     model = load_model(pristine_model)
     assert json.loads(model_summary(pristine_model))["pixels"] == 20
@@ -287,7 +287,7 @@ def test_damaged_zarr_dataset_is_refused(tmp_path, case):
 
 def test_zarr_chunk_damaged_after_load_fails_in_later_reads(tmp_path):
     """The dataset rig reads T lazily: a chunk garbled after the load is an InputError there."""
-    from relume.rigs import MatrixRig
+    from relume.capture.rigs import MatrixRig
 
     p = zarr_dataset(tmp_path / "d.zarr")
     ds = load_dataset(p)
@@ -452,8 +452,8 @@ def test_checkpoint_file_damage(two_datasets, tmp_path):
 def one_batch_session(tmp_path_factory):
     """A session (12x16 px, 10x10 lights) with batch 1 (columns and rows) ingested, the next
     columns batch planned and captured, and a copy of it to restore after each damage."""
-    from relume.rigs.capture import init_session, ingest, plan, save_calibration
-    from relume.rigs.capture_sim import SimulatedCapture
+    from relume.capture.rigs.session import init_session, ingest, plan, save_calibration
+    from relume.capture.rigs.simulator import SimulatedCapture
 
     T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(10, 10), rank=5, shadows=1, seed=4, gamma0=0.5)
     sim = SimulatedCapture(T, seed=0)
@@ -533,7 +533,7 @@ SESSION_CASES = {
 
 def every_free_light(session_dir, folder):
     """The batch asks for every light not yet ingested (96), one more than may be taken (95)."""
-    from relume.rigs.capture import Session
+    from relume.capture.rigs.session import Session
 
     taken, _ = Session(session_dir).taken()
     free = [j for j in range(100) if j not in set(taken.tolist())]
@@ -541,7 +541,7 @@ def every_free_light(session_dir, folder):
 
 
 def take_an_ingested_light(session_dir, folder):
-    from relume.rigs.capture import Session
+    from relume.capture.rigs.session import Session
 
     taken, _ = Session(session_dir).taken()
     edit_json(folder / "batch.json", lambda d: d["items"][0].__setitem__("light", int(taken[0])))
@@ -549,7 +549,7 @@ def take_an_ingested_light(session_dir, folder):
 
 @pytest.mark.parametrize("case", sorted(SESSION_CASES))
 def test_bad_batch_is_refused_before_anything_is_committed(session_copy, case):
-    from relume.rigs.capture import Session, ingest
+    from relume.capture.rigs.session import Session, ingest
 
     session_dir, folder = session_copy
     damage, words = SESSION_CASES[case]
@@ -588,7 +588,7 @@ SESSION_FILE_CASES = {
 
 @pytest.mark.parametrize("case", sorted(SESSION_FILE_CASES))
 def test_damaged_session_json_is_refused(session_copy, case):
-    from relume.rigs.capture import Session
+    from relume.capture.rigs.session import Session
 
     session_dir, _ = session_copy
     f = session_dir / "session.json"
@@ -602,7 +602,7 @@ def test_damaged_session_json_is_refused(session_copy, case):
 
 
 def test_damaged_session_data_is_refused(session_copy):
-    from relume.rigs.capture import Session
+    from relume.capture.rigs.session import Session
 
     session_dir, _ = session_copy
     f = session_dir / "data" / "batch-0001-columns.npz"
@@ -629,7 +629,7 @@ CALIBRATION_CASES = {
 
 @pytest.mark.parametrize("case", sorted(CALIBRATION_CASES))
 def test_damaged_calibration_is_refused(session_copy, case):
-    from relume.rigs.capture import Session
+    from relume.capture.rigs.session import Session
 
     session_dir, _ = session_copy
     f = session_dir / "calibration.npz"
@@ -643,7 +643,7 @@ def test_damaged_calibration_is_refused(session_copy, case):
 
 
 def test_damaged_response_and_plan_files(session_copy):
-    from relume.rigs.capture import Session, plan
+    from relume.capture.rigs.session import Session, plan
 
     session_dir, folder = session_copy
     spec = (folder / "batch.json").read_text()

@@ -8,9 +8,9 @@ from typer.testing import CliRunner
 
 from relume.cli import app
 from relume.errors import InputError
-from relume.evaluate import adaptive_stop, evaluate_sweep, parse_methods, parse_sweep
-from relume.store import Dataset, save_dataset
-from relume.synthetic import synthetic_transport
+from relume.evaluation.trials import adaptive_stop, evaluate_sweep, parse_methods, parse_sweep
+from relume.io.datasets import Dataset, save_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 TRIAL_KEYS = {"seed", "relative_error", "gamma", "rank_fA", "seconds", "estimated_error"}
 RECORD_KEYS = {"dataset", "method", "samples", "trials", "mean_relative_error"}

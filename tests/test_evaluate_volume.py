@@ -1,8 +1,8 @@
-"""Volume-maximising sample choice (relume.volume_sampling)."""
+"""Volume-maximising sample choice (relume.capture.volume_sampling)."""
 
 import numpy as np
 
-from relume.volume_sampling import next_lights_by_volume, next_pixels_by_volume
+from relume.capture.volume_sampling import next_lights_by_volume, next_pixels_by_volume
 
 
 def test_next_light_is_the_one_outside_the_sampled_span():

@@ -4,7 +4,7 @@ How (no hooks in ``src``): the command runs through ``relume.cli.main`` in a for
 (warm) test process, with ``os.replace/rename/fsync/unlink/remove/rmdir/mkdir/open`` (write flags),
 ``open`` in a write mode and every ``write`` on such a file counted as events. The child SIGKILLs
 itself at the k-th event. So that a kill costs only the writing phase, the child forks at the
-start of its first publication (the first ``relume.atomic._tmp_name`` or ``commit``): there it
+start of its first publication (the first ``relume.io.atomic._tmp_name`` or ``commit``): there it
 snapshots the working folder and, for each kill point, forks a grandchild that carries on the
 command and is killed at that point, then checks what the grandchild left, as the next writer would
 (``atomic.recover``), and restores the snapshot. Events before that fork (the output checks and
@@ -13,7 +13,7 @@ their lock) are killed at one by one in whole runs.
 Kill points per command (seeded): 20 random events of the writing phase (all of them when it has
 fewer), at least 8 random times of it (more when it has fewer than 20 events: the writes inside C
 code, OpenEXR, ffmpeg, zarr's codecs, are no events), every fsync, rename and replace that
-``relume.atomic`` issues (killed just before it), and every event before the first publication.
+``relume.io.atomic`` issues (killed just before it), and every event before the first publication.
 After each kill: every output holds nothing (only when it held nothing before), the old or the new,
 each whole (loaded and validated; contents equal to a reference run's where deterministic); an old
 output left aside is restored; no temporary survives recovery. Reruns from saved killed states
@@ -41,7 +41,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from relume import atomic
+from relume.io import atomic
 
 SEED = 13
 RANDOM_POINTS = 20
@@ -69,16 +69,16 @@ _REAL_OPEN = builtins.open
 _REAL_TMP_NAME = atomic._tmp_name
 _REAL_COMMIT = atomic.commit
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
-#: The events "at every fsync/rename": those relume.atomic issues.
+#: The events "at every fsync/rename": those relume.io.atomic issues.
 _COMMIT_EVENTS = ("replace", "rename", "fsync")
 
 
 class _State:
     on = False          # counting
     count = 0           # events since the start, or since the fork point
-    commits = 0         # relume.atomic's fsync/rename/replace events, likewise
+    commits = 0         # relume.io.atomic's fsync/rename/replace events, likewise
     kill = None         # ("any", n) or ("commit", n): SIGKILL before that event
-    record = None       # list of (event, issued by relume.atomic), when recording
+    record = None       # list of (event, issued by relume.io.atomic), when recording
     trigger = None      # called once, at the first publication
     grandchild = False
 
@@ -89,7 +89,7 @@ S = _State()
 def _event(kind: str) -> None:
     if not S.on:
         return
-    mine = kind in _COMMIT_EVENTS and sys._getframe(2).f_globals.get("__name__") == "relume.atomic"
+    mine = kind in _COMMIT_EVENTS and sys._getframe(2).f_globals.get("__name__") == "relume.io.atomic"
     if S.kill is not None:
         mode, n = S.kill
         if (mode == "any" and S.count == n) or (mode == "commit" and mine and S.commits == n):
@@ -310,14 +310,14 @@ def _digest(*parts) -> str:
 
 
 def fp_model(p: Path):
-    from relume.modelstore import load_model
+    from relume.io.models import load_model
 
     m = load_model(p)
     return _digest(m.columns, m.rows, m.coefficients, m.pixels, m.lights, m.gamma, m.scale, m.image_shape)
 
 
 def fp_dataset(p: Path):
-    from relume.store import load_dataset
+    from relume.io.datasets import load_dataset
 
     ds = load_dataset(p)
     return _digest(np.asarray(ds.T[...]), ds.light_positions)
@@ -326,14 +326,14 @@ def fp_dataset(p: Path):
 def fp_render(p: Path):
     """A rendered dataset or preview: the values (Dr.Jit's parallel sums agree to float32 rounding
     only, docs/virtual-rig.md "Determinism"), compared within 1e-3 of the maximum."""
-    from relume.images import read_image
-    from relume.store import load_dataset
+    from relume.io.images import read_image
+    from relume.io.datasets import load_dataset
 
     return read_image(p) if p.suffix == ".png" else np.asarray(load_dataset(p).T[...])
 
 
 def fp_image(p: Path):
-    from relume.images import read_image
+    from relume.io.images import read_image
 
     return _digest(read_image(p), p.read_bytes())  # decodes (whole) and the bytes (deterministic)
 
@@ -352,7 +352,7 @@ def fp_frames(pattern: Path):
 
 
 def fp_report(p: Path):
-    from relume.images import read_png
+    from relume.io.images import read_png
 
     names = sorted(x.name for x in p.iterdir())
     results = json.loads((p / "results.json").read_text())
@@ -364,7 +364,7 @@ def fp_report(p: Path):
 
 
 def fp_session(p: Path):
-    from relume.rigs.capture import Session, status
+    from relume.capture.rigs.session import Session, status
 
     s = Session(p)
     status(s)
@@ -372,7 +372,7 @@ def fp_session(p: Path):
 
 
 def fp_checkpoint(p: Path):
-    from relume.acquire import load_checkpoint
+    from relume.capture.loop import load_checkpoint
 
     load_checkpoint(p)
     return "a whole checkpoint"
@@ -470,15 +470,15 @@ SCENARIOS = [
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
     """Tiny inputs every scenario copies: a dataset, two models, sequences, a captured session."""
-    from relume.linalg import Truncation
-    from relume.modelstore import save_model
-    from relume.nystrom import fit
-    from relume.rigs import MatrixRig
-    from relume.rigs.capture import init_session, ingest, plan, save_calibration
-    from relume.rigs.capture_sim import SimulatedCapture
-    from relume.sampling import uniform_random_samples
-    from relume.store import save_dataset
-    from relume.synthetic import synthetic_transport
+    from relume.core.linalg import Truncation
+    from relume.io.models import save_model
+    from relume.core.nystrom import fit
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.rigs.session import init_session, ingest, plan, save_calibration
+    from relume.capture.rigs.simulator import SimulatedCapture
+    from relume.capture.sampling import uniform_random_samples
+    from relume.io.datasets import save_dataset
+    from relume.evaluation.synthetic import synthetic_transport
 
     d = tmp_path_factory.mktemp("fault-inputs")
     T = synthetic_transport(image_shape=(6, 8, 3), light_shape=(5, 6), rank=4, shadows=1, seed=0)
@@ -591,7 +591,7 @@ TIME_POINTS = 8
 def kill_points(n_post: int, n_commit: int) -> list:
     """Seeded: RANDOM_POINTS events of the writing phase (all when fewer); random fractions of its
     duration, TIME_POINTS or as many more as the events are fewer than RANDOM_POINTS; and every
-    fsync/rename/replace of relume.atomic."""
+    fsync/rename/replace of relume.io.atomic."""
     rng = np.random.default_rng(SEED)
     picks = sorted(rng.choice(n_post, size=min(RANDOM_POINTS, n_post), replace=False).tolist())
     # the measured time includes the fork and the exit: the writes end at about a third of it
@@ -706,7 +706,7 @@ def test_two_writers_one_wins_the_other_gets_one_line(inputs, tmp_path, args):
         _, status = os.waitpid(pid, 0)
     assert os.waitstatus_to_exitcode(status) == 0
     assert leftovers(work, locks=True) == []
-    from relume.images import read_image
-    from relume.store import load_dataset
+    from relume.io.images import read_image
+    from relume.io.datasets import load_dataset
 
     assert (load_dataset(work / "r.zarr").n_lights == 30) if args[0] == "reconstruct" else read_image(work / "x.png").shape == (6, 8, 3)

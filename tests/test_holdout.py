@@ -1,14 +1,14 @@
-"""The held-out estimator (relume.holdout): exactness, search, cutoff rule, extrapolation."""
+"""The held-out estimator (relume.core.holdout): exactness, search, cutoff rule, extrapolation."""
 
 import numpy as np
 import pytest
 
-from relume import holdout as H
-from relume.linalg import Truncation
-from relume.nystrom import fit
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.synthetic import synthetic_transport
+from relume.core import holdout as H
+from relume.core.linalg import Truncation
+from relume.core.nystrom import fit
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.evaluation.synthetic import synthetic_transport
 
 
 def _samples(T, S, seed=0, symmetric=False):
@@ -180,7 +180,7 @@ def _near_singular_samples(eta: float, zeta: float, delta: float, gamma: float):
     predicted : float
         ``(1 + ηζ/δ)^{1/γ}``, the unsampled entry reconstructed with no truncation.
     """
-    from relume.sampling import take_samples
+    from relume.capture.sampling import take_samples
 
     k = np.array([[1, 1, 1], [1, 1 + delta, 1 + zeta], [1, 1 + eta, 1]], float)  # pixel x light
     t = (k ** (1 / gamma)).astype(np.float32)

@@ -1,11 +1,11 @@
-"""Image I/O at the edge (relume.images): EXR, PNG, MP4, numbered sequences, atomic writes."""
+"""Image I/O at the edge (relume.io.images): EXR, PNG, MP4, numbered sequences, atomic writes."""
 
 import os
 
 import numpy as np
 import pytest
 
-from relume import images
+from relume.io import images
 from relume.errors import InputError
 
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from relume.errors import InputError
-from relume.rigs import Rig
-from relume.rigs.mitsuba import MitsubaRig
+from relume.capture.rigs import Rig
+from relume.capture.rigs.mitsuba import MitsubaRig
 
 W, H = 16, 12
 LX, LY = 6, 6

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from relume import InputError, Samples, Truncation, fit, kernel_nystrom, nystrom_matrix, symmetric_nystrom_matrix
-from relume.metrics import model_relative_error, rank_at_energy, relative_error
-from relume.rigs import MatrixRig
-from relume.sampling import take_samples, uniform_random_samples
-from relume.samples import sampled_rows
-from relume.synthetic import synthetic_transport
+from relume.core.metrics import model_relative_error, rank_at_energy, relative_error
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import take_samples, uniform_random_samples
+from relume.core.samples import sampled_rows
+from relume.evaluation.synthetic import synthetic_transport
 
 
 def low_rank_transport(H=12, W=16, C=3, Ly=8, Lx=8, rank=5, seed=0):
@@ -79,7 +79,7 @@ def test_paper_gamma_beats_plain_nystrom_on_power_law_data(seed):
 
 
 def test_golden_section_matches_a_dense_grid_of_the_paper_objective():
-    from relume.kernel import estimate_gamma_paper, paper_objective, slope_histogram
+    from relume.core.kernel import estimate_gamma_paper, paper_objective, slope_histogram
 
     T = power_law_transport(seed=0)
     s = uniform_random_samples(MatrixRig(T), 20, seed=0)
@@ -193,7 +193,7 @@ def test_rank_k_blocks_equal_the_direct_product():
     """Blocks use Q = V Z when the pseudoinverse's rank k is below c; same values to float32 rounding."""
     from dataclasses import replace
 
-    from relume.kernel import inverse_kernel_map
+    from relume.core.kernel import inverse_kernel_map
 
     T = power_law_transport(rank=4, seed=3)
     s = uniform_random_samples(MatrixRig(T), 40, seed=0)

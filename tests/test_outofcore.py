@@ -1,4 +1,4 @@
-"""Out-of-core relighting (relume.outofcore): streamed windows give the in-memory bits, in bounded memory."""
+"""Out-of-core relighting (relume.lighting.outofcore): streamed windows give the in-memory bits, in bounded memory."""
 
 import os
 import subprocess
@@ -8,13 +8,13 @@ import textwrap
 import numpy as np
 import pytest
 
-from relume import outofcore, render
-from relume.linalg import Truncation
-from relume.modelstore import save_model
-from relume.nystrom import fit
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.synthetic_models import lowrank_samples
+from relume.lighting import outofcore, products as render
+from relume.core.linalg import Truncation
+from relume.io.models import save_model
+from relume.core.nystrom import fit
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.evaluation.synthetic_models import lowrank_samples
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def test_window_model_rows_are_the_models_rows(stored):
 
 
 def test_reconstruct_to_zarr_streams_whole_image_rows(stored, tmp_path):
-    from relume.store import load_dataset
+    from relume.io.datasets import load_dataset
 
     model, path = stored
     outofcore.reconstruct_to_zarr(path, tmp_path / "T.zarr", block_rows=30)
@@ -75,7 +75,7 @@ CHILD = textwrap.dedent("""
     import numpy as np
     limit = {limit} << 20
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    from relume import outofcore
+    from relume.lighting import outofcore
     src = outofcore.open_stored_model(sys.argv[1])
     try:
         np.ones((src.m, src.n), np.float32)

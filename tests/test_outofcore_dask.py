@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from relume import render
+from relume.lighting import products as render
 from relume.errors import InputError
 
 distributed = pytest.importorskip("distributed")
-from relume import distributed as rdist  # noqa: E402
+from relume.lighting import distributed as rdist  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -39,8 +39,8 @@ def test_dask_relight_of_an_in_memory_model_and_a_point_light(stored, client):
 
 
 def test_dask_reconstruction_writes_the_same_dataset(stored, client, tmp_path):
-    from relume.outofcore import reconstruct_to_zarr
-    from relume.store import load_dataset
+    from relume.lighting.outofcore import reconstruct_to_zarr
+    from relume.io.datasets import load_dataset
 
     model, path = stored
     rdist.reconstruct_dask(path, tmp_path / "a.zarr", client, block_rows=30)
@@ -70,7 +70,7 @@ def test_unreachable_scheduler_is_one_clear_error():
 def test_cli_render_on_a_local_cluster_equals_local(stored, tmp_path):
     from typer.testing import CliRunner
 
-    from relume import images
+    from relume.io import images
     from relume.cli import app
 
     model, path = stored
@@ -86,7 +86,7 @@ def test_dask_read_of_a_damaged_chunk_is_one_input_error(stored, client, tmp_pat
     naming the store and the chunk (not the codec's RuntimeError)."""
     import shutil
 
-    from relume.outofcore import open_stored_model
+    from relume.lighting.outofcore import open_stored_model
 
     p = tmp_path / "m.zarr"
     shutil.copytree(stored[1], p)

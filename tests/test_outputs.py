@@ -16,16 +16,16 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from relume import atomic, images
+from relume.io import atomic, images
 from relume.cli import app
 from relume.errors import InputError
-from relume.linalg import Truncation
-from relume.modelstore import load_model, save_model
-from relume.nystrom import fit
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.store import load_dataset, save_dataset
-from relume.synthetic import synthetic_transport
+from relume.core.linalg import Truncation
+from relume.io.models import load_model, save_model
+from relume.core.nystrom import fit
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.io.datasets import load_dataset, save_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 IMAGE, LIGHTS = (6, 8, 3), (5, 6)
 
@@ -418,7 +418,7 @@ def test_a_sequence_is_refused_where_a_frame_is_a_users_file(work):
 
 
 def test_an_interrupted_sequence_leaves_the_old_frames_whole(work):
-    from relume.relighting import FRAME_BATCH, render_sequence
+    from relume.lighting.jobs import FRAME_BATCH, render_sequence
 
     ok(run("render", "m.zarr", "--sequence", keyframes(work / "s.json", 5), "-o", "f_%03d.exr"))
     before = {p.name: p.read_bytes() for p in atomic.frame_files("f_%03d.exr")}

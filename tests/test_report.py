@@ -11,8 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from relume.cli import app
-from relume.store import save_dataset
-from relume.synthetic import synthetic_transport
+from relume.io.datasets import save_dataset
+from relume.evaluation.synthetic import synthetic_transport
 
 FIGURES = ("fig7", "fig8", "fig9", "fig9_images", "fig10", "fig10_images", "fig12")
 

@@ -7,8 +7,8 @@ import pytest
 from scipy.stats import qmc
 
 from relume.errors import InputError
-from relume.rigs import MatrixRig
-from relume.sampling import (
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import (
     farthest_point_indices,
     grid_positions,
     kmeans_pixels,
@@ -17,7 +17,7 @@ from relume.sampling import (
     take_samples,
     uniform_random_samples,
 )
-from relume.synthetic import synthetic_transport
+from relume.evaluation.synthetic import synthetic_transport
 
 
 def block_counts(lights, light_shape, block):

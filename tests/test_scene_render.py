@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from relume.scenes.ground_truth import RenderJob, render_ground_truth
-from relume.store import load_dataset
+from relume.io.datasets import load_dataset
 
 JOB = RenderJob("shadow", (8, 6), (4, 3), spp=8, seed=0)
 #: Same seed, parallel float accumulation: see tests/test_mitsuba_rig.py (SAME_SEED_RTOL).

@@ -6,11 +6,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from relume import InputError, fit, load_dataset, save_dataset
-from relume.linalg import Truncation
-from relume.modelstore import MODEL_FORMAT_VERSION, load_model, save_model
-from relume.rigs import MatrixRig
-from relume.sampling import uniform_random_samples
-from relume.synthetic import synthetic_transport
+from relume.core.linalg import Truncation
+from relume.io.models import MODEL_FORMAT_VERSION, load_model, save_model
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.evaluation.synthetic import synthetic_transport
 
 shapes = st.tuples(st.integers(1, 4), st.integers(1, 5), st.integers(1, 3)).flatmap(
     lambda img: st.one_of(st.tuples(st.integers(1, 4), st.integers(1, 4)), st.tuples(st.integers(1, 6)).map(tuple)).map(

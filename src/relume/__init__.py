@@ -10,20 +10,20 @@ Main entry points
 - :func:`estimate_gamma` (``"auto"``: held-out, ``"paper"``: eq 12-14)
 - :func:`relative_error` (eq 15), :func:`rank_at_energy` (section 5.1)
 - :func:`load_dataset`, :func:`save_dataset`, :class:`MatrixRig`
-- :func:`relight` (a model under point lights, patterns, batches; :mod:`relume.render`)
+- :func:`relight` (a model under point lights, patterns, batches; :mod:`relume.lighting.products`)
 """
 
 from .errors import InputError
-from .kernel import GammaEstimate, estimate_gamma_paper, inverse_kernel_map, kernel_map, rank_factor
-from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
-from .method import estimate_gamma, kernel_nystrom
-from .metrics import model_relative_error, rank_at_energy, relative_error
-from .nystrom import Model, fit, nystrom_matrix, symmetric_nystrom_matrix
-from .render import IndexLight, PointLight, relight
-from .rigs import MatrixRig, Rig
-from .samples import Samples
-from .sampling import take_samples, uniform_random_samples
-from .store import Dataset, load_dataset, save_dataset
+from .core.kernel import GammaEstimate, estimate_gamma_paper, inverse_kernel_map, kernel_map, rank_factor
+from .core.linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
+from .core.method import estimate_gamma, kernel_nystrom
+from .core.metrics import model_relative_error, rank_at_energy, relative_error
+from .core.nystrom import Model, fit, nystrom_matrix, symmetric_nystrom_matrix
+from .lighting.products import IndexLight, PointLight, relight
+from .capture.rigs import MatrixRig, Rig
+from .core.samples import Samples
+from .capture.sampling import take_samples, uniform_random_samples
+from .io.datasets import Dataset, load_dataset, save_dataset
 
 __version__ = "0.1.0"
 

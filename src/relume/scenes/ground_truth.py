@@ -3,11 +3,11 @@
 Columns are rendered batch by batch (a batch = whole rows of the light grid) into a Zarr store
 ``OUT.partial.zarr`` beside the output, whose ``done`` array marks finished batches; an interrupted
 render resumes there when run again with the same parameters. When every batch is done the store
-replaces ``OUT`` (``.zarr``, :func:`relume.atomic.commit`: the old one stays whole until then) or is
-converted to ``OUT`` (``.npz``, by :func:`relume.store.save_dataset`), so ``OUT`` never holds a
+replaces ``OUT`` (``.zarr``, :func:`relume.io.atomic.commit`: the old one stays whole until then) or is
+converted to ``OUT`` (``.npz``, by :func:`relume.io.datasets.save_dataset`), so ``OUT`` never holds a
 partial dataset. If ``OUT`` already holds a render with the same parameters nothing is rendered (a
 cache for ``make ground-truth``). Both ``OUT`` and the partial store are checked before anything is
-rendered (:func:`relume.atomic.check_output`): a path that is not relume's is refused unless ``force``.
+rendered (:func:`relume.io.atomic.check_output`): a path that is not relume's is refused unless ``force``.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError, require
-from ..atomic import releasing_claims
-from ..validation import ZARR_WRITE_CONFIG
-from .render import SceneRenderer
+from ..io.atomic import releasing_claims
+from ..io.checks import ZARR_WRITE_CONFIG
+from .renderer import SceneRenderer
 
 #: Version of the partial-store layout; a store of another version is rendered again.
 FORMAT = 1
@@ -80,7 +80,7 @@ def _key_of_existing(path: Path) -> dict | None:
 def _open_partial(path: Path, job: RenderJob, image_shape, light_shape):
     import zarr
 
-    from ..atomic import publish
+    from ..io.atomic import publish
 
     key = job.key()
     if path.exists():
@@ -131,7 +131,7 @@ def parse_dask(spec: str):
     if spec == "local" or spec.startswith("local:"):
         n = spec.partition(":")[2] or "2"
         require(n.isdigit() and int(n) >= 1, f"--dask local:N must have an integer N >= 1, got {spec!r}")
-        from ..distributed import LOCAL_HOST  # the loopback only: nothing on the network reaches a local run
+        from ..lighting.distributed import LOCAL_HOST  # the loopback only: nothing on the network reaches a local run
 
         cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, host=LOCAL_HOST,
                                dashboard_address=f"{LOCAL_HOST}:0")
@@ -162,13 +162,13 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
         (finished batches are kept).
     force : bool, keyword-only
         Replace ``out`` and the partial store even when they are not relume's
-        (:func:`relume.atomic.check_output`); both are checked before anything is rendered.
+        (:func:`relume.io.atomic.check_output`); both are checked before anything is rendered.
 
     Returns
     -------
     RenderReport
     """
-    from ..atomic import check_output, release
+    from ..io.atomic import check_output, release
 
     out = Path(out)
     require(batch_rows >= 1, f"batch must be >= 1, got {batch_rows}")
@@ -211,7 +211,7 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
         _render_batches(job, renderer, batches, write, lights_of, dask)
     except BaseException:
         if not done.any() and rendered == 0:  # nothing to resume from: no partial store left behind
-            from ..atomic import discard
+            from ..io.atomic import discard
 
             discard(partial)
         raise
@@ -241,8 +241,8 @@ def _render_batches(job: RenderJob, renderer: SceneRenderer, batches, write, lig
 
 
 def _finish(g, partial: Path, out: Path, renderer: SceneRenderer, job: RenderJob) -> None:
-    from ..atomic import commit, discard
-    from ..store import save_dataset
+    from ..io.atomic import commit, discard
+    from ..io.datasets import save_dataset
 
     desc = renderer.description()
     desc["render"] = job.key()

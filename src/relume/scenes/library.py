@@ -7,7 +7,7 @@ images of the dots are seen). ``marble`` has no light plane: its lights are lase
 points its pixels see (``light_shape == (H, W)``).
 
 Each :class:`SceneSpec` names the Mitsuba integrator that renders its columns and the one that
-renders its rows (the dual setup, :mod:`relume.scenes.render`), with what each leaves out.
+renders its rows (the dual setup, :mod:`relume.scenes.renderer`), with what each leaves out.
 """
 
 from __future__ import annotations

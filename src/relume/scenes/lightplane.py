@@ -14,7 +14,7 @@ Geometry (scene units, y up; every grid scene shares it):
   the plane do not exist for the scene (light going up leaves it).
 
 Because the dots tile the plane, the light plane seen from above is also an exact measuring grid
-for rows by reciprocity (:mod:`relume.scenes.render`): the dual camera's pixel ``(ly, lx)`` is
+for rows by reciprocity (:mod:`relume.scenes.renderer`): the dual camera's pixel ``(ly, lx)`` is
 cell ``(ly, lx)``.
 """
 

@@ -1,0 +1,1 @@
+"""Capture: choosing lights and pixels, the adaptive loop of Figure 3, rigs."""

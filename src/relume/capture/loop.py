@@ -1,0 +1,766 @@
+"""The adaptive capture of the paper's Figure 3, over any :class:`~relume.capture.rigs.Rig`.
+
+Each batch first captures ``c'`` columns (lights uniformly distributed on the light plane,
+:func:`relume.capture.sampling.next_lights`), then ``r'`` rows (pixels chosen by k-means on the pixels'
+values under every light sampled so far, :func:`relume.capture.sampling.kmeans_pixels`). After each batch
+the kernel f is estimated from the intersection ``A`` and the loop stops when the rank factor of
+``f(A)`` is much less than the number of samples::
+
+    e_r / min(r, c) < ε,        e_r = ||f(A)||_* / ||f(A)||_2   (eq 12)
+
+with ``r`` the sampled pixels (each gives C rows) and ``c`` the sampled lights. A symmetric rig
+(subsurface scattering, section 5.3) samples columns only: ``r = c``.
+
+The stopping rule's kernel is the paper's (eq 12-14, ``stop_gamma="paper"``): the rule's
+``e_r`` is defined on ``f(A)`` with the f the paper estimates. The final model is reconstructed
+with :func:`relume.core.method.kernel_nystrom` and its own ``gamma`` choice (default ``"auto"``).
+
+The loop is resumable: :class:`AcquisitionState` (the samples so far and the history) can be
+saved after every iteration with :func:`save_checkpoint` and passed back as ``resume``; since the
+light and pixel choices are deterministic given the seed and what is already sampled, a resumed
+loop continues exactly as an uninterrupted one would.
+
+References
+----------
+Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
+doi:10.1145/1531326.1531335, Figure 3, equation 12 and section 4.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..io.atomic import marker_array, publish, recover_before_read, releasing_claims
+from ..errors import InputError, check_seed, require
+from ..io.checks import is_int
+from ..core.kernel import kernel_map, sample_scale
+from ..core.method import estimate_gamma, kernel_nystrom, parse_gamma
+from ..core.metrics import rank_at_energy
+from ..core.nystrom import Model
+from ..core.samples import Samples
+from .sampling import kmeans_pixels, next_lights, pixel_features
+from .volume_sampling import next_lights_by_volume, next_pixels_by_volume
+
+#: The paper's batch sizes and threshold (section 5: "we capture a batch of 10 rows and 10 columns
+#: in each adaptive capture step and experimentally set the threshold as ε = 0.05").
+DEFAULT_BATCH = 10
+DEFAULT_EPS = 0.05
+
+#: How the next lights and pixels are chosen: the paper's (lights spread uniformly over the plane,
+#: pixels by k-means on the columns) or volume-maximising on the kernel-mapped samples
+#: (:mod:`relume.capture.volume_sampling`: pivoted QR on f(R) for lights, on f(C) for pixels).
+SELECTION_PAPER = "paper"
+SELECTION_VOLUME = "volume"
+SELECTIONS = (SELECTION_PAPER, SELECTION_VOLUME)
+
+STOPPED_THRESHOLD = "threshold"
+STOPPED_MAX_SAMPLES = "max-samples"
+
+#: Format tag and version of a loop checkpoint (the samples so far, not a model).
+CHECKPOINT_FORMAT = "relume-acquire-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Iteration:
+    """One pass of Figure 3's loop: the samples after a batch and the stopping statistics.
+
+    Attributes
+    ----------
+    iteration : int
+        1 for the first batch.
+    rows : int
+        ``r``: pixels sampled so far (each gives C rows of the matrix).
+    cols : int
+        ``c``: lights sampled so far.
+    gamma : float
+        The kernel exponent the stopping rule estimated from ``A``.
+    rank_factor : float
+        ``e_r`` of ``f(A)`` (eq 12).
+    ratio : float
+        ``e_r / min(r, c)``, compared with ε.
+    rank_fA : int
+        Rank of ``f(A)`` at 95 % energy (section 5.1).
+    seconds : float
+        Wall time of this iteration: capture, pixel selection and kernel estimation.
+    capture_seconds : float
+        The part spent in the rig's ``columns`` and ``rows``.
+    """
+
+    iteration: int
+    rows: int
+    cols: int
+    gamma: float
+    rank_factor: float
+    ratio: float
+    rank_fA: int
+    seconds: float
+    capture_seconds: float
+
+    def record(self) -> dict:
+        """The iteration as a JSON-ready dict (the ``iterations`` entries of ``acquire --json``)."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class AcquisitionState:
+    """What a loop has measured so far: enough to resume it.
+
+    Attributes
+    ----------
+    samples : Samples or None
+        None before the first batch.
+    history : tuple of Iteration
+    """
+
+    samples: Samples | None = None
+    history: tuple = ()
+
+
+@dataclass(frozen=True)
+class Acquisition:
+    """The outcome of :func:`acquire`.
+
+    Attributes
+    ----------
+    samples : Samples
+        Everything captured (rows aligned to the columns when ``align_rows``).
+    history : tuple of Iteration
+    stopped : {"threshold", "max-samples"}
+        Why the loop ended: the rule held, or the budget (or the rig's size) was reached.
+    model : Model or None
+        The reconstruction, unless ``fit_model=False``.
+    """
+
+    samples: Samples
+    history: tuple
+    stopped: str
+    model: Model | None = None
+
+    @property
+    def rows(self) -> int:
+        """``r``, pixels sampled."""
+        return len(self.samples.pixels)
+
+    @property
+    def cols(self) -> int:
+        """``c``, lights sampled."""
+        return len(self.samples.lights)
+
+    @property
+    def images(self) -> int:
+        """``r + c``: one HDR image per light, one dual-camera image per pixel (DESIGN.md)."""
+        return self.rows + self.cols if not self.samples.symmetric else self.cols
+
+
+@dataclass(frozen=True)
+class StopStatistics:
+    """The stopping rule's figures for one sample set (see :func:`stopping_statistics`)."""
+
+    gamma: float
+    rank_factor: float
+    ratio: float
+    rank_fA: int
+
+
+def stopping_statistics(samples: Samples, *, gamma="paper", seed: int = 0) -> StopStatistics:
+    """Estimate f from ``A`` and compute ``e_r`` of ``f(A)`` and ``e_r / min(r, c)`` (Figure 3).
+
+    Parameters
+    ----------
+    samples : Samples
+    gamma : {"paper", "auto"} or float, keyword-only
+        How f is estimated; the paper's rule uses its own estimator (eq 12-14).
+    seed : int, keyword-only
+        For the held-out estimator (``"auto"``).
+
+    Returns
+    -------
+    StopStatistics
+
+    Notes
+    -----
+    .. math:: e_r = \\frac{\\|f(A)\\|_*}{\\|f(A)\\|_2}, \\qquad \\text{stop when } \\frac{e_r}{\\min(r, c)} < \\varepsilon
+    """
+    estimate = estimate_gamma(samples, gamma, seed=seed)
+    A = samples.intersection
+    fA = kernel_map(A, estimate.gamma, sample_scale(samples.columns, samples.measured_rows()), dtype=np.float64)
+    r, c = len(samples.pixels), len(samples.lights)
+    e_r = float(estimate.rank_factor)
+    return StopStatistics(float(estimate.gamma), e_r, e_r / min(r, c), rank_at_energy(fA))
+
+
+def row_scale(samples: Samples) -> np.ndarray:
+    """Per-channel scale ``s_ch`` that brings the rows to the columns' scale on their overlap ``A``.
+
+    ``s_ch = <A_cols, A_rows> / <A_rows, A_rows>`` over channel ``ch``'s entries at sampled pixels
+    and lights: the least-squares fit of the columns' ``A`` by the rows' (section 4: "we scale the
+    sampled columns so that the matrix element values captured by both rows and columns become
+    the same"; we scale the rows, so the columns keep the rig's unit-power units). Exactly 1 for a
+    rig whose rows and columns come from one matrix.
+
+    Returns
+    -------
+    ndarray of shape (C,), float64 (ones for symmetric samples)
+    """
+    C = samples.n_channels
+    if samples.symmetric:
+        return np.ones(C)
+    r = len(samples.pixels)
+    A_cols = samples.intersection.reshape(r, C, -1).astype(np.float64)
+    A_rows = samples.rows.reshape(r, C, -1)[:, :, samples.lights].astype(np.float64)
+    num = np.einsum("rcl,rcl->c", A_cols, A_rows)
+    den = np.einsum("rcl,rcl->c", A_rows, A_rows)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
+
+
+def aligned(samples: Samples) -> Samples:
+    """The samples with rows scaled per channel by :func:`row_scale` (unchanged where it is 1)."""
+    scale = row_scale(samples)
+    if np.all(scale == 1.0):
+        return samples
+    C = samples.n_channels
+    rows = (samples.rows.reshape(len(samples.pixels), C, -1) * scale[None, :, None]).astype(np.float32)
+    return Samples(samples.columns, np.ascontiguousarray(rows.reshape(samples.rows.shape)), samples.pixels,
+                   samples.lights, samples.image_shape, samples.light_shape, samples.symmetric)
+
+
+def merge_samples(old: Samples | None, new: Samples) -> Samples:
+    """The union of two disjoint sample sets of one rig (old first).
+
+    Returns
+    -------
+    Samples
+        Columns ``(m, c_old + c_new)``, rows ``((r_old + r_new)·C, n)``.
+    """
+    if old is None:
+        return new
+    columns = np.concatenate([old.columns, new.columns], axis=1)
+    lights = np.concatenate([old.lights, new.lights])
+    if new.symmetric:
+        return Samples(columns, None, lights.copy(), lights, old.image_shape, old.light_shape, True)
+    rows = np.concatenate([old.rows, new.rows], axis=0)
+    pixels = np.concatenate([old.pixels, new.pixels])
+    return Samples(columns, rows, pixels, lights, old.image_shape, old.light_shape, False)
+
+
+def check_selection(selection: str) -> str:
+    """``selection`` if it names a sample choice (:data:`SELECTIONS`), else an InputError."""
+    require(selection in SELECTIONS, f"selection must be one of {', '.join(SELECTIONS)}, got {selection!r}")
+    return selection
+
+
+def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: int = 0, iteration: int = 1,
+                  symmetric: bool = False, light_positions: np.ndarray | None = None,
+                  selection: str = SELECTION_PAPER, gamma: float = 1.0, align_rows: bool = True) -> Samples:
+    """Capture one batch: ``cols`` new lights, then ``rows`` new pixels chosen from all columns.
+
+    Parameters
+    ----------
+    rig : Rig
+    current : Samples or None
+        What is already sampled (never sampled again).
+    rows, cols : int, keyword-only
+        ``r'`` pixels and ``c'`` lights to add (``rows`` is ignored for a symmetric rig).
+    seed : int, keyword-only
+        The light sequence's scrambling; k-means is seeded with ``seed + iteration``.
+    iteration : int, keyword-only
+    symmetric : bool, keyword-only
+    light_positions : ndarray of shape light_shape + (d,), optional
+        For farthest-point selection in a light list.
+    selection : {"paper", "volume"}, keyword-only
+        ``"volume"``: once something is sampled, the lights whose columns of ``f(R)`` (for a
+        symmetric rig: whose rows of ``f(C)``) and the pixels whose rows of ``f(C)`` lie farthest
+        from the span of those already sampled, i.e. the greedy choice that most enlarges the volume
+        of ``f(A)`` (Goreinov et al. 1997; :mod:`relume.capture.volume_sampling`). The first batch, with no
+        values to go on, is the paper's choice.
+    gamma : float, keyword-only
+        The kernel ``f`` of the volume choice (the loop passes the last stopping rule's γ).
+    align_rows : bool, keyword-only
+        Scale the rows to the columns (:func:`aligned`) before the volume choice.
+
+    Returns
+    -------
+    Samples
+        ``current`` extended by the batch.
+    """
+    check_selection(selection)
+    H, W, C = rig.image_shape
+    light_shape = tuple(rig.light_shape)
+    taken_lights = np.zeros(0, np.int64) if current is None else current.lights
+    guide = None
+    if selection == SELECTION_VOLUME and current is not None:
+        guide = aligned(current) if align_rows and not symmetric else current
+        scale = sample_scale(guide.columns, guide.measured_rows())
+    if guide is not None and symmetric:  # light j is pixel j: its row of f(C) is f(T[j, sampled])
+        fC = kernel_map(guide.columns, gamma, scale, dtype=np.float64)
+        lights = next_pixels_by_volume(fC, C, taken_lights, cols)
+    elif guide is not None:
+        lights = next_lights_by_volume(kernel_map(guide.rows, gamma, scale, dtype=np.float64), taken_lights, cols)
+    else:
+        lights = next_lights(light_shape, cols, taken=taken_lights, seed=seed, light_positions=light_positions)
+    images = np.asarray(rig.columns(lights), dtype=np.float32)
+    require(images.shape == (len(lights), H, W, C),
+            f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
+    new_columns = np.ascontiguousarray(images.reshape(len(lights), H * W * C).T)
+    if symmetric:
+        batch = Samples(new_columns, None, lights.copy(), lights, (H, W, C), light_shape, True)
+        return merge_samples(current, batch)
+    columns = new_columns if current is None else np.concatenate([current.columns, new_columns], axis=1)
+    taken_pixels = np.zeros(0, np.int64) if current is None else current.pixels
+    if guide is not None:
+        pixels = next_pixels_by_volume(kernel_map(columns, gamma, scale, dtype=np.float64), C, taken_pixels, rows)
+    else:
+        pixels = kmeans_pixels(pixel_features(columns, C), rows, taken=taken_pixels, seed=seed + iteration)
+    n = int(np.prod(light_shape))
+    measured = np.asarray(rig.rows(pixels), dtype=np.float32)
+    require(measured.shape == (len(pixels), C) + light_shape,
+            f"rig rows must have shape (k, C) + light_shape = {(len(pixels), C) + light_shape}, got {measured.shape}")
+    batch = Samples(new_columns, np.ascontiguousarray(measured.reshape(len(pixels) * C, n)), pixels, lights,
+                    (H, W, C), light_shape, False)
+    return merge_samples(current, batch)
+
+
+def sample_limits(rig, max_samples: int | None, *, symmetric: bool) -> tuple[int, int]:
+    """The most pixels and lights the loop may sample: the budget, within the rig's size.
+
+    At least one light and one pixel stay unsampled, so that eq 15's block ``B`` is not empty.
+
+    Returns
+    -------
+    (max_rows, max_cols) : (int, int)
+    """
+    H, W, _ = rig.image_shape
+    n = int(np.prod(rig.light_shape))
+    max_cols = n - 1
+    max_rows = H * W - 1
+    if symmetric:
+        max_rows = max_cols = min(max_rows, max_cols)
+    if max_samples is not None:
+        max_rows, max_cols = min(max_rows, int(max_samples)), min(max_cols, int(max_samples))
+    return max_rows, max_cols
+
+
+def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_BATCH, eps: float = DEFAULT_EPS,
+            max_samples: int | None = None, seed: int = 0, stop_gamma="paper", gamma="auto",
+            symmetric: bool = False, light_positions: np.ndarray | None = None,
+            resume: AcquisitionState | None = None,
+            on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
+            fit_model: bool = True, align_rows: bool = True, selection: str = SELECTION_PAPER) -> Acquisition:
+    """Run the adaptive capture of Figure 3 on a rig, then reconstruct the matrix.
+
+    Parameters
+    ----------
+    rig : Rig
+        Any source of rows and columns (``image_shape``, ``light_shape``, ``columns``, ``rows``).
+    batch_rows, batch_cols : int, keyword-only
+        ``r'`` pixels and ``c'`` lights per batch (default 10 and 10, as the paper).
+    eps : float, keyword-only
+        ε of the stopping rule ``e_r / min(r, c) < ε`` (default 0.05, as the paper).
+    max_samples : int, keyword-only, optional
+        Budget: the loop stops once ``r`` or ``c`` reaches it (batches are trimmed to fit).
+        Without it the rig's size bounds the loop (all but one light, all but one pixel).
+    seed : int, keyword-only
+        Seeds the light sequence, k-means and the held-out estimators.
+    stop_gamma : {"paper", "auto"} or float, keyword-only
+        The kernel of the stopping rule; the paper's estimator (eq 12-14) by default.
+    gamma : {"auto", "paper"} or float, keyword-only
+        The kernel of the final model (:func:`relume.core.method.kernel_nystrom`).
+    symmetric : bool, keyword-only
+        Sample columns only (``light_shape == (H, W)``, section 5.3).
+    light_positions : ndarray of shape light_shape + (d,), optional
+        Light positions for farthest-point selection in a light list ``(L,)``.
+    resume : AcquisitionState, keyword-only, optional
+        Continue a loop from a checkpoint (same rig, seed and batch sizes).
+    on_iteration : callable (Iteration, AcquisitionState) -> None, keyword-only, optional
+        Called after every iteration (progress lines, checkpoints).
+    fit_model : bool, keyword-only
+        Reconstruct the final model (False: only the samples and history).
+    align_rows : bool, keyword-only
+        Scale the rows per channel to the columns on ``A`` (:func:`row_scale`) before the stopping
+        rule and the fit, as the paper does for its device; a no-op for a rig over one matrix.
+    selection : {"paper", "volume"}, keyword-only
+        How the next lights and pixels are chosen (:func:`capture_batch`); ``"volume"`` uses the
+        previous iteration's stopping-rule γ as its kernel.
+
+    Returns
+    -------
+    Acquisition
+
+    Raises
+    ------
+    InputError
+        For a bad batch size, ε or budget, a symmetric rig whose ``light_shape`` is not ``(H, W)``,
+        or a checkpoint that does not fit the rig.
+    """
+    require(int(batch_cols) >= 1, f"batch of lights (columns) must be >= 1, got {batch_cols}")
+    require(symmetric or int(batch_rows) >= 1, f"batch of pixels (rows) must be >= 1, got {batch_rows}")
+    require(np.isfinite(eps) and eps > 0, f"eps must be a finite number > 0, got {eps}")
+    require(max_samples is None or int(max_samples) >= 1, f"max-samples must be >= 1, got {max_samples}")
+    parse_gamma(stop_gamma), parse_gamma(gamma)
+    check_selection(selection)
+    H, W, C = rig.image_shape
+    if symmetric:
+        require(tuple(rig.light_shape) == (H, W),
+                f"a symmetric rig must have light_shape == (H, W) = {(H, W)}, got {tuple(rig.light_shape)}")
+    max_rows, max_cols = sample_limits(rig, max_samples, symmetric=symmetric)
+    require(max_rows >= 1 and max_cols >= 1,
+            f"rig must have at least 2 pixels and 2 lights to leave one unsampled, got image {(H, W)} and lights {tuple(rig.light_shape)}")
+    state = resume or AcquisitionState()
+    if state.samples is not None:
+        check_resume(state, rig, symmetric=symmetric)
+    stopped = None
+    if state.history:
+        last = state.history[-1]
+        if last.ratio < eps:
+            stopped = STOPPED_THRESHOLD
+        elif last.rows >= max_rows or last.cols >= max_cols:
+            stopped = STOPPED_MAX_SAMPLES
+    while stopped is None:
+        t0 = time.perf_counter()
+        current = state.samples
+        r = 0 if current is None else len(current.pixels)
+        c = 0 if current is None else len(current.lights)
+        add_cols = min(int(batch_cols), max_cols - c)
+        add_rows = 0 if symmetric else min(int(batch_rows), max_rows - r)
+        iteration = len(state.history) + 1
+        capture_time = _CaptureClock(rig)
+        guide_gamma = state.history[-1].gamma if state.history else 1.0
+        samples = capture_batch(capture_time, current, rows=add_rows, cols=add_cols, seed=seed, iteration=iteration,
+                                symmetric=symmetric, light_positions=light_positions, selection=selection,
+                                gamma=guide_gamma, align_rows=align_rows)
+        stats = stopping_statistics(aligned(samples) if align_rows else samples, gamma=stop_gamma, seed=seed)
+        record = Iteration(iteration, len(samples.pixels), len(samples.lights), stats.gamma, stats.rank_factor,
+                           stats.ratio, stats.rank_fA, time.perf_counter() - t0, capture_time.seconds)
+        state = AcquisitionState(samples, state.history + (record,))
+        if on_iteration is not None:
+            on_iteration(record, state)
+        if record.ratio < eps:
+            stopped = STOPPED_THRESHOLD
+        elif record.rows >= max_rows or record.cols >= max_cols:
+            stopped = STOPPED_MAX_SAMPLES
+    final = aligned(state.samples) if align_rows else state.samples
+    model = kernel_nystrom(final, gamma=gamma, seed=seed) if fit_model else None
+    return Acquisition(final, state.history, stopped, model)
+
+
+class _CaptureClock:
+    """A rig wrapper that adds up the time spent in its ``columns`` and ``rows``."""
+
+    def __init__(self, rig):
+        self._rig = rig
+        self.image_shape = tuple(rig.image_shape)
+        self.light_shape = tuple(rig.light_shape)
+        self.seconds = 0.0
+
+    def columns(self, lights):
+        t0 = time.perf_counter()
+        try:
+            return self._rig.columns(lights)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def rows(self, pixels):
+        t0 = time.perf_counter()
+        try:
+            return self._rig.rows(pixels)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def check_resume(state: AcquisitionState, rig, *, symmetric: bool) -> None:
+    """Raise :class:`InputError` unless a checkpoint's samples fit the rig."""
+    s = state.samples
+    require(tuple(s.image_shape) == tuple(rig.image_shape) and tuple(s.light_shape) == tuple(rig.light_shape),
+            f"checkpoint must match the rig's image {tuple(rig.image_shape)} and lights {tuple(rig.light_shape)}, "
+            f"got image {tuple(s.image_shape)} and lights {tuple(s.light_shape)}")
+    require(bool(s.symmetric) == bool(symmetric), f"checkpoint must have symmetric={symmetric}, got {s.symmetric}")
+    require(len(state.history) >= 1 and state.history[-1].cols == len(s.lights),
+            "checkpoint history must end at its samples' light count")
+
+
+# ---- checkpoints ---------------------------------------------------------------------------
+
+def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = None, force: bool = False) -> None:
+    """Write the loop's state to ``path`` (``.npz``, marked ``relume_output = "checkpoint"``) through
+    :func:`relume.io.atomic.publish`: temporary file, fsync, rename; a file that is not a relume
+    checkpoint is refused unless ``force``.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    state : AcquisitionState
+        Must hold samples (after at least one iteration).
+    settings : dict, optional
+        The loop's settings (seed, batches, ...), checked on resume by the caller.
+    """
+    s = state.samples
+    require(s is not None, "checkpoint needs at least one captured batch")
+    p = Path(path)
+    meta = {
+        "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+        "image_shape": list(s.image_shape), "light_shape": list(s.light_shape), "symmetric": bool(s.symmetric),
+        "history": [it.record() for it in state.history], "settings": settings or {},
+    }
+    arrays = {"columns": s.columns, "pixels": s.pixels, "lights": s.lights, "meta": np.asarray(json.dumps(meta)),
+              "relume_output": marker_array("checkpoint")}
+    if not s.symmetric:
+        arrays["rows"] = s.rows
+    with publish(p, "checkpoint", force=force, what="--checkpoint") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+
+
+#: The fields of an :class:`Iteration` record and the JSON types a checkpoint may hold for them.
+_ITERATION_INTS = ("iteration", "rows", "cols", "rank_fA")
+_ITERATION_FLOATS = ("gamma", "rank_factor", "ratio", "seconds", "capture_seconds")
+
+
+def _iteration_from_record(record, k: int, where: str) -> Iteration:
+    """An :class:`Iteration` from a checkpoint's history entry ``k`` (0-based), checked."""
+    fields = set(_ITERATION_INTS + _ITERATION_FLOATS)
+    require(isinstance(record, dict) and set(record) == fields,
+            f"{where}: history entry {k + 1} must be an iteration record with fields {sorted(fields)}, got {str(record)[:120]}")
+    for key in _ITERATION_INTS:
+        require(is_int(record[key]) and record[key] >= 0, f"{where}: history entry {k + 1}: {key} must be an integer >= 0, got {record[key]!r}")
+    for key in _ITERATION_FLOATS:
+        v = record[key]
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (key in ("rank_factor", "ratio") or np.isfinite(v))
+        require(ok, f"{where}: history entry {k + 1}: {key} must be a number, got {v!r}")
+    require(record["iteration"] == k + 1, f"{where}: history entry {k + 1} must be iteration {k + 1}, got {record['iteration']}")
+    return Iteration(**{key: record[key] for key in _ITERATION_INTS + _ITERATION_FLOATS})
+
+
+def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
+    """Read and validate a checkpoint written by :func:`save_checkpoint`.
+
+    Checked: the file is an ``.npz`` holding ``meta``, ``columns``, ``pixels``, ``lights`` (and
+    ``rows`` unless symmetric), each member's claimed size against memory before it is read; the
+    meta JSON (bounded depth) has this format and version, shapes, a history of iteration records
+    numbered 1, 2, ... whose last one counts the samples, and settings; the arrays have integer
+    indices in range and distinct, float values finite and non-negative, consistent shapes
+    (:meth:`Samples.validate`).
+
+    Returns
+    -------
+    state : AcquisitionState
+    settings : dict
+
+    Raises
+    ------
+    InputError
+        If the file is not a checkpoint of this version or is damaged.
+    """
+    from ..io.checks import check_int_list, parse_json, read_npz_member
+
+    where = f"checkpoint {str(path)!r}"
+    recover_before_read(path)
+    require(Path(path).is_file(), f"{where} must be a file written by relume acquire --checkpoint")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in ("meta", "columns", "pixels", "lights") if k not in z.files]
+            require(not missing, f"{where} must hold arrays meta, columns, pixels and lights, missing {missing}")
+            a = {k: read_npz_member(z, k, where) for k in ("meta", "columns", "pixels", "lights", "rows") if k in z.files}
+    except InputError:
+        raise
+    except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, ValueError
+        raise InputError(f"{where} must be an acquire checkpoint (.npz), could not read it ({exc})") from None
+    require(a["meta"].ndim == 0 and a["meta"].dtype.kind in "US", f"{where}: meta must be a JSON string")
+    meta = parse_json(str(a["meta"]), f"{where}: meta", constants=True)
+    require(isinstance(meta, dict) and meta.get("format") == CHECKPOINT_FORMAT and is_int(meta.get("version"))
+            and meta.get("version") == CHECKPOINT_VERSION,
+            f"{where} must be {CHECKPOINT_FORMAT!r} version {CHECKPOINT_VERSION}, "
+            f"got {meta.get('format') if isinstance(meta, dict) else meta!r} version {meta.get('version') if isinstance(meta, dict) else None!r}")
+    image_shape = check_int_list(meta.get("image_shape"), f"{where}: image_shape", lengths=(3,))
+    light_shape = check_int_list(meta.get("light_shape"), f"{where}: light_shape", lengths=(1, 2))
+    symmetric = meta.get("symmetric")
+    require(isinstance(symmetric, bool), f"{where}: symmetric must be true or false, got {symmetric!r}")
+    require(isinstance(meta.get("history"), list) and meta["history"], f"{where}: history must be a non-empty list of iterations")
+    require(isinstance(meta.get("settings", {}), dict), f"{where}: settings must be a JSON object")
+    history = tuple(_iteration_from_record(it, k, where) for k, it in enumerate(meta["history"]))
+    for name, kinds in (("columns", "f"), ("rows", "f"), ("pixels", "iu"), ("lights", "iu")):
+        if name in a:
+            require(a[name].dtype.kind in kinds, f"{where}: {name} must be {'floating point' if kinds == 'f' else 'integers'}, got dtype {a[name].dtype}")
+    require(symmetric or "rows" in a, f"{where} must hold rows (it is not symmetric)")
+    columns = np.asarray(a["columns"], dtype=np.float32)
+    rows = None if symmetric else np.asarray(a["rows"], dtype=np.float32)
+    pixels, lights = a["pixels"].astype(np.int64), a["lights"].astype(np.int64)
+    try:
+        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric).validate()
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+    last = history[-1]
+    require(last.cols == len(lights) and (symmetric or last.rows == len(pixels)),
+            f"{where}: its last iteration must count its samples (r={len(pixels)}, c={len(lights)}), got r={last.rows}, c={last.cols}")
+    return AcquisitionState(samples, history), meta.get("settings", {})
+
+
+def rig_identity(rig_spec: str, opened) -> dict:
+    """What a checkpoint records to tell the rig it was made on from another of the same shape.
+
+    A dataset: its content hash (:func:`relume.io.datasets.dataset_identity`); a scene: its spec and
+    the renderer's parameters (scene, size, spp, seed, light plane); a capture session: its folder
+    and settings; any other rig: its spec and description.
+    """
+    scheme, _, rest = str(rig_spec).partition(":")
+    if scheme == "dataset":
+        from ..io.datasets import dataset_identity
+
+        return dataset_identity(rest)
+    identity = {"kind": scheme, "spec": str(rig_spec), "description": opened.description}
+    if scheme == "session":
+        identity["path"] = str(Path(rest).resolve())
+    return json.loads(json.dumps(identity, default=str))
+
+
+def check_resume_settings(saved: dict, settings: dict, checkpoint) -> None:
+    """Raise :class:`InputError` unless a checkpoint's settings are this run's.
+
+    The rig's identity is compared without the dataset's path (a dataset moved or copied is the
+    same dataset); the message names what differs.
+    """
+    def comparable(d: dict) -> dict:
+        d = json.loads(json.dumps(d, default=str))
+        rig = d.get("rig")
+        if isinstance(rig, dict) and rig.get("kind") == "dataset":
+            d["rig"] = {k: v for k, v in rig.items() if k != "path"}
+        return d
+
+    a, b = comparable(saved), comparable(settings)
+    if a == b:
+        return
+    where = f"checkpoint {str(checkpoint)!r}"
+    old, new = saved.get("rig"), settings.get("rig")
+    if isinstance(new, dict) and comparable({"rig": old}) != comparable({"rig": new}):
+        if new.get("kind") == "dataset" and isinstance(old, dict) and old.get("kind") == "dataset":
+            raise InputError(f"{where} must resume on the dataset it was made on, {old.get('path')!r} (content "
+                             f"{str(old.get('content'))[:12]}), got {new.get('path')!r} (content {new['content'][:12]}); "
+                             "use another --checkpoint file")
+        what = old.get("spec", old.get("path", old)) if isinstance(old, dict) else old
+        raise InputError(f"{where} must resume on the rig it was made on, {str(what)[:120]!r}, got "
+                         f"{str(new.get('spec', new.get('path')))[:120]!r}; use another --checkpoint file")
+    keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    diffs = ", ".join(f"{k} {str(a.get(k))[:40]} (now {str(b.get(k))[:40]})" for k in keys)
+    raise InputError(f"{where} must come from the same rig and settings, got {diffs}; use another --checkpoint file")
+
+
+# ---- end to end: a rig spec in, a model on disk out (what ``relume acquire`` runs) -----------
+
+def progress_line(it: Iteration, eps: float) -> str:
+    """One line per iteration for stderr."""
+    return (f"iteration {it.iteration}: r={it.rows} c={it.cols} gamma={it.gamma:.4g} e_r={it.rank_factor:.4g} "
+            f"e_r/min(r,c)={it.ratio:.4f} (eps {eps:g}) rank f(A)={it.rank_fA} {it.seconds:.2f} s")
+
+
+@releasing_claims
+def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | None = None,
+                max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
+                truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
+                selection: str = SELECTION_PAPER, progress: Callable[[str], None] | None = None,
+                force: bool = False) -> dict:
+    """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
+
+    Parameters
+    ----------
+    rig_spec : str
+        ``dataset:PATH``, ``scene:NAME[,...]`` or ``session:DIR`` (:func:`relume.capture.rigs.registry.open_rig`).
+    out : str or PathLike
+        The model store to write (atomically, by :func:`relume.io.models.save_model`).
+    batch, eps, seed : keyword-only, optional
+        Pixels and lights per batch, ε, seed; when None, the rig's own settings (a capture
+        session's) or the paper's defaults (10, 0.05) and seed 0.
+    truth : str, keyword-only, optional
+        A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it).
+    symmetric : bool or None, keyword-only
+        Override the rig's own symmetric flag.
+    checkpoint : str, keyword-only, optional
+        A ``.npz`` file saved after every iteration; if it exists the loop resumes from it.
+    selection : {"paper", "volume"}, keyword-only
+        How the next lights and pixels are chosen (:func:`capture_batch`).
+    progress : callable str -> None, keyword-only, optional
+    force : bool, keyword-only
+        Replace ``out`` (and the checkpoint) even when not relume's; ``out`` and the checkpoint are
+        checked before the rig is opened (:func:`relume.io.atomic.check_output`), and neither may be
+        an input (the rig's dataset or session, ``truth``) or the other.
+
+    Returns
+    -------
+    dict
+        ``{"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}``
+        (``relative_error`` None when no full matrix is known).
+    """
+    from ..core.metrics import model_relative_error
+    from ..io.models import save_model
+    from .rigs.registry import open_rig
+
+    gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma)
+    check_selection(selection)
+    from ..io.atomic import check_output, is_output
+
+    scheme, _, where = str(rig_spec).partition(":")
+    inputs = [("--rig " + str(rig_spec), where)] if scheme in ("dataset", "session") else []
+    inputs.append(("--truth", truth))
+    check_output(out, "model", inputs=inputs + [("--checkpoint", checkpoint)], force=force)
+    if checkpoint is not None:
+        check_output(checkpoint, "checkpoint", inputs=inputs + [("-o", out)], force=force, what="--checkpoint")
+    opened = open_rig(rig_spec)
+    rig = opened.rig
+    batch = int(opened.settings.get("batch", DEFAULT_BATCH)) if batch is None else int(batch)
+    eps = float(opened.settings.get("eps", DEFAULT_EPS)) if eps is None else float(eps)
+    seed = check_seed(opened.settings.get("seed", 0) if seed is None else seed, "--seed")
+    sym = opened.symmetric if symmetric is None else bool(symmetric)
+    truth_matrix = None
+    if truth is not None:
+        from ..io.datasets import load_dataset
+
+        ds = load_dataset(truth)
+        require(ds.image_shape == tuple(rig.image_shape) and ds.light_shape == tuple(rig.light_shape),
+                f"truth {truth!r} must match the rig's image {tuple(rig.image_shape)} and lights {tuple(rig.light_shape)}, "
+                f"got image {ds.image_shape} and lights {ds.light_shape}")
+        truth_matrix = ds.matrix
+    elif opened.truth is not None:
+        truth_matrix = opened.truth
+    settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
+                "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym, "selection": selection}
+    if checkpoint is not None:
+        settings["rig"] = rig_identity(rig_spec, opened)
+    resume = None
+    if checkpoint is not None and is_output(checkpoint, "checkpoint"):  # else check_output refused it, or --force
+        resume, saved = load_checkpoint(checkpoint)
+        check_resume_settings(saved, settings, checkpoint)
+        if progress is not None:
+            progress(f"resuming from {checkpoint}: {len(resume.history)} iterations, "
+                     f"r={len(resume.samples.pixels)} c={len(resume.samples.lights)}")
+
+    def on_iteration(it: Iteration, state: AcquisitionState) -> None:
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, state, settings=settings, force=force)
+        if progress is not None:
+            progress(progress_line(it, eps))
+
+    result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
+                     stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
+                     resume=resume, on_iteration=on_iteration, selection=selection)
+    model = result.model
+    history = [it.record() for it in result.history]
+    provenance = {"rig": rig_spec, "rig_description": opened.description, "seed": int(seed), "batch": int(batch),
+                  "eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma, "gamma": gamma,
+                  "stopped": result.stopped, "method": "kernel-nystrom", "truncation": model.truncation,
+                  "selection": selection}
+    if progress is not None:
+        progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
+    save_model(out, model, history=history, provenance=provenance, force=force)
+    error = None
+    if truth_matrix is not None:
+        error = model_relative_error(model, truth_matrix())  # makes every block once
+    else:
+        model.count_clipped()  # one pass over the reconstruction, as the held-out fit's blow-up score makes
+    return {"rig": rig_spec, "iterations": history, "stopped": result.stopped, "rows": result.rows,
+            "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
+            "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries}

@@ -1,0 +1,174 @@
+"""Rigs by name: ``dataset:PATH``, ``scene:NAME[,key=value...]``, ``session:DIR`` (DESIGN.md, "Rigs are plugins").
+
+:func:`open_rig` parses a rig spec and returns an :class:`OpenedRig`: the rig, whether it is
+symmetric, its light positions and, where the rig knows it, the full matrix (for eq 15). Heavy
+backends (Mitsuba) are imported only when their scheme is opened. New schemes register with
+:func:`register_scheme`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ...errors import InputError, require
+
+
+@dataclass(frozen=True)
+class OpenedRig:
+    """A rig opened from a spec, with what the caller needs beside the Rig protocol.
+
+    Attributes
+    ----------
+    rig : Rig
+    spec : str
+        The spec it was opened from.
+    symmetric : bool
+        Columns only (``light_shape == (H, W)``, section 5.3).
+    light_positions : ndarray of shape light_shape + (d,), or None
+    truth : callable () -> ndarray of shape (m, n), or None
+        Loads the full flat matrix, when the rig knows it (a dataset).
+    description : dict
+        Provenance (the dataset's description, the scene's parameters).
+    settings : dict
+        Loop settings the rig carries (a capture session's ``batch``, ``seed``, ``eps``): the
+        defaults of ``relume acquire`` on it, so that it replays the session's own loop.
+    """
+
+    rig: object
+    spec: str
+    symmetric: bool = False
+    light_positions: np.ndarray | None = None
+    truth: Callable[[], np.ndarray] | None = None
+    description: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+
+
+#: scheme -> opener(rest_of_spec, spec) -> OpenedRig
+_SCHEMES: dict[str, Callable[[str, str], OpenedRig]] = {}
+
+
+def register_scheme(scheme: str, opener: Callable[[str, str], OpenedRig]) -> None:
+    """Register an opener for ``scheme:...`` specs (a later registration replaces an earlier one)."""
+    _SCHEMES[scheme] = opener
+
+
+def schemes() -> tuple[str, ...]:
+    """The registered schemes, sorted."""
+    return tuple(sorted(_SCHEMES))
+
+
+def open_rig(spec: str) -> OpenedRig:
+    """Open a rig from its spec.
+
+    Parameters
+    ----------
+    spec : str
+        ``dataset:PATH`` (a ``.npz`` or Zarr dataset), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N]``
+        (the virtual Mitsuba rig) or ``session:DIR`` (a capture session of a physical rig).
+
+    Returns
+    -------
+    OpenedRig
+
+    Raises
+    ------
+    InputError
+        For an unknown scheme, a malformed option, or a rig that cannot be opened.
+    """
+    text = str(spec)
+    scheme, sep, rest = text.partition(":")
+    require(bool(sep) and scheme in _SCHEMES,
+            f"rig must be SCHEME:VALUE with SCHEME one of {', '.join(schemes())} (e.g. dataset:T.npz), got {text!r}")
+    require(rest != "", f"rig {text!r} must name something after '{scheme}:'")
+    return _SCHEMES[scheme](rest, text)
+
+
+def parse_options(text: str, spec: str, allowed: tuple[str, ...]) -> tuple[str, dict[str, str]]:
+    """``"NAME,key=value,..."`` -> ``("NAME", {"key": "value"})``, keys checked against ``allowed``."""
+    name, *parts = text.split(",")
+    options: dict[str, str] = {}
+    for part in parts:
+        key, eq, value = part.partition("=")
+        require(bool(eq) and key.strip() in allowed and value.strip() != "",
+                f"rig {spec!r}: options must be key=value with key one of {', '.join(allowed)}, got {part!r}")
+        options[key.strip()] = value.strip()
+    return name.strip(), options
+
+
+def _description(text: str) -> dict:
+    try:
+        d = json.loads(text) if text else {}
+    except ValueError:
+        return {"text": text}
+    return d if isinstance(d, dict) else {"text": text}
+
+
+def dataset_is_symmetric(description: dict, image_shape, light_shape) -> bool:
+    """Whether a dataset is a symmetric (subsurface) one: ``light_shape == (H, W)`` and its
+    description says so (``"symmetric": true``, or lights that are the pixels' surface points)."""
+    H, W, _ = image_shape
+    if tuple(light_shape) != (H, W):
+        return False
+    if description.get("symmetric") is True:
+        return True
+    return "symmetric" in str(description.get("lights", "")).lower()
+
+
+def _open_dataset(path: str, spec: str) -> OpenedRig:
+    from ...io.datasets import load_dataset
+    from .matrix import MatrixRig
+
+    ds = load_dataset(path)
+    desc = _description(ds.description)
+    return OpenedRig(
+        rig=MatrixRig(ds.T), spec=spec,
+        symmetric=dataset_is_symmetric(desc, ds.image_shape, ds.light_shape),
+        light_positions=ds.light_positions, truth=ds.matrix, description=desc,
+    )
+
+
+SCENE_OPTIONS = ("lights", "size", "spp", "seed")
+
+
+def _open_scene(text: str, spec: str) -> OpenedRig:
+    name, options = parse_options(text, spec, SCENE_OPTIONS)
+    try:
+        from .mitsuba import MitsubaRig
+    except ImportError as exc:
+        raise InputError(f"rig {spec!r}: the virtual Mitsuba rig (relume.capture.rigs.mitsuba.MitsubaRig) is not available here ({exc})") from exc
+    from ...scenes.lightplane import parse_grid
+
+    kwargs: dict = {}
+    if "lights" in options:
+        kwargs["lights"] = parse_grid(options["lights"], f"rig {spec!r}: lights")
+    if "size" in options:
+        kwargs["size"] = parse_grid(options["size"], f"rig {spec!r}: size")
+    for key in ("spp", "seed"):
+        if key in options:
+            require(options[key].isdigit(), f"rig {spec!r}: {key} must be a non-negative integer, got {options[key]!r}")
+            kwargs[key] = int(options[key])
+    rig = MitsubaRig(name, **kwargs)
+    _ = rig.image_shape, rig.light_shape  # checks the scene name, size, spp and seed now (no rendering)
+    symmetric = bool(getattr(rig, "symmetric", False))
+    renderer = getattr(rig, "renderer", None)
+    desc = renderer.description() if hasattr(renderer, "description") else {"scene": name}
+    plane = getattr(renderer, "plane", None)
+    positions = plane.positions() if plane is not None and hasattr(plane, "positions") else None
+    return OpenedRig(rig=rig, spec=spec, symmetric=symmetric, light_positions=positions, truth=None, description=desc)
+
+
+def _open_session(path: str, spec: str) -> OpenedRig:
+    try:
+        from .session import open_session_rig
+    except ImportError as exc:
+        raise InputError(f"rig {spec!r}: capture sessions (relume.capture.rigs.session) are not available here ({exc})") from exc
+    return open_session_rig(path, spec)
+
+
+register_scheme("dataset", _open_dataset)
+register_scheme("scene", _open_scene)
+register_scheme("session", _open_session)

@@ -1,0 +1,210 @@
+"""The ``relume`` command: thin commands over library functions (DESIGN.md, CLI conventions).
+
+Data go to stdout (JSON with ``--json``), progress and logs to stderr. Every user error prints one
+line on stderr and exits with code 2. Each area registers its commands from its own module
+(``relume.cli.commands.*``) so this file stays a table of contents.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import math
+import signal
+import sys
+
+import typer
+
+from ..errors import InputError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Capture light transport from a few hundred images and relight it (kernel Nyström).")
+
+
+#: Exit status of a command stopped by Ctrl-C (SIGINT): 128 + signal 2, as shells report it.
+EXIT_INTERRUPTED = 130
+#: Exit status of every user-caused error (DESIGN.md, CLI conventions), usage errors included.
+EXIT_USER_ERROR = 2
+
+
+class _State:
+    """What :func:`main` needs to know after a command ended: was SIGINT received, was it reported."""
+
+    sigint = False
+    reported = False
+
+
+def fail(message: str) -> None:
+    """Print one error line on stderr and exit with code 2."""
+    typer.echo(f"relume: error: {one_line(message)}", err=True)
+    raise typer.Exit(EXIT_USER_ERROR)
+
+
+def interrupted(message: str = "") -> None:
+    """Print the one line of a Ctrl-C (``relume: interrupted[; message]``) and exit with code 130."""
+    _State.reported = True
+    typer.echo("relume: interrupted" + (f"; {one_line(message)}" if message else ""), err=True)
+    raise typer.Exit(EXIT_INTERRUPTED)
+
+
+def one_line(message) -> str:
+    """``message`` on one line: its lines joined with "; ", blank ones dropped."""
+    return "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
+def _clean(x):
+    """JSON cannot hold NaN or Inf: write them as null."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_clean(v) for v in x]
+    return x
+
+
+def print_json(obj) -> None:
+    sys.stdout.write(json.dumps(_clean(obj)) + "\n")
+
+
+@app.command()
+def demo(
+    out: str = typer.Option("demo", "--out", help="Folder for the demo's outputs."),
+):
+    """The main job on the built-in scene: ground truth, simulated capture, error table, images."""
+    from ..evaluation.demo import run_demo
+
+    try:
+        run_demo(out)
+    except InputError as exc:
+        fail(str(exc))
+
+
+def _register_optional_commands() -> None:
+    """Commands of other areas, each in ``relume.cli.commands.<area>`` exposing ``register(app)``."""
+    import importlib
+    import pkgutil
+
+    from . import commands
+
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(app)
+
+
+_register_optional_commands()
+
+
+def os_error_message(exc: OSError) -> str:
+    """An OSError as one line naming the path: ``PATH: No space left on device (ENOSPC)``."""
+    names = [str(f) for f in (exc.filename, getattr(exc, "filename2", None)) if f is not None]
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    code = errno.errorcode.get(exc.errno, "") if exc.errno else ""
+    where = " -> ".join(repr(n) for n in names)
+    return (f"{where}: " if where else "") + reason + (f" ({code})" if code else "")
+
+
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` wraps a KeyboardInterrupt (Dr.Jit re-raises one from its callbacks as its own error)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt) or "KeyboardInterrupt" in str(exc):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` ends a command stopped by Ctrl-C: a KeyboardInterrupt, one wrapped by a library,
+    or any exception raised after SIGINT arrived."""
+    return isinstance(exc, KeyboardInterrupt) or _State.sigint or _caused_by_interrupt(exc)
+
+
+def _on_sigint(signum, frame) -> None:
+    """SIGINT: note it (so an exception a library makes of it still reads as Ctrl-C), then interrupt."""
+    _State.sigint = True
+    raise KeyboardInterrupt
+
+
+def _one_line_warnings() -> None:
+    """Warnings (numpy's RuntimeWarnings above all) as one ``relume: warning:`` line, not two with source."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"relume: warning: {one_line(message)} ({category.__name__})", file=file or sys.stderr)
+
+    warnings.showwarning = show
+
+
+def _usage_line(exc) -> str:
+    """A click usage error as one line, with where to look for help."""
+    ctx = getattr(exc, "ctx", None)
+    where = ctx.command_path if ctx is not None else "relume"
+    return f"relume: error: {one_line(exc.format_message())} (see '{where} --help')"
+
+
+def _click_exceptions():
+    """The exceptions module of the click that typer runs on (typer >= 0.25 vendors its own as ``typer._click``)."""
+    try:
+        from typer._click import exceptions
+    except ImportError:  # older typer: plain click
+        from click import exceptions
+    return exceptions
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``relume`` script: every way a command can end, as one line and an exit status.
+
+    - usage errors (a bad value, a missing or unknown option; any group): ``relume: error: ...``, 2;
+    - :class:`~relume.errors.InputError` raised outside a command's own handler: one line, 2;
+    - an ``OSError`` (permission, read-only folder, disk full, ``/proc``): one line naming the path, 2;
+    - Ctrl-C anywhere, also when a library wraps the KeyboardInterrupt: ``relume: interrupted``, 130
+      (outputs are published only when complete, so an interrupted command leaves none half-written);
+    - ``relume`` or a group without a command prints its help on stdout (exit 2, as click does).
+
+    Anything else is a bug in relume and keeps its traceback.
+    """
+    click = _click_exceptions()
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _on_sigint)
+    _one_line_warnings()
+    _State.sigint = _State.reported = False
+    try:
+        code = app(args=argv, prog_name="relume", standalone_mode=False)
+    except click.NoArgsIsHelpError:  # typer has printed the help already
+        code = EXIT_USER_ERROR
+    except click.UsageError as exc:
+        typer.echo(_usage_line(exc), err=True)
+        code = EXIT_USER_ERROR
+    except click.ClickException as exc:
+        typer.echo(f"relume: error: {one_line(exc.format_message())}", err=True)
+        code = EXIT_USER_ERROR
+    except (KeyboardInterrupt, typer.Abort):
+        code = EXIT_INTERRUPTED
+    except InputError as exc:  # raised outside a command's own handler
+        typer.echo(f"relume: error: {one_line(exc)}", err=True)
+        code = EXIT_USER_ERROR
+    except OSError as exc:
+        if exc.errno == errno.EPIPE:  # stdout closed by the reader (| head): nothing to say
+            sys.stderr = open("/dev/null", "w")
+            sys.exit(1)
+        if _State.sigint:
+            code = EXIT_INTERRUPTED
+        else:
+            typer.echo(f"relume: error: {os_error_message(exc)}", err=True)
+            code = EXIT_USER_ERROR
+    except Exception as exc:
+        if not is_interrupt(exc):
+            raise
+        code = EXIT_INTERRUPTED
+    code = code if isinstance(code, int) else 0
+    if code == EXIT_INTERRUPTED and not _State.reported:
+        typer.echo("relume: interrupted", err=True)
+    sys.exit(code)
+
+
+if __name__ == "__main__":  # python -m relume.cli: run the imported module's main, whose state the commands share
+    from relume.cli import main as _main
+
+    _main()

@@ -1,0 +1,5 @@
+"""``python -m relume.cli``: the ``relume`` command."""
+
+from . import main
+
+main()

@@ -1,0 +1,58 @@
+"""``relume acquire``: the adaptive capture of Figure 3 on any rig, written as a model."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from ...errors import InputError
+from . import FORCE_HELP
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def acquire(
+        rig: str = typer.Option(..., "--rig", help="dataset:PATH, scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N] or session:DIR."),
+        out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
+        batch: Optional[int] = typer.Option(None, "--batch", help="Pixels (rows) and lights (columns) per batch [default: 10, or a session's]."),
+        eps: Optional[float] = typer.Option(None, "--eps", help="Stop when e_r / min(r, c) < eps (Figure 3) [default: 0.05, or a session's]."),
+        max_samples: Optional[int] = typer.Option(None, "--max-samples", help="Stop once r or c reaches N."),
+        seed: Optional[int] = typer.Option(None, "--seed", help="Seeds the light sequence, k-means and held-out folds [default: 0, or a session's]."),
+        gamma: str = typer.Option("auto", "--gamma", help="The final model's kernel: auto, paper or a number."),
+        stop_gamma: str = typer.Option("paper", "--stop-gamma", help="The stopping rule's kernel: paper (eq 12-14), auto or a number."),
+        truth: Optional[str] = typer.Option(None, "--truth", help="Ground-truth dataset for the eq 15 error."),
+        symmetric: Optional[bool] = typer.Option(None, "--symmetric/--no-symmetric", help="Sample columns only (default: the rig says)."),
+        checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Save the loop after every iteration here (.npz); resume from it if it exists."),
+        selection: str = typer.Option("paper", "--selection", help="Next lights and pixels: paper (uniform lights, k-means pixels) or volume (pivoted QR on f(R), f(C))."),
+        as_json: bool = typer.Option(False, "--json", help="Print the acquisition record as JSON on stdout."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
+    ):
+        """Capture adaptively (Figure 3) until e_r / min(r, c) < eps, then write the model."""
+        from ...capture.loop import run_acquire
+        from ...io.atomic import claims
+        from .. import fail, print_json
+
+        try:
+            with claims():
+                record = run_acquire(rig, out, batch=batch, eps=eps, max_samples=max_samples, seed=seed, gamma=gamma,
+                                     stop_gamma=stop_gamma, truth=truth, symmetric=symmetric, checkpoint=checkpoint,
+                                     selection=selection, progress=lambda line: typer.echo(line, err=True), force=force)
+        except InputError as exc:
+            fail(str(exc))
+        except BaseException as exc:  # Ctrl-C (Dr.Jit may wrap it when the rig renders), or a bug
+            from .. import interrupted, is_interrupt
+
+            if is_interrupt(exc):
+                from pathlib import Path
+
+                kept = checkpoint is not None and Path(checkpoint).exists()
+                interrupted(f"the loop's samples are in {checkpoint}, run again to resume" if kept else "")
+            raise
+        if as_json:
+            print_json(record)
+            return
+        err = record["relative_error"]
+        typer.echo(f"{record['rig']}: stopped ({record['stopped']}) after {len(record['iterations'])} iterations, "
+                   f"r={record['rows']} c={record['cols']} images={record['images']} gamma={record['gamma']:.4g}"
+                   + (f" relative error {err:.4f}" if err is not None else "") + f"; model {record['model']}")

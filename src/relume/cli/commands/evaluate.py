@@ -1,0 +1,77 @@
+"""``relume evaluate``: the validation of section 5.1 on a known matrix (one count, or a sweep), with
+the baselines, figures and report of issue 7."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from ...errors import InputError
+from . import FORCE_HELP
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def evaluate(
+        dataset: str = typer.Argument(..., help="A dataset file (.npz or Zarr store)."),
+        samples: Optional[int] = typer.Option(None, "--samples", help="S: pixels and lights sampled at random per trial (one count)."),
+        sweep: Optional[str] = typer.Option(None, "--sweep", help="START:STOP:STEP sample counts, STOP inclusive (e.g. 20:300:20)."),
+        method: str = typer.Option("kernel-nystrom", "--method", help="Comma list of kernel-nystrom, nystrom, interpolation."),
+        gamma: str = typer.Option("auto", "--gamma", help="auto (held-out estimate), paper (eq 12-14) or a number."),
+        trials: int = typer.Option(1, "--trials", help="Trials per count, each with its own seed (seed, seed+1, ...)."),
+        seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
+        truncation: str = typer.Option("holdout:10", "--truncation", help="Pseudoinverse rule RULE:VALUE (holdout, relative, energy, noise)."),
+        symmetric: bool = typer.Option(False, "--symmetric", help="Symmetric dataset (light_shape == (H, W)): sample columns only."),
+        report: Optional[str] = typer.Option(None, "--report", help="Write report.html (figures 7-10, 12, baselines) and results.json here."),
+        as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        force: bool = typer.Option(False, "--force", help="With --report: " + FORCE_HELP),
+    ):
+        """Simulate captures (section 5.1) on a known matrix and report the eq 15 error.
+
+        One count and one method print the evaluation record; a sweep, several methods or a
+        report print {"dataset", "results"} with one record per count and method.
+        """
+        from ...io.atomic import check_output, claims, recover
+        from .. import fail, print_json
+        from ...evaluation.trials import evaluate_sweep, parse_methods, parse_sweep
+        from ...core.linalg import Truncation
+        from ...io.datasets import load_dataset
+
+        def progress(S, m, k, n, t):
+            typer.echo(f"S={S} {m} trial {k}/{n}: error {t.relative_error:.4f} estimate {t.estimated_error:.4f} "
+                       f"gamma {t.gamma:.3g} ({t.seconds:.2f} s)", err=True)
+
+        try:
+            with claims():
+                if (samples is None) == (sweep is None):
+                    raise InputError(f"give exactly one of --samples S or --sweep START:STOP:STEP, got samples={samples}, sweep={sweep}")
+                counts = [samples] if samples is not None else parse_sweep(sweep)
+                methods = parse_methods(method)
+                rule = Truncation.parse(truncation)
+                if report is not None:
+                    check_output(report, "report", inputs=(("DATASET", dataset),), force=force, what="--report", make_parents=True)
+                recover(dataset)  # an old store a killed writer left aside is put back first
+                ds = load_dataset(dataset)
+                result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
+                                        symmetric=symmetric, progress=progress)
+                if report is not None:
+                    from ...evaluation.report import write_report
+
+                    result = write_report(ds, result, report, gamma=gamma, seed=seed, truncation=rule, symmetric=symmetric,
+                                          progress=lambda line: typer.echo(line, err=True), force=force)
+        except InputError as exc:
+            fail(str(exc))
+        single = samples is not None and len(methods) == 1 and report is None
+        if as_json:
+            print_json(result["results"][0] if single else result)
+            return
+        for record in result["results"]:
+            typer.echo(f"{record['dataset']}  method {record['method']}  samples {record['samples']}")
+            typer.echo(f"{'seed':>6} {'error':>9} {'estimate':>9} {'gamma':>8} {'rank f(A)':>9} {'seconds':>8}")
+            for t in record["trials"]:
+                typer.echo(f"{t['seed']:>6} {t['relative_error']:>9.4f} {t['estimated_error']:>9.4f} {t['gamma']:>8.3g} "
+                           f"{t['rank_fA']:>9} {t['seconds']:>8.2f}")
+            typer.echo(f"mean relative error {record['mean_relative_error']:.4f}")
+        if report is not None:
+            typer.echo(f"report: {report}/report.html, {report}/results.json")

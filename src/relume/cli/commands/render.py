@@ -1,0 +1,116 @@
+"""``relume render``, ``relume compare`` and ``relume reconstruct``: relighting a model on disk."""
+
+from __future__ import annotations
+
+from typing import List, Optional
+
+import typer
+
+from ...errors import InputError
+from . import FORCE_HELP
+
+
+def _lighting(light, light_index, pattern):
+    from ...lighting.jobs import Lighting
+    from ...lighting.products import parse_index_light, parse_point_light
+
+    return Lighting(tuple(parse_point_light(s) for s in light or ()), tuple(parse_index_light(s) for s in light_index or ()),
+                    pattern or "")
+
+
+def _progress(message: str) -> None:
+    typer.echo(message, err=True)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def render(
+        model: str = typer.Argument(..., help="A model store (MODEL.zarr)."),
+        out: str = typer.Option(..., "-o", "--out", help="Output: .exr (linear), .png (sRGB); with --sequence .mp4 or frame_%04d.png/.exr."),
+        light: Optional[List[str]] = typer.Option(None, "--light", help="X,Y[,R,G,B]: a point light on the plane, X,Y in [0,1] (repeatable)."),
+        light_index: Optional[List[str]] = typer.Option(None, "--light-index", help="J[,R,G,B]: light J of the model's list (repeatable)."),
+        pattern: Optional[str] = typer.Option(None, "--pattern", help="An illumination pattern image (.png sRGB or .exr), 1.0 = unit power."),
+        sequence: Optional[str] = typer.Option(None, "--sequence", help="A JSON animation: keyframes of lights or a list of patterns."),
+        exposure: float = typer.Option(0.0, "--exposure", help="Stops of exposure for PNG and MP4 output."),
+        dask: Optional[str] = typer.Option(None, "--dask", help="Run on Dask: local, local:N or tcp://HOST:PORT."),
+        stream: bool = typer.Option(False, "--stream", help="Stream the model's columns from disk (bounded memory)."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
+    ):
+        """Relight a model: point lights, list lights, a pattern, or an animation."""
+        from ...io.atomic import claims
+        from ...lighting.jobs import render_image, render_sequence
+        from ...lighting.products import check_exposure
+
+        try:
+            with claims():
+                check_exposure(exposure)
+                if sequence:
+                    if light or light_index or pattern:
+                        raise InputError("--sequence must be used alone, without --light, --light-index or --pattern")
+                    frames = render_sequence(model, sequence, out, exposure=exposure, dask=dask, stream=stream, progress=_progress,
+                                             force=force)
+                    typer.echo(f"wrote {frames} frames to {out}", err=True)
+                    return
+                lighting = _lighting(light, light_index, pattern)
+                if lighting.is_empty():
+                    raise InputError("render needs lighting: --light X,Y, --light-index J, --pattern IMAGE or --sequence FILE")
+                render_image(model, lighting, out, exposure=exposure, dask=dask, stream=stream, progress=_progress, force=force)
+                typer.echo(f"wrote {out}", err=True)
+        except InputError as exc:
+            from .. import fail
+
+            fail(str(exc))
+
+    @app.command()
+    def compare(
+        model: str = typer.Argument(..., help="A model store (MODEL.zarr)."),
+        truth: str = typer.Option(..., "--truth", help="The ground-truth dataset (.npz or .zarr) of the same scene."),
+        out: str = typer.Option(..., "-o", "--out", help="The figure (.png): truth, relit, difference x10."),
+        light: Optional[List[str]] = typer.Option(None, "--light", help="X,Y[,R,G,B] point light (repeatable)."),
+        light_index: Optional[List[str]] = typer.Option(None, "--light-index", help="J[,R,G,B] list light (repeatable)."),
+        pattern: Optional[str] = typer.Option(None, "--pattern", help="An illumination pattern image."),
+        exposure: Optional[float] = typer.Option(None, "--exposure", help="Stops of exposure for the figure (default: the truth's 99th percentile at 1.0)."),
+        as_json: bool = typer.Option(False, "--json", help="Print {\"relative_error\": ...} on stdout."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
+    ):
+        """Ground truth, relit image and difference x10 side by side, with the eq 15 error (Figure 12)."""
+        from .. import fail, print_json
+        from ...io.atomic import claims
+        from ...lighting.jobs import compare_to_truth
+
+        try:
+            with claims():
+                if exposure is not None:
+                    from ...lighting.products import check_exposure
+
+                    check_exposure(exposure)
+                lighting = _lighting(light, light_index, pattern)
+                if lighting.is_empty():
+                    raise InputError("compare needs lighting: --light X,Y, --light-index J or --pattern IMAGE")
+                result = compare_to_truth(model, truth, lighting, out, exposure=exposure, force=force)
+        except InputError as exc:
+            fail(str(exc))
+        if as_json:
+            print_json({"relative_error": result.relative_error, "figure": out})
+        else:
+            typer.echo(f"relative error (eq 15) {result.relative_error:.4f}")
+
+    @app.command()
+    def reconstruct(
+        model: str = typer.Argument(..., help="A model store (MODEL.zarr)."),
+        out: str = typer.Option(..., "-o", "--out", help="The reconstructed dataset (a .zarr folder)."),
+        dask: Optional[str] = typer.Option(None, "--dask", help="Run on Dask: local, local:N or tcp://HOST:PORT."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
+    ):
+        """Write the model's whole light transport T as a Zarr dataset, block by block."""
+        from ...io.atomic import claims
+        from ...lighting.jobs import reconstruct as run
+
+        try:
+            with claims():
+                run(model, out, dask=dask, progress=_progress, force=force)
+            typer.echo(f"wrote {out}", err=True)
+        except InputError as exc:
+            from .. import fail
+
+            fail(str(exc))

@@ -1,0 +1,100 @@
+"""``relume scene``: the virtual rig's built-in scenes (list, preview, render ground truth)."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from ...errors import InputError
+from . import FORCE_HELP
+
+
+def register(app: typer.Typer) -> None:
+    scene_app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                            help="Built-in Mitsuba scenes of the virtual rig: list, preview, render ground truth.")
+
+    @scene_app.command("list")
+    def list_scenes():
+        """Name, effect and estimator of every built-in scene."""
+        from ...scenes import SCENES
+
+        for spec in SCENES.values():
+            typer.echo(f"{spec.name:<16} {spec.summary}")
+
+    @scene_app.command()
+    def preview(
+        name: str = typer.Argument(..., help="Scene name (relume scene list)."),
+        out: str = typer.Option(..., "-o", "--out", help="PNG to write: all lights on | the centre light."),
+        lights: str = typer.Option("32x32", "--lights", help="Light grid LXxLY."),
+        size: str = typer.Option("256x192", "--size", help="Image WxH."),
+        spp: int = typer.Option(64, "--spp", help="Samples per pixel."),
+        seed: int = typer.Option(0, "--seed", help="Sampler seed."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
+    ):
+        """Render the scene under all lights at once and under the centre light, side by side."""
+        from ...io.atomic import check_output, claims
+        from .. import fail
+        from ...scenes import SceneRenderer, parse_grid
+        from ...scenes.preview import side_by_side, write_png
+
+        try:
+            with claims():
+                check_output(out, "image", force=force)
+                r = SceneRenderer(name, size=parse_grid(size, "size"), lights=parse_grid(lights, "lights"), spp=spp, seed=seed)
+                everything, centre = r.preview()
+                write_png(out, side_by_side([everything, centre]), force=force)
+        except InputError as exc:
+            fail(str(exc))
+        typer.echo(f"wrote {out}: {name} under all {r.n_lights} lights | under the centre light", err=True)
+
+    @scene_app.command()
+    def render(
+        name: str = typer.Argument(..., help="Scene name (relume scene list)."),
+        out: str = typer.Option(..., "-o", "--out", help="Dataset to write: .npz, or a Zarr store (.zarr)."),
+        lights: str = typer.Option("32x32", "--lights", help="Light grid LXxLY (marble: lights are the pixels)."),
+        size: str = typer.Option("64x48", "--size", help="Image WxH."),
+        spp: int = typer.Option(64, "--spp", help="Samples per pixel of each column."),
+        seed: int = typer.Option(0, "--seed", help="Sampler seed (the same for every column)."),
+        independent_noise: bool = typer.Option(False, "--independent-noise", help="A different seed per column (camera-like noise)."),
+        batch: int = typer.Option(1, "--batch", help="Rows of the light grid per batch (written, and resumable, batch by batch)."),
+        dask: Optional[str] = typer.Option(None, "--dask", help="local, local:N or tcp://HOST:PORT: render batches on dask.distributed."),
+        force: bool = typer.Option(False, "--force", help=FORCE_HELP),
+    ):
+        """Render every column into a dataset (ground truth); an interrupted render resumes."""
+        from pathlib import Path
+
+        from ...io.atomic import check_output, claims
+        from .. import fail
+        from ...scenes import parse_grid
+        from ...scenes.ground_truth import RenderJob, progress_bar, render_ground_truth
+
+        stop = None
+        try:
+            with claims():
+                check_output(out, "dataset", force=force)  # before any rendering
+                check_output(Path(out).with_name(Path(out).name + ".partial.zarr"), "partial", force=force,
+                             what="the partial store of output")
+                job = RenderJob(name, parse_grid(size, "size"), parse_grid(lights, "lights"), spp, seed, independent_noise)
+                job.renderer()  # validate every argument before starting
+                update, stop = progress_bar(f"{name}")
+                report = render_ground_truth(out, job, batch_rows=batch, dask=dask, progress=update, force=force)
+        except InputError as exc:
+            if stop:
+                stop(keep=False)
+            fail(str(exc))
+        except BaseException as exc:  # Ctrl-C (Dr.Jit may wrap it in its own error), or a bug
+            if stop:
+                stop(keep=False)
+            from .. import interrupted, is_interrupt
+
+            if is_interrupt(exc):
+                interrupted(f"the finished batches are kept in {out}.partial.zarr: run the same command again to resume")
+            raise
+        stop()
+        if report.cached:
+            typer.echo(f"{out}: already rendered with these parameters ({report.columns} columns)", err=True)
+        else:
+            typer.echo(f"wrote {out}: {report.columns} columns ({report.rendered} rendered now)", err=True)
+
+    app.add_typer(scene_app, name="scene")

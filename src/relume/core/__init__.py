@@ -1,0 +1,1 @@
+"""The numerical core: kernel, pseudoinverse, samples, Nyström fit, held-out estimator, metrics."""

@@ -1,0 +1,603 @@
+"""Held-out estimates from the samples themselves: the expected error of a capture without ground
+truth, and the choice of γ and of the pseudoinverse cutoff that minimise it.
+
+The samples are split into ``K`` folds of sampled pixels and ``K`` folds of sampled lights, paired.
+Holding out pixel fold ``i`` *and* light fold ``i`` leaves a smaller capture of the same shape
+(``r' = r - r/K`` pixels, ``c' = c - c/K`` lights, the same aspect ``r/c``). Every measured entry
+that this smaller capture did not see is an entry of its block ``B`` (eq 15): the held-out pixels'
+rows at every light it did not sample, and the held-out lights' columns at every unsampled pixel.
+Predicting them and pooling the squared errors over the folds estimates eq 15's error of a capture
+of ``(1 - 1/K)`` the size. Keeping the aspect matters: Nyström's error peaks where ``r = c``
+(the pseudoinverse is worst conditioned there), so a hold-out that drops only pixels or only lights
+predicts from a better-conditioned ``A`` than the capture has, and is optimistic.
+
+The held-out pixels and lights are the sampled ones, and eq 15 sums over the unsampled ones, so
+each held-out pixel (light) is weighted by the share of the image (light plane) it stands for: the
+size of its nearest-neighbour cell among the sampled pixels (lights), flattened to its square root
+(:func:`cell_weights`). Without it, a draw that happened to sample several lights on the edge of
+the light plane, where the transport is extrapolated and hardest to predict, scores them at their
+count in the draw instead of their share of the plane, and overstates the error.
+
+The estimate is of a smaller capture, so it is pessimistic. :func:`extrapolated_error` corrects it:
+scoring with two fold counts gives the error at two capture sizes, and a power law through them
+(errors of sampled reconstructions fall as a power of the sample count) is read at the full size.
+
+One SVD of each fold's ``f(A')`` serves every candidate cutoff, so choosing the cutoff costs little
+more than scoring one.
+
+References
+----------
+Wang et al. 2009, equation 15 (the error estimated) and section 3.3 (the paper's own estimator,
+:func:`relume.core.kernel.estimate_gamma_paper`, which this replaces as the default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale
+from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
+from .metrics import ratio_error
+from .samples import Samples
+
+#: Default folds. Ten folds hold out a tenth of the samples, so predictions use 90 % of them.
+HOLDOUT_FOLDS = 10
+
+#: The second fold count of the extrapolation (:func:`extrapolated_error`): predictions from 80 %
+#: of the samples, far enough from 90 % for the ratio of the two errors to stand above the noise of
+#: the split, near enough for a power law to hold between them and the full capture.
+EXTRAPOLATION_FOLDS = 5
+
+#: Bounds on the power-law exponent ``a`` of ``error ∝ S^-a`` fitted through two fold counts.
+#: Errors of sampled reconstructions do not grow with more samples (a >= 0). On the rendered
+#: scenes the swept error curves fall with a below 0.5 between 50 and 150 samples (docs/validation.md),
+#: so a cap of 1 (a 10 % larger capture at most 10 % less error) leaves a factor 2 of margin while
+#: keeping the noise of a small fold's error from being amplified (with a cap of 4, a noisy 5-fold
+#: score cut one estimate on the spp-16 general render to 0.52 of its true error). Exactly low-rank
+#: data, whose error falls off a cliff once S exceeds the rank, exceed it: there the estimate stays
+#: pessimistic.
+EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 1.0)
+
+#: Held-out errors within this fraction of the least count as equal when choosing the cutoff
+#: (:func:`best_score`): 2 %, about the spread of the held-out error between fold splits, and the
+#: size of the gain that a smaller cutoff shows on held-out samples but loses, on rendered data, to
+#: blow-ups at unsampled entries (measured: ``benchmarks/bench_estimators.py``).
+CUTOFF_TOLERANCE = 0.02
+
+#: Reconstructed values above this multiple of the largest measured value count as blow-ups
+#: (:func:`blow_up_error`). The measured samples hold every pixel at the sampled lights and every
+#: light at the sampled pixels, so an unsampled entry twice as bright as all of them is implausible:
+#: the whole matrix's maximum is 1.5x the sampled one on general (32x32 lights, S = 60, seed 0),
+#: while a kernel with small γ turned a small overshoot in kernel space into a value 14x the sampled
+#: maximum there (``benchmarks/bench_estimators.py data/general.npz --diagnose 60:0:0.2896``).
+PLAUSIBLE_FACTOR = 2.0
+
+#: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
+#: cost independent of the image size (scoring them dominates each fold's cost). The error is a
+#: mean over rows: 3000 rows (1000 RGB pixels) give it to a few per cent, already more pixels than
+#: the rows side sees (the r sampled ones), and well under the noise of which lights were sampled.
+HOLDOUT_MAX_ROWS = 3000
+
+#: Exponent ``λ`` of the flattened cell weights ``w^λ`` (:func:`cell_weights`). The size of a
+#: nearest-neighbour cell among r random points is a noisy measure of the share a point stands
+#: for (in the plane its spread is about half its mean), so the full weight (λ = 1) trades the
+#: bias of unequal sampling for that noise; importance-weighted cross-validation flattens its
+#: weights in the same way (Sugiyama, Krauledat and Müller 2007, JMLR 8). Measured
+#: (docs/validation.md, ``benchmarks/bench_cell_weights.py``, ``bench_estimators.py``): on
+#: interreflection (32x32 lights, 50:150:25, 2 trials) estimate / true 0.696-1.409 with λ = 1/2
+#: against 0.749-1.601 unweighted.
+CELL_WEIGHT_POWER = 0.5
+
+#: Points placed in cells (:func:`cell_weights`): all of them up to this many, else a uniform
+#: random subset. With 150 samples each cell then gets about 440 points, its size to 5 % (2.5 %
+#: after flattening), for a few tens of milliseconds per scoring on a megapixel image.
+CELL_WEIGHT_POINTS = 1 << 16
+
+#: The interval searched by the held-out γ estimator. Beyond it, f⁻¹ = x^{1/γ} turns float32
+#: round-off into visible error (γ = 0.01 raises to the 100th power) or flattens the kernel.
+AUTO_GAMMA_BOUNDS = (0.01, 10.0)
+
+#: Points of the coarse grid over log γ: half a decade apart over the bounds, so γ = 1 is one of
+#: them. The held-out error is smooth in log γ, so a coarse grid brackets its minimum and parabolic
+#: steps refine it.
+AUTO_GAMMA_GRID = 7
+
+#: Tolerance of the refinement in log γ: 0.05 is γ to 5 %, finer than the flat bottom of the
+#: error curve (the error changes by well under 1 % across it).
+AUTO_GAMMA_XTOL = 0.05
+
+#: Parabolic refinement steps after the grid (each one held-out scoring).
+AUTO_GAMMA_STEPS = 4
+
+
+
+
+@dataclass(frozen=True)
+class HoldoutScore:
+    """Held-out prediction errors for one (γ, cutoff).
+
+    Attributes
+    ----------
+    cutoff : float
+        The relative pseudoinverse cutoff.
+    squared_error, squared_truth : tuple of float
+        Sums over the predicted entries of each side, weighted by the held-out pixel's or light's
+        cell weight (:func:`cell_weights`): held-out pixels' rows (at the lights the reduced
+        capture did not sample), then held-out lights' columns (at the unsampled pixels).
+        One side only for symmetric samples.
+    entries : int
+    extrapolated : float or None
+        The error extrapolated to the full capture (:func:`extrapolated_error`), if computed.
+    units : tuple of ndarray of shape (u, 2), or None
+        Per side, each held-out unit's (weighted squared error, weighted squared truth): the
+        held-out pixels on the rows side, the held-out lights on the columns side (and the
+        held-out points of symmetric samples). Recorded by ``holdout_scores(..., units=True)``.
+    """
+
+    cutoff: float
+    squared_error: tuple
+    squared_truth: tuple
+    entries: int
+    extrapolated: float | None = None
+    units: tuple | None = None
+
+    @property
+    def side_errors(self) -> tuple[float, ...]:
+        """The relative error of each side's predictions."""
+        return tuple(ratio_error(e, t) for e, t in zip(self.squared_error, self.squared_truth) if t > 0)
+
+    @property
+    def holdout_error(self) -> float:
+        """The root mean square of the sides' relative errors (a capture of ``1 - 1/K`` the size).
+
+        Eq 15's block pairs unsampled pixels with unsampled lights. The rows side sees exactly the
+        unsampled lights, through the sampled pixels; the columns side exactly the unsampled
+        pixels, through the sampled lights. Each stands in for the block with the sampling noise of
+        the other, so they are weighted equally (pooling the sums would let the columns side, with
+        far more entries, outweigh the rows side whatever its noise).
+        """
+        sides = self.side_errors
+        if not sides:
+            return 0.0
+        return float(np.sqrt(np.mean(np.square(sides))))
+
+    @property
+    def relative_error(self) -> float:
+        """The estimate of eq 15: extrapolated to the full capture where computed, else :attr:`holdout_error`."""
+        return self.holdout_error if self.extrapolated is None else self.extrapolated
+
+
+def grid_coordinates(index: np.ndarray, shape) -> np.ndarray:
+    """The grid coordinates of flat indices into an array of ``shape``, shape ``(len(index), len(shape))``."""
+    return np.stack(np.unravel_index(np.asarray(index), tuple(shape)), axis=1).astype(np.float64)
+
+
+def cell_weights(sampled: np.ndarray, shape, rng: np.random.Generator, *, power: float = CELL_WEIGHT_POWER,
+                 limit: int = CELL_WEIGHT_POINTS) -> np.ndarray:
+    """How much of a grid each sampled point stands for: its nearest-neighbour cell's size, flattened.
+
+    Parameters
+    ----------
+    sampled : ndarray of int, shape (k,)
+        Flat indices of the sampled points (pixels into ``(H, W)``, lights into ``light_shape``).
+    shape : tuple of int
+        The grid: ``(H, W)`` for pixels, the light shape for lights. Distances are in grid steps
+        (pixels and light dots are square).
+    rng : numpy.random.Generator
+        Draws the subset of points placed when the grid has more than ``limit``.
+    power : float, keyword-only
+        ``λ``: the weight is ``size^λ`` (0: every point weighs 1).
+
+    Returns
+    -------
+    ndarray of shape (k,)
+        ``(1 + u_j)^λ`` where ``u_j`` is the number of unsampled grid points nearer to point ``j``
+        than to any other sampled point (ties go to one of them), scaled up from the subset when
+        one is used.
+    """
+    from scipy.spatial import cKDTree
+
+    sampled = np.asarray(sampled)
+    sizes = np.ones(sampled.size)
+    if power == 0 or sampled.size == 0:
+        return sizes
+    free = np.ones(int(np.prod(shape)), bool)
+    free[sampled] = False
+    others = np.flatnonzero(free)
+    total = others.size
+    if total > limit:
+        others = rng.choice(others, limit, replace=False)
+    if others.size:
+        _, nearest = cKDTree(grid_coordinates(sampled, shape)).query(grid_coordinates(others, shape))
+        sizes += np.bincount(nearest, minlength=sampled.size) * (total / others.size)
+    return sizes**power
+
+
+def _split(count: int, k: int, rng: np.random.Generator) -> list[np.ndarray]:
+    return np.array_split(rng.permutation(count), k)
+
+
+def fold_count(samples: Samples, folds: int) -> int:
+    """The folds actually used: at least 2, at most the number of sampled pixels or lights."""
+    r, c = len(samples.pixels), len(samples.lights)
+    return int(max(2, min(folds, r, c)))
+
+
+class _Accumulator:
+    """Sums of squared error and truth per cutoff over the folds."""
+
+    def __init__(self, cutoffs, gamma, scale, sides: int, units: bool = False):
+        self.cutoffs = np.asarray(cutoffs, dtype=np.float64)
+        self.gamma, self.scale = gamma, scale
+        self.se = np.zeros((sides, len(cutoffs)))
+        self.st = np.zeros(sides)
+        self.entries = 0
+        # Per cutoff and side, the per-unit sums of each fold (lists of (u, 2) arrays).
+        self.units = [[[] for _ in range(sides)] for _ in cutoffs] if units else None
+
+    def add(self, fA: np.ndarray, targets) -> None:
+        """Score ``f⁻¹(left · f(A)⁺_k · right)`` against ``truth`` for every cutoff's rank k.
+
+        Parameters
+        ----------
+        fA : ndarray of shape (p, q)
+            The reduced capture's kernel-mapped intersection.
+        targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,), unit), one per side
+            Each entry's squared error and truth count with its row's weight times its column's.
+            ``unit`` groups entries into held-out units: ``g > 0`` for ``g`` consecutive rows
+            each (a pixel's channels), 0 for one column each.
+        """
+        U, s, Vt = np.linalg.svd(fA, full_matrices=False)
+        if s.size == 0 or s[0] <= 0:
+            ks = np.zeros(len(self.cutoffs), int)
+        else:
+            ks = np.array([np.count_nonzero(s > max(c, FLOAT64_FLOOR) * s[0]) for c in self.cutoffs])
+        kmax = int(ks.max()) if ks.size else 0
+        order = np.argsort(ks, kind="stable")
+        for side, (left, right, truth, row_w, col_w, unit) in enumerate(targets):
+            t = np.asarray(truth, dtype=np.float64)
+            if t.size == 0:
+                continue
+            w = np.outer(row_w, col_w)
+            truth2 = w * t**2
+            P = left @ Vt[:kmax].T  # (h, kmax)
+            Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
+            self.st[side] += float(np.sum(truth2))
+            self.entries += t.size
+            # Predictions for increasing ranks, each the previous plus the next singular triplets.
+            K = np.zeros(t.shape)
+            k_done, scored, err = 0, -1, 0.0
+            for i in order:
+                k = int(ks[i])
+                if k != scored:
+                    K += P[:, k_done:k] @ Z[k_done:k]
+                    k_done = scored = k
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        error2 = w * (inverse_kernel_map(K, self.gamma, self.scale) - t) ** 2
+                        err = float(np.sum(error2))
+                    if not np.isfinite(err):
+                        err = float("inf")
+                    if self.units is not None:
+                        per_unit = _unit_sums(error2, truth2, unit)
+                self.se[side, i] += err
+                if self.units is not None:
+                    self.units[i][side].append(per_unit)
+
+    def scores(self) -> list[HoldoutScore]:
+        st = tuple(float(x) for x in self.st)
+        units = [None] * len(self.cutoffs) if self.units is None else [
+            tuple(np.concatenate(side) if side else np.zeros((0, 2)) for side in per_cutoff) for per_cutoff in self.units]
+        return [HoldoutScore(float(c), tuple(float(x) for x in self.se[:, i]), st, self.entries, units=units[i])
+                for i, c in enumerate(self.cutoffs)]
+
+
+def _unit_sums(error2: np.ndarray, truth2: np.ndarray, unit: int) -> np.ndarray:
+    """Sums of (h, w) squared errors and truths per unit: ``unit`` rows each, or one column each (0), shape (u, 2)."""
+    if unit:
+        e, t = error2.sum(1).reshape(-1, unit).sum(1), truth2.sum(1).reshape(-1, unit).sum(1)
+    else:
+        e, t = error2.sum(0), truth2.sum(0)
+    return np.stack([e, t], axis=1)
+
+
+def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, folds: int = HOLDOUT_FOLDS,
+                   seed: int = 0, scale: float | None = None, units: bool = False) -> list[HoldoutScore]:
+    """Predict held-out sampled rows and columns from the rest, for each relative cutoff.
+
+    Parameters
+    ----------
+    samples : Samples
+    gamma : float
+    cutoffs : sequence of float, keyword-only
+        Relative pseudoinverse cutoffs to score.
+    folds : int, keyword-only
+        ``K``: each fold holds out ``1/K`` of the sampled pixels and of the sampled lights.
+    seed : int, keyword-only
+        Seeds the fold split and the subset of rows scored.
+    scale : float, keyword-only, optional
+        The kernel's normalisation (default: the largest sample).
+    units : bool, keyword-only
+        Also record each held-out pixel's and light's sums (:attr:`HoldoutScore.units`).
+
+    Returns
+    -------
+    list of HoldoutScore, one per cutoff (``extrapolated`` unset)
+    """
+    rng = np.random.default_rng(seed)
+    R = samples.measured_rows()
+    scale = sample_scale(samples.columns, R) if scale is None else scale
+    Cn = samples.n_channels
+    f = lambda x: kernel_map(x, gamma, scale, dtype=np.float64)  # noqa: E731
+    K = fold_count(samples, folds)
+
+    def unsampled_subset(mask: np.ndarray, limit: int) -> np.ndarray:
+        idx = np.flatnonzero(mask)
+        return np.sort(rng.choice(idx, limit, replace=False)) if idx.size > limit else idx
+
+    if samples.symmetric:
+        acc = _Accumulator(cutoffs, gamma, scale, sides=1, units=units)
+        # Holding out a point removes both its column and (by symmetry) its row: the reduced
+        # capture keeps the square shape of the full one.
+        pts = samples.pixels
+        c = len(pts)
+        HW = samples.m // Cn
+        mask = np.ones(HW, bool)
+        mask[pts] = False
+        targets = unsampled_subset(mask, max(1, HOLDOUT_MAX_ROWS // Cn))
+        point_w = cell_weights(pts, samples.image_shape[:2], np.random.default_rng([seed, 1]))
+        for held in _split(c, K, rng):
+            rest = np.setdiff1d(np.arange(c), held)
+            for ch in range(Cn):
+                C_ch = samples.columns[ch::Cn]  # (HW, c)
+                A = C_ch[pts[rest]][:, rest]
+                left = np.concatenate([C_ch[targets][:, rest], C_ch[pts[held]][:, rest]])
+                truth = np.concatenate([C_ch[targets][:, held], C_ch[pts[held]][:, held]])
+                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth, np.ones(len(left)), point_w[held], 0)])
+        return acc.scores()
+
+    acc = _Accumulator(cutoffs, gamma, scale, sides=2, units=units)
+    r, c = len(samples.pixels), len(samples.lights)
+    fR = f(R)  # (rC, n)
+    fA = fR[:, samples.lights]  # (rC, c), column j is light lights[j]
+    light_mask = np.ones(samples.n, bool)
+    light_mask[samples.lights] = False
+    row_mask = np.ones(samples.m, bool)
+    row_mask[samples.row_index] = False
+    unsampled_rows = unsampled_subset(row_mask, HOLDOUT_MAX_ROWS)
+    C_unsampled = samples.columns[unsampled_rows]
+    fC_unsampled = f(C_unsampled)
+    cell_rng = np.random.default_rng([seed, 1])  # its own stream: the fold split stays that of the seed
+    pixel_w = np.repeat(cell_weights(samples.pixels, samples.image_shape[:2], cell_rng), Cn)  # (rC,)
+    light_w = cell_weights(samples.lights, samples.light_shape, cell_rng)  # (c,)
+    for held_px, held_l in zip(_split(r, K, rng), _split(c, K, rng)):
+        keep_px = np.setdiff1d(np.arange(r), held_px)
+        keep_l = np.setdiff1d(np.arange(c), held_l)
+        keep_rows = (keep_px[:, None] * Cn + np.arange(Cn)).ravel()
+        held_rows = (held_px[:, None] * Cn + np.arange(Cn)).ravel()
+        unseen = light_mask.copy()
+        unseen[samples.lights[held_l]] = True  # lights the reduced capture did not sample
+        unseen_lights = np.flatnonzero(unseen)
+        acc.add(fA[keep_rows][:, keep_l], [
+            # held-out pixels' rows at every unseen light
+            (fA[held_rows][:, keep_l], fR[keep_rows][:, unseen_lights], R[held_rows][:, unseen_lights],
+             pixel_w[held_rows], np.ones(unseen_lights.size), Cn),
+            # held-out lights' columns at the unsampled pixels
+            (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l],
+             np.ones(len(unsampled_rows)), light_w[held_l], 0),
+        ])
+    return acc.scores()
+
+
+def best_score(scores: list[HoldoutScore], *, tolerance: float = CUTOFF_TOLERANCE) -> HoldoutScore:
+    """The largest cutoff whose held-out error is within ``1 + tolerance`` of the least one.
+
+    Cross-validation's "one standard error" rule: among cutoffs that predict the held-out samples
+    about equally well, the larger one inverts fewer small singular values, and so is the less
+    likely to blow up at the unsampled entries, which the held-out ones cannot show.
+    """
+    least = min(s.holdout_error for s in scores)
+    ok = [s for s in scores if s.holdout_error <= least * (1.0 + tolerance)]
+    return max(ok, key=lambda s: s.cutoff)
+
+
+def extrapolated_error(near: HoldoutScore, far: HoldoutScore, near_fraction: float, far_fraction: float) -> float:
+    """Read a power law through two held-out errors at the full capture size.
+
+    Parameters
+    ----------
+    near, far : HoldoutScore
+        Held-out errors of captures ``near_fraction`` and ``far_fraction`` of the full size
+        (``1 - 1/K`` for ``K`` folds), ``far_fraction < near_fraction < 1``.
+
+    Returns
+    -------
+    float
+        ``e_near · (1 / near_fraction)^(-a)`` with ``a = log(e_far / e_near) / log(near / far)``
+        clipped to :data:`EXTRAPOLATION_EXPONENT_BOUNDS`.
+
+    Notes
+    -----
+    .. math:: \\epsilon(S) \\approx \\epsilon(\\phi_1 S)\\, \\phi_1^{a},\\qquad
+              a = \\frac{\\log \\epsilon(\\phi_2 S) - \\log \\epsilon(\\phi_1 S)}{\\log \\phi_1 - \\log \\phi_2}
+    """
+    e1, e2 = near.holdout_error, far.holdout_error
+    if not (np.isfinite(e1) and np.isfinite(e2) and e1 > 0 and e2 > 0):
+        return e1
+    a = np.log(e2 / e1) / np.log(near_fraction / far_fraction)
+    a = float(np.clip(a, *EXTRAPOLATION_EXPONENT_BOUNDS))
+    return float(e1 * near_fraction**a)
+
+
+def fraction_kept(samples: Samples, folds: int) -> float:
+    """The size of each fold's reduced capture relative to the full one, ``1 - 1/K``."""
+    return 1.0 - 1.0 / fold_count(samples, folds)
+
+
+def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, folds: int, seed: int,
+                       scale: float) -> HoldoutScore:
+    """``chosen`` (scored with ``folds``) with its error extrapolated to the full capture.
+
+    Scores the same cutoff with :data:`EXTRAPOLATION_FOLDS` folds (fewer, so a smaller capture)
+    and applies :func:`extrapolated_error`. Returns ``chosen`` unchanged when the two fold counts
+    coincide (tiny captures).
+    """
+    far_folds = min(EXTRAPOLATION_FOLDS, folds - 1)
+    if far_folds < 2 or fold_count(samples, far_folds) >= fold_count(samples, folds):
+        return chosen
+    far = holdout_scores(samples, gamma, cutoffs=(chosen.cutoff,), folds=far_folds, seed=seed, scale=scale)[0]
+    value = extrapolated_error(chosen, far, fraction_kept(samples, folds), fraction_kept(samples, far_folds))
+    return replace(chosen, extrapolated=value)
+
+
+def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float) -> float:
+    """The part of eq 15's error that implausibly bright reconstructed entries make, seen without truth.
+
+    Held-out samples cannot show a blow-up at a few unsampled entries (where ``f⁻¹ = x^{1/γ}``
+    magnifies an overshoot of ``f(C) Q``), but the reconstruction itself can: every unsampled entry
+    above ``b = PLAUSIBLE_FACTOR · scale`` is wrong by at least its excess over ``b`` (if the
+    truth is at most ``b``).
+
+    Returns
+    -------
+    float
+        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over eq 15's block of the reconstruction ``x``.
+        The numerator is a lower bound on those entries' squared error; the denominator stands in
+        for the block's unknown energy, so the ratio is an estimate, not a bound.
+    """
+    from .nystrom import fit
+
+    model = fit(samples, gamma=gamma, truncation=Truncation("relative", cutoff), validate=False)
+    bound = PLAUSIBLE_FACTOR * scale
+    light_mask = np.ones(samples.n, bool)
+    light_mask[samples.lights] = False
+    row_mask = np.ones(samples.m, bool)
+    row_mask[samples.row_index] = False
+    excess = energy = 0.0
+    step = 4096
+    for a in range(0, samples.m, step):
+        b = min(a + step, samples.m)
+        X = model.block(a, b)[row_mask[a:b]][:, light_mask].astype(np.float64)
+        excess += float(np.sum(np.maximum(X - bound, 0.0) ** 2))
+        energy += float(np.sum(np.minimum(X, bound) ** 2))
+    return ratio_error(excess, energy)
+
+
+def _combined(error: float, blow_up: float) -> float:
+    return float(np.hypot(error, blow_up))
+
+
+def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
+                      extrapolate: bool = True) -> HoldoutScore:
+    """The relative cutoff (among :data:`~relume.core.linalg.HOLDOUT_CUTOFFS`) with the least held-out error.
+
+    Its ``relative_error`` is the estimate of eq 15 for the full capture: extrapolated, and combined
+    with :func:`blow_up_error` (both unless ``extrapolate=False``).
+    """
+    scale = sample_scale(samples.columns, samples.measured_rows())
+    chosen = best_score(holdout_scores(samples, gamma, folds=folds, seed=seed, scale=scale))
+    if extrapolate:
+        chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
+        chosen = replace(chosen, extrapolated=_combined(chosen.relative_error, blow_up_error(samples, gamma, chosen.cutoff, scale)))
+    return chosen
+
+
+def _parabola_vertex(t: np.ndarray, v: np.ndarray) -> float:
+    """The vertex of the parabola through three points, or NaN where it opens downwards or is undefined."""
+    (t0, t1, t2), (f0, f1, f2) = t, v
+    num = (t1 - t0) ** 2 * (f1 - f2) - (t1 - t2) ** 2 * (f1 - f0)
+    den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
+    if not (np.isfinite(num) and np.isfinite(den)) or den >= 0:
+        return float("nan")
+    return float(t1 - 0.5 * num / den)
+
+
+def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AUTO_GAMMA_GRID,
+                       xtol: float = AUTO_GAMMA_XTOL, steps: int = AUTO_GAMMA_STEPS) -> float:
+    """Minimise a smooth function of ``t = log γ`` with few evaluations.
+
+    A grid over ``[lo, hi]`` (``t = 0``, γ = 1, always on it) brackets the minimum; each step then
+    evaluates the vertex of the parabola through the best point and its two neighbours (or, where
+    the three points do not open upwards, or the vertex was scored already, the middle between the
+    best point and its better neighbour), until a step would move less than ``xtol``.
+
+    Returns
+    -------
+    float
+        The evaluated ``t`` with the least objective.
+    """
+    points = {float(t): objective(float(t)) for t in np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))}
+    for _ in range(steps):
+        ts = np.array(sorted(points))
+        vs = np.array([points[t] for t in ts])
+        i = int(np.argmin(np.where(np.isfinite(vs), vs, np.inf)))
+        if i == 0 or i == ts.size - 1:
+            break  # the minimum sits at an end of the interval: nothing outside it is allowed
+        tri, vals = ts[i - 1 : i + 2], vs[i - 1 : i + 2]
+        v = _parabola_vertex(tri, vals)
+        if not np.isfinite(v) or min(abs(v - t) for t in ts) < xtol:
+            # No useful parabola step (it opens downwards, or lands on a point already scored):
+            # halve the interval between the best point and its better neighbour instead.
+            side = 0 if vals[0] <= vals[2] else 2
+            v = 0.5 * (tri[1] + tri[side])
+        v = float(np.clip(v, tri[0] + xtol / 2, tri[2] - xtol / 2))
+        if min(abs(v - t) for t in ts) < xtol:
+            break
+        points[v] = objective(v)
+    return min(points, key=lambda t: (points[t] if np.isfinite(points[t]) else np.inf, abs(t)))
+
+
+def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, bounds: tuple[float, float] = AUTO_GAMMA_BOUNDS,
+                           seed: int = 0, extrapolate: bool = True) -> GammaEstimate:
+    """Choose γ and the pseudoinverse cutoff minimising the held-out error (the ``auto`` estimator).
+
+    The search over ``log γ`` (:func:`minimise_log_gamma`, about ten held-out scorings) has
+    γ = 1 (plain Nyström) on its grid, and ``auto`` keeps γ = 1 unless another γ predicts the held-out
+    samples better, so it falls back to exactly what ``nystrom`` does (the same cutoff) where the
+    kernel does not help. (Searching with fewer folds is cheaper but biased: a smaller reduced
+    capture prefers a smaller γ, measured 0.32 against 0.5 on ``dev.npz`` at S = 40.) The chosen
+    error is extrapolated to the full capture from a second fold count (:func:`extrapolated_error`).
+    Both candidates' reconstructions are checked for blow-ups (:func:`blow_up_error`), which count
+    in the comparison and in the estimate.
+
+    Returns
+    -------
+    GammaEstimate
+        ``objective`` is the estimate of eq 15 at ``gamma``, ``truncation`` the chosen rule,
+        ``rank_factor`` eq 12's ``e_r`` of ``f(A)``, ``evaluations`` the (γ, fold count) pairs scored.
+    """
+    scale = sample_scale(samples.columns, samples.measured_rows())
+    cache: dict[tuple[float, int], list[HoldoutScore]] = {}
+
+    def scores(t: float, k: int) -> list[HoldoutScore]:
+        if (t, k) not in cache:
+            cache[t, k] = holdout_scores(samples, float(np.exp(t)), folds=k, seed=seed, scale=scale)
+        return cache[t, k]
+
+    t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
+    final = {u: best_score(scores(u, folds)) for u in {t, 0.0}}
+    far_folds = EXTRAPOLATION_FOLDS
+    can_extrapolate = extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds)
+
+    blow = {u: blow_up_error(samples, float(np.exp(u)), final[u].cutoff, scale) for u in final}
+
+    def estimate(u: float) -> HoldoutScore:
+        chosen = final[u]
+        if not extrapolate:
+            return chosen
+        value = chosen.holdout_error
+        if can_extrapolate:
+            far = next(s for s in scores(u, far_folds) if s.cutoff == chosen.cutoff)
+            value = extrapolated_error(chosen, far, fraction_kept(samples, folds), fraction_kept(samples, far_folds))
+        return replace(chosen, extrapolated=_combined(value, blow[u]))
+
+    # Keep γ = 1 unless the other γ predicts better, blow-ups counted (what held-out samples miss).
+    if _combined(final[0.0].holdout_error, blow[0.0]) <= _combined(final[t].holdout_error, blow[t]):
+        t = 0.0
+    estimates = {t: estimate(t)}
+    gamma = float(np.exp(t))
+    chosen = estimates[t]
+    fA = kernel_map(samples.columns[samples.row_index], gamma, scale, dtype=np.float64)
+    return GammaEstimate(gamma, chosen.relative_error, rank_factor(fA), float("nan"), len(cache), "holdout",
+                         truncation=str(Truncation("relative", chosen.cutoff)))

@@ -1,0 +1,143 @@
+"""Truncated pseudoinverses for the Nyström intersection (paper, eq 6-7).
+
+``A⁺ = V_A Σ_A⁻¹ U_Aᵀ`` keeps only the singular values a :class:`Truncation` rule accepts. The rule
+matters: with measured (noisy) samples, inverting singular values that are only noise multiplies
+that noise into every reconstructed entry, and with the kernel (small γ lifts the dark, noisy
+entries) a tiny cutoff blows up.
+
+Rules
+-----
+``relative``
+    keep ``σ_i > value · σ_1`` (numpy's ``rcond``).
+``energy``
+    keep the smallest k with ``Σ_{i≤k} σ_i² ≥ value · Σ σ_i²``.
+``noise``
+    keep ``σ_i > ω(β) · median(σ) · value``, the optimal hard threshold for a low-rank matrix in
+    white noise of unknown level (Gavish & Donoho 2014, eq 4-5; ``β`` the aspect ratio), with
+    ``value`` a multiplier (1 is their threshold).
+``holdout`` (the default)
+    the relative cutoff among :data:`HOLDOUT_CUTOFFS` whose reconstruction best predicts held-out
+    samples (``value`` folds; :mod:`relume.core.holdout`). It needs the samples, so
+    :func:`relume.core.nystrom.fit` resolves it to a ``relative`` rule before any pseudoinverse.
+
+Measured (``benchmarks/truncation.py``, README): no fixed rule is best on both noise-free and
+rendered (noisy) data. A tiny relative cutoff is needed to recover exactly low-rank kernel-mapped
+data, and blows up (errors of 100-2700 %) with the kernel on the rendered data, where 1e-2 or an
+energy fraction of 0.9999 do well; the held-out choice adapts to each.
+
+References
+----------
+Wang et al. 2009, equations 6-7. Gavish, Donoho, "The optimal hard threshold for singular values
+is 4/√3", IEEE Trans. Inf. Theory 60(8), 2014.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError, require
+
+TRUNCATION_RULES = ("relative", "energy", "noise", "holdout")
+
+
+@dataclass(frozen=True)
+class Truncation:
+    """A rule for which singular values of A the pseudoinverse keeps.
+
+    Attributes
+    ----------
+    rule : {"relative", "energy", "noise"}
+    value : float
+        The rule's parameter (see the module docstring).
+    """
+
+    rule: str
+    value: float
+
+    def __post_init__(self):
+        require(self.rule in TRUNCATION_RULES, f"truncation rule must be one of {TRUNCATION_RULES}, got {self.rule!r}")
+        if self.rule == "holdout":
+            require(self.value >= 2 and float(self.value).is_integer(), f"holdout truncation takes a fold count >= 2, got {self.value}")
+        elif self.rule == "energy":
+            require(0 < self.value <= 1, f"energy truncation must be in (0, 1], got {self.value}")
+        else:
+            require(self.value >= 0 and np.isfinite(self.value), f"{self.rule} truncation must be finite and >= 0, got {self.value}")
+
+    @classmethod
+    def parse(cls, text: str) -> "Truncation":
+        """Parse ``RULE:VALUE`` (e.g. ``relative:1e-2``, ``energy:0.999``, ``noise:1``)."""
+        rule, sep, value = str(text).partition(":")
+        require(sep == ":" and rule in TRUNCATION_RULES, f"truncation must be RULE:VALUE with RULE in {TRUNCATION_RULES}, got {text!r}")
+        try:
+            v = float(value)
+        except ValueError:
+            raise InputError(f"truncation value must be a number, got {text!r}") from None
+        return cls(rule, v)
+
+    def __str__(self) -> str:
+        return f"{self.rule}:{self.value:g}"
+
+    def kept(self, s: np.ndarray, shape: tuple[int, int]) -> int:
+        """How many of the singular values ``s`` (descending) of a matrix of ``shape`` to keep."""
+        if self.rule == "holdout":
+            raise ValueError("the holdout truncation must be resolved with the samples (relume.core.holdout.select_truncation) first")
+        if s.size == 0 or s[0] <= 0:
+            return 0
+        if self.rule == "relative":
+            return int(np.count_nonzero(s > self.value * s[0]))
+        if self.rule == "holdout":
+            require(self.value >= 2 and float(self.value).is_integer(), f"holdout truncation takes a fold count >= 2, got {self.value}")
+        elif self.rule == "energy":
+            energy = np.cumsum(s.astype(np.float64) ** 2)
+            return int(min(s.size, np.searchsorted(energy, self.value * energy[-1] * (1 - 1e-12)) + 1))
+        beta = min(shape) / max(shape)
+        omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43  # Gavish-Donoho eq 5 (approximation)
+        tau = self.value * omega * float(np.median(s))
+        # Never below float64 round-off relative to σ_1 (a noise-free matrix has a zero median).
+        tau = max(tau, FLOAT64_FLOOR * s[0])
+        return int(np.count_nonzero(s > tau))
+
+
+#: Singular values below this fraction of σ_1 are round-off in float64 and never inverted,
+#: whatever the rule (about 100 ulp at the sizes of A used here).
+FLOAT64_FLOOR = 1e-13
+
+#: The default rule, chosen by the measurement in ``benchmarks/truncation.py`` (README).
+DEFAULT_TRUNCATION = Truncation("holdout", 10)
+
+#: Relative cutoffs the held-out rule chooses among: from float32-level (exactly low-rank data)
+#: to 10 % (heavily noisy samples): decades where the error is flat, finer steps around 1e-2,
+#: where rendered data put the best cutoff.
+HOLDOUT_CUTOFFS = (1e-6, 1e-5, 1e-4, 1e-3, 2e-3, 3e-3, 5e-3, 7e-3, 1e-2, 1.5e-2, 2e-2, 3e-2, 5e-2, 1e-1)
+
+
+def truncated_pinv(A: np.ndarray, truncation: Truncation = DEFAULT_TRUNCATION) -> tuple[np.ndarray, int]:
+    """The pseudoinverse of A from its SVD, keeping the singular values the rule accepts (eq 6-7).
+
+    Parameters
+    ----------
+    A : ndarray of shape (r, c)
+    truncation : Truncation
+
+    Returns
+    -------
+    pinv : ndarray of shape (c, r), float64
+    kept : int
+        The number of singular values kept (the numerical rank used).
+
+    Notes
+    -----
+    .. math:: A^+ = V_A \\Sigma_A^{-1} U_A^T
+
+    computed in float64 whatever the input precision, since A is small and its conditioning decides
+    the reconstruction's accuracy.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    k = max(1, min(truncation.kept(s, A.shape), s.size)) if s.size and s[0] > 0 else 0
+    if k == 0:
+        return np.zeros(A.shape[::-1]), 0
+    k = max(1, min(k, int(np.count_nonzero(s > FLOAT64_FLOOR * s[0]))))
+    return (Vt[:k].T / s[:k]) @ U[:, :k].T, k

@@ -1,0 +1,149 @@
+"""Samples of a transport matrix: what a capture measured (DESIGN.md, "Data contracts").
+
+Vocabulary: the flat matrix ``T`` is ``(m, n)`` with ``m = H·W·C`` rows (row ``(y·W + x)·C + ch``)
+and ``n`` lights; ``r`` pixels are sampled (each gives its C rows) and ``c`` lights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import require
+
+
+def sampled_rows(pixels: np.ndarray, n_channels: int) -> np.ndarray:
+    """Flat row indices of sampled pixels, pixel-major: ``pixel·C + ch``.
+
+    Returns
+    -------
+    ndarray of shape (r·C,), int64
+    """
+    pixels = np.asarray(pixels, dtype=np.int64)
+    return (pixels[:, None] * n_channels + np.arange(n_channels)).ravel()
+
+
+class TransportShape:
+    """The flat matrix's sizes from ``image_shape`` ``(H, W, C)`` and ``light_shape``.
+
+    A mixin for values that carry both shapes (:class:`Samples`, :class:`~relume.core.nystrom.Model`).
+    """
+
+    image_shape: tuple[int, int, int]
+    light_shape: tuple[int, ...]
+
+    @property
+    def m(self) -> int:
+        """Rows of the flat matrix, ``H·W·C``."""
+        H, W, C = self.image_shape
+        return H * W * C
+
+    @property
+    def n(self) -> int:
+        """Lights, ``prod(light_shape)``."""
+        return int(np.prod(self.light_shape))
+
+    @property
+    def n_channels(self) -> int:
+        """``C``."""
+        return int(self.image_shape[2])
+
+
+@dataclass(frozen=True)
+class Samples(TransportShape):
+    """What a capture measured: sampled columns and rows of the flat transport matrix.
+
+    Attributes
+    ----------
+    columns : ndarray of shape (m, c), float32
+        ``C``: the image under each sampled light, flattened (row ``(y·W + x)·C + ch``).
+    rows : ndarray of shape (r·C, n), float32, or None
+        ``R``: each sampled pixel's C channel responses to every light; None for symmetric samples.
+    pixels : ndarray of shape (r,), int64
+        Flat pixel indices ``y·W + x`` of the sampled rows (for symmetric samples, the surface
+        points lit, equal to ``lights``).
+    lights : ndarray of shape (c,), int64
+        Flat indices of the sampled lights.
+    image_shape : (H, W, C)
+    light_shape : (Ly, Lx) or (L,)
+    symmetric : bool
+        Columns only, ``light_shape == (H, W)``, each channel a symmetric ``(H·W, H·W)`` matrix.
+    """
+
+    columns: np.ndarray
+    rows: np.ndarray | None
+    pixels: np.ndarray
+    lights: np.ndarray
+    image_shape: tuple[int, int, int]
+    light_shape: tuple[int, ...]
+    symmetric: bool = False
+
+    @property
+    def row_index(self) -> np.ndarray:
+        """Flat row indices of the sampled pixels, ``(r·C,)``."""
+        return sampled_rows(self.pixels, self.n_channels)
+
+    @property
+    def intersection(self) -> np.ndarray:
+        """``A``: the sampled columns at the sampled rows, ``(r·C, c)`` (taken from C)."""
+        return self.columns[self.row_index]
+
+    def measured_rows(self) -> np.ndarray:
+        """``R``, ``(r·C, n)``; for symmetric samples the rows that symmetry gives from C."""
+        if not self.symmetric:
+            return self.rows
+        C = self.n_channels
+        return symmetric_rows(self.columns, C)
+
+    def validate(self) -> "Samples":
+        """Check shapes, indices and values; return self.
+
+        Raises
+        ------
+        InputError
+            Naming the array and the rule it breaks.
+        """
+        H, W, C = self.image_shape
+        require(H >= 1 and W >= 1 and C >= 1, f"image_shape must be positive (H, W, C), got {self.image_shape}")
+        m, n = self.m, self.n
+        r, c = len(self.pixels), len(self.lights)
+        require(c >= 1, "samples must include at least one light (column), got 0")
+        require(self.columns.shape == (m, c), f"columns must have shape (m, c) = ({m}, {c}), got {self.columns.shape}")
+        _check_indices(self.lights, n, "lights")
+        _check_indices(self.pixels, H * W, "pixels")
+        if self.symmetric:
+            require(tuple(self.light_shape) == (H, W), f"symmetric samples need light_shape == (H, W) = {(H, W)}, got {self.light_shape}")
+            require(np.array_equal(self.pixels, self.lights), "symmetric samples must light the sampled points: pixels must equal lights")
+        else:
+            require(r >= 1, "samples must include at least one pixel (row), got 0")
+            require(self.rows is not None and self.rows.shape == (r * C, n),
+                    f"rows must have shape (r*C, n) = ({r * C}, {n}), got {None if self.rows is None else self.rows.shape}")
+        for name, a in (("columns", self.columns), ("rows", self.rows)):
+            if a is None:
+                continue
+            require(bool(np.all(np.isfinite(a))), f"{name} must be finite, found NaN or Inf")
+            require(a.size == 0 or float(a.min()) >= 0, f"{name} must be non-negative (linear radiance), found minimum {float(a.min()):g}")
+        return self
+
+
+def _check_indices(idx: np.ndarray, size: int, name: str) -> None:
+    require(idx.ndim == 1, f"{name} must be a 1-D index array, got shape {idx.shape}")
+    require(idx.size == 0 or (idx.min() >= 0 and idx.max() < size), f"{name} must be in [0, {size}), got range [{idx.min()}, {idx.max()}]")
+    require(np.unique(idx).size == idx.size, f"{name} must not repeat an index")
+
+
+def symmetric_rows(columns: np.ndarray, n_channels: int) -> np.ndarray:
+    """Rows of a symmetric matrix given by its sampled columns: ``R[k·C + ch] = C_ch[:, k]ᵀ``.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (H·W·C, c)
+
+    Returns
+    -------
+    ndarray of shape (c·C, H·W)
+    """
+    m, c = columns.shape
+    per_channel = columns.reshape(m // n_channels, n_channels, c)  # (HW, C, c)
+    return np.ascontiguousarray(per_channel.transpose(2, 1, 0).reshape(c * n_channels, m // n_channels))

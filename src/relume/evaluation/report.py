@@ -1,0 +1,358 @@
+"""Figures 7-10 and 12 of the paper's section 5, the section 5.4 Haar count, and a self-contained
+``report.html`` (figures as data URIs) with ``results.json`` beside it.
+
+Everything here reads the evaluation records of :func:`relume.evaluation.trials.evaluate_sweep` plus a few
+extra reconstructions at one sample count (the figures' count: the adaptive rule's stop, else the
+middle of the sweep). Matplotlib runs on its Agg backend (no display).
+
+References
+----------
+Wang et al. 2009, section 5.1 (Figures 7-10), 5.2 (Figure 12) and 5.4 (the Haar comparison).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import require
+from ..io.atomic import releasing_claims
+from .trials import ADAPTIVE_EPSILON, adaptive_stop, evaluate_sweep, light_coordinates_of
+from ..core.kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, sample_scale, slope_histogram
+from ..core.linalg import DEFAULT_TRUNCATION, Truncation
+from ..core.method import kernel_nystrom
+from ..core.metrics import model_relative_error, rank_at_energy
+from ..core.nystrom import fit
+from ..capture.rigs import MatrixRig
+from ..capture.sampling import uniform_random_samples
+
+#: γ values of Figure 10's sweep: 15 points over [0.01, 10], log-spaced (the held-out search's
+#: interval; the paper's wider one only adds γ whose reconstructions are useless).
+FIGURE10_GAMMAS = tuple(float(g) for g in np.logspace(-2, 1, 15))
+
+#: Display: images are divided by this percentile of the truth's values, then gamma-encoded
+#: (x^(1/2.2)): linear radiance has a long bright tail that a max normalisation would blacken.
+DISPLAY_PERCENTILE = 99.5
+DISPLAY_GAMMA = 2.2
+
+#: The difference images of Figure 12 are magnified ten times, as in the paper.
+DIFFERENCE_GAIN = 10.0
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def display(image: np.ndarray, white: float) -> np.ndarray:
+    """A linear ``(H, W, C)`` image as displayable RGB in [0, 1] (white point ``white``, gamma 2.2)."""
+    x = np.clip(np.asarray(image, dtype=np.float64) / max(white, 1e-30), 0.0, 1.0) ** (1.0 / DISPLAY_GAMMA)
+    if x.shape[-1] == 1:
+        x = np.repeat(x, 3, axis=-1)
+    return x[..., :3]
+
+
+def figure_png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    _plt().close(fig)
+    return buf.getvalue()
+
+
+def _by_method(results: list[dict]) -> dict[str, list[dict]]:
+    out: dict[str, list[dict]] = {}
+    for r in results:
+        out.setdefault(r["method"], []).append(r)
+    for v in out.values():
+        v.sort(key=lambda r: r["samples"])
+    return out
+
+
+def _curve(records: list[dict], key: str = "relative_error"):
+    S = np.array([r["samples"] for r in records])
+    vals = [np.array([t[key] for t in r["trials"]], dtype=np.float64) for r in records]
+    return S, np.array([v.mean() for v in vals]), np.array([v.min() for v in vals]), np.array([v.max() for v in vals])
+
+
+def figure7(records: list[dict], rank_fT: int | None, stop: int | None) -> bytes:
+    """Rank (95 % energy) of f(A) against S, the rank of f(T) as a line, the adaptive stop marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    S, mean, lo, hi = _curve(records, "rank_fA")
+    ax.plot(S, mean, "o-", label="rank of f(A), mean over trials")
+    ax.fill_between(S, lo, hi, alpha=0.25)
+    if rank_fT is not None:
+        ax.axhline(rank_fT, color="tab:blue", ls="--", label=f"rank of f(T) = {rank_fT}")
+    if stop is not None:
+        ax.axvline(stop, color="tab:orange", label=f"adaptive stop (e_r/min(r,c) < {ADAPTIVE_EPSILON}) S = {stop}")
+    ax.set_xlabel("samples S (pixels and lights)")
+    ax.set_ylabel("rank at 95 % energy")
+    ax.legend(fontsize=7)
+    ax.set_title("Figure 7: rank of f(A)")
+    return figure_png(fig)
+
+
+def figure8(by_method: dict[str, list[dict]], stop: int | None) -> bytes:
+    """Eq 15 error against S: mean and spread (min-max over trials) per method, the adaptive stop marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    for m, recs in by_method.items():
+        S, mean, lo, hi = _curve(recs)
+        ax.plot(S, mean, "o-", label=m, ms=3)
+        ax.fill_between(S, lo, hi, alpha=0.2)
+    if stop is not None:
+        ax.axvline(stop, color="tab:orange", label=f"adaptive stop S = {stop}")
+    ax.set_xlabel("samples S")
+    ax.set_ylabel("relative error (eq 15)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.set_title("Figure 8: error against samples (mean, min-max)")
+    return figure_png(fig)
+
+
+def image_row(images: list[np.ndarray], titles: list[str], white: float, *, title: str = "") -> bytes:
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(images), figsize=(2.6 * len(images), 2.4))
+    axes = np.atleast_1d(axes)
+    for ax, im, t in zip(axes, images, titles):
+        ax.imshow(display(im, white), interpolation="nearest")
+        ax.set_title(t, fontsize=8)
+        ax.axis("off")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return figure_png(fig)
+
+
+def figure9(by_method: dict[str, list[dict]]) -> bytes:
+    """Nyström against kernel Nyström (and the baselines present): error curves."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    for m in ("nystrom", "kernel-nystrom", "interpolation", "projection (best with these lights)"):
+        if m in by_method:
+            S, mean, lo, hi = _curve(by_method[m])
+            ax.plot(S, mean, "o-", ms=3, label=m)
+    ax.set_xlabel("samples S")
+    ax.set_ylabel("relative error (eq 15)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.set_title("Figure 9: Nyström vs kernel Nyström")
+    return figure_png(fig)
+
+
+def figure10(gammas, errors, log_g, estimated: float, paper: float, best: float) -> bytes:
+    """g(γ) (eq 14) and the eq 15 error against γ at one sample set, the estimates marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    ax.plot(gammas, errors, "o-", color="tab:red", label="relative error (eq 15)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("γ")
+    ax.set_ylabel("relative error", color="tab:red")
+    ax.axvline(estimated, color="k", ls="-", label=f"auto (held-out) γ = {estimated:.3g}")
+    ax.axvline(paper, color="tab:green", ls="--", label=f"paper (eq 14) γ = {paper:.3g}")
+    ax.axvline(best, color="tab:red", ls=":", label=f"best of sweep γ = {best:.3g}")
+    ax2 = ax.twinx()
+    ax2.plot(gammas, log_g, "s-", color="tab:blue", ms=3, alpha=0.7, label="log g(γ)")
+    ax2.set_ylabel("log g(γ) (eq 14)", color="tab:blue")
+    ax.legend(fontsize=6, loc="upper center")
+    ax.set_title("Figure 10: g(γ) and error against γ")
+    return figure_png(fig)
+
+
+def _unsampled_light(samples, n: int, seed: int) -> int:
+    mask = np.ones(n, bool)
+    mask[samples.lights] = False
+    free = np.flatnonzero(mask)
+    return int(np.random.default_rng(seed).choice(free))
+
+
+def json_clean(x):
+    """JSON has no NaN or Inf: write them as null (as ``relume.cli.print_json`` does)."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, (np.floating, np.integer)):
+        return json_clean(x.item())
+    if isinstance(x, dict):
+        return {k: json_clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_clean(v) for v in x]
+    return x
+
+
+def report_data(dataset, result: dict, *, gamma="auto", seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
+                symmetric: bool = False, progress=None) -> tuple[dict, dict[str, bytes]]:
+    """The report's numbers and figures (PNG bytes) for a sweep's result.
+
+    Returns
+    -------
+    info : dict
+        ``adaptive_stop``, ``figure_samples``, ``rank_fT``, ``haar_coefficients_5pct``,
+        ``gamma_sweep`` (γ, error, log g), ``gamma_estimated``, ``gamma_paper``, ``gamma_best``,
+        ``light`` (the unsampled light of Figure 12), ``comparison`` (extra records for Figure 9).
+    figures : dict of str -> bytes
+    """
+    from .baselines import haar_coefficient_count, interpolation_matrix
+
+    say = progress or (lambda line: None)
+    results = list(result["results"])
+    require(bool(results), "the result to report must hold at least one record")
+    by_method = _by_method(results)
+    counts = sorted({r["samples"] for r in results})
+    # Figure 9 needs both curves: evaluate the missing one on the same seeds.
+    trials = len(results[0]["trials"])
+    comparison = []
+    for m in ("kernel-nystrom", "nystrom"):
+        if m not in by_method:
+            say(f"report: evaluating {m} for Figure 9")
+            extra = evaluate_sweep(dataset, counts, methods=[m], gamma=gamma, trials=trials, seed=seed,
+                                   truncation=truncation, symmetric=symmetric)["results"]
+            comparison += extra
+            by_method[m] = extra
+    kn = by_method["kernel-nystrom"]
+    stop = adaptive_stop(kn)
+    S_fig = stop if stop is not None else counts[len(counts) // 2]
+    rig = MatrixRig(dataset.T)
+    truth = dataset.matrix()
+    H, W, C = dataset.image_shape
+    n = int(np.prod(dataset.light_shape))
+    s = uniform_random_samples(rig, S_fig, seed=seed, symmetric=symmetric)
+    say(f"report: reconstructions at S = {S_fig}")
+    model = kernel_nystrom(s, gamma=gamma, truncation=truncation, seed=seed)
+    nys = kernel_nystrom(s, gamma=1.0, truncation=truncation, seed=seed)
+    # Figure 7's f(T) line: the kernel estimated at the figure's count, applied to the whole matrix.
+    rank_fT = rank_at_energy(kernel_map(truth, model.gamma, model.scale, dtype=np.float64))
+    light = _unsampled_light(s, n, seed)
+    truth_img = np.asarray(truth[:, light]).reshape(H, W, C)
+    white = float(np.percentile(truth_img, DISPLAY_PERCENTILE)) or float(truth_img.max()) or 1.0
+    relit = model.columns_at([light])[0]
+    nys_img = nys.columns_at([light])[0]
+    figures = {}
+    figures["fig7"] = figure7(kn, rank_fT, stop)
+    figures["fig8"] = figure8(by_method, stop)
+    figures["fig9"] = figure9(by_method)
+    row = [truth_img, nys_img, relit]
+    titles = ["truth", f"Nyström ({model_relative_error(nys, truth):.3f})", f"kernel Nyström γ={model.gamma:.2g} ({model_relative_error(model, truth):.3f})"]
+    if "interpolation" in by_method:
+        coords = light_coordinates_of(dataset)
+        interp = interpolation_matrix(s.columns, s.lights, coords)
+        row.append(interp[:, light].reshape(H, W, C))
+        titles.append("interpolation")
+    figures["fig9_images"] = image_row(row, titles, white, title=f"light {light} (unsampled), S = {S_fig}")
+    # Figure 10: error and g(γ) against γ on the same samples.
+    say("report: γ sweep (Figure 10)")
+    A = s.columns[s.row_index].astype(np.float64)
+    scale = sample_scale(s.columns, s.measured_rows())
+    An = np.clip(A / scale, 0.0, 1.0)
+    hist = slope_histogram(An)
+    errors, log_g, models = [], [], {}
+    for g in FIGURE10_GAMMAS:
+        mg = fit(s, gamma=g, truncation=truncation, seed=seed)
+        errors.append(model_relative_error(mg, truth))
+        log_g.append(paper_objective(An, g, hist)[0])
+        models[g] = mg
+    best_i = int(np.argmin(errors))
+    paper = estimate_gamma_paper(A, scale=scale, bounds=GAMMA_BOUNDS).gamma
+    figures["fig10"] = figure10(FIGURE10_GAMMAS, errors, log_g, model.gamma, paper, FIGURE10_GAMMAS[best_i])
+    g_lo, g_hi = FIGURE10_GAMMAS[1], FIGURE10_GAMMAS[-2]
+    figures["fig10_images"] = image_row(
+        [models[g_lo].columns_at([light])[0], relit, models[g_hi].columns_at([light])[0]],
+        [f"γ = {g_lo:.2g} ({errors[1]:.3f})", f"auto γ = {model.gamma:.2g}", f"γ = {g_hi:.2g} ({errors[-2]:.3f})"],
+        white, title="Figure 10: images at three γ")
+    diff = np.abs(relit - truth_img) * DIFFERENCE_GAIN
+    figures["fig12"] = image_row([truth_img, relit, diff], ["truth", "relit (kernel Nyström)", "difference x10"], white,
+                                 title=f"Figure 12: unsampled light {light}, S = {S_fig}")
+    say("report: Haar coefficients (section 5.4)")
+    haar = haar_coefficient_count(truth, dataset.light_shape, error=0.05)
+    info = {
+        "adaptive_stop": stop,
+        "adaptive_epsilon": ADAPTIVE_EPSILON,
+        "figure_samples": S_fig,
+        "rank_fT": rank_fT,
+        "haar_coefficients_5pct": haar,
+        "light": light,
+        "gamma_estimated": model.gamma,
+        "gamma_paper": paper,
+        "gamma_best": FIGURE10_GAMMAS[best_i],
+        "gamma_sweep": {"gamma": list(FIGURE10_GAMMAS), "relative_error": errors, "log_g": log_g},
+        "comparison": comparison,
+    }
+    return info, figures
+
+
+def render_html(result: dict, info: dict, figures: dict[str, bytes]) -> str:
+    """The self-contained report page."""
+    def img(key, alt):
+        data = base64.b64encode(figures[key]).decode("ascii")
+        return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+    rows = []
+    for r in result["results"]:
+        tr = r["trials"]
+        est = np.nanmean([t["estimated_error"] if t["estimated_error"] is not None else np.nan for t in tr])
+        gam = np.nanmedian([t["gamma"] if t["gamma"] is not None else np.nan for t in tr]) if r["method"] != "interpolation" else float("nan")
+        rows.append(f"<tr><td>{html.escape(r['method'])}</td><td>{r['samples']}</td><td>{r['mean_relative_error']:.4f}</td>"
+                    f"<td>{est:.4f}</td><td>{gam:.3g}</td><td>{len(tr)}</td></tr>")
+    facts = [
+        ("adaptive stop (e_r / min(r, c) < ε)", info["adaptive_stop"]),
+        ("figure sample count", info["figure_samples"]),
+        ("rank of f(T) (95 % energy)", info["rank_fT"]),
+        ("γ estimated (auto) / paper / best of sweep", f"{info['gamma_estimated']:.3g} / {info['gamma_paper']:.3g} / {info['gamma_best']:.3g}"),
+        ("Haar coefficients per row for 5 % error (section 5.4)", info["haar_coefficients_5pct"]),
+    ]
+    fact_rows = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in facts)
+    body = [
+        f"<h1>relume validation: {html.escape(result['dataset'])}</h1>",
+        f"<table>{fact_rows}</table>",
+        "<h2>Records</h2><table><tr><th>method</th><th>S</th><th>mean error (eq 15)</th><th>mean held-out estimate</th><th>median γ</th><th>trials</th></tr>",
+        "".join(rows), "</table>",
+        img("fig7", "Figure 7: rank of f(A) against S"),
+        img("fig8", "Figure 8: error against S"),
+        img("fig9", "Figure 9: Nyström against kernel Nyström"),
+        img("fig9_images", "Figure 9: images at one count"),
+        img("fig10", "Figure 10: g(γ) and error against γ"),
+        img("fig10_images", "Figure 10: images at three γ"),
+        img("fig12", "Figure 12: truth, relit, difference x10 at an unsampled light"),
+    ]
+    style = "body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;text-align:left}figure{display:inline-block;margin:1em}img{max-width:100%}"
+    return f"<!doctype html><html><head><meta charset='utf-8'><title>relume validation</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
+
+
+@releasing_claims
+def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
+                 symmetric: bool = False, progress=None, force: bool = False) -> dict:
+    """Write ``report.html``, ``results.json`` and each figure as a PNG into the folder ``out_dir``.
+
+    The folder is made whole in a temporary folder beside it, marked as a relume report (a file
+    ``.relume-output``) and published in one step (:func:`relume.io.atomic.publish`): an existing
+    report is replaced, an empty folder too; a folder holding anything else is refused unless
+    ``force`` (checked before any figure is computed).
+
+    Returns
+    -------
+    dict
+        ``{"dataset", "results", "report"}``: the sweep's result with the report's numbers, as
+        written to ``results.json``.
+    """
+    from ..io.atomic import check_output, publish
+
+    out = Path(out_dir)
+    check_output(out, "report", force=force, what="--report", make_parents=True)
+    info, figures = report_data(dataset, result, gamma=gamma, seed=seed, truncation=truncation, symmetric=symmetric,
+                                progress=progress)
+    full = {"dataset": result["dataset"], "results": result["results"], "report": info}
+    with publish(out, "report", force=force, what="--report") as tmp:
+        tmp.mkdir()
+        for key, png in figures.items():
+            (tmp / f"{key}.png").write_bytes(png)
+        (tmp / "report.html").write_bytes(render_html(result, info, figures).encode("utf-8"))
+        (tmp / "results.json").write_bytes((json.dumps(json_clean(full)) + "\n").encode("utf-8"))
+    return full

@@ -1,0 +1,296 @@
+"""Validation as in the paper's section 5.1: simulated capture on a known matrix, eq 15 error,
+rank of f(A) at 95 % energy, sweeps over the sample count, and the evaluation record of DESIGN.md.
+
+Every trial samples S pixels and S lights uniformly at random (seeded); every method of a sweep
+sees the same samples for the same seed, so their errors compare pair by pair.
+
+References
+----------
+Wang et al. 2009, section 5.1 (the validation), equation 15 (the error) and equation 12 (e_r).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import check_int, check_seed, require
+from ..core.kernel import kernel_map, rank_factor
+from ..core.linalg import DEFAULT_TRUNCATION, Truncation
+from ..core.method import kernel_nystrom, parse_gamma
+from ..core.metrics import model_relative_error, rank_at_energy, relative_error
+from ..capture.rigs import MatrixRig
+from ..capture.sampling import uniform_random_samples
+from ..io.datasets import Dataset
+
+#: Methods a trial can evaluate. ``interpolation`` is the baseline of Figure 11e
+#: (:func:`relume.evaluation.baselines.interpolate_lights`): it uses the sampled lights' images only.
+METHODS = ("kernel-nystrom", "nystrom", "interpolation")
+
+#: The most sample counts a sweep may hold. Every count is at least one reconstruction, and S is at
+#: most min(pixels, lights) - 1 anyway: 1000 counts is 1000 reconstructions a trial, hours on the
+#: paper's datasets, while ``--sweep 5:1000000000:1`` would otherwise build a list of 10^9 counts
+#: before anything is checked.
+MAX_SWEEP_COUNTS = 1000
+#: The most trials per count (``--trials``): each is a simulated capture and a reconstruction.
+MAX_TRIALS = 1000
+
+#: The adaptive rule's threshold ε on ``e_r / min(r, c)`` (section 4, "experimentally set ... 0.05").
+ADAPTIVE_EPSILON = 0.05
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One simulated capture and reconstruction.
+
+    Attributes
+    ----------
+    seed : int
+    relative_error : float
+        Eq 15 against the truth.
+    gamma : float
+        The kernel exponent used (1 for Nyström, NaN for interpolation).
+    rank_fA : int
+        Rank of ``f(A)`` at 95 % energy (section 5.1).
+    seconds : float
+        Wall time of the reconstruction (kernel estimate included).
+    estimated_error : float
+        The held-out estimate of eq 15 made without the truth (:mod:`relume.core.holdout`).
+    truncation : str
+        The pseudoinverse rule used.
+    rank_factor : float
+        ``e_r`` of ``f(A)`` (eq 12); the adaptive rule stops once ``e_r / min(r, c) < ε``.
+    images : int
+        Images the capture took, r + c.
+    clipped_entries : int
+        Unsampled entries of the reconstruction the bound clipped
+        (:func:`relume.core.kernel.reconstruction_bound`; 0 for interpolation).
+    """
+
+    seed: int
+    relative_error: float
+    gamma: float
+    rank_fA: int
+    seconds: float
+    estimated_error: float
+    truncation: str
+    rank_factor: float = float("nan")
+    images: int = 0
+    clipped_entries: int = 0
+
+    def record(self) -> dict:
+        return {
+            "seed": self.seed,
+            "relative_error": self.relative_error,
+            "gamma": self.gamma,
+            "rank_fA": self.rank_fA,
+            "seconds": self.seconds,
+            "estimated_error": self.estimated_error,
+            "truncation": self.truncation,
+            "rank_factor": self.rank_factor,
+            "images": self.images,
+            "clipped_entries": self.clipped_entries,
+        }
+
+
+def light_coordinates_of(dataset_or_shape, light_positions=None) -> np.ndarray:
+    """Light coordinates for the interpolation baseline (see :func:`relume.evaluation.baselines.light_coordinates`)."""
+    from .baselines import light_coordinates
+
+    if isinstance(dataset_or_shape, Dataset):
+        return light_coordinates(dataset_or_shape.light_shape, dataset_or_shape.light_positions)
+    return light_coordinates(tuple(dataset_or_shape), light_positions)
+
+
+def run_trial(rig, truth: np.ndarray, samples: int, *, method: str, gamma, seed: int,
+              truncation: Truncation = DEFAULT_TRUNCATION, symmetric: bool = False,
+              coordinates: np.ndarray | None = None) -> Trial:
+    """Sample S pixels and S lights at random (seeded), reconstruct, measure eq 15.
+
+    Parameters
+    ----------
+    rig : Rig over the full matrix
+    truth : ndarray of shape (m, n)
+    samples : int
+    method : {"kernel-nystrom", "nystrom", "interpolation"}
+    gamma : {"auto", "paper"} or float
+        Ignored for ``nystrom`` (γ = 1) and ``interpolation``.
+    coordinates : ndarray of shape (n, d), optional
+        Light coordinates for ``interpolation`` (default: the grid indices).
+    """
+    require(method in METHODS, f"method must be one of {METHODS}, got {method!r}")
+    s = uniform_random_samples(rig, samples, seed=seed, symmetric=symmetric)
+    images = len(s.lights) if symmetric else len(s.lights) + len(s.pixels)
+    if method == "interpolation":
+        from .baselines import interpolation_holdout_error, interpolation_matrix
+
+        coords = light_coordinates_of(rig.light_shape) if coordinates is None else coordinates
+        t0 = time.perf_counter()
+        estimate = interpolation_matrix(s.columns, s.lights, coords)
+        seconds = time.perf_counter() - t0
+        return Trial(
+            seed=seed,
+            relative_error=relative_error(truth, estimate, sampled_rows=s.row_index, sampled_lights=s.lights),
+            gamma=float("nan"), rank_fA=0, seconds=seconds,
+            estimated_error=interpolation_holdout_error(s.columns, s.lights, coords, seed=seed),
+            truncation="", images=len(s.lights),
+        )
+    t0 = time.perf_counter()
+    model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
+    seconds = time.perf_counter() - t0
+    fA = kernel_map(s.columns[s.row_index], model.gamma, model.scale, dtype=np.float64)
+    error = model_relative_error(model, truth)  # makes every block once: counts what the bound clipped
+    return Trial(
+        seed=seed,
+        relative_error=error,
+        gamma=model.gamma,
+        rank_fA=rank_at_energy(fA),
+        seconds=seconds,
+        estimated_error=float(model.info.get("estimated_error", float("nan"))),
+        truncation=model.truncation,
+        rank_factor=rank_factor(fA),
+        images=images,
+        clipped_entries=model.clipped_entries,
+    )
+
+
+def dataset_name(dataset: Dataset) -> str:
+    return str(Path(dataset.path).name if dataset.path else "<memory>")
+
+
+def sample_limit(dataset: Dataset) -> int:
+    """The largest S a simulated capture of this dataset allows (one light must stay unsampled)."""
+    H, W, _ = dataset.image_shape
+    return min(H * W, int(np.prod(dataset.light_shape))) - 1
+
+
+def parse_sweep(text: str) -> list[int]:
+    """``START:STOP:STEP`` (STOP inclusive) or a single count, as a list of sample counts.
+
+    Raises
+    ------
+    InputError
+        Unless START, STOP, STEP are integers with 1 <= START <= STOP and STEP >= 1, giving at most
+        :data:`MAX_SWEEP_COUNTS` counts (checked before the list is made).
+    """
+    parts = str(text).split(":")
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        values = []
+    require(len(values) in (1, 3), f"sweep must be START:STOP:STEP (integers, STOP inclusive) or one count, got {text!r}")
+    if len(values) == 1:
+        values = [values[0], values[0], 1]
+    start, stop, step = values
+    require(start >= 1 and stop >= start and step >= 1, f"sweep must have 1 <= START <= STOP and STEP >= 1, got {text!r}")
+    count = (stop - start) // step + 1
+    require(count <= MAX_SWEEP_COUNTS, f"sweep must hold at most {MAX_SWEEP_COUNTS} sample counts, got {count} in {text!r}")
+    return list(range(start, stop + 1, step))
+
+
+def parse_methods(text: str) -> list[str]:
+    """A comma list of methods (see :data:`METHODS`)."""
+    methods = [m.strip() for m in str(text).split(",") if m.strip()]
+    require(bool(methods), f"method must be a comma list of {METHODS}, got {text!r}")
+    for m in methods:
+        require(m in METHODS, f"method must be one of {METHODS}, got {m!r}")
+    require(len(set(methods)) == len(methods), f"method must not repeat a method, got {text!r}")
+    return methods
+
+
+def summarise(dataset: Dataset, method: str, samples: int, trials: list[Trial]) -> dict:
+    """The evaluation record of DESIGN.md for one method at one sample count."""
+    return {
+        "dataset": dataset_name(dataset),
+        "method": method,
+        "samples": int(samples),
+        "trials": [t.record() for t in trials],
+        "mean_relative_error": float(np.mean([t.relative_error for t in trials])),
+    }
+
+
+def evaluate_dataset(dataset: Dataset, samples: int, *, method: str = "kernel-nystrom", gamma="auto",
+                     trials: int = 1, seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
+                     symmetric: bool = False, progress=None) -> dict:
+    """The evaluation record of DESIGN.md for one method at one sample count.
+
+    Returns
+    -------
+    dict
+        ``{"dataset", "method", "samples", "trials": [...], "mean_relative_error"}``.
+    """
+    result = evaluate_sweep(dataset, [samples], methods=[method], gamma=gamma, trials=trials, seed=seed,
+                            truncation=truncation, symmetric=symmetric,
+                            progress=None if progress is None else (lambda S, m, k, n, t: progress(k, n, t)))
+    return result["results"][0]
+
+
+def evaluate_sweep(dataset: Dataset, counts, *, methods=("kernel-nystrom",), gamma="auto", trials: int = 1,
+                   seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, symmetric: bool = False,
+                   progress=None) -> dict:
+    """Evaluation records for every sample count and method (section 5.1's experiment).
+
+    Parameters
+    ----------
+    dataset : Dataset
+    counts : sequence of int
+        Sample counts S.
+    methods : sequence of str, keyword-only
+        Among :data:`METHODS`.
+    trials : int, keyword-only
+        Trials per count, seeds ``seed, seed + 1, ...``; the same seeds (so the same samples)
+        for every method.
+    progress : callable (S, method, k, trials, Trial), optional
+
+    Returns
+    -------
+    dict
+        ``{"dataset", "results": [record, ...]}``, one record per (count, method), counts outer.
+    """
+    trials = check_int(trials, "trials", 1, MAX_TRIALS)
+    seed = check_seed(seed, "seed", count=trials)
+    counts = [int(S) for S in counts]
+    require(len(counts) <= MAX_SWEEP_COUNTS, f"sweep must hold at most {MAX_SWEEP_COUNTS} sample counts, got {len(counts)}")
+    require(bool(counts), "sweep must hold at least one sample count")
+    limit = sample_limit(dataset)
+    require(max(counts) <= limit and min(counts) >= 1,
+            f"samples must be >= 1 and < min(pixels, lights) = {limit + 1} for this dataset, got {max(counts)}")
+    methods = list(methods)
+    for m in methods:
+        require(m in METHODS, f"method must be one of {METHODS}, got {m!r}")
+    if symmetric:
+        H, W, _ = dataset.image_shape
+        require(tuple(dataset.light_shape) == (H, W),
+                f"--symmetric needs light_shape == (H, W) = {(H, W)}, got {dataset.light_shape}")
+    gamma = parse_gamma(gamma)
+    rig = MatrixRig(dataset.T)
+    truth = dataset.matrix()
+    coords = light_coordinates_of(dataset) if "interpolation" in methods else None
+    results = []
+    for S in counts:
+        for m in methods:
+            done = []
+            for k in range(trials):
+                done.append(run_trial(rig, truth, S, method=m, gamma=gamma, seed=seed + k, truncation=truncation,
+                                      symmetric=symmetric, coordinates=coords))
+                if progress is not None:
+                    progress(S, m, k + 1, trials, done[-1])
+            results.append(summarise(dataset, m, S, done))
+    return {"dataset": dataset_name(dataset), "results": results}
+
+
+def adaptive_stop(records: list[dict], *, epsilon: float = ADAPTIVE_EPSILON) -> int | None:
+    """The smallest sample count whose mean ``e_r / min(r, c)`` is below ε (the adaptive rule), or None.
+
+    Parameters
+    ----------
+    records : list of evaluation records of one method (trials carry ``rank_factor``)
+    """
+    for rec in sorted(records, key=lambda r: r["samples"]):
+        ratios = [t["rank_factor"] / rec["samples"] for t in rec["trials"] if np.isfinite(t.get("rank_factor", np.nan))]
+        if ratios and float(np.mean(ratios)) < epsilon:
+            return int(rec["samples"])
+    return None

@@ -1,0 +1,1 @@
+"""Files: datasets, model stores, images, atomic writes."""

@@ -1,0 +1,1 @@
+"""Relighting a model: light descriptions, blockwise products, out of core, Dask, jobs."""

@@ -1,0 +1,344 @@
+"""Relighting jobs, from a model on disk to files: what ``relume render``, ``compare`` and
+``reconstruct`` run (the I/O around the pure functions of :mod:`relume.lighting.products`).
+
+Each job checks every input and the output path first (:func:`relume.io.atomic.check_output`: a file
+relume did not write is refused unless ``force``), computes, then writes through
+:func:`relume.io.atomic.publish`, so a user error or a kill leaves the old output or nothing at ``-o``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import require
+from ..io.atomic import releasing_claims
+from .products import (clipped_line, index_lights_vector, load_sequence, pattern_vector,
+                     point_lights_vector, relight, transport_product)
+
+#: Models whose columns hold at most this many bytes are loaded whole; larger ones are streamed
+#: from the store (:mod:`relume.lighting.outofcore`). 2 GiB keeps C and f(C) under a third of a 16 GB machine.
+IN_MEMORY_COLUMNS_BYTES = 2 << 30
+
+#: Frames relit together in an animation: a batch shares one pass over the reconstruction, and
+#: 16 frames of 1752x1168 RGB float32 are ~400 MB.
+FRAME_BATCH = 16
+
+#: The percentile of the ground truth that the automatic exposure of a comparison maps to 1.0:
+#: the 99th leaves the brightest 1 % (highlights, caustics) to clip, as a photographer would.
+AUTO_EXPOSURE_PERCENTILE = 99.0
+
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """What to light a model with, as the CLI gives it.
+
+    Attributes
+    ----------
+    lights : tuple of PointLight
+    indices : tuple of IndexLight
+    pattern : str
+        An image file, or "".
+    """
+
+    lights: tuple = ()
+    indices: tuple = ()
+    pattern: str = ""
+
+    def is_empty(self) -> bool:
+        return not (self.lights or self.indices or self.pattern)
+
+
+def lighting_vector(lighting: Lighting, light_shape, n_channels: int) -> np.ndarray:
+    """The ``(Ch, n)`` light vector of point lights, list lights and a pattern switched on together."""
+    from ..io.images import read_image
+
+    n = int(np.prod(light_shape))
+    parts = []
+    if lighting.lights:
+        parts.append(point_lights_vector(lighting.lights, light_shape, n_channels))
+    if lighting.indices:
+        parts.append(index_lights_vector(lighting.indices, n, n_channels))
+    if lighting.pattern:
+        parts.append(pattern_vector(read_image(lighting.pattern), light_shape, n_channels, name=f"pattern {lighting.pattern!r}"))
+    require(parts, "lighting must name at least one --light, --light-index or --pattern")
+    Ch = max(p.shape[0] for p in parts)
+    return np.sum([np.broadcast_to(p, (Ch, n)) for p in parts], axis=0).astype(np.float32)
+
+
+# ---- models ---------------------------------------------------------------------------------
+
+def open_model(path, *, stream: bool = False):
+    """A model store as an in-memory Model, or as a :class:`~relume.lighting.outofcore.StoredModel` to stream.
+
+    Streams when ``stream`` is set or the columns exceed :data:`IN_MEMORY_COLUMNS_BYTES`.
+    """
+    from ..io.models import load_model, open_model_store
+    from .outofcore import open_stored_model
+
+    columns = open_model_store(path)["columns"]  # validated, nothing read yet
+    if stream or columns.nbytes > IN_MEMORY_COLUMNS_BYTES:
+        return open_stored_model(path)
+    return load_model(path)
+
+
+@contextlib.contextmanager
+def _client(dask: str | None):
+    if not dask:
+        yield None
+        return
+    from .distributed import dask_client
+
+    with dask_client(dask) as client:
+        yield client
+
+
+def relight_any(model, L: np.ndarray, *, client=None, path=None, progress: Progress = _quiet) -> np.ndarray:
+    """Relight an in-memory or stored model, locally, streamed, or on a Dask client.
+
+    With a client, the workers read the store at ``path`` themselves when it is given.
+    """
+    from ..core.nystrom import Model
+    from .outofcore import relight_stored
+
+    if client is not None:
+        from .distributed import relight_dask
+
+        return relight_dask(str(path) if path else model, L, client, info=model.info)
+    if isinstance(model, Model):
+        return relight(model, L)
+    return relight_stored(model, L, progress=lambda k, n: progress(f"window {k}/{n}"))
+
+
+# ---- jobs -----------------------------------------------------------------------------------
+
+@releasing_claims
+def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, dask: str | None = None,
+                 stream: bool = False, progress: Progress = _quiet, force: bool = False) -> np.ndarray:
+    """Relight a stored model and write one image at ``out`` (``.exr`` linear, ``.png`` tone-mapped).
+
+    Returns
+    -------
+    ndarray of shape (H, W, C), float32
+        The relit image.
+    """
+    from ..io.atomic import check_output
+    from ..io.images import check_output_path, write_image
+
+    check_output_path(out)
+    check_output(out, "image", inputs=(("MODEL", model_path), ("--pattern", lighting.pattern or None)), force=force)
+    require(np.isfinite(exposure), f"--exposure must be a finite number of stops, got {exposure}")
+    model = open_model(model_path, stream=stream)
+    L = lighting_vector(lighting, model.light_shape, model.n_channels)
+    with _client(dask) as client:
+        image = relight_any(model, L, client=client, path=model_path, progress=progress)
+    progress(clipped_line(model))
+    write_image(out, image, exposure=exposure, force=force)
+    return image
+
+
+def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:
+    """One ``(Ch, n)`` light vector per frame of an :class:`~relume.lighting.products.Animation`.
+
+    Their size (frames x C x n float32) is checked against the memory available before any is made.
+    """
+    from ..io.images import read_image
+    from ..io.checks import check_fits_in_memory
+
+    n = int(np.prod(light_shape))
+    check_fits_in_memory(len(spec.frames) * int(n_channels) * n * 4,
+                         f"sequence: the light vectors of {len(spec.frames)} frames x {n_channels} channels x {n} lights")
+    out = []
+    for frame in spec.frames:
+        if isinstance(frame, str):
+            out.append(pattern_vector(read_image(frame), light_shape, n_channels, name=f"pattern {frame!r}"))
+        else:
+            out.append(point_lights_vector(frame, light_shape, n_channels))
+    return out
+
+
+@releasing_claims
+def render_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, dask: str | None = None,
+                    stream: bool = False, progress: Progress = _quiet, force: bool = False) -> int:
+    """Relight a stored model for every frame of a sequence (JSON) and write an MP4 or numbered images.
+
+    Frames are relit :data:`FRAME_BATCH` at a time (one pass over the reconstruction per batch).
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    from ..io.atomic import check_output
+    from ..io.images import FrameWriter, check_sequence_output, is_frame_pattern
+
+    check_sequence_output(out)
+    check_output(out, "frames" if is_frame_pattern(out) else "video",
+                 inputs=(("MODEL", model_path), ("--sequence", sequence_path)), force=force)
+    spec = load_sequence(sequence_path)
+    model = open_model(model_path, stream=stream)
+    vectors = sequence_lightings(spec, model.light_shape, model.n_channels)  # checks every frame before writing
+    Ch = max(v.shape[0] for v in vectors)
+    total = len(vectors)
+    with _client(dask) as client, FrameWriter(out, fps=spec.fps, exposure=exposure, force=force) as writer:
+        for a in range(0, total, FRAME_BATCH):
+            batch = np.stack([np.broadcast_to(v, (Ch, v.shape[1])) for v in vectors[a : a + FRAME_BATCH]])
+            for image in relight_any(model, batch, client=client, path=model_path):
+                writer.write(image)
+            progress(f"frame {min(a + FRAME_BATCH, total)}/{total}")
+    progress(clipped_line(model))
+    return total
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Ground truth and relit image under one lighting, with the eq 15 error.
+
+    Attributes
+    ----------
+    truth, relit : ndarray of shape (H, W, C), float32
+    relative_error : float
+        Eq 15 over the pixels that were not sampled (sampled rows are measured, not reconstructed).
+    """
+
+    truth: np.ndarray
+    relit: np.ndarray
+    relative_error: float
+
+
+def dataset_light_sum(T, L: np.ndarray, *, rows_per_read: int | None = None) -> np.ndarray:
+    """``T · L`` of a dataset array ``(H, W, C) + light_shape`` (ndarray or Zarr), a few image rows at a time.
+
+    Returns
+    -------
+    ndarray of shape (H, W, C), float32
+    """
+    H, W, C = (int(s) for s in T.shape[:3])
+    n = int(np.prod(T.shape[3:]))
+    step = rows_per_read or max(1, (64 << 20) // max(1, W * C * n * 4))
+    out = np.empty((H, W, C), dtype=np.float32)
+    for y in range(0, H, step):
+        block = np.asarray(T[y : y + step], dtype=np.float32)
+        out[y : y + step] = transport_product(block.reshape(-1, n), L, block.shape[:3])
+    return out
+
+
+def compare_lighting(model, T, L: np.ndarray) -> Comparison:
+    """Relight ``model`` and the ground truth ``T`` with the same ``(Ch, n)`` lighting.
+
+    Parameters
+    ----------
+    model : Model
+    T : ndarray or zarr.Array of shape (H, W, C) + light_shape, or ndarray (m, n)
+        The ground truth (a Zarr array is read a few image rows at a time).
+    L : ndarray of shape (Ch, n)
+
+    Returns
+    -------
+    Comparison
+        ``relative_error`` is eq 15 on the relit images (``(m, 1)`` columns of ``T·l``), excluding
+        the rows of sampled pixels.
+    """
+    from ..core.metrics import relative_error
+    from ..core.samples import sampled_rows
+
+    if T.ndim == 2:
+        T = T.reshape(tuple(model.image_shape) + tuple(model.light_shape))
+    truth = dataset_light_sum(T, L)
+    relit = relight(model, L)
+    err = relative_error(truth.reshape(-1, 1), relit.reshape(-1, 1), sampled_rows=sampled_rows(model.pixels, model.n_channels))
+    return Comparison(truth, relit, err)
+
+
+def auto_exposure(image: np.ndarray) -> float:
+    """Stops that bring the image's 99th percentile to 1.0 (0 for a black image)."""
+    level = float(np.percentile(image, AUTO_EXPOSURE_PERCENTILE))
+    return float(-np.log2(level)) if level > 0 else 0.0
+
+
+def comparison_figure(comparison: Comparison, out, *, exposure: float | None = None, title: str = "",
+                      force: bool = False) -> None:
+    """Truth, relit and the difference x10 side by side (Figure 12), as a PNG at ``out`` (atomically).
+
+    All three panels share one tone map; ``exposure=None`` picks it from the truth (:func:`auto_exposure`).
+    """
+    from ..io.atomic import publish
+    from ..io.images import check_output_path, tone_map
+
+    check_output_path(out, suffixes=(".png",))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if exposure is None:
+        exposure = auto_exposure(comparison.truth)
+    diff = np.abs(comparison.truth - comparison.relit) * 10.0
+    panels = [("ground truth", comparison.truth), ("relit (kernel Nyström)", comparison.relit), ("|difference| x 10", diff)]
+    H, W = comparison.truth.shape[:2]
+    fig, axes = plt.subplots(1, 3, figsize=(3 * 3.2, 3.2 * H / W + 0.6), dpi=120)
+    for ax, (name, img) in zip(axes, panels):
+        px = tone_map(img, exposure=exposure)
+        ax.imshow(px[:, :, 0] if px.shape[2] == 1 else px, cmap="gray" if px.shape[2] == 1 else None, interpolation="nearest")
+        ax.set_title(name, fontsize=9)
+        ax.axis("off")
+    fig.suptitle(f"{title}  relative error (eq 15) {comparison.relative_error:.4f}".strip(), fontsize=9)
+    fig.tight_layout()
+    try:
+        with publish(out, "image", force=force) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
+
+
+@releasing_claims
+def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, exposure: float | None = None,
+                     force: bool = False) -> Comparison:
+    """``relume compare``: relight a stored model and a ground-truth dataset, write the figure."""
+    from ..io.atomic import check_output
+    from ..io.images import check_output_path
+    from ..io.models import load_model
+    from ..io.datasets import load_dataset
+
+    check_output_path(out, suffixes=(".png",))
+    check_output(out, "image", inputs=(("MODEL", model_path), ("--truth", dataset_path), ("--pattern", lighting.pattern or None)),
+                 force=force)
+    model = load_model(model_path)
+    ds = load_dataset(dataset_path)
+    require(ds.image_shape == tuple(model.image_shape) and ds.light_shape == tuple(model.light_shape),
+            f"--truth {str(dataset_path)!r} must match the model's image {tuple(model.image_shape)} and lights {tuple(model.light_shape)}, "
+            f"got {ds.image_shape} and {ds.light_shape}")
+    L = lighting_vector(lighting, model.light_shape, model.n_channels)
+    comparison = compare_lighting(model, ds.T, L)
+    comparison_figure(comparison, out, exposure=exposure, title=Path(str(dataset_path)).name, force=force)
+    return comparison
+
+
+@releasing_claims
+def reconstruct(model_path, out, *, dask: str | None = None, progress: Progress = _quiet, force: bool = False) -> None:
+    """``relume reconstruct``: the model's whole transport ``T`` as a Zarr dataset at ``out``."""
+    from ..io.atomic import check_output
+    from .outofcore import open_stored_model, reconstruct_to_zarr
+
+    outp = Path(out)
+    require(outp.suffix == ".zarr", f"reconstruction output {str(outp)!r} must be a .zarr folder, got {outp.suffix or 'no suffix'!r}")
+    check_output(out, "dataset", inputs=(("MODEL", model_path),), force=force)  # before any work
+    source = open_stored_model(model_path)
+    if dask:
+        from .distributed import dask_client, reconstruct_dask
+
+        with dask_client(dask) as client:
+            reconstruct_dask(source, out, client, force=force)
+    else:
+        reconstruct_to_zarr(source, out, progress=lambda k, n: progress(f"rows {k}/{n}"), force=force)
+    progress(clipped_line(source))
