@@ -59,7 +59,7 @@ def diagnose(ds, spec: str) -> None:
     from relume.core import holdout as H
     from relume.core.linalg import Truncation
     from relume.core.metrics import model_relative_error
-    from relume.core.nystrom import fit
+    from relume.core.method import fit
     from relume.capture.rigs import MatrixRig
     from relume.capture.sampling import uniform_random_samples
 
@@ -84,7 +84,7 @@ def timing(ds, rev: str, S: int, seeds=(0, 1)) -> None:
     from relume.core import holdout
     from relume.core.linalg import Truncation
     from relume.core.metrics import model_relative_error
-    from relume.core.nystrom import fit
+    from relume.core.method import fit
     from relume.capture.rigs import MatrixRig
     from relume.capture.sampling import uniform_random_samples
 

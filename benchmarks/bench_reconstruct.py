@@ -21,7 +21,7 @@ import tracemalloc
 import numpy as np
 
 from relume.core.linalg import Truncation
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.core.samples import Samples
 
 

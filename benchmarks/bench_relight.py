@@ -41,7 +41,7 @@ def best_of(fn, repeat: int) -> tuple[float, list[float]]:
 
 def make_model(image_shape, light_shape, *, samples: int, gamma: float, rank: int = 16, seed: int = 0):
     from relume.core.linalg import Truncation
-    from relume.core.nystrom import fit
+    from relume.core.method import fit
     from relume.evaluation.synthetic_models import lowrank_samples
 
     s = lowrank_samples(image_shape=image_shape, light_shape=light_shape, pixels=samples, lights=samples, rank=rank,

@@ -27,7 +27,7 @@ from relume.core.kernel import inverse_kernel_map, kernel_map
 from relume.core.linalg import Truncation, truncated_pinv
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.capture.rigs import MatrixRig
 from relume.core.samples import sampled_rows
 from relume.capture.sampling import take_samples, uniform_random_samples

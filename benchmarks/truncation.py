@@ -16,7 +16,7 @@ import numpy as np
 from relume.core.kernel import estimate_gamma_paper, sample_scale
 from relume.core.linalg import Truncation
 from relume.core.metrics import model_relative_error
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import uniform_random_samples
 from relume.io.datasets import load_dataset

@@ -117,7 +117,7 @@ def make_stored_model(tmp_path_factory):
     20 samples of a 12x16 px, 8x10-light synthetic transport) and its Zarr store."""
     from relume.core.linalg import Truncation
     from relume.io.models import save_model
-    from relume.core.nystrom import fit
+    from relume.core.method import fit
     from relume.capture.rigs import MatrixRig
     from relume.capture.sampling import uniform_random_samples
     from relume.evaluation.synthetic import synthetic_transport

@@ -11,7 +11,7 @@ import pytest
 from relume.lighting import outofcore, products as render
 from relume.core.linalg import Truncation
 from relume.io.models import save_model
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import uniform_random_samples
 from relume.evaluation.synthetic_models import lowrank_samples

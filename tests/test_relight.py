@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from relume.lighting import products as render
 from relume.errors import InputError
 from relume.core.linalg import Truncation
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import take_samples, uniform_random_samples
 from relume.evaluation.synthetic import synthetic_transport

@@ -18,7 +18,8 @@ from .core.kernel import GammaEstimate, estimate_gamma_paper, inverse_kernel_map
 from .core.linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
 from .core.method import estimate_gamma, kernel_nystrom
 from .core.metrics import model_relative_error, rank_at_energy, relative_error
-from .core.nystrom import Model, fit, nystrom_matrix, symmetric_nystrom_matrix
+from .core.method import fit
+from .core.nystrom import Model, nystrom_matrix, symmetric_nystrom_matrix
 from .lighting.products import IndexLight, PointLight, relight
 from .capture.rigs import MatrixRig, Rig
 from .core.samples import Samples

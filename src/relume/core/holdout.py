@@ -40,6 +40,7 @@ import numpy as np
 from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale
 from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
 from .metrics import ratio_error
+from .nystrom import nystrom_fit
 from .samples import Samples
 
 #: Default folds. Ten folds hold out a tenth of the samples, so predictions use 90 % of them.
@@ -466,9 +467,7 @@ def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float) -
         The numerator is a lower bound on those entries' squared error; the denominator stands in
         for the block's unknown energy, so the ratio is an estimate, not a bound.
     """
-    from .nystrom import fit
-
-    model = fit(samples, gamma=gamma, truncation=Truncation("relative", cutoff), validate=False)
+    model = nystrom_fit(samples, gamma=gamma, truncation=Truncation("relative", cutoff), validate=False)
     bound = PLAUSIBLE_FACTOR * scale
     light_mask = np.ones(samples.n, bool)
     light_mask[samples.lights] = False

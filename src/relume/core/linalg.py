@@ -18,7 +18,7 @@ Rules
 ``holdout`` (the default)
     the relative cutoff among :data:`HOLDOUT_CUTOFFS` whose reconstruction best predicts held-out
     samples (``value`` folds; :mod:`relume.core.holdout`). It needs the samples, so
-    :func:`relume.core.nystrom.fit` resolves it to a ``relative`` rule before any pseudoinverse.
+    :func:`relume.core.method.fit` resolves it to a ``relative`` rule before any pseudoinverse.
 
 Measured (``benchmarks/truncation.py``, README): no fixed rule is best on both noise-free and
 rendered (noisy) data. A tiny relative cutoff is needed to recover exactly low-rank kernel-mapped
@@ -82,7 +82,7 @@ class Truncation:
     def kept(self, s: np.ndarray, shape: tuple[int, int]) -> int:
         """How many of the singular values ``s`` (descending) of a matrix of ``shape`` to keep."""
         if self.rule == "holdout":
-            raise ValueError("the holdout truncation must be resolved with the samples (relume.core.holdout.select_truncation) first")
+            raise ValueError("the holdout truncation must be resolved with the samples (relume.core.method.fit) first")
         if s.size == 0 or s[0] <= 0:
             return 0
         if self.rule == "relative":

@@ -1,4 +1,11 @@
-"""The kernel Nyström method end to end: choose the kernel, then reconstruct (paper, section 3).
+"""The kernel Nyström method end to end: choose the kernel and the pseudoinverse rule, then
+reconstruct (paper, section 3).
+
+This is where the choices that need held-out scoring are made (:mod:`relume.core.holdout`): γ
+(``gamma="auto"``) and the ``holdout`` pseudoinverse rule, which :func:`fit` resolves to a relative
+cutoff before :func:`relume.core.nystrom.nystrom_fit` reconstructs. The held-out estimator itself
+fits with :func:`~relume.core.nystrom.nystrom_fit`, so the imports run one way:
+``nystrom <- holdout <- method``.
 
 References
 ----------
@@ -10,10 +17,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from .holdout import estimate_gamma_holdout
+from .holdout import estimate_gamma_holdout, select_truncation
 from .kernel import GAMMA_BOUNDS, GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor, sample_scale
 from .linalg import DEFAULT_TRUNCATION, Truncation
-from .nystrom import Model, Samples, fit
+from .nystrom import Model, nystrom_fit
+from .samples import Samples
 
 GAMMA_CHOICES = ("auto", "paper")
 
@@ -35,6 +43,45 @@ def parse_gamma(value) -> str | float:
     if not lo <= g <= hi:
         raise InputError(f"gamma must be 'auto', 'paper' or a number in [{lo:g}, {hi:g}], got {value!r}")
     return g
+
+
+def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAULT_TRUNCATION, seed: int = 0,
+        validate: bool = True) -> Model:
+    """Reconstruct from samples with a given kernel exponent (generalized or symmetric Nyström).
+
+    Parameters
+    ----------
+    samples : Samples
+    gamma : float, keyword-only
+        The kernel exponent; 1 is plain Nyström (eq 5), other values the kernel Nyström method (eq 8).
+    truncation : Truncation, keyword-only
+        The pseudoinverse rule (eq 7). The default ``holdout`` rule is resolved here to the relative
+        cutoff that best predicts held-out samples (:func:`relume.core.holdout.select_truncation`); its
+        held-out error is kept in ``model.info["estimated_error"]``.
+    seed : int, keyword-only
+        Seeds the held-out folds.
+
+    Returns
+    -------
+    Model
+
+    Notes
+    -----
+    Generalized (eq 5, 8): :math:`f(T) \\approx f(C)\\, f(A)^+ f(R)`. Symmetric (eq 2), per channel:
+    :math:`f(T_{ch}) \\approx f(C_{ch})\\, f(A_{ch})^+ f(C_{ch})^T` with :math:`A_{ch}` symmetrised
+    (:func:`relume.core.nystrom.nystrom_fit`).
+    """
+    if validate:
+        samples.validate()
+    gamma = check_gamma(gamma)
+    info = {}
+    if truncation.rule == "holdout":
+        chosen = select_truncation(samples, gamma, folds=int(truncation.value), seed=seed)
+        truncation = Truncation("relative", chosen.cutoff)
+        info["estimated_error"] = chosen.relative_error
+    model = nystrom_fit(samples, gamma=gamma, truncation=truncation, validate=False)
+    model.info.update(info)
+    return model
 
 
 def estimate_gamma(samples: Samples, gamma="auto", *, seed: int = 0) -> GammaEstimate:

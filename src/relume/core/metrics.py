@@ -10,9 +10,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import require
+from .samples import sampled_rows
 
 #: The energy fraction that defines the rank in section 5.1.
 RANK_ENERGY = 0.95
+
+#: Rows of a model reconstructed per step when measuring eq 15 against a full matrix: 16 of the
+#: engine's 256-row blocks (:data:`relume.core.nystrom.BLOCK_ROWS`), so each step runs the blocks
+#: on all cores; the step's float64 copies of truth and estimate are 32 MiB each at 1024 lights.
+ERROR_BLOCK_ROWS = 4096
 
 
 def rank_at_energy(X: np.ndarray, energy: float = RANK_ENERGY) -> int:
@@ -98,12 +104,10 @@ def model_relative_error(model, truth) -> float:
     truth : array of shape (m, n)
         May be lazily read (a Zarr array reshaped is not; pass a loaded matrix or use blocks).
     """
-    from .nystrom import BLOCK_ROWS, sampled_rows
-
     require(tuple(truth.shape) == (model.m, model.n), f"truth must have shape (m, n) = ({model.m}, {model.n}), got {tuple(truth.shape)}")
     rows = sampled_rows(model.pixels, model.n_channels)
     num = den = 0.0
-    step = BLOCK_ROWS * 16
+    step = ERROR_BLOCK_ROWS
     for a in range(0, model.m, step):
         b = min(a + step, model.m)
         e, t = squared_error_sums(np.asarray(truth[a:b]), model.block(a, b), sampled_rows=rows, sampled_lights=model.lights, row_offset=a)

@@ -29,7 +29,6 @@ from ..errors import InputError, require
 from .kernel import (RECONSTRUCTION_MARGIN, check_gamma, inverse_kernel_map, kernel_map, kernel_space_bound,
                      reconstruction_bound, sample_scale)
 from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
-from .holdout import select_truncation
 from .samples import Samples, TransportShape, sampled_rows
 
 #: Rows of the flat matrix per block in blockwise products: 256 rows x 4096 lights of float32 is
@@ -450,9 +449,11 @@ def nystrom_coefficients(fA: np.ndarray, fR: np.ndarray, truncation: Truncation)
     return W @ np.asarray(fR, dtype=np.float64), kept
 
 
-def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAULT_TRUNCATION, seed: int = 0,
-        validate: bool = True) -> Model:
-    """Reconstruct from samples with a given kernel exponent (generalized or symmetric Nyström).
+def nystrom_fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation, validate: bool = True) -> Model:
+    """Reconstruct from samples with a given kernel exponent and a resolved pseudoinverse rule.
+
+    The ``holdout`` rule needs held-out scoring, which lives above this module
+    (:mod:`relume.core.holdout`); :func:`relume.core.method.fit` resolves it and calls this.
 
     Parameters
     ----------
@@ -460,15 +461,16 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
     gamma : float, keyword-only
         The kernel exponent; 1 is plain Nyström (eq 5), other values the kernel Nyström method (eq 8).
     truncation : Truncation, keyword-only
-        The pseudoinverse rule (eq 7). The default ``holdout`` rule is resolved here to the relative
-        cutoff that best predicts held-out samples (:func:`relume.core.holdout.select_truncation`); its
-        held-out error is kept in ``model.info["estimated_error"]``.
-    seed : int, keyword-only
-        Seeds the held-out folds.
+        The pseudoinverse rule (eq 7): ``relative``, ``energy`` or ``noise`` (not ``holdout``).
 
     Returns
     -------
     Model
+
+    Raises
+    ------
+    ValueError
+        For the ``holdout`` rule (:meth:`Truncation.kept`: resolve it first).
 
     Notes
     -----
@@ -479,10 +481,6 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
         samples.validate()
     gamma = check_gamma(gamma)
     info = {"clipped_entries": 0}
-    if truncation.rule == "holdout":
-        chosen = select_truncation(samples, gamma, folds=int(truncation.value), seed=seed)
-        truncation = Truncation("relative", chosen.cutoff)
-        info["estimated_error"] = chosen.relative_error
     R = samples.measured_rows()
     scale = sample_scale(samples.columns, R)
     rows_idx = samples.row_index

@@ -27,7 +27,7 @@ from ..core.kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.method import kernel_nystrom
 from ..core.metrics import model_relative_error, rank_at_energy
-from ..core.nystrom import fit
+from ..core.method import fit
 from ..capture.rigs import MatrixRig
 from ..capture.sampling import uniform_random_samples
 
