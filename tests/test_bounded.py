@@ -10,7 +10,7 @@ from relume.core import kernel
 from relume.errors import InputError
 from relume.core.linalg import Truncation
 from relume.core.metrics import model_relative_error
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.lighting.outofcore import reconstruct_to_zarr, relight_stored, stored_from_model
 from relume.lighting.products import relight
 from relume.capture.rigs import MatrixRig

@@ -20,7 +20,7 @@ from relume import cli
 from relume.errors import MAX_SEED
 from relume.core.linalg import Truncation
 from relume.io.models import save_model
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import uniform_random_samples
 from relume.io.datasets import save_dataset

@@ -21,7 +21,8 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from relume.capture.loop import load_checkpoint, run_acquire, save_checkpoint
+from relume.capture.loop import load_checkpoint, save_checkpoint
+from relume.capture.acquisition import run_acquire
 from relume.cli import app
 from relume.errors import InputError
 from relume.io.models import load_model, model_summary

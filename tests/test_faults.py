@@ -472,7 +472,7 @@ def inputs(tmp_path_factory):
     """Tiny inputs every scenario copies: a dataset, two models, sequences, a captured session."""
     from relume.core.linalg import Truncation
     from relume.io.models import save_model
-    from relume.core.nystrom import fit
+    from relume.core.method import fit
     from relume.capture.rigs import MatrixRig
     from relume.capture.rigs.session import init_session, ingest, plan, save_calibration
     from relume.capture.rigs.simulator import SimulatedCapture

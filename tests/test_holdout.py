@@ -5,7 +5,7 @@ import pytest
 
 from relume.core import holdout as H
 from relume.core.linalg import Truncation
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import uniform_random_samples
 from relume.evaluation.synthetic import synthetic_transport

@@ -21,7 +21,7 @@ from relume.cli import app
 from relume.errors import InputError
 from relume.core.linalg import Truncation
 from relume.io.models import load_model, save_model
-from relume.core.nystrom import fit
+from relume.core.method import fit
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import uniform_random_samples
 from relume.io.datasets import load_dataset, save_dataset

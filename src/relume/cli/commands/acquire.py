@@ -29,7 +29,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Capture adaptively (Figure 3) until e_r / min(r, c) < eps, then write the model."""
-        from ...capture.loop import run_acquire
+        from ...capture.acquisition import run_acquire
         from ...io.atomic import claims
         from .. import fail, print_json
 

@@ -1,0 +1,131 @@
+"""An acquisition from a rig spec to a model on disk: what ``relume acquire`` runs.
+
+It opens a rig by its spec (:func:`relume.capture.rigs.registry.open_rig`), runs the loop of
+Figure 3 (:func:`relume.capture.loop.acquire`) with checkpoints, and writes the model. It sits
+above both the loop and the rig registry (a capture session's rig drives the same loop), so the
+imports run one way: ``loop <- rigs <- acquisition``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from ..io.atomic import releasing_claims
+from ..errors import check_seed, require
+from ..core.method import parse_gamma
+from .loop import (AcquisitionState, DEFAULT_BATCH, DEFAULT_EPS, Iteration, SELECTION_PAPER, acquire,
+                   check_resume_settings, check_selection, load_checkpoint, rig_identity, save_checkpoint)
+
+
+def progress_line(it: Iteration, eps: float) -> str:
+    """One line per iteration for stderr."""
+    return (f"iteration {it.iteration}: r={it.rows} c={it.cols} gamma={it.gamma:.4g} e_r={it.rank_factor:.4g} "
+            f"e_r/min(r,c)={it.ratio:.4f} (eps {eps:g}) rank f(A)={it.rank_fA} {it.seconds:.2f} s")
+
+
+@releasing_claims
+def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | None = None,
+                max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
+                truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
+                selection: str = SELECTION_PAPER, progress: Callable[[str], None] | None = None,
+                force: bool = False) -> dict:
+    """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
+
+    Parameters
+    ----------
+    rig_spec : str
+        ``dataset:PATH``, ``scene:NAME[,...]`` or ``session:DIR`` (:func:`relume.capture.rigs.registry.open_rig`).
+    out : str or PathLike
+        The model store to write (atomically, by :func:`relume.io.models.save_model`).
+    batch, eps, seed : keyword-only, optional
+        Pixels and lights per batch, ε, seed; when None, the rig's own settings (a capture
+        session's) or the paper's defaults (10, 0.05) and seed 0.
+    truth : str, keyword-only, optional
+        A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it).
+    symmetric : bool or None, keyword-only
+        Override the rig's own symmetric flag.
+    checkpoint : str, keyword-only, optional
+        A ``.npz`` file saved after every iteration; if it exists the loop resumes from it.
+    selection : {"paper", "volume"}, keyword-only
+        How the next lights and pixels are chosen (:func:`capture_batch`).
+    progress : callable str -> None, keyword-only, optional
+    force : bool, keyword-only
+        Replace ``out`` (and the checkpoint) even when not relume's; ``out`` and the checkpoint are
+        checked before the rig is opened (:func:`relume.io.atomic.check_output`), and neither may be
+        an input (the rig's dataset or session, ``truth``) or the other.
+
+    Returns
+    -------
+    dict
+        ``{"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}``
+        (``relative_error`` None when no full matrix is known).
+    """
+    from ..core.metrics import model_relative_error
+    from ..io.models import save_model
+    from .rigs.registry import open_rig
+
+    gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma)
+    check_selection(selection)
+    from ..io.atomic import check_output, is_output
+
+    scheme, _, where = str(rig_spec).partition(":")
+    inputs = [("--rig " + str(rig_spec), where)] if scheme in ("dataset", "session") else []
+    inputs.append(("--truth", truth))
+    check_output(out, "model", inputs=inputs + [("--checkpoint", checkpoint)], force=force)
+    if checkpoint is not None:
+        check_output(checkpoint, "checkpoint", inputs=inputs + [("-o", out)], force=force, what="--checkpoint")
+    opened = open_rig(rig_spec)
+    rig = opened.rig
+    batch = int(opened.settings.get("batch", DEFAULT_BATCH)) if batch is None else int(batch)
+    eps = float(opened.settings.get("eps", DEFAULT_EPS)) if eps is None else float(eps)
+    seed = check_seed(opened.settings.get("seed", 0) if seed is None else seed, "--seed")
+    sym = opened.symmetric if symmetric is None else bool(symmetric)
+    truth_matrix = None
+    if truth is not None:
+        from ..io.datasets import load_dataset
+
+        ds = load_dataset(truth)
+        require(ds.image_shape == tuple(rig.image_shape) and ds.light_shape == tuple(rig.light_shape),
+                f"truth {truth!r} must match the rig's image {tuple(rig.image_shape)} and lights {tuple(rig.light_shape)}, "
+                f"got image {ds.image_shape} and lights {ds.light_shape}")
+        truth_matrix = ds.matrix
+    elif opened.truth is not None:
+        truth_matrix = opened.truth
+    settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
+                "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym, "selection": selection}
+    if checkpoint is not None:
+        settings["rig"] = rig_identity(rig_spec, opened)
+    resume = None
+    if checkpoint is not None and is_output(checkpoint, "checkpoint"):  # else check_output refused it, or --force
+        resume, saved = load_checkpoint(checkpoint)
+        check_resume_settings(saved, settings, checkpoint)
+        if progress is not None:
+            progress(f"resuming from {checkpoint}: {len(resume.history)} iterations, "
+                     f"r={len(resume.samples.pixels)} c={len(resume.samples.lights)}")
+
+    def on_iteration(it: Iteration, state: AcquisitionState) -> None:
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, state, settings=settings, force=force)
+        if progress is not None:
+            progress(progress_line(it, eps))
+
+    result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
+                     stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
+                     resume=resume, on_iteration=on_iteration, selection=selection)
+    model = result.model
+    history = [it.record() for it in result.history]
+    provenance = {"rig": rig_spec, "rig_description": opened.description, "seed": int(seed), "batch": int(batch),
+                  "eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma, "gamma": gamma,
+                  "stopped": result.stopped, "method": "kernel-nystrom", "truncation": model.truncation,
+                  "selection": selection}
+    if progress is not None:
+        progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
+    save_model(out, model, history=history, provenance=provenance, force=force)
+    error = None
+    if truth_matrix is not None:
+        error = model_relative_error(model, truth_matrix())  # makes every block once
+    else:
+        model.count_clipped()  # one pass over the reconstruction, as the held-out fit's blow-up score makes
+    return {"rig": rig_spec, "iterations": history, "stopped": result.stopped, "rows": result.rows,
+            "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
+            "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries}
