@@ -37,6 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import kernel
 from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale
 from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
 from .metrics import ratio_error
@@ -502,49 +503,11 @@ def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FO
     return chosen
 
 
-def _parabola_vertex(t: np.ndarray, v: np.ndarray) -> float:
-    """The vertex of the parabola through three points, or NaN where it opens downwards or is undefined."""
-    (t0, t1, t2), (f0, f1, f2) = t, v
-    num = (t1 - t0) ** 2 * (f1 - f2) - (t1 - t2) ** 2 * (f1 - f0)
-    den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
-    if not (np.isfinite(num) and np.isfinite(den)) or den >= 0:
-        return float("nan")
-    return float(t1 - 0.5 * num / den)
-
-
 def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AUTO_GAMMA_GRID,
                        xtol: float = AUTO_GAMMA_XTOL, steps: int = AUTO_GAMMA_STEPS) -> float:
-    """Minimise a smooth function of ``t = log γ`` with few evaluations.
-
-    A grid over ``[lo, hi]`` (``t = 0``, γ = 1, always on it) brackets the minimum; each step then
-    evaluates the vertex of the parabola through the best point and its two neighbours (or, where
-    the three points do not open upwards, or the vertex was scored already, the middle between the
-    best point and its better neighbour), until a step would move less than ``xtol``.
-
-    Returns
-    -------
-    float
-        The evaluated ``t`` with the least objective.
-    """
-    points = {float(t): objective(float(t)) for t in np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))}
-    for _ in range(steps):
-        ts = np.array(sorted(points))
-        vs = np.array([points[t] for t in ts])
-        i = int(np.argmin(np.where(np.isfinite(vs), vs, np.inf)))
-        if i == 0 or i == ts.size - 1:
-            break  # the minimum sits at an end of the interval: nothing outside it is allowed
-        tri, vals = ts[i - 1 : i + 2], vs[i - 1 : i + 2]
-        v = _parabola_vertex(tri, vals)
-        if not np.isfinite(v) or min(abs(v - t) for t in ts) < xtol:
-            # No useful parabola step (it opens downwards, or lands on a point already scored):
-            # halve the interval between the best point and its better neighbour instead.
-            side = 0 if vals[0] <= vals[2] else 2
-            v = 0.5 * (tri[1] + tri[side])
-        v = float(np.clip(v, tri[0] + xtol / 2, tri[2] - xtol / 2))
-        if min(abs(v - t) for t in ts) < xtol:
-            break
-        points[v] = objective(v)
-    return min(points, key=lambda t: (points[t] if np.isfinite(points[t]) else np.inf, abs(t)))
+    """The held-out estimator's search over ``t = log γ``: :func:`relume.core.kernel.minimise_log_gamma`
+    with this estimator's grid, tolerance and steps (each evaluation is a held-out scoring)."""
+    return kernel.minimise_log_gamma(objective, lo, hi, grid_points=grid_points, xtol=xtol, steps=steps)
 
 
 def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, bounds: tuple[float, float] = AUTO_GAMMA_BOUNDS,

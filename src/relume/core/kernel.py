@@ -6,8 +6,9 @@ knows), so the kernel acts on ``[0, 1]``: ``f(x) = (x / scale)^γ`` and
 
 The paper's estimator (eq 12-14) picks γ minimising ``g(γ) = e_r(γ) · e_s(γ)``:
 the rank factor ``e_r = ||f(A)||_* / ||f(A)||_2`` (eq 12) times the slope term
-``e_s = ∫ p(x) / f'(x) dx`` (eq 13), by golden-section search over ``log γ`` in
-``[log 0.001, log 1000]``.
+``e_s = ∫ p(x) / f'(x) dx`` (eq 13), over ``log γ`` in ``[log 0.001, log 1000]``.
+:func:`minimise_log_gamma` is the one search over ``log γ``: the paper's estimator and the held-out
+one (:mod:`relume.core.holdout`) call it with their own grid and tolerance.
 
 References
 ----------
@@ -20,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 from scipy.special import logsumexp
 
 from ..errors import require
@@ -38,9 +38,17 @@ SLOPE_HISTOGRAM_BINS = 256
 #: justified: the largest whole-matrix entry measured on every scene at S >= 20 is 5.15 t_max).
 RECONSTRUCTION_MARGIN = 8.0
 
-#: Points of the coarse grid over log γ that brackets the minimum before the golden-section search.
+#: Points of the coarse grid over log γ that brackets the minimum of g(γ) before the refinement.
 #: g(γ) is usually unimodal in log γ, but the grid keeps the search from being trapped when it is not.
 GAMMA_GRID_POINTS = 13
+
+#: Tolerance in log γ of the paper estimator's search: γ to 0.01 %, the tolerance its
+#: golden-section search had (g(γ) is cheap: one SVD of the small f(A) per evaluation).
+GAMMA_XTOL = 1e-4
+
+#: Refinement steps allowed to the paper estimator's search: from the grid's spacing (1.15 in log γ)
+#: to GAMMA_XTOL takes 14 halvings where no parabola step helps, fewer otherwise.
+GAMMA_STEPS = 50
 
 
 @dataclass(frozen=True)
@@ -325,9 +333,9 @@ def paper_objective(A_normalised: np.ndarray, gamma: float, histogram=None) -> t
 def estimate_gamma_paper(A: np.ndarray, *, scale: float | None = None, bounds: tuple[float, float] = GAMMA_BOUNDS) -> GammaEstimate:
     """Estimate γ as the paper does: minimise ``g(γ) = e_r · e_s`` (eq 12-14).
 
-    A coarse grid over ``log γ`` brackets the minimum; ``scipy.optimize.minimize_scalar``'s
-    golden-section search refines it (Brent's bounded search where the minimum sits at an end of
-    the interval, which a golden bracket cannot hold).
+    A coarse grid over ``log γ`` brackets the minimum and :func:`minimise_log_gamma` refines it to
+    :data:`GAMMA_XTOL` (the paper uses golden-section search; any bracketing search finds the same
+    minimum to the tolerance), inside the end cell where the grid's best point is an end.
 
     Parameters
     ----------
@@ -363,36 +371,73 @@ def estimate_gamma_paper(A: np.ndarray, *, scale: float | None = None, bounds: t
         return cache[t]
 
     lo, hi = np.log(bounds[0]), np.log(bounds[1])
-    t_best = golden_minimum(objective, lo, hi)
+    t_best = minimise_log_gamma(objective, lo, hi, grid_points=GAMMA_GRID_POINTS, xtol=GAMMA_XTOL, steps=GAMMA_STEPS,
+                                refine_ends=True)
     gamma = float(np.exp(t_best))
     log_g, e_r, e_s = paper_objective(An, gamma, histogram)
     return GammaEstimate(gamma, float(np.exp(min(log_g, 700.0))), e_r, e_s, len(cache), "paper")
 
 
-def golden_minimum(objective, lo: float, hi: float, *, grid_points: int = GAMMA_GRID_POINTS, xtol: float = 1e-4) -> float:
-    """Minimise a scalar function on ``[lo, hi]``: coarse grid, then scipy's golden-section search.
+def _parabola_vertex(t: np.ndarray, v: np.ndarray) -> float:
+    """The vertex of the parabola through three points, or NaN where it opens downwards or is undefined."""
+    (t0, t1, t2), (f0, f1, f2) = t, v
+    num = (t1 - t0) ** 2 * (f1 - f2) - (t1 - t2) ** 2 * (f1 - f0)
+    den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
+    if not (np.isfinite(num) and np.isfinite(den)) or den >= 0:
+        return float("nan")
+    return float(t1 - 0.5 * num / den)
+
+
+def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int, xtol: float, steps: int,
+                       refine_ends: bool = False) -> float:
+    """Minimise a smooth function of ``t = log γ`` with few evaluations: relume's one γ search.
+
+    A grid over ``[lo, hi]`` (``t = 0``, γ = 1, always on it) brackets the minimum; each step then
+    evaluates the vertex of the parabola through the best point and its two neighbours (or, where
+    the three points do not open upwards, or the vertex was scored already, the middle between the
+    best point and its better neighbour), until a step would move less than ``xtol`` or ``steps``
+    steps are done.
 
     Parameters
     ----------
     objective : callable float -> float
+        May return ``inf`` or NaN (a blow-up): such points never win.
     lo, hi : float
-        The interval (``log γ`` here).
+        The interval in ``log γ``; nothing outside it is evaluated.
+    grid_points, xtol, steps : keyword-only
+        The grid, the tolerance in ``log γ`` and the most refinement steps.
+    refine_ends : bool, keyword-only
+        Where the best point is an end of the interval, keep halving its end cell (towards its
+        neighbour) instead of stopping there.
 
     Returns
     -------
     float
-        The minimiser, within ``[lo, hi]``.
+        The evaluated ``t`` with the least objective.
     """
-    grid = np.linspace(lo, hi, grid_points)
-    values = np.array([objective(float(t)) for t in grid])
-    i = int(np.nanargmin(values))
-    if 0 < i < grid_points - 1:
-        res = optimize.minimize_scalar(
-            objective, bracket=(grid[i - 1], grid[i], grid[i + 1]), method="golden", options={"xtol": xtol}
-        )
-        t = float(np.clip(res.x, lo, hi))
-    else:
-        a, b = (grid[0], grid[1]) if i == 0 else (grid[-2], grid[-1])
-        res = optimize.minimize_scalar(objective, bounds=(a, b), method="bounded", options={"xatol": xtol})
-        t = float(res.x)
-    return t if objective(t) <= values[i] else float(grid[i])
+    points = {float(t): objective(float(t)) for t in np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))}
+    for _ in range(steps):
+        ts = np.array(sorted(points))
+        vs = np.array([points[t] for t in ts])
+        i = int(np.argmin(np.where(np.isfinite(vs), vs, np.inf)))
+        if i == 0 or i == ts.size - 1:
+            # The minimum sits at an end of the interval: nothing outside it is allowed.
+            if not refine_ends:
+                break
+            v = 0.5 * (ts[i] + ts[1 if i == 0 else -2])
+            if abs(v - ts[i]) < xtol:
+                break
+            points[float(v)] = objective(float(v))
+            continue
+        tri, vals = ts[i - 1 : i + 2], vs[i - 1 : i + 2]
+        v = _parabola_vertex(tri, vals)
+        if not np.isfinite(v) or min(abs(v - t) for t in ts) < xtol:
+            # No useful parabola step (it opens downwards, or lands on a point already scored):
+            # halve the interval between the best point and its better neighbour instead.
+            side = 0 if vals[0] <= vals[2] else 2
+            v = 0.5 * (tri[1] + tri[side])
+        v = float(np.clip(v, tri[0] + xtol / 2, tri[2] - xtol / 2))
+        if min(abs(v - t) for t in ts) < xtol:
+            break
+        points[v] = objective(v)
+    return min(points, key=lambda t: (points[t] if np.isfinite(points[t]) else np.inf, abs(t)))
