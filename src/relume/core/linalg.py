@@ -90,14 +90,43 @@ class Truncation:
         if self.rule == "holdout":
             require(self.value >= 2 and float(self.value).is_integer(), f"holdout truncation takes a fold count >= 2, got {self.value}")
         elif self.rule == "energy":
-            energy = np.cumsum(s.astype(np.float64) ** 2)
-            return int(min(s.size, np.searchsorted(energy, self.value * energy[-1] * (1 - 1e-12)) + 1))
+            return energy_rank(s.astype(np.float64) ** 2, self.value)
         beta = min(shape) / max(shape)
         omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43  # Gavish-Donoho eq 5 (approximation)
         tau = self.value * omega * float(np.median(s))
         # Never below float64 round-off relative to σ_1 (a noise-free matrix has a zero median).
         tau = max(tau, FLOAT64_FLOOR * s[0])
         return int(np.count_nonzero(s > tau))
+
+
+#: An energy share reached up to this relative round-off counts as reached (:func:`energy_rank`):
+#: cumulative sums of squared singular values carry float64 round-off of about 1e-16 per term, so
+#: a matrix of exact rank k holds 100 % of its energy at k and not at k + 1.
+ENERGY_ROUNDOFF = 1e-12
+
+
+def energy_rank(squared: np.ndarray, fraction: float) -> int:
+    """The smallest k with ``Σ_{i≤k} σ_i² ≥ fraction · Σ σ_i²``: the rank holding an energy share.
+
+    The ``energy`` truncation rule and the rank of section 5.1 (:func:`relume.core.metrics.rank_at_energy`)
+    both use it.
+
+    Parameters
+    ----------
+    squared : ndarray of shape (k,)
+        Squared singular values ``σ_i²`` (eigenvalues of a Gram matrix), largest first, non-negative.
+    fraction : float in (0, 1]
+
+    Returns
+    -------
+    int
+        0 when every ``σ_i`` is 0.
+    """
+    cumulative = np.cumsum(np.asarray(squared, dtype=np.float64))
+    if cumulative.size == 0 or cumulative[-1] <= 0:
+        return 0
+    k = np.searchsorted(cumulative, fraction * cumulative[-1] * (1 - ENERGY_ROUNDOFF)) + 1
+    return int(min(cumulative.size, k))
 
 
 #: Singular values below this fraction of σ_1 are round-off in float64 and never inverted,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import require
+from .linalg import energy_rank
 from .samples import sampled_rows
 
 #: The energy fraction that defines the rank in section 5.1.
@@ -42,11 +43,7 @@ def rank_at_energy(X: np.ndarray, energy: float = RANK_ENERGY) -> int:
         return 0
     # σ² are the eigenvalues of the smaller Gram matrix: cheap for tall matrices such as f(T).
     G = X.T @ X if X.shape[0] >= X.shape[1] else X @ X.T
-    ev = np.clip(np.linalg.eigvalsh(G)[::-1], 0, None)
-    total = ev.sum()
-    if total <= 0:
-        return 0
-    return int(np.searchsorted(np.cumsum(ev), energy * total * (1 - 1e-12)) + 1)
+    return energy_rank(np.clip(np.linalg.eigvalsh(G)[::-1], 0, None), energy)
 
 
 def relative_error(truth: np.ndarray, estimate: np.ndarray, *, sampled_rows=None, sampled_lights=None) -> float:
