@@ -48,7 +48,7 @@ def side_errors(samples, gamma, cutoff, folds, seed, scale, power):
 def trial_ratios(samples, model, truth, seed) -> dict:
     """estimate / true for every (power, combination)."""
     gamma, cutoff = model.gamma, float(model.truncation.split(":")[1])
-    scale = H.sample_scale(samples.columns, samples.measured_rows())
+    scale = samples.scale
     true = model_relative_error(model, truth)
     blow = H.blow_up_error(samples, gamma, cutoff, scale)
     near, far = H.fraction_kept(samples, H.HOLDOUT_FOLDS), H.fraction_kept(samples, H.EXTRAPOLATION_FOLDS)

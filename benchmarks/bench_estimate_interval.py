@@ -81,7 +81,7 @@ def estimate_interval(samples: Samples, gamma: float, cutoff: float, estimate: f
     -------
     (low, high) : float
     """
-    scale = H.sample_scale(samples.columns, samples.measured_rows())
+    scale = samples.scale
     score = H.holdout_scores(samples, gamma, cutoffs=(cutoff,), folds=folds, seed=seed, scale=scale, units=True)[0]
     base = score.holdout_error
     low, high = bootstrap_interval(score.units, level=level, seed=seed)

@@ -67,7 +67,7 @@ def diagnose(ds, spec: str) -> None:
     S, seed, gamma = int(S), int(seed), float(gamma)
     truth = ds.matrix()
     s = uniform_random_samples(MatrixRig(ds.T), S, seed=seed)
-    scale = H.sample_scale(s.columns, s.rows)
+    scale = s.scale
     scores = H.holdout_scores(s, gamma, folds=H.HOLDOUT_FOLDS, seed=seed, scale=scale)
     chosen = H.best_score(scores)
     least = min(scores, key=lambda x: x.holdout_error)

@@ -58,7 +58,7 @@ def main() -> None:
         model = fit(s, gamma=gamma, truncation=Truncation("relative", cutoff))
         print(f"   diagnosing γ={gamma:.4g} cutoff={cutoff:g} instead: true {model_relative_error(model, truth):.3f}")
 
-    scale = H.sample_scale(s.columns, s.rows)
+    scale = s.scale
     print("1. held-out error per side [rows, columns] and combined, by fold count and fold split:")
     for folds in (5, 10, 25, S):
         runs = []

@@ -13,7 +13,7 @@ import argparse
 
 import numpy as np
 
-from relume.core.kernel import estimate_gamma_paper, sample_scale
+from relume.core.kernel import estimate_gamma_paper
 from relume.core.linalg import Truncation
 from relume.core.metrics import model_relative_error
 from relume.core.method import fit
@@ -43,7 +43,7 @@ def table(rig, truth, counts, trials, label):
                     elif mode == "KN.5":
                         g = 0.5
                     else:
-                        g = estimate_gamma_paper(s.intersection, scale=sample_scale(s.columns, s.rows)).gamma
+                        g = estimate_gamma_paper(s.intersection, scale=s.scale).gamma
                     e.append(model_relative_error(fit(s, gamma=g, truncation=rule), truth))
                 errs.append(float(np.mean(e)))
         results[str(rule)] = errs

@@ -39,7 +39,7 @@ import numpy as np
 from ..io.atomic import marker_array, publish, recover_before_read, releasing_claims
 from ..errors import InputError, check_seed, require
 from ..io.checks import is_int
-from ..core.kernel import kernel_map, sample_scale
+from ..core.kernel import kernel_map
 from ..core.method import estimate_gamma, kernel_nystrom, parse_gamma
 from ..core.metrics import rank_at_energy
 from ..core.nystrom import Model
@@ -190,7 +190,7 @@ def stopping_statistics(samples: Samples, *, gamma="paper", seed: int = 0) -> St
     """
     estimate = estimate_gamma(samples, gamma, seed=seed)
     A = samples.intersection
-    fA = kernel_map(A, estimate.gamma, sample_scale(samples.columns, samples.measured_rows()), dtype=np.float64)
+    fA = kernel_map(A, estimate.gamma, samples.scale, dtype=np.float64)
     r, c = len(samples.pixels), len(samples.lights)
     e_r = float(estimate.rank_factor)
     return StopStatistics(float(estimate.gamma), e_r, e_r / min(r, c), rank_at_energy(fA))
@@ -297,7 +297,7 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
     guide = None
     if selection == SELECTION_VOLUME and current is not None:
         guide = aligned(current) if align_rows and not symmetric else current
-        scale = sample_scale(guide.columns, guide.measured_rows())
+        scale = guide.scale
     if guide is not None and symmetric:  # light j is pixel j: its row of f(C) is f(T[j, sampled])
         fC = kernel_map(guide.columns, gamma, scale, dtype=np.float64)
         lights = next_pixels_by_volume(fC, C, taken_lights, cols)

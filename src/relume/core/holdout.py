@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import kernel
-from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale
+from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale  # noqa: F401 (holdout.sample_scale: tests)
 from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
 from .metrics import ratio_error
 from .nystrom import nystrom_fit
@@ -329,7 +329,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
     """
     rng = np.random.default_rng(seed)
     R = samples.measured_rows()
-    scale = sample_scale(samples.columns, R) if scale is None else scale
+    scale = samples.scale if scale is None else scale
     Cn = samples.n_channels
     f = lambda x: kernel_map(x, gamma, scale, dtype=np.float64)  # noqa: E731
     K = fold_count(samples, folds)
@@ -495,7 +495,7 @@ def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FO
     Its ``relative_error`` is the estimate of eq 15 for the full capture: extrapolated, and combined
     with :func:`blow_up_error` (both unless ``extrapolate=False``).
     """
-    scale = sample_scale(samples.columns, samples.measured_rows())
+    scale = samples.scale
     chosen = best_score(holdout_scores(samples, gamma, folds=folds, seed=seed, scale=scale))
     if extrapolate:
         chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
@@ -529,7 +529,7 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
         ``objective`` is the estimate of eq 15 at ``gamma``, ``truncation`` the chosen rule,
         ``rank_factor`` eq 12's ``e_r`` of ``f(A)``, ``evaluations`` the (γ, fold count) pairs scored.
     """
-    scale = sample_scale(samples.columns, samples.measured_rows())
+    scale = samples.scale
     cache: dict[tuple[float, int], list[HoldoutScore]] = {}
 
     def scores(t: float, k: int) -> list[HoldoutScore]:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from .holdout import estimate_gamma_holdout, select_truncation
-from .kernel import GAMMA_BOUNDS, GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor, sample_scale
+from .kernel import GAMMA_BOUNDS, GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor
 from .linalg import DEFAULT_TRUNCATION, Truncation
 from .nystrom import Model, nystrom_fit
 from .samples import Samples
@@ -103,7 +103,7 @@ def estimate_gamma(samples: Samples, gamma="auto", *, seed: int = 0) -> GammaEst
     if gamma == "auto":
         return estimate_gamma_holdout(samples, seed=seed)
     A = samples.columns[samples.row_index]
-    scale = sample_scale(samples.columns, samples.measured_rows())
+    scale = samples.scale
     if gamma == "paper":
         return estimate_gamma_paper(A, scale=scale)
     fA = kernel_map(A, gamma, scale, dtype=np.float64)

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import InputError, require
 from .kernel import (RECONSTRUCTION_MARGIN, check_gamma, inverse_kernel_map, kernel_map, kernel_space_bound,
-                     reconstruction_bound, sample_scale)
+                     reconstruction_bound)
 from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
 from .samples import Samples, TransportShape, sampled_rows
 
@@ -482,7 +482,7 @@ def nystrom_fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation,
     gamma = check_gamma(gamma)
     info = {"clipped_entries": 0}
     R = samples.measured_rows()
-    scale = sample_scale(samples.columns, R)
+    scale = samples.scale
     rows_idx = samples.row_index
     Cn = samples.n_channels
     if samples.symmetric:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import require
+from .kernel import sample_scale
 
 
 def sampled_rows(pixels: np.ndarray, n_channels: int) -> np.ndarray:
@@ -88,6 +89,14 @@ class Samples(TransportShape):
     def intersection(self) -> np.ndarray:
         """``A``: the sampled columns at the sampled rows, ``(r·C, c)`` (taken from C)."""
         return self.columns[self.row_index]
+
+    @property
+    def scale(self) -> float:
+        """The kernel's normalisation: the largest measured value, in C or R (:func:`~relume.core.kernel.sample_scale`).
+
+        For symmetric samples R is C's entries rearranged (:meth:`measured_rows`), so C alone gives it.
+        """
+        return sample_scale(self.columns) if self.symmetric else sample_scale(self.columns, self.rows)
 
     def measured_rows(self) -> np.ndarray:
         """``R``, ``(r·C, n)``; for symmetric samples the rows that symmetry gives from C."""

@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import require
 from ..io.atomic import releasing_claims
 from .trials import ADAPTIVE_EPSILON, adaptive_stop, evaluate_sweep, light_coordinates_of
-from ..core.kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, sample_scale, slope_histogram
+from ..core.kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, slope_histogram
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.method import kernel_nystrom
 from ..core.metrics import model_relative_error, rank_at_energy
@@ -250,7 +250,7 @@ def report_data(dataset, result: dict, *, gamma="auto", seed: int = 0, truncatio
     # Figure 10: error and g(γ) against γ on the same samples.
     say("report: γ sweep (Figure 10)")
     A = s.columns[s.row_index].astype(np.float64)
-    scale = sample_scale(s.columns, s.measured_rows())
+    scale = s.scale
     An = np.clip(A / scale, 0.0, 1.0)
     hist = slope_histogram(An)
     errors, log_g, models = [], [], {}
