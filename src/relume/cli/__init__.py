@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import errno
 import json
-import math
 import signal
 import sys
 
 import typer
 
 from ..errors import InputError
+from ..io.jsonable import jsonable
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Capture light transport from a few hundred images and relight it (kernel Nyström).")
@@ -52,19 +52,8 @@ def one_line(message) -> str:
     return "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
 
 
-def _clean(x):
-    """JSON cannot hold NaN or Inf: write them as null."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_clean(v) for v in x]
-    return x
-
-
 def print_json(obj) -> None:
-    sys.stdout.write(json.dumps(_clean(obj)) + "\n")
+    sys.stdout.write(json.dumps(jsonable(obj)) + "\n")
 
 
 @app.command()

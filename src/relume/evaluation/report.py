@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import require
+from ..io.jsonable import jsonable
 from ..io.atomic import releasing_claims
 from .trials import ADAPTIVE_EPSILON, adaptive_stop, evaluate_sweep, light_coordinates_of
 from ..core.kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, slope_histogram
@@ -173,19 +174,6 @@ def _unsampled_light(samples, n: int, seed: int) -> int:
     mask[samples.lights] = False
     free = np.flatnonzero(mask)
     return int(np.random.default_rng(seed).choice(free))
-
-
-def json_clean(x):
-    """JSON has no NaN or Inf: write them as null (as ``relume.cli.print_json`` does)."""
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if isinstance(x, (np.floating, np.integer)):
-        return json_clean(x.item())
-    if isinstance(x, dict):
-        return {k: json_clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [json_clean(v) for v in x]
-    return x
 
 
 def report_data(dataset, result: dict, *, gamma="auto", seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
@@ -354,5 +342,5 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
         for key, png in figures.items():
             (tmp / f"{key}.png").write_bytes(png)
         (tmp / "report.html").write_bytes(render_html(result, info, figures).encode("utf-8"))
-        (tmp / "results.json").write_bytes((json.dumps(json_clean(full)) + "\n").encode("utf-8"))
+        (tmp / "results.json").write_bytes((json.dumps(jsonable(full)) + "\n").encode("utf-8"))
     return full

@@ -28,6 +28,7 @@ from .atomic import recover_before_read
 from ..errors import InputError, require
 from ..core.kernel import GAMMA_BOUNDS
 from ..core.nystrom import Model
+from .jsonable import jsonable
 from .checks import (check_chunks_complete, check_fits_in_memory, check_indices, check_int_list, check_json_depth,
                          check_values, is_int, is_number, max_chunk_bytes, open_zarr_group, read_zarr, zarr_array,
                          ZARR_WRITE_CONFIG)
@@ -40,24 +41,6 @@ MODEL_FORMAT_VERSION = 1
 MODEL_CHUNK_ROWS = 65536
 
 _ARRAYS = {"columns": np.float32, "rows": np.float32, "coefficients": np.float32, "pixels": np.int64, "lights": np.int64}
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if hasattr(x, "__dataclass_fields__"):
-        return _jsonable({k: getattr(x, k) for k in x.__dataclass_fields__})
-    return x
 
 
 def save_model(path, model: Model, *, history: list | None = None, provenance: dict | None = None,
@@ -86,7 +69,7 @@ def save_model(path, model: Model, *, history: list | None = None, provenance: d
             data = np.ascontiguousarray(getattr(model, name), dtype=dtype)
             chunks = (min(MODEL_CHUNK_ROWS, max(1, data.shape[0])),) + data.shape[1:] if data.ndim >= 1 else None
             group.create_array(name, data=data, chunks=chunks, config=ZARR_WRITE_CONFIG)
-        group.attrs.update(_jsonable({
+        group.attrs.update(jsonable({
             "format": MODEL_FORMAT,
             "version": MODEL_FORMAT_VERSION,
             "relume_output": "model",
