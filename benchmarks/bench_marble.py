@@ -27,7 +27,7 @@ from relume.core.method import kernel_nystrom
 from relume.capture.rigs import MatrixRig
 from relume.capture.rigs.mitsuba import MitsubaRig
 from relume.capture.sampling import uniform_random_samples
-from relume.scenes import parse_grid
+from relume.sizes import parse_size
 
 
 def render(size, spp: int, seed: int, spot_depth: float | None = None) -> tuple[np.ndarray, float]:
@@ -63,7 +63,7 @@ def main() -> None:
     ap.add_argument("--load", help="read the two renders from a --save file instead of rendering")
     ap.add_argument("--spot-depth", type=float, help="render with the laser spot at this depth (1e-4: the earlier marble)")
     args = ap.parse_args()
-    W, H = parse_grid(args.size, "size")
+    W, H = parse_size(args.size, "size")
     if args.load:  # renders saved by --save (or any two seeds' (H, W, C, H, W) renders)
         with np.load(args.load) as z:
             TA, TB, sec = z["A"], z["B"], float("nan")

@@ -23,7 +23,8 @@ import numpy as np
 
 from relume.core.metrics import rank_at_energy
 from relume.capture.rigs.mitsuba import MitsubaRig
-from relume.scenes import SCENES, parse_grid
+from relume.scenes import SCENES
+from relume.sizes import parse_size
 
 #: Fraction of the entries whose share of the energy is reported (the issue's 0.1 %).
 TOP_FRACTION = 0.001
@@ -76,7 +77,7 @@ def main(argv=None) -> None:
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    size, lights = parse_grid(args.size, "size"), parse_grid(args.lights, "lights")
+    size, lights = parse_size(args.size, "size"), parse_size(args.lights, "lights")
     results = []
     print(f"size {args.size}, lights {args.lights} (marble: the pixels), spp {args.spp}, rows checked {args.rows}")
     print(f"{'scene':<16} {'s/col':>7} {'s/row':>7} {'noise':>7} {'top0.1%':>8} {'rank95':>7} {'row err':>8} {'2σ bound':>9} {'sum ratio':>9}")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from relume.errors import InputError
-from relume.scenes import EXTENT, HEIGHT, SCENES, LightPlane, get_scene, parse_grid, pixel_area, row_scale
+from relume.scenes import EXTENT, HEIGHT, SCENES, LightPlane, get_scene, pixel_area, row_scale
+from relume.sizes import parse_size as parse_grid
 
 
 def test_light_plane_geometry():

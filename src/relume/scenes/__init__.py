@@ -11,8 +11,8 @@ Mitsuba is imported lazily (the ``render`` extra); importing this package does n
 """
 
 from .library import SCENES, Camera, SceneSpec, get_scene
-from .lightplane import EXTENT, HEIGHT, LightPlane, parse_grid
+from .lightplane import EXTENT, HEIGHT, LightPlane
 from .renderer import SceneRenderer, dual_spp, pixel_area, row_scale
 
-__all__ = ["SCENES", "Camera", "SceneSpec", "get_scene", "EXTENT", "HEIGHT", "LightPlane", "parse_grid",
+__all__ = ["SCENES", "Camera", "SceneSpec", "get_scene", "EXTENT", "HEIGHT", "LightPlane",
            "SceneRenderer", "dual_spp", "pixel_area", "row_scale"]

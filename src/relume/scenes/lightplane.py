@@ -101,13 +101,3 @@ class LightPlane:
         """Centre of flat light ``light = ly·Lx + lx``, ``(3,)``."""
         ly, lx = divmod(int(light), self.lx)
         return self.positions()[ly, lx]
-
-
-def parse_grid(text: str, name: str = "lights") -> tuple[int, int]:
-    """``"LXxLY"`` (width x height) -> ``(LX, LY)``; raise InputError otherwise."""
-    parts = str(text).lower().split("x")
-    ok = len(parts) == 2 and all(p.strip().isdigit() for p in parts)
-    require(ok, f"{name} must be WIDTHxHEIGHT with positive integers (e.g. 32x32), got {text!r}")
-    a, b = (int(p) for p in parts)
-    require(a >= 1 and b >= 1, f"{name} must be WIDTHxHEIGHT with positive integers (e.g. 32x32), got {text!r}")
-    return a, b

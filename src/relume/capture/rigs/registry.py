@@ -140,13 +140,13 @@ def _open_scene(text: str, spec: str) -> OpenedRig:
         from .mitsuba import MitsubaRig
     except ImportError as exc:
         raise InputError(f"rig {spec!r}: the virtual Mitsuba rig (relume.capture.rigs.mitsuba.MitsubaRig) is not available here ({exc})") from exc
-    from ...scenes.lightplane import parse_grid
+    from ...sizes import parse_size
 
     kwargs: dict = {}
     if "lights" in options:
-        kwargs["lights"] = parse_grid(options["lights"], f"rig {spec!r}: lights")
+        kwargs["lights"] = parse_size(options["lights"], f"rig {spec!r}: lights")
     if "size" in options:
-        kwargs["size"] = parse_grid(options["size"], f"rig {spec!r}: size")
+        kwargs["size"] = parse_size(options["size"], f"rig {spec!r}: size")
     for key in ("spp", "seed"):
         if key in options:
             require(options[key].isdigit(), f"rig {spec!r}: {key} must be a non-negative integer, got {options[key]!r}")

@@ -75,16 +75,6 @@ BATCH_FILE = "batch.json"
 MAX_BRACKETS = 64
 
 
-# ---- small file helpers -----------------------------------------------------------------------
-
-def parse_size(text: str, name: str) -> tuple[int, int]:
-    """``"WxH"`` -> ``(W, H)`` positive integers, or :class:`InputError`."""
-    parts = str(text).lower().split("x")
-    ok = len(parts) == 2 and all(p.strip().isdigit() and int(p) >= 1 for p in parts)
-    require(ok, f"{name} must be WIDTHxHEIGHT with positive integers (e.g. 64x48), got {text!r}")
-    return int(parts[0]), int(parts[1])
-
-
 # ---- calibration ------------------------------------------------------------------------------
 
 @dataclass(frozen=True)

@@ -34,13 +34,14 @@ def register(app: typer.Typer) -> None:
     ):
         """Create a capture session."""
         from ...io.atomic import claims
-        from ...capture.rigs.session import init_session, parse_size
+        from ...capture.rigs.session import init_session
+        from ...sizes import parse_size
 
         try:
             with claims():
-                s = init_session(folder, image=parse_size(image, "--image"), lights=parse_size(lights, "--lights"),
+                s = init_session(folder, image=parse_size(image, "--image", example="64x48"), lights=parse_size(lights, "--lights", example="64x48"),
                                  calibration=calibration, batch=batch, eps=eps, seed=seed, max_samples=max_samples,
-                                 projector=parse_size(projector, "--projector"), force=force)
+                                 projector=parse_size(projector, "--projector", example="64x48"), force=force)
         except InputError as exc:
             _fail(exc)
         typer.echo(f"session {s.path}: image {image}, lights {lights}; next: relume capture plan {folder}", err=True)

@@ -35,13 +35,14 @@ def register(app: typer.Typer) -> None:
         """Render the scene under all lights at once and under the centre light, side by side."""
         from ...io.atomic import check_output, claims
         from .. import fail
-        from ...scenes import SceneRenderer, parse_grid
+        from ...scenes import SceneRenderer
+        from ...sizes import parse_size
         from ...scenes.preview import side_by_side, write_png
 
         try:
             with claims():
                 check_output(out, "image", force=force)
-                r = SceneRenderer(name, size=parse_grid(size, "size"), lights=parse_grid(lights, "lights"), spp=spp, seed=seed)
+                r = SceneRenderer(name, size=parse_size(size, "size"), lights=parse_size(lights, "lights"), spp=spp, seed=seed)
                 everything, centre = r.preview()
                 write_png(out, side_by_side([everything, centre]), force=force)
         except InputError as exc:
@@ -66,7 +67,7 @@ def register(app: typer.Typer) -> None:
 
         from ...io.atomic import check_output, claims
         from .. import fail
-        from ...scenes import parse_grid
+        from ...sizes import parse_size
         from ...scenes.ground_truth import RenderJob, progress_bar, render_ground_truth
 
         stop = None
@@ -75,7 +76,7 @@ def register(app: typer.Typer) -> None:
                 check_output(out, "dataset", force=force)  # before any rendering
                 check_output(Path(out).with_name(Path(out).name + ".partial.zarr"), "partial", force=force,
                              what="the partial store of output")
-                job = RenderJob(name, parse_grid(size, "size"), parse_grid(lights, "lights"), spp, seed, independent_noise)
+                job = RenderJob(name, parse_size(size, "size"), parse_size(lights, "lights"), spp, seed, independent_noise)
                 job.renderer()  # validate every argument before starting
                 update, stop = progress_bar(f"{name}")
                 report = render_ground_truth(out, job, batch_rows=batch, dask=dask, progress=update, force=force)
