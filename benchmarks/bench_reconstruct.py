@@ -4,7 +4,7 @@ At m = 128·128·3, n = 64·64, 150 sampled pixels (450 rows) and 150 lights, γ
 
 - full reconstruction ``Model.matrix()`` (product, f⁻¹, measured entries put back) against the
   (m x c)(c x n) float32 product through the same BLAS;
-- ``Model.relight(L)`` for q = 16 light vectors against that product plus the (m x n)(n x q) one;
+- ``Model.relight_flat(L)`` for q = 16 light vectors against that product plus the (m x n)(n x q) one;
 - relight's peak memory (tracemalloc: numpy reports its allocations) against factors + 256 MiB.
 
 Each time is the best of ``--repeat`` runs, the reference measured in the same process.
@@ -74,11 +74,11 @@ def main() -> None:
     # Both write into the same preallocated (m, n) buffer, so neither pays for fresh pages.
     t_matrix = best_time(lambda: model.matrix(out=K), args.repeat)
     del K
-    t_relight = best_time(lambda: model.relight(L), args.repeat)
+    t_relight = best_time(lambda: model.relight_flat(L), args.repeat)
 
     tracemalloc.start()
     base = tracemalloc.get_traced_memory()[0]
-    model.relight(L)
+    model.relight_flat(L)
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
     factors = model.nbytes
@@ -87,7 +87,7 @@ def main() -> None:
     print(f"reference (m x c)(c x n) float32 product : {t_mc_cn * 1e3:8.1f} ms")
     print(f"reference (m x n)(n x q) float32 product : {t_mn_nq * 1e3:8.1f} ms")
     print(f"full reconstruction Model.matrix()       : {t_matrix * 1e3:8.1f} ms  ratio {t_matrix / t_mc_cn:5.2f}x (goal <= 1.5x)")
-    print(f"relight Model.relight(L), q={q:<3}          : {t_relight * 1e3:8.1f} ms  ratio {t_relight / (t_mc_cn + t_mn_nq):5.2f}x (goal <= 1.5x)")
+    print(f"relight Model.relight_flat(L), q={q:<3}     : {t_relight * 1e3:8.1f} ms  ratio {t_relight / (t_mc_cn + t_mn_nq):5.2f}x (goal <= 1.5x)")
     print(f"relight peak memory beyond the model     : {peak / 2**20:8.1f} MiB (factors {factors / 2**20:.1f} MiB; goal <= 256 MiB extra)")
 
 

@@ -53,7 +53,7 @@ def make_model(image_shape, light_shape, *, samples: int, gamma: float, rank: in
 
 def bench_patterns(args) -> dict:
     """q patterns at m = 256·192·3, n = 64·64, 150 + 150 samples, against the two plain products."""
-    from relume.lighting import products as render
+    from relume import lighting as render
 
     image, lights = (192, 256, 3), (64, 64)
     model = make_model(image, lights, samples=150, gamma=args.gamma, rank=args.rank)
@@ -113,7 +113,7 @@ def bench_profile(args) -> dict:
     """Where a pattern relight spends its time: the pieces of Model.block, single-threaded, summed over all blocks."""
     from threadpoolctl import threadpool_limits
 
-    from relume.lighting import products as render
+    from relume import lighting as render
     from relume.core.kernel import inverse_kernel_map
 
     model = make_model((192, 256, 3), (64, 64), samples=150, gamma=args.gamma)
@@ -140,7 +140,7 @@ def bench_profile(args) -> dict:
 
 def bench_point(args) -> dict:
     """One point light (four reconstructed columns, bilinear) at 512x384 RGB."""
-    from relume.lighting import products as render
+    from relume import lighting as render
 
     model = make_model((384, 512, 3), (64, 64), samples=150, gamma=args.gamma)
     light = render.PointLight(0.431, 0.617)
@@ -274,7 +274,8 @@ def bench_paper(args) -> dict:
 
     from relume.lighting.distributed import _columns_array, _shippable
     from relume.lighting.outofcore import open_stored_model, window_bounds
-    from relume.lighting.products import as_light_batch, block_rows_for
+    from relume.lighting import as_light_batch
+    from relume.lighting import block_rows_for
 
     path = Path(args.store)
     if not path.exists():
@@ -326,7 +327,7 @@ def bench_window(args) -> dict:
     The stored model's rank-k form of Q is made when the store is opened, once for all windows."""
     from threadpoolctl import threadpool_limits
 
-    from relume.lighting import products as render
+    from relume import lighting as render
     from relume.lighting.outofcore import open_stored_model, window_model
 
     path = Path(args.store)

@@ -27,7 +27,7 @@ from relume.cli import app
 from relume.errors import InputError
 from relume.io.models import load_model, model_summary
 from relume.lighting.outofcore import open_stored_model, relight_stored
-from relume.lighting.products import load_sequence
+from relume.lighting import load_sequence
 from relume.io.datasets import load_dataset, save_dataset
 from relume.evaluation.synthetic import synthetic_transport
 
@@ -181,7 +181,7 @@ def test_damaged_model_is_refused_by_every_model_loader(damaged, case):
 
 def test_pristine_model_loads_and_renders(pristine_model):
     """The control: the same fixture, undamaged, passes every check."""
-    from relume.lighting.products import relight
+    from relume.lighting import relight
 
     model = load_model(pristine_model)
     assert json.loads(model_summary(pristine_model))["pixels"] == 20

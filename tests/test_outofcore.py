@@ -8,7 +8,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from relume.lighting import outofcore, products as render
+from relume import lighting as render
+from relume.lighting import outofcore
 from relume.core.linalg import Truncation
 from relume.io.models import save_model
 from relume.core.method import fit

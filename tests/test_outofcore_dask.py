@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from relume.lighting import products as render
+from relume import lighting as render
 from relume.errors import InputError
 
 distributed = pytest.importorskip("distributed")

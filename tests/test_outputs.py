@@ -418,7 +418,7 @@ def test_a_sequence_is_refused_where_a_frame_is_a_users_file(work):
 
 
 def test_an_interrupted_sequence_leaves_the_old_frames_whole(work):
-    from relume.lighting.jobs import FRAME_BATCH, render_sequence
+    from relume.lighting.jobs import FRAME_BATCH, relight_to_sequence as render_sequence
 
     ok(run("render", "m.zarr", "--sequence", keyframes(work / "s.json", 5), "-o", "f_%03d.exr"))
     before = {p.name: p.read_bytes() for p in atomic.frame_files("f_%03d.exr")}

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from relume.lighting import products as render
+from relume import lighting as render
 from relume.errors import InputError
 from relume.core.linalg import Truncation
 from relume.core.method import fit

@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from relume.io import images
-from relume.lighting import products as render
+from relume import lighting as render
 from relume.cli import app
 from relume.core.linalg import Truncation
 from relume.io.models import load_model, save_model

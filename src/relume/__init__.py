@@ -10,7 +10,9 @@ Main entry points
 - :func:`estimate_gamma` (``"auto"``: held-out, ``"paper"``: eq 12-14)
 - :func:`relative_error` (eq 15), :func:`rank_at_energy` (section 5.1)
 - :func:`load_dataset`, :func:`save_dataset`, :class:`MatrixRig`
-- :func:`relight` (a model under point lights, patterns, batches; :mod:`relume.lighting.products`)
+- :func:`relight_images` (a model under point lights, patterns, batches: images;
+  :mod:`relume.lighting`), and ``Model.relight_flat`` (flat products ``T · L``). ``relight`` and
+  ``Model.relight`` are their former names, kept.
 """
 
 from .errors import InputError
@@ -20,11 +22,15 @@ from .core.method import estimate_gamma, kernel_nystrom
 from .core.metrics import model_relative_error, rank_at_energy, relative_error
 from .core.method import fit
 from .core.nystrom import Model, nystrom_matrix, symmetric_nystrom_matrix
-from .lighting.products import IndexLight, PointLight, relight
+from .lighting.lights import IndexLight, PointLight
+from .lighting.products import relight_images
 from .capture.rigs import MatrixRig, Rig
 from .core.samples import Samples
 from .capture.sampling import take_samples, uniform_random_samples
 from .io.datasets import Dataset, load_dataset, save_dataset
+
+#: The former name of :func:`relight_images`.
+relight = relight_images
 
 __version__ = "0.1.0"
 
@@ -33,5 +39,5 @@ __all__ = [
     "DEFAULT_TRUNCATION", "Truncation", "truncated_pinv", "estimate_gamma", "kernel_nystrom",
     "model_relative_error", "rank_at_energy", "relative_error", "Model", "fit", "nystrom_matrix",
     "symmetric_nystrom_matrix", "MatrixRig", "Rig", "Samples", "take_samples", "uniform_random_samples",
-    "Dataset", "load_dataset", "save_dataset", "relight", "PointLight", "IndexLight",
+    "Dataset", "load_dataset", "save_dataset", "relight", "relight_images", "PointLight", "IndexLight",
 ]

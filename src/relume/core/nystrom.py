@@ -362,8 +362,11 @@ class Model(TransportShape):
             out[k] = self.block(int(p) * C, int(p) * C + C)
         return out.reshape((idx.size, C) + tuple(self.light_shape))
 
-    def relight(self, L: np.ndarray) -> np.ndarray:
-        """``T · L`` for a light vector or a batch of them, block by block (eq 1).
+    def relight_flat(self, L: np.ndarray) -> np.ndarray:
+        """``T · L`` for a light vector or a batch of them, block by block (eq 1): flat products.
+
+        :func:`relume.lighting.products.relight_images` gives images (and takes point lights,
+        patterns, per-channel lightings); ``Model.relight`` is this method's former name.
 
         Parameters
         ----------
@@ -390,6 +393,10 @@ class Model(TransportShape):
 
         self._for_blocks(work)
         return out[:, 0] if vector else out
+
+
+    #: The former name of :meth:`relight_flat` (public API).
+    relight = relight_flat
 
     def _for_blocks(self, work) -> None:
         """Run ``work(start, stop)`` over row blocks of :data:`BLOCK_ROWS` on all cores."""

@@ -67,7 +67,7 @@ def make_ground_truth() -> Path:
     return path
 
 
-def relight_images(ds, samples: int, seed: int = 0) -> dict:
+def relit_examples(ds, samples: int, seed: int = 0) -> dict:
     """Ground truth and reconstruction under an unsampled light and under a spread of lights."""
     rig = MatrixRig(ds.T)
     s = uniform_random_samples(rig, samples, seed=seed)
@@ -82,7 +82,7 @@ def relight_images(ds, samples: int, seed: int = 0) -> dict:
     L[single, 0] = 1.0
     L[::7, 1] = 1.0
     truth = T @ L
-    estimate = model.relight(L)
+    estimate = model.relight_flat(L)
     shape = ds.image_shape
     return {"single": single, "gamma": model.gamma,
             "truth": [truth[:, k].reshape(shape) for k in range(2)],
@@ -108,7 +108,7 @@ def run_demo(out: str) -> None:
         est = np.mean([t["estimated_error"] for t in k["trials"]])
         print(f"{S:>8} {n['mean_relative_error']:>9.4f} {k['mean_relative_error']:>9.4f} {g:>7.3f} {est:>9.4f}", flush=True)
 
-    r = relight_images(ds, RELIGHT_SAMPLES)
+    r = relit_examples(ds, RELIGHT_SAMPLES)
     for k, name in enumerate(("relit_single_light", "relit_spread_lights")):
         truth, est = r["truth"][k], np.maximum(r["estimate"][k], 0)
         white = float(np.percentile(truth, 99.5)) or 1.0

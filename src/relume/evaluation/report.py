@@ -276,7 +276,7 @@ def report_data(dataset, result: dict, *, gamma="auto", seed: int = 0, truncatio
     return info, figures
 
 
-def render_html(result: dict, info: dict, figures: dict[str, bytes]) -> str:
+def html_page(result: dict, info: dict, figures: dict[str, bytes]) -> str:
     """The self-contained report page."""
     def img(key, alt):
         data = base64.b64encode(figures[key]).decode("ascii")
@@ -341,6 +341,6 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
         tmp.mkdir()
         for key, png in figures.items():
             (tmp / f"{key}.png").write_bytes(png)
-        (tmp / "report.html").write_bytes(render_html(result, info, figures).encode("utf-8"))
+        (tmp / "report.html").write_bytes(html_page(result, info, figures).encode("utf-8"))
         (tmp / "results.json").write_bytes((json.dumps(jsonable(full)) + "\n").encode("utf-8"))
     return full

@@ -3,7 +3,7 @@
 C (``m x c``) becomes a ``dask.array`` chunked by windows of rows (read by the workers straight
 from the model store when there is one); each chunk is turned into an in-memory window model
 (:func:`relume.lighting.outofcore.window_model`) and made by :meth:`Model.block` on the same global blocks
-as the local path, so the results are bit-for-bit those of :func:`relume.lighting.products.relight` and
+as the local path, so the results are bit-for-bit those of :func:`relume.lighting.products.relight_images` and
 :func:`relume.lighting.outofcore.reconstruct_to_zarr`. Scheduling is Dask's own (``map_blocks``).
 
 ``--dask local[:N]`` starts a ``LocalCluster`` of N single-threaded worker processes (2 by
@@ -23,7 +23,8 @@ from ..errors import InputError, require
 from ..core.nystrom import Model
 from .outofcore import (WINDOW_ROWS, StoredModel, image_row_windows, open_stored_model, reconstruct_window,
                         stored_from_model, window_bounds, zarr_dataset_output)
-from .products import as_light_batch, block_rows_for, reconstruction_block_rows, flat_to_images, light_support, lights_to_vector, relight_rows
+from .lights import as_light_batch, lights_to_vector
+from .products import block_rows_for, reconstruction_block_rows, flat_to_images, light_support, relight_rows
 
 #: Seconds to wait for a remote scheduler before giving up with one error line.
 CONNECT_TIMEOUT_S = 5
@@ -167,13 +168,13 @@ def relight_dask_flat(source, L: np.ndarray, client, *, block_rows: int, window_
 
 def relight_dask(source, lights, client, *, block_rows: int | None = None, window_rows: int = WINDOW_ROWS,
                  info: dict | None = None) -> np.ndarray:
-    """:func:`relume.lighting.products.relight` on a Dask cluster: one task per window of rows of C.
+    """:func:`relume.lighting.products.relight_images` on a Dask cluster: one task per window of rows of C.
 
     Parameters
     ----------
     source : Model, StoredModel or the path of a model store
         A store is read by the workers themselves (they must see the same path).
-    lights : as for :func:`relume.lighting.products.relight`
+    lights : as for :func:`relume.lighting.products.relight_images`
     client : distributed.Client
     info : dict, keyword-only, optional
         Where to add the entries the bound clipped (``info["clipped_entries"]``); by default the
@@ -182,7 +183,7 @@ def relight_dask(source, lights, client, *, block_rows: int | None = None, windo
     Returns
     -------
     ndarray of shape (H, W, C) or (q, H, W, C), float32
-        Identical to :func:`relume.lighting.products.relight` with the same ``block_rows``.
+        Identical to :func:`relume.lighting.products.relight_images` with the same ``block_rows``.
     """
     source = _as_source(source)
     L, batch = as_light_batch(lights_to_vector(source, lights), source.n, source.n_channels)

@@ -17,8 +17,8 @@ import numpy as np
 
 from ..errors import require
 from ..io.atomic import releasing_claims
-from .products import (clipped_line, index_lights_vector, load_sequence, pattern_vector,
-                     point_lights_vector, relight, transport_product)
+from .lights import index_lights_vector, load_sequence, pattern_vector, point_lights_vector
+from .products import clipped_line, relight_images, transport_product
 
 #: Models whose columns hold at most this many bytes are loaded whole; larger ones are streamed
 #: from the store (:mod:`relume.lighting.outofcore`). 2 GiB keeps C and f(C) under a third of a 16 GB machine.
@@ -116,14 +116,14 @@ def relight_any(model, L: np.ndarray, *, client=None, path=None, progress: Progr
 
         return relight_dask(str(path) if path else model, L, client, info=model.info)
     if isinstance(model, Model):
-        return relight(model, L)
+        return relight_images(model, L)
     return relight_stored(model, L, progress=lambda k, n: progress(f"window {k}/{n}"))
 
 
 # ---- jobs -----------------------------------------------------------------------------------
 
 @releasing_claims
-def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, dask: str | None = None,
+def relight_to_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, dask: str | None = None,
                  stream: bool = False, progress: Progress = _quiet, force: bool = False) -> np.ndarray:
     """Relight a stored model and write one image at ``out`` (``.exr`` linear, ``.png`` tone-mapped).
 
@@ -148,7 +148,7 @@ def render_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, 
 
 
 def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:
-    """One ``(Ch, n)`` light vector per frame of an :class:`~relume.lighting.products.Animation`.
+    """One ``(Ch, n)`` light vector per frame of an :class:`~relume.lighting.lights.Animation`.
 
     Their size (frames x C x n float32) is checked against the memory available before any is made.
     """
@@ -168,7 +168,7 @@ def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:
 
 
 @releasing_claims
-def render_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, dask: str | None = None,
+def relight_to_sequence(model_path, sequence_path, out, *, exposure: float = 0.0, dask: str | None = None,
                     stream: bool = False, progress: Progress = _quiet, force: bool = False) -> int:
     """Relight a stored model for every frame of a sequence (JSON) and write an MP4 or numbered images.
 
@@ -255,7 +255,7 @@ def compare_lighting(model, T, L: np.ndarray) -> Comparison:
     if T.ndim == 2:
         T = T.reshape(tuple(model.image_shape) + tuple(model.light_shape))
     truth = dataset_light_sum(T, L)
-    relit = relight(model, L)
+    relit = relight_images(model, L)
     err = relative_error(truth.reshape(-1, 1), relit.reshape(-1, 1), sampled_rows=sampled_rows(model.pixels, model.n_channels))
     return Comparison(truth, relit, err)
 

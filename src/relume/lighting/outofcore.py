@@ -25,7 +25,8 @@ from ..errors import require
 from ..core.kernel import RECONSTRUCTION_MARGIN
 from ..core.nystrom import Model
 from ..core.samples import TransportShape
-from .products import as_light_batch, block_rows_for, reconstruction_block_rows, flat_to_images, light_support, lights_to_vector, relight_rows
+from .lights import as_light_batch, lights_to_vector
+from .products import block_rows_for, reconstruction_block_rows, flat_to_images, light_support, relight_rows
 from ..core.samples import sampled_rows
 from ..io.checks import ZARR_WRITE_CONFIG
 
@@ -233,14 +234,14 @@ def window_bounds(m: int, block_rows: int, *, window_rows: int = WINDOW_ROWS) ->
 
 def relight_stored(source, lights, *, block_rows: int | None = None, window_rows: int = WINDOW_ROWS,
                    workers: int | None = None, progress: Callable[[int, int], None] | None = None) -> np.ndarray:
-    """:func:`relume.lighting.products.relight` streaming C from disk one window of rows at a time.
+    """:func:`relume.lighting.products.relight_images` streaming C from disk one window of rows at a time.
 
     Parameters
     ----------
     source : StoredModel, path of a model store, or Model
-    lights : as for :func:`relume.lighting.products.relight`
+    lights : as for :func:`relume.lighting.products.relight_images`
     block_rows : int, keyword-only, optional
-        As for :func:`relume.lighting.products.relight`; the same value gives the same bits.
+        As for :func:`relume.lighting.products.relight_images`; the same value gives the same bits.
     window_rows : int, keyword-only
         Rows of C held at once (rounded down to whole blocks, at least one block).
     progress : callable (done, total), keyword-only, optional

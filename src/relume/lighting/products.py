@@ -1,60 +1,40 @@
-"""Relighting a :class:`~relume.core.nystrom.Model`: point lights, light lists, patterns, batches.
+"""Relighting a :class:`~relume.core.nystrom.Model`: the blockwise products ``T · L`` (eq 1).
 
-An image under new lighting is ``T · l`` (eq 1): a weighted sum of the transport matrix's columns.
-Here a *lighting* is a per-channel light vector ``L`` of shape ``(Ch, n)`` with ``Ch`` either 1 (the
-same vector for every image channel: a white light) or ``C`` (a coloured light). Because ``T`` has
-one column per light, shared by every channel, a coloured light scales each channel's rows by its
-own vector:
+An image under new lighting is ``T · l``: a weighted sum of the transport matrix's columns. With a
+per-channel lighting ``L`` of shape ``(Ch, n)`` (:mod:`relume.lighting.lights`), and because ``T``
+has one column per light, shared by every channel, a coloured light scales each channel's rows by
+its own vector:
 
 .. math:: I[p, c] = \\sum_j T[p, c, j] \\, L_c[j].
 
-A batch of ``q`` lightings is ``(q, Ch, n)``. Nothing here forms the ``m x n`` matrix: rows of the
-reconstruction are made block by block (:meth:`Model.block`, eq 8) and multiplied by ``L`` at once,
-and when ``L`` is non-zero at only a few lights (point lights) only those columns are made.
-
-Light plane geometry (DESIGN.md): grid light ``(ly, lx)`` of a ``(Ly, Lx)`` grid sits at
-``X = (lx + 0.5) / Lx``, ``Y = (ly + 0.5) / Ly`` on the unit square. A point light at any ``(X, Y)``
-in ``[0, 1]²`` is the **bilinear interpolation** of the four nearest grid lights: with
-``u = X·Lx - 0.5`` and ``v = Y·Ly - 0.5`` clamped to ``[0, Lx-1]`` and ``[0, Ly-1]`` (so a light
-in the half-cell border beyond the outermost centres takes the edge lights' weights),
-``w(ly, lx) = (1 - |v - ly|)⁺ (1 - |u - lx|)⁺``; the weights sum to 1, so a point light carries
-unit power. At a grid position it is exactly that grid light.
-
-Patterns (Figure 13's insets) are images resampled onto the ``(Ly, Lx)`` light grid with the same
-geometry (:func:`resample_matrix`): area averaging where the pattern has more pixels than the grid
-has lights along an axis, bilinear interpolation at light centres where it has fewer. Pattern row 0
-is ``ly = 0`` and column 0 is ``lx = 0``; a value of 1.0 is that light at unit power.
+Nothing here forms the ``m x n`` matrix: rows of the reconstruction are made block by block
+(:meth:`Model.block`, eq 8) and multiplied by ``L`` at once, and when ``L`` is non-zero at only a few
+lights (point lights) only those columns are made. :func:`relight_images` returns images;
+:meth:`Model.relight_flat <relume.core.nystrom.Model.relight_flat>` the flat products ``(m, q)``.
 
 References
 ----------
 Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
-doi:10.1145/1531326.1531335, equations 1 and 8, Figure 13.
+doi:10.1145/1531326.1531335, equations 1 and 8.
 """
 
 from __future__ import annotations
 
-import os
-
-from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from ..errors import InputError, require
 from ..core.nystrom import run_blocks
+from .lights import PointLight, as_light_batch, lights_to_vector, pattern_vector, point_lights_vector
+
 
 #: Lit lights up to which a block of K spans all of them; beyond (the paper's 1024x768 lights), K
 #: is made in tiles of rows x lights so that each element of a tile of Q read from memory serves
 #: TILED_BLOCK_ROWS rows: a full-width block of 3 rows would read all of Q (470 MB) per 3 rows.
 MAX_UNTILED_LIGHTS = 8192
-#: Rows of a block when lights are tiled: 1024 rows x 1024 lights of float32 is BLOCK_BYTES.
-TILED_BLOCK_ROWS = 1024
 
-#: The largest light power per channel a lighting may ask for (1.0 is unit power). Light vectors are
-#: float32: with every value at most 1e6, a relit pixel ``Σ_j T_ij L_j`` over up to 2^24 lights stays
-#: below float32's 3.4e38 for any entry ``T_ij`` up to 1e25, far above the bound on reconstructed
-#: values (:func:`relume.core.kernel.reconstruction_bound`); brighter images are what ``--exposure`` is for.
-MAX_LIGHT_POWER = 1e6
+TILED_BLOCK_ROWS = 1024
 
 #: Stops of ``--exposure`` accepted either way. A gain of 2^64 (1.8e19) is far beyond the dynamic range
 #: of any capture, and keeps ``value · 2^exposure`` finite in float32 (2^128) for every value below
@@ -65,42 +45,6 @@ MAX_EXPOSURE_STOPS = 64.0
 #: 4 MiB: 256 rows x 4096 lights, the engine's own block (nystrom.BLOCK_ROWS), which stays in
 #: cache between the product, the inverse kernel map and the light sum.
 BLOCK_BYTES = 4 << 20
-
-
-# ---- light plane geometry -------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class PointLight:
-    """A point light on the light plane.
-
-    Attributes
-    ----------
-    x, y : float
-        Position in ``[0, 1]`` across the plane (``x`` along ``lx``, ``y`` along ``ly``).
-    color : tuple of float
-        Power per channel: one value (the same for all channels) or ``C`` values; ``(1.0,)`` is a
-        white light at unit power.
-    """
-
-    x: float
-    y: float
-    color: tuple[float, ...] = (1.0,)
-
-
-@dataclass(frozen=True)
-class IndexLight:
-    """A light of the model's list (a dome direction, or a flat grid index) at a given power.
-
-    Attributes
-    ----------
-    index : int
-        Flat light index ``j`` in ``[0, n)``.
-    color : tuple of float
-        One value or ``C`` values.
-    """
-
-    index: int
-    color: tuple[float, ...] = (1.0,)
 
 
 def check_exposure(stops, name: str = "--exposure") -> float:
@@ -114,302 +58,11 @@ def check_exposure(stops, name: str = "--exposure") -> float:
     return e
 
 
-def _check_color(color: tuple[float, ...], what: str, text: str) -> None:
-    require(min(color) >= 0 and max(color) <= MAX_LIGHT_POWER,
-            f"{what} colour must be in [0, {MAX_LIGHT_POWER:g}] (1.0 is unit power; use --exposure for brighter images), got {text!r}")
-
-
 def clipped_line(model) -> str:
     """The log line saying how many entries the reconstruction bound clipped (``model.info``)."""
     n = int(model.info.get("clipped_entries", 0))
     return (f"bound: {n} reconstructed entr{'y' if n == 1 else 'ies'} above {model.margin:g} x the largest sample "
             f"({model.margin * model.scale:.4g}) clipped")
-
-
-def _parse_numbers(text: str, what: str) -> list[float]:
-    try:
-        values = [float(v) for v in str(text).split(",")]
-    except ValueError:
-        raise InputError(f"{what} must be comma-separated numbers, got {text!r}") from None
-    require(all(np.isfinite(values)), f"{what} must be finite numbers, got {text!r}")
-    return values
-
-
-def parse_point_light(text: str) -> PointLight:
-    """Parse ``"X,Y"`` or ``"X,Y,R,G,B"`` (the ``--light`` option).
-
-    Raises
-    ------
-    InputError
-        Unless there are 2 or 5 finite numbers, with non-negative colour.
-    """
-    v = _parse_numbers(text, "--light X,Y[,R,G,B]")
-    require(len(v) in (2, 5), f"--light must be X,Y or X,Y,R,G,B, got {len(v)} numbers in {text!r}")
-    color = tuple(v[2:]) if len(v) == 5 else (1.0,)
-    _check_color(color, "--light", text)
-    return PointLight(v[0], v[1], color)
-
-
-def parse_index_light(text: str) -> IndexLight:
-    """Parse ``"J"`` or ``"J,R,G,B"`` (the ``--light-index`` option)."""
-    v = _parse_numbers(text, "--light-index J[,R,G,B]")
-    require(len(v) in (1, 4), f"--light-index must be J or J,R,G,B, got {len(v)} numbers in {text!r}")
-    require(float(v[0]).is_integer(), f"--light-index J must be an integer, got {text!r}")
-    color = tuple(v[1:]) if len(v) == 4 else (1.0,)
-    _check_color(color, "--light-index", text)
-    return IndexLight(int(v[0]), color)
-
-
-def grid_light_positions(light_shape: tuple[int, int]) -> np.ndarray:
-    """Positions ``(X, Y)`` of every grid light on the unit square.
-
-    Returns
-    -------
-    ndarray of shape (Ly, Lx, 2), float64
-        ``[ly, lx] = ((lx + 0.5) / Lx, (ly + 0.5) / Ly)``.
-    """
-    Ly, Lx = _grid_shape(light_shape)
-    X = (np.arange(Lx) + 0.5) / Lx
-    Y = (np.arange(Ly) + 0.5) / Ly
-    return np.stack(np.meshgrid(X, Y, indexing="xy"), axis=-1)
-
-
-def _grid_shape(light_shape) -> tuple[int, int]:
-    require(len(light_shape) == 2,
-            f"point lights and patterns need a grid of lights, light_shape (Ly, Lx); this model has a list of {int(np.prod(light_shape))} lights: use --light-index")
-    return int(light_shape[0]), int(light_shape[1])
-
-
-def _axis_weights(t: float, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear taps along one axis for a position ``t`` in [0, 1]: indices (2,) and weights (2,)."""
-    u = min(max(t * size - 0.5, 0.0), size - 1.0)
-    i0 = min(int(np.floor(u)), max(size - 2, 0))
-    f = u - i0
-    if size == 1:
-        return np.array([0, 0]), np.array([1.0, 0.0])
-    return np.array([i0, i0 + 1]), np.array([1.0 - f, f])
-
-
-def bilinear_light_weights(x: float, y: float, light_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """The four grid lights nearest ``(x, y)`` and their bilinear weights (module docstring).
-
-    Parameters
-    ----------
-    x, y : float
-        Position on the light plane, each in ``[0, 1]``.
-    light_shape : (Ly, Lx)
-
-    Returns
-    -------
-    lights : ndarray of shape (4,), int64
-        Flat light indices ``ly·Lx + lx`` (repeated where the grid has one light along an axis).
-    weights : ndarray of shape (4,), float64
-        Non-negative, summing to 1.
-
-    Raises
-    ------
-    InputError
-        If ``(x, y)`` lies outside ``[0, 1]²`` or the model's lights are not a grid.
-    """
-    Ly, Lx = _grid_shape(light_shape)
-    require(0.0 <= x <= 1.0 and 0.0 <= y <= 1.0, f"light position X,Y must lie on the light plane, both in [0, 1], got {x:g},{y:g}")
-    ix, wx = _axis_weights(float(x), Lx)
-    iy, wy = _axis_weights(float(y), Ly)
-    lights = (iy[:, None] * Lx + ix[None, :]).ravel().astype(np.int64)
-    weights = (wy[:, None] * wx[None, :]).ravel()
-    return lights, weights
-
-
-def _channel_color(color: Sequence[float], n_channels: int, what: str) -> np.ndarray:
-    c = np.asarray(color, dtype=np.float64).ravel()
-    require(c.size in (1, n_channels), f"{what} colour must have 1 or {n_channels} values (the model's channels), got {c.size}")
-    return np.broadcast_to(c, (n_channels,)) if c.size == 1 else c
-
-
-def point_lights_vector(lights: Iterable[PointLight], light_shape, n_channels: int) -> np.ndarray:
-    """The per-channel light vector of point lights switched on together.
-
-    Parameters
-    ----------
-    lights : iterable of PointLight
-    light_shape : (Ly, Lx)
-    n_channels : int
-        C, the model's image channels.
-
-    Returns
-    -------
-    ndarray of shape (Ch, n), float32
-        ``Ch = 1`` when every light is white (one colour value), else ``C``.
-    """
-    lights = list(lights)
-    Ly, Lx = _grid_shape(light_shape)
-    white = all(len(l.color) == 1 for l in lights)
-    Ch = 1 if white else n_channels
-    L = np.zeros((Ch, Ly * Lx), dtype=np.float64)
-    for light in lights:
-        idx, w = bilinear_light_weights(light.x, light.y, (Ly, Lx))
-        color = np.asarray(light.color, dtype=np.float64) if white else _channel_color(light.color, n_channels, "--light")
-        np.add.at(L, (slice(None), idx), color[:, None] * w[None, :])
-    return L.astype(np.float32)
-
-
-def index_lights_vector(lights: Iterable[IndexLight], n: int, n_channels: int) -> np.ndarray:
-    """The per-channel light vector of lights of the model's list switched on together.
-
-    Returns
-    -------
-    ndarray of shape (Ch, n), float32
-        ``Ch = 1`` when every light is white, else ``C``.
-
-    Raises
-    ------
-    InputError
-        If an index is outside ``[0, n)``.
-    """
-    lights = list(lights)
-    white = all(len(l.color) == 1 for l in lights)
-    Ch = 1 if white else n_channels
-    L = np.zeros((Ch, n), dtype=np.float64)
-    for light in lights:
-        require(0 <= light.index < n, f"--light-index must be in [0, {n}) (the model's lights), got {light.index}")
-        color = np.asarray(light.color, dtype=np.float64) if white else _channel_color(light.color, n_channels, "--light-index")
-        L[:, light.index] += color
-    return L.astype(np.float32)
-
-
-# ---- patterns -------------------------------------------------------------------------------
-
-def resample_matrix(source: int, target: int) -> np.ndarray:
-    """A linear map from ``source`` samples to ``target`` samples covering the same interval.
-
-    Samples are cells of equal width with centres at ``(i + 0.5) / size``. Where
-    ``target <= source`` each target cell is the **area average** of the source cells it overlaps
-    (weights = overlap lengths); where ``target > source`` each target centre is the **bilinear**
-    (linear along the axis) interpolation of the two nearest source centres, clamped at the ends.
-
-    Parameters
-    ----------
-    source, target : int >= 1
-
-    Returns
-    -------
-    ndarray of shape (target, source), float64
-        Rows sum to 1 (a constant pattern stays constant).
-    """
-    require(source >= 1 and target >= 1, f"resample sizes must be >= 1, got {source} -> {target}")
-    M = np.zeros((target, source))
-    if target <= source:
-        edges = np.arange(target + 1) * (source / target)  # target cell edges in source units
-        for i in range(target):
-            a, b = edges[i], edges[i + 1]
-            k0, k1 = int(np.floor(a)), min(int(np.ceil(b)), source)
-            for k in range(k0, k1):
-                M[i, k] = min(b, k + 1) - max(a, k)
-        return M / M.sum(axis=1, keepdims=True)
-    for i in range(target):
-        idx, w = _axis_weights((i + 0.5) / target, source)
-        np.add.at(M[i], idx, w)
-    return M
-
-
-def resample_pattern(pattern: np.ndarray, light_shape) -> np.ndarray:
-    """Resample a pattern image onto the ``(Ly, Lx)`` light grid, per channel (:func:`resample_matrix`).
-
-    Parameters
-    ----------
-    pattern : ndarray of shape (h, w) or (h, w, k)
-        Row 0 is ``ly = 0``, column 0 is ``lx = 0``.
-
-    Returns
-    -------
-    ndarray of shape (Ly, Lx, k), float32
-    """
-    Ly, Lx = _grid_shape(light_shape)
-    P = np.asarray(pattern, dtype=np.float64)
-    if P.ndim == 2:
-        P = P[:, :, None]
-    My = resample_matrix(P.shape[0], Ly)
-    Mx = resample_matrix(P.shape[1], Lx)
-    return np.einsum("yh,hwk,xw->yxk", My, P, Mx).astype(np.float32)
-
-
-def pattern_vector(pattern: np.ndarray, light_shape, n_channels: int, *, name: str = "pattern") -> np.ndarray:
-    """The per-channel light vector of an illumination pattern.
-
-    Parameters
-    ----------
-    pattern : ndarray of shape (h, w) or (h, w, k)
-        Linear, non-negative; ``k`` is 1 (a grey pattern, the same for every channel) or C (pattern
-        channel ``c`` lights image channel ``c``). 1.0 is unit power.
-    light_shape : (Ly, Lx)
-    n_channels : int
-
-    Returns
-    -------
-    ndarray of shape (Ch, n), float32
-        ``Ch = 1`` for a grey pattern (or one whose channels are equal), else ``C``.
-
-    Raises
-    ------
-    InputError
-        If the pattern is not an image, has a channel count other than 1 or C, negative or
-        non-finite values, or the model's lights are not a grid.
-    """
-    P = np.asarray(pattern)
-    require(P.ndim in (2, 3) and P.shape[0] >= 1 and P.shape[1] >= 1, f"{name} must be an image (h, w) or (h, w, channels), got shape {P.shape}")
-    require(np.issubdtype(P.dtype, np.number), f"{name} must hold numbers, got dtype {P.dtype}")
-    require(bool(np.all(np.isfinite(P))), f"{name} must be finite, found NaN or Inf")
-    require(float(P.min()) >= 0, f"{name} must be non-negative (light power), found minimum {float(P.min()):g}")
-    if P.ndim == 3:
-        require(P.shape[2] in (1, n_channels), f"{name} must have 1 or {n_channels} channels (the model's), got {P.shape[2]}")
-        if P.shape[2] > 1 and all(np.array_equal(P[:, :, 0], P[:, :, k]) for k in range(1, P.shape[2])):
-            P = P[:, :, :1]
-    grid = resample_pattern(P, light_shape)  # (Ly, Lx, k)
-    return np.ascontiguousarray(grid.reshape(-1, grid.shape[2]).T)
-
-
-# ---- relighting -----------------------------------------------------------------------------
-
-def as_light_batch(lights, n: int, n_channels: int) -> tuple[np.ndarray, bool]:
-    """Normalise a lighting to a batch ``(q, Ch, n)`` float32.
-
-    Parameters
-    ----------
-    lights : ndarray of shape (n,), (Ch, n) or (q, Ch, n), or a sequence of PointLight / IndexLight
-        ``Ch`` is 1 (shared by all channels) or C.
-
-    Returns
-    -------
-    L : ndarray of shape (q, Ch, n), float32
-    batch : bool
-        Whether a batch was given (the result then has a leading ``q`` axis).
-    """
-    L = np.asarray(lights, dtype=np.float32)
-    batch = L.ndim == 3
-    if L.ndim == 1:
-        L = L[None, None]
-    elif L.ndim == 2:
-        L = L[None]
-    require(L.ndim == 3 and L.shape[2] == n and L.shape[1] in (1, n_channels),
-            f"lights must have shape (n,), (Ch, n) or (q, Ch, n) with n={n} and Ch in (1, {n_channels}), got {np.shape(lights)}")
-    require(L.shape[0] >= 1, "lights must hold at least one lighting, got an empty batch")
-    require(bool(np.all(np.isfinite(L))), "lights must be finite, found NaN or Inf")
-    if L.shape[1] > 1 and np.all(L == L[:, :1]):
-        L = np.ascontiguousarray(L[:, :1])
-    return L, batch
-
-
-def lights_to_vector(model, lights) -> np.ndarray:
-    """Point lights, index lights or an array, as the model's ``(Ch, n)`` or ``(q, Ch, n)`` vector."""
-    if isinstance(lights, PointLight):
-        lights = [lights]
-    if isinstance(lights, IndexLight):
-        lights = [lights]
-    if isinstance(lights, (list, tuple)) and lights and all(isinstance(l, PointLight) for l in lights):
-        return point_lights_vector(lights, model.light_shape, model.n_channels)
-    if isinstance(lights, (list, tuple)) and lights and all(isinstance(l, IndexLight) for l in lights):
-        return index_lights_vector(lights, model.n, model.n_channels)
-    return np.asarray(lights, dtype=np.float32)
 
 
 def block_rows_for(k: int, n_channels: int, *, block_bytes: int = BLOCK_BYTES) -> int:
@@ -538,8 +191,10 @@ def flat_to_images(flat: np.ndarray, image_shape, batch: bool) -> np.ndarray:
     return images if batch else images[0]
 
 
-def relight(model, lights, *, block_rows: int | None = None, workers: int | None = None) -> np.ndarray:
+def relight_images(model, lights, *, block_rows: int | None = None, workers: int | None = None) -> np.ndarray:
     """Images of the scene under new lighting: ``I[p, c] = Σ_j T[p, c, j] L_c[j]`` (eq 1).
+
+    The public ``relume.relight`` is this function (its former name).
 
     Parameters
     ----------
@@ -570,13 +225,13 @@ def relight(model, lights, *, block_rows: int | None = None, workers: int | None
 
 
 def relight_points(model, lights: Sequence[PointLight], **kw) -> np.ndarray:
-    """:func:`relight` with point lights switched on together; ``(H, W, C)``."""
-    return relight(model, point_lights_vector(lights, model.light_shape, model.n_channels), **kw)
+    """:func:`relight_images` with point lights switched on together; ``(H, W, C)``."""
+    return relight_images(model, point_lights_vector(lights, model.light_shape, model.n_channels), **kw)
 
 
 def relight_pattern(model, pattern: np.ndarray, **kw) -> np.ndarray:
-    """:func:`relight` with an illumination pattern image (:func:`pattern_vector`); ``(H, W, C)``."""
-    return relight(model, pattern_vector(pattern, model.light_shape, model.n_channels), **kw)
+    """:func:`relight_images` with an illumination pattern image (:func:`pattern_vector`); ``(H, W, C)``."""
+    return relight_images(model, pattern_vector(pattern, model.light_shape, model.n_channels), **kw)
 
 
 def transport_product(T_flat: np.ndarray, lights: np.ndarray, image_shape) -> np.ndarray:
@@ -592,138 +247,3 @@ def transport_product(T_flat: np.ndarray, lights: np.ndarray, image_shape) -> np
         for ch in range(C):
             out[ch::C] = T[ch::C] @ Lk[ch]
     return flat_to_images(out, image_shape, batch)
-
-
-# ---- animation ------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Animation:
-    """An animation: one lighting per frame.
-
-    Attributes
-    ----------
-    frames : list
-        Per frame, either a list of PointLight or a pattern file path.
-    fps : float
-    """
-
-    frames: list
-    fps: float
-
-
-def interpolate_keyframes(keyframes: list[tuple[float, list[PointLight]]], n_frames: int) -> list[list[PointLight]]:
-    """Point lights at ``n_frames`` evenly spaced times from the first keyframe to the last.
-
-    Each light moves linearly (position and colour) between consecutive keyframes; every keyframe
-    must have the same number of lights (light ``i`` of one keyframe becomes light ``i`` of the next).
-    """
-    require(len(keyframes) >= 1, "sequence keyframes must hold at least one keyframe")
-    keyframes = sorted(keyframes, key=lambda k: k[0])
-    counts = {len(k[1]) for k in keyframes}
-    require(len(counts) == 1, f"sequence keyframes must all have the same number of lights, got {sorted(counts)}")
-    times = np.array([k[0] for k in keyframes], dtype=np.float64)
-    t_frames = np.linspace(times[0], times[-1], n_frames) if n_frames > 1 else times[:1]
-    frames = []
-    for t in t_frames:
-        i = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1))
-        j = min(i + 1, len(times) - 1)
-        f = 0.0 if j == i or times[j] == times[i] else (t - times[i]) / (times[j] - times[i])
-        lights = []
-        for a, b in zip(keyframes[i][1], keyframes[j][1]):
-            ca, cb = np.broadcast_arrays(np.asarray(a.color, float), np.asarray(b.color, float))
-            color = tuple(float(v) for v in (1 - f) * ca + f * cb)
-            lights.append(PointLight((1 - f) * a.x + f * b.x, (1 - f) * a.y + f * b.y, color))
-        frames.append(lights)
-    return frames
-
-
-#: Most frames a sequence file may describe: 10^5 frames is 69 minutes at 24 fps, and each frame
-#: is a full relighting plus an image or video frame written (about a second each at the paper's
-#: sizes, so a day's render). Frame times and light vectors are made for every frame before the
-#: first is rendered, so a larger count (a typo such as 10^9) is refused before any allocation.
-MAX_SEQUENCE_FRAMES = 100_000
-
-#: Highest frame rate a sequence may ask for (video players and encoders stop well below).
-MAX_SEQUENCE_FPS = 1000
-
-#: Most lights in one keyframe (each is splatted onto the light plane for every frame).
-MAX_KEYFRAME_LIGHTS = 4096
-
-
-def _as_point_light(entry, where: str) -> PointLight:
-    from ..io.checks import is_number
-
-    if isinstance(entry, dict):
-        color = entry.get("color", [])
-        entry = [entry.get("x"), entry.get("y")] + (list(color) if isinstance(color, list) else [color])
-    ok = isinstance(entry, (list, tuple)) and len(entry) in (2, 5) and all(is_number(v) for v in entry)
-    require(ok, f"{where} must be [x, y] or [x, y, r, g, b] of finite numbers (or {{\"x\", \"y\", \"color\"}}), got {str(entry)[:80]}")
-    color = tuple(float(v) for v in entry[2:]) if len(entry) == 5 else (1.0,)
-    require(min(color) >= 0, f"{where}: colour must be non-negative, got {list(color)}")
-    return PointLight(float(entry[0]), float(entry[1]), color)
-
-
-def load_sequence(path: str | os.PathLike) -> Animation:
-    """Read and check an animation description (JSON).
-
-    Two forms::
-
-        {"fps": 24, "frames": 48,
-         "keyframes": [{"t": 0, "lights": [[0.2, 0.5]]}, {"t": 1, "lights": [[0.8, 0.5, 1, 0.5, 0.2]]}]}
-        {"fps": 12, "patterns": ["a.png", "b.exr"], "frames_per_pattern": 1}
-
-    Keyframe lights are ``[x, y]`` or ``[x, y, r, g, b]``; ``frames`` frames are spread evenly from
-    the first keyframe's ``t`` to the last's (:func:`interpolate_keyframes`). Pattern paths are
-    relative to the JSON file's folder.
-
-    Checked before anything is made: the file's size and JSON depth
-    (:func:`relume.io.checks.read_json_file`), ``fps`` a finite number in (0,
-    :data:`MAX_SEQUENCE_FPS`], ``frames`` (or patterns times ``frames_per_pattern``) an integer in
-    [1, :data:`MAX_SEQUENCE_FRAMES`], every keyframe's ``t`` finite (two at one time make a cut), its lights
-    finite (at most :data:`MAX_KEYFRAME_LIGHTS`, the same count in every keyframe).
-
-    Raises
-    ------
-    InputError
-        If the file is missing, not JSON, or not one of the two forms.
-    """
-    from pathlib import Path
-
-    from ..io.checks import is_int, is_number, read_json_file
-
-    p = Path(path)
-    where = f"sequence {str(path)!r}"
-    require(p.is_file(), f"{where} must exist, no such file")
-    spec = read_json_file(p, where)
-    require(isinstance(spec, dict), f"{where} must be a JSON object, got {type(spec).__name__}")
-    fps = spec.get("fps", 24)
-    require(is_number(fps) and 0 < fps <= MAX_SEQUENCE_FPS, f"{where}: fps must be a number in (0, {MAX_SEQUENCE_FPS}], got {fps!r}")
-    has_k, has_p = "keyframes" in spec, "patterns" in spec
-    require(has_k != has_p, f"{where} must have exactly one of 'keyframes' or 'patterns'")
-    limit = (f"an integer in [1, {MAX_SEQUENCE_FRAMES}] (10^5 frames is 69 minutes at 24 fps; every frame's "
-             "lighting is made before the first is rendered)")
-    if has_p:
-        pats = spec["patterns"]
-        repeat = spec.get("frames_per_pattern", 1)
-        require(isinstance(pats, list) and pats and all(isinstance(s, str) and s for s in pats),
-                f"{where}: patterns must be a non-empty list of image paths")
-        require(is_int(repeat) and repeat >= 1, f"{where}: frames_per_pattern must be an integer >= 1, got {repeat!r}")
-        require(len(pats) * repeat <= MAX_SEQUENCE_FRAMES,
-                f"{where}: patterns x frames_per_pattern must be {limit}, got {len(pats)} x {repeat} = {len(pats) * repeat}")
-        frames = [str((p.parent / s)) for s in pats for _ in range(repeat)]
-        return Animation(frames, float(fps))
-    keys = spec["keyframes"]
-    require(isinstance(keys, list) and keys, f"{where}: keyframes must be a non-empty list")
-    require(len(keys) <= MAX_SEQUENCE_FRAMES, f"{where}: keyframes must be at most {MAX_SEQUENCE_FRAMES}, got {len(keys)}")
-    n_frames = spec.get("frames", len(keys))
-    require(is_int(n_frames) and 1 <= n_frames <= MAX_SEQUENCE_FRAMES, f"{where}: frames must be {limit}, got {n_frames!r}")
-    parsed = []
-    for i, k in enumerate(keys):
-        require(isinstance(k, dict) and is_number(k.get("t")) and isinstance(k.get("lights"), list),
-                f"{where}: keyframe {i} must be {{\"t\": finite number, \"lights\": [...]}}, got {str(k)[:80]}")
-        require(len(k["lights"]) <= MAX_KEYFRAME_LIGHTS,
-                f"{where}: keyframe {i} must have at most {MAX_KEYFRAME_LIGHTS} lights, got {len(k['lights'])}")
-        parsed.append((float(k["t"]), [_as_point_light(e, f"{where}: keyframe {i} light {j}") for j, e in enumerate(k["lights"])]))
-    counts = sorted({len(lights) for _, lights in parsed})
-    require(len(counts) == 1, f"{where}: keyframes must all have the same number of lights, got {counts}")
-    return Animation(interpolate_keyframes(parsed, int(n_frames)), float(fps))

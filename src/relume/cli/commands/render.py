@@ -12,7 +12,7 @@ from . import FORCE_HELP
 
 def _lighting(light, light_index, pattern):
     from ...lighting.jobs import Lighting
-    from ...lighting.products import parse_index_light, parse_point_light
+    from ...lighting.lights import parse_index_light, parse_point_light
 
     return Lighting(tuple(parse_point_light(s) for s in light or ()), tuple(parse_index_light(s) for s in light_index or ()),
                     pattern or "")
@@ -38,7 +38,7 @@ def register(app: typer.Typer) -> None:
     ):
         """Relight a model: point lights, list lights, a pattern, or an animation."""
         from ...io.atomic import claims
-        from ...lighting.jobs import render_image, render_sequence
+        from ...lighting.jobs import relight_to_image, relight_to_sequence
         from ...lighting.products import check_exposure
 
         try:
@@ -47,14 +47,14 @@ def register(app: typer.Typer) -> None:
                 if sequence:
                     if light or light_index or pattern:
                         raise InputError("--sequence must be used alone, without --light, --light-index or --pattern")
-                    frames = render_sequence(model, sequence, out, exposure=exposure, dask=dask, stream=stream, progress=_progress,
+                    frames = relight_to_sequence(model, sequence, out, exposure=exposure, dask=dask, stream=stream, progress=_progress,
                                              force=force)
                     typer.echo(f"wrote {frames} frames to {out}", err=True)
                     return
                 lighting = _lighting(light, light_index, pattern)
                 if lighting.is_empty():
                     raise InputError("render needs lighting: --light X,Y, --light-index J, --pattern IMAGE or --sequence FILE")
-                render_image(model, lighting, out, exposure=exposure, dask=dask, stream=stream, progress=_progress, force=force)
+                relight_to_image(model, lighting, out, exposure=exposure, dask=dask, stream=stream, progress=_progress, force=force)
                 typer.echo(f"wrote {out}", err=True)
         except InputError as exc:
             from .. import fail
