@@ -1,6 +1,6 @@
 """Values as JSON can hold them: the one sanitiser for every JSON relume writes.
 
-Used by the command line's ``--json`` output (:func:`relume.cli.print_json`), the model
+Used by the command line's ``--json`` output (:func:`relume.cli.output.print_json`), the model
 store's attributes (:mod:`relume.io.models`) and the validation report's ``results.json``
 (:mod:`relume.evaluation.report`).
 """

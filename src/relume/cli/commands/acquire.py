@@ -31,7 +31,7 @@ def register(app: typer.Typer) -> None:
         """Capture adaptively (Figure 3) until e_r / min(r, c) < eps, then write the model."""
         from ...capture.acquisition import run_acquire
         from ...io.atomic import claims
-        from .. import fail, print_json
+        from ..output import fail, print_json
 
         try:
             with claims():
@@ -41,7 +41,7 @@ def register(app: typer.Typer) -> None:
         except InputError as exc:
             fail(str(exc))
         except BaseException as exc:  # Ctrl-C (Dr.Jit may wrap it when the rig renders), or a bug
-            from .. import interrupted, is_interrupt
+            from ..output import interrupted, is_interrupt
 
             if is_interrupt(exc):
                 from pathlib import Path

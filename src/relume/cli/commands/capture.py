@@ -15,7 +15,7 @@ def register(app: typer.Typer) -> None:
     app.add_typer(capture_app, name="capture")
 
     def _fail(exc: InputError) -> None:
-        from .. import fail
+        from ..output import fail
 
         fail(str(exc))
 
@@ -68,7 +68,7 @@ def register(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print what was ingested as JSON."),
     ):
         """Read a captured batch into the session (atomic; a batch already in changes nothing)."""
-        from .. import print_json
+        from ..output import print_json
         from ...capture.rigs.session import Session, ingest
 
         try:
@@ -90,7 +90,7 @@ def register(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print the status as JSON."),
     ):
         """Where the loop stands against eps."""
-        from .. import print_json
+        from ..output import print_json
         from ...capture.rigs.session import Session, status
 
         try:
@@ -116,7 +116,7 @@ def register(app: typer.Typer) -> None:
     ):
         """Reconstruct the model from every complete batch."""
         from ...io.atomic import claims
-        from .. import print_json
+        from ..output import print_json
         from ...core.method import parse_gamma
         from ...capture.rigs.session import Session, finish
 

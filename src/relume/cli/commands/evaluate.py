@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
         report print {"dataset", "results"} with one record per count and method.
         """
         from ...io.atomic import check_output, claims, recover
-        from .. import fail, print_json
+        from ..output import fail, print_json
         from ...evaluation.trials import evaluate_sweep, parse_methods, parse_sweep
         from ...core.linalg import Truncation
         from ...io.datasets import load_dataset

@@ -57,7 +57,7 @@ def register(app: typer.Typer) -> None:
                 relight_to_image(model, lighting, out, exposure=exposure, dask=dask, stream=stream, progress=_progress, force=force)
                 typer.echo(f"wrote {out}", err=True)
         except InputError as exc:
-            from .. import fail
+            from ..output import fail
 
             fail(str(exc))
 
@@ -74,7 +74,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Ground truth, relit image and difference x10 side by side, with the eq 15 error (Figure 12)."""
-        from .. import fail, print_json
+        from ..output import fail, print_json
         from ...io.atomic import claims
         from ...lighting.jobs import compare_to_truth
 
@@ -111,6 +111,6 @@ def register(app: typer.Typer) -> None:
                 run(model, out, dask=dask, progress=_progress, force=force)
             typer.echo(f"wrote {out}", err=True)
         except InputError as exc:
-            from .. import fail
+            from ..output import fail
 
             fail(str(exc))

@@ -34,7 +34,7 @@ def register(app: typer.Typer) -> None:
     ):
         """Render the scene under all lights at once and under the centre light, side by side."""
         from ...io.atomic import check_output, claims
-        from .. import fail
+        from ..output import fail
         from ...scenes import SceneRenderer
         from ...sizes import parse_size
         from ...scenes.preview import side_by_side, write_png
@@ -66,7 +66,7 @@ def register(app: typer.Typer) -> None:
         from pathlib import Path
 
         from ...io.atomic import check_output, claims
-        from .. import fail
+        from ..output import fail
         from ...sizes import parse_size
         from ...scenes.ground_truth import RenderJob, progress_bar, render_ground_truth
 
@@ -87,7 +87,7 @@ def register(app: typer.Typer) -> None:
         except BaseException as exc:  # Ctrl-C (Dr.Jit may wrap it in its own error), or a bug
             if stop:
                 stop(keep=False)
-            from .. import interrupted, is_interrupt
+            from ..output import interrupted, is_interrupt
 
             if is_interrupt(exc):
                 interrupted(f"the finished batches are kept in {out}.partial.zarr: run the same command again to resume")
