@@ -22,18 +22,8 @@ from relume.io.images import read_exr, write_exr
 from relume.core.metrics import model_relative_error
 from relume.io.models import load_model
 from relume.capture.rigs import MatrixRig
-from relume.capture.rigs.session import (
-    Session,
-    align_rows_to_columns,
-    area_downsample,
-    finish,
-    ingest,
-    init_session,
-    light_gains,
-    plan,
-    save_calibration,
-    status,
-)
+from relume.capture.rigs.session import Session, area_downsample, finish, ingest, init_session, light_gains, plan, save_calibration, status
+from relume.capture.loop import rows_to_columns_scale as align_rows_to_columns
 from relume.capture.rigs.simulator import SimulatedCapture
 from relume.capture.rigs.registry import open_rig
 from relume.evaluation.synthetic import synthetic_transport

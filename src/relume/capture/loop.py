@@ -43,7 +43,7 @@ from ..core.kernel import kernel_map
 from ..core.method import estimate_gamma, kernel_nystrom, parse_gamma
 from ..core.metrics import rank_at_energy
 from ..core.nystrom import Model
-from ..core.samples import Samples
+from ..core.samples import Samples, sampled_rows
 from .sampling import kmeans_pixels, next_lights, pixel_features
 from .volume_sampling import next_lights_by_volume, next_pixels_by_volume
 
@@ -58,6 +58,9 @@ DEFAULT_EPS = 0.05
 SELECTION_PAPER = "paper"
 SELECTION_VOLUME = "volume"
 SELECTIONS = (SELECTION_PAPER, SELECTION_VOLUME)
+
+#: The stopping rule's kernel: the paper's own estimator (eq 12-14), whose f the rule's e_r is defined on.
+DEFAULT_STOP_GAMMA = "paper"
 
 STOPPED_THRESHOLD = "threshold"
 STOPPED_MAX_SAMPLES = "max-samples"
@@ -169,7 +172,7 @@ class StopStatistics:
     rank_fA: int
 
 
-def stopping_statistics(samples: Samples, *, gamma="paper", seed: int = 0) -> StopStatistics:
+def stopping_statistics(samples: Samples, *, gamma=DEFAULT_STOP_GAMMA, seed: int = 0) -> StopStatistics:
     """Estimate f from ``A`` and compute ``e_r`` of ``f(A)`` and ``e_r / min(r, c)`` (Figure 3).
 
     Parameters
@@ -209,12 +212,32 @@ def row_scale(samples: Samples) -> np.ndarray:
     -------
     ndarray of shape (C,), float64 (ones for symmetric samples)
     """
-    C = samples.n_channels
     if samples.symmetric:
-        return np.ones(C)
-    r = len(samples.pixels)
-    A_cols = samples.intersection.reshape(r, C, -1).astype(np.float64)
-    A_rows = samples.rows.reshape(r, C, -1)[:, :, samples.lights].astype(np.float64)
+        return np.ones(samples.n_channels)
+    return rows_to_columns_scale(samples.columns, samples.rows, samples.pixels, samples.lights, samples.n_channels)
+
+
+def rows_to_columns_scale(columns: np.ndarray, rows: np.ndarray, pixels: np.ndarray, lights: np.ndarray,
+                          n_channels: int) -> np.ndarray:
+    """:func:`row_scale` on the arrays of a sample set.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+    rows : ndarray of shape (r·C, n)
+    pixels : ndarray of shape (r,), int
+    lights : ndarray of shape (c,), int
+    n_channels : int
+
+    Returns
+    -------
+    ndarray of shape (C,), float64
+    """
+    C = int(n_channels)
+    pixels, lights = np.asarray(pixels, np.int64), np.asarray(lights, np.int64)
+    r = len(pixels)
+    A_cols = np.asarray(columns)[sampled_rows(pixels, C)].reshape(r, C, -1).astype(np.float64)
+    A_rows = np.asarray(rows).reshape(r, C, -1)[:, :, lights].astype(np.float64)
     num = np.einsum("rcl,rcl->c", A_cols, A_rows)
     den = np.einsum("rcl,rcl->c", A_rows, A_rows)
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
@@ -256,10 +279,90 @@ def check_selection(selection: str) -> str:
     return selection
 
 
+def next_batch_lights(light_shape, current: Samples | None, count: int, *, seed: int = 0,
+                      light_positions: np.ndarray | None = None, selection: str = SELECTION_PAPER,
+                      gamma: float = 1.0, align_rows: bool = True, symmetric: bool = False) -> np.ndarray:
+    """The lights of the next batch (Figure 3: "capture c' columns"), none already sampled.
+
+    The paper's choice: uniformly on the light plane, continuing one scrambled Sobol sequence
+    (:func:`relume.capture.sampling.next_lights`; farthest-point sampling for a light list). With
+    ``selection="volume"`` once something is sampled: the lights whose columns of ``f(R)`` (for a
+    symmetric rig: whose rows of ``f(C)``) lie farthest from the span of those already sampled
+    (:mod:`relume.capture.volume_sampling`).
+
+    Parameters
+    ----------
+    light_shape : (Ly, Lx) or (L,)
+    current : Samples or None
+        What is already sampled.
+    count : int
+        ``c'``.
+    seed : int, keyword-only
+        The light sequence's scrambling.
+    light_positions : ndarray of shape light_shape + (d,), optional
+        For farthest-point selection in a light list.
+    selection, gamma, align_rows, symmetric : keyword-only
+        As for :func:`capture_batch`.
+
+    Returns
+    -------
+    ndarray of shape (count,), int64
+    """
+    check_selection(selection)
+    taken = np.zeros(0, np.int64) if current is None else current.lights
+    if selection == SELECTION_VOLUME and current is not None:
+        guide = _volume_guide(current, align_rows=align_rows and not symmetric)
+        if symmetric:  # light j is pixel j: its row of f(C) is f(T[j, sampled])
+            fC = kernel_map(guide.columns, gamma, guide.scale, dtype=np.float64)
+            return next_pixels_by_volume(fC, current.n_channels, taken, count)
+        return next_lights_by_volume(kernel_map(guide.rows, gamma, guide.scale, dtype=np.float64), taken, count)
+    return next_lights(tuple(light_shape), count, taken=taken, seed=seed, light_positions=light_positions)
+
+
+def next_batch_pixels(columns: np.ndarray, n_channels: int, current: Samples | None, count: int, *, seed: int = 0,
+                      iteration: int = 1, selection: str = SELECTION_PAPER, gamma: float = 1.0,
+                      align_rows: bool = True) -> np.ndarray:
+    """The pixels of the next batch (Figure 3: "capture r' rows"), chosen once its columns are in.
+
+    The paper's choice: k-means on the pixels' values under every light sampled so far, seeded
+    with ``seed + iteration`` (:func:`relume.capture.sampling.kmeans_pixels`). With
+    ``selection="volume"`` once something is sampled: the pixels whose rows of ``f(C)`` lie farthest
+    from the span of the sampled pixels' rows.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+        Every column sampled so far, the batch's included (row ``p·C + ch``).
+    n_channels : int
+    current : Samples or None
+        What was sampled before the batch.
+    count : int
+        ``r'``.
+    seed, iteration, selection, gamma, align_rows : keyword-only
+        As for :func:`capture_batch`.
+
+    Returns
+    -------
+    ndarray of shape (count,), int64
+    """
+    check_selection(selection)
+    taken = np.zeros(0, np.int64) if current is None else current.pixels
+    if selection == SELECTION_VOLUME and current is not None:
+        scale = _volume_guide(current, align_rows=align_rows).scale
+        return next_pixels_by_volume(kernel_map(columns, gamma, scale, dtype=np.float64), n_channels, taken, count)
+    return kmeans_pixels(pixel_features(columns, n_channels), count, taken=taken, seed=seed + iteration)
+
+
+def _volume_guide(current: Samples, *, align_rows: bool) -> Samples:
+    """The samples the volume choice reads: rows scaled to the columns (:func:`aligned`) where asked."""
+    return aligned(current) if align_rows else current
+
+
 def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: int = 0, iteration: int = 1,
                   symmetric: bool = False, light_positions: np.ndarray | None = None,
                   selection: str = SELECTION_PAPER, gamma: float = 1.0, align_rows: bool = True) -> Samples:
-    """Capture one batch: ``cols`` new lights, then ``rows`` new pixels chosen from all columns.
+    """Capture one batch: ``cols`` new lights (:func:`next_batch_lights`), then ``rows`` new pixels
+    chosen from all columns (:func:`next_batch_pixels`).
 
     Parameters
     ----------
@@ -293,18 +396,8 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
     check_selection(selection)
     H, W, C = rig.image_shape
     light_shape = tuple(rig.light_shape)
-    taken_lights = np.zeros(0, np.int64) if current is None else current.lights
-    guide = None
-    if selection == SELECTION_VOLUME and current is not None:
-        guide = aligned(current) if align_rows and not symmetric else current
-        scale = guide.scale
-    if guide is not None and symmetric:  # light j is pixel j: its row of f(C) is f(T[j, sampled])
-        fC = kernel_map(guide.columns, gamma, scale, dtype=np.float64)
-        lights = next_pixels_by_volume(fC, C, taken_lights, cols)
-    elif guide is not None:
-        lights = next_lights_by_volume(kernel_map(guide.rows, gamma, scale, dtype=np.float64), taken_lights, cols)
-    else:
-        lights = next_lights(light_shape, cols, taken=taken_lights, seed=seed, light_positions=light_positions)
+    lights = next_batch_lights(light_shape, current, cols, seed=seed, light_positions=light_positions,
+                               selection=selection, gamma=gamma, align_rows=align_rows, symmetric=symmetric)
     images = np.asarray(rig.columns(lights), dtype=np.float32)
     require(images.shape == (len(lights), H, W, C),
             f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
@@ -313,11 +406,8 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
         batch = Samples(new_columns, None, lights.copy(), lights, (H, W, C), light_shape, True)
         return merge_samples(current, batch)
     columns = new_columns if current is None else np.concatenate([current.columns, new_columns], axis=1)
-    taken_pixels = np.zeros(0, np.int64) if current is None else current.pixels
-    if guide is not None:
-        pixels = next_pixels_by_volume(kernel_map(columns, gamma, scale, dtype=np.float64), C, taken_pixels, rows)
-    else:
-        pixels = kmeans_pixels(pixel_features(columns, C), rows, taken=taken_pixels, seed=seed + iteration)
+    pixels = next_batch_pixels(columns, C, current, rows, seed=seed, iteration=iteration, selection=selection,
+                               gamma=gamma, align_rows=align_rows)
     n = int(np.prod(light_shape))
     measured = np.asarray(rig.rows(pixels), dtype=np.float32)
     require(measured.shape == (len(pixels), C) + light_shape,
@@ -347,8 +437,60 @@ def sample_limits(rig, max_samples: int | None, *, symmetric: bool) -> tuple[int
     return max_rows, max_cols
 
 
+def next_batch_sizes(rows: int, cols: int, *, batch_rows: int, batch_cols: int, max_rows: int, max_cols: int,
+                     symmetric: bool = False) -> tuple[int, int]:
+    """``(r', c')``: pixels and lights the next batch adds to ``rows`` and ``cols``, trimmed to the limits."""
+    add_cols = min(int(batch_cols), max_cols - cols)
+    add_rows = 0 if symmetric else min(int(batch_rows), max_rows - rows)
+    return add_rows, add_cols
+
+
+def stop_reason(ratio: float, rows: int, cols: int, *, eps: float, max_rows: int, max_cols: int) -> str | None:
+    """Why the loop stops after an iteration with these figures, or None to go on (Figure 3).
+
+    Returns
+    -------
+    {"threshold", "max-samples"} or None
+        ``"threshold"`` once ``e_r / min(r, c) < ε``; ``"max-samples"`` once ``r`` or ``c`` reaches
+        its limit (:func:`sample_limits`).
+    """
+    if ratio < eps:
+        return STOPPED_THRESHOLD
+    if rows >= max_rows or cols >= max_cols:
+        return STOPPED_MAX_SAMPLES
+    return None
+
+
+def iteration_record(samples: Samples, iteration: int, *, stop_gamma=DEFAULT_STOP_GAMMA, seed: int = 0,
+                     align_rows: bool = True, started: float, capture_seconds: float = 0.0) -> Iteration:
+    """The iteration's record once its batch is in: the stopping statistics of every sample so far.
+
+    Parameters
+    ----------
+    samples : Samples
+        Everything sampled, the batch included (rows not yet aligned).
+    iteration : int
+        1 for the first batch.
+    stop_gamma, seed : keyword-only
+        As for :func:`acquire`.
+    align_rows : bool, keyword-only
+        Scale the rows to the columns (:func:`aligned`) first.
+    started : float, keyword-only
+        ``time.perf_counter()`` at the iteration's start (its ``seconds`` run to now).
+    capture_seconds : float, keyword-only
+        The part spent capturing.
+
+    Returns
+    -------
+    Iteration
+    """
+    stats = stopping_statistics(aligned(samples) if align_rows else samples, gamma=stop_gamma, seed=seed)
+    return Iteration(iteration, len(samples.pixels), len(samples.lights), stats.gamma, stats.rank_factor,
+                     stats.ratio, stats.rank_fA, time.perf_counter() - started, capture_seconds)
+
+
 def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_BATCH, eps: float = DEFAULT_EPS,
-            max_samples: int | None = None, seed: int = 0, stop_gamma="paper", gamma="auto",
+            max_samples: int | None = None, seed: int = 0, stop_gamma=DEFAULT_STOP_GAMMA, gamma="auto",
             symmetric: bool = False, light_positions: np.ndarray | None = None,
             resume: AcquisitionState | None = None,
             on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
@@ -415,36 +557,30 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
     state = resume or AcquisitionState()
     if state.samples is not None:
         check_resume(state, rig, symmetric=symmetric)
+    limits = {"eps": eps, "max_rows": max_rows, "max_cols": max_cols}
     stopped = None
     if state.history:
         last = state.history[-1]
-        if last.ratio < eps:
-            stopped = STOPPED_THRESHOLD
-        elif last.rows >= max_rows or last.cols >= max_cols:
-            stopped = STOPPED_MAX_SAMPLES
+        stopped = stop_reason(last.ratio, last.rows, last.cols, **limits)
     while stopped is None:
         t0 = time.perf_counter()
         current = state.samples
         r = 0 if current is None else len(current.pixels)
         c = 0 if current is None else len(current.lights)
-        add_cols = min(int(batch_cols), max_cols - c)
-        add_rows = 0 if symmetric else min(int(batch_rows), max_rows - r)
+        add_rows, add_cols = next_batch_sizes(r, c, batch_rows=batch_rows, batch_cols=batch_cols, max_rows=max_rows,
+                                              max_cols=max_cols, symmetric=symmetric)
         iteration = len(state.history) + 1
         capture_time = _CaptureClock(rig)
         guide_gamma = state.history[-1].gamma if state.history else 1.0
         samples = capture_batch(capture_time, current, rows=add_rows, cols=add_cols, seed=seed, iteration=iteration,
                                 symmetric=symmetric, light_positions=light_positions, selection=selection,
                                 gamma=guide_gamma, align_rows=align_rows)
-        stats = stopping_statistics(aligned(samples) if align_rows else samples, gamma=stop_gamma, seed=seed)
-        record = Iteration(iteration, len(samples.pixels), len(samples.lights), stats.gamma, stats.rank_factor,
-                           stats.ratio, stats.rank_fA, time.perf_counter() - t0, capture_time.seconds)
+        record = iteration_record(samples, iteration, stop_gamma=stop_gamma, seed=seed, align_rows=align_rows,
+                                  started=t0, capture_seconds=capture_time.seconds)
         state = AcquisitionState(samples, state.history + (record,))
         if on_iteration is not None:
             on_iteration(record, state)
-        if record.ratio < eps:
-            stopped = STOPPED_THRESHOLD
-        elif record.rows >= max_rows or record.cols >= max_cols:
-            stopped = STOPPED_MAX_SAMPLES
+        stopped = stop_reason(record.ratio, record.rows, record.cols, **limits)
     final = aligned(state.samples) if align_rows else state.samples
     model = kernel_nystrom(final, gamma=gamma, seed=seed) if fit_model else None
     return Acquisition(final, state.history, stopped, model)

@@ -44,6 +44,7 @@ Debevec and Malik 1997 (HDR from exposure brackets).
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +53,9 @@ import numpy as np
 from ...errors import InputError, require
 from ...io.checks import check_indices, check_int_list, is_int, is_number, read_json_file, read_npz_member, safe_child
 from ...io.atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json, recover_before_read, releasing_claims
+from ...core.samples import Samples
+from ..loop import (DEFAULT_STOP_GAMMA, SELECTION_PAPER, aligned, iteration_record, next_batch_lights, next_batch_pixels,
+                    next_batch_sizes, sample_limits, stop_reason)
 
 SESSION_FORMAT = "relume-capture-session"
 SESSION_VERSION = 1
@@ -466,45 +470,59 @@ class Session:
                 np.concatenate(pixels).astype(np.int64) if pixels else empty)
 
     def limits(self) -> tuple[int, int]:
-        from ..loop import sample_limits
-
+        """The most pixels and lights the loop may sample (:func:`relume.capture.loop.sample_limits`)."""
         return sample_limits(self, self.max_samples, symmetric=False)
 
     def next_step(self) -> Step:
+        """The loop's next step: the rows of a batch whose columns are in, a new batch, or done
+        (:func:`relume.capture.loop.stop_reason` on the last iteration, as ``relume acquire``)."""
         bs = self.batches()
         if bs and "rows" not in bs[-1]:
             return Step(len(bs), "rows")
         if bs:
             last = bs[-1]["iteration"]
-            if last["ratio"] < self.eps:
-                return Step(len(bs), "done", "threshold")
             max_rows, max_cols = self.limits()
-            if last["rows"] >= max_rows or last["cols"] >= max_cols:
-                return Step(len(bs), "done", "max-samples")
+            reason = stop_reason(last["ratio"], last["rows"], last["cols"], eps=self.eps, max_rows=max_rows, max_cols=max_cols)
+            if reason is not None:
+                return Step(len(bs), "done", reason)
         return Step(len(bs) + 1, "columns")
 
     # -- samples
-    def samples(self):
-        """The complete batches as :class:`~relume.core.samples.Samples`, rows aligned to the columns.
+    def measured(self, new_pixels: np.ndarray | None = None, new_rows: np.ndarray | None = None) -> Samples | None:
+        """What the session holds as :class:`~relume.core.samples.Samples`, as measured (rows not aligned).
+
+        Parameters
+        ----------
+        new_pixels : ndarray of shape (r',), optional
+        new_rows : ndarray of shape (r'·C, n), optional
+            The rows of the last batch, whose columns are in, before they are written: the samples
+            then hold every batch. Without them, the complete batches only.
+
+        Returns
+        -------
+        Samples, or None when no batch is complete (and no rows are given)
+        """
+        bs = self.batches()
+        if new_rows is None:
+            bs = [b for b in bs if "rows" in b]
+        if not bs:
+            return None
+        columns = np.concatenate([b["columns"] for b in bs], axis=1).astype(np.float32)
+        lights = np.concatenate([b["lights"] for b in bs]).astype(np.int64)
+        rows = [b["rows"] for b in bs if "rows" in b] + ([] if new_rows is None else [new_rows])
+        pixels = [b["pixels"] for b in bs if "pixels" in b] + ([] if new_pixels is None else [new_pixels])
+        return Samples(np.ascontiguousarray(columns), np.ascontiguousarray(np.concatenate(rows, axis=0), dtype=np.float32),
+                       np.concatenate(pixels).astype(np.int64), lights, self.image_shape, self.light_shape, False).validate()
+
+    def samples(self) -> Samples | None:
+        """The complete batches, rows aligned to the columns (:func:`relume.capture.loop.aligned`).
 
         Returns
         -------
         Samples, or None when no batch is complete
         """
-        from ...core.samples import Samples
-
-        bs = [b for b in self.batches() if "rows" in b]
-        if not bs:
-            return None
-        columns = np.concatenate([b["columns"] for b in bs], axis=1).astype(np.float32)
-        rows = np.concatenate([b["rows"] for b in bs], axis=0).astype(np.float32)
-        lights = np.concatenate([b["lights"] for b in bs]).astype(np.int64)
-        pixels = np.concatenate([b["pixels"] for b in bs]).astype(np.int64)
-        C = self.image_shape[2]
-        scale = align_rows_to_columns(columns, rows, pixels, lights, C)
-        rows = (rows.reshape(len(pixels), C, -1) * scale[None, :, None].astype(np.float32)).reshape(rows.shape)
-        return Samples(np.ascontiguousarray(columns), np.ascontiguousarray(rows), pixels, lights,
-                       self.image_shape, self.light_shape, False)
+        s = self.measured()
+        return None if s is None else aligned(s)
 
 
 def _read_npz(path: Path, keys) -> dict:
@@ -545,22 +563,6 @@ def _check_iteration(value: np.ndarray, path: Path) -> dict:
         require(is_int(record[key]) and record[key] >= 0, f"{where}: {key} must be an integer >= 0, got {record[key]!r}")
     require(isinstance(record["ratio"], (int, float)) and not isinstance(record["ratio"], bool), f"{where}: ratio must be a number, got {record['ratio']!r}")
     return record
-
-
-def align_rows_to_columns(columns: np.ndarray, rows: np.ndarray, pixels: np.ndarray, lights: np.ndarray, C: int) -> np.ndarray:
-    """Per-channel scale that brings rows to the columns' scale on their overlap ``A``
-    (:func:`relume.capture.loop.row_scale` on these arrays).
-
-    Returns
-    -------
-    ndarray of shape (C,), float64
-    """
-    from ..loop import row_scale
-    from ...core.samples import Samples
-
-    H_W = columns.shape[0] // C
-    s = Samples(columns, rows, np.asarray(pixels, np.int64), np.asarray(lights, np.int64), (1, H_W, C), (rows.shape[1],), False)
-    return row_scale(s)
 
 
 @releasing_claims
@@ -621,24 +623,26 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
 def plan(session: Session) -> tuple[Step, Path | None]:
     """Write the capture folder of the next step (idempotent) and return it.
 
-    Columns step: the next lights uniformly on the plane (:func:`relume.capture.sampling.next_lights`), each
-    with its plane and projector coordinates and a projector pattern (a white dot on black).
-    Rows step: the next pixels by k-means on all ingested columns
-    (:func:`relume.capture.sampling.kmeans_pixels`), each with its ``(x, y)`` for the lasers.
+    The steps are those of ``relume acquire``'s loop (:mod:`relume.capture.loop`), with the
+    session's seed, batch and ε, the paper's sample choice and stopping kernel. Columns step: the
+    batch's lights (:func:`relume.capture.loop.next_batch_lights`: uniformly on the plane), each with
+    its plane and projector coordinates and a projector pattern (a white dot on black). Rows step:
+    the batch's pixels (:func:`relume.capture.loop.next_batch_pixels`: k-means on all ingested
+    columns), each with its ``(x, y)`` for the lasers.
     """
-    from ..sampling import kmeans_pixels, next_lights, pixel_features
-
     step = session.next_step()
     if step.kind == "done":
         return step, None
     folder = session.capture_dir(step.batch, step.kind)
+    current = session.measured()
     taken_lights, taken_pixels = session.taken()
     max_rows, max_cols = session.limits()
+    add_rows, add_cols = next_batch_sizes(taken_pixels.size, taken_lights.size, batch_rows=session.batch,
+                                          batch_cols=session.batch, max_rows=max_rows, max_cols=max_cols)
     H, W, C = session.image_shape
     Ly, Lx = session.light_shape
     if step.kind == "columns":
-        count = min(session.batch, max_cols - taken_lights.size)
-        lights = next_lights(session.light_shape, count, taken=taken_lights, seed=session.seed)
+        lights = next_batch_lights(session.light_shape, current, add_cols, seed=session.seed, selection=SELECTION_PAPER)
         PW, PH = session.config["projector"]
         items = []
         for j in lights:
@@ -652,8 +656,8 @@ def plan(session: Session) -> tuple[Step, Path | None]:
         _write_patterns(folder, items, (PW, PH))
     else:
         columns = np.concatenate([b["columns"] for b in session.batches()], axis=1).astype(np.float32)
-        count = min(session.batch, max_rows - taken_pixels.size)
-        pixels = kmeans_pixels(pixel_features(columns, C), count, taken=taken_pixels, seed=session.seed + step.batch)
+        pixels = next_batch_pixels(columns, C, current, add_rows, seed=session.seed, iteration=step.batch,
+                                   selection=SELECTION_PAPER)
         items = [{"pixel": int(p), "name": f"pixel-{int(p):06d}", "xy": [int(p) % W, int(p) // W]} for p in pixels]
         spec = {"batch": step.batch, "kind": "rows", "items": items,
                 "instructions": "for each pixel, aim the lasers at its surface point and save the dual camera's "
@@ -849,28 +853,12 @@ def sample_at(image: np.ndarray, xy: np.ndarray, radius: int) -> np.ndarray:
 
 
 def _iteration_record(session: Session, new_pixels: np.ndarray, new_rows: np.ndarray) -> dict:
-    """The loop's statistics once this rows batch is in (Figure 3), as ``relume acquire`` records them."""
-    import time
-
-    from ..loop import stopping_statistics
-    from ...core.samples import Samples
-
+    """The loop's record once this rows batch is in: :func:`relume.capture.loop.iteration_record`, as
+    ``relume acquire`` makes it (rows aligned, the paper's stopping kernel, the session's seed)."""
     t0 = time.perf_counter()
-    bs = session.batches()
-    columns = np.concatenate([b["columns"] for b in bs], axis=1).astype(np.float32)
-    lights = np.concatenate([b["lights"] for b in bs]).astype(np.int64)
-    old_rows = [b["rows"] for b in bs if "rows" in b]
-    old_pixels = [b["pixels"] for b in bs if "pixels" in b]
-    rows = np.concatenate(old_rows + [new_rows], axis=0).astype(np.float32)
-    pixels = np.concatenate(old_pixels + [new_pixels]).astype(np.int64)
-    C = session.image_shape[2]
-    scale = align_rows_to_columns(columns, rows, pixels, lights, C)
-    rows = (rows.reshape(len(pixels), C, -1) * scale[None, :, None]).reshape(rows.shape).astype(np.float32)
-    s = Samples(columns, rows, pixels, lights, session.image_shape, session.light_shape, False).validate()
-    stats = stopping_statistics(s, gamma="paper", seed=session.seed)
-    return {"iteration": len(bs), "rows": int(len(pixels)), "cols": int(len(lights)), "gamma": stats.gamma,
-            "rank_factor": stats.rank_factor, "ratio": stats.ratio, "rank_fA": stats.rank_fA,
-            "seconds": time.perf_counter() - t0, "capture_seconds": 0.0}
+    samples = session.measured(new_pixels, new_rows)
+    return iteration_record(samples, len(session.batches()), stop_gamma=DEFAULT_STOP_GAMMA, seed=session.seed,
+                            align_rows=True, started=t0).record()
 
 
 def status(session: Session) -> dict:
