@@ -1,8 +1,9 @@
-"""The Rig protocol (DESIGN.md, "Data contracts")."""
+"""The Rig protocol (DESIGN.md, "Data contracts") and :class:`OpenedRig`, what opening a rig by its spec gives."""
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -51,3 +52,33 @@ def check_light_indices(lights, n_lights: int, name: str = "lights") -> np.ndarr
 def check_pixel_indices(pixels, n_pixels: int, name: str = "pixels") -> np.ndarray:
     """Return ``pixels`` as a 1-D int64 array, or raise :class:`InputError` if any is out of range."""
     return check_light_indices(pixels, n_pixels, name=name)
+
+
+@dataclass(frozen=True)
+class OpenedRig:
+    """A rig opened from a spec, with what the caller needs beside the Rig protocol.
+
+    Attributes
+    ----------
+    rig : Rig
+    spec : str
+        The spec it was opened from.
+    symmetric : bool
+        Columns only (``light_shape == (H, W)``, section 5.3).
+    light_positions : ndarray of shape light_shape + (d,), or None
+    truth : callable () -> ndarray of shape (m, n), or None
+        Loads the full flat matrix, when the rig knows it (a dataset).
+    description : dict
+        Provenance (the dataset's description, the scene's parameters).
+    settings : dict
+        Loop settings the rig carries (a capture session's ``batch``, ``seed``, ``eps``): the
+        defaults of ``relume acquire`` on it, so that it replays the session's own loop.
+    """
+
+    rig: object
+    spec: str
+    symmetric: bool = False
+    light_positions: np.ndarray | None = None
+    truth: Callable[[], np.ndarray] | None = None
+    description: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)

@@ -9,42 +9,12 @@ backends (Mitsuba) are imported only when their scheme is opened. New schemes re
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from ...errors import InputError, require
-
-
-@dataclass(frozen=True)
-class OpenedRig:
-    """A rig opened from a spec, with what the caller needs beside the Rig protocol.
-
-    Attributes
-    ----------
-    rig : Rig
-    spec : str
-        The spec it was opened from.
-    symmetric : bool
-        Columns only (``light_shape == (H, W)``, section 5.3).
-    light_positions : ndarray of shape light_shape + (d,), or None
-    truth : callable () -> ndarray of shape (m, n), or None
-        Loads the full flat matrix, when the rig knows it (a dataset).
-    description : dict
-        Provenance (the dataset's description, the scene's parameters).
-    settings : dict
-        Loop settings the rig carries (a capture session's ``batch``, ``seed``, ``eps``): the
-        defaults of ``relume acquire`` on it, so that it replays the session's own loop.
-    """
-
-    rig: object
-    spec: str
-    symmetric: bool = False
-    light_positions: np.ndarray | None = None
-    truth: Callable[[], np.ndarray] | None = None
-    description: dict = field(default_factory=dict)
-    settings: dict = field(default_factory=dict)
+from .base import OpenedRig
 
 
 #: scheme -> opener(rest_of_spec, spec) -> OpenedRig

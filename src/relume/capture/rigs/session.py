@@ -54,6 +54,7 @@ from ...errors import InputError, require
 from ...io.checks import check_indices, check_int_list, is_int, is_number, read_json_file, read_npz_member, safe_child
 from ...io.atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json, recover_before_read, releasing_claims
 from ...core.samples import Samples
+from .base import OpenedRig
 from ..loop import (DEFAULT_STOP_GAMMA, SELECTION_PAPER, aligned, iteration_record, next_batch_lights, next_batch_pixels,
                     next_batch_sizes, sample_limits, stop_reason)
 
@@ -937,8 +938,6 @@ class SessionRig:
 
 def open_session_rig(path: str, spec: str):
     """Open ``session:DIR`` for :func:`relume.capture.rigs.registry.open_rig`."""
-    from .registry import OpenedRig
-
     session = Session(path)
     return OpenedRig(rig=SessionRig(session), spec=spec, symmetric=False, light_positions=None, truth=None,
                      description={"session": session.config},
