@@ -1,8 +1,11 @@
 """The ``relume`` command: thin commands over library functions (DESIGN.md, CLI conventions).
 
 Data go to stdout (JSON with ``--json``), progress and logs to stderr. Every user error prints one
-line on stderr and exits with code 2. Each area registers its commands from its own module
-(``relume.cli.commands.*``) so this file stays a table of contents.
+line on stderr and exits with code 2 (:mod:`relume.cli.output`). Each area registers its commands
+from its own module (``relume.cli.commands.*``) so this file stays a table of contents.
+
+May import: every part of relume (the top of the order), typer and rich. Command modules import
+their library functions inside the commands, so that ``relume --help`` loads no heavy library.
 """
 
 from __future__ import annotations

@@ -1,1 +1,13 @@
-"""The numerical core: kernel, pseudoinverse, samples, Nyström fit, held-out estimator, metrics."""
+"""The numerical core: the kernel Nyström method on arrays (paper, section 3).
+
+Owns: the kernel ``f(x) = x^γ``, its inverse and the paper's γ estimator (``kernel``), truncated
+pseudoinverses and energy ranks (``linalg``), the :class:`~relume.core.samples.Samples` value
+(``samples``), the generalized and symmetric Nyström fit and the :class:`~relume.core.nystrom.Model`
+with its blockwise products (``nystrom``), eq 15 and the rank of section 5.1 (``metrics``), the
+held-out estimator of the error, γ and the cutoff (``holdout``), and the method end to end:
+``fit`` and ``kernel_nystrom`` (``method``). Inside, the imports run
+``kernel, linalg <- samples <- metrics, nystrom <- holdout <- method``.
+
+May import: numpy, scipy, threadpoolctl and relume's base modules (``relume.errors``). No file,
+image, renderer, cluster or CLI library, and nothing else of relume: everything else builds on it.
+"""

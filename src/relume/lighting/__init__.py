@@ -1,4 +1,14 @@
-"""Relighting a model: light descriptions, blockwise products, out of core, Dask, jobs."""
+"""Relighting: applying a model to lighting (relight = applying a model; render = running the renderer).
+
+Owns: light descriptions (point lights, light lists, patterns, sequences) and the light vectors
+they make (``lights``), the blockwise products ``T · L`` that give images (``products``), streaming
+from a model store (``outofcore``), Dask (``distributed``), and the jobs behind ``relume render``,
+``relume compare`` and ``relume reconstruct`` (``jobs``). The names below are its API; inside, the
+imports run ``lights <- products <- outofcore <- distributed <- jobs``.
+
+May import: :mod:`relume.core`, :mod:`relume.io`, the base modules, and Zarr, Dask and matplotlib
+(lazily). Not scenes, capture, evaluation or the CLI.
+"""
 
 from .lights import (Animation, as_light_batch, bilinear_light_weights, grid_light_positions, index_lights_vector,
                      IndexLight, interpolate_keyframes, lights_to_vector, load_sequence, MAX_KEYFRAME_LIGHTS,

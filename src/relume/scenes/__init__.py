@@ -8,6 +8,11 @@
   on a dask.distributed cluster.
 
 Mitsuba is imported lazily (the ``render`` extra); importing this package does not load it.
+Here "render" always means running the renderer.
+
+May import: :mod:`relume.core`, :mod:`relume.io` (datasets, image previews), the base modules, and
+Mitsuba, Dr.Jit, dask.distributed and rich (lazily). Not capture, lighting, evaluation or the CLI:
+the virtual rig that samples these scenes lives in :mod:`relume.capture.rigs.mitsuba`.
 """
 
 from .library import SCENES, Camera, SceneSpec, get_scene

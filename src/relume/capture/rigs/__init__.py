@@ -1,7 +1,12 @@
 """Rigs: where samples come from. Everything that samples talks to the :class:`Rig` protocol.
 
-Rigs are registered by scheme (``dataset:PATH``, ``scene:NAME``, ``session:DIR``); see
-:func:`open_rig`.
+Owns: the protocol and what opening a rig gives (``base``), a known matrix (``matrix``,
+``dataset:PATH``), the virtual Mitsuba rig (``mitsuba``, ``scene:NAME``), capture sessions of a
+physical rig (``session``, ``session:DIR``) and their simulator (``simulator``), and the registry
+that opens a rig by its spec (``registry``, :func:`~relume.capture.rigs.registry.open_rig`).
+
+May import: what :mod:`relume.capture` may, and its ``loop`` (a capture session drives the loop of
+Figure 3); not ``relume.capture.acquisition``, which sits above the rigs.
 """
 
 from .base import Rig, check_light_indices, check_pixel_indices
