@@ -14,7 +14,7 @@ the time auto takes.
 blow-up bound and largest reconstructed value over the largest sample.
 
 ``--timing REV`` times ``estimate_gamma_holdout`` against the one in git revision REV (loaded from
-``git show REV:src/relume/core/holdout.py`` into the same process, same samples, runs interleaved, best
+``git show REV:src/relume/core/holdout.py``, or the flat layout's holdout.py before the package layout, into the same process, same samples, runs interleaved, best
 of three) and prints the ratio, the γ scorings each made and the error each reached.
 
 ``synthetic`` is ``relume.evaluation.synthetic.synthetic_transport`` at 36x48 px, 16x16 lights, rank 12, six
@@ -46,12 +46,32 @@ def synthetic_dataset() -> Dataset:
 
 
 def holdout_module_at(rev: str):
-    """``relume.core.holdout`` as it was at git revision ``rev`` (relative imports resolve in today's package)."""
-    src = subprocess.check_output(["git", "show", f"{rev}:src/relume/core/holdout.py"], text=True)
+    """``relume.core.holdout`` as it was at git revision ``rev`` (relative imports resolve in today's package).
+
+    Revisions from before the package layout kept it flat beside the other modules (``src/relume/``),
+    importing its siblings by their flat names: those names are pointed at today's modules while it loads.
+    """
+    try:
+        src = subprocess.check_output(["git", "show", f"{rev}:src/relume/core/holdout.py"], text=True, stderr=subprocess.DEVNULL)
+        package, aliases = "relume.core", {}
+    except subprocess.CalledProcessError:
+        flat = "src/relume/" + "holdout.py"  # the flat layout's path (split so that relayout leaves it)
+        src = subprocess.check_output(["git", "show", f"{rev}:{flat}"], text=True)
+        import importlib
+
+        package = "relume"
+        aliases = {f"relume.{name}": importlib.import_module(f"relume.core.{name}")
+                   for name in ("kernel", "linalg", "metrics", "nystrom", "samples")}
     mod = types.ModuleType(f"relume._holdout_{rev}")
-    mod.__package__ = "relume"
+    mod.__package__ = package
     sys.modules[mod.__name__] = mod  # dataclasses look their module up
-    exec(compile(src, f"holdout.py@{rev}", "exec"), mod.__dict__)
+    added = [name for name in aliases if name not in sys.modules]
+    sys.modules.update({name: aliases[name] for name in added})
+    try:
+        exec(compile(src, f"holdout.py@{rev}", "exec"), mod.__dict__)
+    finally:
+        for name in added:
+            del sys.modules[name]
     return mod
 
 
