@@ -4,12 +4,14 @@ Walks every module of ``src/relume`` with :mod:`ast` (imports inside functions i
 that the numerical core imports no file, image, renderer, cluster or CLI library; that no part
 imports one above it (:data:`MAY_IMPORT`); that no module imports itself back through others; that no
 two modules share a name across subpackages (the CLI's per-command modules aside); and that every
-subpackage says in its docstring what it owns and what it may import.
+subpackage says in its docstring what it owns and what it may import; and that README's layout
+tree lists exactly the subpackages and top-level modules of ``src/relume``.
 """
 
 from __future__ import annotations
 
 import ast
+import re
 from collections import Counter
 from pathlib import Path
 
@@ -144,3 +146,16 @@ def test_no_two_modules_share_a_name_across_subpackages():
 def test_every_subpackage_says_what_it_owns_and_may_import(name):
     doc = ast.get_docstring(ast.parse(MODULES[name].read_text())) or ""
     assert "May import" in doc, f"{name}'s docstring must say what it may import"
+
+
+def test_readme_tree_lists_every_subpackage_and_top_level_module():
+    text = (SRC.parent / "README.md").read_text()
+    tree = re.search(r"## Layout\n+```\n(.*?)```", text, flags=re.S).group(1)
+    listed = set()
+    for line in tree.splitlines():
+        m = re.match(r"  (\S.*?)(?:\s{2,}|$)", line)
+        if m:
+            listed |= {name.strip().rstrip("/").removesuffix(".py") for name in m.group(1).split(",")}
+    actual = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    actual |= {p.stem for p in PACKAGE.glob("*.py") if p.name != "__init__.py"}
+    assert listed == actual
