@@ -131,7 +131,7 @@ def parse_dask(spec: str):
     if spec == "local" or spec.startswith("local:"):
         n = spec.partition(":")[2] or "2"
         require(n.isdigit() and int(n) >= 1, f"--dask local:N must have an integer N >= 1, got {spec!r}")
-        from ..lighting.distributed import LOCAL_HOST  # the loopback only: nothing on the network reaches a local run
+        from ..cluster import LOCAL_HOST  # the loopback only: nothing on the network reaches a local run
 
         cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, host=LOCAL_HOST,
                                dashboard_address=f"{LOCAL_HOST}:0")
