@@ -113,7 +113,9 @@ def simulated_capture(path, *, seed=0):
 
     from relume.core.metrics import model_relative_error
     from relume.io.models import load_model
-    from relume.capture.rigs.session import finish, ingest, init_session, plan, save_calibration
+    from relume.capture.rigs.calibration import save_calibration
+    from relume.capture.rigs.session import init_session
+    from relume.capture.rigs.session_steps import finish, ingest, plan
     from relume.capture.rigs.simulator import SimulatedCapture
 
     T = np.asarray(load_dataset(path).T)

@@ -453,7 +453,9 @@ def test_checkpoint_file_damage(two_datasets, tmp_path):
 def one_batch_session(tmp_path_factory):
     """A session (12x16 px, 10x10 lights) with batch 1 (columns and rows) ingested, the next
     columns batch planned and captured, and a copy of it to restore after each damage."""
-    from relume.capture.rigs.session import init_session, ingest, plan, save_calibration
+    from relume.capture.rigs.calibration import save_calibration
+    from relume.capture.rigs.session import init_session
+    from relume.capture.rigs.session_steps import ingest, plan
     from relume.capture.rigs.simulator import SimulatedCapture
 
     T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(10, 10), rank=5, shadows=1, seed=4, gamma0=0.5)
@@ -550,7 +552,8 @@ def take_an_ingested_light(session_dir, folder):
 
 @pytest.mark.parametrize("case", sorted(SESSION_CASES))
 def test_bad_batch_is_refused_before_anything_is_committed(session_copy, case):
-    from relume.capture.rigs.session import Session, ingest
+    from relume.capture.rigs.session import Session
+    from relume.capture.rigs.session_steps import ingest
 
     session_dir, folder = session_copy
     damage, words = SESSION_CASES[case]
@@ -644,7 +647,8 @@ def test_damaged_calibration_is_refused(session_copy, case):
 
 
 def test_damaged_response_and_plan_files(session_copy):
-    from relume.capture.rigs.session import Session, plan
+    from relume.capture.rigs.session import Session
+    from relume.capture.rigs.session_steps import plan
 
     session_dir, folder = session_copy
     spec = (folder / "batch.json").read_text()

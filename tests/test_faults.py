@@ -474,7 +474,9 @@ def inputs(tmp_path_factory):
     from relume.io.models import save_model
     from relume.core.method import fit
     from relume.capture.rigs import MatrixRig
-    from relume.capture.rigs.session import init_session, ingest, plan, save_calibration
+    from relume.capture.rigs.calibration import save_calibration
+    from relume.capture.rigs.session import init_session
+    from relume.capture.rigs.session_steps import ingest, plan
     from relume.capture.rigs.simulator import SimulatedCapture
     from relume.capture.sampling import uniform_random_samples
     from relume.io.datasets import save_dataset

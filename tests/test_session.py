@@ -22,7 +22,10 @@ from relume.io.images import read_exr, write_exr
 from relume.core.metrics import model_relative_error
 from relume.io.models import load_model
 from relume.capture.rigs import MatrixRig
-from relume.capture.rigs.session import Session, area_downsample, finish, ingest, init_session, light_gains, plan, save_calibration, status
+from relume.capture.rigs.calibration import light_gains, save_calibration
+from relume.capture.rigs.hdr import area_downsample
+from relume.capture.rigs.session import Session, init_session, status
+from relume.capture.rigs.session_steps import finish, ingest, plan
 from relume.capture.loop import rows_to_columns_scale as align_rows_to_columns
 from relume.capture.rigs.simulator import SimulatedCapture
 from relume.capture.rigs.registry import open_rig
@@ -253,7 +256,7 @@ def test_session_rig_replays_the_loop(T, sim, calibration_file, tmp_path):
 
 
 def test_light_gains_interpolate_the_coarse_grid(sim, calibration_file):
-    from relume.capture.rigs.session import light_centres, load_calibration
+    from relume.capture.rigs.calibration import light_centres, load_calibration
 
     cal = load_calibration(calibration_file)
     g = light_gains(cal, (10, 10))

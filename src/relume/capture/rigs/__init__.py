@@ -2,7 +2,9 @@
 
 Owns: the protocol and what opening a rig gives (``base``), a known matrix (``matrix``,
 ``dataset:PATH``), the virtual Mitsuba rig (``mitsuba``, ``scene:NAME``), capture sessions of a
-physical rig (``session``, ``session:DIR``) and their simulator (``simulator``), and the registry
+physical rig (``session:DIR``: its calibration, ``calibration``; HDR images, ``hdr``; its state,
+``session``; its steps plan / ingest / finish, ``session_steps``; the session as a rig,
+``session_rig``) and their simulator (``simulator``), and the registry
 that opens a rig by its spec (``registry``, :func:`~relume.capture.rigs.registry.open_rig`).
 
 May import: what :mod:`relume.capture` may, and its ``loop`` (a capture session drives the loop of

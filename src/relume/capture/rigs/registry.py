@@ -133,7 +133,7 @@ def _open_scene(text: str, spec: str) -> OpenedRig:
 
 def _open_session(path: str, spec: str) -> OpenedRig:
     try:
-        from .session import open_session_rig
+        from .session_rig import open_session_rig
     except ImportError as exc:
         raise InputError(f"rig {spec!r}: capture sessions (relume.capture.rigs.session) are not available here ({exc})") from exc
     return open_session_rig(path, spec)

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .session import Calibration, calibrate_response, homography_from_points, light_centres, merge_brackets
+from .calibration import Calibration, homography_from_points, light_centres
+from .hdr import calibrate_response, merge_brackets
 
 #: The eight exposures of the paper ("eight images of different exposures"), one stop apart.
 BRACKET_STOPS = 8

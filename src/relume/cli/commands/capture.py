@@ -49,7 +49,8 @@ def register(app: typer.Typer) -> None:
     @capture_app.command("plan")
     def plan_cmd(folder: str = typer.Argument(..., help="The session folder.")):
         """Write the next batch to capture (lights with patterns, or pixels for the lasers); prints its folder."""
-        from ...capture.rigs.session import Session, plan
+        from ...capture.rigs.session import Session
+        from ...capture.rigs.session_steps import plan
 
         try:
             step, where = plan(Session(folder))
@@ -69,7 +70,8 @@ def register(app: typer.Typer) -> None:
     ):
         """Read a captured batch into the session (atomic; a batch already in changes nothing)."""
         from ..output import print_json
-        from ...capture.rigs.session import Session, ingest
+        from ...capture.rigs.session import Session
+        from ...capture.rigs.session_steps import ingest
 
         try:
             result = ingest(Session(folder), batch)
@@ -118,7 +120,8 @@ def register(app: typer.Typer) -> None:
         from ...io.atomic import claims
         from ..output import print_json
         from ...core.method import parse_gamma
-        from ...capture.rigs.session import Session, finish
+        from ...capture.rigs.session import Session
+        from ...capture.rigs.session_steps import finish
 
         try:
             with claims():

@@ -1,0 +1,276 @@
+"""The steps of a capture session: plan the next batch, ingest what was captured, finish the model.
+
+They drive the loop of Figure 3 exactly as ``relume acquire`` does (:mod:`relume.capture.loop`:
+the same light and pixel choice, stopping statistics and stopping rule, with the session's seed,
+batch and ε), one step per command of the person or script operating the rig::
+
+    relume capture plan DIR           # write the next step's folder: lights with projector patterns,
+                                      # or, once their columns are in, the pixels for the lasers
+    relume capture ingest DIR BATCH   # read the captured images of that step (atomic, idempotent)
+    relume capture finish DIR -o MODEL
+
+**Columns** are divided by their light's colour and intensity (:mod:`relume.capture.rigs.calibration`);
+**rows** are read from the dual camera's image of the diffuser at each light's position, and
+brought to the columns' scale by least squares per channel on their overlap ``A``
+(:func:`relume.capture.loop.aligned`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import InputError, require
+from ...io.checks import check_indices, is_int, read_json_file
+from ...io.atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json, releasing_claims
+from ..loop import DEFAULT_STOP_GAMMA, SELECTION_PAPER, iteration_record, next_batch_lights, next_batch_pixels, next_batch_sizes
+from .calibration import dual_positions, footprint_radius, light_gains, sample_at
+from .hdr import CapturedImage, calibrate_response, check_hdr, find_capture, merge_brackets, read_brackets
+from .session import BATCH_FILE, Session, Step
+
+
+#: Side of the projected dot in projector pixels (the paper: a 5x5 pixel beam).
+DOT_SIDE = 5
+
+
+def plan(session: Session) -> tuple[Step, Path | None]:
+    """Write the capture folder of the next step (idempotent) and return it.
+
+    The steps are those of ``relume acquire``'s loop (:mod:`relume.capture.loop`), with the
+    session's seed, batch and ε, the paper's sample choice and stopping kernel. Columns step: the
+    batch's lights (:func:`relume.capture.loop.next_batch_lights`: uniformly on the plane), each with
+    its plane and projector coordinates and a projector pattern (a white dot on black). Rows step:
+    the batch's pixels (:func:`relume.capture.loop.next_batch_pixels`: k-means on all ingested
+    columns), each with its ``(x, y)`` for the lasers.
+    """
+    step = session.next_step()
+    if step.kind == "done":
+        return step, None
+    folder = session.capture_dir(step.batch, step.kind)
+    current = session.measured()
+    taken_lights, taken_pixels = session.taken()
+    max_rows, max_cols = session.limits()
+    add_rows, add_cols = next_batch_sizes(taken_pixels.size, taken_lights.size, batch_rows=session.batch,
+                                          batch_cols=session.batch, max_rows=max_rows, max_cols=max_cols)
+    H, W, C = session.image_shape
+    Ly, Lx = session.light_shape
+    if step.kind == "columns":
+        lights = next_batch_lights(session.light_shape, current, add_cols, seed=session.seed, selection=SELECTION_PAPER)
+        PW, PH = session.config["projector"]
+        items = []
+        for j in lights:
+            ly, lx = divmod(int(j), Lx)
+            u, v = (lx + 0.5) / Lx, (ly + 0.5) / Ly
+            items.append({"light": int(j), "name": f"light-{int(j):05d}", "grid": [lx, ly], "plane": [u, v],
+                          "projector": [u * PW, v * PH], "pattern": f"patterns/light-{int(j):05d}.png"})
+        spec = {"batch": step.batch, "kind": "columns", "items": items,
+                "instructions": "for each light, show its pattern and save NAME.exr (HDR) or NAME/ with bracket "
+                                "PNGs and NAME/exposures.json {file: seconds}"}
+        _write_patterns(folder, items, (PW, PH))
+    else:
+        columns = np.concatenate([b["columns"] for b in session.batches()], axis=1).astype(np.float32)
+        pixels = next_batch_pixels(columns, C, current, add_rows, seed=session.seed, iteration=step.batch,
+                                   selection=SELECTION_PAPER)
+        items = [{"pixel": int(p), "name": f"pixel-{int(p):06d}", "xy": [int(p) % W, int(p) // W]} for p in pixels]
+        spec = {"batch": step.batch, "kind": "rows", "items": items,
+                "instructions": "for each pixel, aim the lasers at its surface point and save the dual camera's "
+                                "image of the diffuser as NAME.exr or NAME/ brackets"}
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / BATCH_FILE
+    if not target.is_file() or _read_plan(target) != spec:  # relume's own plan file: rewritten if damaged
+        atomic_write_json(target, spec)
+    return step, folder
+
+
+def _read_plan(path: Path):
+    """A batch.json that plan wrote, or None if it is damaged (then plan writes it again)."""
+    try:
+        return read_json_file(path, f"batch file {str(path)!r}")
+    except InputError:
+        return None
+
+
+def _write_patterns(folder: Path, items: list[dict], projector: tuple[int, int]) -> None:
+    import cv2
+
+    PW, PH = projector
+    pdir = folder / "patterns"
+    pdir.mkdir(parents=True, exist_ok=True)
+    for it in items:
+        f = folder / it["pattern"]
+        if f.is_file():
+            continue
+        img = np.zeros((PH, PW), np.uint8)
+        x, y = it["projector"]
+        x0, y0 = int(round(x - DOT_SIDE / 2)), int(round(y - DOT_SIDE / 2))
+        img[max(0, y0): max(0, y0 + DOT_SIDE), max(0, x0): max(0, x0 + DOT_SIDE)] = 255
+        ok, buf = cv2.imencode(".png", img)
+        atomic_write_bytes(f, buf.tobytes())
+
+
+def _read_hdr(cap: CapturedImage, session: Session, which: str, size, *, allow_larger: bool,
+              pending_response: dict) -> np.ndarray:
+    from ...io.images import read_exr
+
+    C = session.image_shape[2]
+    if cap.exr is not None:
+        img = read_exr(cap.exr)
+        return check_hdr(img, size, repr(str(cap.exr)), channels=C, allow_larger=allow_larger)
+    images = read_brackets(cap)
+    response = session.response(which)
+    if response is None:
+        response = pending_response.get(which)
+    require(response is not None, "internal: response must be calibrated before merging")
+    hdr = merge_brackets(images, cap.times, response)
+    return check_hdr(hdr, size, repr(str(cap.brackets[0].parent)), channels=C, allow_larger=allow_larger)
+
+
+def check_batch_header(spec, where: str) -> tuple[int, str, list]:
+    """``(batch, kind, items)`` of a batch.json, or :class:`InputError` naming the file."""
+    require(isinstance(spec, dict), f"batch file {where!r} must be a JSON object, got {type(spec).__name__}")
+    batch, kind, items = spec.get("batch"), spec.get("kind"), spec.get("items")
+    require(is_int(batch) and batch >= 1, f"batch file {where!r}: batch must be an integer >= 1, got {batch!r}")
+    require(kind in ("columns", "rows"), f"batch file {where!r}: kind must be 'columns' or 'rows', got {kind!r}")
+    require(isinstance(items, list) and items and all(isinstance(it, dict) for it in items),
+            f"batch file {where!r}: items must be a non-empty list of objects")
+    return int(batch), kind, items
+
+
+def check_batch_items(session: Session, items: list, kind: str, where: str) -> None:
+    """Refuse a batch's items before anything is read or committed.
+
+    Each item must have a plain ``name`` (distinct; a file or folder inside the batch folder, see
+    :func:`relume.io.checks.safe_child`) and an integer ``light`` (columns) or ``pixel`` (rows)
+    in range, distinct, not already ingested, and no more of them than the session still takes
+    (:meth:`Session.limits`). A refused batch leaves the session as it was.
+
+    Raises
+    ------
+    InputError
+        Naming the batch file, the item and the rule.
+    """
+    key, size = ("light", int(np.prod(session.light_shape))) if kind == "columns" else ("pixel", session.image_shape[0] * session.image_shape[1])
+    names = [it.get("name") for it in items]
+    for k, it in enumerate(items):
+        require(isinstance(it.get("name"), str), f"batch file {where!r}: item {k} must have a string 'name', got {it.get('name')!r}")
+        require(is_int(it.get(key)), f"batch file {where!r}: item {k} must have an integer {key!r}, got {it.get(key)!r}")
+    require(len(set(names)) == len(names), f"batch file {where!r}: item names must be distinct, got {sorted(n for n in names if names.count(n) > 1)[:3]} repeated")
+    index = check_indices(np.asarray([it[key] for it in items], dtype=np.int64), size, f"batch file {where!r}: {key}s")
+    taken_lights, taken_pixels = session.taken()
+    taken = taken_lights if kind == "columns" else taken_pixels
+    again = np.intersect1d(index, taken)
+    require(again.size == 0, f"batch file {where!r}: {key}s must not be ingested already, got {key} {int(again[0]) if again.size else ''}")
+    max_rows, max_cols = session.limits()
+    room = (max_cols - taken_lights.size) if kind == "columns" else (max_rows - taken_pixels.size)
+    require(len(items) <= room, f"batch file {where!r} must hold at most {room} {key}s (the session leaves at least one unsampled), got {len(items)}")
+
+
+def ingest(session: Session, folder) -> dict:
+    """Read a capture folder written by :func:`plan` into the session (atomic, idempotent).
+
+    Returns
+    -------
+    dict
+        ``{"batch", "kind", "ingested": bool, "images": int, "iteration": dict or None}``;
+        ``ingested`` is False when that batch was already in (nothing changed).
+
+    Raises
+    ------
+    InputError
+        Naming the file, for a missing, unreadable, wrong-size, NaN or negative image, or a folder
+        that is not the session's next step. The session is unchanged.
+    """
+    folder = Path(folder)
+    spec_path = folder / BATCH_FILE
+    require(spec_path.is_file(), f"batch folder {str(folder)!r} must hold {BATCH_FILE} (written by relume capture plan)")
+    spec = read_json_file(spec_path, f"batch file {str(spec_path)!r}")
+    batch, kind, items = check_batch_header(spec, str(spec_path))
+    target = session.data_file(batch, kind)
+    if target.is_file():
+        return {"batch": batch, "kind": kind, "ingested": False, "images": len(items), "iteration": None}
+    step = session.next_step()
+    require((step.batch, step.kind) == (batch, kind),
+            f"batch folder {str(folder)!r} holds batch {batch} {kind}, but the session expects "
+            + ("nothing more (it is done)" if step.kind == "done" else f"batch {step.batch} {step.kind}"))
+    check_batch_items(session, items, kind, str(spec_path))
+    for stray in session.data_dir.glob(".*.tmp"):  # left by a killed ingest
+        stray.unlink(missing_ok=True)
+    H, W, C = session.image_shape
+    caps = [find_capture(folder, it["name"]) for it in items]
+    which = "prime" if kind == "columns" else "dual"
+    pending: dict = {}
+    bracketed = [c for c in caps if c.exr is None]
+    if bracketed and session.response(which) is None:
+        pending[which] = calibrate_response([read_brackets(c) for c in bracketed[:4]], [c.times for c in bracketed[:4]])
+    if kind == "columns":
+        lights = np.asarray([it["light"] for it in items], np.int64)
+        gains = light_gains(session.calibration(), session.light_shape).reshape(-1, C)
+        cols = np.empty((H * W * C, len(items)), np.float32)
+        for k, cap in enumerate(caps):
+            img = _read_hdr(cap, session, which, (W, H), allow_larger=True, pending_response=pending)
+            cols[:, k] = (img / gains[lights[k]][None, None, :]).reshape(-1)
+        arrays = {"lights": lights, "columns": cols}
+        iteration = None
+    else:
+        pixels = np.asarray([it["pixel"] for it in items], np.int64)
+        cal = session.calibration()
+        require(cal.dual_size != (0, 0), "session calibration must give the dual camera's size and homography to ingest rows")
+        pos = dual_positions(cal, session.light_shape).reshape(-1, 2)
+        Ly, Lx = session.light_shape
+        footprint = footprint_radius(cal, session.light_shape)
+        rows = np.empty((len(items) * C, Ly * Lx), np.float32)
+        for k, cap in enumerate(caps):
+            img = _read_hdr(cap, session, which, cal.dual_size, allow_larger=False, pending_response=pending)
+            rows[k * C:(k + 1) * C] = sample_at(img, pos, footprint).T
+        arrays = {"pixels": pixels, "rows": rows}
+        iteration = _iteration_record(session, pixels, rows)
+        arrays["iteration"] = np.asarray(json.dumps(iteration))
+    # Commit: the response first (if newly calibrated; harmless alone), then the one data file.
+    if which in pending:
+        buf_path = session.data_dir / f"response-{which}.npy"
+        import io
+
+        b = io.BytesIO()
+        np.save(b, pending[which])
+        atomic_write_bytes(buf_path, b.getvalue())
+    atomic_save_npz(target, **arrays)
+    return {"batch": batch, "kind": kind, "ingested": True, "images": len(items), "iteration": iteration}
+
+
+def _iteration_record(session: Session, new_pixels: np.ndarray, new_rows: np.ndarray) -> dict:
+    """The loop's record once this rows batch is in: :func:`relume.capture.loop.iteration_record`, as
+    ``relume acquire`` makes it (rows aligned, the paper's stopping kernel, the session's seed)."""
+    t0 = time.perf_counter()
+    samples = session.measured(new_pixels, new_rows)
+    return iteration_record(samples, len(session.batches()), stop_gamma=DEFAULT_STOP_GAMMA, seed=session.seed,
+                            align_rows=True, started=t0).record()
+
+
+@releasing_claims
+def finish(session: Session, out, *, gamma="auto", force: bool = False) -> dict:
+    """Reconstruct from every complete batch and write the model exactly at ``out`` (absent or a
+    relume model, unless ``force``; never inside or over the session, checked before the work).
+
+    Returns
+    -------
+    dict
+        ``{"session", "stopped", "rows", "cols", "images", "gamma", "model", "iterations"}``.
+    """
+    from ...io.atomic import check_output
+    from ...core.method import kernel_nystrom
+    from ...io.models import save_model
+
+    check_output(out, "model", inputs=(("session", session.path),), force=force)
+    s = session.samples()
+    require(s is not None, f"session {str(session.path)!r} must have at least one complete batch (columns and rows) to finish")
+    step = session.next_step()
+    model = kernel_nystrom(s, gamma=gamma, seed=session.seed)
+    history = session.history()
+    provenance = {"rig": f"session:{session.path}", "session": session.config, "stopped": step.reason or "unfinished",
+                  "gamma": gamma, "method": "kernel-nystrom", "truncation": model.truncation}
+    save_model(out, model, history=history, provenance=provenance, force=force)
+    return {"session": str(session.path), "stopped": step.reason or None, "rows": len(s.pixels), "cols": len(s.lights),
+            "images": len(s.pixels) + len(s.lights), "gamma": float(model.gamma), "model": str(out), "iterations": history}
