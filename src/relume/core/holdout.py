@@ -102,15 +102,16 @@ CELL_WEIGHT_POINTS = 1 << 16
 AUTO_GAMMA_BOUNDS = (0.01, 10.0)
 
 #: Points of the coarse grid over log γ: half a decade apart over the bounds, so γ = 1 is one of
-#: them. The held-out error is smooth in log γ, so a coarse grid brackets its minimum and parabolic
-#: steps refine it.
+#: them. The held-out error is smooth in log γ, so a coarse grid brackets its minimum and Brent's
+#: method (golden-section with parabolic steps) refines it.
 AUTO_GAMMA_GRID = 7
 
 #: Tolerance of the refinement in log γ: 0.05 is γ to 5 %, finer than the flat bottom of the
 #: error curve (the error changes by well under 1 % across it).
 AUTO_GAMMA_XTOL = 0.05
 
-#: Parabolic refinement steps after the grid (each one held-out scoring).
+#: Brent iterations after the grid (each one held-out scoring; parabolic steps reach AUTO_GAMMA_XTOL
+#: on a smooth curve in a few).
 AUTO_GAMMA_STEPS = 4
 
 
@@ -506,8 +507,9 @@ def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FO
 def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AUTO_GAMMA_GRID,
                        xtol: float = AUTO_GAMMA_XTOL, steps: int = AUTO_GAMMA_STEPS) -> float:
     """The held-out estimator's search over ``t = log γ``: :func:`relume.core.kernel.minimise_log_gamma`
-    with this estimator's grid, tolerance and steps (each evaluation is a held-out scoring)."""
-    return kernel.minimise_log_gamma(objective, lo, hi, grid_points=grid_points, xtol=xtol, steps=steps)
+    with this estimator's grid, tolerance and steps, by Brent's method (each evaluation is a held-out
+    scoring, so parabolic steps pay)."""
+    return kernel.minimise_log_gamma(objective, lo, hi, grid_points=grid_points, xtol=xtol, steps=steps, method="brent")
 
 
 def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, bounds: tuple[float, float] = AUTO_GAMMA_BOUNDS,

@@ -46,8 +46,8 @@ GAMMA_GRID_POINTS = 13
 #: golden-section search had (g(γ) is cheap: one SVD of the small f(A) per evaluation).
 GAMMA_XTOL = 1e-4
 
-#: Refinement steps allowed to the paper estimator's search: from the grid's spacing (1.15 in log γ)
-#: to GAMMA_XTOL takes 14 halvings where no parabola step helps, fewer otherwise.
+#: Iterations allowed to the paper estimator's golden-section search: from the grid's bracket
+#: (2.3 in log γ) to GAMMA_XTOL takes about 21 (each shrinks it by 0.618); 50 is a safe ceiling.
 GAMMA_STEPS = 50
 
 
@@ -333,9 +333,9 @@ def paper_objective(A_normalised: np.ndarray, gamma: float, histogram=None) -> t
 def estimate_gamma_paper(A: np.ndarray, *, scale: float | None = None, bounds: tuple[float, float] = GAMMA_BOUNDS) -> GammaEstimate:
     """Estimate γ as the paper does: minimise ``g(γ) = e_r · e_s`` (eq 12-14).
 
-    A coarse grid over ``log γ`` brackets the minimum and :func:`minimise_log_gamma` refines it to
-    :data:`GAMMA_XTOL` (the paper uses golden-section search; any bracketing search finds the same
-    minimum to the tolerance), inside the end cell where the grid's best point is an end.
+    A coarse grid over ``log γ`` brackets the minimum and :func:`minimise_log_gamma`'s golden-section
+    search (the paper's) refines it to :data:`GAMMA_XTOL`, inside the end cell where the grid's best
+    point is an end.
 
     Parameters
     ----------
@@ -372,72 +372,67 @@ def estimate_gamma_paper(A: np.ndarray, *, scale: float | None = None, bounds: t
 
     lo, hi = np.log(bounds[0]), np.log(bounds[1])
     t_best = minimise_log_gamma(objective, lo, hi, grid_points=GAMMA_GRID_POINTS, xtol=GAMMA_XTOL, steps=GAMMA_STEPS,
-                                refine_ends=True)
+                                method="golden", refine_ends=True)
     gamma = float(np.exp(t_best))
     log_g, e_r, e_s = paper_objective(An, gamma, histogram)
     return GammaEstimate(gamma, float(np.exp(min(log_g, 700.0))), e_r, e_s, len(cache), "paper")
 
 
-def _parabola_vertex(t: np.ndarray, v: np.ndarray) -> float:
-    """The vertex of the parabola through three points, or NaN where it opens downwards or is undefined."""
-    (t0, t1, t2), (f0, f1, f2) = t, v
-    num = (t1 - t0) ** 2 * (f1 - f2) - (t1 - t2) ** 2 * (f1 - f0)
-    den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
-    if not (np.isfinite(num) and np.isfinite(den)) or den >= 0:
-        return float("nan")
-    return float(t1 - 0.5 * num / den)
-
-
 def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int, xtol: float, steps: int,
-                       refine_ends: bool = False) -> float:
-    """Minimise a smooth function of ``t = log γ`` with few evaluations: relume's one γ search.
+                       method: str = "golden", refine_ends: bool = False) -> float:
+    """Minimise a function of ``t = log γ`` on ``[lo, hi]``: relume's one γ search.
 
-    A grid over ``[lo, hi]`` (``t = 0``, γ = 1, always on it) brackets the minimum; each step then
-    evaluates the vertex of the parabola through the best point and its two neighbours (or, where
-    the three points do not open upwards, or the vertex was scored already, the middle between the
-    best point and its better neighbour), until a step would move less than ``xtol`` or ``steps``
-    steps are done.
+    A grid over ``[lo, hi]`` (with ``t = 0``, γ = 1, always on it) brackets the minimum; scipy's
+    ``minimize_scalar`` refines it inside the bracket of the grid's best point and its neighbours:
+    golden-section search (``method="golden"``, as the paper does for eq 14) or Brent's method
+    (``"brent"``: golden-section steps accelerated by parabolic ones, for objectives that cost a
+    held-out scoring per evaluation). Where the best grid point is an end of the interval, the end
+    cell is searched by scipy's bounded method if ``refine_ends``, else the end is kept. Nothing
+    outside ``[lo, hi]`` is evaluated.
 
     Parameters
     ----------
     objective : callable float -> float
-        May return ``inf`` or NaN (a blow-up): such points never win.
+        May return ``inf`` or NaN (a blow-up): such points never win. Each ``t`` is evaluated once.
     lo, hi : float
-        The interval in ``log γ``; nothing outside it is evaluated.
+        The interval in ``log γ``.
     grid_points, xtol, steps : keyword-only
-        The grid, the tolerance in ``log γ`` and the most refinement steps.
+        The grid, the refinement's tolerance in ``log γ`` and its most iterations.
+    method : {"golden", "brent"}, keyword-only
     refine_ends : bool, keyword-only
-        Where the best point is an end of the interval, keep halving its end cell (towards its
-        neighbour) instead of stopping there.
 
     Returns
     -------
     float
         The evaluated ``t`` with the least objective.
+
+    References
+    ----------
+    Press, Teukolsky, Vetterling, Flannery, "Numerical Recipes", 2nd ed., 1992, sections 10.1-10.2
+    (the paper's reference for the golden-section search).
     """
-    points = {float(t): objective(float(t)) for t in np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))}
-    for _ in range(steps):
-        ts = np.array(sorted(points))
-        vs = np.array([points[t] for t in ts])
-        i = int(np.argmin(np.where(np.isfinite(vs), vs, np.inf)))
-        if i == 0 or i == ts.size - 1:
-            # The minimum sits at an end of the interval: nothing outside it is allowed.
-            if not refine_ends:
-                break
-            v = 0.5 * (ts[i] + ts[1 if i == 0 else -2])
-            if abs(v - ts[i]) < xtol:
-                break
-            points[float(v)] = objective(float(v))
-            continue
-        tri, vals = ts[i - 1 : i + 2], vs[i - 1 : i + 2]
-        v = _parabola_vertex(tri, vals)
-        if not np.isfinite(v) or min(abs(v - t) for t in ts) < xtol:
-            # No useful parabola step (it opens downwards, or lands on a point already scored):
-            # halve the interval between the best point and its better neighbour instead.
-            side = 0 if vals[0] <= vals[2] else 2
-            v = 0.5 * (tri[1] + tri[side])
-        v = float(np.clip(v, tri[0] + xtol / 2, tri[2] - xtol / 2))
-        if min(abs(v - t) for t in ts) < xtol:
-            break
-        points[v] = objective(v)
-    return min(points, key=lambda t: (points[t] if np.isfinite(points[t]) else np.inf, abs(t)))
+    from scipy import optimize
+
+    require(method in ("golden", "brent"), f"method must be 'golden' or 'brent', got {method!r}")
+    points: dict[float, float] = {}
+
+    def score(t) -> float:
+        t = float(np.clip(t, lo, hi))
+        if t not in points:
+            v = float(objective(t))
+            points[t] = v if np.isfinite(v) else np.inf
+        return points[t]
+
+    grid = np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))
+    values = np.array([score(t) for t in grid])
+    i = int(np.argmin(values))
+    if 0 < i < grid.size - 1 and values[i] < min(values[i - 1], values[i + 1]):
+        # A strict bracket: scipy's golden and Brent searches stay inside it (xtol is relative to |t|
+        # in scipy; scaled here so that it is xtol in log γ whatever t is).
+        rel = xtol / max(abs(grid[i]), 1.0)
+        optimize.minimize_scalar(score, bracket=(grid[i - 1], grid[i], grid[i + 1]), method=method,
+                                 options={"xtol": rel, "maxiter": steps})
+    elif refine_ends and i in (0, grid.size - 1):
+        a, b = (grid[0], grid[1]) if i == 0 else (grid[-2], grid[-1])
+        optimize.minimize_scalar(score, bounds=(a, b), method="bounded", options={"xatol": xtol, "maxiter": steps})
+    return min(points, key=lambda t: (points[t], abs(t)))
