@@ -781,6 +781,24 @@ _DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPE
 
 
 @contextlib.contextmanager
+def _temporary_of(target: Path, tmp: Path, what: str):
+    """Around a publication into ``tmp``: on any failure ``tmp`` is removed (a refused write is one
+    :class:`InputError` naming ``target``); however it ends, ``target``'s claim is given back."""
+    try:
+        yield
+    except OSError as exc:
+        _remove(tmp)
+        if exc.errno in _DISK_ERRORS:
+            raise InputError(f"{what} {str(target)!r} must be writable, the write failed ({exc.strerror})") from None
+        raise
+    except BaseException:
+        _remove(tmp)
+        raise
+    finally:
+        release(target)
+
+
+@contextlib.contextmanager
 def publish(path, kind: str, *, force: bool = False, suffix: str | None = None, what: str = "output"):
     """Write an output through a temporary path and replace ``path`` with it on success.
 
@@ -810,19 +828,9 @@ def publish(path, kind: str, *, force: bool = False, suffix: str | None = None, 
     else:
         check_output(p, kind, force=force, what=what)
     tmp = _tmp_name(p, p.suffix if suffix is None else suffix)
-    try:
+    with _temporary_of(p, tmp, what):
         yield tmp
         commit(tmp, p, kind)
-    except OSError as exc:
-        _remove(tmp)
-        if exc.errno in _DISK_ERRORS:
-            raise InputError(f"{what} {str(path)!r} must be writable, the write failed ({exc.strerror})") from None
-        raise
-    except BaseException:
-        _remove(tmp)
-        raise
-    finally:
-        release(p)
 
 
 def discard(path) -> None:
@@ -917,8 +925,8 @@ def publish_frames(pattern, *, force: bool = False, what: str = "output"):
     else:
         check_output(p, "frames", force=force, what=what)
     tmp = _tmp_name(p)
-    tmp.mkdir()
-    try:
+    with _temporary_of(p, tmp, what):
+        tmp.mkdir()
         yield tmp
         for f in tmp.iterdir():
             mark(f, "image")
@@ -929,16 +937,6 @@ def publish_frames(pattern, *, force: bool = False, what: str = "output"):
             os.rename(tmp, new)
             fsync_dir(_parent(p))
             _roll_frames_forward(p, new, None, _aside_name(p, "old"))
-    except OSError as exc:
-        _remove(tmp)
-        if exc.errno in _DISK_ERRORS:
-            raise InputError(f"{what} {str(pattern)!r} must be writable, the write failed ({exc.strerror})") from None
-        raise
-    except BaseException:
-        _remove(tmp)
-        raise
-    finally:
-        release(p)
 
 
 # ---- internal files (session data, caches): atomic, no marker ------------------------------------
