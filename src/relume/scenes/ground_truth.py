@@ -20,7 +20,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import InputError, require
+from ..cluster import parse_dask_spec
+from ..errors import require
 from ..io.atomic import releasing_claims
 from ..io.checks import ZARR_WRITE_CONFIG
 from .renderer import SceneRenderer
@@ -121,28 +122,6 @@ def render_columns(job: RenderJob, lights) -> np.ndarray:
     return np.stack([r.column(int(j)) for j in lights])
 
 
-def parse_dask(spec: str):
-    """``local``, ``local:N`` or ``tcp://HOST:PORT`` -> a dask.distributed Client (and its cluster)."""
-    from .._optional import attempt_import
-
-    attempt_import("distributed")
-    from distributed import Client, LocalCluster
-
-    if spec == "local" or spec.startswith("local:"):
-        n = spec.partition(":")[2] or "2"
-        require(n.isdigit() and int(n) >= 1, f"--dask local:N must have an integer N >= 1, got {spec!r}")
-        from ..cluster import LOCAL_HOST  # the loopback only: nothing on the network reaches a local run
-
-        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, host=LOCAL_HOST,
-                               dashboard_address=f"{LOCAL_HOST}:0")
-        return Client(cluster), cluster
-    require(spec.startswith("tcp://") and ":" in spec[6:], f"--dask must be local, local:N or tcp://HOST:PORT, got {spec!r}")
-    try:
-        return Client(spec, timeout="10s"), None
-    except (OSError, TimeoutError) as exc:
-        raise InputError(f"--dask scheduler {spec!r} must be reachable, could not connect ({exc})") from None
-
-
 @releasing_claims
 def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: int = 1, dask: str | None = None,
                         progress: Callable[[int, int], None] | None = None, force: bool = False) -> RenderReport:
@@ -172,6 +151,8 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
 
     out = Path(out)
     require(batch_rows >= 1, f"batch must be >= 1, got {batch_rows}")
+    if dask:
+        parse_dask_spec(dask)  # a bad --dask is refused before anything is rendered
     renderer = job.renderer()  # validates the parameters before anything is touched
     image_shape, light_shape = renderer.image_shape, renderer.light_shape
     n = renderer.n_lights
@@ -224,17 +205,14 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
 def _render_batches(job: RenderJob, renderer: SceneRenderer, batches, write, lights_of, dask: str | None) -> None:
     """Render every batch (rows of the light grid) and ``write`` it, locally or on dask.distributed."""
     if dask:
-        client, cluster = parse_dask(dask)
-        try:
+        from ..cluster import dask_client
+
+        with dask_client(dask) as client:
             from distributed import as_completed
 
             futures = {client.submit(render_columns, job, lights_of(rows), pure=False): rows for rows in batches}
             for fut in as_completed(futures):
                 write(futures[fut], fut.result())
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
     else:
         for rows in batches:
             write(rows, np.stack([renderer.column(j) for j in lights_of(rows)]))
@@ -291,4 +269,4 @@ def progress_bar(label: str):
     return update, close
 
 
-__all__ = ["RenderJob", "RenderReport", "render_ground_truth", "render_columns", "parse_dask", "progress_bar"]
+__all__ = ["RenderJob", "RenderReport", "render_ground_truth", "render_columns", "progress_bar"]
