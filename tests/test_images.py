@@ -20,6 +20,12 @@ def test_tone_map_exposure_in_stops():
     img = np.full((2, 2, 3), 0.25, np.float32)
     assert images.tone_map(img, exposure=2.0).max() == 255  # 0.25 * 4 = 1
     assert images.tone_map(img, exposure=0.0)[0, 0, 0] == round(float(images.srgb_encode(np.float32(0.25))) * 255)
+
+
+@pytest.mark.parametrize("stops", [1e308, -1e308, 65.0, float("nan"), float("inf")])
+def test_tone_map_refuses_an_exposure_beyond_its_range_through_the_api(stops):
+    with pytest.raises(InputError, match=r"exposure must be a number of stops in \[-64, 64\]"):
+        images.tone_map(np.full((2, 2, 3), 0.25, np.float32), exposure=stops)
     assert images.tone_map(np.full((1, 1, 1), 7.0, np.float32)).max() == 255  # clipped
 
 

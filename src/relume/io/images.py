@@ -68,6 +68,23 @@ def srgb_decode(encoded: np.ndarray) -> np.ndarray:
     return np.where(v <= 0.04045, v / 12.92, np.power((v + 0.055) / 1.055, 2.4)).astype(np.float32)
 
 
+#: Stops of ``--exposure`` accepted either way. A gain of 2^64 (1.8e19) is far beyond the dynamic range
+#: of any capture, and keeps ``value · 2^exposure`` finite in float32 (2^128) for every value below
+#: 2^64; ``2^1e308`` is an OverflowError, not an image.
+MAX_EXPOSURE_STOPS = 64.0
+
+
+def check_exposure(stops, name: str = "--exposure") -> float:
+    """``stops`` as a float, or :class:`InputError` unless it is a finite number in ``[-64, 64]``."""
+    try:
+        e = float(stops)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number of stops in [-{MAX_EXPOSURE_STOPS:g}, {MAX_EXPOSURE_STOPS:g}], got {stops!r}") from None
+    require(np.isfinite(e) and abs(e) <= MAX_EXPOSURE_STOPS,
+            f"{name} must be a number of stops in [-{MAX_EXPOSURE_STOPS:g}, {MAX_EXPOSURE_STOPS:g}] (a gain of 2^stops), got {stops!r}")
+    return e
+
+
 def tone_map(image: np.ndarray, *, exposure: float = 0.0) -> np.ndarray:
     """Linear radiance to 8-bit sRGB: scale by ``2^exposure`` stops, clip to [0, 1], encode.
 
@@ -81,7 +98,7 @@ def tone_map(image: np.ndarray, *, exposure: float = 0.0) -> np.ndarray:
     -------
     ndarray of shape (H, W, C), uint8
     """
-    require(np.isfinite(exposure), f"exposure must be a finite number of stops, got {exposure}")
+    exposure = check_exposure(exposure, "exposure")
     scaled = np.asarray(image, dtype=np.float32) * np.float32(2.0 ** exposure)
     return np.round(srgb_encode(scaled) * 255.0).astype(np.uint8)
 

@@ -24,8 +24,9 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import InputError, require
+from ..errors import require
 from ..core.nystrom import run_blocks
+from ..io.images import MAX_EXPOSURE_STOPS, check_exposure  # noqa: F401 (re-exported: relume.lighting)
 from .lights import PointLight, as_light_batch, lights_to_vector, pattern_vector, point_lights_vector
 
 
@@ -36,26 +37,10 @@ MAX_UNTILED_LIGHTS = 8192
 
 TILED_BLOCK_ROWS = 1024
 
-#: Stops of ``--exposure`` accepted either way. A gain of 2^64 (1.8e19) is far beyond the dynamic range
-#: of any capture, and keeps ``value · 2^exposure`` finite in float32 (2^128) for every value below
-#: 2^64; ``2^1e308`` is an OverflowError, not an image.
-MAX_EXPOSURE_STOPS = 64.0
-
 #: Bytes of one block of reconstructed rows (``rows x k`` float32 entries of K) made at once.
 #: 4 MiB: 256 rows x 4096 lights, the engine's own block (nystrom.BLOCK_ROWS), which stays in
 #: cache between the product, the inverse kernel map and the light sum.
 BLOCK_BYTES = 4 << 20
-
-
-def check_exposure(stops, name: str = "--exposure") -> float:
-    """``stops`` as a float, or :class:`InputError` unless it is a finite number in ``[-64, 64]``."""
-    try:
-        e = float(stops)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number of stops in [-{MAX_EXPOSURE_STOPS:g}, {MAX_EXPOSURE_STOPS:g}], got {stops!r}") from None
-    require(np.isfinite(e) and abs(e) <= MAX_EXPOSURE_STOPS,
-            f"{name} must be a number of stops in [-{MAX_EXPOSURE_STOPS:g}, {MAX_EXPOSURE_STOPS:g}] (a gain of 2^stops), got {stops!r}")
-    return e
 
 
 def clipped_line(model) -> str:

@@ -39,7 +39,7 @@ def register(app: typer.Typer) -> None:
         """Relight a model: point lights, list lights, a pattern, or an animation."""
         from ...io.atomic import claims
         from ...lighting.jobs import relight_to_image, relight_to_sequence
-        from ...lighting.products import check_exposure
+        from ...io.images import check_exposure
 
         try:
             with claims():
@@ -81,7 +81,7 @@ def register(app: typer.Typer) -> None:
         try:
             with claims():
                 if exposure is not None:
-                    from ...lighting.products import check_exposure
+                    from ...io.images import check_exposure
 
                     check_exposure(exposure)
                 lighting = _lighting(light, light_index, pattern)
