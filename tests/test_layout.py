@@ -32,8 +32,9 @@ MAY_IMPORT = {
     "scenes": {"core", "io"},
     "capture": {"core", "io", "scenes"},
     "lighting": {"core", "io"},
-    "evaluation": {"core", "io", "scenes", "capture"},
-    "cli": {"core", "io", "scenes", "capture", "lighting", "evaluation"},
+    "viewer": {"core", "io", "lighting"},
+    "evaluation": {"core", "io", "scenes", "capture", "viewer"},
+    "cli": {"core", "io", "scenes", "capture", "lighting", "viewer", "evaluation"},
 }
 
 #: Libraries the numerical core must not import: files, images, renderers, clusters, the CLI.

@@ -31,6 +31,7 @@ video       MP4 metadata ``comment=relume_output=video`` (moov)
 report      a file ``.relume-output`` holding ``report``           a folder holding only report.html,
                                                                    results.json and fig*.png
 session     a file ``.relume-output`` holding ``session``          ``session.json`` of format relume-capture-session
+viewer      a file ``.relume-output`` holding ``viewer``
 ==========  =====================================================  ===========================================
 
 A numbered sequence's old frames (``frames``) are relume's when every one of them is an ``image``.
@@ -88,6 +89,7 @@ KINDS = {
     "frames": "frames written by relume",
     "report": "a relume report folder",
     "session": "a relume capture session",
+    "viewer": "a relume web viewer folder",
 }
 #: Kinds that may also be replaced by another kind: a partial render store may have been marked a
 #: dataset just before it was renamed to its output.
@@ -710,7 +712,7 @@ def check_output(path, kind: str, *, inputs=(), force: bool = False, what: str =
 
 
 #: Kinds that are always folders.
-_FOLDER_KINDS = ("model", "partial", "report", "session")
+_FOLDER_KINDS = ("model", "partial", "report", "session", "viewer")
 
 
 def _check_replaceable(p: Path, kind: str, force: bool, what: str) -> None:
