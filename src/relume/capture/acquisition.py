@@ -41,7 +41,9 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         Pixels and lights per batch, ε, seed; when None, the rig's own settings (a capture
         session's) or the paper's defaults (10, 0.05) and seed 0.
     truth : str, keyword-only, optional
-        A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it).
+        A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it), or a partial
+        truth (test lights and pixels only, :func:`relume.io.datasets.load_partial_truth`): eq 15
+        over its entries with a bootstrap interval (``relative_error_interval``).
     symmetric : bool or None, keyword-only
         Override the rig's own symmetric flag.
     checkpoint : str, keyword-only, optional
@@ -80,15 +82,18 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     eps = float(opened.settings.get("eps", DEFAULT_EPS)) if eps is None else float(eps)
     seed = check_seed(opened.settings.get("seed", 0) if seed is None else seed, "--seed")
     sym = opened.symmetric if symmetric is None else bool(symmetric)
-    truth_matrix = None
+    truth_matrix = partial = None
     if truth is not None:
-        from ..io.datasets import load_dataset
+        from ..io.datasets import is_partial_truth, load_dataset, load_partial_truth
 
-        ds = load_dataset(truth)
+        ds = load_partial_truth(truth) if is_partial_truth(truth) else load_dataset(truth)
         require(ds.image_shape == tuple(rig.image_shape) and ds.light_shape == tuple(rig.light_shape),
                 f"truth {truth!r} must match the rig's image {tuple(rig.image_shape)} and lights {tuple(rig.light_shape)}, "
                 f"got image {ds.image_shape} and lights {ds.light_shape}")
-        truth_matrix = ds.matrix
+        if is_partial_truth(truth):  # test lights (and pixels) only: eq 15 over them, with an interval
+            partial = ds
+        else:
+            truth_matrix = ds.matrix
     elif opened.truth is not None:
         truth_matrix = opened.truth
     settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
@@ -122,10 +127,18 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
     save_model(out, model, history=history, provenance=provenance, force=force)
     error = None
-    if truth_matrix is not None:
+    partial_error = None
+    if partial is not None:
+        from ..core.metrics import model_partial_error
+
+        partial_error = model_partial_error(model, partial)
+        error = partial_error["relative_error"]
+    elif truth_matrix is not None:
         error = model_relative_error(model, truth_matrix())  # makes every block once
     else:
         model.count_clipped()  # one pass over the reconstruction, as the held-out fit's blow-up score makes
     return {"rig": rig_spec, "iterations": history, "stopped": result.stopped, "rows": result.rows,
             "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
-            "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries}
+            "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries,
+            **({"relative_error_interval": partial_error["relative_error_interval"], "partial_truth": partial_error}
+               if partial_error is not None else {})}

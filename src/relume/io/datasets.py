@@ -321,3 +321,191 @@ def _zarr_chunks(shape: tuple[int, ...]) -> tuple[int, ...]:
     per_row = int(np.prod(shape[1:])) * 4
     rows = max(1, min(shape[0], (16 << 20) // max(1, per_row)))
     return (rows,) + tuple(shape[1:])
+
+
+# ---- partial truth: test lights (columns) and test pixels (rows) only -----------------------
+
+#: The ``format`` tag of a partial truth (``.npz`` member or Zarr attribute), beside the dataset marker.
+PARTIAL_FORMAT = "relume-partial-truth"
+PARTIAL_VERSION = 1
+
+
+@dataclass(frozen=True)
+class PartialTruth:
+    """Some columns and some rows of a transport matrix: a validation set without the whole truth.
+
+    Attributes
+    ----------
+    columns : ndarray of shape (H, W, C, K), float32
+        ``columns[..., k]`` is the image under test light ``lights[k]`` alone at unit power.
+    lights : ndarray of shape (K,), int64
+        The test lights' flat indices ``ly·Lx + lx``, distinct, increasing.
+    rows : ndarray of shape (P, C) + light_shape, float32
+        ``rows[q]`` is test pixel ``pixels[q]``'s response to every light (rendered by reciprocity).
+    pixels : ndarray of shape (P,), int64
+        The test pixels' flat indices ``y·W + x``, distinct, increasing (P may be 0).
+    light_shape : tuple
+        ``(Ly, Lx)`` or ``(L,)`` of the whole matrix.
+    light_positions : ndarray of shape light_shape + (3,), or None
+    description : str
+    path : str
+    """
+
+    columns: np.ndarray
+    lights: np.ndarray
+    rows: np.ndarray
+    pixels: np.ndarray
+    light_shape: tuple
+    light_positions: np.ndarray | None = None
+    description: str = ""
+    path: str = ""
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        return tuple(int(s) for s in self.columns.shape[:3])
+
+    @property
+    def n_lights(self) -> int:
+        return int(np.prod(self.light_shape))
+
+    @property
+    def n_rows(self) -> int:
+        H, W, C = self.image_shape
+        return H * W * C
+
+    def column_matrix(self) -> np.ndarray:
+        """The test columns as ``(m, K)`` float32 (flat rows ``(y·W + x)·C + ch``)."""
+        return np.ascontiguousarray(self.columns.reshape(self.n_rows, -1))
+
+    def row_matrix(self) -> np.ndarray:
+        """The test rows as ``(P·C, n)`` float32 (pixel-major, as :func:`relume.core.samples.sampled_rows`)."""
+        return np.ascontiguousarray(self.rows.reshape(-1, self.n_lights))
+
+
+def check_partial_truth(pt: PartialTruth, where: str = "partial truth") -> PartialTruth:
+    """Validate shapes, indices and values of a :class:`PartialTruth`; return it with int64 indices.
+
+    Raises
+    ------
+    InputError
+        Naming ``where``, the member and the rule it breaks.
+    """
+    from .checks import check_indices
+
+    light_shape = tuple(int(s) for s in pt.light_shape)
+    require(len(light_shape) in (1, 2) and all(s >= 1 for s in light_shape),
+            f"{where}: light_shape must be (Ly, Lx) or (L,) with sizes >= 1, got {light_shape}")
+    n = int(np.prod(light_shape))
+    cols = np.asarray(pt.columns)
+    require(cols.ndim == 4 and all(s >= 1 for s in cols.shape[:3]),
+            f"{where}: test_columns must have shape (H, W, C, K), got {tuple(cols.shape)}")
+    H, W, C, K = cols.shape
+    lights = check_indices(pt.lights, n, f"{where}: test_lights")
+    require(lights.size == K and K >= 1, f"{where}: test_lights must have one index per test column (K={K} >= 1), got {lights.size}")
+    require(bool(np.all(np.diff(lights) > 0)), f"{where}: test_lights must be increasing, got {lights[:8].tolist()}...")
+    pixels = check_indices(pt.pixels, H * W, f"{where}: test_pixels")
+    rows = np.asarray(pt.rows)
+    want = (pixels.size, C) + light_shape
+    require(tuple(rows.shape) == want, f"{where}: test_rows must have shape (P, C) + light_shape = {want}, got {tuple(rows.shape)}")
+    require(bool(np.all(np.diff(pixels) > 0)), f"{where}: test_pixels must be increasing, got {pixels[:8].tolist()}...")
+    for name, a in (("test_columns", cols), ("test_rows", rows)):
+        require(np.issubdtype(a.dtype, np.floating), f"{where}: {name} must be floating point, got dtype {a.dtype}")
+        if a.size:
+            check_values(a, f"{where}: {name}", non_negative=True)
+    pos = _check_light_positions(pt.light_positions, light_shape, where)
+    return PartialTruth(cols.astype(np.float32, copy=False), lights, rows.astype(np.float32, copy=False), pixels, light_shape,
+                        pos, pt.description, pt.path)
+
+
+def is_partial_truth(path) -> bool:
+    """Whether ``path`` holds a partial truth (its ``format`` tag), not a whole dataset; reads no data."""
+    p = Path(path)
+    try:
+        if _is_zarr_path(p):
+            import zarr
+
+            return zarr.open_group(str(p), mode="r").attrs.get("format") == PARTIAL_FORMAT
+        with np.load(p, allow_pickle=False) as z:
+            return "format" in z.files and str(z["format"]) == PARTIAL_FORMAT
+    except Exception:  # absent, foreign or damaged: load_dataset reports it
+        return False
+
+
+def save_partial_truth(path: str | os.PathLike, pt: PartialTruth, *, force: bool = False) -> None:
+    """Write a partial truth as ``.npz`` or a Zarr store (by suffix) through :func:`relume.io.atomic.publish`.
+
+    Layout (docs/datasets.md): ``test_columns (H, W, C, K)``, ``test_lights (K,)``,
+    ``test_rows (P, C) + light_shape``, ``test_pixels (P,)``, ``light_shape``, optional
+    ``light_positions``, ``description``, ``format = "relume-partial-truth"``, ``version``, and the
+    dataset marker (:mod:`relume.io.atomic`), so a partial truth replaces or is replaced by a dataset.
+    """
+    from .atomic import marker_array, publish
+
+    pt = check_partial_truth(pt, f"partial truth {str(path)!r}")
+    p = Path(path)
+    arrays = {"test_columns": pt.columns, "test_lights": pt.lights, "test_rows": pt.rows, "test_pixels": pt.pixels,
+              "light_shape": np.asarray(pt.light_shape, dtype=np.int64)}
+    if pt.light_positions is not None:
+        arrays["light_positions"] = np.asarray(pt.light_positions, dtype=np.float64)
+    with publish(p, "dataset", force=force) as tmp:
+        if p.suffix == ".zarr":
+            import zarr
+
+            group = zarr.open_group(str(tmp), mode="w")
+            for name, a in arrays.items():
+                group.create_array(name, data=a, config=ZARR_WRITE_CONFIG)
+            group.attrs.update({"description": pt.description, "format": PARTIAL_FORMAT, "version": PARTIAL_VERSION,
+                                "relume_output": "dataset"})
+            return
+        arrays.update(description=np.asarray(pt.description), format=np.asarray(PARTIAL_FORMAT),
+                      version=np.asarray(PARTIAL_VERSION), relume_output=marker_array("dataset"))
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+
+
+_PARTIAL_MEMBERS = ("test_columns", "test_lights", "test_rows", "test_pixels", "light_shape")
+
+
+def load_partial_truth(path: str | os.PathLike) -> PartialTruth:
+    """Load and validate a partial truth written by :func:`save_partial_truth` (every load check of
+    :mod:`relume.io.checks`: headers and sizes before data, every chunk stored, values finite and
+    non-negative, indices distinct and in range).
+
+    Raises
+    ------
+    InputError
+        If the file is missing, not a partial truth, damaged, or holds invalid values.
+    """
+    p = Path(path)
+    recover_before_read(p)
+    where = f"partial truth {str(path)!r}"
+    require(p.exists(), f"{where} must exist, no such file or folder")
+    if _is_zarr_path(p):
+        group = open_zarr_group(p, where)
+        require(group.attrs.get("format") == PARTIAL_FORMAT,
+                f"{where} must be a partial truth (attribute format = {PARTIAL_FORMAT!r}), got {group.attrs.get('format')!r}")
+        arrays = {}
+        for name in _PARTIAL_MEMBERS + (("light_positions",) if "light_positions" in group else ()):
+            a = zarr_array(group, name, where)
+            check_chunks_complete(a, where)
+            arrays[name] = read_zarr(a, where)
+        desc = _description(group.attrs.get("description", ""), where)
+    else:
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                fmt = str(read_npz_member(z, "format", where)) if "format" in z.files else None
+                require(fmt == PARTIAL_FORMAT, f"{where} must be a partial truth (member format = {PARTIAL_FORMAT!r}), got {fmt!r}")
+                missing = [k for k in _PARTIAL_MEMBERS if k not in z.files]
+                require(not missing, f"{where} must hold {', '.join(_PARTIAL_MEMBERS)}, missing {', '.join(missing)}")
+                arrays = {k: read_npz_member(z, k, where) for k in z.files
+                          if k in _PARTIAL_MEMBERS + ("light_positions",)}
+                desc = _description(read_npz_member(z, "description", where), where) if "description" in z.files else ""
+        except InputError:
+            raise
+        except Exception as exc:
+            raise InputError(f"{where} must be a .npz file or a Zarr store, could not read it ({exc})") from exc
+    shape = np.asarray(arrays["light_shape"])
+    require(shape.ndim == 1 and shape.dtype.kind in "iu", f"{where}: light_shape must be a 1-D integer array, got {shape.dtype} {shape.shape}")
+    pt = PartialTruth(arrays["test_columns"], arrays["test_lights"], arrays["test_rows"], arrays["test_pixels"],
+                      tuple(int(s) for s in shape), arrays.get("light_positions"), desc, str(p))
+    return check_partial_truth(pt, where)

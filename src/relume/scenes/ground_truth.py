@@ -114,12 +114,17 @@ _WORKER_RENDERERS: dict[str, SceneRenderer] = {}
 
 def render_columns(job: RenderJob, lights) -> np.ndarray:
     """Columns ``lights`` of ``job``, ``(k, H, W, C)``; the renderer is kept per process."""
+    r = _worker_renderer(job)
+    return np.stack([r.column(int(j)) for j in lights])
+
+
+def _worker_renderer(job: RenderJob) -> SceneRenderer:
+    """This process's renderer of ``job`` (loaded once, the last job's dropped)."""
     key = json.dumps(job.key(), sort_keys=True)
     if key not in _WORKER_RENDERERS:
         _WORKER_RENDERERS.clear()
         _WORKER_RENDERERS[key] = job.renderer()
-    r = _WORKER_RENDERERS[key]
-    return np.stack([r.column(int(j)) for j in lights])
+    return _WORKER_RENDERERS[key]
 
 
 @releasing_claims
@@ -269,4 +274,126 @@ def progress_bar(label: str):
     return update, close
 
 
-__all__ = ["RenderJob", "RenderReport", "render_ground_truth", "render_columns", "progress_bar"]
+# --------------------------------------------------------------------- partial truth
+
+#: Added to the render seed to seed the draw of test lights and pixels, so that the test set is
+#: not the sampler's stream (any fixed offset would do).
+TEST_DRAW_OFFSET = 1_000_003
+
+
+def draw_test_set(n_lights: int, n_pixels: int, test_lights: int, test_pixels: int = 0, *, seed: int = 0):
+    """K random lights and P random pixels (uniform, without replacement), each sorted.
+
+    Returns
+    -------
+    lights : ndarray of shape (K,), int64
+    pixels : ndarray of shape (P,), int64
+    """
+    require(isinstance(test_lights, (int, np.integer)) and 1 <= test_lights <= n_lights,
+            f"--test-lights must be an integer in [1, {n_lights}] (the lights), got {test_lights!r}")
+    require(isinstance(test_pixels, (int, np.integer)) and 0 <= test_pixels <= n_pixels,
+            f"--test-pixels must be an integer in [0, {n_pixels}] (the pixels), got {test_pixels!r}")
+    rng = np.random.default_rng(int(seed) + TEST_DRAW_OFFSET)
+    lights = np.sort(rng.choice(n_lights, size=int(test_lights), replace=False)).astype(np.int64)
+    pixels = np.sort(rng.choice(n_pixels, size=int(test_pixels), replace=False)).astype(np.int64)
+    return lights, pixels
+
+
+def render_rows(job: RenderJob, pixels) -> np.ndarray:
+    """Rows ``pixels`` of ``job`` by reciprocity, ``(k, C) + light_shape``; the renderer is kept per process."""
+    r = _worker_renderer(job)
+    return np.stack([r.row(int(p)) for p in pixels])
+
+
+@releasing_claims
+def render_partial_truth(out: str | os.PathLike, job: RenderJob, *, test_lights: int, test_pixels: int = 0,
+                         batch: int = 16, dask: str | None = None, progress: Callable[[int, int], None] | None = None,
+                         force: bool = False) -> RenderReport:
+    """Render K random columns (and P random rows) of ``job`` as a partial truth at ``out``.
+
+    The test lights and pixels are drawn uniformly without replacement (:func:`draw_test_set`,
+    seeded by ``job.seed``) and stored beside their columns and rows
+    (:func:`relume.io.datasets.save_partial_truth`, docs/datasets.md). ``out`` is checked before
+    anything is rendered and written only when complete; rows use the renderer's reciprocal setup.
+
+    Parameters
+    ----------
+    out : path
+        ``.npz`` or ``.zarr``.
+    job : RenderJob
+    test_lights, test_pixels : int, keyword-only
+        K >= 1 columns and P >= 0 rows.
+    batch : int, keyword-only
+        Columns (or rows) per task on Dask, and per progress step.
+    dask : str, optional, keyword-only
+        ``local``, ``local:N`` or ``tcp://HOST:PORT``.
+    progress : callable (done, total), optional
+    force : bool, keyword-only
+
+    Returns
+    -------
+    RenderReport
+        ``columns`` is K + P (renders), ``rendered`` the same.
+    """
+    from ..io.atomic import check_output, release
+    from ..io.datasets import PartialTruth, save_partial_truth
+
+    require(isinstance(batch, (int, np.integer)) and batch >= 1, f"batch must be >= 1, got {batch}")
+    if dask:
+        parse_dask_spec(dask)
+    renderer = job.renderer()
+    H, W, C = renderer.image_shape
+    require(not renderer.spec.symmetric or test_pixels == 0,
+            f"--test-pixels must be 0 for the symmetric scene {job.scene!r} (its rows are its columns), got {test_pixels}")
+    lights, pixels = draw_test_set(renderer.n_lights, H * W, test_lights, test_pixels, seed=job.seed)
+    check_output(out, "dataset", force=force)
+    total = lights.size + pixels.size
+    done = 0
+
+    def step(k: int) -> None:
+        nonlocal done
+        done += k
+        if progress is not None:
+            progress(done, total)
+
+    if progress is not None:
+        progress(0, total)
+    col_batches = [lights[i : i + batch] for i in range(0, lights.size, batch)]
+    row_batches = [pixels[i : i + batch] for i in range(0, pixels.size, batch)]
+    cols: dict[int, np.ndarray] = {}
+    rows: dict[int, np.ndarray] = {}
+    if dask:
+        from ..cluster import dask_client
+
+        with dask_client(dask) as client:
+            from distributed import as_completed
+
+            futures = {client.submit(render_columns, job, b.tolist(), pure=False): ("c", k) for k, b in enumerate(col_batches)}
+            futures.update({client.submit(render_rows, job, b.tolist(), pure=False): ("r", k) for k, b in enumerate(row_batches)})
+            for fut in as_completed(futures):
+                kind, k = futures[fut]
+                (cols if kind == "c" else rows)[k] = fut.result()
+                step(len(col_batches[k] if kind == "c" else row_batches[k]))
+    else:
+        for k, b in enumerate(col_batches):
+            cols[k] = np.stack([renderer.column(int(j)) for j in b])
+            step(len(b))
+        for k, b in enumerate(row_batches):
+            rows[k] = np.stack([renderer.row(int(p)) for p in b])
+            step(len(b))
+    columns = np.moveaxis(np.concatenate([cols[k] for k in range(len(col_batches))]), 0, -1)  # (H, W, C, K)
+    row_arr = (np.concatenate([rows[k] for k in range(len(row_batches))]) if row_batches
+               else np.zeros((0, C) + tuple(renderer.light_shape), np.float32))
+    desc = renderer.description()
+    desc["render"] = job.key()
+    desc["partial"] = {"test_lights": int(lights.size), "test_pixels": int(pixels.size),
+                       "draw": "uniform without replacement", "draw_seed": int(job.seed) + TEST_DRAW_OFFSET}
+    positions = _light_positions(renderer)
+    save_partial_truth(out, PartialTruth(columns, lights, row_arr, pixels, tuple(renderer.light_shape), positions,
+                                         json.dumps(desc)), force=force)
+    release(out)
+    return RenderReport(str(out), total, total, False)
+
+
+__all__ = ["RenderJob", "RenderReport", "render_ground_truth", "render_columns", "render_rows", "render_partial_truth",
+           "draw_test_set", "progress_bar"]

@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
         seed: Optional[int] = typer.Option(None, "--seed", help="Seeds the light sequence, k-means and held-out folds [default: 0, or a session's]."),
         gamma: str = typer.Option("auto", "--gamma", help="The final model's kernel: auto, paper or a number."),
         stop_gamma: str = typer.Option("paper", "--stop-gamma", help="The stopping rule's kernel: paper (eq 12-14), auto or a number."),
-        truth: Optional[str] = typer.Option(None, "--truth", help="Ground-truth dataset for the eq 15 error."),
+        truth: Optional[str] = typer.Option(None, "--truth", help="Ground-truth dataset for the eq 15 error, or a partial truth (scene render --test-lights): eq 15 with an interval."),
         symmetric: Optional[bool] = typer.Option(None, "--symmetric/--no-symmetric", help="Sample columns only (default: the rig says)."),
         checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Save the loop after every iteration here (.npz); resume from it if it exists."),
         selection: str = typer.Option("paper", "--selection", help="Next lights and pixels: paper (uniform lights, k-means pixels) or volume (pivoted QR on f(R), f(C))."),
@@ -55,4 +55,6 @@ def register(app: typer.Typer) -> None:
         err = record["relative_error"]
         typer.echo(f"{record['rig']}: stopped ({record['stopped']}) after {len(record['iterations'])} iterations, "
                    f"r={record['rows']} c={record['cols']} images={record['images']} gamma={record['gamma']:.4g}"
-                   + (f" relative error {err:.4f}" if err is not None else "") + f"; model {record['model']}")
+                   + (f" relative error {err:.4f}" if err is not None else "")
+                   + (" (95 % interval {:.4f}-{:.4f} over test lights)".format(*record["relative_error_interval"])
+                      if "relative_error_interval" in record else "") + f"; model {record['model']}")

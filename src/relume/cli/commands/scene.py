@@ -60,9 +60,14 @@ def register(app: typer.Typer) -> None:
         independent_noise: bool = typer.Option(False, "--independent-noise", help="A different seed per column (camera-like noise)."),
         batch: int = typer.Option(1, "--batch", help="Rows of the light grid per batch (written, and resumable, batch by batch)."),
         dask: Optional[str] = typer.Option(None, "--dask", help="local, local:N or tcp://HOST:PORT: render batches on dask.distributed."),
+        test_lights: Optional[int] = typer.Option(None, "--test-lights", help="Render only K random columns (a partial truth, docs/datasets.md)."),
+        test_pixels: int = typer.Option(0, "--test-pixels", help="With --test-lights: also P random rows by reciprocity."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
-        """Render every column into a dataset (ground truth); an interrupted render resumes."""
+        """Render every column into a dataset (ground truth); an interrupted render resumes.
+
+        With --test-lights K [--test-pixels P]: only K random columns and P random rows, their
+        indices beside them (a partial truth for acquire --truth, compare and evaluation)."""
         from pathlib import Path
 
         from ...io.atomic import check_output, claims
@@ -74,6 +79,18 @@ def register(app: typer.Typer) -> None:
         try:
             with claims():
                 check_output(out, "dataset", force=force)  # before any rendering
+                if test_lights is not None or test_pixels:
+                    from ...scenes.ground_truth import render_partial_truth
+
+                    if test_lights is None:
+                        raise InputError(f"--test-pixels needs --test-lights K (K >= 1), got --test-pixels {test_pixels} alone")
+                    job = RenderJob(name, parse_size(size, "size"), parse_size(lights, "lights"), spp, seed, independent_noise)
+                    update, stop = progress_bar(f"{name} (test set)")
+                    report = render_partial_truth(out, job, test_lights=test_lights, test_pixels=test_pixels, dask=dask,
+                                                  progress=update, force=force)
+                    stop()
+                    typer.echo(f"wrote {out}: partial truth, {test_lights} test lights and {test_pixels} test pixels", err=True)
+                    return
                 check_output(Path(out).with_name(Path(out).name + ".partial.zarr"), "partial", force=force,
                              what="the partial store of output")
                 job = RenderJob(name, parse_size(size, "size"), parse_size(lights, "lights"), spp, seed, independent_noise)
