@@ -8,6 +8,8 @@ STAMP := $(VENV)/.installed
 # Mitsuba's fast llvm_ad_rgb variant needs LLVM 19 (relume points DRJIT_LIBLLVM_PATH at it
 # when present, and falls back to scalar_rgb without it).
 LIBLLVM := /usr/lib/x86_64-linux-gnu/libLLVM-19.so
+# The viewer's browser tests drive headless Chromium (Debian's package) through playwright.
+CHROMIUM := /usr/bin/chromium
 # Tests and the demo use both cores; keep BLAS from oversubscribing them.
 export OMP_NUM_THREADS ?= 2
 
@@ -20,6 +22,11 @@ $(STAMP): pyproject.toml
 	  echo "installing libllvm19 (for Mitsuba's llvm variant)" >&2; \
 	  apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null \
 	  || echo "libllvm19 not installed: Mitsuba will use scalar_rgb" >&2; \
+	fi
+	@if [ ! -e $(CHROMIUM) ] && command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	  echo "installing chromium (for the viewer's browser tests)" >&2; \
+	  apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null \
+	  || echo "chromium not installed: the viewer's browser tests will be skipped" >&2; \
 	fi
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip

@@ -85,22 +85,63 @@ def check_exposure(stops, name: str = "--exposure") -> float:
     return e
 
 
-def tone_map(image: np.ndarray, *, exposure: float = 0.0) -> np.ndarray:
-    """Linear radiance to 8-bit sRGB: scale by ``2^exposure`` stops, clip to [0, 1], encode.
+#: The tone-mapping operators of PNG and MP4 output (``--tonemap``), shared with the browser
+#: viewer's display shader (``relume/viewer/static/shaders.js``), which must match them:
+#: ``linear`` clips and stores linear values, ``srgb`` clips and sRGB-encodes (the default), ``aces``
+#: applies the ACES filmic curve (Narkowicz's fit, below) and sRGB-encodes.
+TONEMAPS = ("linear", "srgb", "aces")
+
+#: Coefficients of Narkowicz's rational fit of the ACES filmic tone curve,
+#: ``(x (a x + b)) / (x (c x + d) + e)`` (K. Narkowicz, "ACES Filmic Tone Mapping Curve", 2016):
+#: maps 0 to 0, 1 to 0.80 and approaches 1.03 (clipped to 1) for bright values.
+ACES_FIT = (2.51, 0.03, 2.43, 0.59, 0.14)
+
+
+def check_tonemap(name: str, what: str = "--tonemap") -> str:
+    """``name`` if it is one of :data:`TONEMAPS`, else :class:`InputError`."""
+    require(name in TONEMAPS, f"{what} must be one of {', '.join(TONEMAPS)}, got {name!r}")
+    return name
+
+
+def aces_filmic(x: np.ndarray) -> np.ndarray:
+    """The ACES filmic curve (:data:`ACES_FIT`) of linear values, clipped to [0, 1], float32."""
+    a, b, c, d, e = (np.float32(v) for v in ACES_FIT)
+    x = np.maximum(np.asarray(x, dtype=np.float32), np.float32(0))
+    return np.clip((x * (a * x + b)) / (x * (c * x + d) + e), 0.0, 1.0).astype(np.float32)
+
+
+def tone_map_unit(image: np.ndarray, *, exposure: float = 0.0, tonemap: str = "srgb") -> np.ndarray:
+    """Linear radiance to display values in [0, 1] (before 8-bit rounding): ``2^exposure`` gain, then the operator.
+
+    Returns
+    -------
+    ndarray of the image's shape, float32, in [0, 1]
+    """
+    exposure = check_exposure(exposure, "exposure")
+    check_tonemap(tonemap, "tonemap")
+    scaled = np.asarray(image, dtype=np.float32) * np.float32(2.0 ** exposure)
+    if tonemap == "linear":
+        return np.clip(scaled, 0.0, 1.0).astype(np.float32)
+    return srgb_encode(aces_filmic(scaled) if tonemap == "aces" else scaled)
+
+
+def tone_map(image: np.ndarray, *, exposure: float = 0.0, tonemap: str = "srgb") -> np.ndarray:
+    """Linear radiance to 8 bits: scale by ``2^exposure`` stops, then the operator (:data:`TONEMAPS`;
+    ``srgb``: clip to [0, 1] and encode).
 
     Parameters
     ----------
     image : ndarray of shape (H, W, C), linear
     exposure : float, keyword-only
         Stops; +1 doubles the radiance before clipping.
+    tonemap : str, keyword-only
+        ``linear``, ``srgb`` or ``aces``.
 
     Returns
     -------
     ndarray of shape (H, W, C), uint8
     """
-    exposure = check_exposure(exposure, "exposure")
-    scaled = np.asarray(image, dtype=np.float32) * np.float32(2.0 ** exposure)
-    return np.round(srgb_encode(scaled) * 255.0).astype(np.uint8)
+    return np.round(tone_map_unit(image, exposure=exposure, tonemap=tonemap) * 255.0).astype(np.uint8)
 
 
 # ---- atomic output ----------------------------------------------------------------------------
@@ -150,20 +191,20 @@ def _exr_file(path, image: np.ndarray) -> None:
         f.write(str(path))
 
 
-def _png_file(path, image: np.ndarray, *, exposure: float = 0.0) -> None:
+def _png_file(path, image: np.ndarray, *, exposure: float = 0.0, tonemap: str = "srgb") -> None:
     """Write a tone-mapped PNG at ``path`` (no temporary, no check; the marker is added on publishing)."""
     iio = attempt_import("imageio.v3")
-    pixels = tone_map(_as_image(image), exposure=exposure)
+    pixels = tone_map(_as_image(image), exposure=exposure, tonemap=tonemap)
     if pixels.shape[2] == 1:
         pixels = pixels[:, :, 0]
     iio.imwrite(str(path), pixels, extension=".png")
 
 
-def _image_file(path, image: np.ndarray, *, exposure: float = 0.0) -> None:
+def _image_file(path, image: np.ndarray, *, exposure: float = 0.0, tonemap: str = "srgb") -> None:
     if Path(path).suffix.lower() == ".exr":
         _exr_file(path, image)
     else:
-        _png_file(path, image, exposure=exposure)
+        _png_file(path, image, exposure=exposure, tonemap=tonemap)
 
 
 def write_exr(path: str | os.PathLike, image: np.ndarray, *, force: bool = False) -> None:
@@ -183,22 +224,25 @@ def write_exr(path: str | os.PathLike, image: np.ndarray, *, force: bool = False
         _exr_file(tmp, a)
 
 
-def write_png(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, force: bool = False) -> None:
-    """Write linear radiance as a tone-mapped 8-bit sRGB PNG (:func:`tone_map`), atomically."""
+def write_png(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, tonemap: str = "srgb",
+              force: bool = False) -> None:
+    """Write linear radiance as a tone-mapped 8-bit PNG (:func:`tone_map`), atomically."""
     a = _as_image(image)
     p = check_output_path(path, suffixes=(".png",))
     require(np.isfinite(exposure), f"exposure must be a finite number of stops, got {exposure}")
+    check_tonemap(tonemap)
     with publish(p, "image", force=force) as tmp:
-        _png_file(tmp, a, exposure=exposure)
+        _png_file(tmp, a, exposure=exposure, tonemap=tonemap)
 
 
-def write_image(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, force: bool = False) -> None:
-    """Write an image by suffix: ``.exr`` linear float32, ``.png`` tone-mapped sRGB."""
+def write_image(path: str | os.PathLike, image: np.ndarray, *, exposure: float = 0.0, tonemap: str = "srgb",
+                force: bool = False) -> None:
+    """Write an image by suffix: ``.exr`` linear float32, ``.png`` tone-mapped (:data:`TONEMAPS`)."""
     p = check_output_path(path)
     if p.suffix.lower() == ".exr":
         write_exr(p, image, force=force)
     else:
-        write_png(p, image, exposure=exposure, force=force)
+        write_png(p, image, exposure=exposure, tonemap=tonemap, force=force)
 
 
 def is_frame_pattern(path: str | os.PathLike) -> bool:

@@ -123,9 +123,10 @@ def relight_any(model, L: np.ndarray, *, client=None, path=None, progress: Progr
 # ---- jobs -----------------------------------------------------------------------------------
 
 @releasing_claims
-def relight_to_image(model_path, lighting: Lighting, out, *, exposure: float = 0.0, dask: str | None = None,
-                 stream: bool = False, progress: Progress = _quiet, force: bool = False) -> np.ndarray:
-    """Relight a stored model and write one image at ``out`` (``.exr`` linear, ``.png`` tone-mapped).
+def relight_to_image(model_path, lighting: Lighting, out, *, exposure: float | None = 0.0, dask: str | None = None,
+                 stream: bool = False, progress: Progress = _quiet, force: bool = False, tonemap: str = "srgb") -> np.ndarray:
+    """Relight a stored model and write one image at ``out`` (``.exr`` linear, ``.png`` tone-mapped
+    with ``tonemap`` at ``exposure`` stops; ``exposure=None`` is :func:`auto_exposure` of the image).
 
     Returns
     -------
@@ -137,13 +138,15 @@ def relight_to_image(model_path, lighting: Lighting, out, *, exposure: float = 0
 
     check_output_path(out)
     check_output(out, "image", inputs=(("MODEL", model_path), ("--pattern", lighting.pattern or None)), force=force)
-    require(np.isfinite(exposure), f"--exposure must be a finite number of stops, got {exposure}")
+    require(exposure is None or np.isfinite(exposure), f"--exposure must be a finite number of stops, got {exposure}")
     model = open_model(model_path, stream=stream)
     L = lighting_vector(lighting, model.light_shape, model.n_channels)
     with _client(dask) as client:
         image = relight_any(model, L, client=client, path=model_path, progress=progress)
     progress(clipped_line(model))
-    write_image(out, image, exposure=exposure, force=force)
+    if exposure is None:
+        exposure = auto_exposure(image)
+    write_image(out, image, exposure=exposure, tonemap=tonemap, force=force)
     return image
 
 

@@ -31,7 +31,8 @@ def register(app: typer.Typer) -> None:
         light_index: Optional[List[str]] = typer.Option(None, "--light-index", help="J[,R,G,B]: light J of the model's list (repeatable)."),
         pattern: Optional[str] = typer.Option(None, "--pattern", help="An illumination pattern image (.png sRGB or .exr), 1.0 = unit power."),
         sequence: Optional[str] = typer.Option(None, "--sequence", help="A JSON animation: keyframes of lights or a list of patterns."),
-        exposure: float = typer.Option(0.0, "--exposure", help="Stops of exposure for PNG and MP4 output."),
+        exposure: str = typer.Option("auto", "--exposure", help="Stops of exposure for PNG and MP4 output, or auto: the image's 99th percentile at 1.0 (with --sequence, auto is 0)."),
+        tonemap: str = typer.Option("srgb", "--tonemap", help="Tone mapping of PNG output: linear, srgb or aces (filmic); the viewer's operators."),
         dask: Optional[str] = typer.Option(None, "--dask", help="Run on Dask: local, local:N or tcp://HOST:PORT."),
         stream: bool = typer.Option(False, "--stream", help="Stream the model's columns from disk (bounded memory)."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
@@ -39,22 +40,26 @@ def register(app: typer.Typer) -> None:
         """Relight a model: point lights, list lights, a pattern, or an animation."""
         from ...io.atomic import claims
         from ...lighting.jobs import relight_to_image, relight_to_sequence
-        from ...io.images import check_exposure
+        from ...io.images import check_exposure, check_tonemap
 
         try:
             with claims():
-                check_exposure(exposure)
+                stops = None if exposure == "auto" else check_exposure(exposure)
+                check_tonemap(tonemap)
                 if sequence:
                     if light or light_index or pattern:
                         raise InputError("--sequence must be used alone, without --light, --light-index or --pattern")
-                    frames = relight_to_sequence(model, sequence, out, exposure=exposure, dask=dask, stream=stream, progress=_progress,
+                    if tonemap != "srgb":
+                        raise InputError(f"--tonemap {tonemap} applies to single images; --sequence output is srgb")
+                    frames = relight_to_sequence(model, sequence, out, exposure=stops or 0.0, dask=dask, stream=stream, progress=_progress,
                                              force=force)
                     typer.echo(f"wrote {frames} frames to {out}", err=True)
                     return
                 lighting = _lighting(light, light_index, pattern)
                 if lighting.is_empty():
                     raise InputError("render needs lighting: --light X,Y, --light-index J, --pattern IMAGE or --sequence FILE")
-                relight_to_image(model, lighting, out, exposure=exposure, dask=dask, stream=stream, progress=_progress, force=force)
+                relight_to_image(model, lighting, out, exposure=stops, tonemap=tonemap, dask=dask, stream=stream,
+                                 progress=_progress, force=force)
                 typer.echo(f"wrote {out}", err=True)
         except InputError as exc:
             from ..output import fail

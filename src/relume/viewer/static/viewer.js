@@ -143,6 +143,11 @@ function setupGL(man, data) {
   checkGL(gl, "textures");
   g.acc = [renderTarget(gl, W, H), renderTarget(gl, W, H)];
   g.resolved = renderTarget(gl, W, H);
+  g.shot = { tex: texture(gl, gl.TEXTURE_2D), fb: gl.createFramebuffer() };
+  gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, W, H, 0, gl.RGBA, gl.UNSIGNED_BYTE, null);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, g.shot.fb);
+  gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, g.shot.tex, 0);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, null);
   checkGL(gl, "framebuffers");
   g.pAcc = compile(gl, ACCUMULATE);
   g.pRes = compile(gl, RESOLVE);
@@ -293,21 +298,39 @@ function resolve() {
   gl.bindFramebuffer(gl.FRAMEBUFFER, null);
 }
 
-function display() {
+function display(shot = false) {
+  // shot: into an 8-bit W x H framebuffer at one canvas pixel per image pixel (save PNG, tests)
   const g = state.g, gl = g.gl, p = g.pDis, canvas = $("image");
+  const [w, h, zoom, pan] = shot ? [g.W, g.H, 1, [0, 0]] : [canvas.width, canvas.height, state.zoom, state.pan];
   gl.useProgram(p.prog);
-  gl.viewport(0, 0, canvas.width, canvas.height);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, shot ? g.shot.fb : null);
+  gl.viewport(0, 0, w, h);
   bindTex(gl, 0, gl.TEXTURE_2D, g.resolved.tex, p.uni.uImage);
   bindTex(gl, 1, gl.TEXTURE_2D, g.truth, p.uni.uTruth);
   gl.uniform1i(p.uni.uMode, state.mode);
   gl.uniform1i(p.uni.uChannels, g.C);
   gl.uniform1f(p.uni.uGain, Math.pow(2, state.exposure));
   gl.uniform1i(p.uni.uTonemap, state.tonemap);
-  gl.uniform2f(p.uni.uCanvas, canvas.width, canvas.height);
-  gl.uniform2f(p.uni.uPan, state.pan[0], state.pan[1]);
-  gl.uniform1f(p.uni.uZoom, state.zoom);
+  gl.uniform2f(p.uni.uCanvas, w, h);
+  gl.uniform2f(p.uni.uPan, pan[0], pan[1]);
+  gl.uniform1f(p.uni.uZoom, zoom);
   gl.uniform2f(p.uni.uSize, g.W, g.H);
   gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+}
+
+function shotPixels() {
+  // The tone-mapped image at model resolution, RGBA8 rows from the top (as a PNG stores them).
+  const g = state.g, gl = g.gl;
+  display(true);
+  const px = new Uint8Array(g.W * g.H * 4);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, g.shot.fb);
+  gl.readPixels(0, 0, g.W, g.H, gl.RGBA, gl.UNSIGNED_BYTE, px);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+  // framebuffer row 0 is the bottom of the shot: flip to top-first
+  const out = new Uint8ClampedArray(px.length), row = g.W * 4;
+  for (let y = 0; y < g.H; y++) out.set(px.subarray((g.H - 1 - y) * row, (g.H - y) * row), y * row);
+  return out;
 }
 
 let frameRequested = false;
@@ -605,8 +628,11 @@ function download(name, blob) {
 }
 
 function savePNG() {
-  display();
-  $("image").toBlob((b) => download("relume-view.png", b), "image/png");
+  // the current view's tone map at the model's resolution (not the zoomed canvas)
+  const g = state.g, c = document.createElement("canvas");
+  c.width = g.W; c.height = g.H;
+  c.getContext("2d").putImageData(new ImageData(shotPixels(), g.W, g.H), 0, 0);
+  c.toBlob((b) => download("relume-view.png", b), "image/png");
 }
 
 function keyframeLights() {
@@ -696,6 +722,7 @@ window.relume = {
     lighting: () => [...state.lighting.entries()],
     pattern: () => (state.pattern ? { h: state.pattern.h, w: state.pattern.w, k: state.pattern.k, data: Array.from(state.pattern.data) } : null),
     lightsState: () => state.lights.map((l) => ({ ...l })),
+    shot: () => Array.from(shotPixels()),
     renderer: () => state.g.renderer,
     setExposure, autoExposure,
     setTonemap: (t) => { state.tonemap = t; $("tonemap").value = t; schedule(); },

@@ -1,0 +1,228 @@
+"""The viewer in a real browser: headless Chromium (apt ``chromium``) driven by playwright.
+
+The page's linear values, read back from its float framebuffer (``window.relume.debug.linear``),
+match ``relume render`` of the same model (:func:`relume.lighting.jobs.relight_to_image`, the
+function behind the command, written to EXR and read back) within 1e-3 relative (eq 15's norm
+ratio): the half-float measured columns contribute below 2e-4 (docs/viewer.md). One browser for
+the module; the pages are served by ``relume view``'s server and, for the export, by a plain static
+file server.
+"""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+#: The flags that work headless here (shared/ECOSYSTEM.md): software WebGL2 (ANGLE on SwiftShader).
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+         "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"]
+#: The viewer's promise against relume render (eq 15 norm ratio; the half-float columns' share is measured in docs/viewer.md).
+TOLERANCE = 1e-3
+
+if not CHROMIUM.exists():
+    pytest.skip(f"the browser tests need Chromium at {CHROMIUM} (make env installs it with apt-get when root)", allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need playwright (the test extra)")
+
+
+def rel(a, b):
+    return float(np.linalg.norm(np.asarray(a, np.float64) - b) / np.linalg.norm(b))
+
+
+class _Quiet(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args):
+        pass
+
+
+def _serve(server):
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return f"http://127.0.0.1:{server.server_address[1]}/"
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """Models, their stores and exports, and the URLs serving them."""
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import uniform_random_samples
+    from relume.core.linalg import Truncation
+    from relume.core.method import fit
+    from relume.evaluation.synthetic import synthetic_transport
+    from relume.io.datasets import save_dataset
+    from relume.io.models import save_model
+    from relume.viewer import export_web
+    from relume.viewer.export import load_packed
+    from relume.viewer.server import make_server
+
+    folder = tmp_path_factory.mktemp("viewer-browser")
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(8, 10), rank=6, shadows=1, seed=3)
+    grid = fit(uniform_random_samples(MatrixRig(T), 20, seed=1), gamma=0.25, truncation=Truncation("relative", 1e-6))
+    save_model(folder / "grid.zarr", grid)
+    noise = np.random.default_rng(5).standard_normal(T.shape).astype(np.float32)
+    save_dataset(folder / "truth.npz", T * (1 + np.float32(0.05) * noise) ** 2)  # a truth the model misses by ~10 %
+    TL = synthetic_transport(image_shape=(10, 12, 3), light_shape=(30,), rank=5, seed=2)
+    dome = fit(uniform_random_samples(MatrixRig(TL), 12, seed=0), gamma=0.5, truncation=Truncation("relative", 1e-6))
+    save_model(folder / "dome.zarr", dome)
+    export_web(folder / "grid.zarr", folder / "web")
+    export_web(folder / "dome.zarr", folder / "dome-web")
+    servers = [make_server(load_packed(folder / "grid.zarr", truth=folder / "truth.npz"), port=0)]
+    urls = {"view": _serve(servers[0])}
+    for name in ("web", "dome-web"):
+        servers.append(http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_Quiet, directory=str(folder / name))))
+        urls[name] = _serve(servers[-1])
+    yield {"folder": folder, "urls": urls, "grid": grid, "dome": dome}
+    for s in servers:
+        s.shutdown()
+        s.server_close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS)
+        yield b
+        b.close()
+
+
+def open_page(browser, url):
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.goto(url)
+    page.evaluate("window.relume.debug.ready")
+    return page, errors
+
+
+@pytest.fixture(scope="module")
+def pages(browser, site):
+    opened = {name: open_page(browser, url) for name, url in site["urls"].items()}
+    yield opened
+    for page, _ in opened.values():
+        page.close()
+
+
+def linear(page, shape):
+    return np.array(page.evaluate("window.relume.debug.linear()"), dtype=np.float32).reshape(shape)
+
+
+def rendered(site, name, tmp_path, **lighting):
+    """``relume render`` of a stored model to EXR, read back."""
+    from relume.io.images import read_exr
+    from relume.lighting.jobs import Lighting, relight_to_image
+
+    out = tmp_path / f"r{len(list(tmp_path.iterdir()))}.exr"
+    relight_to_image(site["folder"] / name, Lighting(**lighting), out)
+    return read_exr(out)
+
+
+def point(x, y, color=(1.0,)):
+    from relume.lighting.lights import PointLight
+
+    return PointLight(x, y, tuple(color))
+
+
+CASES = {
+    "grid light": [dict(x=0.25, y=0.1875)],
+    "off-grid light": [dict(x=0.31, y=0.57)],
+    "two coloured lights": [dict(x=0.1, y=0.9, color=[1, 0.5, 0.2]), dict(x=0.7, y=0.2, color=[0.1, 1, 2])],
+}
+
+
+@pytest.mark.parametrize("where", ["view", "web"])
+def test_linear_values_match_relume_render(pages, site, tmp_path, where):
+    page, errors = pages[where]
+    shape = site["grid"].image_shape
+    for name, lights in CASES.items():
+        page.evaluate("l => window.relume.debug.setLights(l)", lights)
+        want = rendered(site, "grid.zarr", tmp_path, lights=tuple(point(l["x"], l["y"], l.get("color", [1.0])) for l in lights))
+        got = linear(page, shape)
+        assert rel(got, want) < TOLERANCE, name
+        assert np.abs(got - want).max() < TOLERANCE * np.abs(want).max(), name
+    assert page.evaluate("window.relume.debug.renderer()")
+    assert errors == []
+
+
+def test_painted_pattern_matches_relume_render_of_it(pages, site, tmp_path):
+    from relume.io.images import write_exr
+
+    page, errors = pages["view"]
+    page.evaluate("window.relume.debug.setLights([])")
+    page.check("#brush")
+    box = page.locator("#plane").bounding_box()
+    page.mouse.move(box["x"] + 0.3 * box["width"], box["y"] + 0.4 * box["height"])
+    page.mouse.down()
+    page.mouse.move(box["x"] + 0.6 * box["width"], box["y"] + 0.5 * box["height"], steps=5)
+    page.mouse.up()
+    page.uncheck("#brush")
+    page.evaluate("window.relume.debug.idle()")
+    pat = page.evaluate("window.relume.debug.pattern()")
+    grid = np.array(pat["data"], dtype=np.float32).reshape(pat["h"], pat["w"], pat["k"])
+    assert (pat["h"], pat["w"]) == (8, 10) and 3 <= np.count_nonzero(grid[:, :, 0]) < 80
+    write_exr(tmp_path / "pattern.exr", grid)
+    want = rendered(site, "grid.zarr", tmp_path, pattern=str(tmp_path / "pattern.exr"))
+    assert rel(linear(page, site["grid"].image_shape), want) < TOLERANCE
+    assert errors == []
+
+
+def test_dragging_in_the_widget_moves_the_light(pages, site, tmp_path):
+    page, errors = pages["web"]
+    page.evaluate("window.relume.debug.setLights([{x: 0.5, y: 0.5}])")
+    before = linear(page, site["grid"].image_shape)
+    box = page.locator("#plane").bounding_box()
+    page.mouse.move(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
+    page.mouse.down()
+    page.mouse.move(box["x"] + 0.8 * box["width"], box["y"] + 0.25 * box["height"], steps=8)
+    page.mouse.up()
+    page.evaluate("window.relume.debug.idle()")
+    light = page.evaluate("window.relume.debug.lightsState()")[0]
+    px = 1.0 / box["width"]  # one CSS pixel of the widget
+    assert abs(light["x"] - 0.8) < 2 * px and abs(light["y"] - 0.25) < 2 * px
+    got = linear(page, site["grid"].image_shape)
+    assert rel(got, before) > 0.05  # the image followed the light
+    want = rendered(site, "grid.zarr", tmp_path, lights=(point(light["x"], light["y"]),))
+    assert rel(got, want) < TOLERANCE
+    assert errors == []
+
+
+def test_light_list_model(pages, site, tmp_path):
+    from relume.lighting.lights import IndexLight
+
+    page, errors = pages["dome-web"]
+    sampled = int(site["dome"].lights[0])
+    lights = [dict(index=4, color=[0.3, 1.0, 2.0]), dict(index=sampled)]
+    page.evaluate("l => window.relume.debug.setLights(l)", lights)
+    want = rendered(site, "dome.zarr", tmp_path, indices=(IndexLight(4, (0.3, 1.0, 2.0)), IndexLight(sampled)))
+    assert rel(linear(page, site["dome"].image_shape), want) < TOLERANCE
+    assert len(page.evaluate("window.relume.state.man.light_positions")) == 30
+    assert errors == []
+
+
+def test_truth_error_and_tone_maps_match_relume(pages, site):
+    from relume.io.datasets import load_dataset
+    from relume.io.images import tone_map
+    from relume.lighting.jobs import compare_lighting
+    from relume.lighting.lights import point_lights_vector
+
+    page, errors = pages["view"]
+    page.evaluate("window.relume.debug.setLights([{x: 0.31, y: 0.57}])")
+    page.evaluate("window.relume.debug.idle()")
+    model = site["grid"]
+    truth = load_dataset(site["folder"] / "truth.npz")
+    cmp = compare_lighting(model, np.asarray(truth.T), point_lights_vector([point(0.31, 0.57)], model.light_shape, 3))
+    img = linear(page, model.image_shape)
+    # eq 15 over the unsampled pixels moves by at most |relit_page - relit| / |truth| (triangle inequality)
+    unsampled = np.ones(model.image_shape[:2], bool)
+    unsampled.reshape(-1)[model.pixels] = False
+    slack = np.linalg.norm(img - cmp.relit) / np.linalg.norm(cmp.truth[unsampled])
+    got = page.evaluate("window.relume.debug.error()")
+    assert cmp.relative_error > 0.01 and abs(got - cmp.relative_error) <= slack * (1 + 1e-3) + 1e-6
+    for code, name in enumerate(["linear", "srgb", "aces"]):
+        page.evaluate(f"window.relume.debug.setTonemap({code}); window.relume.debug.setExposure(1.5)")
+        shot = np.array(page.evaluate("window.relume.debug.shot()"), dtype=np.int16).reshape(model.image_shape[:2] + (4,))
+        assert np.abs(shot[:, :, :3] - tone_map(img, exposure=1.5, tonemap=name)).max() <= 1, name
+    assert errors == []
