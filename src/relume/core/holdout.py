@@ -41,7 +41,6 @@ from . import kernel
 from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale  # noqa: F401 (holdout.sample_scale: tests)
 from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
 from .metrics import ratio_error
-from .nystrom import nystrom_fit
 from .samples import Samples
 
 #: Default folds. Ten folds hold out a tenth of the samples, so predictions use 90 % of them.
@@ -76,11 +75,64 @@ CUTOFF_TOLERANCE = 0.02
 #: maximum there (``benchmarks/bench_estimators.py data/general.npz --diagnose 60:0:0.2896``).
 PLAUSIBLE_FACTOR = 2.0
 
-#: Unsampled rows used to score held-out columns: a uniform random subset keeps the estimate's
-#: cost independent of the image size (scoring them dominates each fold's cost). The error is a
-#: mean over rows: 3000 rows (1000 RGB pixels) give it to a few per cent, already more pixels than
-#: the rows side sees (the r sampled ones), and well under the noise of which lights were sampled.
-HOLDOUT_MAX_ROWS = 3000
+#: Target relative standard error of a held-out error estimated from a random subset of unsampled
+#: entries (:func:`subset_size`, :func:`draw_units`): 3 %. The subset's noise is then well under
+#: the estimator's own spread against the truth (estimate / true 0.70-1.41 on interreflection,
+#: docs/validation.md) and of the order of the noise of the fold split (:data:`CUTOFF_TOLERANCE`).
+#: Choices are steadier still: every candidate cutoff and γ is scored on the same entries (the
+#: subsets depend on the seed only), so the subset's noise is common to them and mostly cancels.
+SUBSET_PRECISION = 0.03
+
+#: Coefficients of variation ``κ`` of the units drawn (:func:`ratio_standard_error`), measured
+#: with the draws of :func:`draw_units` (``benchmarks/bench_fit_scale.py precision``, which
+#: prints them): lights (rows side) up to 5.7 on the rendered test scene and a synthetic set,
+#: rows (columns side) up to 3.4 on the rendered scene (16 on the synthetic set, whose values are
+#: a fourth power of Gamma(0.7) draws: there the stated standard error is larger than the target).
+#: Rounded up.
+UNIT_SPREAD_LIGHTS = 6.0
+UNIT_SPREAD_ROWS = 4.0
+
+
+def subset_size(spread: float, precision: float = SUBSET_PRECISION) -> int:
+    """Units to draw for a relative standard error ``precision`` on an error ``e = sqrt(ratio)``.
+
+    A ratio of sums over ``N`` units drawn at random has relative standard error ``κ / sqrt(N)``,
+    with ``κ`` the units' coefficient of variation (:func:`ratio_standard_error`), and its square
+    root half that. So ``N = (κ / (2 δ))²``.
+
+    Parameters
+    ----------
+    spread : float
+        ``κ`` (:data:`UNIT_SPREAD_LIGHTS`, :data:`UNIT_SPREAD_ROWS`).
+    precision : float
+        ``δ``, the target relative standard error of ``e``.
+
+    Returns
+    -------
+    int
+    """
+    return int(np.ceil((spread / (2.0 * precision)) ** 2))
+
+
+#: Unsampled lights at which the held-out pixels' rows are scored (rows side): 10000.
+HOLDOUT_LIGHTS = subset_size(UNIT_SPREAD_LIGHTS)
+
+#: Unsampled rows at which the held-out lights' columns are scored (columns side): 4445. Also
+#: bounds the points scored for symmetric samples (``HOLDOUT_ROWS // C`` of them, drawn uniformly).
+HOLDOUT_ROWS = subset_size(UNIT_SPREAD_ROWS)
+
+#: The former name of :data:`HOLDOUT_ROWS`.
+HOLDOUT_MAX_ROWS = HOLDOUT_ROWS
+
+#: Rows and lights of the grid of unsampled entries :func:`blow_up_estimate` reconstructs (every
+#: drawn row at every drawn light): 2048 of each, 4.2 million entries, one ``(2048 x c)(c x 2048)``
+#: product. Sized by cost, not by a target: measured ``κ`` of the blow-up's rows and lights are up to
+#: 10, so its relative standard error is about ``10 · sqrt(2) / (2 sqrt(2048)) = 16 %``, enough to
+#: tell the blow-ups the term exists for (reconstructions 10 to 1e12 times the plausible values)
+#: from none; the term enters the estimate as ``hypot(e, b)``, which a relative error ``ε`` of ``b``
+#: moves by at most ``ε · b² / (e² + b²)``. The estimate's own standard error is returned with it.
+BLOW_UP_ROWS = 2048
+BLOW_UP_LIGHTS = 2048
 
 #: Exponent ``λ`` of the flattened cell weights ``w^λ`` (:func:`cell_weights`). The size of a
 #: nearest-neighbour cell among r random points is a noisy measure of the share a point stands
@@ -137,6 +189,10 @@ class HoldoutScore:
         Per side, each held-out unit's (weighted squared error, weighted squared truth): the
         held-out pixels on the rows side, the held-out lights on the columns side (and the
         held-out points of symmetric samples). Recorded by ``holdout_scores(..., units=True)``.
+    standard_errors : tuple of float, or None
+        Per side, the standard error of its relative error that scoring a random subset of the
+        unsampled lights (rows side) or rows (columns side) leaves (:func:`ratio_standard_error`):
+        0 where every one was scored.
     """
 
     cutoff: float
@@ -145,6 +201,7 @@ class HoldoutScore:
     entries: int
     extrapolated: float | None = None
     units: tuple | None = None
+    standard_errors: tuple | None = None
 
     @property
     def side_errors(self) -> tuple[float, ...]:
@@ -165,6 +222,23 @@ class HoldoutScore:
         if not sides:
             return 0.0
         return float(np.sqrt(np.mean(np.square(sides))))
+
+    @property
+    def standard_error(self) -> float:
+        """The standard error of :attr:`holdout_error` from the subsets scored (0 if none).
+
+        ``h = sqrt(mean_i e_i²)`` over ``S`` sides, so ``dh = Σ_i e_i de_i / (S h)``; the sides'
+        subsets are drawn independently.
+        """
+        if self.standard_errors is None:
+            return 0.0
+        pairs = [(ratio_error(e, t), se) for e, t, se in zip(self.squared_error, self.squared_truth, self.standard_errors) if t > 0]
+        h = self.holdout_error
+        if not pairs or not np.isfinite(h):
+            return float("inf") if pairs else 0.0
+        if h == 0:
+            return float(np.sqrt(np.mean([se**2 for _, se in pairs])))
+        return float(np.sqrt(sum((e * se) ** 2 for e, se in pairs)) / (len(pairs) * h))
 
     @property
     def relative_error(self) -> float:
@@ -231,12 +305,17 @@ def fold_count(samples: Samples, folds: int) -> int:
 class _Accumulator:
     """Sums of squared error and truth per cutoff over the folds."""
 
-    def __init__(self, cutoffs, gamma, scale, sides: int, units: bool = False):
+    def __init__(self, cutoffs, gamma, scale, sides: int, units: bool = False, subsets=None):
         self.cutoffs = np.asarray(cutoffs, dtype=np.float64)
         self.gamma, self.scale = gamma, scale
         self.se = np.zeros((sides, len(cutoffs)))
         self.st = np.zeros(sides)
         self.entries = 0
+        # Per side, (drawn, population) of the units drawn at random, and their per-unit sums
+        # over the folds (error per cutoff, truth): what the standard error is computed from.
+        self.subsets = list(subsets) if subsets is not None else [(0, 0)] * sides
+        self.sub_e = [np.zeros((n, len(cutoffs))) for n, _ in self.subsets]
+        self.sub_t = [np.zeros(n) for n, _ in self.subsets]
         # Per cutoff and side, the per-unit sums of each fold (lists of (u, 2) arrays).
         self.units = [[[] for _ in range(sides)] for _ in cutoffs] if units else None
 
@@ -247,10 +326,12 @@ class _Accumulator:
         ----------
         fA : ndarray of shape (p, q)
             The reduced capture's kernel-mapped intersection.
-        targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,), unit), one per side
+        targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,), unit, drawn), one per side
             Each entry's squared error and truth count with its row's weight times its column's.
             ``unit`` groups entries into held-out units: ``g > 0`` for ``g`` consecutive rows
-            each (a pixel's channels), 0 for one column each.
+            each (a pixel's channels), 0 for one column each. ``drawn`` is ``(axis, index)``:
+            the rows (axis 0) or columns (axis 1) that belong to the side's random subset and,
+            for each, the drawn unit it is (``-1`` for those scored whatever the draw), or None.
         """
         U, s, Vt = np.linalg.svd(fA, full_matrices=False)
         if s.size == 0 or s[0] <= 0:
@@ -259,12 +340,18 @@ class _Accumulator:
             ks = np.array([np.count_nonzero(s > max(c, FLOAT64_FLOOR) * s[0]) for c in self.cutoffs])
         kmax = int(ks.max()) if ks.size else 0
         order = np.argsort(ks, kind="stable")
-        for side, (left, right, truth, row_w, col_w, unit) in enumerate(targets):
+        for side, (left, right, truth, row_w, col_w, unit, drawn) in enumerate(targets):
             t = np.asarray(truth, dtype=np.float64)
             if t.size == 0:
                 continue
             w = np.outer(row_w, col_w)
             truth2 = w * t**2
+            if drawn is not None:
+                axis, index = drawn
+                pick = np.flatnonzero(index >= 0)
+                units_of = index[pick]
+                per_drawn = lambda x: (x[pick] if axis == 0 else x[:, pick]).sum(axis=1 - axis)  # noqa: E731
+                self.sub_t[side][units_of] += per_drawn(truth2)
             P = left @ Vt[:kmax].T  # (h, kmax)
             Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
             self.st[side] += float(np.sum(truth2))
@@ -284,6 +371,10 @@ class _Accumulator:
                         err = float("inf")
                     if self.units is not None:
                         per_unit = _unit_sums(error2, truth2, unit)
+                    if drawn is not None:
+                        drawn_sums = per_drawn(error2)
+                if drawn is not None:
+                    self.sub_e[side][units_of, i] += drawn_sums
                 self.se[side, i] += err
                 if self.units is not None:
                     self.units[i][side].append(per_unit)
@@ -292,8 +383,57 @@ class _Accumulator:
         st = tuple(float(x) for x in self.st)
         units = [None] * len(self.cutoffs) if self.units is None else [
             tuple(np.concatenate(side) if side else np.zeros((0, 2)) for side in per_cutoff) for per_cutoff in self.units]
-        return [HoldoutScore(float(c), tuple(float(x) for x in self.se[:, i]), st, self.entries, units=units[i])
-                for i, c in enumerate(self.cutoffs)]
+        errors = [tuple(_side_standard_error(self.se[side, i], self.st[side], self.sub_e[side][:, i], self.sub_t[side], population)
+                        for side, (_, population) in enumerate(self.subsets)) for i in range(len(self.cutoffs))]
+        return [HoldoutScore(float(c), tuple(float(x) for x in self.se[:, i]), st, self.entries, units=units[i],
+                             standard_errors=errors[i]) for i, c in enumerate(self.cutoffs)]
+
+
+def ratio_standard_error(total_error: float, total_truth: float, error: np.ndarray, truth: np.ndarray,
+                         population: int) -> float:
+    """The standard error of a ratio of sums part of which is over a random subset of units.
+
+    Parameters
+    ----------
+    total_error, total_truth : float
+        ``E`` and ``T``: the sums over every entry scored (the drawn units' sums, each scaled by the
+        inverse of its chance of being drawn, plus those of entries scored whatever the draw).
+    error, truth : ndarray of shape (N,)
+        ``a_j`` and ``b_j``: the drawn units' shares of ``E`` and ``T``.
+    population : int or None
+        ``M``: the units the ``N`` were drawn from uniformly without replacement, or None for a
+        draw with replacement (:func:`draw_units`: no finite-population correction).
+
+    Returns
+    -------
+    float
+        The standard error of ``E / T`` (0 where ``N >= M`` or ``N < 2``), by the delta method:
+
+        .. math:: \\operatorname{se}^2 = \\frac{N (1 - N/M)}{T^2}\\, s^2(a_j - \\tfrac{E}{T}\\, b_j)
+
+        (Cochran, "Sampling Techniques", 3rd ed., 1977, section 6.4), with ``s²`` the sample variance.
+        Its relative value is ``κ / sqrt(N)`` for ``κ`` the coefficient of variation of
+        ``(a_j - (E/T) b_j) / mean(b)`` (:func:`subset_size`).
+    """
+    n = int(np.size(error))
+    if n < 2 or (population is not None and n >= population) or total_truth <= 0:
+        return 0.0
+    if not np.isfinite(total_error):
+        return float("inf")
+    fpc = 1.0 if population is None else 1.0 - n / population
+    y = np.asarray(error, dtype=np.float64) - (total_error / total_truth) * np.asarray(truth, dtype=np.float64)
+    return float(np.sqrt(n * fpc * np.var(y, ddof=1)) / total_truth)
+
+
+def _side_standard_error(E: float, T: float, a: np.ndarray, b: np.ndarray, population: int) -> float:
+    """The standard error of a side's relative error ``sqrt(E / T)``: half the ratio's relative one."""
+    se_ratio = ratio_standard_error(E, T, a, b, population)
+    if se_ratio == 0.0 or T <= 0:
+        return 0.0
+    ratio = E / T
+    if not np.isfinite(se_ratio) or not np.isfinite(ratio):
+        return float("inf")
+    return float(se_ratio / (2.0 * np.sqrt(ratio))) if ratio > 0 else float(np.sqrt(se_ratio))
 
 
 def _unit_sums(error2: np.ndarray, truth2: np.ndarray, unit: int) -> np.ndarray:
@@ -305,8 +445,71 @@ def _unit_sums(error2: np.ndarray, truth2: np.ndarray, unit: int) -> np.ndarray:
     return np.stack([e, t], axis=1)
 
 
+#: Streams of the random subsets (with the seed): their own, so the fold split is the same
+#: whatever subsets are drawn, and a subset computation scores the folds of the full one.
+_ROWS_STREAM, _LIGHTS_STREAM, _BLOW_UP_STREAM = 2, 3, 4
+
+
+def draw_subset(candidates: np.ndarray, size: int | None, rng: np.random.Generator) -> np.ndarray:
+    """``size`` of ``candidates`` drawn uniformly without replacement, sorted (all of them if fewer or ``size`` is None)."""
+    candidates = np.asarray(candidates)
+    if size is None or candidates.size <= size:
+        return candidates
+    return np.sort(rng.choice(candidates, int(size), replace=False))
+
+
+#: The share of each draw's probability spread evenly over the candidates (:func:`draw_units`):
+#: defensive importance sampling (Hesterberg, "Weighted average importance sampling and defensive
+#: mixture distributions", Technometrics 37(2), 1995) bounds every weight by ``1 / (N · 0.1 / M)``,
+#: ten times the uniform draw's, so units the energy calls dark still get drawn.
+DEFENSIVE_SHARE = 0.1
+
+
+def draw_units(candidates: np.ndarray, energy: np.ndarray, size: int | None,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Draw ``size`` units with probability rising with their known energy, and their weights.
+
+    A ratio of sums over units (a side's squared error over its squared truth) is dominated by the
+    bright units: light transport is heavy-tailed (measured on the rendered test scene: a uniform
+    draw's coefficient of variation is 3 to 5 over lights and over rows, 20 on a synthetic set). A
+    unit's squared truth and error scale, to first order, with its squared norm at the samples
+    (:attr:`~relume.core.samples.Samples.row_energy`, ``light_energy``), which is known for every
+    unit, so the draw is proportional to it (mixed with :data:`DEFENSIVE_SHARE` of a uniform draw)
+    and each drawn unit weighs the inverse of its expected count, ``1 / (N p_j)`` (the
+    Hansen-Hurwitz estimator of a total: unbiased, with replacement; Cochran 1977, section 9A.2).
+
+    Parameters
+    ----------
+    candidates : ndarray of int, shape (M,)
+    energy : ndarray of shape (>= max(candidates) + 1,)
+        Indexed by unit.
+    size : int or None
+        ``N``; None (or ``N >= M``) takes every candidate once, each with weight 1.
+
+    Returns
+    -------
+    units : ndarray of int, shape (N,)
+        Sorted, with repeats.
+    weights : ndarray of shape (N,)
+    drawn : bool
+        False where every candidate was taken (the sums are exact).
+    """
+    candidates = np.asarray(candidates)
+    M = candidates.size
+    if size is None or M <= size:
+        return candidates, np.ones(M), False
+    e = np.asarray(energy, dtype=np.float64)[candidates]
+    total = float(e.sum())
+    p = np.full(M, 1.0 / M)
+    if total > 0 and np.isfinite(total):
+        p = DEFENSIVE_SHARE * p + (1.0 - DEFENSIVE_SHARE) * (e / total)
+    pick = np.sort(rng.choice(M, int(size), replace=True, p=p / p.sum()))
+    return candidates[pick], 1.0 / (size * p[pick]), True
+
+
 def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, folds: int = HOLDOUT_FOLDS,
-                   seed: int = 0, scale: float | None = None, units: bool = False) -> list[HoldoutScore]:
+                   seed: int = 0, scale: float | None = None, units: bool = False,
+                   rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS) -> list[HoldoutScore]:
     """Predict held-out sampled rows and columns from the rest, for each relative cutoff.
 
     Parameters
@@ -318,29 +521,38 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
     folds : int, keyword-only
         ``K``: each fold holds out ``1/K`` of the sampled pixels and of the sampled lights.
     seed : int, keyword-only
-        Seeds the fold split and the subset of rows scored.
+        Seeds the fold split and, each from its own stream, the subsets of rows and lights scored.
     scale : float, keyword-only, optional
         The kernel's normalisation (default: the largest sample).
     units : bool, keyword-only
         Also record each held-out pixel's and light's sums (:attr:`HoldoutScore.units`).
+    rows, lights : int or None, keyword-only
+        How many unsampled rows score the held-out lights' columns, and how many unsampled lights
+        the held-out pixels' rows (:data:`HOLDOUT_ROWS`, :data:`HOLDOUT_LIGHTS`, set by
+        :data:`SUBSET_PRECISION`); None scores every one. The cost is then independent of ``m``
+        and ``n``: about ``K · (r·C · lights + rows · c/K) · |cutoffs|`` entries.
 
     Returns
     -------
-    list of HoldoutScore, one per cutoff (``extrapolated`` unset)
+    list of HoldoutScore, one per cutoff (``extrapolated`` unset), with the subsets' standard errors
     """
-    rng = np.random.default_rng(seed)
-    R = samples.measured_rows()
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):  # small products: threads only contend (and bits stay fixed)
+        return _holdout_scores(samples, gamma, cutoffs=cutoffs, folds=folds, seed=seed, scale=scale, units=units,
+                               rows=rows, lights=lights)
+
+
+def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows, lights) -> list[HoldoutScore]:
+    rng = np.random.default_rng(seed)  # the fold split only
+    row_rng = np.random.default_rng([seed, _ROWS_STREAM])
+    light_rng = np.random.default_rng([seed, _LIGHTS_STREAM])
     scale = samples.scale if scale is None else scale
     Cn = samples.n_channels
     f = lambda x: kernel_map(x, gamma, scale, dtype=np.float64)  # noqa: E731
     K = fold_count(samples, folds)
 
-    def unsampled_subset(mask: np.ndarray, limit: int) -> np.ndarray:
-        idx = np.flatnonzero(mask)
-        return np.sort(rng.choice(idx, limit, replace=False)) if idx.size > limit else idx
-
     if samples.symmetric:
-        acc = _Accumulator(cutoffs, gamma, scale, sides=1, units=units)
         # Holding out a point removes both its column and (by symmetry) its row: the reduced
         # capture keeps the square shape of the full one.
         pts = samples.pixels
@@ -348,27 +560,38 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         HW = samples.m // Cn
         mask = np.ones(HW, bool)
         mask[pts] = False
-        targets = unsampled_subset(mask, max(1, HOLDOUT_MAX_ROWS // Cn))
+        free = np.flatnonzero(mask)
+        targets = draw_subset(free, None if rows is None else max(1, rows // Cn), row_rng)
+        acc = _Accumulator(cutoffs, gamma, scale, sides=1, units=units, subsets=[(targets.size, free.size)])
         point_w = cell_weights(pts, samples.image_shape[:2], np.random.default_rng([seed, 1]))
         for held in _split(c, K, rng):
             rest = np.setdiff1d(np.arange(c), held)
+            drawn = (0, np.concatenate([np.arange(targets.size), np.full(held.size, -1)]))
             for ch in range(Cn):
                 C_ch = samples.columns[ch::Cn]  # (HW, c)
                 A = C_ch[pts[rest]][:, rest]
                 left = np.concatenate([C_ch[targets][:, rest], C_ch[pts[held]][:, rest]])
                 truth = np.concatenate([C_ch[targets][:, held], C_ch[pts[held]][:, held]])
-                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth, np.ones(len(left)), point_w[held], 0)])
+                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth, np.ones(len(left)), point_w[held], 0, drawn)])
         return acc.scores()
 
-    acc = _Accumulator(cutoffs, gamma, scale, sides=2, units=units)
+    R = samples.measured_rows()
     r, c = len(samples.pixels), len(samples.lights)
-    fR = f(R)  # (rC, n)
-    fA = fR[:, samples.lights]  # (rC, c), column j is light lights[j]
     light_mask = np.ones(samples.n, bool)
     light_mask[samples.lights] = False
+    free_lights = np.flatnonzero(light_mask)
+    light_subset, light_weight, lights_drawn = draw_units(free_lights, samples.light_energy, lights, light_rng)
     row_mask = np.ones(samples.m, bool)
     row_mask[samples.row_index] = False
-    unsampled_rows = unsampled_subset(row_mask, HOLDOUT_MAX_ROWS)
+    free_rows = np.flatnonzero(row_mask)
+    unsampled_rows, row_weight, rows_drawn = draw_units(free_rows, samples.row_energy, rows, row_rng)
+    acc = _Accumulator(cutoffs, gamma, scale, sides=2, units=units,
+                       subsets=[(light_subset.size, None if lights_drawn else light_subset.size),
+                                (unsampled_rows.size, None if rows_drawn else unsampled_rows.size)])
+    R_lit = R[:, samples.lights]  # (rC, c): A as the rows measured it
+    fA = f(R_lit)  # column j is light lights[j]
+    R_sub = R[:, light_subset]  # (rC, N): the rows at the drawn unsampled lights
+    fR_sub = f(R_sub)
     C_unsampled = samples.columns[unsampled_rows]
     fC_unsampled = f(C_unsampled)
     cell_rng = np.random.default_rng([seed, 1])  # its own stream: the fold split stays that of the seed
@@ -379,16 +602,17 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         keep_l = np.setdiff1d(np.arange(c), held_l)
         keep_rows = (keep_px[:, None] * Cn + np.arange(Cn)).ravel()
         held_rows = (held_px[:, None] * Cn + np.arange(Cn)).ravel()
-        unseen = light_mask.copy()
-        unseen[samples.lights[held_l]] = True  # lights the reduced capture did not sample
-        unseen_lights = np.flatnonzero(unseen)
+        # The lights the reduced capture did not sample: the drawn unsampled ones, then its held-out ones.
+        unseen_weight = np.concatenate([light_weight, np.ones(held_l.size)])
+        unseen_drawn = (1, np.concatenate([np.arange(light_subset.size), np.full(held_l.size, -1)]))
         acc.add(fA[keep_rows][:, keep_l], [
-            # held-out pixels' rows at every unseen light
-            (fA[held_rows][:, keep_l], fR[keep_rows][:, unseen_lights], R[held_rows][:, unseen_lights],
-             pixel_w[held_rows], np.ones(unseen_lights.size), Cn),
+            # held-out pixels' rows at the unseen lights
+            (fA[held_rows][:, keep_l], np.concatenate([fR_sub[keep_rows], fA[keep_rows][:, held_l]], axis=1),
+             np.concatenate([R_sub[held_rows], R_lit[held_rows][:, held_l]], axis=1),
+             pixel_w[held_rows], unseen_weight, Cn, unseen_drawn),
             # held-out lights' columns at the unsampled pixels
             (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l],
-             np.ones(len(unsampled_rows)), light_w[held_l], 0),
+             row_weight, light_w[held_l], 0, (0, np.arange(unsampled_rows.size))),
         ])
     return acc.scores()
 
@@ -454,35 +678,100 @@ def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, 
     return replace(chosen, extrapolated=value)
 
 
-def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float) -> float:
+def blow_up_estimate(samples: Samples, gamma: float, cutoff: float, scale: float, *, seed: int = 0,
+                     rows: int | None = BLOW_UP_ROWS, lights: int | None = BLOW_UP_LIGHTS) -> tuple[float, float]:
     """The part of eq 15's error that implausibly bright reconstructed entries make, seen without truth.
 
     Held-out samples cannot show a blow-up at a few unsampled entries (where ``f⁻¹ = x^{1/γ}``
     magnifies an overshoot of ``f(C) Q``), but the reconstruction itself can: every unsampled entry
     above ``b = PLAUSIBLE_FACTOR · scale`` is wrong by at least its excess over ``b`` (if the
-    truth is at most ``b``).
+    truth is at most ``b``). The entries examined are a grid of ``rows`` unsampled rows by
+    ``lights`` unsampled lights drawn at random (every one where there are fewer), reconstructed
+    as :meth:`relume.core.nystrom.Model.block` does (eq 8, clamped to the model's bound) from
+    ``f(A)⁺`` and the drawn lights' ``f(R)`` only: the cost is ``rows · lights · c``, whatever ``m``
+    and ``n``.
+
+    Parameters
+    ----------
+    samples : Samples
+    gamma, cutoff, scale : float
+        The kernel exponent, the relative pseudoinverse cutoff and the kernel's normalisation.
+    seed : int, keyword-only
+        Seeds the grid (its own stream).
+    rows, lights : int or None, keyword-only
+        The grid's size (:data:`BLOW_UP_ROWS`, :data:`BLOW_UP_LIGHTS`); None takes every one.
 
     Returns
     -------
-    float
-        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over eq 15's block of the reconstruction ``x``.
-        The numerator is a lower bound on those entries' squared error; the denominator stands in
-        for the block's unknown energy, so the ratio is an estimate, not a bound.
+    value : float
+        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over the grid of the reconstruction ``x`` (over
+        eq 15's whole block where the grid is all of it). The numerator is a lower bound on those
+        entries' squared error; the denominator stands in for the block's unknown energy, so the
+        ratio is an estimate, not a bound.
+    standard_error : float
+        Of ``value`` from the draw: the ratio's variance is that of the mean of a row drawn plus that
+        of a light drawn (:func:`ratio_standard_error` over the grid's row sums and over its light
+        sums, a slight overestimate). 0 where the grid is the whole block, or where no drawn entry
+        exceeds ``b``: ``N`` entries without one put the share of such entries below ``3 / N`` with
+        95 % confidence (the rule of three), each contributing at most ``(margin - 2)² scale²``.
     """
-    model = nystrom_fit(samples, gamma=gamma, truncation=Truncation("relative", cutoff), validate=False)
-    bound = PLAUSIBLE_FACTOR * scale
+    from threadpoolctl import threadpool_limits
+
+    from .kernel import reconstruction_bound
+    from .linalg import truncated_pinv
+    from .samples import sampled_rows
+
+    rng = np.random.default_rng([seed, _BLOW_UP_STREAM])
+    Cn = samples.n_channels
+    R = samples.measured_rows()
     light_mask = np.ones(samples.n, bool)
     light_mask[samples.lights] = False
     row_mask = np.ones(samples.m, bool)
     row_mask[samples.row_index] = False
-    excess = energy = 0.0
-    step = 4096
-    for a in range(0, samples.m, step):
-        b = min(a + step, samples.m)
-        X = model.block(a, b)[row_mask[a:b]][:, light_mask].astype(np.float64)
-        excess += float(np.sum(np.maximum(X - bound, 0.0) ** 2))
-        energy += float(np.sum(np.minimum(X, bound) ** 2))
-    return ratio_error(excess, energy)
+    free_rows, free_lights = np.flatnonzero(row_mask), np.flatnonzero(light_mask)
+    if samples.symmetric:
+        grid_rows, row_w, rows_drawn = draw_units(free_rows, np.ones(samples.m), rows, rng)
+        grid_lights, light_w, lights_drawn = draw_units(free_lights, np.ones(samples.n), lights, rng)
+    else:
+        grid_rows, row_w, rows_drawn = draw_units(free_rows, samples.row_energy, rows, rng)
+        grid_lights, light_w, lights_drawn = draw_units(free_lights, samples.light_energy, lights, rng)
+    if grid_rows.size == 0 or grid_lights.size == 0:
+        return 0.0, 0.0
+    kb = reconstruction_bound(scale)
+    truncation = Truncation("relative", cutoff)
+    X = np.empty((grid_rows.size, grid_lights.size), dtype=np.float32)
+    with threadpool_limits(limits=1, user_api="blas"):
+        if samples.symmetric:  # rows of channel ch use channel ch's f(A_ch)⁺ f(C_ch)ᵀ (eq 2)
+            for ch in range(Cn):
+                A_ch = samples.columns[samples.pixels * Cn + ch].astype(np.float64)
+                W, _ = truncated_pinv(kernel_map(0.5 * (A_ch + A_ch.T), gamma, scale, dtype=np.float64), truncation)
+                Q = (W @ kernel_map(R[ch::Cn][:, grid_lights], gamma, scale, dtype=np.float64)).astype(np.float32)
+                mine = grid_rows % Cn == ch
+                X[mine] = kernel_map(samples.columns[grid_rows[mine]], gamma, scale) @ Q
+        else:
+            W, _ = truncated_pinv(kernel_map(samples.columns[sampled_rows(samples.pixels, Cn)], gamma, scale, dtype=np.float64),
+                                  truncation)
+            Q = (W @ kernel_map(R[:, grid_lights], gamma, scale, dtype=np.float64)).astype(np.float32)
+            np.matmul(kernel_map(samples.columns[grid_rows], gamma, scale), Q, out=X)
+    inverse_kernel_map(X, gamma, scale, out=X, bound=kb)
+    bound = PLAUSIBLE_FACTOR * scale
+    X = X.astype(np.float64)
+    w = np.outer(row_w, light_w)
+    excess = w * np.maximum(X - bound, 0.0) ** 2
+    energy = w * np.minimum(X, bound) ** 2
+    E, T = float(excess.sum()), float(energy.sum())
+    value = ratio_error(E, T)
+    if E == 0 or not np.isfinite(value):
+        return value, 0.0
+    se_ratio = np.hypot(ratio_standard_error(E, T, excess.sum(1), energy.sum(1), None if rows_drawn else grid_rows.size),
+                        ratio_standard_error(E, T, excess.sum(0), energy.sum(0), None if lights_drawn else grid_lights.size))
+    return value, float(se_ratio / (2.0 * value))
+
+
+def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float, *, seed: int = 0,
+                  rows: int | None = BLOW_UP_ROWS, lights: int | None = BLOW_UP_LIGHTS) -> float:
+    """The value of :func:`blow_up_estimate` (without its standard error)."""
+    return blow_up_estimate(samples, gamma, cutoff, scale, seed=seed, rows=rows, lights=lights)[0]
 
 
 def _combined(error: float, blow_up: float) -> float:
@@ -500,7 +789,7 @@ def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FO
     chosen = best_score(holdout_scores(samples, gamma, folds=folds, seed=seed, scale=scale))
     if extrapolate:
         chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
-        chosen = replace(chosen, extrapolated=_combined(chosen.relative_error, blow_up_error(samples, gamma, chosen.cutoff, scale)))
+        chosen = replace(chosen, extrapolated=_combined(chosen.relative_error, blow_up_error(samples, gamma, chosen.cutoff, scale, seed=seed)))
     return chosen
 
 
@@ -544,7 +833,7 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     far_folds = EXTRAPOLATION_FOLDS
     can_extrapolate = extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds)
 
-    blow = {u: blow_up_error(samples, float(np.exp(u)), final[u].cutoff, scale) for u in final}
+    blow = {u: blow_up_error(samples, float(np.exp(u)), final[u].cutoff, scale, seed=seed) for u in final}
 
     def estimate(u: float) -> HoldoutScore:
         chosen = final[u]

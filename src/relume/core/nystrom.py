@@ -456,6 +456,36 @@ def nystrom_coefficients(fA: np.ndarray, fR: np.ndarray, truncation: Truncation)
     return W @ np.asarray(fR, dtype=np.float64), kept
 
 
+#: Lights per slab when fitting Q (:func:`kernel_coefficients`): the float64 ``f(R)`` of a slab is
+#: ``r·C x 65536`` (225 MiB at 450 rows), so the fit never holds ``f(R)`` whole (2.8 GB at the
+#: paper's 1024x768 lights).
+FIT_LIGHT_CHUNK = 65536
+
+
+def kernel_coefficients(fA: np.ndarray, R: np.ndarray, gamma: float, scale: float, truncation: Truncation) -> tuple[np.ndarray, int]:
+    """``Q = f(A)⁺ f(R)`` in float32, with ``f(R)`` made a slab of :data:`FIT_LIGHT_CHUNK` lights at a time (eq 8).
+
+    Parameters
+    ----------
+    fA : ndarray of shape (p, c), float64
+        The kernel-mapped intersection.
+    R : ndarray of shape (p, n)
+        The measured rows (value space).
+
+    Returns
+    -------
+    Q : ndarray of shape (c, n), float32
+    kept : int
+    """
+    W, kept = truncated_pinv(fA, truncation)
+    n = R.shape[1]
+    Q = np.empty((W.shape[0], n), dtype=np.float32)
+    for a in range(0, n, FIT_LIGHT_CHUNK):
+        b = min(a + FIT_LIGHT_CHUNK, n)
+        Q[:, a:b] = W @ kernel_map(R[:, a:b], gamma, scale, dtype=np.float64)
+    return Q, kept
+
+
 def nystrom_fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation, validate: bool = True) -> Model:
     """Reconstruct from samples with a given kernel exponent and a resolved pseudoinverse rule.
 
@@ -498,17 +528,15 @@ def nystrom_fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation,
             A_ch = samples.columns[samples.pixels * Cn + ch].astype(np.float64)
             A_ch = 0.5 * (A_ch + A_ch.T)
             fA = kernel_map(A_ch, gamma, scale, dtype=np.float64)
-            fR = kernel_map(R[ch::Cn], gamma, scale, dtype=np.float64)
-            Q, kept = nystrom_coefficients(fA, fR, truncation)
+            Q, kept = kernel_coefficients(fA, R[ch::Cn], gamma, scale, truncation)
             Qs.append(Q)
             ranks.append(kept)
         coefficients = np.stack(Qs).astype(np.float32)
         rank = min(ranks)
     else:
         fA = kernel_map(samples.columns[rows_idx], gamma, scale, dtype=np.float64)
-        fR = kernel_map(R, gamma, scale, dtype=np.float64)
-        Q, rank = nystrom_coefficients(fA, fR, truncation)
-        coefficients = Q[None].astype(np.float32)
+        Q, rank = kernel_coefficients(fA, R, gamma, scale, truncation)
+        coefficients = Q[None]
     return Model(
         columns=np.ascontiguousarray(samples.columns, dtype=np.float32),
         rows=np.ascontiguousarray(R, dtype=np.float32),

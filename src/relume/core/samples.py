@@ -7,6 +7,7 @@ and ``n`` lights; ``r`` pixels are sampled (each gives its C rows) and ``c`` lig
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -98,6 +99,21 @@ class Samples(TransportShape):
         """
         return sample_scale(self.columns) if self.symmetric else sample_scale(self.columns, self.rows)
 
+    @cached_property
+    def row_energy(self) -> np.ndarray:
+        """Each row's squared norm over the sampled lights, ``Σ_j C_ij²``, ``(m,)`` float64.
+
+        What the held-out estimator draws unsampled rows by (:func:`relume.core.holdout.draw_units`):
+        a row's share of the squared truth and of the squared error is, to first order, its share
+        of this. One pass over C, a block of :data:`ENERGY_BLOCK_ROWS` rows at a time; computed once.
+        """
+        return _squared_norms(self.columns, axis=1)
+
+    @cached_property
+    def light_energy(self) -> np.ndarray:
+        """Each light's squared norm over the sampled pixels' rows, ``Σ_k R_kj²``, ``(n,)`` float64 (computed once)."""
+        return _squared_norms(self.measured_rows(), axis=0)
+
     def measured_rows(self) -> np.ndarray:
         """``R``, ``(r·C, n)``; for symmetric samples the rows that symmetry gives from C."""
         if not self.symmetric:
@@ -129,11 +145,28 @@ class Samples(TransportShape):
             require(self.rows is not None and self.rows.shape == (r * C, n),
                     f"rows must have shape (r*C, n) = ({r * C}, {n}), got {None if self.rows is None else self.rows.shape}")
         for name, a in (("columns", self.columns), ("rows", self.rows)):
-            if a is None:
+            if a is None or a.size == 0:
                 continue
-            require(bool(np.all(np.isfinite(a))), f"{name} must be finite, found NaN or Inf")
-            require(a.size == 0 or float(a.min()) >= 0, f"{name} must be non-negative (linear radiance), found minimum {float(a.min()):g}")
+            # min and max propagate NaN: two reductions, no (m, c) temporary.
+            lo, hi = float(np.min(a)), float(np.max(a))
+            require(np.isfinite(lo) and np.isfinite(hi), f"{name} must be finite, found NaN or Inf")
+            require(lo >= 0, f"{name} must be non-negative (linear radiance), found minimum {lo:g}")
         return self
+
+
+#: Rows of C (or columns of R) per pass of :func:`_squared_norms`: 65536 x 150 float32 is 37.5 MiB.
+ENERGY_BLOCK_ROWS = 1 << 16
+
+
+def _squared_norms(a: np.ndarray, *, axis: int) -> np.ndarray:
+    """Sums of squares along ``1 - axis`` of a 2-D array, blockwise along ``axis``, float64 (no full-size temporary)."""
+    n = a.shape[0 if axis == 1 else 1]
+    out = np.empty(n, dtype=np.float64)
+    for lo in range(0, n, ENERGY_BLOCK_ROWS):
+        hi = min(lo + ENERGY_BLOCK_ROWS, n)
+        block = np.asarray(a[lo:hi] if axis == 1 else a[:, lo:hi], dtype=np.float64)
+        out[lo:hi] = np.einsum("ij,ij->i", block, block) if axis == 1 else np.einsum("ij,ij->j", block, block)
+    return out
 
 
 def _check_indices(idx: np.ndarray, size: int, name: str) -> None:
