@@ -28,7 +28,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 def demo(
     out: str = typer.Option("demo", "--out", help="Folder for the demo's outputs."),
 ):
-    """The main job on the built-in scene: ground truth, simulated capture, error table, images."""
+    """The paper's workflow on the virtual rig: acquire, fit, validate against test lights, relight, export the viewer."""
     from ..evaluation.demo import run_demo
 
     try:

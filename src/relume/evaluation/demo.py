@@ -1,123 +1,296 @@
-"""``make demo``: the main job on the built-in ``shadow`` scene.
+"""``make demo``: the paper's workflow on the virtual rig (section 4, Figure 3), validated by test lights.
 
-1. Ground truth: every column of ``shadow`` (fine occluders, the scene the paper found hardest) at
-   a small size, rendered by the virtual rig and cached under ``data/`` (git-ignored), so a second
-   run skips it. An interrupted first run resumes.
-2. Simulated capture (section 5.1): S random pixels (rows) and S random lights (columns) taken from
-   the ground truth, reconstructed by plain Nyström and by the kernel Nyström method
-   (:func:`relume.evaluation.trials.evaluate_dataset`); the eq 15 error table goes to stdout.
-3. Relighting: a model from S samples (:func:`relume.core.method.kernel_nystrom`) relights the scene
-   under a light it never sampled and under a spread of lights; PNGs of ground truth,
-   reconstruction and error (x4) side by side go to the output folder.
+1. **Acquire** on the virtual rig itself (:class:`~relume.capture.rigs.mitsuba.MitsubaRig`,
+   ``shadow`` at 128x96 px under 64x64 lights): the loop of Figure 3 asks for batches of columns
+   (images under one dot) and rows (reciprocal renders, the dual camera over the diffuser), which
+   are rendered as it asks, until ``e_r / min(r, c) < ε`` or the sample budget.
+2. **Fit** the kernel Nyström model (:func:`relume.core.method.kernel_nystrom`) and write it
+   (``demo/model.zarr``).
+3. **Validate** against a partial truth: K random test lights rendered on their own
+   (:func:`relume.scenes.ground_truth.render_partial_truth`, cached under ``data/``), eq 15 over
+   their columns with a bootstrap 95 % interval (:func:`relume.core.metrics.model_partial_error`);
+   the same for interpolating the same column images over the light plane
+   (:func:`relume.evaluation.baselines.interpolate_lights`).
+4. **Relight** and write PNGs: a test light (truth | relit | error x4) and a spread of lights; the
+   brute-force cost (one render per light at the measured seconds per column); the model exported
+   for the web viewer when :mod:`relume.viewer` is installed.
+
+Every output goes through :mod:`relume.io.atomic` (a second run replaces the demo's own outputs, and
+refuses anything else at those paths). The pieces are functions of a :class:`DemoSettings`, so the
+tests run them at a tiny size.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import time
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .trials import evaluate_dataset
 from ..core.method import kernel_nystrom
-from ..capture.rigs import MatrixRig
-from ..capture.sampling import uniform_random_samples
-from ..io.datasets import load_dataset
-
-#: The demo's ground truth: small enough for a few minutes on 2 cores, large enough to show shadows.
-SCENE = "shadow"
-SIZE = (48, 36)  # W x H pixels
-LIGHTS = (16, 16)  # Lx x Ly
-SPP = 32
-SAMPLE_COUNTS = (16, 32, 48, 64)
-TRIALS = 2
-#: Samples of the model whose relit images are written.
-RELIGHT_SAMPLES = 48
-CACHE_DIR = Path("data")
+from ..core.metrics import model_partial_error, partial_relative_error
+from ..errors import require
 
 
-def ground_truth_path() -> Path:
-    W, H = SIZE
-    Lx, Ly = LIGHTS
-    return CACHE_DIR / f"demo-{SCENE}-{W}x{H}-{Lx}x{Ly}-spp{SPP}.npz"
+@dataclass(frozen=True)
+class DemoSettings:
+    """What the demo renders and how long it may capture.
+
+    ``spp`` 32 keeps a 128x96 column under a quarter second on 2 cores; ``max_samples`` 150 is the
+    paper's capture (150 rows and 150 columns); ``test_lights`` 100 gives an interval about ±10 %
+    of the error wide on ``shadow`` (docs/validation.md, "Partial truth").
+    """
+
+    scene: str = "shadow"
+    size: tuple[int, int] = (128, 96)  # W x H pixels
+    lights: tuple[int, int] = (64, 64)  # Lx x Ly
+    spp: int = 32
+    batch: int = 10
+    eps: float = 0.05
+    max_samples: int = 150
+    test_lights: int = 100
+    seed: int = 0
+    gamma: object = "auto"
+    cache_dir: str = "data"
+
+
+DEFAULT = DemoSettings()
 
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def make_ground_truth() -> Path:
-    """Render (or reuse) the demo's ground truth; return its path."""
-    from ..scenes.ground_truth import RenderJob, progress_bar, render_ground_truth
+class TimedRig:
+    """A rig wrapper that adds up seconds and counts of ``columns`` and ``rows`` separately."""
 
-    CACHE_DIR.mkdir(parents=True, exist_ok=True)
-    path = ground_truth_path()
-    job = RenderJob(SCENE, SIZE, LIGHTS, SPP, seed=0)
+    def __init__(self, rig):
+        self.rig = rig
+        self.image_shape = tuple(rig.image_shape)
+        self.light_shape = tuple(rig.light_shape)
+        self.seconds = {"columns": 0.0, "rows": 0.0}
+        self.count = {"columns": 0, "rows": 0}
+
+    def _timed(self, what: str, fn, idx):
+        t0 = time.perf_counter()
+        out = fn(idx)
+        self.seconds[what] += time.perf_counter() - t0
+        self.count[what] += len(out)
+        return out
+
+    def columns(self, lights):
+        return self._timed("columns", self.rig.columns, lights)
+
+    def rows(self, pixels):
+        return self._timed("rows", self.rig.rows, pixels)
+
+    def per(self, what: str) -> float:
+        """Mean seconds per render of ``what`` (``nan`` before any)."""
+        return self.seconds[what] / self.count[what] if self.count[what] else float("nan")
+
+
+def validation_set_path(s: DemoSettings) -> Path:
+    W, H = s.size
+    Lx, Ly = s.lights
+    return Path(s.cache_dir) / f"demo-test-{s.scene}-{W}x{H}-{Lx}x{Ly}-spp{s.spp}-seed{s.seed}-K{s.test_lights}.npz"
+
+
+def validation_set(s: DemoSettings):
+    """The partial truth of ``s`` (K test lights), rendered once and cached; returns it and the seconds spent."""
+    from ..io.datasets import is_partial_truth, load_partial_truth
+    from ..scenes.ground_truth import RenderJob, progress_bar, render_partial_truth
+
+    job = RenderJob(s.scene, tuple(s.size), tuple(s.lights), s.spp, s.seed)
+    path = validation_set_path(s)
+    if path.exists() and is_partial_truth(path):
+        pt = load_partial_truth(path)
+        desc = json.loads(pt.description or "{}")
+        if desc.get("render") == job.key() and len(pt.lights) == s.test_lights:
+            _log(f"test set: {path} (cached)")
+            return pt, 0.0
+    path.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    update, stop = progress_bar(f"ground truth {SCENE}")
+    update, stop = progress_bar(f"test lights {s.scene}")
     try:
-        report = render_ground_truth(path, job, progress=update)
+        render_partial_truth(path, job, test_lights=s.test_lights, progress=update)
     finally:
         stop()
-    if report.cached:
-        _log(f"ground truth: {path} (cached)")
-    else:
-        _log(f"ground truth: {path}, {report.rendered} columns rendered in {time.perf_counter() - t0:.1f} s")
-    return path
+    seconds = time.perf_counter() - t0
+    _log(f"test set: {path}, {s.test_lights} columns rendered in {seconds:.1f} s")
+    return load_partial_truth(path), seconds
 
 
-def relit_examples(ds, samples: int, seed: int = 0) -> dict:
-    """Ground truth and reconstruction under an unsampled light and under a spread of lights."""
-    rig = MatrixRig(ds.T)
-    s = uniform_random_samples(rig, samples, seed=seed)
-    model = kernel_nystrom(s, seed=seed)
-    n = ds.n_lights
-    unsampled = np.setdiff1d(np.arange(n), s.lights)
-    T = ds.matrix()
-    # a light near the grid's centre that was not sampled; and every 7th light at once (soft light)
-    centre = (LIGHTS[1] // 2) * LIGHTS[0] + LIGHTS[0] // 2
-    single = int(unsampled[np.argmin(np.abs(unsampled - centre))])
-    L = np.zeros((n, 2), np.float32)
-    L[single, 0] = 1.0
-    L[::7, 1] = 1.0
-    truth = T @ L
-    estimate = model.relight_flat(L)
-    shape = ds.image_shape
-    return {"single": single, "gamma": model.gamma,
-            "truth": [truth[:, k].reshape(shape) for k in range(2)],
-            "estimate": [estimate[:, k].reshape(shape) for k in range(2)]}
+def capture(s: DemoSettings, progress=_log):
+    """Run Figure 3's loop on the virtual rig; returns the aligned samples, the loop's result and the timed rig."""
+    from ..capture.loop import acquire
+    from ..capture.rigs.mitsuba import MitsubaRig
+
+    rig = TimedRig(MitsubaRig(s.scene, size=tuple(s.size), lights=tuple(s.lights), spp=s.spp, seed=s.seed))
+
+    def line(it, state):
+        progress(f"iteration {it.iteration}: r={it.rows} c={it.cols} e_r/min(r,c)={it.ratio:.4f} (eps {s.eps:g}) "
+                 f"{it.seconds:.1f} s ({it.capture_seconds:.1f} s rendering)")
+
+    result = acquire(rig, batch_rows=s.batch, batch_cols=s.batch, eps=s.eps, max_samples=s.max_samples, seed=s.seed,
+                     light_positions=rig.rig.renderer.plane.positions(), on_iteration=line, fit_model=False)
+    return result, rig
 
 
-def run_demo(out: str) -> None:
-    """Ground truth, error table on stdout, relit PNGs in ``out``."""
+def interpolation_error(samples, partial, light_positions, **kw) -> dict:
+    """Eq 15 (with its interval) of interpolating the sampled columns over the light plane, at the test lights.
+
+    Measured over the same entries as the model's (sampled rows left out), so the two compare.
+    """
+    from .baselines import interpolate_lights, light_coordinates
+
+    coords = light_coordinates(tuple(partial.light_shape), light_positions)
+    targets = np.asarray(partial.lights)
+    est = interpolate_lights(samples.columns, samples.lights, targets, coords)
+    measured = np.isin(targets, samples.lights)
+    if measured.any():  # a test light that was sampled is measured (and left out of eq 15)
+        where = np.searchsorted(samples.lights, targets[measured], sorter=np.argsort(samples.lights))
+        est[:, measured] = samples.columns[:, np.argsort(samples.lights)[where]]
+    return partial_relative_error(partial.column_matrix(), est, partial.lights, n_channels=samples.image_shape[2],
+                                  sampled_pixels=samples.pixels, sampled_lights=samples.lights, **kw)
+
+
+def relit_figures(model, partial, out: Path, *, force: bool = False) -> list[str]:
+    """PNGs: the unsampled test light nearest the grid's centre (truth | relit | error x4), and
+    every 7th light at once (relit only).
+
+    Returns
+    -------
+    paths : list of str
+    light : int
+        The test light relit.
+    seconds : float
+        Of the one-light relight (after a first one, which also makes the model's factors).
+    """
     from ..scenes.preview import side_by_side, write_png
-    from ..scenes.renderer import SceneRenderer
 
+    H, W, C = model.image_shape
+    n = model.n
+    unsampled = np.flatnonzero(~np.isin(partial.lights, model.lights))
+    require(unsampled.size >= 1, "the test set must hold a light the capture did not sample")
+    Ly, Lx = model.light_shape
+    centre = (Ly // 2) * Lx + Lx // 2
+    k = int(unsampled[np.argmin(np.abs(partial.lights[unsampled] - centre))])
+    L = np.zeros((1, n), np.float32)
+    L[0, partial.lights[k]] = 1.0
+    model.relight_flat(L.T)  # the first product also makes the model's rank-k factors, once
+    t0 = time.perf_counter()
+    relit = model.relight_flat(L.T).reshape(H, W, C)
+    seconds = time.perf_counter() - t0
+    truth = partial.columns[..., k]
+    relit = np.maximum(relit, 0)
+    white = float(np.percentile(truth, 99.5)) or 1.0
+    paths = [out / "relit_test_light.png", out / "relit_spread_lights.png"]
+    write_png(paths[0], side_by_side([truth, relit, np.abs(relit - truth) * 4], whites=[white] * 3), scale=4, force=force)
+    S = np.zeros((1, n), np.float32)
+    S[0, ::7] = 1.0
+    spread = np.maximum(model.relight_flat(S.T).reshape(H, W, C), 0)
+    write_png(paths[1], side_by_side([spread]), scale=4, force=force)
+    return [str(p) for p in paths], int(partial.lights[k]), seconds
+
+
+def export_viewer(model_path: Path, out: Path, *, force: bool = False) -> str | None:
+    """Export the model for the web viewer when :mod:`relume.viewer` provides ``export_web``; the folder or None."""
+    try:
+        from ..viewer import export_web
+    except ImportError:  # a build without the viewer
+        return None
+    return str(export_web(str(model_path), str(out), force=force))
+
+
+def run_demo(out: str = "demo", settings: DemoSettings = DEFAULT, *, force: bool = False) -> dict:
+    """Acquire on the virtual rig, fit, validate against test lights, relight; print the summary.
+
+    Parameters
+    ----------
+    out : str
+        Folder of the outputs: ``model.zarr``, ``relit_test_light.png``, ``relit_spread_lights.png``,
+        and (with the viewer) ``viewer/``.
+    settings : DemoSettings
+    force : bool, keyword-only
+        Replace outputs that are not relume's.
+
+    Returns
+    -------
+    dict
+        The summary (printed by :func:`print_summary`): images, seconds per stage, eq 15 and its interval
+        for the model and for interpolation, the brute-force cost.
+    """
+    from ..io.atomic import check_output
+    from ..io.models import save_model
+
+    s = settings
     outdir = Path(out)
+    model_path = outdir / "model.zarr"
     outdir.mkdir(parents=True, exist_ok=True)
-    ds = load_dataset(make_ground_truth())
-    H, W, C = ds.image_shape
-    _log(f"dataset: {SCENE}, T {tuple(ds.T.shape)} (H, W, C, Ly, Lx), {SPP} spp, frozen noise")
-    print(f"{SCENE}: {W}x{H} px, {LIGHTS[0]}x{LIGHTS[1]} lights; eq 15 relative error, mean of {TRIALS} trials")
-    print(f"{'samples':>8} {'nystrom':>9} {'kernel':>9} {'gamma':>7} {'estimate':>9}")
-    for S in SAMPLE_COUNTS:
-        n = evaluate_dataset(ds, S, method="nystrom", trials=TRIALS)
-        k = evaluate_dataset(ds, S, method="kernel-nystrom", trials=TRIALS)
-        g = np.mean([t["gamma"] for t in k["trials"]])
-        est = np.mean([t["estimated_error"] for t in k["trials"]])
-        print(f"{S:>8} {n['mean_relative_error']:>9.4f} {k['mean_relative_error']:>9.4f} {g:>7.3f} {est:>9.4f}", flush=True)
+    check_output(model_path, "model", force=force)  # before any work: refuses what relume did not write
+    W, H = s.size
+    Lx, Ly = s.lights
+    n = Lx * Ly
+    t_start = time.perf_counter()
+    partial, test_seconds = validation_set(s)
+    _log(f"acquiring {s.scene} on the virtual rig: {W}x{H} px, {Lx}x{Ly} lights, {s.spp} spp")
+    result, rig = capture(s)
+    samples = result.samples
+    t0 = time.perf_counter()
+    model = kernel_nystrom(samples, gamma=s.gamma, seed=s.seed)
+    fit_seconds = time.perf_counter() - t0
+    save_model(model_path, model, history=[it.record() for it in result.history],
+               provenance={"rig": f"scene:{s.scene},lights={Lx}x{Ly},size={W}x{H},spp={s.spp}", "demo": asdict(s),
+                           "method": "kernel-nystrom", "stopped": result.stopped}, force=force)
+    kn = model_partial_error(model, partial, seed=s.seed)
+    interp = interpolation_error(samples, partial, rig.rig.renderer.plane.positions(), seed=s.seed)
+    figures, relit_light, relight_seconds = relit_figures(model, partial, outdir, force=force)
+    per_column = rig.per("columns")
+    images = rig.count["columns"] + rig.count["rows"]
+    summary = {
+        "scene": s.scene, "size": [W, H], "lights": [Lx, Ly], "spp": s.spp, "stopped": result.stopped,
+        "rows": int(len(samples.pixels)), "columns": int(len(samples.lights)), "images": int(images),
+        "gamma": float(model.gamma),
+        "seconds": {"columns": rig.seconds["columns"], "rows": rig.seconds["rows"], "fit": fit_seconds,
+                    "relight_one_light": relight_seconds, "validation_set": test_seconds},
+        "seconds_per_column": per_column, "seconds_per_row": rig.per("rows"),
+        "kernel_nystrom": kn, "interpolation": interp,
+        "brute_force": {"renders": n, "seconds": n * per_column},
+        "relit_test_light": relit_light, "figures": figures, "model": str(model_path),
+    }
+    viewer = export_viewer(model_path, outdir / "viewer", force=force)
+    summary["viewer"] = viewer
+    summary["seconds"]["total"] = time.perf_counter() - t_start
+    print_summary(summary)
+    return summary
 
-    r = relit_examples(ds, RELIGHT_SAMPLES)
-    for k, name in enumerate(("relit_single_light", "relit_spread_lights")):
-        truth, est = r["truth"][k], np.maximum(r["estimate"][k], 0)
-        white = float(np.percentile(truth, 99.5)) or 1.0
-        err = np.abs(est - truth) * 4
-        path = outdir / f"{name}.png"
-        write_png(path, side_by_side([truth, est, err], whites=[white] * 3), scale=4)
-        rel = float(np.linalg.norm(est - truth) / np.linalg.norm(truth))
-        print(f"{name}: ground truth | kernel Nyström from {RELIGHT_SAMPLES} rows+columns | error x4 -> {path} "
-              f"(relative error {rel:.4f})")
-    preview = SceneRenderer(SCENE, size=SIZE, lights=LIGHTS, spp=SPP).preview()
-    write_png(outdir / "scene.png", side_by_side(list(preview)), scale=4)
-    print(f"scene: all lights | centre light -> {outdir / 'scene.png'}")
+
+def print_summary(summary: dict) -> None:
+    """The demo's result on stdout: images, time, error with interval, interpolation, brute force."""
+    s, kn, ip = summary["seconds"], summary["kernel_nystrom"], summary["interpolation"]
+    W, H = summary["size"]
+    Lx, Ly = summary["lights"]
+    lo, hi = kn["relative_error_interval"]
+    ilo, ihi = ip["relative_error_interval"]
+    bf = summary["brute_force"]
+    print(f"{summary['scene']}: {W}x{H} px, {Lx}x{Ly} = {Lx * Ly} lights, {summary['spp']} spp, rendered as the loop asked")
+    print(f"images used: {summary['images']} ({summary['rows']} rows + {summary['columns']} columns; stopped: {summary['stopped']})")
+    print(f"time: columns {s['columns']:.1f} s ({summary['seconds_per_column']:.3f} s each), rows {s['rows']:.1f} s "
+          f"({summary['seconds_per_row']:.3f} s each), fit {s['fit']:.1f} s (gamma {summary['gamma']:.3g}), "
+          f"relight of one light {s['relight_one_light']:.2f} s; total {s['total']:.0f} s")
+    print(f"eq 15 against {kn['test_lights']} test lights: kernel Nystrom {kn['relative_error']:.4f} "
+          f"(95 % interval {lo:.4f}-{hi:.4f})")
+    print(f"interpolation of the same {summary['columns']} column images: {ip['relative_error']:.4f} "
+          f"(95 % interval {ilo:.4f}-{ihi:.4f})")
+    print(f"brute force: {bf['renders']} renders x {summary['seconds_per_column']:.3f} s = {bf['seconds'] / 60:.1f} min")
+    for f in summary["figures"]:
+        print(f"wrote {f}")
+    if summary.get("viewer"):
+        print(f"viewer: {summary['viewer']} (static folder); interactive: relume view {summary['model']}")
+
+
+__all__ = ["DemoSettings", "DEFAULT", "TimedRig", "capture", "validation_set", "interpolation_error", "relit_figures",
+           "run_demo", "print_summary"]
