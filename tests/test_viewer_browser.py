@@ -226,3 +226,44 @@ def test_truth_error_and_tone_maps_match_relume(pages, site):
         shot = np.array(page.evaluate("window.relume.debug.shot()"), dtype=np.int16).reshape(model.image_shape[:2] + (4,))
         assert np.abs(shot[:, :, :3] - tone_map(img, exposure=1.5, tonemap=name)).max() <= 1, name
     assert errors == []
+
+
+def test_paged_columns_and_a_full_plane_area_light(browser, site, tmp_path):
+    from relume.io.images import write_exr
+
+    page, errors = open_page(browser, site["urls"]["web"] + "?column_layers=3")
+    grid = np.random.default_rng(2).uniform(0.2, 1.0, (8, 10, 3)).astype(np.float32)  # every light on
+    page.evaluate("p => window.relume.debug.setLights([]).then(() => window.relume.debug.setPattern(p))",
+                  {"h": 8, "w": 10, "k": 3, "data": grid.ravel().tolist()})
+    pages_used = page.evaluate("window.relume.debug.columnPages()")
+    assert pages_used["layers"] == 3 and pages_used["uploads"] >= 20  # all 20 sampled columns through 3 layers
+    write_exr(tmp_path / "plane.exr", grid)
+    want = rendered(site, "grid.zarr", tmp_path, pattern=str(tmp_path / "plane.exr"))
+    assert rel(linear(page, site["grid"].image_shape), want) < TOLERANCE
+    assert errors == []
+    page.close()
+
+
+def test_probe_shows_the_linear_value_and_the_wheel_zooms_about_the_cursor(pages, site):
+    page, errors = pages["web"]
+    page.evaluate("window.relume.debug.setLights([{x: 0.4, y: 0.6}])")
+    img = linear(page, site["grid"].image_shape)
+    box = page.locator("#image").bounding_box()
+    st = page.evaluate("({zoom: window.relume.state.zoom, pan: window.relume.state.pan, w: document.getElementById('image').width})")
+    s = st["w"] / box["width"]  # canvas pixels per CSS pixel
+    x, y = 5, 7  # an image pixel, and the CSS point at its centre
+    cx = box["x"] + ((x + 0.5 - st["pan"][0]) * st["zoom"]) / s
+    cy = box["y"] + ((y + 0.5 - st["pan"][1]) * st["zoom"]) / s
+    page.mouse.move(cx, cy)
+    text = page.inner_text("#probe")
+    assert text.startswith(f"pixel ({x}, {y})")
+    shown = [float(v) for v in text.split("linear ")[1].split()]
+    assert np.allclose(shown, img[y, x], rtol=1e-4)
+    page.mouse.wheel(0, -400)
+    page.evaluate("window.relume.debug.idle()")
+    assert page.evaluate("window.relume.state.zoom") > 1.5 * st["zoom"]
+    page.mouse.move(cx + 1, cy)
+    page.mouse.move(cx, cy)
+    assert page.inner_text("#probe").startswith(f"pixel ({x}, {y})")  # the pixel under the cursor stayed
+    page.dblclick("#image")
+    assert errors == []

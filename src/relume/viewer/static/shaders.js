@@ -13,7 +13,7 @@ precision highp int;
 precision highp sampler2D;
 precision highp sampler2DArray;
 uniform sampler2DArray uLeft;     // (k layers) H x W, channels in texels: l = scale^g f(C) V  (or f(C))
-uniform sampler2DArray uCols;     // (c layers) H x W: C / scale, measured columns
+uniform sampler2DArray uCols;     // H x W layers: C / scale, measured columns (paged: the layer is in q)
 uniform sampler2D uRight;         // B x k: z_j of the batch's lights, per group in r, g, b
 uniform sampler2D uParams;        // B x 1: (w_0, w_1, w_2, q) with q the sampled column or -1
 uniform sampler2D uPrev;          // the sum so far

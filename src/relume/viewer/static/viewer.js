@@ -8,6 +8,11 @@ const MODEL_URL = "model/";
 const BATCH = 64;
 // Milliseconds of GPU work queued per animation frame when an area light is evaluated progressively.
 const FRAME_BUDGET_MS = 30;
+// GPU bytes for the measured columns (C, one texture layer per sampled light). They are paged:
+// a layer is uploaded when a lit light needs it, least recently used first out, so a model with
+// more columns than fit keeps at most this much on the GPU (a pass then lights at most that many
+// sampled lights). The page's ?column_layers=N caps the layers (to try paging on a small model).
+const COLUMN_CACHE_BYTES = 256 << 20;
 const $ = (id) => document.getElementById(id);
 
 const state = {
@@ -115,7 +120,7 @@ function setupGL(man, data) {
   const maxSize = gl.getParameter(gl.MAX_TEXTURE_SIZE), maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS);
   const c = man.lights.length;
   if (W > maxSize || H > maxSize) throw new Error(`the image (${W}x${H}) is larger than this GPU's textures (${maxSize}): export a smaller model`);
-  if (man.k > maxLayers || c > maxLayers) throw new Error(`the model's factors (k=${man.k}, ${c} sampled lights) exceed this GPU's ${maxLayers} texture layers`);
+  if (man.k > maxLayers) throw new Error(`the model's rank-k factor (k=${man.k}) exceeds this GPU's ${maxLayers} texture layers: fit with a smaller rank`);
   gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
   const g = { gl, W, H, C };
   const [ifL, fmtL, tyL] = formats(gl, C, false);
@@ -124,9 +129,18 @@ function setupGL(man, data) {
   checkGL(gl, "left factor");
   const half = man.columns_dtype === "float16";
   const [ifC, fmtC, tyC] = formats(gl, C, half);
+  const layerBytes = W * H * C * (half ? 2 : 4);
+  const cap = parseInt(new URLSearchParams(location.search).get("column_layers") || "0", 10);
+  g.colLayers = Math.max(1, Math.min(c, maxLayers, cap > 0 ? cap : Math.floor(COLUMN_CACHE_BYTES / layerBytes)));
+  g.colFormat = [fmtC, tyC];
   g.cols = texture(gl, gl.TEXTURE_2D_ARRAY);
-  gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, ifC, W, H, c, 0, fmtC, tyC, data["columns.bin"]);
+  gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, ifC, W, H, g.colLayers, 0, fmtC, tyC, null);
   checkGL(gl, "measured columns");
+  g.slotOf = new Map();      // sampled column q -> layer
+  g.slotCol = new Array(g.colLayers).fill(-1);
+  g.slotUsed = new Float64Array(g.colLayers);
+  g.useClock = 0;
+  g.uploads = 0;
   g.pix = texture(gl, gl.TEXTURE_2D);
   gl.texImage2D(gl.TEXTURE_2D, 0, gl.R32F, W, H, 0, gl.RED, gl.FLOAT, data["pixel_index.bin"]);
   g.right = texture(gl, gl.TEXTURE_2D);
@@ -229,8 +243,16 @@ function startRelight() {
   state.generation++;
   const sampledCol = new Map(man.lights.map((j, q) => [j, q]));
   const entries = [...lighting.entries()];
+  // batches of at most BATCH lights, of which at most colLayers sampled (their columns resident together)
   state.pending = [];
-  for (let a = 0; a < entries.length; a += BATCH) state.pending.push(entries.slice(a, a + BATCH));
+  let cur = [], sampledIn = 0;
+  for (const e of entries) {
+    const isSampled = sampledCol.has(e[0]);
+    if (cur.length === BATCH || (isSampled && sampledIn === g.colLayers)) { state.pending.push(cur); cur = []; sampledIn = 0; }
+    cur.push(e);
+    if (isSampled) sampledIn++;
+  }
+  if (cur.length) state.pending.push(cur);
   state.passTotal = state.pending.length;
   state.passDone = 0;
   state.sampledCol = sampledCol;
@@ -247,14 +269,34 @@ function startRelight() {
   schedule();
 }
 
+function columnLayer(q, keep) {
+  // The texture layer holding measured column q, uploaded into the least recently used free layer if absent.
+  const g = state.g, gl = g.gl;
+  let slot = g.slotOf.get(q);
+  if (slot === undefined) {
+    slot = -1;
+    let oldest = Infinity;
+    for (let i = 0; i < g.colLayers; i++) if (!keep.has(i) && g.slotUsed[i] < oldest) { oldest = g.slotUsed[i]; slot = i; }
+    if (g.slotCol[slot] >= 0) g.slotOf.delete(g.slotCol[slot]);
+    const n = g.W * g.H * g.C, cols = state.data["columns.bin"];
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, g.cols);
+    gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, slot, g.W, g.H, 1, g.colFormat[0], g.colFormat[1], cols.subarray(q * n, (q + 1) * n));
+    g.slotOf.set(q, slot); g.slotCol[slot] = q; g.uploads++;
+  }
+  g.slotUsed[slot] = ++g.useClock;
+  keep.add(slot);
+  return slot;
+}
+
 function runPass(batch) {
   const man = state.man, g = state.g, gl = g.gl, k = man.k, G = man.groups;
+  const keep = new Set();
   const right = state.data["right.bin"];
   const z = new Float32Array(BATCH * k * 4), prm = new Float32Array(BATCH * 4);
   batch.forEach(([j, w], b) => {
     for (let t = 0; t < k; t++) for (let ch = 0; ch < 3; ch++) z[(t * BATCH + b) * 4 + ch] = right[(j * k + t) * G + (G > 1 ? ch : 0)];
     for (let ch = 0; ch < 3; ch++) prm[b * 4 + ch] = ch < w.length ? w[ch] : 0;
-    prm[b * 4 + 3] = state.sampledCol.has(j) ? state.sampledCol.get(j) : -1;
+    prm[b * 4 + 3] = state.sampledCol.has(j) ? columnLayer(state.sampledCol.get(j), keep) : -1;
   });
   gl.bindTexture(gl.TEXTURE_2D, g.right);
   gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, BATCH, k, gl.RGBA, gl.FLOAT, z);
@@ -729,6 +771,7 @@ window.relume = {
     setMode: (m) => { state.mode = m; schedule(); },
     error: () => state.currentError,
     frameMs: () => state.lastFrameMs,
+    columnPages: () => ({ layers: state.g.colLayers, resident: state.g.slotOf.size, uploads: state.g.uploads }),
     // Time n relightings (each a full set of passes, resolve and display, finished on the GPU).
     async timeFrames(n, makeLights) {
       const gl = state.g.gl, times = [];
