@@ -14,9 +14,11 @@ Wang et al. 2009, section 3 ("In summary, our kernel Nyström method works as fo
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, require
 from .holdout import estimate_gamma_holdout, select_truncation
 from .kernel import GAMMA_BOUNDS, GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor
 from .linalg import DEFAULT_TRUNCATION, Truncation
@@ -138,3 +140,168 @@ def kernel_nystrom(samples: Samples, *, gamma="auto", truncation: Truncation = D
         model = fit(samples, gamma=estimate.gamma, truncation=truncation, seed=seed, validate=False)
     model.info["gamma_estimate"] = estimate
     return model
+
+
+# ---- relume's default: interpolation or kernel Nyström, chosen from the samples alone ------------
+
+#: The methods :func:`relume_default` chooses between (the names of ``relume evaluate --method``).
+DEFAULT_CANDIDATES = ("interpolation", "kernel-nystrom")
+
+#: Share of the probe's sampled lights held out as its targets (:func:`probe_rows`): a quarter
+#: leaves three quarters to predict from, about the budget the probe compares the methods at.
+PROBE_HOLDOUT = 0.25
+
+#: Hold-out splits the probe pools (:func:`probe_rows`): two halve the noise of one split's
+#: draw of targets at twice the cost of one kernel Nyström fit on the columns.
+PROBE_SPLITS = 2
+
+#: The least sampled lights a probe runs on: with fewer, the sub-capture it simulates (a few
+#: rows and columns of the columns) is too small to rank the methods.
+PROBE_MIN_LIGHTS = 16
+
+
+def _model_estimate(model: Model) -> float:
+    value = model.info.get("estimated_error")
+    return float("inf") if value is None or not np.isfinite(value) else float(value)
+
+
+def choose_method(candidates: dict) -> tuple[str, Model]:
+    """The candidate model with the least held-out estimate (``info["estimated_error"]``).
+
+    Parameters
+    ----------
+    candidates : dict of str -> Model
+        Method name to fitted model, e.g. ``{"interpolation": ..., "kernel-nystrom": ...}``.
+
+    Returns
+    -------
+    (str, Model)
+        The chosen name and model; the model's ``info["method"]`` is the name and
+        ``info["candidates"]`` every candidate's estimate (ties go to the first candidate).
+    """
+    require(bool(candidates), "candidates must hold at least one model")
+    estimates = {name: _model_estimate(m) for name, m in candidates.items()}
+    name = min(estimates, key=lambda k: estimates[k])
+    model = candidates[name]
+    model.info["method"] = name
+    model.info["candidates"] = {k: (None if not np.isfinite(v) else v) for k, v in estimates.items()}
+    return name, model
+
+
+def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0) -> Model:
+    """relume's default reconstruction: interpolation or kernel Nyström, whichever the samples predict better.
+
+    Both are fitted to the same samples: kernel Nyström (:func:`kernel_nystrom`, the paper's method)
+    to the rows and columns, interpolation over the light plane
+    (:func:`relume.core.interpolation.interpolation_model`) to the columns, the rows kept as
+    measured. Each has its own held-out estimate of eq 15; the smaller wins (:func:`choose_method`).
+
+    Parameters
+    ----------
+    samples : Samples
+        Columns and rows (a capture with no rows is interpolated).
+    coordinates : ndarray of shape (n, d)
+        The lights' coordinates (:func:`relume.core.interpolation.light_coordinates`).
+    gamma : keyword-only
+        Kernel Nyström's γ rule (see :func:`estimate_gamma`).
+    seed : int, keyword-only
+
+    Returns
+    -------
+    Model
+        With ``info["method"]`` (``"interpolation"`` or ``"kernel-nystrom"``), ``info["candidates"]``
+        and ``info["estimated_error"]``.
+    """
+    from .interpolation import interpolation_model
+
+    candidates = {"interpolation": interpolation_model(
+        samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
+        rows=None if samples.symmetric or not len(samples.pixels) else samples.rows,
+        pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed)}
+    if samples.symmetric or len(samples.pixels):
+        candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
+    return choose_method(candidates)[1]
+
+
+@dataclass(frozen=True)
+class Probe:
+    """Interpolation against kernel Nyström at equal images on a capture's columns alone (:func:`probe_rows`).
+
+    Attributes
+    ----------
+    interpolation_error, nystrom_error : float
+        Eq 15's measure on the probe's targets.
+    images : int
+        The images each method used in the probe.
+    rows_pay : bool
+        Kernel Nyström predicted the targets better: spend the next images on rows.
+    """
+
+    interpolation_error: float
+    nystrom_error: float
+    images: int
+    rows_pay: bool
+
+    def record(self) -> dict:
+        return {"interpolation_error": self.interpolation_error, "nystrom_error": self.nystrom_error,
+                "images": self.images, "rows_pay": self.rows_pay}
+
+
+def probe_rows(columns: np.ndarray, lights: np.ndarray, image_shape, coordinates: np.ndarray, *, gamma="auto",
+               seed: int = 0, splits: int = PROBE_SPLITS, holdout: float = PROBE_HOLDOUT) -> Probe:
+    """Would rows pay for themselves? Both methods at equal images on the columns alone.
+
+    The sampled columns ``C`` ``(m, c)`` are themselves a light transport matrix over ``c`` lights,
+    fully known, so a capture of *it* can be simulated without another image: hold out a share of
+    its lights as targets ``H``; interpolation predicts them from the other ``k`` lights; kernel
+    Nyström from ``k/2`` of them (the first in capture order, which for the Sobol sequence of
+    :func:`relume.capture.sampling.next_lights` are themselves spread over the plane) and ``k/2``
+    pixels, whose rows of this smaller matrix are their values under every sampled light, also in
+    ``C``. Both spend ``k`` images; their errors on ``H`` (at the pixels Nyström did not sample)
+    say which method the next images serve better. Errors are pooled over ``splits`` draws of ``H``.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+    lights : ndarray of shape (c,), int
+        The sampled lights, in the order they were captured.
+    image_shape : (H, W, C)
+    coordinates : ndarray of shape (n, d)
+        Every light's coordinates (:func:`relume.core.interpolation.light_coordinates`).
+    gamma, seed : keyword-only
+        Kernel Nyström's γ rule; the seed of the splits and of the probe's pixels.
+
+    Returns
+    -------
+    Probe
+    """
+    from .interpolation import interpolate_lights
+    from .metrics import squared_error_sums
+
+    lights = np.asarray(lights, dtype=np.int64)
+    c = lights.size
+    H, W, Ch = (int(s) for s in image_shape)
+    require(c >= PROBE_MIN_LIGHTS, f"a probe needs at least {PROBE_MIN_LIGHTS} sampled lights, got {c}")
+    rng = np.random.default_rng(seed)
+    sums = np.zeros((2, 2))  # (method, [squared error, squared truth])
+    images = 0
+    local = coordinates[lights]
+    for _ in range(int(splits)):
+        held = np.sort(rng.choice(c, max(1, int(round(holdout * c))), replace=False))
+        keep = np.setdiff1d(np.arange(c), held)  # capture order is index order
+        k = keep.size
+        r = k // 2
+        pixels = np.sort(rng.choice(H * W, r, replace=False))
+        rows_idx = (pixels[:, None] * Ch + np.arange(Ch)).ravel()
+        sub_lights = keep[: k - r]
+        sub = Samples(columns[:, sub_lights], np.ascontiguousarray(columns[rows_idx]), pixels, sub_lights,
+                      (H, W, Ch), (c,), False)
+        truth = columns[:, held]
+        nys = kernel_nystrom(sub, gamma=gamma, seed=seed).block(0, columns.shape[0], held)
+        interp = interpolate_lights(columns[:, keep], keep, held, local)
+        for i, pred in enumerate((interp, nys)):
+            e, t = squared_error_sums(truth, pred, sampled_rows=rows_idx)
+            sums[i] += (e, t)
+        images = k
+    errors = np.sqrt(sums[:, 0] / np.maximum(sums[:, 1], 1e-300))
+    return Probe(float(errors[0]), float(errors[1]), int(images), bool(errors[1] < errors[0]))

@@ -344,3 +344,71 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
         (tmp / "report.html").write_bytes(html_page(result, info, figures).encode("utf-8"))
         (tmp / "results.json").write_bytes((json.dumps(jsonable(full)) + "\n").encode("utf-8"))
     return full
+
+
+# ---- equal images (relume evaluate --budget) ----------------------------------------------------
+
+def figure8_images(result: dict) -> bytes:
+    """Figure 8 with images on the axis: eq 15 error against the image budget per method (mean,
+    min-max over trials), and brute force (every column, ``n`` images, error 0) as a reference line."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    by: dict[str, list[dict]] = {}
+    for r in result["results"]:
+        by.setdefault(r["method"], []).append(r)
+    for m, recs in by.items():
+        recs = sorted(recs, key=lambda r: r["images"])
+        B = np.array([r["images"] for r in recs])
+        vals = [np.array([t["relative_error"] for t in r["trials"]]) for r in recs]
+        ax.plot(B, [v.mean() for v in vals], "o-", label=m, ms=3)
+        ax.fill_between(B, [v.min() for v in vals], [v.max() for v in vals], alpha=0.2)
+    n = result.get("brute_force_images")
+    if n:
+        ax.axvline(n, color="black", ls="--", label=f"brute force: {n} images, error 0")
+    ax.set_xlabel("images (rows + columns)")
+    ax.set_ylabel("relative error (eq 15)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.set_title("Figure 8: error against images (mean, min-max)")
+    return figure_png(fig)
+
+
+def budget_html(result: dict, figures: dict[str, bytes]) -> str:
+    """The self-contained page of an equal-images evaluation: its records and Figure 8."""
+    data = base64.b64encode(figures["fig8"]).decode("ascii")
+    rows = []
+    for r in result["results"]:
+        chosen = ", ".join(sorted({t["method"] for t in r["trials"]}))
+        rows.append(f"<tr><td>{html.escape(r['method'])}</td><td>{r['images']}</td><td>{r['mean_relative_error']:.4f}</td>"
+                    f"<td>{r['mean_estimated_error']:.4f}</td><td>{html.escape(chosen)}</td><td>{len(r['trials'])}</td></tr>")
+    body = [f"<h1>relume at equal images: {html.escape(result['dataset'])}</h1>",
+            f"<p>Brute force: {result.get('brute_force_images')} images, error 0.</p>",
+            "<table><tr><th>method</th><th>images</th><th>mean error (eq 15)</th><th>mean held-out estimate</th>"
+            "<th>reconstruction used</th><th>trials</th></tr>", "".join(rows), "</table>",
+            f'<figure><img alt="Figure 8" src="data:image/png;base64,{data}"><figcaption>Figure 8: error against images</figcaption></figure>']
+    style = "body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;text-align:left}img{max-width:100%}"
+    return f"<!doctype html><html><head><meta charset='utf-8'><title>relume at equal images</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
+
+
+@releasing_claims
+def write_budget_report(result: dict, out_dir, *, force: bool = False) -> dict:
+    """Write ``report.html``, ``results.json`` and ``fig8.png`` of an equal-images evaluation into ``out_dir``.
+
+    Published as :func:`write_report`'s folder (:func:`relume.io.atomic.publish`).
+
+    Returns
+    -------
+    dict
+        The result as written to ``results.json``.
+    """
+    from ..io.atomic import check_output, publish
+
+    out = Path(out_dir)
+    check_output(out, "report", force=force, what="--report", make_parents=True)
+    figures = {"fig8": figure8_images(result)}
+    with publish(out, "report", force=force, what="--report") as tmp:
+        tmp.mkdir()
+        (tmp / "fig8.png").write_bytes(figures["fig8"])
+        (tmp / "report.html").write_bytes(budget_html(result, figures).encode("utf-8"))
+        (tmp / "results.json").write_bytes((json.dumps(jsonable(result)) + "\n").encode("utf-8"))
+    return result

@@ -191,12 +191,13 @@ def parse_sweep(text: str) -> list[int]:
     return list(range(start, stop + 1, step))
 
 
-def parse_methods(text: str) -> list[str]:
-    """A comma list of methods (see :data:`METHODS`)."""
+def parse_methods(text: str, allowed=METHODS) -> list[str]:
+    """A comma list of methods (among ``allowed``: :data:`METHODS`, or :data:`BUDGET_METHODS` for a budget)."""
+    allowed = tuple(allowed)
     methods = [m.strip() for m in str(text).split(",") if m.strip()]
-    require(bool(methods), f"method must be a comma list of {METHODS}, got {text!r}")
+    require(bool(methods), f"method must be a comma list of {allowed}, got {text!r}")
     for m in methods:
-        require(m in METHODS, f"method must be one of {METHODS}, got {m!r}")
+        require(m in allowed, f"method must be one of {allowed}, got {m!r}")
     require(len(set(methods)) == len(methods), f"method must not repeat a method, got {text!r}")
     return methods
 
@@ -293,4 +294,264 @@ def adaptive_stop(records: list[dict], *, epsilon: float = ADAPTIVE_EPSILON) -> 
         ratios = [t["rank_factor"] / rec["samples"] for t in rec["trials"] if np.isfinite(t.get("rank_factor", np.nan))]
         if ratios and float(np.mean(ratios)) < epsilon:
             return int(rec["samples"])
+    return None
+
+
+# ---- equal images: every method gets the same number of images (issue 16) --------------------------
+
+#: Methods of a budget evaluation: ``interpolation`` spends every image on a column, ``nystrom``
+#: and ``kernel-nystrom`` split them between rows and columns (:func:`budget_split`), ``default``
+#: is relume's default (:func:`run_budget_trial`), which chooses from the samples alone.
+BUDGET_METHODS = ("interpolation", "kernel-nystrom", "nystrom", "default")
+
+#: Methods a budget evaluation runs when none is named.
+BUDGET_DEFAULT_METHODS = ("interpolation", "kernel-nystrom", "default")
+
+
+def budget_split(images: int) -> tuple[int, int]:
+    """``(r, c)``: the Nyström methods' split of an image budget, the paper's (r = c, section 5's batches).
+
+    The columns get the odd image. The generalized Nyström allows ``r != c``; the equal split is
+    the paper's, and on the rendered scenes no other share of rows did better at equal images
+    (``benchmarks/bench_budget_split.py``).
+    """
+    images = int(images)
+    r = images // 2
+    return r, images - r
+
+
+def budget_lights(light_shape, count: int, *, seed: int, light_positions=None) -> np.ndarray:
+    """The first ``count`` lights of ``relume acquire``'s sequence (scrambled Sobol on a grid), in capture order.
+
+    Every method of a budget trial takes its lights from the same sequence, so a larger budget's
+    lights extend a smaller one's (:func:`relume.capture.sampling.next_lights`).
+    """
+    from ..capture.sampling import next_lights
+
+    return next_lights(tuple(light_shape), int(count), seed=seed, light_positions=light_positions)
+
+
+def budget_pixels(image_shape, count: int, *, seed: int) -> np.ndarray:
+    """``count`` pixels uniformly at random (seeded), sorted: the rows of a budget trial."""
+    H, W, _ = image_shape
+    rng = np.random.default_rng([int(seed), 16])
+    return np.sort(rng.choice(H * W, size=int(count), replace=False))
+
+
+def budget_limit(dataset: Dataset) -> int:
+    """The largest image budget a simulated capture of this dataset allows: all lights but one.
+
+    With ``n`` images brute force captures every column (error 0); interpolation then has nothing to
+    predict, and a Nyström split keeps at least one light unsampled up to ``n - 1`` images.
+    """
+    return int(np.prod(dataset.light_shape)) - 1
+
+
+def parse_budgets(text: str) -> list[int]:
+    """``IMAGES[,IMAGES...]`` or ``START:STOP:STEP`` (STOP inclusive), as a sorted list of image budgets.
+
+    Raises
+    ------
+    InputError
+        Unless every budget is an integer >= 1 and there are at most :data:`MAX_SWEEP_COUNTS`.
+    """
+    text = str(text).strip()
+    if ":" in text:
+        return parse_sweep(text)
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        values = []
+    require(bool(values) and all(v >= 1 for v in values),
+            f"budget must be IMAGES[,IMAGES...] (integers >= 1) or START:STOP:STEP, got {text!r}")
+    require(len(values) <= MAX_SWEEP_COUNTS, f"budget must hold at most {MAX_SWEEP_COUNTS} counts, got {len(values)}")
+    return sorted(set(values))
+
+
+@dataclass(frozen=True)
+class BudgetTrial:
+    """One simulated capture of a fixed number of images and its reconstruction.
+
+    Attributes
+    ----------
+    seed : int
+    images : int
+        Images the capture took, ``rows + cols``.
+    rows, cols : int
+        Pixels (each one image of its responses to every light) and lights sampled.
+    method : str
+        The reconstruction used: the method itself, or what ``default`` chose.
+    relative_error : float
+        Eq 15 against the truth over every entry the capture did not measure.
+    estimated_error : float
+        The held-out estimate made without the truth (the chosen method's).
+    gamma : float
+        The kernel exponent (1 for interpolation).
+    seconds : float
+        Wall time of choosing and reconstructing.
+    probe : dict or None
+        ``default`` only: the columns-only comparison that decided where the second half of the
+        images went (:func:`relume.core.method.probe_rows`).
+    """
+
+    seed: int
+    images: int
+    rows: int
+    cols: int
+    method: str
+    relative_error: float
+    estimated_error: float
+    gamma: float
+    seconds: float
+    probe: dict | None = None
+
+    def record(self) -> dict:
+        return {"seed": self.seed, "images": self.images, "rows": self.rows, "cols": self.cols, "method": self.method,
+                "relative_error": self.relative_error, "estimated_error": self.estimated_error, "gamma": self.gamma,
+                "seconds": self.seconds, "probe": self.probe}
+
+
+def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma="auto", seed: int = 0,
+                     truncation: Truncation = DEFAULT_TRUNCATION, coordinates: np.ndarray,
+                     light_positions=None) -> BudgetTrial:
+    """Spend ``images`` images the way ``method`` does, reconstruct, measure eq 15.
+
+    - ``interpolation``: every image a column, at the first ``images`` lights of the Sobol sequence
+      (:func:`budget_lights`), interpolated over the plane
+      (:func:`relume.core.interpolation.interpolation_model`, its own held-out estimate).
+    - ``kernel-nystrom``, ``nystrom``: :func:`budget_split` into ``r`` rows (random pixels,
+      :func:`budget_pixels`) and ``c`` columns (the first ``c`` lights of the same sequence).
+    - ``default`` (relume's): the ``c`` columns first; then the columns alone decide whether rows
+      pay (:func:`relume.core.method.probe_rows`): if so the ``r`` rows (the same pixels as
+      ``kernel-nystrom``'s) and :func:`relume.core.method.relume_default` chooses between kernel
+      Nyström and interpolation by their held-out estimates; if not, ``r`` more columns (the
+      sequence's next lights) and interpolation. Either way it captures exactly what one of the two
+      baselines captures, and it never sees the truth.
+
+    Parameters
+    ----------
+    rig : Rig over the full matrix
+    truth : ndarray of shape (m, n)
+    images : int
+    method : one of :data:`BUDGET_METHODS`
+    coordinates : ndarray of shape (n, d), keyword-only
+        Light coordinates (:func:`relume.core.interpolation.light_coordinates`).
+
+    Returns
+    -------
+    BudgetTrial
+    """
+    from ..capture.sampling import take_samples
+    from ..core.interpolation import interpolation_model
+    from ..core.method import probe_rows, relume_default
+
+    require(method in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {method!r}")
+    H, W, C = rig.image_shape
+    light_shape = tuple(rig.light_shape)
+    images = int(images)
+    r, c = budget_split(images)
+    t0 = time.perf_counter()
+    probe = None
+
+    def columns_at(lights):
+        images_ = np.asarray(rig.columns(lights), dtype=np.float32)
+        return np.ascontiguousarray(images_.reshape(len(lights), H * W * C).T)
+
+    def interpolate(lights):
+        return interpolation_model(columns_at(lights), lights, (H, W, C), light_shape, coordinates, seed=seed)
+
+    if method == "interpolation":
+        model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions))
+    elif method in ("kernel-nystrom", "nystrom"):
+        s = take_samples(rig, budget_pixels((H, W, C), r, seed=seed),
+                         budget_lights(light_shape, c, seed=seed, light_positions=light_positions))
+        model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
+        model.info["method"] = method
+    else:
+        lights = budget_lights(light_shape, c, seed=seed, light_positions=light_positions)
+        columns = columns_at(lights)
+        pr = probe_rows(columns, lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
+        probe = pr.record()
+        if pr.rows_pay:
+            pixels = budget_pixels((H, W, C), r, seed=seed)
+            rows = np.asarray(rig.rows(pixels), dtype=np.float32).reshape(r * C, -1)
+            from ..core.samples import Samples
+
+            s = Samples(columns, rows, pixels, lights, (H, W, C), light_shape, False)
+            model = relume_default(s, coordinates, gamma=gamma, seed=seed)
+        else:
+            model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions))
+    seconds = time.perf_counter() - t0
+    error = model_relative_error(model, truth)
+    return BudgetTrial(seed=seed, images=images, rows=len(model.pixels), cols=len(model.lights),
+                       method=str(model.info.get("method", method)), relative_error=error,
+                       estimated_error=float(model.info.get("estimated_error", float("nan"))),
+                       gamma=float(model.gamma), seconds=seconds, probe=probe)
+
+
+def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHODS, gamma="auto", trials: int = 1,
+                     seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, progress=None) -> dict:
+    """Evaluation records at equal images: every method, every budget, the same seeds.
+
+    Parameters
+    ----------
+    dataset : Dataset
+    budgets : sequence of int
+        Image budgets, each at most :func:`budget_limit`.
+    methods : sequence of str, keyword-only
+        Among :data:`BUDGET_METHODS`.
+    trials : int, keyword-only
+        Trials per budget, seeds ``seed, seed + 1, ...`` (the same lights and pixels for every method).
+    progress : callable (images, method, k, trials, BudgetTrial), optional
+
+    Returns
+    -------
+    dict
+        ``{"dataset", "budget": True, "brute_force_images", "results": [record, ...]}`` with one
+        record ``{"dataset", "method", "images", "trials", "mean_relative_error",
+        "mean_estimated_error"}`` per (budget, method), budgets outer. ``brute_force_images`` is
+        ``n``: every column captured, error 0.
+    """
+    trials = check_int(trials, "trials", 1, MAX_TRIALS)
+    seed = check_seed(seed, "seed", count=trials)
+    budgets = [int(b) for b in budgets]
+    require(bool(budgets), "budget must hold at least one image count")
+    limit = budget_limit(dataset)
+    H, W, _ = dataset.image_shape
+    require(min(budgets) >= 8 and max(budgets) <= limit,
+            f"budget must be >= 8 and <= {limit} images (all lights but one) for this dataset, got {min(budgets)}-{max(budgets)}")
+    require(max(budgets) // 2 <= H * W - 1, f"budget must leave one pixel unsampled ({H * W} pixels), got {max(budgets)}")
+    methods = list(methods)
+    for m in methods:
+        require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
+    require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
+    gamma = parse_gamma(gamma)
+    rig = MatrixRig(dataset.T)
+    truth = dataset.matrix()
+    coords = light_coordinates_of(dataset)
+    results = []
+    for B in budgets:
+        for m in methods:
+            done = []
+            for k in range(trials):
+                done.append(run_budget_trial(rig, truth, B, method=m, gamma=gamma, seed=seed + k, truncation=truncation,
+                                             coordinates=coords, light_positions=dataset.light_positions))
+                if progress is not None:
+                    progress(B, m, k + 1, trials, done[-1])
+            results.append({
+                "dataset": dataset_name(dataset), "method": m, "images": B,
+                "trials": [t.record() for t in done],
+                "mean_relative_error": float(np.mean([t.relative_error for t in done])),
+                "mean_estimated_error": float(np.mean([t.estimated_error for t in done])),
+            })
+    return {"dataset": dataset_name(dataset), "budget": True, "brute_force_images": int(np.prod(dataset.light_shape)),
+            "results": results}
+
+
+def images_for_error(records: list[dict], target: float) -> int | None:
+    """The smallest budget whose mean error is at most ``target`` among one method's records, or None."""
+    for rec in sorted(records, key=lambda r: r["images"]):
+        if rec["mean_relative_error"] <= target:
+            return int(rec["images"])
     return None

@@ -203,7 +203,8 @@ def read_model_store(path) -> StoreContents:
     want = {"columns": (H * W * C, c), "rows": (r * C, n), "coefficients": (G, c, n)}
     for name, shape in want.items():
         require(tuple(arrays[name].shape) == shape, f"{where}: {name} must have shape {shape}, got {tuple(arrays[name].shape)}")
-    require(c >= 1 and r >= 1, f"{where} must hold at least one sampled pixel and light, got r={r}, c={c}")
+    # r = 0: an interpolation model (relume.core.interpolation), columns and weights only.
+    require(c >= 1 and (r >= 1 or not symmetric), f"{where} must hold at least one sampled pixel and light, got r={r}, c={c}")
     require(attrs["rank"] <= c, f"{where}: rank must be <= the sampled lights c={c}, got {attrs['rank']}")
     if symmetric:
         require(light_shape == (H, W), f"{where}: a symmetric model must have light_shape == (H, W) = {[H, W]}, got {list(light_shape)}")

@@ -17,7 +17,8 @@ def register(app: typer.Typer) -> None:
         dataset: str = typer.Argument(..., help="A dataset file (.npz or Zarr store)."),
         samples: Optional[int] = typer.Option(None, "--samples", help="S: pixels and lights sampled at random per trial (one count)."),
         sweep: Optional[str] = typer.Option(None, "--sweep", help="START:STOP:STEP sample counts, STOP inclusive (e.g. 20:300:20)."),
-        method: str = typer.Option("kernel-nystrom", "--method", help="Comma list of kernel-nystrom, nystrom, interpolation."),
+        budget: Optional[str] = typer.Option(None, "--budget", help="Equal images: IMAGES[,IMAGES...] or a sweep START:STOP:STEP; every method gets that many images."),
+        method: Optional[str] = typer.Option(None, "--method", help="Comma list of kernel-nystrom, nystrom, interpolation (with --budget also default) [default: kernel-nystrom; with --budget interpolation,kernel-nystrom,default]."),
         gamma: str = typer.Option("auto", "--gamma", help="auto (held-out estimate), paper (eq 12-14) or a number."),
         trials: int = typer.Option(1, "--trials", help="Trials per count, each with its own seed (seed, seed+1, ...)."),
         seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
@@ -30,11 +31,13 @@ def register(app: typer.Typer) -> None:
         """Simulate captures (section 5.1) on a known matrix and report the eq 15 error.
 
         One count and one method print the evaluation record; a sweep, several methods or a
-        report print {"dataset", "results"} with one record per count and method.
+        report print {"dataset", "results"} with one record per count and method. With --budget
+        every method gets the same number of images (records carry "images").
         """
         from ...io.atomic import check_output, claims, recover
         from ..output import fail, print_json
-        from ...evaluation.trials import evaluate_sweep, parse_methods, parse_sweep
+        from ...evaluation.trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, evaluate_budgets, evaluate_sweep,
+                                          parse_budgets, parse_methods, parse_sweep)
         from ...core.linalg import Truncation
         from ...io.datasets import load_dataset
 
@@ -42,29 +45,58 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"S={S} {m} trial {k}/{n}: error {t.relative_error:.4f} estimate {t.estimated_error:.4f} "
                        f"gamma {t.gamma:.3g} ({t.seconds:.2f} s)", err=True)
 
+        def budget_progress(B, m, k, n, t):
+            typer.echo(f"images={B} {m} trial {k}/{n}: {t.method} r={t.rows} c={t.cols} error {t.relative_error:.4f} "
+                       f"estimate {t.estimated_error:.4f} ({t.seconds:.2f} s)", err=True)
+
         try:
             with claims():
-                if (samples is None) == (sweep is None):
-                    raise InputError(f"give exactly one of --samples S or --sweep START:STOP:STEP, got samples={samples}, sweep={sweep}")
-                counts = [samples] if samples is not None else parse_sweep(sweep)
-                methods = parse_methods(method)
+                given = [name for name, v in (("--samples", samples), ("--sweep", sweep), ("--budget", budget)) if v is not None]
+                if len(given) != 1:
+                    raise InputError("give exactly one of --samples S, --sweep START:STOP:STEP or --budget IMAGES[,IMAGES...], "
+                                     f"got {', '.join(given) or 'none'}")
+                if budget is not None:
+                    counts = parse_budgets(budget)
+                    methods = parse_methods(method, BUDGET_METHODS) if method is not None else list(BUDGET_DEFAULT_METHODS)
+                    if symmetric:
+                        raise InputError("--budget must not be combined with --symmetric (equal-image comparisons are for rows and columns), got both")
+                else:
+                    counts = [samples] if samples is not None else parse_sweep(sweep)
+                    methods = parse_methods(method if method is not None else "kernel-nystrom")
                 rule = Truncation.parse(truncation)
                 if report is not None:
                     check_output(report, "report", inputs=(("DATASET", dataset),), force=force, what="--report", make_parents=True)
                 recover(dataset)  # an old store a killed writer left aside is put back first
                 ds = load_dataset(dataset)
-                result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
-                                        symmetric=symmetric, progress=progress)
+                if budget is not None:
+                    result = evaluate_budgets(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed,
+                                              truncation=rule, progress=budget_progress)
+                else:
+                    result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
+                                            symmetric=symmetric, progress=progress)
                 if report is not None:
-                    from ...evaluation.report import write_report
+                    from ...evaluation.report import write_budget_report, write_report
 
-                    result = write_report(ds, result, report, gamma=gamma, seed=seed, truncation=rule, symmetric=symmetric,
-                                          progress=lambda line: typer.echo(line, err=True), force=force)
+                    if budget is not None:
+                        result = write_budget_report(result, report, force=force)
+                    else:
+                        result = write_report(ds, result, report, gamma=gamma, seed=seed, truncation=rule, symmetric=symmetric,
+                                              progress=lambda line: typer.echo(line, err=True), force=force)
         except InputError as exc:
             fail(str(exc))
         single = samples is not None and len(methods) == 1 and report is None
         if as_json:
             print_json(result["results"][0] if single else result)
+            return
+        if budget is not None:
+            typer.echo(f"{result['dataset']}: equal images (brute force: {result['brute_force_images']} images, error 0)")
+            typer.echo(f"{'images':>7} {'method':>15} {'error':>9} {'estimate':>9} {'chosen (per trial)':>20}")
+            for record in result["results"]:
+                chosen = ",".join(t["method"] for t in record["trials"])
+                typer.echo(f"{record['images']:>7} {record['method']:>15} {record['mean_relative_error']:>9.4f} "
+                           f"{record['mean_estimated_error']:>9.4f} {chosen:>20}")
+            if report is not None:
+                typer.echo(f"report: {report}/report.html, {report}/results.json")
             return
         for record in result["results"]:
             typer.echo(f"{record['dataset']}  method {record['method']}  samples {record['samples']}")

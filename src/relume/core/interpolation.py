@@ -1,0 +1,237 @@
+"""Interpolation over the light plane: the images under unsampled lights from the sampled lights'
+images alone, as a :class:`~relume.core.nystrom.Model`, with its own held-out estimate.
+
+This is the simplest alternative to the kernel Nyström method at equal images (every image a
+column): "directly interpolating the nearby sample images" (paper, Figure 11e). The interpolant is
+a thin-plate spline with a degree-1 polynomial term over the light coordinates, which is linear
+in the data: the image under light ``j`` is ``C w_j`` with weights ``w_j`` that depend on the
+light positions only. Stacking them gives ``W`` of shape ``(c, n)``, and ``T ≈ C W`` is a model of
+the same form as Nyström's ``T ≈ f⁻¹(f(C) Q)`` with ``γ = 1``, ``Q = W`` and no rows, so every tool
+that relights a stored model (``relume render``, the viewer) relights an interpolation model too.
+
+References
+----------
+Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
+doi:10.1145/1531326.1531335, section 5.3 (Figure 11e), equation 15.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import require
+from .kernel import sample_scale
+from .nystrom import Model
+
+#: Directions of the light positions with less spread than this fraction of the largest are
+#: dropped before interpolating: lights on a plane given as 3-D points span 2 dimensions, and a
+#: degree-1 polynomial term over a flat direction is singular.
+FLAT_DIRECTION_TOLERANCE = 1e-9
+
+#: The ``truncation`` field of an interpolation model (it inverts nothing).
+INTERPOLATION_RULE = "interpolation"
+
+#: Folds of the held-out estimate (:func:`interpolation_holdout_error`): each fold's lights are
+#: predicted from the other 90 %, as the Nyström estimator's ten folds (:mod:`relume.core.holdout`).
+INTERPOLATION_FOLDS = 10
+
+
+def light_coordinates(light_shape: tuple[int, ...], light_positions: np.ndarray | None = None) -> np.ndarray:
+    """Coordinates of every light for interpolation, ``(n, d)``.
+
+    Parameters
+    ----------
+    light_shape : (Ly, Lx) or (L,)
+    light_positions : ndarray of shape light_shape + (3,), optional
+        Positions on the plane or unit directions; default the grid indices ``(lx, ly)`` (or ``(l,)``).
+
+    Returns
+    -------
+    ndarray of shape (n, d), float64
+        Centred and rotated onto the directions the lights actually span (``d`` <= 3).
+    """
+    n = int(np.prod(light_shape))
+    if light_positions is None:
+        grids = np.meshgrid(*[np.arange(s, dtype=np.float64) for s in light_shape], indexing="ij")
+        P = np.stack([g.ravel() for g in grids[::-1]], axis=1)
+    else:
+        P = np.asarray(light_positions, dtype=np.float64).reshape(n, -1)
+    P = P - P.mean(axis=0)
+    if n < 2:
+        return P[:, :1]
+    _, s, Vt = np.linalg.svd(P, full_matrices=False)
+    keep = s > FLAT_DIRECTION_TOLERANCE * max(s[0], 1e-300)
+    return P @ Vt[keep].T
+
+
+def _check_sampled(sampled: np.ndarray, coordinates: np.ndarray) -> None:
+    d = coordinates.shape[1]
+    require(sampled.size >= d + 1, f"interpolation needs at least {d + 1} sampled lights (d + 1 for d={d} light dimensions), got {sampled.size}")
+
+
+def interpolation_weights(sampled: np.ndarray, targets: np.ndarray, coordinates: np.ndarray) -> np.ndarray:
+    """The weights ``W`` with ``image(target j) = Σ_i C[:, i] W[i, j]`` of the thin-plate spline.
+
+    Parameters
+    ----------
+    sampled : ndarray of shape (c,), int
+        The sampled lights.
+    targets : ndarray of shape (k,), int
+        Lights to predict.
+    coordinates : ndarray of shape (n, d)
+        From :func:`light_coordinates`.
+
+    Returns
+    -------
+    ndarray of shape (c, k), float64
+        The spline fitted to the identity (the interpolant is linear in the data), read at the targets.
+    """
+    from scipy.interpolate import RBFInterpolator
+
+    sampled = np.asarray(sampled, dtype=np.int64)
+    targets = np.asarray(targets, dtype=np.int64)
+    _check_sampled(sampled, coordinates)
+    rbf = RBFInterpolator(coordinates[sampled], np.eye(sampled.size), kernel="thin_plate_spline", degree=1)
+    return rbf(coordinates[targets]).T
+
+
+def interpolate_lights(columns: np.ndarray, sampled: np.ndarray, targets: np.ndarray, coordinates: np.ndarray) -> np.ndarray:
+    """Images under the target lights interpolated from the sampled lights' images.
+
+    A thin-plate spline with a degree-1 polynomial term (``scipy.interpolate.RBFInterpolator``)
+    over the light coordinates: it reproduces any image that varies linearly with the light
+    position exactly, inside and outside the sampled lights' hull. Negative values (no radiance
+    is negative) are clamped to 0.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+        The sampled columns ``C``.
+    sampled : ndarray of shape (c,), int
+        Their light indices.
+    targets : ndarray of shape (k,), int
+        Light indices to predict.
+    coordinates : ndarray of shape (n, d)
+        From :func:`light_coordinates`.
+
+    Returns
+    -------
+    ndarray of shape (m, k), float32
+    """
+    sampled = np.asarray(sampled, dtype=np.int64)
+    targets = np.asarray(targets, dtype=np.int64)
+    require(columns.shape[1] == sampled.size, f"columns must have one column per sampled light ({sampled.size}), got {columns.shape[1]}")
+    _check_sampled(sampled, coordinates)
+    if targets.size == 0:
+        return np.zeros((columns.shape[0], 0), dtype=np.float32)
+    W = interpolation_weights(sampled, targets, coordinates)
+    out = np.asarray(columns, dtype=np.float64) @ W
+    return np.maximum(out, 0.0).astype(np.float32)
+
+
+def interpolation_matrix(columns: np.ndarray, sampled: np.ndarray, coordinates: np.ndarray) -> np.ndarray:
+    """The whole flat matrix from sampled columns alone: measured at sampled lights, interpolated elsewhere.
+
+    Returns
+    -------
+    ndarray of shape (m, n), float32
+    """
+    n = coordinates.shape[0]
+    sampled = np.asarray(sampled, dtype=np.int64)
+    missing = np.setdiff1d(np.arange(n), sampled)
+    out = np.empty((columns.shape[0], n), dtype=np.float32)
+    out[:, sampled] = columns
+    out[:, missing] = interpolate_lights(columns, sampled, missing, coordinates)
+    return out
+
+
+def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordinates: np.ndarray, *,
+                                folds: int = INTERPOLATION_FOLDS, seed: int = 0) -> float:
+    """Held-out estimate of the interpolation's error: predict each fold of sampled lights from the rest.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+    sampled : ndarray of shape (c,), int
+    coordinates : ndarray of shape (n, d)
+    folds : int, keyword-only
+    seed : int, keyword-only
+        Seeds the folds.
+
+    Returns
+    -------
+    float
+        The pooled relative error (eq 15's measure) of the held-out lights' predicted images: an
+        estimate for a capture of ``1 - 1/folds`` the lights, so slightly pessimistic.
+    """
+    sampled = np.asarray(sampled, dtype=np.int64)
+    c = sampled.size
+    rng = np.random.default_rng(seed)
+    se = st = 0.0
+    for held in np.array_split(rng.permutation(c), max(2, min(folds, c))):
+        keep = np.setdiff1d(np.arange(c), held)
+        if keep.size < coordinates.shape[1] + 1:
+            continue
+        pred = interpolate_lights(columns[:, keep], sampled[keep], sampled[held], coordinates)
+        truth = np.asarray(columns[:, held], dtype=np.float64)
+        se += float(np.sum((pred - truth) ** 2))
+        st += float(np.sum(truth**2))
+    return float(np.sqrt(se / st)) if st > 0 else 0.0
+
+
+def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, light_shape, coordinates: np.ndarray, *,
+                        rows: np.ndarray | None = None, pixels: np.ndarray | None = None, estimate: bool = True,
+                        seed: int = 0) -> Model:
+    """The interpolation as a :class:`~relume.core.nystrom.Model`: ``γ = 1``, ``Q = W``, no rows.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+        The images under the sampled lights, flat.
+    lights : ndarray of shape (c,), int
+    image_shape : (H, W, C)
+    light_shape : (Ly, Lx) or (L,)
+    coordinates : ndarray of shape (n, d)
+        From :func:`light_coordinates`.
+    rows, pixels : ndarray of shape (r·C, n) and (r,), keyword-only, optional
+        Rows already measured (a capture that sampled some): kept as measured, as any model's.
+    estimate : bool, keyword-only
+        Record the held-out estimate (:func:`interpolation_holdout_error`) as
+        ``info["estimated_error"]``.
+    seed : int, keyword-only
+
+    Returns
+    -------
+    Model
+        ``coefficients`` ``(1, c, n)``: ``W`` (:func:`interpolation_weights`) at every light; the
+        reconstruction ``C W`` is clamped to ``[0, margin · scale]`` as any model's, and measured
+        columns are kept as measured. ``rows`` is ``(0, n)`` and ``pixels`` empty unless given;
+        ``truncation`` is ``"interpolation"``; ``info["method"] = "interpolation"``.
+    """
+    lights = np.asarray(lights, dtype=np.int64)
+    columns = np.ascontiguousarray(columns, dtype=np.float32)
+    n = int(np.prod(light_shape))
+    require(coordinates.shape[0] == n, f"coordinates must have one row per light ({n}), got {coordinates.shape[0]}")
+    W = interpolation_weights(lights, np.arange(n), coordinates)
+    info = {"clipped_entries": 0, "method": "interpolation"}
+    if estimate:
+        info["estimated_error"] = interpolation_holdout_error(columns, lights, coordinates, seed=seed)
+    rows = np.zeros((0, n), dtype=np.float32) if rows is None else np.ascontiguousarray(rows, dtype=np.float32)
+    pixels = np.zeros(0, dtype=np.int64) if pixels is None else np.asarray(pixels, dtype=np.int64)
+    require(rows.shape == (pixels.size * int(image_shape[2]), n),
+            f"rows must have shape (r*C, n) = ({pixels.size * int(image_shape[2])}, {n}), got {rows.shape}")
+    return Model(
+        columns=columns,
+        rows=rows,
+        coefficients=np.ascontiguousarray(W[None].astype(np.float32)),
+        pixels=pixels,
+        lights=lights,
+        gamma=1.0,
+        scale=sample_scale(columns, rows),
+        image_shape=tuple(int(s) for s in image_shape),
+        light_shape=tuple(int(s) for s in light_shape),
+        symmetric=False,
+        rank=0,
+        truncation=INTERPOLATION_RULE,
+        info=info,
+    )
