@@ -136,6 +136,17 @@ def test_scene_render_test_lights_and_acquire_against_them(tmp_path, capsys):
     lo, hi = record["relative_error_interval"]
     assert lo <= record["relative_error"] <= hi
     assert 1 <= record["partial_truth"]["test_lights"] <= 7  # sampled test lights are left out
+    # compare: a test light against its rendered column, and eq 15 over the whole partial truth
+    fig = tmp_path / "c.png"
+    assert _cli(["compare", str(tmp_path / "m.zarr"), "--truth", str(out), "--light-index", str(int(pt.lights[0])),
+                 "-o", str(fig), "--json"]) in (0, None)
+    shown = json.loads(capsys.readouterr().out)
+    assert shown["matrix_relative_error"] == pytest.approx(record["relative_error"], rel=1e-6)
+    assert shown["matrix_relative_error_interval"] == pytest.approx(record["relative_error_interval"], rel=1e-6)
+    other = int(np.setdiff1d(np.arange(30), pt.lights)[0])
+    assert _cli(["compare", str(tmp_path / "m.zarr"), "--truth", str(out), "--light-index", str(other), "-o", str(fig),
+                 "--force"]) == 2
+    assert "test lights only" in capsys.readouterr().err
 
 
 def test_test_pixels_need_test_lights(tmp_path, capsys):

@@ -212,11 +212,15 @@ class Comparison:
     truth, relit : ndarray of shape (H, W, C), float32
     relative_error : float
         Eq 15 over the pixels that were not sampled (sampled rows are measured, not reconstructed).
+    partial : dict or None
+        Against a partial truth: eq 15 over all the entries it holds, with its bootstrap interval
+        (:func:`relume.core.metrics.model_partial_error`).
     """
 
     truth: np.ndarray
     relit: np.ndarray
     relative_error: float
+    partial: dict | None = None
 
 
 def dataset_light_sum(T, L: np.ndarray, *, rows_per_read: int | None = None) -> np.ndarray:
@@ -316,7 +320,13 @@ def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, expos
     check_output_path(out, suffixes=(".png",))
     check_output(out, "image", inputs=(("MODEL", model_path), ("--truth", dataset_path), ("--pattern", lighting.pattern or None)),
                  force=force)
+    from ..io.datasets import is_partial_truth
+
     model = load_model(model_path)
+    if is_partial_truth(dataset_path):
+        comparison = compare_partial(model, dataset_path, lighting)
+        comparison_figure(comparison, out, exposure=exposure, title=Path(str(dataset_path)).name, force=force)
+        return comparison
     ds = load_dataset(dataset_path)
     require(ds.image_shape == tuple(model.image_shape) and ds.light_shape == tuple(model.light_shape),
             f"--truth {str(dataset_path)!r} must match the model's image {tuple(model.image_shape)} and lights {tuple(model.light_shape)}, "
@@ -325,6 +335,33 @@ def compare_to_truth(model_path, dataset_path, lighting: Lighting, out, *, expos
     comparison = compare_lighting(model, ds.T, L)
     comparison_figure(comparison, out, exposure=exposure, title=Path(str(dataset_path)).name, force=force)
     return comparison
+
+
+def compare_partial(model, truth_path, lighting: Lighting) -> Comparison:
+    """Compare against a partial truth: the lighting must use its test lights only.
+
+    The figure's truth is the test columns weighted by the lighting; ``partial`` holds eq 15 over
+    every entry of the partial truth with its interval.
+    """
+    from ..core.metrics import model_partial_error, relative_error
+    from ..core.samples import sampled_rows
+    from ..io.datasets import load_partial_truth
+
+    pt = load_partial_truth(truth_path)
+    require(pt.image_shape == tuple(model.image_shape) and tuple(pt.light_shape) == tuple(model.light_shape),
+            f"--truth {str(truth_path)!r} must match the model's image {tuple(model.image_shape)} and lights {tuple(model.light_shape)}, "
+            f"got {pt.image_shape} and {tuple(pt.light_shape)}")
+    L = lighting_vector(lighting, model.light_shape, model.n_channels)
+    off = np.flatnonzero(np.any(L != 0, axis=0) & ~np.isin(np.arange(L.shape[1]), pt.lights))
+    require(off.size == 0, f"--truth {str(truth_path)!r} is a partial truth: the lighting must use its test lights only "
+            f"(--light-index J with J one of {pt.lights[:8].tolist()}{'...' if pt.lights.size > 8 else ''}), "
+            f"got light {int(off[0]) if off.size else -1} on")
+    H, W, C = model.image_shape
+    weights = L[:, pt.lights]  # (Ch, K)
+    truth = np.einsum("hwck,ck->hwc", pt.columns, np.broadcast_to(weights, (C, weights.shape[1])))
+    relit = relight_images(model, L)
+    err = relative_error(truth.reshape(-1, 1), relit.reshape(-1, 1), sampled_rows=sampled_rows(model.pixels, model.n_channels))
+    return Comparison(truth.astype(np.float32), relit, err, model_partial_error(model, pt))
 
 
 @releasing_claims

@@ -69,7 +69,7 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def compare(
         model: str = typer.Argument(..., help="A model store (MODEL.zarr)."),
-        truth: str = typer.Option(..., "--truth", help="The ground-truth dataset (.npz or .zarr) of the same scene."),
+        truth: str = typer.Option(..., "--truth", help="The ground-truth dataset (.npz or .zarr) of the same scene, or a partial truth (its test lights only)."),
         out: str = typer.Option(..., "-o", "--out", help="The figure (.png): truth, relit, difference x10."),
         light: Optional[List[str]] = typer.Option(None, "--light", help="X,Y[,R,G,B] point light (repeatable)."),
         light_index: Optional[List[str]] = typer.Option(None, "--light-index", help="J[,R,G,B] list light (repeatable)."),
@@ -95,10 +95,15 @@ def register(app: typer.Typer) -> None:
                 result = compare_to_truth(model, truth, lighting, out, exposure=exposure, force=force)
         except InputError as exc:
             fail(str(exc))
+        partial = result.partial or {}
         if as_json:
-            print_json({"relative_error": result.relative_error, "figure": out})
+            print_json({"relative_error": result.relative_error, "figure": out,
+                        **({"matrix_relative_error": partial["relative_error"],
+                            "matrix_relative_error_interval": partial["relative_error_interval"]} if partial else {})})
         else:
-            typer.echo(f"relative error (eq 15) {result.relative_error:.4f}")
+            typer.echo(f"relative error (eq 15) {result.relative_error:.4f}"
+                       + (" ; over the partial truth's {} test lights {:.4f} (95 % interval {:.4f}-{:.4f})".format(
+                           partial["test_lights"], partial["relative_error"], *partial["relative_error_interval"]) if partial else ""))
 
     @app.command()
     def reconstruct(
