@@ -20,12 +20,19 @@ from ..errors import InputError
 
 @dataclass(frozen=True)
 class Camera:
-    """A pinhole camera: ``look_at(origin, target, up)``, horizontal field of view in degrees."""
+    """A pinhole camera: ``look_at(origin, target, up)``, horizontal field of view in degrees.
+
+    A scene file's camera (:mod:`relume.scenes.files`) gives its sensor's ``to_world`` matrix
+    (4x4, rows) instead, which then wins over ``look_at``, and its film size ``(W, H)``, the image
+    size when none is asked for.
+    """
 
     origin: tuple[float, float, float]
     target: tuple[float, float, float]
     up: tuple[float, float, float] = (0.0, 1.0, 0.0)
     fov: float = 38.0
+    to_world: tuple | None = None
+    film: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -51,6 +58,14 @@ class SceneSpec:
         glass coverage (``caustic``: the light tracer cannot reach the camera through glass).
     spot_depth : float, optional
         Symmetric scenes: how far below the top face the laser spot's patch sits.
+    place_plane : callable (W, H) -> dict, optional
+        Scene files: the light plane's frame for an image of that size (``LightPlane`` keywords:
+        ``center``, ``axes``, ``extent``, ``dual_distance``); None: the built-in plane.
+    ambient : callable mi -> dict, optional
+        Scene files kept with their own emitters: the shapes *and* the emitters, whose image is
+        added to every column (and its pixel to every row) as a constant ambient term.
+    version : str, optional
+        Scene files: a hash of the file and what it references, for :func:`scene_version`.
     """
 
     name: str
@@ -65,6 +80,9 @@ class SceneSpec:
     tags: tuple[str, ...] = field(default_factory=tuple)
     glass_view_integrator: dict | None = None
     spot_depth: float | None = None
+    place_plane: Callable | None = None
+    ambient: Callable | None = None
+    version: str | None = None
 
 
 FRONT = Camera(origin=(0.0, 1.0, 3.4), target=(0.0, 0.45, 0.0), fov=38.0)
@@ -264,6 +282,8 @@ def scene_version(spec: SceneSpec) -> str:
     import hashlib
     import inspect
 
+    if spec.version is not None:
+        return spec.version
     text = "|".join([inspect.getsource(spec.content), repr(spec.camera), repr(spec.column_integrator),
                      repr(spec.row_integrator), repr(spec.glass_view_integrator)]
                     + ([] if spec.spot_depth is None else [repr(spec.spot_depth)]))
@@ -271,7 +291,12 @@ def scene_version(spec: SceneSpec) -> str:
 
 
 def get_scene(name: str) -> SceneSpec:
-    """The scene called ``name``; InputError listing the names otherwise."""
-    if name not in SCENES:
-        raise InputError(f"scene must be one of {', '.join(SCENES)}, got {name!r}")
-    return SCENES[name]
+    """The scene called ``name``, or a Mitsuba scene file's reference ``PATH[,plane=...,keep_emitters=1]``
+    (:func:`relume.scenes.files.scene_file_spec`); InputError listing the names otherwise."""
+    if name in SCENES:
+        return SCENES[name]
+    from .files import is_scene_file_reference, scene_file_spec
+
+    if is_scene_file_reference(name):
+        return scene_file_spec(name)
+    raise InputError(f"scene must be one of {', '.join(SCENES)} or a Mitsuba scene file (.xml) that exists, got {name!r}")

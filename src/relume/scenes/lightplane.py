@@ -16,6 +16,13 @@ Geometry (scene units, y up; every grid scene shares it):
 Because the dots tile the plane, the light plane seen from above is also an exact measuring grid
 for rows by reciprocity (:mod:`relume.scenes.renderer`): the dual camera's pixel ``(ly, lx)`` is
 cell ``(ly, lx)``.
+
+A plane anywhere (scene files, :mod:`relume.scenes.files`) has a frame: its ``center``, and
+``axes = (e_x, e_y, n)``, a right-handed orthonormal triple: ``lx`` grows along ``e_x``, ``ly``
+along ``e_y``, and the dots shine along ``n`` (the built-in frame: ``e_x = +x``, ``e_y = +z``,
+``n = -y``, centre ``(0, HEIGHT, 0)``). Its ``extent`` ``(w, h)`` is covered by square cells of side
+``s = max(w / Lx, h / Ly)`` (so the grid ``Lx·s x Ly·s`` covers the rectangle asked for), and its
+``dual_distance`` is how far behind the plane (against ``n``) the dual camera may stand.
 """
 
 from __future__ import annotations
@@ -53,6 +60,10 @@ class LightPlane:
     ly: int
     height: float = HEIGHT
     side: float | None = None
+    center: tuple | None = None
+    axes: tuple | None = None
+    extent: tuple | None = None
+    dual_distance: float | None = None
 
     def __post_init__(self):
         for name, v in (("Lx", self.lx), ("Ly", self.ly)):
@@ -71,7 +82,11 @@ class LightPlane:
     @property
     def cell(self) -> float:
         """``s``: side of a cell and of its dot."""
-        return float(self.side) if self.side is not None else EXTENT / max(self.lx, self.ly)
+        if self.side is not None:
+            return float(self.side)
+        if self.extent is not None:
+            return max(float(self.extent[0]) / self.lx, float(self.extent[1]) / self.ly)
+        return EXTENT / max(self.lx, self.ly)
 
     @property
     def size(self) -> tuple[float, float]:
@@ -82,6 +97,18 @@ class LightPlane:
     def radiance(self) -> float:
         """Radiance of a unit-power Lambertian dot: ``1 / (π s²)``."""
         return 1.0 / (np.pi * self.cell**2)
+
+    @property
+    def origin(self) -> np.ndarray:
+        """The plane's centre, ``(3,)``."""
+        return np.array(self.center if self.center is not None else (0.0, self.height, 0.0), dtype=np.float64)
+
+    @property
+    def frame(self) -> np.ndarray:
+        """``(3, 3)``: columns ``e_x, e_y, n`` (module notes)."""
+        if self.axes is None:
+            return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+        return np.asarray(self.axes, dtype=np.float64).T
 
     def positions(self) -> np.ndarray:
         """Centres of the dots.
@@ -95,7 +122,22 @@ class LightPlane:
         x = (np.arange(self.lx) + 0.5) * s - wx / 2
         z = (np.arange(self.ly) + 0.5) * s - wz / 2
         X, Z = np.meshgrid(x, z)
-        return np.stack([X, np.full_like(X, self.height), Z], axis=-1)
+        if self.axes is None:
+            return np.stack([X, np.full_like(X, self.height), Z], axis=-1)
+        F = self.frame
+        return self.origin + X[..., None] * F[:, 0] + Z[..., None] * F[:, 1]
+
+    def to_world(self, half_x: float, half_y: float, at=None, flip: bool = False) -> np.ndarray:
+        """``(4, 4)``: a Mitsuba ``rectangle``'s transform onto the plane: its local ``x, y`` along
+        ``e_x, e_y`` scaled by ``half_x, half_y``, its normal ``+z`` along ``n`` (``flip``: ``e_x, -e_y, -n``),
+        centred at ``at`` (default the plane's centre)."""
+        F = self.frame.copy()
+        if flip:
+            F[:, 1:] *= -1
+        M = np.eye(4)
+        M[:3, :3] = F * np.array([half_x, half_y, 1.0])
+        M[:3, 3] = self.origin if at is None else np.asarray(at, dtype=np.float64)
+        return M
 
     def position(self, light: int) -> np.ndarray:
         """Centre of flat light ``light = ly·Lx + lx``, ``(3,)``."""

@@ -96,10 +96,11 @@ class SceneRenderer:
 
     Parameters
     ----------
-    scene : str
-        A name from :data:`relume.scenes.SCENES`.
-    size : (W, H)
-        Image width and height in pixels.
+    scene : str or SceneSpec
+        A name from :data:`relume.scenes.SCENES`, a scene file's reference
+        ``PATH[,plane=...,keep_emitters=1]`` or a spec built from one (:mod:`relume.scenes.files`).
+    size : (W, H), or None
+        Image width and height in pixels; None: a scene file's film size.
     lights : (Lx, Ly)
         The light grid (ignored for symmetric scenes, whose lights are the ``H x W`` pixels).
     spp : int
@@ -113,8 +114,8 @@ class SceneRenderer:
         it); ``light_shape == (L,)``. Columns only: rows by reciprocity need the plane's grid.
     """
 
-    scene: str
-    size: tuple[int, int]
+    scene: object
+    size: tuple[int, int] | None
     lights: tuple[int, int] = (32, 32)
     spp: int = 64
     seed: int = 0
@@ -123,9 +124,14 @@ class SceneRenderer:
     _col: object = field(default=None, init=False, repr=False)
     _dual: object = field(default=None, init=False, repr=False)
     _glass: object = field(default=None, init=False, repr=False)
+    _ambient: object = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
-        self.spec: SceneSpec = get_scene(self.scene)
+        self.spec: SceneSpec = self.scene if isinstance(self.scene, SceneSpec) else get_scene(self.scene)
+        if isinstance(self.scene, SceneSpec):
+            self.scene = self.spec.name
+        if self.size is None:  # a scene file's film size (built-in scenes: the rig's 64x48)
+            self.size = tuple(self.spec.camera.film) if self.spec.camera.film is not None else (64, 48)
         W, H = self.size
         for name, v in (("width", W), ("height", H)):
             require(isinstance(v, (int, np.integer)) and 1 <= v <= MAX_IMAGE_SIDE,
@@ -137,6 +143,8 @@ class SceneRenderer:
             cam = self.spec.camera
             footprint = 2.0 * (cam.origin[1] - MARBLE_TOP) * math.tan(math.radians(cam.fov) / 2.0) / W
             self.plane = LightPlane(int(W), int(H), height=MARBLE_TOP - self.spec.spot_depth, side=footprint)
+        elif self.spec.place_plane is not None:  # a scene file's plane, placed for this image size
+            self.plane = LightPlane(*self.lights, **self.spec.place_plane((int(W), int(H))))
         else:
             self.plane = LightPlane(*self.lights)
         if self.directions is not None:
@@ -181,6 +189,12 @@ class SceneRenderer:
             d["light_plane"] = {"lights": [self.plane.lx, self.plane.ly], "height": self.plane.height,
                                 "extent": list(self.plane.size), "dot_side": self.plane.cell,
                                 "dot_radiance": self.plane.radiance, "power": 1.0}
+            if self.plane.axes is not None:
+                d["light_plane"].pop("height")
+                d["light_plane"].update(center=self.plane.origin.tolist(), axes=[list(a) for a in self.plane.axes],
+                                        dual_distance=self.plane.dual_distance)
+        if self.spec.ambient is not None:
+            d["ambient"] = "the scene's own emitters kept: their image is added to every column (a constant term)"
         if self.spec.symmetric:
             d["lights"] = "laser spots on the footprints of the H x W pixels on the slab (symmetric)"
         return d
@@ -188,6 +202,8 @@ class SceneRenderer:
     # ---------------------------------------------------------------- scene dicts
     def _transform(self, cam):
         mi = mitsuba()
+        if cam.to_world is not None:  # a scene file's sensor
+            return mi.ScalarTransform4f(np.asarray(cam.to_world, dtype=np.float64))
         return mi.ScalarTransform4f().look_at(origin=list(cam.origin), target=list(cam.target), up=list(cam.up))
 
     def _sensor(self, to_world, fov, width, height) -> dict:
@@ -211,6 +227,8 @@ class SceneRenderer:
         mi = mitsuba()
         s = self.plane.cell
         p = self.plane.position(light)
+        if self.plane.axes is not None:
+            return mi.ScalarTransform4f(self.plane.to_world(s / 2, s / 2, at=p))
         return mi.ScalarTransform4f().translate(p.tolist()).rotate([1, 0, 0], 90).scale([s / 2, s / 2, 1.0])
 
     def _sun_transform(self, light: int):
@@ -234,6 +252,8 @@ class SceneRenderer:
         if all_lights:  # the sum of all columns: the whole plane at the dots' radiance
             wx, wz = self.plane.size
             tf = mi.ScalarTransform4f().translate([0.0, self.plane.height, 0.0]).rotate([1, 0, 0], 90).scale([wx / 2, wz / 2, 1.0])
+            if self.plane.axes is not None:
+                tf = mi.ScalarTransform4f(self.plane.to_world(wx / 2, wz / 2))
         else:
             tf = self._dot_transform(0)
         d["dot"] = {"type": "rectangle", "to_world": tf, "bsdf": {"type": "diffuse", "reflectance": _black()},
@@ -256,6 +276,12 @@ class SceneRenderer:
         fov = math.degrees(2.0 * math.atan((wx / 2) / DUAL_CAMERA_DISTANCE))
         dual_tf = mi.ScalarTransform4f().look_at(origin=[0.0, HEIGHT + DUAL_CAMERA_DISTANCE, 0.0], target=[0.0, HEIGHT, 0.0],
                                                  up=[0.0, 0.0, -1.0])
+        if self.plane.axes is not None:  # a scene file's plane: the diffuser on it, the dual camera behind it
+            F, c = self.plane.frame, self.plane.origin
+            dist = float(self.plane.dual_distance or DUAL_CAMERA_DISTANCE)
+            d["diffuser"]["to_world"] = mi.ScalarTransform4f(self.plane.to_world(wx / 2, wz / 2, flip=True))
+            fov = math.degrees(2.0 * math.atan((wx / 2) / dist))
+            dual_tf = mi.ScalarTransform4f().look_at(origin=(c - dist * F[:, 2]).tolist(), target=c.tolist(), up=(-F[:, 1]).tolist())
         d["sensor"] = self._sensor(dual_tf, fov, self.plane.lx, self.plane.ly)
         d["laser"] = self._laser()
         return d
@@ -312,7 +338,22 @@ class SceneRenderer:
         else:
             params["dot.to_world"] = self._dot_transform(light)
         params.update()
-        return self._render_image(scene, self._seed(int(light)))
+        img = self._render_image(scene, self._seed(int(light)))
+        return img + self.ambient_image() if self.spec.ambient is not None else img
+
+    def ambient_image(self) -> np.ndarray:
+        """A scene file's own emitters kept (``keep_emitters``): their image, ``(H, W, 3)``, rendered once
+        with the column estimator (seed ``seed``) and added to every column; zeros otherwise."""
+        if self.spec.ambient is None:
+            return np.zeros(self.image_shape, np.float32)
+        if self._ambient is None:
+            mi = mitsuba()
+            W, H = self.size
+            d = {"type": "scene", "integrator": dict(self.spec.column_integrator)}
+            d.update(self.spec.ambient(mi))
+            d["sensor"] = self._sensor(self._transform(self.spec.camera), self.spec.camera.fov, W, H)
+            self._ambient = self._render_image(mi.load_dict(d), int(self.seed))
+        return self._ambient
 
     def _render_image(self, scene, seed: int) -> np.ndarray:
         """One camera image of a column scene, ``(H, W, 3)``, mixing estimators where the scene says."""
@@ -336,7 +377,11 @@ class SceneRenderer:
         spp = dual_spp(self.spp, self.image_shape, self.light_shape)
         img = mi.render(scene, spp=spp, seed=self._seed(int(pixel)))
         vals = np.asarray(img, dtype=np.float32)[..., :3] * np.float32(self.scale)
-        return np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))
+        row = np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))
+        if self.spec.ambient is not None:  # the kept emitters' constant term: pixel p's ambient value for every light
+            y, x = divmod(int(pixel), self.image_shape[1])
+            row += self.ambient_image()[y, x][:, None, None]
+        return row
 
     def surface_points(self) -> np.ndarray:
         """The points the pixel centres see (marble's laser spots), ``(H, W, 3)``; NaN where none."""

@@ -1,4 +1,7 @@
-"""The virtual rig: a built-in Mitsuba scene as a :class:`~relume.capture.rigs.base.Rig` (``scene:NAME``).
+"""The virtual rig: a Mitsuba scene as a :class:`~relume.capture.rigs.base.Rig` (``scene:NAME``, ``scene:PATH.xml``).
+
+The scene is a built-in one, a Mitsuba 3 scene file (:meth:`MitsubaRig.from_file`) or a
+``mi.load_dict`` dictionary (:meth:`MitsubaRig.from_dict`); see :mod:`relume.scenes.files`.
 
 Columns are images under single unit-power dots of the light plane (one loaded scene, the dot
 moved with ``mi.traverse``); rows are rendered by reciprocity with the paper's dual setup (a laser
@@ -22,10 +25,11 @@ class MitsubaRig:
 
     Parameters
     ----------
-    scene : str
-        ``caustic``, ``shadow``, ``interreflection``, ``general`` or ``marble``.
-    size : (W, H), keyword-only
-        Image width and height in pixels.
+    scene : str or SceneSpec
+        ``caustic``, ``shadow``, ``interreflection``, ``general`` or ``marble``; a scene file's
+        reference ``PATH[,plane=...][,keep_emitters=1]``; or a spec (:meth:`from_file`, :meth:`from_dict`).
+    size : (W, H) or None, keyword-only
+        Image width and height in pixels; None: 64x48 for a built-in scene, a file's film size.
     lights : (Lx, Ly), keyword-only
         The light grid; ignored for ``marble``, whose ``light_shape`` is ``(H, W)`` (symmetric).
     spp : int, keyword-only
@@ -45,8 +49,8 @@ class MitsubaRig:
     Mitsuba's kernels under ``llvm_ad_rgb``); construction does no work.
     """
 
-    scene: str
-    size: tuple[int, int] = (64, 48)
+    scene: object
+    size: tuple[int, int] | None = None
     lights: tuple[int, int] = (32, 32)
     spp: int = 64
     seed: int = 0
@@ -57,10 +61,36 @@ class MitsubaRig:
     @property
     def renderer(self) -> SceneRenderer:
         if self._renderer is None:
-            self._renderer = SceneRenderer(self.scene, size=tuple(self.size), lights=tuple(self.lights), spp=self.spp,
+            self._renderer = SceneRenderer(self.scene, size=None if self.size is None else tuple(self.size), lights=tuple(self.lights), spp=self.spp,
                                            seed=self.seed, independent_noise=self.independent_noise,
                                            directions=self.directions)
         return self._renderer
+
+    @classmethod
+    def from_file(cls, path, *, plane: str = "auto", keep_emitters: bool = False, **kwargs) -> "MitsubaRig":
+        """A rig on a Mitsuba 3 scene file (read, never changed).
+
+        Parameters
+        ----------
+        path : path
+            The ``.xml`` file; textures and meshes resolve relative to its folder, as in Mitsuba.
+        plane : str, keyword-only
+            ``auto`` or ``CENTER;NORMAL;UP;WxH`` (scene units; :func:`relume.scenes.files.parse_plane`).
+        keep_emitters : bool, keyword-only
+            Keep the file's emitters as a constant ambient term (removed by default).
+        **kwargs
+            ``size``, ``lights``, ``spp``, ``seed``, ``independent_noise``.
+        """
+        from ...scenes.files import scene_file_spec, scene_reference
+
+        return cls(scene_file_spec(scene_reference(path, plane=plane, keep_emitters=keep_emitters)), **kwargs)
+
+    @classmethod
+    def from_dict(cls, scene: dict, *, plane: str = "auto", keep_emitters: bool = False, **kwargs) -> "MitsubaRig":
+        """A rig on a ``mi.load_dict``-style scene dictionary (e.g. ``mi.cornell_box()``; not changed)."""
+        from ...scenes.files import scene_dict_spec
+
+        return cls(scene_dict_spec(scene, plane=plane, keep_emitters=keep_emitters), **kwargs)
 
     @property
     def image_shape(self) -> tuple[int, int, int]:

@@ -38,7 +38,8 @@ def open_rig(spec: str) -> OpenedRig:
     ----------
     spec : str
         ``dataset:PATH`` (a ``.npz`` or Zarr dataset), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N]``
-        (the virtual Mitsuba rig) or ``session:DIR`` (a capture session of a physical rig).
+        (the virtual Mitsuba rig; NAME a built-in scene or a Mitsuba scene file ``PATH.xml``, which also
+        takes ``plane=auto|CENTER;NORMAL;UP;WxH`` and ``keep_emitters=1``, docs/virtual-rig.md) or ``session:DIR`` (a capture session of a physical rig).
 
     Returns
     -------
@@ -102,10 +103,30 @@ def _open_dataset(path: str, spec: str) -> OpenedRig:
 
 
 SCENE_OPTIONS = ("lights", "size", "spp", "seed")
+#: Options of a scene file only (relume.scenes.files): where the light plane goes, whether the
+#: file's own emitters stay (as a constant ambient term).
+SCENE_FILE_OPTIONS = ("plane", "keep_emitters")
 
 
 def _open_scene(text: str, spec: str) -> OpenedRig:
-    name, options = parse_options(text, spec, SCENE_OPTIONS)
+    """``scene:NAME[,opts]`` or ``scene:PATH.xml[,opts,plane=...,keep_emitters=1]``.
+
+    A plane's value holds ``;`` and commas (``plane=0,1.9,0;0,-1,0;0,0,-1;2x2``): it runs to the
+    next ``,KEY=`` of a known option, so the spec stays unambiguous.
+    """
+    from ...scenes.files import is_scene_file_reference, parse_flag, scene_reference, split_options
+
+    name, options = split_options(text, SCENE_OPTIONS + SCENE_FILE_OPTIONS, label=f"rig {spec!r}")
+    for key, value in options.items():
+        require(value != "", f"rig {spec!r}: option {key} must have a value, got {key}=")
+    from ...scenes import SCENES
+
+    if name not in SCENES and is_scene_file_reference(name):
+        keep = parse_flag(options.pop("keep_emitters", "0"), f"rig {spec!r}: keep_emitters")
+        name = scene_reference(name, plane=options.pop("plane", "auto"), keep_emitters=keep)
+    else:
+        extra = [k for k in SCENE_FILE_OPTIONS if k in options]
+        require(not extra, f"rig {spec!r}: {', '.join(extra)} must be used with a scene file (.xml), got scene {name!r}")
     try:
         from .mitsuba import MitsubaRig
     except ImportError as exc:
