@@ -7,17 +7,20 @@ void main() { gl_Position = vec4(aPos, 0.0, 1.0); }
 
 // One pass over a batch of lit lights, added to the previous passes' sum (ping-pong, no float blending):
 //   T_ij = post * min(max(l_i . z_j, 0), kb)^(1/gamma)   (eq 8, Model.block), or C itself at a sampled light.
+// Lights go in groups of GROUP: each layer of the left factor is read once per group, not once per light.
+export const GROUP = 4;
 export const ACCUMULATE = `#version 300 es
 precision highp float;
 precision highp int;
 precision highp sampler2D;
 precision highp sampler2DArray;
+#define GROUP ${GROUP}
 uniform sampler2DArray uLeft;     // (k layers) H x W, channels in texels: l = scale^g f(C) V  (or f(C))
 uniform sampler2DArray uCols;     // H x W layers: C / scale, measured columns (paged: the layer is in q)
 uniform sampler2D uRight;         // B x k: z_j of the batch's lights, per group in r, g, b
-uniform sampler2D uParams;        // B x 1: (w_0, w_1, w_2, q) with q the sampled column or -1
+uniform sampler2D uParams;        // B x 1: (w_0, w_1, w_2, q): q the column's layer, -1 computed, -2 padding
 uniform sampler2D uPrev;          // the sum so far
-uniform int uCount;               // lights in this batch
+uniform int uCount;               // lights in this batch (a multiple of GROUP, padded)
 uniform int uK;                   // inner dimension k
 uniform int uFirst;               // 1: start from zero
 uniform float uInvGamma, uPost, uScale, uBound;
@@ -25,22 +28,37 @@ uniform int uBounded;
 out vec4 outColor;
 void main() {
   ivec2 p = ivec2(gl_FragCoord.xy);
-  vec4 sum = uFirst == 1 ? vec4(0.0) : texelFetch(uPrev, p, 0);
-  for (int b = 0; b < uCount; b++) {
-    vec4 prm = texelFetch(uParams, ivec2(b, 0), 0);
-    vec3 v;
-    if (prm.w >= 0.0) {
-      v = texelFetch(uCols, ivec3(p, int(prm.w + 0.5)), 0).rgb * uScale;
-    } else {
-      vec3 acc = vec3(0.0);
-      for (int t = 0; t < uK; t++) acc += texelFetch(uLeft, ivec3(p, t), 0).rgb * texelFetch(uRight, ivec2(b, t), 0).rgb;
-      acc = max(acc, vec3(0.0));
-      if (uBounded == 1) acc = min(acc, vec3(uBound));
-      v = (uInvGamma == 1.0 ? acc : pow(acc, vec3(uInvGamma))) * uPost;
+  vec3 sum = uFirst == 1 ? vec3(0.0) : texelFetch(uPrev, p, 0).rgb;
+  for (int b0 = 0; b0 < uCount; b0 += GROUP) {
+    vec4 prm[GROUP];
+    vec3 acc[GROUP];
+    bool needDot = false;
+    for (int i = 0; i < GROUP; i++) {
+      prm[i] = texelFetch(uParams, ivec2(b0 + i, 0), 0);
+      acc[i] = vec3(0.0);
+      needDot = needDot || prm[i].w == -1.0;
     }
-    sum.rgb += v * prm.xyz;
+    if (needDot) {
+      for (int t = 0; t < uK; t++) {
+        vec3 l = texelFetch(uLeft, ivec3(p, t), 0).rgb;
+        for (int i = 0; i < GROUP; i++) acc[i] += l * texelFetch(uRight, ivec2(b0 + i, t), 0).rgb;
+      }
+    }
+    for (int i = 0; i < GROUP; i++) {
+      vec3 v;
+      if (prm[i].w >= 0.0) {
+        v = texelFetch(uCols, ivec3(p, int(prm[i].w + 0.5)), 0).rgb * uScale;
+      } else if (prm[i].w == -1.0) {
+        vec3 a = max(acc[i], vec3(0.0));
+        if (uBounded == 1) a = min(a, vec3(uBound));
+        v = (uInvGamma == 1.0 ? a : pow(a, vec3(uInvGamma))) * uPost;
+      } else {
+        v = vec3(0.0);
+      }
+      sum += v * prm[i].xyz;
+    }
   }
-  outColor = vec4(sum.rgb, 1.0);
+  outColor = vec4(sum, 1.0);
 }
 `;
 

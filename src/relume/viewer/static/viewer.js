@@ -1,6 +1,6 @@
 // relume viewer: a kernel Nyström model relit on the GPU (WebGL2), exactly as `relume render`.
 // Nothing is fetched from the internet; the model's factors come from ./model/ (manifest.json, *.bin).
-import { VERTEX, ACCUMULATE, RESOLVE, DISPLAY } from "./shaders.js";
+import { VERTEX, ACCUMULATE, RESOLVE, DISPLAY, GROUP } from "./shaders.js";
 import { pointLightsAcc, indexLightsAcc, patternAcc, toFloat32, parseSequence, srgbDecode } from "./lights.js";
 
 const MODEL_URL = "model/";
@@ -293,6 +293,7 @@ function runPass(batch) {
   const keep = new Set();
   const right = state.data["right.bin"];
   const z = new Float32Array(BATCH * k * 4), prm = new Float32Array(BATCH * 4);
+  for (let b = batch.length; b < BATCH; b++) prm[b * 4 + 3] = -2;  // padding up to a whole group
   batch.forEach(([j, w], b) => {
     for (let t = 0; t < k; t++) for (let ch = 0; ch < 3; ch++) z[(t * BATCH + b) * 4 + ch] = right[(j * k + t) * G + (G > 1 ? ch : 0)];
     for (let ch = 0; ch < 3; ch++) prm[b * 4 + ch] = ch < w.length ? w[ch] : 0;
@@ -312,7 +313,7 @@ function runPass(batch) {
   bindTex(gl, 2, gl.TEXTURE_2D, g.right, p.uni.uRight);
   bindTex(gl, 3, gl.TEXTURE_2D, g.params, p.uni.uParams);
   bindTex(gl, 4, gl.TEXTURE_2D, g.acc[g.src].tex, p.uni.uPrev);
-  gl.uniform1i(p.uni.uCount, batch.length);
+  gl.uniform1i(p.uni.uCount, Math.ceil(batch.length / GROUP) * GROUP);
   gl.uniform1i(p.uni.uK, k);
   gl.uniform1i(p.uni.uFirst, g.hasSum ? 0 : 1);
   gl.uniform1f(p.uni.uInvGamma, man.inv_gamma);
