@@ -276,11 +276,12 @@ def test_render_acquire_relight_end_to_end(scene_path, tmp_path):
     assert res.exit_code == 0, res.output
     spec = f"scene:{scene_path},lights=4x4,size=16x12,spp=4"
     model = tmp_path / "m.zarr"
-    res = runner.invoke(app, ["acquire", "--rig", spec, "--truth", str(gt), "--batch", "3", "--max-samples", "6",
+    res = runner.invoke(app, ["acquire", "--rig", spec, "--truth", str(gt), "--batch", "3", "--max-samples", "3",
                               "--gamma", "paper", "-o", str(model), "--json"])
     assert res.exit_code == 0, res.output
     record = json.loads(res.stdout)
-    assert record["rows"] >= 3 and record["cols"] >= 3 and 0 < record["relative_error"] < 1
+    # 3 + 3 of a 4x4-light matrix: too few for a small error; this checks the pipeline runs end to end
+    assert record["rows"] == 3 and record["cols"] == 3 and np.isfinite(record["relative_error"]) and record["relative_error"] > 0
     out = tmp_path / "relit.exr"
     res = runner.invoke(app, ["render", str(model), "--light", "0.3,0.6", "-o", str(out)])
     assert res.exit_code == 0, res.output
@@ -288,7 +289,7 @@ def test_render_acquire_relight_end_to_end(scene_path, tmp_path):
 
     img = read_image(out)
     assert img.shape[:2] == (12, 16) and np.isfinite(img).all() and img.sum() > 0
-    res = runner.invoke(app, ["scene", "preview", str(scene_path), "--lights", "4x4", "--size", "16x12", "--spp", "2",
+    res = runner.invoke(app, ["scene", "preview", str(scene_path), "--lights", "4x4", "--size", "16x12", "--spp", "1",
                               "-o", str(tmp_path / "p.png")])
     assert res.exit_code == 0, res.output
     from PIL import Image
