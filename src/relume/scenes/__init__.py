@@ -5,7 +5,10 @@
 - :class:`LightPlane`: the diffuser's grid of unit-power dots (extent and dot size documented there);
 - :class:`SceneRenderer`: columns (one dot moved with ``mi.traverse``) and rows by reciprocity;
 - :func:`render_ground_truth`: every column into a ``.npz`` or Zarr dataset, resumable, optionally
-  on a dask.distributed cluster.
+  on a dask.distributed cluster;
+- :mod:`~relume.scenes.files`: a user's Mitsuba 3 scene file (or ``mi.load_dict`` dictionary) as a
+  scene (its camera, its shapes, the light plane placed by ``plane=auto`` or given), and
+  :mod:`~relume.scenes.spec`, what a scene is (:class:`Camera`, :class:`SceneSpec`).
 
 Mitsuba is imported lazily (the ``render`` extra); importing this package does not load it.
 Here "render" always means running the renderer.

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import InputError, require
 from ._mitsuba import mitsuba
-from .library import Camera, SceneSpec
+from .spec import Camera, SceneSpec
 
 #: Options of a scene file's reference (the ``scene:`` rig adds lights, size, spp and seed).
 FILE_OPTIONS = ("plane", "keep_emitters")
