@@ -167,9 +167,11 @@ def paper(args) -> None:
                                                             f"ratio {it.ratio:.4f} {it.seconds:.1f} s", file=sys.stderr, flush=True))
         s = result.samples
         model, fit_seconds = _timed(lambda: kernel_nystrom(s, gamma=gamma, seed=0))
-        L = np.zeros((model.n, 1), np.float32)
-        L[pt.lights[len(pt.lights) // 2], 0] = 1.0
-        _, relight_seconds = _timed(model.relight_flat, L)
+        from relume.lighting.products import relight_points
+        from relume.lighting.lights import PointLight
+
+        relight_points(model, [PointLight(0.37, 0.61)])  # the first product also makes the model's factors
+        _, relight_seconds = _timed(relight_points, model, [PointLight(0.5, 0.5)])  # bilinear: 4 lights
         kn = model_partial_error(model, pt)
         # interpolation with the same number of images: the loop's c columns plus r more, continuing its light sequence
         extra = next_lights(model.light_shape, len(s.pixels), taken=s.lights, seed=0)

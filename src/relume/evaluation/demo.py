@@ -178,11 +178,10 @@ def relit_figures(model, partial, out: Path, *, force: bool = False) -> list[str
     Ly, Lx = model.light_shape
     centre = (Ly // 2) * Lx + Lx // 2
     k = int(unsampled[np.argmin(np.abs(partial.lights[unsampled] - centre))])
-    L = np.zeros((1, n), np.float32)
-    L[0, partial.lights[k]] = 1.0
-    model.relight_flat(L.T)  # the first product also makes the model's rank-k factors, once
+    light = np.asarray([partial.lights[k]])
+    model.block(0, 0, light)  # the first product also makes the model's rank-k factors, once
     t0 = time.perf_counter()
-    relit = model.relight_flat(L.T).reshape(H, W, C)
+    relit = model.block(0, model.m, light)[:, 0].reshape(H, W, C)  # one light: its column only, (m x k)(k x 1)
     seconds = time.perf_counter() - t0
     truth = partial.columns[..., k]
     relit = np.maximum(relit, 0)
