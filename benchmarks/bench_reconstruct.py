@@ -3,7 +3,11 @@
 At m = 128·128·3, n = 64·64, 150 sampled pixels (450 rows) and 150 lights, γ = 0.4:
 
 - full reconstruction ``Model.matrix()`` (product, f⁻¹, measured entries put back) against the
-  (m x c)(c x n) float32 product through the same BLAS;
+  (m x c)(c x n) float32 product through the same BLAS (labelled: the model does rank-k work,
+  k <= 20 here, so this reference is the product of the factors' full width c = 150);
+- ``Model.matrix()`` against its own unavoidable parts measured in the same run (issue 17, goal
+  <= 1.2x): the rank-k product (m x k)(k x n) and one exp/log pass (``exp(p · log x)``, the power
+  of f⁻¹) over the m x n float32 entries;
 - ``Model.relight_flat(L)`` for q = 16 light vectors against that product plus the (m x n)(n x q) one;
 - relight's peak memory (tracemalloc: numpy reports its allocations) against factors + 256 MiB.
 
@@ -70,6 +74,17 @@ def main() -> None:
     K = np.empty((m, n), dtype=np.float32)
 
     t_mc_cn = best_time(lambda: np.matmul(fC, Q, out=K), args.repeat)
+    from relume.core.kernel import power_inplace
+    from relume.core.nystrom import run_blocks, BLOCK_ROWS
+
+    low = model._low_rank
+    k = 0 if low is None else low[1].shape[0]
+    if low is not None:  # the rank-k product and one exp/log pass, blockwise on all cores as the model runs them
+        Lk, Z = model._low_rank_left, low[1]
+        bounds = [(a, min(a + BLOCK_ROWS, m)) for a in range(0, m, BLOCK_ROWS)]
+        t_rank_k = best_time(lambda: run_blocks(lambda a, b: np.matmul(Lk[a:b], Z, out=K[a:b]), bounds), args.repeat)
+        np.abs(K, out=K)
+        t_power = best_time(lambda: run_blocks(lambda a, b: power_inplace(K[a:b], 1.0 / args.gamma), bounds), args.repeat)
     t_mn_nq = best_time(lambda: K @ L, args.repeat)
     # Both write into the same preallocated (m, n) buffer, so neither pays for fresh pages.
     t_matrix = best_time(lambda: model.matrix(out=K), args.repeat)
@@ -86,7 +101,13 @@ def main() -> None:
     print(f"shapes: m={m} (H={H} W={W} C=3), n={n}, c={c}, r={len(model.pixels)} pixels, q={q}, gamma={args.gamma}")
     print(f"reference (m x c)(c x n) float32 product : {t_mc_cn * 1e3:8.1f} ms")
     print(f"reference (m x n)(n x q) float32 product : {t_mn_nq * 1e3:8.1f} ms")
-    print(f"full reconstruction Model.matrix()       : {t_matrix * 1e3:8.1f} ms  ratio {t_matrix / t_mc_cn:5.2f}x (goal <= 1.5x)")
+    print(f"full reconstruction Model.matrix()       : {t_matrix * 1e3:8.1f} ms  ratio {t_matrix / t_mc_cn:5.2f}x to the c = {c} product (goal <= 1.5x)")
+    if low is not None:
+        print(f"unavoidable: rank-k (m x k)(k x n), k={k:<3}  : {t_rank_k * 1e3:8.1f} ms")
+        print(f"unavoidable: one exp/log pass over m x n  : {t_power * 1e3:8.1f} ms")
+        print(f"Model.matrix() / unavoidable parts       : {t_matrix / (t_rank_k + t_power):5.2f}x (goal <= 1.2x)")
+    import os
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (shared with other work when above the core count)")
     print(f"relight Model.relight_flat(L), q={q:<3}     : {t_relight * 1e3:8.1f} ms  ratio {t_relight / (t_mc_cn + t_mn_nq):5.2f}x (goal <= 1.5x)")
     print(f"relight peak memory beyond the model     : {peak / 2**20:8.1f} MiB (factors {factors / 2**20:.1f} MiB; goal <= 256 MiB extra)")
 

@@ -329,9 +329,9 @@ class _Accumulator:
         targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,), unit, drawn), one per side
             Each entry's squared error and truth count with its row's weight times its column's.
             ``unit`` groups entries into held-out units: ``g > 0`` for ``g`` consecutive rows
-            each (a pixel's channels), 0 for one column each. ``drawn`` is ``(axis, index)``:
-            the rows (axis 0) or columns (axis 1) that belong to the side's random subset and,
-            for each, the drawn unit it is (``-1`` for those scored whatever the draw), or None.
+            each (a pixel's channels), 0 for one column each. ``drawn`` is ``(axis, count)``: the
+            side's first ``count`` rows (axis 0) or columns (axis 1) are the units of its random
+            subset, in the order drawn (the rest are scored whatever the draw); or None.
         """
         U, s, Vt = np.linalg.svd(fA, full_matrices=False)
         if s.size == 0 or s[0] <= 0:
@@ -347,15 +347,19 @@ class _Accumulator:
             w = np.outer(row_w, col_w)
             truth2 = w * t**2
             if drawn is not None:
-                axis, index = drawn
-                pick = np.flatnonzero(index >= 0)
-                units_of = index[pick]
-                per_drawn = lambda x: (x[pick] if axis == 0 else x[:, pick]).sum(axis=1 - axis)  # noqa: E731
-                self.sub_t[side][units_of] += per_drawn(truth2)
+                axis, count = drawn
+                # the side's drawn units: its first ``count`` rows (axis 0) or columns (axis 1), in order
+                per_drawn = (lambda x: x[:count].sum(axis=1, dtype=np.float64)) if axis == 0 else (  # noqa: E731
+                    lambda x: x[:, :count].sum(axis=0, dtype=np.float64))
+                self.sub_t[side][:count] += per_drawn(truth2)
             P = left @ Vt[:kmax].T  # (h, kmax)
             Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
             self.st[side] += float(np.sum(truth2))
             self.entries += t.size
+            # The errors in float32 (K itself in float64: its rank-one terms can cancel): a few
+            # ulps of relative error, far below any error compared, at half the cost.
+            t32, w32 = t.astype(np.float32), w.astype(np.float32)
+            X = np.empty(t.shape, dtype=np.float32)
             # Predictions for increasing ranks, each the previous plus the next singular triplets.
             K = np.zeros(t.shape)
             k_done, scored, err = 0, -1, 0.0
@@ -365,16 +369,20 @@ class _Accumulator:
                     K += P[:, k_done:k] @ Z[k_done:k]
                     k_done = scored = k
                     with np.errstate(over="ignore", invalid="ignore"):
-                        error2 = w * (inverse_kernel_map(K, self.gamma, self.scale) - t) ** 2
-                        err = float(np.sum(error2))
+                        X[...] = K
+                        inverse_kernel_map(X, self.gamma, self.scale, out=X)
+                        X -= t32
+                        np.square(X, out=X)
+                        X *= w32
+                        err = float(np.sum(X, dtype=np.float64))
                     if not np.isfinite(err):
                         err = float("inf")
                     if self.units is not None:
-                        per_unit = _unit_sums(error2, truth2, unit)
+                        per_unit = _unit_sums(X.astype(np.float64), truth2, unit)
                     if drawn is not None:
-                        drawn_sums = per_drawn(error2)
+                        drawn_sums = per_drawn(X)
                 if drawn is not None:
-                    self.sub_e[side][units_of, i] += drawn_sums
+                    self.sub_e[side][:count, i] += drawn_sums
                 self.se[side, i] += err
                 if self.units is not None:
                     self.units[i][side].append(per_unit)
@@ -566,7 +574,7 @@ def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows,
         point_w = cell_weights(pts, samples.image_shape[:2], np.random.default_rng([seed, 1]))
         for held in _split(c, K, rng):
             rest = np.setdiff1d(np.arange(c), held)
-            drawn = (0, np.concatenate([np.arange(targets.size), np.full(held.size, -1)]))
+            drawn = (0, targets.size)
             for ch in range(Cn):
                 C_ch = samples.columns[ch::Cn]  # (HW, c)
                 A = C_ch[pts[rest]][:, rest]
@@ -604,7 +612,7 @@ def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows,
         held_rows = (held_px[:, None] * Cn + np.arange(Cn)).ravel()
         # The lights the reduced capture did not sample: the drawn unsampled ones, then its held-out ones.
         unseen_weight = np.concatenate([light_weight, np.ones(held_l.size)])
-        unseen_drawn = (1, np.concatenate([np.arange(light_subset.size), np.full(held_l.size, -1)]))
+        unseen_drawn = (1, light_subset.size)
         acc.add(fA[keep_rows][:, keep_l], [
             # held-out pixels' rows at the unseen lights
             (fA[held_rows][:, keep_l], np.concatenate([fR_sub[keep_rows], fA[keep_rows][:, held_l]], axis=1),
@@ -612,7 +620,7 @@ def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows,
              pixel_w[held_rows], unseen_weight, Cn, unseen_drawn),
             # held-out lights' columns at the unsampled pixels
             (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l],
-             row_weight, light_w[held_l], 0, (0, np.arange(unsampled_rows.size))),
+             row_weight, light_w[held_l], 0, (0, unsampled_rows.size)),
         ])
     return acc.scores()
 
@@ -663,7 +671,7 @@ def fraction_kept(samples: Samples, folds: int) -> float:
 
 
 def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, folds: int, seed: int,
-                       scale: float) -> HoldoutScore:
+                       scale: float, exact: bool = False) -> HoldoutScore:
     """``chosen`` (scored with ``folds``) with its error extrapolated to the full capture.
 
     Scores the same cutoff with :data:`EXTRAPOLATION_FOLDS` folds (fewer, so a smaller capture)
@@ -673,9 +681,42 @@ def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, 
     far_folds = min(EXTRAPOLATION_FOLDS, folds - 1)
     if far_folds < 2 or fold_count(samples, far_folds) >= fold_count(samples, folds):
         return chosen
-    far = holdout_scores(samples, gamma, cutoffs=(chosen.cutoff,), folds=far_folds, seed=seed, scale=scale)[0]
+    far = holdout_scores(samples, gamma, cutoffs=(chosen.cutoff,), folds=far_folds, seed=seed, scale=scale, **_sizes(exact))[0]
     value = extrapolated_error(chosen, far, fraction_kept(samples, folds), fraction_kept(samples, far_folds))
     return replace(chosen, extrapolated=value)
+
+
+def _blow_up_groups(samples: Samples, gamma: float, cutoff: float, scale: float):
+    """Per group of rows sharing a ``Q`` (one, or one per channel for symmetric samples): its
+    channel (None for all rows), the factors ``P = V_k Σ_k⁻¹`` ``(c, k)`` and ``U_kᵀ`` ``(k, p)`` of ``f(A)⁺``,
+    and its measured rows ``R_g`` ``(p, n)``: a reconstructed entry is ``f(C_i) P · U_kᵀ f(R_g)_j``."""
+    Cn = samples.n_channels
+    R = samples.measured_rows()
+    if samples.symmetric:
+        for ch in range(Cn):
+            A_ch = samples.columns[samples.pixels * Cn + ch].astype(np.float64)
+            U, sv, Vt = _truncated_svd(kernel_map(0.5 * (A_ch + A_ch.T), gamma, scale, dtype=np.float64), cutoff)
+            yield ch, Vt.T / sv, U.T, R[ch::Cn]
+    else:
+        U, sv, Vt = _truncated_svd(kernel_map(samples.intersection, gamma, scale, dtype=np.float64), cutoff)
+        yield None, Vt.T / sv, U.T, R
+
+
+def _truncated_svd(fA: np.ndarray, cutoff: float):
+    """The singular triplets of ``f(A)`` that :func:`~relume.core.linalg.truncated_pinv` inverts at a relative cutoff."""
+    U, sv, Vt = np.linalg.svd(fA, full_matrices=False)
+    if sv.size == 0 or sv[0] <= 0:
+        return U[:, :0], sv[:0], Vt[:0]
+    k = Truncation("relative", cutoff).kept(sv, fA.shape)
+    k = max(1, min(k, sv.size, int(np.count_nonzero(sv > FLOAT64_FLOOR * sv[0]))))
+    return U[:, :k], sv[:k], Vt[:k]
+
+
+def _value(K: np.ndarray, gamma: float, scale: float) -> np.ndarray:
+    """``f⁻¹`` of kernel-space values, clamped to the models' bound (:meth:`~relume.core.nystrom.Model.block`), float64."""
+    from .kernel import reconstruction_bound
+
+    return inverse_kernel_map(np.asarray(K, dtype=np.float64), gamma, scale, bound=reconstruction_bound(scale))
 
 
 def blow_up_estimate(samples: Samples, gamma: float, cutoff: float, scale: float, *, seed: int = 0,
@@ -685,11 +726,17 @@ def blow_up_estimate(samples: Samples, gamma: float, cutoff: float, scale: float
     Held-out samples cannot show a blow-up at a few unsampled entries (where ``f⁻¹ = x^{1/γ}``
     magnifies an overshoot of ``f(C) Q``), but the reconstruction itself can: every unsampled entry
     above ``b = PLAUSIBLE_FACTOR · scale`` is wrong by at least its excess over ``b`` (if the
-    truth is at most ``b``). The entries examined are a grid of ``rows`` unsampled rows by
-    ``lights`` unsampled lights drawn at random (every one where there are fewer), reconstructed
-    as :meth:`relume.core.nystrom.Model.block` does (eq 8, clamped to the model's bound) from
-    ``f(A)⁺`` and the drawn lights' ``f(R)`` only: the cost is ``rows · lights · c``, whatever ``m``
-    and ``n``.
+    truth is at most ``b``). Entries are reconstructed as :meth:`relume.core.nystrom.Model.block`
+    does (eq 8, clamped to the model's bound), never the whole block:
+
+    - the excess (numerator) where it can occur: with ``f(A)⁺ = V_k Σ_k⁻¹ U_kᵀ``, an entry is
+      ``a_i · b_j`` with ``a_i = f(C_i) V_k Σ_k⁻¹`` and ``b_j = U_kᵀ f(R_j)``, so it exceeds
+      ``f(b)`` only where ``|a_i| |b_j| > f(b)`` (Cauchy-Schwarz). The norms of every unsampled row
+      and light cost ``O(m c + n c r)``; the pairs they allow are counted, and reconstructed all if
+      at most :data:`BLOW_UP_CANDIDATES`, else :data:`BLOW_UP_PAIRS` of them drawn uniformly. So a
+      blow-up confined to a few entries is found, which no uniform subset would;
+    - the energy (denominator) on a grid of ``rows`` unsampled rows by ``lights`` unsampled lights,
+      drawn by :func:`draw_units`.
 
     Parameters
     ----------
@@ -697,75 +744,139 @@ def blow_up_estimate(samples: Samples, gamma: float, cutoff: float, scale: float
     gamma, cutoff, scale : float
         The kernel exponent, the relative pseudoinverse cutoff and the kernel's normalisation.
     seed : int, keyword-only
-        Seeds the grid (its own stream).
+        Seeds the grid and any draw of pairs (their own stream).
     rows, lights : int or None, keyword-only
-        The grid's size (:data:`BLOW_UP_ROWS`, :data:`BLOW_UP_LIGHTS`); None takes every one.
+        The grid's size (:data:`BLOW_UP_ROWS`, :data:`BLOW_UP_LIGHTS`). With both None every
+        entry of eq 15's block is reconstructed (the reference computation, ``m x n`` work).
 
     Returns
     -------
     value : float
-        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over the grid of the reconstruction ``x`` (over
-        eq 15's whole block where the grid is all of it). The numerator is a lower bound on those
-        entries' squared error; the denominator stands in for the block's unknown energy, so the
-        ratio is an estimate, not a bound.
+        ``sqrt(Σ max(x - b, 0)² / Σ min(x, b)²)`` over eq 15's block of the reconstruction ``x``.
+        The numerator is a lower bound on those entries' squared error; the denominator stands in
+        for the block's unknown energy, so the ratio is an estimate, not a bound.
     standard_error : float
-        Of ``value`` from the draw: the ratio's variance is that of the mean of a row drawn plus that
-        of a light drawn (:func:`ratio_standard_error` over the grid's row sums and over its light
-        sums, a slight overestimate). 0 where the grid is the whole block, or where no drawn entry
-        exceeds ``b``: ``N`` entries without one put the share of such entries below ``3 / N`` with
-        95 % confidence (the rule of three), each contributing at most ``(margin - 2)² scale²``.
+        Of ``value`` from the draws (:func:`ratio_standard_error` over the grid's rows and over its
+        lights for the denominator, the drawn pairs' spread for the numerator where drawn), combined
+        in relative terms; 0 where nothing was drawn or no excess was found.
     """
     from threadpoolctl import threadpool_limits
 
-    from .kernel import reconstruction_bound
-    from .linalg import truncated_pinv
-    from .samples import sampled_rows
-
     rng = np.random.default_rng([seed, _BLOW_UP_STREAM])
-    Cn = samples.n_channels
-    R = samples.measured_rows()
     light_mask = np.ones(samples.n, bool)
     light_mask[samples.lights] = False
     row_mask = np.ones(samples.m, bool)
     row_mask[samples.row_index] = False
     free_rows, free_lights = np.flatnonzero(row_mask), np.flatnonzero(light_mask)
-    if samples.symmetric:
-        grid_rows, row_w, rows_drawn = draw_units(free_rows, np.ones(samples.m), rows, rng)
-        grid_lights, light_w, lights_drawn = draw_units(free_lights, np.ones(samples.n), lights, rng)
-    else:
-        grid_rows, row_w, rows_drawn = draw_units(free_rows, samples.row_energy, rows, rng)
-        grid_lights, light_w, lights_drawn = draw_units(free_lights, samples.light_energy, lights, rng)
+    row_energy = np.ones(samples.m) if samples.symmetric else samples.row_energy
+    light_energy = np.ones(samples.n) if samples.symmetric else samples.light_energy
+    grid_rows, row_w, rows_drawn = draw_units(free_rows, row_energy, rows, rng)
+    grid_lights, light_w, lights_drawn = draw_units(free_lights, light_energy, lights, rng)
     if grid_rows.size == 0 or grid_lights.size == 0:
         return 0.0, 0.0
-    kb = reconstruction_bound(scale)
-    truncation = Truncation("relative", cutoff)
-    X = np.empty((grid_rows.size, grid_lights.size), dtype=np.float32)
-    with threadpool_limits(limits=1, user_api="blas"):
-        if samples.symmetric:  # rows of channel ch use channel ch's f(A_ch)⁺ f(C_ch)ᵀ (eq 2)
-            for ch in range(Cn):
-                A_ch = samples.columns[samples.pixels * Cn + ch].astype(np.float64)
-                W, _ = truncated_pinv(kernel_map(0.5 * (A_ch + A_ch.T), gamma, scale, dtype=np.float64), truncation)
-                Q = (W @ kernel_map(R[ch::Cn][:, grid_lights], gamma, scale, dtype=np.float64)).astype(np.float32)
-                mine = grid_rows % Cn == ch
-                X[mine] = kernel_map(samples.columns[grid_rows[mine]], gamma, scale) @ Q
-        else:
-            W, _ = truncated_pinv(kernel_map(samples.columns[sampled_rows(samples.pixels, Cn)], gamma, scale, dtype=np.float64),
-                                  truncation)
-            Q = (W @ kernel_map(R[:, grid_lights], gamma, scale, dtype=np.float64)).astype(np.float32)
-            np.matmul(kernel_map(samples.columns[grid_rows], gamma, scale), Q, out=X)
-    inverse_kernel_map(X, gamma, scale, out=X, bound=kb)
     bound = PLAUSIBLE_FACTOR * scale
-    X = X.astype(np.float64)
-    w = np.outer(row_w, light_w)
-    excess = w * np.maximum(X - bound, 0.0) ** 2
-    energy = w * np.minimum(X, bound) ** 2
-    E, T = float(excess.sum()), float(energy.sum())
+    kb = float(PLAUSIBLE_FACTOR) ** gamma  # f(b) in the kernel's units
+    with threadpool_limits(limits=1, user_api="blas"):
+        groups = list(_blow_up_groups(samples, gamma, cutoff, scale))
+        # The grid: energy (and, where it is the whole block, the excess too). Where it is drawn, it
+        # gives the energy of the pairs that cannot blow up only; the candidate pairs' energy is
+        # summed with their excess (a blow-up's rows and lights need not be bright in C and R, so
+        # a grid drawn by energy would miss them in the denominator as in the numerator).
+        census = not (rows_drawn or lights_drawn)
+        X = np.zeros((grid_rows.size, grid_lights.size))
+        possible = np.zeros(X.shape, bool)
+        for ch, P, Ut, Rg in groups:
+            mine = np.ones(grid_rows.size, bool) if ch is None else grid_rows % samples.n_channels == ch
+            if P.shape[1] and mine.any():
+                left = kernel_map(samples.columns[grid_rows[mine]], gamma, scale, dtype=np.float64) @ P
+                right = Ut @ kernel_map(Rg[:, grid_lights], gamma, scale, dtype=np.float64)
+                X[mine] = _value(left @ right, gamma, scale)
+                possible[mine] = np.outer(np.linalg.norm(left, axis=1), np.linalg.norm(right, axis=0)) > kb
+        w = np.outer(row_w, light_w)
+        if census:
+            E = float(np.sum(w * np.maximum(X - bound, 0.0) ** 2))
+            T = float(np.sum(w * np.minimum(X, bound) ** 2))
+            se_E = se_T = 0.0
+        else:
+            energy = np.where(possible, 0.0, w * np.minimum(X, bound) ** 2)
+            T = float(energy.sum())
+            se_T = float(np.hypot(ratio_standard_error(T, 1.0, energy.sum(1), np.zeros(grid_rows.size), None),
+                                  ratio_standard_error(T, 1.0, energy.sum(0), np.zeros(grid_lights.size), None)))
+            E = se_E = 0.0
+            for ch, P, Ut, Rg in groups:
+                g_rows = free_rows if ch is None else free_rows[free_rows % samples.n_channels == ch]
+                e, se, t, se_t = _excess_where_possible(samples, g_rows, free_lights, P, Ut, Rg, gamma, scale, kb, rng)
+                E, se_E = E + e, float(np.hypot(se_E, se))
+                T, se_T = T + t, float(np.hypot(se_T, se_t))
     value = ratio_error(E, T)
-    if E == 0 or not np.isfinite(value):
+    if E == 0 or not np.isfinite(value) or T <= 0:
         return value, 0.0
-    se_ratio = np.hypot(ratio_standard_error(E, T, excess.sum(1), energy.sum(1), None if rows_drawn else grid_rows.size),
-                        ratio_standard_error(E, T, excess.sum(0), energy.sum(0), None if lights_drawn else grid_lights.size))
-    return value, float(se_ratio / (2.0 * value))
+    rel = np.hypot(se_E / E, se_T / T)  # of the ratio E / T
+    return value, float(value * rel / 2.0)
+
+
+#: Candidate pairs (an unsampled row and an unsampled light whose norms allow a blow-up,
+#: :func:`blow_up_estimate`) reconstructed all when there are at most this many: 4 million, about
+#: the cost of the energy grid.
+BLOW_UP_CANDIDATES = 1 << 22
+
+#: Candidate pairs drawn uniformly where there are more: the excess is then a mean over them, to
+#: ``sd / sqrt(2^20)`` of it (0.1 % of the spread of a pair's squared excess).
+BLOW_UP_PAIRS = 1 << 20
+
+
+def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, rng) -> tuple[float, float, float, float]:
+    """``Σ max(x - b, 0)²`` and ``Σ min(x, b)²`` over the pairs of ``rows`` x ``lights`` whose norms
+    allow ``K > f(b)``, each with its standard error (0 where every such pair was reconstructed)."""
+    if P.shape[1] == 0 or rows.size == 0 or lights.size == 0:
+        return 0.0, 0.0, 0.0, 0.0
+    bound = PLAUSIBLE_FACTOR * scale
+    step = 1 << 14
+    a_norm = np.empty(rows.size)
+    for lo in range(0, rows.size, step):
+        a = kernel_map(samples.columns[rows[lo:lo + step]], gamma, scale, dtype=np.float64) @ P
+        a_norm[lo:lo + step] = np.sqrt(np.einsum("ij,ij->i", a, a))
+    b_norm = np.empty(lights.size)
+    for lo in range(0, lights.size, step):
+        bj = Ut @ kernel_map(Rg[:, lights[lo:lo + step]], gamma, scale, dtype=np.float64)
+        b_norm[lo:lo + step] = np.sqrt(np.einsum("ij,ij->j", bj, bj))
+    by_b = np.argsort(-b_norm, kind="stable")  # lights by norm, largest first
+    b_sorted = b_norm[by_b]
+    with np.errstate(divide="ignore"):
+        need = np.where(a_norm > 0, kb / a_norm, np.inf)
+    # Lights whose norm exceeds each row's need: a prefix of the sorted order.
+    counts = np.searchsorted(-b_sorted, -need, side="left")
+    total = int(counts.sum())
+    if total == 0:
+        return 0.0, 0.0, 0.0, 0.0
+
+    if total <= BLOW_UP_CANDIDATES:
+        E = T = 0.0
+        order = np.argsort(-counts, kind="stable")
+        order = order[counts[order] > 0]
+        for lo in range(0, order.size, 256):
+            chunk = order[lo:lo + 256]
+            width = int(counts[chunk[0]])
+            a = kernel_map(samples.columns[rows[chunk]], gamma, scale, dtype=np.float64) @ P
+            B = Ut @ kernel_map(Rg[:, lights[by_b[:width]]], gamma, scale, dtype=np.float64)
+            x = _value(a @ B, gamma, scale)
+            x[np.arange(width)[None, :] >= counts[chunk][:, None]] = 0.0  # pairs the norms rule out
+            E += float(np.sum(np.maximum(x - bound, 0.0) ** 2))
+            T += float(np.sum(np.minimum(x, bound) ** 2))
+        return E, 0.0, T, 0.0
+    # Too many: draw pairs uniformly among them (a row by its count, then one of its lights).
+    N = BLOW_UP_PAIRS
+    r_pick = rng.choice(rows.size, N, replace=True, p=counts / total)
+    l_pick = by_b[np.floor(rng.random(N) * counts[r_pick]).astype(np.int64)]
+    x = np.empty(N)
+    for lo in range(0, N, step):
+        ri, li = rows[r_pick[lo:lo + step]], lights[l_pick[lo:lo + step]]
+        a = kernel_map(samples.columns[ri], gamma, scale, dtype=np.float64) @ P
+        bj = Ut @ kernel_map(Rg[:, li], gamma, scale, dtype=np.float64)
+        x[lo:lo + step] = _value(np.einsum("ij,ji->i", a, bj), gamma, scale)
+    y, z = np.maximum(x - bound, 0.0) ** 2, np.minimum(x, bound) ** 2
+    root = np.sqrt(N)
+    return float(total * y.mean()), float(total * y.std(ddof=1) / root), float(total * z.mean()), float(total * z.std(ddof=1) / root)
 
 
 def blow_up_error(samples: Samples, gamma: float, cutoff: float, scale: float, *, seed: int = 0,
@@ -778,18 +889,31 @@ def _combined(error: float, blow_up: float) -> float:
     return float(np.hypot(error, blow_up))
 
 
+def _sizes(exact: bool) -> dict:
+    """The subset sizes of :func:`holdout_scores`: the defaults, or every unsampled row and light (``exact``)."""
+    return {"rows": None, "lights": None} if exact else {}
+
+
+def _blow_up(samples, gamma, cutoff, scale, *, seed, exact) -> float:
+    if exact:
+        return blow_up_error(samples, gamma, cutoff, scale, seed=seed, rows=None, lights=None)
+    return blow_up_error(samples, gamma, cutoff, scale, seed=seed)
+
+
 def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
-                      extrapolate: bool = True) -> HoldoutScore:
+                      extrapolate: bool = True, exact: bool = False) -> HoldoutScore:
     """The relative cutoff (among :data:`~relume.core.linalg.HOLDOUT_CUTOFFS`) with the least held-out error.
 
     Its ``relative_error`` is the estimate of eq 15 for the full capture: extrapolated, and combined
-    with :func:`blow_up_error` (both unless ``extrapolate=False``).
+    with :func:`blow_up_error` (both unless ``extrapolate=False``). ``exact`` scores every
+    unsampled row and light instead of the default subsets (the reference the subsets are tested
+    against: its cost grows with ``m x n``).
     """
     scale = samples.scale
-    chosen = best_score(holdout_scores(samples, gamma, folds=folds, seed=seed, scale=scale))
+    chosen = best_score(holdout_scores(samples, gamma, folds=folds, seed=seed, scale=scale, **_sizes(exact)))
     if extrapolate:
-        chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale)
-        chosen = replace(chosen, extrapolated=_combined(chosen.relative_error, blow_up_error(samples, gamma, chosen.cutoff, scale, seed=seed)))
+        chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale, exact=exact)
+        chosen = replace(chosen, extrapolated=_combined(chosen.relative_error, _blow_up(samples, gamma, chosen.cutoff, scale, seed=seed, exact=exact)))
     return chosen
 
 
@@ -802,7 +926,7 @@ def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AU
 
 
 def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, bounds: tuple[float, float] = AUTO_GAMMA_BOUNDS,
-                           seed: int = 0, extrapolate: bool = True) -> GammaEstimate:
+                           seed: int = 0, extrapolate: bool = True, exact: bool = False) -> GammaEstimate:
     """Choose γ and the pseudoinverse cutoff minimising the held-out error (the ``auto`` estimator).
 
     The search over ``log γ`` (:func:`minimise_log_gamma`, about ten held-out scorings) has
@@ -813,6 +937,10 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     error is extrapolated to the full capture from a second fold count (:func:`extrapolated_error`).
     Both candidates' reconstructions are checked for blow-ups (:func:`blow_up_error`), which count
     in the comparison and in the estimate.
+
+    Every scoring reads the samples and random subsets of the unsampled rows and lights
+    (:func:`holdout_scores`, :func:`blow_up_estimate`), so the cost does not grow with ``m x n``;
+    ``exact=True`` scores every unsampled row and light instead (the reference computation).
 
     Returns
     -------
@@ -825,7 +953,7 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
 
     def scores(t: float, k: int) -> list[HoldoutScore]:
         if (t, k) not in cache:
-            cache[t, k] = holdout_scores(samples, float(np.exp(t)), folds=k, seed=seed, scale=scale)
+            cache[t, k] = holdout_scores(samples, float(np.exp(t)), folds=k, seed=seed, scale=scale, **_sizes(exact))
         return cache[t, k]
 
     t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
@@ -833,7 +961,7 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     far_folds = EXTRAPOLATION_FOLDS
     can_extrapolate = extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds)
 
-    blow = {u: blow_up_error(samples, float(np.exp(u)), final[u].cutoff, scale, seed=seed) for u in final}
+    blow = {u: _blow_up(samples, float(np.exp(u)), final[u].cutoff, scale, seed=seed, exact=exact) for u in final}
 
     def estimate(u: float) -> HoldoutScore:
         chosen = final[u]

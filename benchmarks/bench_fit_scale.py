@@ -1,0 +1,183 @@
+"""The fit at the paper's scale (issue 17): ``kernel_nystrom`` with its defaults (γ = "auto", the
+held-out cutoff) on synthetic factors, its time and peak memory, how its time grows with m, n and c,
+the small-size check, and the precision of the subset estimates against the full computation.
+
+    .venv/bin/python benchmarks/bench_fit_scale.py paper   [--image 1752x1168] [--lights 1024x768] [--samples 150]
+    .venv/bin/python benchmarks/bench_fit_scale.py sizes
+    .venv/bin/python benchmarks/bench_fit_scale.py small   [--repeat 3]
+    .venv/bin/python benchmarks/bench_fit_scale.py precision [--dataset PATH.npz] [--seeds 8]
+
+Samples come from :func:`relume.evaluation.synthetic_models.lowrank_samples` (factors only: the
+``m x n`` matrix is never formed): rank 16, γ0 = 0.5, ``samples`` pixels and lights. ``paper``
+holds C (m x c float32, 3.7 GB at the paper's shape) and R in memory: about 6 GB with the fit.
+Each part prints one JSON record on stdout (progress on stderr), with the machine's core count and
+load average: timings on a machine shared with other work are inflated by it (``cpu_s`` is the
+process's CPU time, less sensitive to sharing than ``wall_s``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def machine() -> dict:
+    """Cores and load: the figures are this machine's, under whatever else it ran."""
+    return {"cores": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2),
+            "note": "shared machine: other processes ran meanwhile (see load_average_1min)"}
+
+
+def wh(text: str) -> tuple[int, int]:
+    w, h = (int(v) for v in text.lower().split("x"))
+    return w, h
+
+
+def synthetic(image: tuple[int, int], lights: tuple[int, int], samples: int, seed: int = 0):
+    from relume.evaluation.synthetic_models import lowrank_samples
+
+    (W, H), (Lx, Ly) = image, lights
+    return lowrank_samples(image_shape=(H, W, 3), light_shape=(Ly, Lx), pixels=samples, lights=samples, rank=16,
+                           gamma0=0.5, seed=seed)
+
+
+def timed_fit(s, *, trace: bool = False) -> dict:
+    """``kernel_nystrom(s)`` with the defaults: wall and CPU seconds, and (with ``trace``) numpy's peak allocation."""
+    from relume.core.method import kernel_nystrom
+
+    if trace:
+        tracemalloc.start()
+        base = tracemalloc.get_traced_memory()[0]
+    t, c = time.perf_counter(), time.process_time()
+    model = kernel_nystrom(s)
+    out = {"wall_s": round(time.perf_counter() - t, 3), "cpu_s": round(time.process_time() - c, 3)}
+    if trace:
+        out["peak_beyond_samples_bytes"] = tracemalloc.get_traced_memory()[1] - base
+        tracemalloc.stop()
+    est = model.info["gamma_estimate"]
+    out.update(gamma=round(model.gamma, 4), truncation=model.truncation, rank=model.rank,
+               estimated_error=model.info.get("estimated_error"), evaluations=est.evaluations)
+    return out, model
+
+
+def bench_paper(args) -> dict:
+    image, lights = wh(args.image), wh(args.lights)
+    t = time.perf_counter()
+    s = synthetic(image, lights, args.samples)
+    log(f"samples made in {time.perf_counter() - t:.1f} s: C {s.columns.nbytes / 2**30:.2f} GiB, R {s.rows.nbytes / 2**30:.2f} GiB")
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    fit, model = timed_fit(s, trace=True)
+    factors = model.columns.nbytes + model.rows.nbytes + model.coefficients.nbytes
+    return {"part": "paper", "image": args.image, "lights": args.lights, "m": s.m, "n": s.n, "c": args.samples,
+            "r": args.samples, **fit, "factors_bytes": factors,
+            "peak_beyond_samples_GiB": round(fit["peak_beyond_samples_bytes"] / 2**30, 3),
+            "goal": "wall <= 300 s, peak <= factors + 2 GiB (the samples C, R are factors: the model holds them)",
+            "process_max_rss_GiB_before_fit": round(rss_before / 2**30, 2),
+            "process_max_rss_GiB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 2**30, 2),
+            "machine": machine()}
+
+
+#: The size table: a base and one factor of 4 in m, 4 in n and 2 in c from it.
+SIZES = [("base", "438x292", "256x192", 150), ("m x4", "876x584", "256x192", 150),
+         ("n x4", "438x292", "512x384", 150), ("c x2", "438x292", "256x192", 300)]
+
+
+def bench_sizes(args) -> dict:
+    rows = []
+    for label, image, lights, c in SIZES:
+        s = synthetic(wh(image), wh(lights), c)
+        fit, _ = timed_fit(s)
+        rows.append({"size": label, "image": image, "lights": lights, "m": s.m, "n": s.n, "c": c, **fit})
+        log(f"{label:6s} m={s.m:8d} n={s.n:7d} c={c}: wall {fit['wall_s']:.2f} s cpu {fit['cpu_s']:.2f} s")
+    return {"part": "sizes", "rows": rows, "machine": machine()}
+
+
+def bench_small(args) -> dict:
+    out = []
+    for c in (50, 100, 150):
+        s = synthetic((64, 48), (32, 32), c)
+        runs = [timed_fit(s)[0] for _ in range(args.repeat)]
+        best = min(runs, key=lambda r: r["wall_s"])
+        out.append({"c": c, "best_wall_s": best["wall_s"], "best_cpu_s": min(r["cpu_s"] for r in runs),
+                    "gamma": best["gamma"], "truncation": best["truncation"]})
+        log(f"64x48 px, 32x32 lights, {c} + {c}: best wall {best['wall_s']:.2f} s")
+    return {"part": "small", "image": "64x48", "lights": "32x32", "goal_s": 1.0, "runs": out, "machine": machine()}
+
+
+def bench_precision(args) -> dict:
+    """Subset estimates against the full computation (every unsampled row and light), same seeds.
+
+    For each seed (the fold split and the draws), at the cutoff the full computation chooses: each
+    side's held-out error with small subsets (``--rows``, ``--lights``) against the full one, as
+    ``z = (subset - full) / stated standard error`` (rms near 1 when the standard error is right),
+    and the units' coefficient of variation ``κ = 2 · se / e · sqrt(N)`` that sizes the defaults.
+    """
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import uniform_random_samples
+    from relume.core import holdout as H
+    from relume.evaluation.synthetic import synthetic_transport
+
+    sets = []
+    if args.dataset:
+        from relume.io.datasets import load_dataset
+
+        d = load_dataset(args.dataset)
+        sets.append((os.path.basename(args.dataset), np.asarray(getattr(d, "T", d)), 60))
+    sets.append(("synthetic 64x48 px 32x32 lights, rank 8, 3 shadows, 2 % noise",
+                 synthetic_transport(image_shape=(48, 64, 3), light_shape=(32, 32), rank=8, shadows=3, noise=0.02, seed=1), 100))
+    out = []
+    for name, T, S in sets:
+        for gamma in (0.3, 1.0):
+            z, kappa, same = {0: [], 1: []}, {0: [], 1: []}, 0
+            for seed in range(args.seeds):
+                s = uniform_random_samples(MatrixRig(T), S, seed=seed)
+                full_scores = H.holdout_scores(s, gamma, seed=seed, rows=None, lights=None)
+                sub_scores = H.holdout_scores(s, gamma, seed=seed, rows=args.rows, lights=args.lights)
+                full = H.best_score(full_scores)
+                same += H.best_score(sub_scores).cutoff == full.cutoff
+                sub = next(x for x in sub_scores if x.cutoff == full.cutoff)
+                for side, N in ((0, args.lights), (1, args.rows)):
+                    se, e = sub.standard_errors[side], sub.side_errors[side]
+                    if se > 0:
+                        z[side].append((e - full.side_errors[side]) / se)
+                        kappa[side].append(2 * se / e * np.sqrt(N))
+            rec = {"data": name, "samples": S, "gamma": gamma, "seeds": args.seeds, "same_cutoff": same,
+                   "rows_side_lights_drawn": args.lights, "columns_side_rows_drawn": args.rows}
+            for side, key in ((0, "rows_side"), (1, "columns_side")):
+                rec[f"{key}_z_rms"] = round(float(np.sqrt(np.mean(np.square(z[side])))), 2) if z[side] else None
+                rec[f"{key}_kappa_max"] = round(float(max(kappa[side])), 2) if kappa[side] else None
+            log(json.dumps(rec))
+            out.append(rec)
+    return {"part": "precision", "results": out, "machine": machine()}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("part", choices=["paper", "sizes", "small", "precision"])
+    p.add_argument("--image", default="1752x1168", help="WxH (paper)")
+    p.add_argument("--lights", default="1024x768", help="LXxLY (paper)")
+    p.add_argument("--samples", type=int, default=150, help="r = c (paper)")
+    p.add_argument("--repeat", type=int, default=3, help="runs per size (small)")
+    p.add_argument("--dataset", default=None, help="a rendered dataset .npz (precision)")
+    p.add_argument("--seeds", type=int, default=8, help="seeds (precision)")
+    p.add_argument("--rows", type=int, default=300, help="rows drawn on the columns side (precision)")
+    p.add_argument("--lights-drawn", dest="lights_drawn", type=int, default=60, help="lights drawn on the rows side (precision)")
+    args = p.parse_args()
+    if args.part == "precision":
+        args.lights = args.lights_drawn
+    record = {"paper": bench_paper, "sizes": bench_sizes, "small": bench_small, "precision": bench_precision}[args.part](args)
+    print(json.dumps(record, indent=1))
+
+
+if __name__ == "__main__":
+    main()
