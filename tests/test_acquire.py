@@ -27,7 +27,7 @@ from relume.io.datasets import save_dataset
 from relume.evaluation.synthetic import synthetic_transport
 
 JSON_KEYS = {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error", "bound",
-             "clipped_entries"}
+             "clipped_entries", "rule", "method", "estimated_error"}
 
 
 @pytest.fixture(scope="module")
@@ -155,11 +155,13 @@ def test_bad_arguments():
 
 def test_cli_json_contract_and_model_on_disk(small_path, small_T, tmp_path):
     out = tmp_path / "model.zarr"
-    res = CliRunner().invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--gamma", "paper", "-o", str(out), "--json"])
+    res = CliRunner().invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--gamma", "paper", "--eps", "0.05", "-o",
+                                   str(out), "--json"])
     assert res.exit_code == 0, res.output
     record = json.loads(res.stdout)
     assert set(record) == JSON_KEYS
     assert record["stopped"] == "threshold" and record["model"] == str(out)
+    assert record["rule"] == "paper" and record["method"] == "kernel-nystrom" and record["estimated_error"] > 0
     assert record["images"] == record["rows"] + record["cols"]
     last = record["iterations"][-1]
     assert (last["rows"], last["cols"]) == (record["rows"], record["cols"]) and last["ratio"] < 0.05
@@ -200,15 +202,15 @@ def test_cli_truth_and_errors(small_path, tmp_path):
 def test_cli_checkpoint_resume(small_path, tmp_path):
     runner = CliRunner()
     ck = tmp_path / "loop.npz"
-    args = ["acquire", "--rig", f"dataset:{small_path}", "--gamma", "1", "--checkpoint", str(ck), "--json"]
+    args = ["acquire", "--rig", f"dataset:{small_path}", "--gamma", "1", "--eps", "0.05", "--checkpoint", str(ck), "--json"]
     first = runner.invoke(app, args + ["-o", str(tmp_path / "a.zarr")])
     assert first.exit_code == 0, first.output
     second = runner.invoke(app, args + ["-o", str(tmp_path / "b.zarr")])
     assert second.exit_code == 0 and "resuming from" in second.stderr
     a, b = json.loads(first.stdout), json.loads(second.stdout)
     assert a["iterations"] == b["iterations"] and a["relative_error"] == b["relative_error"]
-    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--seed", "5", "--checkpoint", str(ck),
-                              "-o", str(tmp_path / "c.zarr")])
+    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--seed", "5", "--eps", "0.05", "--checkpoint",
+                              str(ck), "-o", str(tmp_path / "c.zarr")])
     assert res.exit_code == 2 and "same rig and settings" in res.stderr
 
 

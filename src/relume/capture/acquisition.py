@@ -10,15 +10,27 @@ from __future__ import annotations
 
 from typing import Callable
 
+import numpy as np
+
 from ..io.atomic import releasing_claims
 from ..errors import check_seed, require
 from ..core.method import parse_gamma
-from .loop import (AcquisitionState, DEFAULT_BATCH, DEFAULT_EPS, Iteration, SELECTION_PAPER, acquire,
+from .loop import (AcquisitionState, DEFAULT_BATCH, DEFAULT_EPS, DEFAULT_MAX_IMAGES, DEFAULT_TARGET_BATCH,
+                   DEFAULT_TARGET_ERROR, Iteration, SELECTION_PAPER, TARGET_METHODS, acquire, acquire_to_target,
                    check_resume_settings, check_selection, load_checkpoint, rig_identity, save_checkpoint)
 
+#: The stopping rules of ``relume acquire``: the held-out estimate reaching a target (the default),
+#: or the paper's rank rule e_r / min(r, c) < ε (Figure 3; chosen by ``--eps`` or ``--max-samples``).
+RULE_TARGET = "target-error"
+RULE_PAPER = "paper"
 
-def progress_line(it: Iteration, eps: float) -> str:
+
+def progress_line(it: Iteration, eps: float | None) -> str:
     """One line per iteration for stderr."""
+    if eps is None:
+        est = "none yet" if it.estimated_error is None else f"{it.estimated_error:.4f}"
+        return (f"iteration {it.iteration}: r={it.rows} c={it.cols} method {it.method} estimated error {est} "
+                f"{it.seconds:.2f} s")
     return (f"iteration {it.iteration}: r={it.rows} c={it.cols} gamma={it.gamma:.4g} e_r={it.rank_factor:.4g} "
             f"e_r/min(r,c)={it.ratio:.4f} (eps {eps:g}) rank f(A)={it.rank_fA} {it.seconds:.2f} s")
 
@@ -28,7 +40,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
                 max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
                 truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
                 selection: str = SELECTION_PAPER, progress: Callable[[str], None] | None = None,
-                force: bool = False) -> dict:
+                force: bool = False, target_error: float | None = None, max_images: int | None = None,
+                method: str = "default") -> dict:
     """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
 
     Parameters
@@ -39,7 +52,14 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         The model store to write (atomically, by :func:`relume.io.models.save_model`).
     batch, eps, seed : keyword-only, optional
         Pixels and lights per batch, ε, seed; when None, the rig's own settings (a capture
-        session's) or the paper's defaults (10, 0.05) and seed 0.
+        session's) or the paper's defaults (10, 0.05) and seed 0. Under the target rule ``batch``
+        is the images per iteration (default 20).
+    target_error, max_images, method : keyword-only, optional
+        The target rule (:func:`relume.capture.loop.acquire_to_target`), the default unless ``eps``
+        or ``max_samples`` is given or the rig's settings hold an ε (a capture session's): stop when
+        the held-out estimate reaches ``target_error`` (default 0.05), at ``max_images`` (default
+        400) or when it stops improving; ``method`` ``default`` chooses between interpolation and
+        kernel Nyström, ``interpolation`` or ``kernel-nystrom`` forces one.
     truth : str, keyword-only, optional
         A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it), or a partial
         truth (test lights and pixels only, :func:`relume.io.datasets.load_partial_truth`): eq 15
@@ -59,8 +79,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     Returns
     -------
     dict
-        ``{"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error"}``
-        (``relative_error`` None when no full matrix is known).
+        ``{"rig", "iterations", "rule", "stopped", "method", "rows", "cols", "images", "gamma", "model",
+        "estimated_error", "relative_error", ...}`` (``relative_error`` None when no full matrix is known).
     """
     from ..core.metrics import model_relative_error
     from ..io.models import save_model
@@ -78,7 +98,21 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         check_output(checkpoint, "checkpoint", inputs=inputs + [("-o", out)], force=force, what="--checkpoint")
     opened = open_rig(rig_spec)
     rig = opened.rig
-    batch = int(opened.settings.get("batch", DEFAULT_BATCH)) if batch is None else int(batch)
+    rule = RULE_PAPER if (eps is not None or max_samples is not None or "eps" in opened.settings) else RULE_TARGET
+    require(rule == RULE_TARGET or (target_error is None and max_images is None and method == "default"),
+            "--target-error, --max-images and --method are the target rule's, --eps and --max-samples the paper's: "
+            f"give one rule's options, got eps={eps}, max_samples={max_samples}, target_error={target_error}, "
+            f"max_images={max_images}, method={method}")
+    if rule == RULE_TARGET:
+        require(method in TARGET_METHODS, f"method must be one of {', '.join(TARGET_METHODS)}, got {method!r}")
+        target_error = DEFAULT_TARGET_ERROR if target_error is None else float(target_error)
+        max_images = DEFAULT_MAX_IMAGES if max_images is None else int(max_images)
+        require(np.isfinite(target_error) and 0 < target_error < 1, f"target-error must be a number in (0, 1), got {target_error}")
+        require(max_images >= 2, f"max-images must be >= 2, got {max_images}")
+        batch = DEFAULT_TARGET_BATCH if batch is None else int(batch)
+        require(batch >= 2, f"batch must be >= 2 images under the target rule, got {batch}")
+    else:
+        batch = int(opened.settings.get("batch", DEFAULT_BATCH)) if batch is None else int(batch)
     eps = float(opened.settings.get("eps", DEFAULT_EPS)) if eps is None else float(eps)
     seed = check_seed(opened.settings.get("seed", 0) if seed is None else seed, "--seed")
     sym = opened.symmetric if symmetric is None else bool(symmetric)
@@ -98,6 +132,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         truth_matrix = opened.truth
     settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
                 "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym, "selection": selection}
+    if rule == RULE_TARGET:  # a checkpoint resumes under the rule and method it was made with
+        settings.update({"rule": rule, "method": method})
     if checkpoint is not None:
         settings["rig"] = rig_identity(rig_spec, opened)
     resume = None
@@ -112,17 +148,26 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         if checkpoint is not None:
             save_checkpoint(checkpoint, state, settings=settings, force=force)
         if progress is not None:
-            progress(progress_line(it, eps))
+            progress(progress_line(it, eps if rule == RULE_PAPER else None))
 
-    result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
-                     stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
-                     resume=resume, on_iteration=on_iteration, selection=selection)
+    if rule == RULE_TARGET:
+        result = acquire_to_target(rig, target_error=target_error, max_images=max_images, batch=batch, method=method,
+                                   seed=seed, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
+                                   resume=resume, on_iteration=on_iteration)
+    else:
+        result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
+                         stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
+                         resume=resume, on_iteration=on_iteration, selection=selection)
     model = result.model
+    chosen = str(model.info.get("method", "kernel-nystrom"))
     history = [it.record() for it in result.history]
     provenance = {"rig": rig_spec, "rig_description": opened.description, "seed": int(seed), "batch": int(batch),
-                  "eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma, "gamma": gamma,
-                  "stopped": result.stopped, "method": "kernel-nystrom", "truncation": model.truncation,
-                  "selection": selection}
+                  "rule": rule, "stopped": result.stopped, "method": chosen, "gamma": gamma,
+                  "truncation": model.truncation, "selection": selection}
+    if rule == RULE_TARGET:
+        provenance.update({"target_error": target_error, "max_images": max_images, "forced_method": method})
+    else:
+        provenance.update({"eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma})
     if progress is not None:
         progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
     save_model(out, model, history=history, provenance=provenance, force=force)
@@ -137,7 +182,9 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         error = model_relative_error(model, truth_matrix())  # makes every block once
     else:
         model.count_clipped()  # one pass over the reconstruction, as the held-out fit's blow-up score makes
-    return {"rig": rig_spec, "iterations": history, "stopped": result.stopped, "rows": result.rows,
+    estimated = model.info.get("estimated_error")
+    return {"rig": rig_spec, "iterations": history, "rule": rule, "stopped": result.stopped, "method": chosen,
+            "estimated_error": None if estimated is None else float(estimated), "rows": result.rows,
             "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
             "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries,
             **({"relative_error_interval": partial_error["relative_error_interval"], "partial_truth": partial_error}

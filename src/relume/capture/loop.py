@@ -105,10 +105,19 @@ class Iteration:
     rank_fA: int
     seconds: float
     capture_seconds: float
+    estimated_error: float | None = None
+    method: str | None = None
 
     def record(self) -> dict:
-        """The iteration as a JSON-ready dict (the ``iterations`` entries of ``acquire --json``)."""
-        return asdict(self)
+        """The iteration as a JSON-ready dict (the ``iterations`` entries of ``acquire --json``).
+
+        ``estimated_error`` and ``method`` (the target rule's, :func:`acquire_to_target`) only where set.
+        """
+        out = asdict(self)
+        for key in ("estimated_error", "method"):
+            if out[key] is None:
+                del out[key]
+        return out
 
 
 @dataclass(frozen=True)
@@ -586,6 +595,229 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
     return Acquisition(final, state.history, stopped, model)
 
 
+# ---- the target rule: stop on the error the user asked for (issue 16) -----------------------------
+
+#: The target rule's defaults (``relume acquire`` without ``--eps``): stop once the held-out estimate
+#: of eq 15 reaches 5 %, and at most 400 images (a budget cap where it never does).
+DEFAULT_TARGET_ERROR = 0.05
+DEFAULT_MAX_IMAGES = 400
+#: Images per iteration of the target rule: 20, the paper's batch (10 rows and 10 columns).
+DEFAULT_TARGET_BATCH = 20
+#: "Stops improving": the best estimate of the last this-many iterations is not below
+#: :data:`IMPROVEMENT` times the best before them. Three batches of 20 images are 60 images that
+#: bought less than 1 %: the estimate has reached the noise floor of the data (frozen Monte Carlo
+#: noise, or the interpolation's limit) and more images would not pay.
+STALL_ITERATIONS = 3
+IMPROVEMENT = 0.99
+
+STOPPED_TARGET = "target-error"
+STOPPED_MAX_IMAGES = "max-images"
+STOPPED_NO_IMPROVEMENT = "no-improvement"
+
+#: Methods the target rule can force (``relume acquire --method``); ``default`` chooses.
+TARGET_METHODS = ("default", "interpolation", "kernel-nystrom")
+
+
+def target_stop(history, *, target_error: float, max_images: int, images: int, at_rig_limit: bool) -> str | None:
+    """Why the target rule stops after the last iteration of ``history``, or None to go on.
+
+    Returns
+    -------
+    {"target-error", "max-images", "no-improvement", "max-samples"} or None
+        In that order: the last estimate is at most ``target_error``; ``images`` reached
+        ``max_images``; the best estimate of the last :data:`STALL_ITERATIONS` iterations is not
+        below :data:`IMPROVEMENT` times the best before them; the rig has nothing left to sample.
+    """
+    est = [float("nan") if it.estimated_error is None else float(it.estimated_error) for it in history]
+    if est and np.isfinite(est[-1]) and est[-1] <= target_error:
+        return STOPPED_TARGET
+    if images >= max_images:
+        return STOPPED_MAX_IMAGES
+    finite = [e if np.isfinite(e) else np.inf for e in est]
+    if len(finite) > STALL_ITERATIONS and np.isfinite(min(finite[:-STALL_ITERATIONS])):
+        if min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS]):
+            return STOPPED_NO_IMPROVEMENT
+    if at_rig_limit:
+        return STOPPED_MAX_SAMPLES
+    return None
+
+
+def _columns_only(current: Samples | None, new_columns: np.ndarray, lights: np.ndarray, image_shape, light_shape,
+                  symmetric: bool) -> Samples:
+    """``current`` extended by columns only (no new rows)."""
+    n = int(np.prod(light_shape))
+    if current is None:
+        rows = None if symmetric else np.zeros((0, n), np.float32)
+        pixels = lights.copy() if symmetric else np.zeros(0, np.int64)
+        return Samples(new_columns, rows, pixels, lights, tuple(image_shape), tuple(light_shape), symmetric)
+    batch = Samples(new_columns, None if symmetric else np.zeros((0, n), np.float32),
+                    lights.copy() if symmetric else np.zeros(0, np.int64), lights, tuple(image_shape),
+                    tuple(light_shape), symmetric)
+    return merge_samples(current, batch)
+
+
+def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0) -> Model | None:
+    """The model the target rule would stop with now, and its held-out estimate (``info``), or None.
+
+    ``interpolation`` (or no rows yet): the columns interpolated
+    (:func:`relume.core.interpolation.interpolation_model`); ``kernel-nystrom``: the paper's method;
+    ``default``: :func:`relume.core.method.relume_default`, the better of the two by their estimates.
+    None while too few lights are sampled to interpolate from.
+    """
+    from ..core.interpolation import interpolation_model
+    from ..core.method import relume_default
+
+    has_rows = samples.symmetric or len(samples.pixels) > 0
+    if len(samples.lights) < coordinates.shape[1] + 1 and not (has_rows and method != "interpolation"):
+        return None
+    if method == "kernel-nystrom" and has_rows:
+        model = kernel_nystrom(samples, gamma=gamma, seed=seed)
+        model.info["method"] = "kernel-nystrom"
+        return model
+    if method == "interpolation" or not has_rows:
+        rows = None if samples.symmetric or not len(samples.pixels) else samples.rows
+        pixels = None if rows is None else samples.pixels
+        return interpolation_model(samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
+                                   rows=rows, pixels=pixels, seed=seed)
+    return relume_default(samples, coordinates, gamma=gamma, seed=seed)
+
+
+def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_images: int = DEFAULT_MAX_IMAGES,
+                      batch: int = DEFAULT_TARGET_BATCH, method: str = "default", seed: int = 0, gamma="auto",
+                      symmetric: bool = False, light_positions: np.ndarray | None = None,
+                      resume: AcquisitionState | None = None,
+                      on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
+                      align_rows: bool = True) -> Acquisition:
+    """Capture until the held-out estimate of eq 15 reaches ``target_error`` (the target rule).
+
+    Every iteration adds ``batch`` images, then fits the model it would stop with
+    (:func:`fit_current`) and records its held-out estimate. Where the images go:
+
+    - ``default``: columns (lights of the Sobol sequence) while the columns alone say rows do not
+      pay (:func:`relume.core.method.probe_rows`, run once 16 lights are in); once they say rows
+      pay, rows (pixels by k-means) until ``r = c``, then half rows and half columns (the
+      paper's split). Every iteration's model is the better of interpolation and kernel Nyström by
+      their held-out estimates (:func:`relume.core.method.relume_default`).
+    - ``interpolation``: columns only. ``kernel-nystrom``: half rows, half columns, from the start.
+    - A symmetric rig: columns only (its rows are its columns); default chooses as above.
+
+    It stops (:func:`target_stop`) when the estimate reaches ``target_error``, at ``max_images``
+    (the last batch trimmed to fit), when the estimate stops improving (less than 1 % over the
+    last three iterations), or when the rig has nothing left to sample.
+
+    Parameters
+    ----------
+    rig : Rig
+    target_error : float in (0, 1), keyword-only
+    max_images : int, keyword-only
+    batch : int, keyword-only
+        Images per iteration (at least 2).
+    method : {"default", "interpolation", "kernel-nystrom"}, keyword-only
+    seed, gamma, symmetric, light_positions, resume, on_iteration, align_rows : keyword-only
+        As for :func:`acquire`.
+
+    Returns
+    -------
+    Acquisition
+        ``stopped`` one of ``"target-error"``, ``"max-images"``, ``"no-improvement"``,
+        ``"max-samples"``; ``model.info["method"]`` the method chosen.
+    """
+    from ..core.interpolation import light_coordinates
+
+    require(np.isfinite(target_error) and 0 < target_error < 1, f"target-error must be a number in (0, 1), got {target_error}")
+    require(int(max_images) >= 2, f"max-images must be >= 2, got {max_images}")
+    require(int(batch) >= 2, f"batch of images must be >= 2, got {batch}")
+    require(method in TARGET_METHODS, f"method must be one of {', '.join(TARGET_METHODS)}, got {method!r}")
+    parse_gamma(gamma)
+    H, W, C = rig.image_shape
+    light_shape = tuple(rig.light_shape)
+    n = int(np.prod(light_shape))
+    if symmetric:
+        require(light_shape == (H, W), f"a symmetric rig must have light_shape == (H, W) = {(H, W)}, got {light_shape}")
+    max_rows, max_cols = sample_limits(rig, None, symmetric=symmetric)
+    require(max_cols >= 3, f"rig must have at least 4 lights for the target rule (interpolation needs 3), got {n}; use --eps")
+    coordinates = light_coordinates(light_shape, light_positions)
+    state = resume or AcquisitionState()
+    if state.samples is not None:
+        check_resume(state, rig, symmetric=symmetric)
+    max_images = int(max_images)
+
+    def images_of(s: Samples | None) -> int:
+        if s is None:
+            return 0
+        return len(s.lights) if s.symmetric else len(s.lights) + len(s.pixels)
+
+    def stop_of(s: Samples | None, history) -> str | None:
+        if not history:
+            return None
+        r = 0 if s is None or s.symmetric else len(s.pixels)
+        c = 0 if s is None else len(s.lights)
+        full = c >= max_cols and (symmetric or method == "interpolation" or r >= max_rows)
+        return target_stop(history, target_error=target_error, max_images=max_images, images=images_of(s),
+                           at_rig_limit=full)
+
+    model = None
+    stopped = stop_of(state.samples, state.history)
+    rows_pay = method == "kernel-nystrom" or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0)
+    while stopped is None:
+        t0 = time.perf_counter()
+        current = state.samples
+        r = 0 if current is None or symmetric else len(current.pixels)
+        c = 0 if current is None else len(current.lights)
+        room = max_images - images_of(current)
+        size = min(int(batch), room)
+        if method == "default" and not rows_pay and not symmetric and current is not None and c >= 16:
+            from ..core.method import probe_rows
+
+            rows_pay = probe_rows(current.columns, current.lights, (H, W, C), coordinates, gamma=gamma, seed=seed).rows_pay
+        if symmetric or not rows_pay:
+            add_rows, add_cols = 0, size
+        elif r < c and method == "default":
+            add_rows, add_cols = size, 0
+        else:
+            add_rows, add_cols = size // 2, size - size // 2
+        add_cols = min(add_cols, max_cols - c)
+        add_rows = min(add_rows, max_rows - r)
+        if add_rows == 0 and add_cols == 0:  # one kind is exhausted: spend the batch on the other
+            add_cols = min(size, max_cols - c)
+            add_rows = 0 if symmetric or method == "interpolation" else min(size - add_cols, max_rows - r)
+        iteration = len(state.history) + 1
+        clock = _CaptureClock(rig)
+        samples = current
+        if add_cols:
+            lights = next_batch_lights(light_shape, current, add_cols, seed=seed, light_positions=light_positions)
+            images = np.asarray(clock.columns(lights), dtype=np.float32)
+            require(images.shape == (len(lights), H, W, C),
+                    f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
+            samples = _columns_only(current, np.ascontiguousarray(images.reshape(len(lights), H * W * C).T), lights,
+                                    (H, W, C), light_shape, symmetric)
+        if add_rows:
+            pixels = next_batch_pixels(samples.columns, C, samples if len(samples.pixels) else None, add_rows, seed=seed,
+                                       iteration=iteration)
+            measured = np.asarray(clock.rows(pixels), dtype=np.float32)
+            require(measured.shape == (len(pixels), C) + light_shape,
+                    f"rig rows must have shape (k, C) + light_shape = {(len(pixels), C) + light_shape}, got {measured.shape}")
+            samples = Samples(samples.columns, np.concatenate([samples.rows, measured.reshape(len(pixels) * C, n)]),
+                              np.concatenate([samples.pixels, pixels]), samples.lights, (H, W, C), light_shape, False)
+        final = aligned(samples) if align_rows and not symmetric and len(samples.pixels) else samples
+        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed)
+        est = None if model is None else float(model.info.get("estimated_error", float("nan")))
+        record = Iteration(iteration, 0 if symmetric else len(samples.pixels), len(samples.lights),
+                           float("nan") if model is None else float(model.gamma), float("nan"), float("nan"), 0,
+                           time.perf_counter() - t0, clock.seconds, estimated_error=est,
+                           method=None if model is None else str(model.info.get("method", method)))
+        state = AcquisitionState(samples, state.history + (record,))
+        if on_iteration is not None:
+            on_iteration(record, state)
+        stopped = stop_of(samples, state.history)
+    final = aligned(state.samples) if align_rows and not symmetric and len(state.samples.pixels) else state.samples
+    if model is None:  # resumed at a stop, or never fitted
+        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed)
+    require(model is not None, f"the target rule needs at least {coordinates.shape[1] + 1} lights to interpolate from, "
+                               f"got {len(final.lights)}; raise --max-images or use --eps")
+    return Acquisition(final, state.history, stopped, model)
+
+
 class _CaptureClock:
     """A rig wrapper that adds up the time spent in its ``columns`` and ``rows``."""
 
@@ -661,6 +893,18 @@ _ITERATION_FLOATS = ("gamma", "rank_factor", "ratio", "seconds", "capture_second
 def _iteration_from_record(record, k: int, where: str) -> Iteration:
     """An :class:`Iteration` from a checkpoint's history entry ``k`` (0-based), checked."""
     fields = set(_ITERATION_INTS + _ITERATION_FLOATS)
+    optional = {}
+    if isinstance(record, dict):  # the target rule's fields (acquire_to_target)
+        record = dict(record)
+        if "estimated_error" in record:
+            v = record.pop("estimated_error")
+            require(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)),
+                    f"{where}: history entry {k + 1}: estimated_error must be a number, got {v!r}")
+            optional["estimated_error"] = v
+        if "method" in record:
+            v = record.pop("method")
+            require(isinstance(v, str) and len(v) <= 40, f"{where}: history entry {k + 1}: method must be a short string, got {str(v)[:40]!r}")
+            optional["method"] = v
     require(isinstance(record, dict) and set(record) == fields,
             f"{where}: history entry {k + 1} must be an iteration record with fields {sorted(fields)}, got {str(record)[:120]}")
     for key in _ITERATION_INTS:
@@ -670,7 +914,7 @@ def _iteration_from_record(record, k: int, where: str) -> Iteration:
         ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (key in ("rank_factor", "ratio") or np.isfinite(v))
         require(ok, f"{where}: history entry {k + 1}: {key} must be a number, got {v!r}")
     require(record["iteration"] == k + 1, f"{where}: history entry {k + 1} must be iteration {k + 1}, got {record['iteration']}")
-    return Iteration(**{key: record[key] for key in _ITERATION_INTS + _ITERATION_FLOATS})
+    return Iteration(**{key: record[key] for key in _ITERATION_INTS + _ITERATION_FLOATS}, **optional)
 
 
 def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
@@ -728,7 +972,17 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     rows = None if symmetric else np.asarray(a["rows"], dtype=np.float32)
     pixels, lights = a["pixels"].astype(np.int64), a["lights"].astype(np.int64)
     try:
-        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric).validate()
+        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric)
+        if symmetric or len(pixels):
+            samples.validate()
+        else:  # the target rule's columns-only start (acquire_to_target)
+            n = int(np.prod(light_shape))
+            require(rows.shape == (0, n), f"rows must have shape (0, {n}) with no pixels, got {rows.shape}")
+            H_, W_, C_ = image_shape
+            require(columns.shape == (H_ * W_ * C_, len(lights)), f"columns must have shape {(H_ * W_ * C_, len(lights))}, got {columns.shape}")
+            require(lights.size >= 1 and lights.min() >= 0 and lights.max() < n and np.unique(lights).size == lights.size,
+                    f"lights must be distinct indices in [0, {n})")
+            require(bool(np.all(np.isfinite(columns))) and float(columns.min()) >= 0, "columns must be finite and non-negative")
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
     last = history[-1]

@@ -162,20 +162,25 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
     -------
     float
         The pooled relative error (eq 15's measure) of the held-out lights' predicted images: an
-        estimate for a capture of ``1 - 1/folds`` the lights, so slightly pessimistic.
+        estimate for a capture of ``1 - 1/folds`` the lights, so slightly pessimistic. NaN when too
+        few lights are sampled for any fold to be predicted (fewer than ``d + 2``).
     """
     sampled = np.asarray(sampled, dtype=np.int64)
     c = sampled.size
     rng = np.random.default_rng(seed)
     se = st = 0.0
+    scored = 0
     for held in np.array_split(rng.permutation(c), max(2, min(folds, c))):
         keep = np.setdiff1d(np.arange(c), held)
         if keep.size < coordinates.shape[1] + 1:
             continue
+        scored += 1
         pred = interpolate_lights(columns[:, keep], sampled[keep], sampled[held], coordinates)
         truth = np.asarray(columns[:, held], dtype=np.float64)
         se += float(np.sum((pred - truth) ** 2))
         st += float(np.sum(truth**2))
+    if scored == 0:  # no fold left enough lights to interpolate from: nothing to estimate with
+        return float("nan")
     return float(np.sqrt(se / st)) if st > 0 else 0.0
 
 

@@ -444,7 +444,7 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     """
     from ..capture.sampling import take_samples
     from ..core.interpolation import interpolation_model
-    from ..core.method import probe_rows, relume_default
+    from ..core.method import PROBE_MIN_LIGHTS, probe_rows, relume_default
 
     require(method in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {method!r}")
     H, W, C = rig.image_shape
@@ -471,9 +471,11 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     else:
         lights = budget_lights(light_shape, c, seed=seed, light_positions=light_positions)
         columns = columns_at(lights)
-        pr = probe_rows(columns, lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
-        probe = pr.record()
-        if pr.rows_pay:
+        rows_pay = False  # too few lights for a probe: columns serve both methods, so spend on them
+        if len(lights) >= PROBE_MIN_LIGHTS:
+            pr = probe_rows(columns, lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
+            probe, rows_pay = pr.record(), pr.rows_pay
+        if rows_pay:
             pixels = budget_pixels((H, W, C), r, seed=seed)
             rows = np.asarray(rig.rows(pixels), dtype=np.float32).reshape(r * C, -1)
             from ..core.samples import Samples

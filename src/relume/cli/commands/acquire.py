@@ -1,4 +1,5 @@
-"""``relume acquire``: the adaptive capture of Figure 3 on any rig, written as a model."""
+"""``relume acquire``: capture on any rig until the held-out estimate reaches a target (default), or
+by the paper's adaptive rule of Figure 3 (``--eps``), written as a model."""
 
 from __future__ import annotations
 
@@ -15,9 +16,12 @@ def register(app: typer.Typer) -> None:
     def acquire(
         rig: str = typer.Option(..., "--rig", help="dataset:PATH, scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N] or session:DIR."),
         out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
-        batch: Optional[int] = typer.Option(None, "--batch", help="Pixels (rows) and lights (columns) per batch [default: 10, or a session's]."),
-        eps: Optional[float] = typer.Option(None, "--eps", help="Stop when e_r / min(r, c) < eps (Figure 3) [default: 0.05, or a session's]."),
-        max_samples: Optional[int] = typer.Option(None, "--max-samples", help="Stop once r or c reaches N."),
+        batch: Optional[int] = typer.Option(None, "--batch", help="Images per iteration (target rule) [default: 20]; with --eps pixels and lights per batch [default: 10, or a session's]."),
+        target_error: Optional[float] = typer.Option(None, "--target-error", help="Stop when the held-out estimate of eq 15 reaches E, or stops improving [default: 0.05]."),
+        max_images: Optional[int] = typer.Option(None, "--max-images", help="Target rule: stop at N images at most [default: 400]."),
+        method: str = typer.Option("default", "--method", help="Target rule: default (chooses interpolation or kernel Nyström, and rows or columns), interpolation or kernel-nystrom."),
+        eps: Optional[float] = typer.Option(None, "--eps", help="The paper's rule instead: stop when e_r / min(r, c) < eps (Figure 3) [0.05 is the paper's; a session's rule]."),
+        max_samples: Optional[int] = typer.Option(None, "--max-samples", help="The paper's rule: stop once r or c reaches N."),
         seed: Optional[int] = typer.Option(None, "--seed", help="Seeds the light sequence, k-means and held-out folds [default: 0, or a session's]."),
         gamma: str = typer.Option("auto", "--gamma", help="The final model's kernel: auto, paper or a number."),
         stop_gamma: str = typer.Option("paper", "--stop-gamma", help="The stopping rule's kernel: paper (eq 12-14), auto or a number."),
@@ -28,7 +32,8 @@ def register(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print the acquisition record as JSON on stdout."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
-        """Capture adaptively (Figure 3) until e_r / min(r, c) < eps, then write the model."""
+        """Capture until the held-out error estimate reaches --target-error (or stops improving, or
+        --max-images), choosing interpolation or kernel Nyström; --eps runs the paper's rule (Figure 3)."""
         from ...capture.acquisition import run_acquire
         from ...io.atomic import claims
         from ..output import fail, print_json
@@ -37,7 +42,8 @@ def register(app: typer.Typer) -> None:
             with claims():
                 record = run_acquire(rig, out, batch=batch, eps=eps, max_samples=max_samples, seed=seed, gamma=gamma,
                                      stop_gamma=stop_gamma, truth=truth, symmetric=symmetric, checkpoint=checkpoint,
-                                     selection=selection, progress=lambda line: typer.echo(line, err=True), force=force)
+                                     selection=selection, progress=lambda line: typer.echo(line, err=True), force=force,
+                                     target_error=target_error, max_images=max_images, method=method)
         except InputError as exc:
             fail(str(exc))
         except BaseException as exc:  # Ctrl-C (Dr.Jit may wrap it when the rig renders), or a bug
@@ -54,7 +60,9 @@ def register(app: typer.Typer) -> None:
             return
         err = record["relative_error"]
         typer.echo(f"{record['rig']}: stopped ({record['stopped']}) after {len(record['iterations'])} iterations, "
-                   f"r={record['rows']} c={record['cols']} images={record['images']} gamma={record['gamma']:.4g}"
+                   f"r={record['rows']} c={record['cols']} images={record['images']} method {record['method']} "
+                   f"gamma={record['gamma']:.4g}"
+                   + (f" estimated error {record['estimated_error']:.4f}" if record["estimated_error"] is not None else "")
                    + (f" relative error {err:.4f}" if err is not None else "")
                    + (" (95 % interval {:.4f}-{:.4f} over test lights)".format(*record["relative_error_interval"])
                       if "relative_error_interval" in record else "") + f"; model {record['model']}")

@@ -1,0 +1,78 @@
+"""Equal images: interpolation, kernel Nyström (the paper's r = c split) and relume's default, per budget.
+
+Usage::
+
+    python benchmarks/bench_budget.py DATASET [DATASET ...] [--budgets 100,200,300,400] [--trials 2] [--json OUT]
+
+For every dataset, budget and seed: each method's eq 15 error at the same number of images
+(``relume evaluate --budget``), the default's choice and its probe (the columns-only comparison,
+:func:`relume.core.method.probe_rows`), and the held-out estimate against the truth. Prints, per
+dataset and budget, the mean errors, the default's ratio to the better of the two, and at the end
+the share of trials whose estimate is within 1.5x of the truth; and the images each method needs
+for 10 % and 5 % (among the budgets run). Budgets above a dataset's lights - 1 are skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+from relume.evaluation.trials import budget_limit, evaluate_budgets, images_for_error
+from relume.io.datasets import load_dataset
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("datasets", nargs="+")
+    ap.add_argument("--budgets", default="100,200,300,400")
+    ap.add_argument("--trials", type=int, default=2)
+    ap.add_argument("--methods", default="interpolation,kernel-nystrom,default")
+    ap.add_argument("--json", default=None, help="Also write every record here.")
+    a = ap.parse_args(argv)
+    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs (timings indicative only)")
+    methods = a.methods.split(",")
+    everything = {}
+    within, total = 0, 0
+    for path in a.datasets:
+        ds = load_dataset(path)
+        budgets = [b for b in (int(x) for x in a.budgets.split(",")) if b <= budget_limit(ds)]
+        t0 = time.perf_counter()
+        out = evaluate_budgets(ds, budgets, methods=methods, trials=a.trials)
+        everything[path] = out
+        by = {(r["method"], r["images"]): r for r in out["results"]}
+        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}, brute force {out['brute_force_images']} images "
+              f"({time.perf_counter() - t0:.0f} s)")
+        print(f"{'images':>6} " + " ".join(f"{m:>15}" for m in methods) + "  default/better  chosen            probe N/I")
+        for B in budgets:
+            errs = {m: by[m, B]["mean_relative_error"] for m in methods}
+            line = f"{B:>6} " + " ".join(f"{errs[m]:>15.4f}" for m in methods)
+            if "default" in methods and "interpolation" in methods and "kernel-nystrom" in methods:
+                better = min(errs["interpolation"], errs["kernel-nystrom"])
+                d = by["default", B]["trials"]
+                chosen = ",".join(t["method"][:6] for t in d)
+                probe = ",".join(f"{t['probe']['nystrom_error'] / t['probe']['interpolation_error']:.2f}" for t in d)
+                line += f"  {errs['default'] / better:>14.3f}  {chosen:<17} {probe}"
+            print(line)
+            for m in methods:
+                for t in by[m, B]["trials"]:
+                    ratio = t["estimated_error"] / t["relative_error"] if t["relative_error"] > 0 else np.nan
+                    total += 1
+                    within += bool(1 / 1.5 <= ratio <= 1.5)
+        for target in (0.10, 0.05):
+            needs = {m: images_for_error([r for r in out["results"] if r["method"] == m], target) for m in methods}
+            print(f"images for {target:.0%}: " + ", ".join(f"{m} {v if v is not None else '> ' + str(max(budgets))}"
+                                                          for m, v in needs.items()))
+    print(f"\nestimated_error within 1.5x of the truth: {within}/{total} trials ({within / max(total, 1):.0%})")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(everything, fh)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

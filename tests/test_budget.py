@@ -1,0 +1,200 @@
+"""Equal images (issue 16): `relume evaluate --budget`, relume's default (interpolation or kernel
+Nyström, chosen from the samples), interpolation as a stored model, and `relume acquire --target-error`."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from relume.capture.loop import Iteration, acquire_to_target, load_checkpoint, save_checkpoint, target_stop
+from relume.capture.rigs import MatrixRig
+from relume.cli import app
+from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
+                                       light_coordinates)
+from relume.core.method import choose_method, probe_rows, relume_default
+from relume.core.metrics import model_relative_error
+from relume.core.samples import Samples
+from relume.errors import InputError
+from relume.evaluation.synthetic import synthetic_transport
+from relume.evaluation.trials import budget_split, evaluate_budgets, images_for_error, parse_budgets
+from relume.io.datasets import Dataset, load_dataset, save_dataset
+from relume.io.models import load_model, save_model
+
+
+@pytest.fixture(scope="module")
+def small_T():
+    return synthetic_transport(image_shape=(12, 16, 3), light_shape=(12, 12), rank=6, shadows=2, seed=2)
+
+
+@pytest.fixture(scope="module")
+def small_path(tmp_path_factory, small_T):
+    p = tmp_path_factory.mktemp("budget") / "small.npz"
+    save_dataset(p, small_T)
+    return p
+
+
+def _flat(T):
+    H, W, C = T.shape[:3]
+    return T.reshape(H * W * C, -1)
+
+
+# ---- interpolation as a Model ----------------------------------------------------------------------
+
+def test_interpolation_model_is_the_baseline_and_survives_a_store(small_T, tmp_path):
+    T = _flat(small_T)
+    coords = light_coordinates((12, 12))
+    lights = np.array([0, 5, 11, 30, 66, 77, 100, 131, 143, 71, 18, 125])
+    model = interpolation_model(T[:, lights], lights, small_T.shape[:3], (12, 12), coords)
+    np.testing.assert_allclose(model.matrix(), interpolation_matrix(T[:, lights], lights, coords), atol=1e-5)
+    assert model.gamma == 1.0 and len(model.pixels) == 0 and model.truncation == "interpolation"
+    assert model.info["estimated_error"] == pytest.approx(interpolation_holdout_error(T[:, lights], lights, coords))
+    save_model(tmp_path / "i.zarr", model)
+    back = load_model(tmp_path / "i.zarr")
+    np.testing.assert_array_equal(back.matrix(), model.matrix())
+    assert back.info["estimated_error"] == pytest.approx(model.info["estimated_error"])
+
+
+def test_interpolation_holdout_is_nan_without_enough_lights():
+    coords = light_coordinates((4, 4))
+    assert np.isnan(interpolation_holdout_error(np.ones((6, 3)), np.array([0, 5, 10]), coords))
+
+
+# ---- the probe and the chooser ---------------------------------------------------------------------
+
+def test_probe_prefers_interpolation_on_smooth_and_rows_on_unstructured_transport():
+    rng = np.random.default_rng(0)
+    shape = (8, 8)
+    coords = light_coordinates(shape)
+    m = 20 * 20 * 3
+    lights = np.arange(0, 64, 2)
+    # Linear in the light position: interpolation is exact, Nyström (rank 3 from few rows) is not better.
+    base = rng.random((m, 3))
+    smooth = base @ np.vstack([np.ones(64), coords.T + 10.0]) / 20.0
+    p = probe_rows(smooth[:, lights], lights, (20, 20, 3), coords, gamma=1.0)
+    assert not p.rows_pay and p.interpolation_error < 1e-4
+    # Exactly rank 2 with columns that jump from light to light: Nyström is exact, interpolation is not.
+    rough = rng.random((m, 2)) @ rng.random((2, 64))
+    p = probe_rows(rough[:, lights], lights, (20, 20, 3), coords, gamma=1.0)
+    assert p.rows_pay and p.nystrom_error < 1e-3 < p.interpolation_error
+
+
+def test_choose_method_takes_the_least_estimate(small_T):
+    T = _flat(small_T)
+    coords = light_coordinates((12, 12))
+    lights = np.arange(0, 144, 7)
+    pixels = np.arange(0, 192, 9)
+    C = small_T.shape[2]
+    rows = T[(pixels[:, None] * C + np.arange(C)).ravel()]
+    s = Samples(np.ascontiguousarray(T[:, lights]), np.ascontiguousarray(rows), pixels, lights, small_T.shape[:3], (12, 12))
+    model = relume_default(s, coords, gamma=1.0)
+    est = model.info["candidates"]
+    assert set(est) == {"interpolation", "kernel-nystrom"}
+    assert model.info["method"] == min(est, key=est.get)
+    assert model.info["estimated_error"] == pytest.approx(min(est.values()))
+    with pytest.raises(InputError):
+        choose_method({})
+
+
+# ---- evaluate --budget -----------------------------------------------------------------------------
+
+def test_budget_split_and_parse():
+    assert budget_split(101) == (50, 51)
+    assert parse_budgets("40,20,40") == [20, 40] and parse_budgets("10:30:10") == [10, 20, 30]
+    for bad in ("", "ten", "0,5", "-3"):
+        with pytest.raises(InputError, match="budget"):
+            parse_budgets(bad)
+
+
+def test_every_method_gets_the_same_images(small_T):
+    out = evaluate_budgets(Dataset(T=small_T, path="small.npz"), [40], methods=["interpolation", "kernel-nystrom", "default"],
+                           gamma=1.0, trials=1)
+    assert out["brute_force_images"] == 144 and out["budget"] is True
+    by = {r["method"]: r for r in out["results"]}
+    for rec in out["results"]:
+        t = rec["trials"][0]
+        assert rec["images"] == 40 and t["images"] == 40 and t["rows"] + t["cols"] == 40
+        assert np.isfinite(t["estimated_error"]) and t["relative_error"] > 0
+    assert (by["interpolation"]["trials"][0]["rows"], by["kernel-nystrom"]["trials"][0]["rows"]) == (0, 20)
+    d = by["default"]["trials"][0]
+    assert d["method"] in ("interpolation", "kernel-nystrom") and d["probe"]["images"] > 0  # 20 lights: probed
+    if d["rows"] == 0:  # it captured exactly what interpolation captured
+        assert d["relative_error"] == pytest.approx(by["interpolation"]["mean_relative_error"])
+    elif d["method"] == "kernel-nystrom":
+        assert d["relative_error"] == pytest.approx(by["kernel-nystrom"]["mean_relative_error"])
+    assert images_for_error(out["results"], 1.0) == 40 and images_for_error(out["results"], 0.0) is None
+
+
+def test_cli_budget_json_and_report(scene_dataset_path, tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(app, ["evaluate", str(scene_dataset_path), "--budget", "30", "--method", "interpolation,default",
+                              "--report", str(tmp_path / "rep"), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert [r["images"] for r in out["results"]] == [30, 30] and out["brute_force_images"] == 256
+    assert (tmp_path / "rep" / "fig8.png").stat().st_size > 0
+    assert json.loads((tmp_path / "rep" / "results.json").read_text())["results"] == out["results"]
+    for args, needle in ((["--budget", "300"], "budget must be"), (["--budget", "30", "--samples", "5"], "exactly one"),
+                         (["--budget", "30", "--method", "magic"], "method must be")):
+        res = runner.invoke(app, ["evaluate", str(scene_dataset_path), *args])
+        assert res.exit_code == 2 and needle in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+# ---- acquire --target-error ------------------------------------------------------------------------
+
+def test_target_stop_rule():
+    def its(*est):
+        return tuple(Iteration(k + 1, 0, 10 * (k + 1), 1.0, np.nan, np.nan, 0, 0.0, 0.0, estimated_error=e)
+                     for k, e in enumerate(est))
+    kw = dict(target_error=0.05, max_images=400, images=100, at_rig_limit=False)
+    assert target_stop(its(0.2, 0.04), **kw) == "target-error"
+    assert target_stop(its(0.2, 0.1), **kw) is None
+    assert target_stop(its(0.2, 0.1), **{**kw, "images": 400}) == "max-images"
+    assert target_stop(its(0.2, 0.1, 0.1, 0.1, 0.1), **kw) == "no-improvement"
+    assert target_stop(its(0.2, 0.1, 0.1, 0.1, 0.098), **kw) is None
+    assert target_stop(its(None, None), **{**kw, "at_rig_limit": True}) == "max-samples"
+
+
+def test_acquire_to_target_forced_methods_and_resume(small_T, tmp_path):
+    rig = MatrixRig(small_T)
+    interp = acquire_to_target(rig, target_error=1e-6, max_images=40, batch=20, method="interpolation")
+    assert interp.stopped == "max-images" and interp.rows == 0 and interp.cols == 40
+    assert interp.model.info["method"] == "interpolation"
+    kn = acquire_to_target(rig, target_error=1e-6, max_images=40, batch=20, method="kernel-nystrom", gamma=1.0)
+    assert (kn.rows, kn.cols) == (20, 20) and kn.model.info["method"] == "kernel-nystrom"
+    loose = acquire_to_target(rig, target_error=0.9, max_images=100, batch=20, gamma=1.0)
+    assert loose.stopped == "target-error" and len(loose.history) == 1 and loose.history[0].estimated_error <= 0.9
+    # A checkpoint keeps the target rule's fields and resumes to the same end.
+    state = type("S", (), {})()
+    seen = []
+    acquire_to_target(rig, target_error=1e-6, max_images=40, batch=20, method="interpolation",
+                      on_iteration=lambda it, st: seen.append(st))
+    save_checkpoint(tmp_path / "ck.npz", seen[0])
+    back, _ = load_checkpoint(tmp_path / "ck.npz")
+    assert back.history[0].estimated_error == seen[0].history[0].estimated_error and back.history[0].method == "interpolation"
+    resumed = acquire_to_target(rig, target_error=1e-6, max_images=40, batch=20, method="interpolation", resume=back)
+    np.testing.assert_array_equal(resumed.samples.lights, interp.samples.lights)
+    del state
+
+
+def test_cli_acquire_target_rule(small_path, small_T, tmp_path):
+    runner = CliRunner()
+    out = tmp_path / "m.zarr"
+    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--max-images", "40", "--target-error", "0.01",
+                              "--gamma", "1", "-o", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    rec = json.loads(res.stdout)
+    assert rec["rule"] == "target-error" and rec["stopped"] in ("max-images", "target-error", "no-improvement")
+    assert rec["images"] <= 40 and rec["images"] == rec["rows"] + rec["cols"]
+    assert rec["method"] in ("interpolation", "kernel-nystrom") and rec["estimated_error"] > 0
+    assert rec["iterations"][-1]["estimated_error"] == pytest.approx(rec["estimated_error"])
+    model = load_model(out)
+    assert model.info["provenance"]["method"] == rec["method"] and model.info["provenance"]["rule"] == "target-error"
+    assert rec["relative_error"] == pytest.approx(model_relative_error(model, _flat(small_T)), rel=1e-5)
+    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--eps", "0.05", "--target-error", "0.1",
+                              "-o", str(tmp_path / "bad.zarr")])
+    assert res.exit_code == 2 and "target rule" in res.stderr and not (tmp_path / "bad.zarr").exists()
+    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--target-error", "2", "-o", str(tmp_path / "bad.zarr")])
+    assert res.exit_code == 2 and "target-error must be" in res.stderr
