@@ -103,16 +103,20 @@ def first_image(browser, url):
     page.evaluate("window.relume.debug.ready")
     wall = time.perf_counter() - t0
     inside = page.evaluate("window.relume.state.firstImageMs") / 1e3
+    parts = page.evaluate("window.relume.state.timings")
+    print("  first image: " + ", ".join(f"{k} {v / 1e3:.2f} s" for k, v in parts.items()))
     return page, wall, inside
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=20, help="point-light positions timed")
-    ap.add_argument("--area", type=int, default=1, help="full-plane area-light evaluations timed")
+    ap.add_argument("--area", type=int, default=1, help="full-plane area-light evaluations timed (0: none)")
     ap.add_argument("--skip-speed", action="store_true", help="only the precision table")
     args = ap.parse_args()
-    print(f"machine: {os.cpu_count()} CPU cores, shared with other jobs while measured; no GPU unless the renderer says so")
+    load_avg = lambda: "load average %.1f" % os.getloadavg()[0]  # noqa: E731
+    print(f"machine: {os.cpu_count()} CPU cores, shared with other jobs while measured ({load_avg()} at the start); "
+          "no GPU unless the renderer says so")
     t0 = time.perf_counter()
     speed = make_model(45, 60)
     load = make_model(12, 16, seed=1)
@@ -143,12 +147,32 @@ def main() -> None:
                                "i => [{x: 0.5 + 0.4 * Math.cos(i / 3), y: 0.5 + 0.4 * Math.sin(i / 3)}])")
             med = statistics.median(ms)
             print(f"point light, 512x384 RGB, k={speed.rank}: median {med:.1f} ms per frame ({1e3 / med:.1f} fps), "
-                  f"min {min(ms):.1f}, max {max(ms):.1f} over {len(ms)} positions")
-            ones = {"h": 32, "w": 32, "k": 1, "data": [1.0] * 1024}
-            page.evaluate("p => window.relume.debug.setLights([]).then(() => window.relume.debug.setPattern(p))", ones)
+                  f"min {min(ms):.1f}, max {max(ms):.1f} over {len(ms)} positions ({load_avg()})")
+            groups = {}
+            for g in (1, 4, 8):  # lights per read of the left factor, compared on pages open side by side
+                other = browser.new_page()
+                other.goto(url_of(servers[1]) + f"?group={g}")
+                other.evaluate("window.relume.debug.ready")
+                groups[g] = other
+            times = {g: [] for g in groups}
+            for _ in range(3):  # interleaved rounds, so that a change of load hits every variant alike
+                for g, other in groups.items():
+                    times[g] += other.evaluate("window.relume.debug.timeFrames(3, "
+                                               "i => [{x: 0.5 + 0.4 * Math.cos(i / 3), y: 0.5 + 0.4 * Math.sin(i / 3)}])")
+            print("point light by lights per left-factor read (?group=N): " +
+                  ", ".join(f"{g}: {statistics.median(t):.0f} ms" for g, t in times.items()) + f" ({load_avg()})")
+            for other in groups.values():
+                other.close()
+            if not args.area:
+                browser.close()
+                return
+            # every light at unit power (a 32x32 pattern of ones), evaluated in full once per timing
+            page.evaluate("window.relume.state.pattern = {h: 32, w: 32, k: 1, data: new Float32Array(1024).fill(1)}")
             ms = page.evaluate(f"window.relume.debug.timeFrames({args.area}, i => [])")
-            print(f"full-plane area light, 32x32 = 1024 lights, k={speed.rank}: median {statistics.median(ms) / 1e3:.2f} s per "
-                  f"image (16 passes of 64 lights, shown progressively)")
+            passes = page.evaluate("window.relume.state.passTotal")
+            full = statistics.median(ms)
+            print(f"full-plane area light, 32x32 = 1024 lights, k={speed.rank}: median {full / 1e3:.2f} s per image, "
+                  f"{passes} passes of up to 64 lights shown progressively ({full / passes:.0f} ms per pass; {load_avg()})")
             browser.close()
         for s in servers:
             s.shutdown()

@@ -8,7 +8,10 @@ void main() { gl_Position = vec4(aPos, 0.0, 1.0); }
 // One pass over a batch of lit lights, added to the previous passes' sum (ping-pong, no float blending):
 //   T_ij = post * min(max(l_i . z_j, 0), kb)^(1/gamma)   (eq 8, Model.block), or C itself at a sampled light.
 // Lights go in groups of GROUP: each layer of the left factor is read once per group, not once per light.
-export const GROUP = 4;
+// 4 (a point light's lights) measured 1.8x faster than 1 and 8 on SwiftShader (benchmarks/bench_viewer.py);
+// the page's ?group=1|2|4|8 sets it, for such comparisons.
+const GROUP_ASKED = Number(new URLSearchParams(location.search).get("group"));
+export const GROUP = [1, 2, 4, 8].includes(GROUP_ASKED) ? GROUP_ASKED : 4;
 export const ACCUMULATE = `#version 300 es
 precision highp float;
 precision highp int;

@@ -794,12 +794,15 @@ window.relume = {
 async function main() {
   const t0 = performance.now();
   const { man, data } = await loadModel();
+  const t1 = performance.now();
   state.man = man; state.data = data;
   document.title = `relume view: ${man.title || "model"}`;
   $("title").textContent = man.title || "model";
   $("shape").textContent = `${man.image_shape[1]}x${man.image_shape[0]} px, ${man.light_shape.join("x")} lights, ` +
     `γ=${man.gamma.toPrecision(3)}, ${man.lights.length} sampled lights, ${man.pixels_sampled} sampled pixels, k=${man.k} (${man.form})`;
   state.g = setupGL(man, data);
+  state.g.gl.finish();
+  const t2 = performance.now();
   $("loading").hidden = true;
   setupWidget(); setupControls(); setupImageEvents();
   state.lights = man.light_shape.length === 2 ? [{ x: 0.5, y: 0.5, color: [1.0], on: true }] : [{ index: 0, color: [1.0], on: true }];
@@ -807,9 +810,11 @@ async function main() {
   fitView();
   startRelight();
   await idle();
+  const t3 = performance.now();
   setExposure(autoExposure());
   await idle();
   state.firstImageMs = performance.now() - t0;
+  state.timings = { download: t1 - t0, textures: t2 - t1, relight: t3 - t2, exposure: performance.now() - t3 };
   $("renderer").textContent = `GPU: ${state.g.renderer}; first image in ${(state.firstImageMs / 1000).toFixed(2)} s`;
   state.ready = true;
 }
