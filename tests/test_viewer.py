@@ -250,3 +250,22 @@ def test_render_png_auto_exposure_and_tone_maps(stored, tmp_path):
     assert np.percentile(iio.imread(tmp_path / "srgb.png"), 99) > 200  # auto: not nearly black
     r = run_cli("render", str(folder / "m.zarr"), "--light", "0.3,0.3", "--tonemap", "reinhard", "-o", str(tmp_path / "x.png"))
     assert r.returncode == 2 and "--tonemap must be one of linear, srgb, aces" in r.stderr
+
+
+def test_view_prints_its_url_serves_and_stops_on_ctrl_c(stored):
+    import signal
+    import urllib.request
+
+    _, folder = stored
+    proc = subprocess.Popen([sys.executable, "-m", "relume.cli", "view", str(folder / "m.zarr"), "--port", "0", "--no-browser"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = proc.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:") and url.endswith("/")
+        with urllib.request.urlopen(url + "model/manifest.json", timeout=10) as r:
+            assert json.loads(r.read())["format"] == "relume-viewer"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and "stopped" in err and "Traceback" not in err
