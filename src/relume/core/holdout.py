@@ -124,15 +124,13 @@ HOLDOUT_ROWS = subset_size(UNIT_SPREAD_ROWS)
 #: The former name of :data:`HOLDOUT_ROWS`.
 HOLDOUT_MAX_ROWS = HOLDOUT_ROWS
 
-#: Rows and lights of the grid of unsampled entries :func:`blow_up_estimate` reconstructs (every
-#: drawn row at every drawn light): 2048 of each, 4.2 million entries, one ``(2048 x c)(c x 2048)``
-#: product. Sized by cost, not by a target: measured ``κ`` of the blow-up's rows and lights are up to
-#: 10, so its relative standard error is about ``10 · sqrt(2) / (2 sqrt(2048)) = 16 %``, enough to
-#: tell the blow-ups the term exists for (reconstructions 10 to 1e12 times the plausible values)
-#: from none; the term enters the estimate as ``hypot(e, b)``, which a relative error ``ε`` of ``b``
-#: moves by at most ``ε · b² / (e² + b²)``. The estimate's own standard error is returned with it.
-BLOW_UP_ROWS = 2048
-BLOW_UP_LIGHTS = 2048
+#: Rows and lights of the grid of unsampled entries whose energy :func:`blow_up_estimate` reads
+#: (every drawn row at every drawn light, drawn by :func:`draw_units`): 1024 of each, a million
+#: entries, one ``(1024 x c)(c x 1024)`` product. The grid gives only the denominator (the energy of
+#: the pairs that cannot blow up, a sum of bounded terms); the excess is summed over every pair that
+#: can. Sized by cost: the estimate's standard error is returned with it.
+BLOW_UP_ROWS = 1024
+BLOW_UP_LIGHTS = 1024
 
 #: Exponent ``λ`` of the flattened cell weights ``w^λ`` (:func:`cell_weights`). The size of a
 #: nearest-neighbour cell among r random points is a noisy measure of the share a point stands
@@ -821,8 +819,8 @@ def blow_up_estimate(samples: Samples, gamma: float, cutoff: float, scale: float
 BLOW_UP_CANDIDATES = 1 << 22
 
 #: Candidate pairs drawn uniformly where there are more: the excess is then a mean over them, to
-#: ``sd / sqrt(2^20)`` of it (0.1 % of the spread of a pair's squared excess).
-BLOW_UP_PAIRS = 1 << 20
+#: ``sd / sqrt(2^18)`` of it (0.2 % of the spread of a pair's squared excess; returned).
+BLOW_UP_PAIRS = 1 << 18
 
 
 def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, rng) -> tuple[float, float, float, float]:
@@ -836,10 +834,10 @@ def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, r
     for lo in range(0, rows.size, step):
         a = kernel_map(samples.columns[rows[lo:lo + step]], gamma, scale, dtype=np.float64) @ P
         a_norm[lo:lo + step] = np.sqrt(np.einsum("ij,ij->i", a, a))
-    b_norm = np.empty(lights.size)
+    B = np.empty((Ut.shape[0], lights.size))  # b_j for every unsampled light, (k, n - c): kept
     for lo in range(0, lights.size, step):
-        bj = Ut @ kernel_map(Rg[:, lights[lo:lo + step]], gamma, scale, dtype=np.float64)
-        b_norm[lo:lo + step] = np.sqrt(np.einsum("ij,ij->j", bj, bj))
+        B[:, lo:lo + step] = Ut @ kernel_map(Rg[:, lights[lo:lo + step]], gamma, scale, dtype=np.float64)
+    b_norm = np.sqrt(np.einsum("ij,ij->j", B, B))
     by_b = np.argsort(-b_norm, kind="stable")  # lights by norm, largest first
     b_sorted = b_norm[by_b]
     with np.errstate(divide="ignore"):
@@ -858,8 +856,7 @@ def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, r
             chunk = order[lo:lo + 256]
             width = int(counts[chunk[0]])
             a = kernel_map(samples.columns[rows[chunk]], gamma, scale, dtype=np.float64) @ P
-            B = Ut @ kernel_map(Rg[:, lights[by_b[:width]]], gamma, scale, dtype=np.float64)
-            x = _value(a @ B, gamma, scale)
+            x = _value(a @ B[:, by_b[:width]], gamma, scale)
             x[np.arange(width)[None, :] >= counts[chunk][:, None]] = 0.0  # pairs the norms rule out
             E += float(np.sum(np.maximum(x - bound, 0.0) ** 2))
             T += float(np.sum(np.minimum(x, bound) ** 2))
@@ -870,10 +867,8 @@ def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, r
     l_pick = by_b[np.floor(rng.random(N) * counts[r_pick]).astype(np.int64)]
     x = np.empty(N)
     for lo in range(0, N, step):
-        ri, li = rows[r_pick[lo:lo + step]], lights[l_pick[lo:lo + step]]
-        a = kernel_map(samples.columns[ri], gamma, scale, dtype=np.float64) @ P
-        bj = Ut @ kernel_map(Rg[:, li], gamma, scale, dtype=np.float64)
-        x[lo:lo + step] = _value(np.einsum("ij,ji->i", a, bj), gamma, scale)
+        a = kernel_map(samples.columns[rows[r_pick[lo:lo + step]]], gamma, scale, dtype=np.float64) @ P
+        x[lo:lo + step] = _value(np.einsum("ij,ji->i", a, B[:, l_pick[lo:lo + step]]), gamma, scale)
     y, z = np.maximum(x - bound, 0.0) ** 2, np.minimum(x, bound) ** 2
     root = np.sqrt(N)
     return float(total * y.mean()), float(total * y.std(ddof=1) / root), float(total * z.mean()), float(total * z.std(ddof=1) / root)
