@@ -225,6 +225,11 @@ def test_truth_error_and_tone_maps_match_relume(pages, site):
         page.evaluate(f"window.relume.debug.setTonemap({code}); window.relume.debug.setExposure(1.5)")
         shot = np.array(page.evaluate("window.relume.debug.shot()"), dtype=np.int16).reshape(model.image_shape[:2] + (4,))
         assert np.abs(shot[:, :, :3] - tone_map(img, exposure=1.5, tonemap=name)).max() <= 1, name
+    for mode, shown in ((1, cmp.truth), (2, np.abs(img - cmp.truth) * 10)):  # truth, difference x10
+        page.evaluate(f"window.relume.debug.setMode({mode})")
+        shot = np.array(page.evaluate("window.relume.debug.shot()"), dtype=np.int16).reshape(model.image_shape[:2] + (4,))
+        assert np.abs(shot[:, :, :3] - tone_map(shown, exposure=1.5, tonemap="aces")).max() <= 1, mode
+    page.evaluate("window.relume.debug.setMode(0)")
     assert errors == []
 
 
@@ -266,4 +271,42 @@ def test_probe_shows_the_linear_value_and_the_wheel_zooms_about_the_cursor(pages
     page.mouse.move(cx, cy)
     assert page.inner_text("#probe").startswith(f"pixel ({x}, {y})")  # the pixel under the cursor stayed
     page.dblclick("#image")
+    assert errors == []
+
+
+def test_pattern_image_sequences_and_keyframes(pages, site, tmp_path):
+    import json
+
+    import imageio.v3 as iio
+
+    from relume.lighting.lights import load_sequence
+
+    page, errors = pages["web"]
+    page.evaluate("window.relume.debug.setLights([])")
+    png = np.random.default_rng(7).integers(0, 256, (5, 6, 3), dtype=np.uint8)  # coarser than the 8x10 grid: bilinear
+    iio.imwrite(tmp_path / "pattern.png", png)
+    page.set_input_files("#pattern-file", str(tmp_path / "pattern.png"))
+    page.wait_for_function("window.relume.state.pattern !== null")
+    page.evaluate("window.relume.debug.idle()")
+    want = rendered(site, "grid.zarr", tmp_path, pattern=str(tmp_path / "pattern.png"))
+    assert rel(linear(page, site["grid"].image_shape), want) < TOLERANCE
+    # keyframes saved from the page are a --sequence file relume reads
+    page.evaluate("window.relume.debug.setLights([{x: 0.2, y: 0.3}, {x: 0.9, y: 0.1, color: [1, 0.5, 0.25]}])")
+    page.click("#add-keyframe")
+    page.evaluate("window.relume.debug.setLights([{x: 0.6, y: 0.8}, {x: 0.1, y: 0.5, color: [0, 1, 2]}])")
+    page.click("#add-keyframe")
+    with page.expect_download() as download:
+        page.click("#save-keyframes")
+    download.value.save_as(tmp_path / "seq.json")
+    anim = load_sequence(tmp_path / "seq.json")
+    assert len(anim.frames) == 25 and (anim.frames[0][1].x, anim.frames[-1][1].color) == (0.9, (0.0, 1.0, 2.0))
+    # the page interpolates a sequence as relume render does, and plays it
+    frames = page.evaluate("s => window.relume.debug.parseSequence(s)", json.loads((tmp_path / "seq.json").read_text()))
+    got = np.array([[l["x"], l["y"]] + list(np.broadcast_to(l["color"], 3)) for f in frames for l in f])
+    ref = np.array([[l.x, l.y] + list(np.broadcast_to(l.color, 3)) for f in anim.frames for l in f])
+    assert np.allclose(got, ref, rtol=0, atol=1e-12)
+    page.evaluate("s => window.relume.debug.playSequence(s)", json.loads((tmp_path / "seq.json").read_text()))
+    page.evaluate("window.relume.debug.stopSequence()")
+    x = page.evaluate("window.relume.debug.lightsState()")[0]["x"]  # frame 0, or a later one if the timer ticked
+    assert any(abs(x - f[0].x) < 1e-12 for f in anim.frames)
     assert errors == []

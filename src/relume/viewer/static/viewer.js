@@ -766,6 +766,9 @@ window.relume = {
     pattern: () => (state.pattern ? { h: state.pattern.h, w: state.pattern.w, k: state.pattern.k, data: Array.from(state.pattern.data) } : null),
     lightsState: () => state.lights.map((l) => ({ ...l })),
     shot: () => Array.from(shotPixels()),
+    parseSequence: (spec) => parseSequence(spec).frames,
+    playSequence: (spec) => playSequence(parseSequence(spec)),
+    stopSequence,
     renderer: () => state.g.renderer,
     setExposure, autoExposure,
     setTonemap: (t) => { state.tonemap = t; $("tonemap").value = t; schedule(); },
@@ -810,6 +813,7 @@ async function main() {
   fitView();
   startRelight();
   await idle();
+  state.g.gl.finish();
   const t3 = performance.now();
   setExposure(autoExposure());
   await idle();
