@@ -269,3 +269,10 @@ def test_view_prints_its_url_serves_and_stops_on_ctrl_c(stored):
     finally:
         proc.kill()
     assert proc.returncode == 0 and "stopped" in err and "Traceback" not in err
+
+
+def test_grey_model():
+    T = synthetic_transport(image_shape=(6, 8, 1), light_shape=(5, 4), rank=3, seed=1)
+    model = fit(uniform_random_samples(MatrixRig(T), 8, seed=0), gamma=0.5, truncation=Truncation("relative", 1e-6))
+    L = point_lights_vector([PointLight(0.42, 0.77)], model.light_shape, 1)
+    assert rel(relight_packed(pack_model(model, half=False), L), flat_relit(model, L)) < 1e-5

@@ -44,6 +44,20 @@ def _serve(server):
     return f"http://127.0.0.1:{server.server_address[1]}/"
 
 
+def symmetric_model():
+    """A symmetric (subsurface) model, one set of coefficients per channel: 7x6 px, lights = pixels."""
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import take_samples
+    from relume.core.method import fit
+
+    H, W, C = 6, 7, 3
+    rng = np.random.default_rng(4)
+    mats = [(X @ X.T) ** 2 for X in (rng.uniform(0, 1, (H * W, 3)) for _ in range(C))]
+    T = np.stack(mats, axis=1).reshape(H, W, C, H, W).astype(np.float32)
+    lights = np.array([0, 5, 11, 17, 23, 30, 40])
+    return fit(take_samples(MatrixRig(T), lights, lights, symmetric=True), gamma=0.5)
+
+
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     """Models, their stores and exports, and the URLs serving them."""
@@ -67,14 +81,21 @@ def site(tmp_path_factory):
     TL = synthetic_transport(image_shape=(10, 12, 3), light_shape=(30,), rank=5, seed=2)
     dome = fit(uniform_random_samples(MatrixRig(TL), 12, seed=0), gamma=0.5, truncation=Truncation("relative", 1e-6))
     save_model(folder / "dome.zarr", dome)
+    sym = symmetric_model()
+    save_model(folder / "sym.zarr", sym)
     export_web(folder / "grid.zarr", folder / "web")
     export_web(folder / "dome.zarr", folder / "dome-web")
+    export_web(folder / "sym.zarr", folder / "sym-web")
+    TG = synthetic_transport(image_shape=(6, 8, 1), light_shape=(5, 4), rank=3, seed=1)
+    grey = fit(uniform_random_samples(MatrixRig(TG), 8, seed=0), gamma=0.5, truncation=Truncation("relative", 1e-6))
+    save_model(folder / "grey.zarr", grey)
+    export_web(folder / "grey.zarr", folder / "grey-web")
     servers = [make_server(load_packed(folder / "grid.zarr", truth=folder / "truth.npz"), port=0)]
     urls = {"view": _serve(servers[0])}
-    for name in ("web", "dome-web"):
+    for name in ("web", "dome-web", "sym-web", "grey-web"):
         servers.append(http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_Quiet, directory=str(folder / name))))
         urls[name] = _serve(servers[-1])
-    yield {"folder": folder, "urls": urls, "grid": grid, "dome": dome}
+    yield {"folder": folder, "urls": urls, "grid": grid, "dome": dome, "sym": sym, "grey": grey}
     for s in servers:
         s.shutdown()
         s.server_close()
@@ -309,4 +330,22 @@ def test_pattern_image_sequences_and_keyframes(pages, site, tmp_path):
     page.evaluate("window.relume.debug.stopSequence()")
     x = page.evaluate("window.relume.debug.lightsState()")[0]["x"]  # frame 0, or a later one if the timer ticked
     assert any(abs(x - f[0].x) < 1e-12 for f in anim.frames)
+    assert errors == []
+
+
+def test_grey_model(pages, site, tmp_path):
+    page, errors = pages["grey-web"]
+    page.evaluate("window.relume.debug.setLights([{x: 0.42, y: 0.77, color: [2.0]}])")
+    want = rendered(site, "grey.zarr", tmp_path, lights=(point(0.42, 0.77, [2.0]),))
+    assert rel(linear(page, site["grey"].image_shape), want) < TOLERANCE
+    assert errors == []
+
+
+def test_symmetric_model_per_channel_coefficients(pages, site, tmp_path):
+    page, errors = pages["sym-web"]
+    assert page.evaluate("window.relume.state.man.groups") == 3
+    lights = [dict(x=0.37, y=0.58, color=[1.0, 0.6, 0.3]), dict(x=0.9, y=0.1)]
+    page.evaluate("l => window.relume.debug.setLights(l)", lights)
+    want = rendered(site, "sym.zarr", tmp_path, lights=tuple(point(l["x"], l["y"], l.get("color", [1.0])) for l in lights))
+    assert rel(linear(page, site["sym"].image_shape), want) < TOLERANCE
     assert errors == []
