@@ -35,6 +35,13 @@ from .samples import Samples, TransportShape, sampled_rows
 #: 4 MiB, a block that stays in cache between the product and the inverse kernel map.
 BLOCK_ROWS = 256
 
+#: Entries of a block's sub-block made at once (:meth:`Model.block`): 2^18 float32 (1 MiB), so the
+#: product's output stays in a core's 2 MiB L2 cache through the clamp, the logarithm, the multiply,
+#: the exponential and the measured entries written back (measured: ``benchmarks/bench_reconstruct.py``,
+#: the passes after the product take 0.8x the time on 64-row sub-blocks of 4096 lights that they take
+#: on 256-row blocks).
+TAIL_ENTRIES = 1 << 18
+
 #: Use the rank-k form of Q in blocks (:attr:`Model._low_rank`) when its multiply-adds are at most
 #: this share of the direct product's.
 LOW_RANK_GAIN = 0.8
@@ -201,6 +208,11 @@ class Model(TransportShape):
         order = np.argsort(flat)
         return flat[order], order
 
+    @cached_property
+    def _measured_flat(self) -> np.ndarray:
+        """Flat positions of the sampled lights in a full-width block of :data:`BLOCK_ROWS` rows, ``(BLOCK_ROWS · c,)`` row-major."""
+        return (np.arange(BLOCK_ROWS, dtype=np.int64)[:, None] * self.n + self.lights[None, :]).ravel()
+
     @property
     def nbytes(self) -> int:
         """Bytes held by the factors the blocks use: C, R, Q, and either the rank-k left factor
@@ -252,24 +264,36 @@ class Model(TransportShape):
                     f"out must be a C-contiguous float32 array of shape {shape}, got {out.dtype} {out.shape}")
             K = out
         Q = self.coefficients
-        if self._low_rank is not None:
-            Z = self._low_rank[1]
-            np.matmul(self._low_rank_left[start:stop], Z if lights is None else Z[:, lights], out=K)
-        elif Q.shape[0] == 1:
-            np.matmul(self.kernel_columns[start:stop], Q[0] if lights is None else Q[0][:, lights], out=K)
-        else:  # symmetric: row (pixel, ch) uses channel ch's coefficients
-            Qs = Q if lights is None else Q[:, :, lights]
-            fC = self.kernel_columns[start:stop]
-            C = self.n_channels
-            for ch in range(C):
-                first = (ch - start) % C
-                K[first::C] = fC[first::C] @ Qs[ch]
+        if Q.shape[0] == 1:  # one product for every row: sub-blocks that stay in cache from product to f⁻¹
+            if self._low_rank is not None:
+                left, right = self._low_rank_left, self._low_rank[1]
+            else:
+                left, right = self.kernel_columns, Q[0]
+            right = right if lights is None else right[:, lights]
+            step = max(1, TAIL_ENTRIES // max(1, shape[1]))
+            for a in range(start, stop, step):
+                b = min(a + step, stop)
+                Kb = K[a - start:b - start]
+                np.matmul(left[a:b], right, out=Kb)
+                self._finish(Kb, a, b, lights)
+            return K
+        # symmetric: row (pixel, ch) uses channel ch's coefficients
+        Qs = Q if lights is None else Q[:, :, lights]
+        fC = self.kernel_columns[start:stop]
+        C = self.n_channels
+        for ch in range(C):
+            first = (ch - start) % C
+            K[first::C] = fC[first::C] @ Qs[ch]
+        self._finish(K, start, stop, lights)
+        return K
+
+    def _finish(self, K: np.ndarray, start: int, stop: int, lights: np.ndarray | None) -> None:
+        """Rows ``start:stop`` of ``f(C) Q`` in ``K`` to values in place: count the clipped, ``f⁻¹`` (clamped), the measured entries back."""
         bounded = self._kernel_bound is not None
         if bounded:
             self._count_clipped(K, start, stop, lights)
         inverse_kernel_map(K, self.gamma, self._post_scale, out=K, bound=self.bound if bounded else None)
         self._overwrite_measured(K, start, stop, lights)
-        return K
 
     def _count_clipped(self, K: np.ndarray, start: int, stop: int, lights: np.ndarray | None) -> None:
         """Count the unsampled entries of a block of ``f(C) Q`` above :attr:`_kernel_bound` (into ``info``).
@@ -311,7 +335,12 @@ class Model(TransportShape):
             measured = self.rows[position[lo:hi]]
             K[flat[lo:hi] - start] = measured if lights is None else measured[:, lights]
         if lights is None:
-            K[:, self.lights] = self.columns[start:stop]
+            h, c = stop - start, self.lights.size
+            flat = self._measured_flat
+            if K.flags.c_contiguous and h * c <= flat.size:  # a flat scatter: about half the time of K[:, lights] = ...
+                K.reshape(-1)[flat[: h * c]] = self.columns[start:stop].reshape(-1)
+            else:
+                K[:, self.lights] = self.columns[start:stop]
         else:
             hit = np.flatnonzero(np.isin(lights, self.lights))
             if hit.size:
