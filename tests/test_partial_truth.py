@@ -152,3 +152,15 @@ def test_scene_render_test_lights_and_acquire_against_them(tmp_path, capsys):
 def test_test_pixels_need_test_lights(tmp_path, capsys):
     assert _cli(["scene", "render", "shadow", "--test-pixels", "2", "-o", str(tmp_path / "t.npz")]) == 2
     assert "--test-pixels needs --test-lights" in capsys.readouterr().err
+
+
+def test_row_spp_lowers_the_per_entry_noise_of_rows():
+    """At many lights the equal-paths rule gives one path per dual pixel (per entry); row_spp raises it."""
+    from relume.capture.rigs.registry import open_rig
+
+    def noise(extra):
+        a, b = (open_rig(f"scene:shadow,lights=64x48,size=8x6,spp=4,seed={s}{extra}").rig.rows([27])[0] for s in (0, 1))
+        return float(np.linalg.norm(a - b) / np.linalg.norm(a + b))
+
+    default, more = noise(""), noise(",row_spp=64")
+    assert more < default / 3  # 1 -> 64 paths per entry: noise / 8 in expectation

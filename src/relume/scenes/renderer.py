@@ -104,7 +104,7 @@ class SceneRenderer:
     lights : (Lx, Ly)
         The light grid (ignored for symmetric scenes, whose lights are the ``H x W`` pixels).
     spp : int
-        Samples per pixel of a column; a row traces the same number of paths.
+        Samples per pixel of a column; a row traces the same number of paths (at least one per light).
     seed : int
     independent_noise : bool
         Seed each light (row) differently instead of freezing the noise.
@@ -112,6 +112,10 @@ class SceneRenderer:
         A list of distant lights instead of the plane (a light stage): unit vectors from the scene
         towards each light, each a ``directional`` emitter of unit irradiance (on a plane facing
         it); ``light_shape == (L,)``. Columns only: rows by reciprocity need the plane's grid.
+    row_spp : int, optional
+        Paths per dual-camera pixel (per light) of a row, instead of :func:`dual_spp`'s
+        equal-paths rule, which gives 1 at 512x384 lights and beyond: one path per entry, a
+        per-entry noise of about 1.2 (docs/virtual-rig.md, "High light resolution").
     """
 
     scene: object
@@ -121,6 +125,7 @@ class SceneRenderer:
     seed: int = 0
     independent_noise: bool = False
     directions: object = None
+    row_spp: int | None = None
     _col: object = field(default=None, init=False, repr=False)
     _dual: object = field(default=None, init=False, repr=False)
     _glass: object = field(default=None, init=False, repr=False)
@@ -139,6 +144,8 @@ class SceneRenderer:
         require(isinstance(self.spp, (int, np.integer)) and 1 <= self.spp <= MAX_SPP,
                 f"spp must be an integer in [1, {MAX_SPP}] (2^20), got {self.spp!r}")
         require(isinstance(self.seed, (int, np.integer)) and 0 <= self.seed < 2**31, f"seed must be an integer in [0, 2^31), got {self.seed!r}")
+        require(self.row_spp is None or (isinstance(self.row_spp, (int, np.integer)) and 1 <= self.row_spp <= MAX_SPP),
+                f"row_spp must be an integer in [1, {MAX_SPP}] (2^20), got {self.row_spp!r}")
         if self.spec.symmetric:  # laser spots: the pixels' footprints on the slab's top face (y = 0)
             cam = self.spec.camera
             footprint = 2.0 * (cam.origin[1] - MARBLE_TOP) * math.tan(math.radians(cam.fov) / 2.0) / W
@@ -179,7 +186,7 @@ class SceneRenderer:
         """Provenance for a dataset's ``description``."""
         from ._mitsuba import variant
 
-        d = {"scene": self.scene, "summary": self.spec.summary, "size": list(self.size), "spp": int(self.spp),
+        d = {"scene": self.scene, "summary": self.spec.summary, "size": list(self.size), "spp": int(self.spp), "row_spp": self.row_spp,
              "seed": int(self.seed), "independent_noise": bool(self.independent_noise), "variant": variant(),
              "column_integrator": self.spec.column_integrator, "column_estimator": self.spec.column_estimator,
              "row_estimator": self.spec.row_estimator}
@@ -374,7 +381,7 @@ class SceneRenderer:
         mi = mitsuba()
         scene, params = self._dual_scene()
         self._set_laser(params, pixel)
-        spp = dual_spp(self.spp, self.image_shape, self.light_shape)
+        spp = int(self.row_spp) if self.row_spp is not None else dual_spp(self.spp, self.image_shape, self.light_shape)
         img = mi.render(scene, spp=spp, seed=self._seed(int(pixel)))
         vals = np.asarray(img, dtype=np.float32)[..., :3] * np.float32(self.scale)
         row = np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))

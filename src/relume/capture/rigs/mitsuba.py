@@ -41,6 +41,9 @@ class MitsubaRig:
     directions : array of shape (L, 3), optional, keyword-only
         Distant lights instead of the plane (unit irradiance each, ``light_shape == (L,)``);
         columns only.
+    row_spp : int, optional, keyword-only
+        Paths per dual-camera pixel of a row (default: as many paths as a column, at least one
+        per light); see :class:`~relume.scenes.renderer.SceneRenderer`.
 
     Notes
     -----
@@ -56,6 +59,7 @@ class MitsubaRig:
     seed: int = 0
     independent_noise: bool = False
     directions: object = None
+    row_spp: int | None = None
     _renderer: SceneRenderer | None = field(default=None, init=False, repr=False)
 
     @property
@@ -63,7 +67,7 @@ class MitsubaRig:
         if self._renderer is None:
             self._renderer = SceneRenderer(self.scene, size=None if self.size is None else tuple(self.size), lights=tuple(self.lights), spp=self.spp,
                                            seed=self.seed, independent_noise=self.independent_noise,
-                                           directions=self.directions)
+                                           directions=self.directions, row_spp=self.row_spp)
         return self._renderer
 
     @classmethod

@@ -37,7 +37,7 @@ def open_rig(spec: str) -> OpenedRig:
     Parameters
     ----------
     spec : str
-        ``dataset:PATH`` (a ``.npz`` or Zarr dataset), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N]``
+        ``dataset:PATH`` (a ``.npz`` or Zarr dataset), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N]``
         (the virtual Mitsuba rig; NAME a built-in scene or a Mitsuba scene file ``PATH.xml``, which also
         takes ``plane=auto|CENTER;NORMAL;UP;WxH`` and ``keep_emitters=1``, docs/virtual-rig.md) or ``session:DIR`` (a capture session of a physical rig).
 
@@ -102,7 +102,7 @@ def _open_dataset(path: str, spec: str) -> OpenedRig:
     )
 
 
-SCENE_OPTIONS = ("lights", "size", "spp", "seed")
+SCENE_OPTIONS = ("lights", "size", "spp", "seed", "row_spp")
 #: Options of a scene file only (relume.scenes.files): where the light plane goes, whether the
 #: file's own emitters stay (as a constant ambient term).
 SCENE_FILE_OPTIONS = ("plane", "keep_emitters")
@@ -138,7 +138,7 @@ def _open_scene(text: str, spec: str) -> OpenedRig:
         kwargs["lights"] = parse_size(options["lights"], f"rig {spec!r}: lights")
     if "size" in options:
         kwargs["size"] = parse_size(options["size"], f"rig {spec!r}: size")
-    for key in ("spp", "seed"):
+    for key in ("spp", "seed", "row_spp"):
         if key in options:
             require(options[key].isdigit(), f"rig {spec!r}: {key} must be a non-negative integer, got {options[key]!r}")
             kwargs[key] = int(options[key])
