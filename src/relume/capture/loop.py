@@ -678,7 +678,7 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
         rows = None if samples.symmetric or not len(samples.pixels) else samples.rows
         pixels = None if rows is None else samples.pixels
         return interpolation_model(samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
-                                   rows=rows, pixels=pixels, seed=seed)
+                                   rows=rows, pixels=pixels, seed=seed, gamma="auto" if method == "default" else "plain")
     return relume_default(samples, coordinates, gamma=gamma, seed=seed)
 
 

@@ -31,6 +31,16 @@ FLAT_DIRECTION_TOLERANCE = 1e-9
 #: The ``truncation`` field of an interpolation model (it inverts nothing).
 INTERPOLATION_RULE = "interpolation"
 
+#: The kernel exponents interpolation in kernel space chooses among (``gamma="auto"``,
+#: :func:`interpolation_model`): ``f(x) = (x / scale)^γ`` (eq 8) flattens the bright peaks and
+#: sharp falls of an image's values along the light plane, so a spline through ``f(C)`` overshoots
+#: less than one through ``C``. γ = 1 is plain interpolation; below 1/8 the inverse map
+#: ``x^{1/γ}`` (an 8th power and more) turns the spline's small errors in dark entries into large
+#: ones. Measured: ``benchmarks/bench_budget_kernel_interp.py`` (γ = 1/4-1/8 gives 0.87-0.95x the
+#: error of γ = 1 on interreflection and dev.npz at 100-200 images; the held-out estimate keeps
+#: γ = 1 on the shadow scene, where smaller γ is worse).
+INTERPOLATION_GAMMAS = (1.0, 0.5, 0.25, 0.125)
+
 #: Folds of the held-out estimate (:func:`interpolation_holdout_error`): each fold's lights are
 #: predicted from the other 90 %, as the Nyström estimator's ten folds (:mod:`relume.core.holdout`).
 INTERPOLATION_FOLDS = 10
@@ -146,7 +156,8 @@ def interpolation_matrix(columns: np.ndarray, sampled: np.ndarray, coordinates: 
 
 
 def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordinates: np.ndarray, *,
-                                folds: int = INTERPOLATION_FOLDS, seed: int = 0) -> float:
+                                folds: int = INTERPOLATION_FOLDS, seed: int = 0, gamma: float = 1.0,
+                                scale: float | None = None) -> float:
     """Held-out estimate of the interpolation's error: predict each fold of sampled lights from the rest.
 
     Parameters
@@ -157,6 +168,9 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
     folds : int, keyword-only
     seed : int, keyword-only
         Seeds the folds.
+    gamma, scale : float, keyword-only
+        Interpolate in kernel space, ``f(x) = (x / scale)^γ`` (scale: the largest value of
+        ``columns`` by default), and score the mapped-back images; γ = 1 is plain interpolation.
 
     Returns
     -------
@@ -170,12 +184,19 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
     rng = np.random.default_rng(seed)
     se = st = 0.0
     scored = 0
+    gamma = float(gamma)
+    if scale is None:
+        scale = float(np.max(columns)) if columns.size else 1.0
+    scale = scale if scale > 0 else 1.0
+    mapped = columns if gamma == 1.0 else (np.asarray(columns, dtype=np.float64) / scale) ** gamma
     for held in np.array_split(rng.permutation(c), max(2, min(folds, c))):
         keep = np.setdiff1d(np.arange(c), held)
         if keep.size < coordinates.shape[1] + 1:
             continue
         scored += 1
-        pred = interpolate_lights(columns[:, keep], sampled[keep], sampled[held], coordinates)
+        pred = interpolate_lights(mapped[:, keep], sampled[keep], sampled[held], coordinates)
+        if gamma != 1.0:
+            pred = scale * np.asarray(pred, dtype=np.float64) ** (1.0 / gamma)
         truth = np.asarray(columns[:, held], dtype=np.float64)
         se += float(np.sum((pred - truth) ** 2))
         st += float(np.sum(truth**2))
@@ -186,8 +207,8 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
 
 def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, light_shape, coordinates: np.ndarray, *,
                         rows: np.ndarray | None = None, pixels: np.ndarray | None = None, estimate: bool = True,
-                        seed: int = 0) -> Model:
-    """The interpolation as a :class:`~relume.core.nystrom.Model`: ``γ = 1``, ``Q = W``, no rows.
+                        seed: int = 0, gamma="plain") -> Model:
+    """The interpolation as a :class:`~relume.core.nystrom.Model`: ``Q = W``, no rows, ``γ = 1`` (or in kernel space).
 
     Parameters
     ----------
@@ -204,6 +225,10 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
         Record the held-out estimate (:func:`interpolation_holdout_error`) as
         ``info["estimated_error"]``.
     seed : int, keyword-only
+    gamma : "plain", "auto" or float, keyword-only
+        ``"plain"`` (γ = 1): the interpolation baseline. ``"auto"``: interpolation in kernel space
+        with the γ of :data:`INTERPOLATION_GAMMAS` whose held-out estimate is least (the model is then
+        ``f⁻¹(f(C) W)``, again a Nyström-form model with ``Q = W``). A number: that γ.
 
     Returns
     -------
@@ -218,10 +243,22 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
     n = int(np.prod(light_shape))
     require(coordinates.shape[0] == n, f"coordinates must have one row per light ({n}), got {coordinates.shape[0]}")
     W = interpolation_weights(lights, np.arange(n), coordinates)
-    info = {"clipped_entries": 0, "method": "interpolation"}
-    if estimate:
-        info["estimated_error"] = interpolation_holdout_error(columns, lights, coordinates, seed=seed)
     rows = np.zeros((0, n), dtype=np.float32) if rows is None else np.ascontiguousarray(rows, dtype=np.float32)
+    scale = sample_scale(columns, rows)
+    info = {"clipped_entries": 0, "method": "interpolation"}
+    if gamma == "plain":
+        gamma = 1.0
+    if gamma == "auto":
+        scores = {g: interpolation_holdout_error(columns, lights, coordinates, seed=seed, gamma=g, scale=scale)
+                  for g in INTERPOLATION_GAMMAS}
+        finite = {g: v for g, v in scores.items() if np.isfinite(v)}
+        gamma = min(finite, key=finite.get) if finite else 1.0
+        info["gamma_scores"] = {str(g): (None if not np.isfinite(v) else v) for g, v in scores.items()}
+        if estimate:
+            info["estimated_error"] = scores[gamma]
+    elif estimate:
+        info["estimated_error"] = interpolation_holdout_error(columns, lights, coordinates, seed=seed, gamma=float(gamma),
+                                                              scale=scale)
     pixels = np.zeros(0, dtype=np.int64) if pixels is None else np.asarray(pixels, dtype=np.int64)
     require(rows.shape == (pixels.size * int(image_shape[2]), n),
             f"rows must have shape (r*C, n) = ({pixels.size * int(image_shape[2])}, {n}), got {rows.shape}")
@@ -231,8 +268,8 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
         coefficients=np.ascontiguousarray(W[None].astype(np.float32)),
         pixels=pixels,
         lights=lights,
-        gamma=1.0,
-        scale=sample_scale(columns, rows),
+        gamma=float(gamma),
+        scale=scale,
         image_shape=tuple(int(s) for s in image_shape),
         light_shape=tuple(int(s) for s in light_shape),
         symmetric=False,

@@ -193,8 +193,9 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
 
     Both are fitted to the same samples: kernel Nyström (:func:`kernel_nystrom`, the paper's method)
     to the rows and columns, interpolation over the light plane
-    (:func:`relume.core.interpolation.interpolation_model`) to the columns, the rows kept as
-    measured. Each has its own held-out estimate of eq 15; the smaller wins (:func:`choose_method`).
+    (:func:`relume.core.interpolation.interpolation_model`, in kernel space with the γ its held-out
+    estimate prefers, γ = 1 among them) to the columns, the rows kept as measured. Each has its own
+    held-out estimate of eq 15; the smaller wins (:func:`choose_method`).
 
     Parameters
     ----------
@@ -217,7 +218,7 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     candidates = {"interpolation": interpolation_model(
         samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
         rows=None if samples.symmetric or not len(samples.pixels) else samples.rows,
-        pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed)}
+        pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto")}
     if samples.symmetric or len(samples.pixels):
         candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
     return choose_method(candidates)[1]
@@ -247,13 +248,30 @@ class Probe:
                 "images": self.images, "rows_pay": self.rows_pay}
 
 
+def _kernel_interpolation(columns: np.ndarray, keep: np.ndarray, held: np.ndarray, coordinates: np.ndarray, *,
+                          seed: int) -> np.ndarray:
+    """Columns ``held`` interpolated from columns ``keep`` in kernel space, γ chosen by the held-out estimate."""
+    from .interpolation import INTERPOLATION_GAMMAS, interpolate_lights, interpolation_holdout_error
+
+    scale = float(np.max(columns[:, keep])) or 1.0
+    scores = {g: interpolation_holdout_error(columns[:, keep], keep, coordinates, seed=seed, gamma=g, scale=scale)
+              for g in INTERPOLATION_GAMMAS}
+    finite = {g: v for g, v in scores.items() if np.isfinite(v)}
+    g = min(finite, key=finite.get) if finite else 1.0
+    if g == 1.0:
+        return interpolate_lights(columns[:, keep], keep, held, coordinates)
+    mapped = (np.asarray(columns[:, keep], dtype=np.float64) / scale) ** g
+    return scale * np.asarray(interpolate_lights(mapped, keep, held, coordinates), dtype=np.float64) ** (1.0 / g)
+
+
 def probe_rows(columns: np.ndarray, lights: np.ndarray, image_shape, coordinates: np.ndarray, *, gamma="auto",
                seed: int = 0, splits: int = PROBE_SPLITS, holdout: float = PROBE_HOLDOUT) -> Probe:
     """Would rows pay for themselves? Both methods at equal images on the columns alone.
 
     The sampled columns ``C`` ``(m, c)`` are themselves a light transport matrix over ``c`` lights,
     fully known, so a capture of *it* can be simulated without another image: hold out a share of
-    its lights as targets ``H``; interpolation predicts them from the other ``k`` lights; kernel
+    its lights as targets ``H``; interpolation predicts them from the other ``k`` lights (in kernel
+    space, with the γ its held-out estimate prefers on those lights, as :func:`relume_default`'s); kernel
     Nyström from ``k/2`` of them (the first in capture order, which for the Sobol sequence of
     :func:`relume.capture.sampling.next_lights` are themselves spread over the plane) and ``k/2``
     pixels, whose rows of this smaller matrix are their values under every sampled light, also in
@@ -275,7 +293,6 @@ def probe_rows(columns: np.ndarray, lights: np.ndarray, image_shape, coordinates
     -------
     Probe
     """
-    from .interpolation import interpolate_lights
     from .metrics import squared_error_sums
 
     lights = np.asarray(lights, dtype=np.int64)
@@ -298,7 +315,7 @@ def probe_rows(columns: np.ndarray, lights: np.ndarray, image_shape, coordinates
                       (H, W, Ch), (c,), False)
         truth = columns[:, held]
         nys = kernel_nystrom(sub, gamma=gamma, seed=seed).block(0, columns.shape[0], held)
-        interp = interpolate_lights(columns[:, keep], keep, held, local)
+        interp = _kernel_interpolation(columns, keep, held, local, seed=seed)
         for i, pred in enumerate((interp, nys)):
             e, t = squared_error_sums(truth, pred, sampled_rows=rows_idx)
             sums[i] += (e, t)

@@ -300,9 +300,11 @@ def adaptive_stop(records: list[dict], *, epsilon: float = ADAPTIVE_EPSILON) -> 
 # ---- equal images: every method gets the same number of images (issue 16) --------------------------
 
 #: Methods of a budget evaluation: ``interpolation`` spends every image on a column, ``nystrom``
-#: and ``kernel-nystrom`` split them between rows and columns (:func:`budget_split`), ``default``
+#: and ``kernel-nystrom`` split them between rows and columns (:func:`budget_split`),
+#: ``kernel-interpolation`` interpolates in kernel space (every image a column, γ by its held-out
+#: estimate, :func:`relume.core.interpolation.interpolation_model`), ``default``
 #: is relume's default (:func:`run_budget_trial`), which chooses from the samples alone.
-BUDGET_METHODS = ("interpolation", "kernel-nystrom", "nystrom", "default")
+BUDGET_METHODS = ("interpolation", "kernel-interpolation", "kernel-nystrom", "nystrom", "default")
 
 #: Methods a budget evaluation runs when none is named.
 BUDGET_DEFAULT_METHODS = ("interpolation", "kernel-nystrom", "default")
@@ -422,11 +424,12 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       (:func:`relume.core.interpolation.interpolation_model`, its own held-out estimate).
     - ``kernel-nystrom``, ``nystrom``: :func:`budget_split` into ``r`` rows (random pixels,
       :func:`budget_pixels`) and ``c`` columns (the first ``c`` lights of the same sequence).
+    - ``kernel-interpolation``: as ``interpolation``, in kernel space (γ by its held-out estimate).
     - ``default`` (relume's): the ``c`` columns first; then the columns alone decide whether rows
       pay (:func:`relume.core.method.probe_rows`): if so the ``r`` rows (the same pixels as
       ``kernel-nystrom``'s) and :func:`relume.core.method.relume_default` chooses between kernel
       Nyström and interpolation by their held-out estimates; if not, ``r`` more columns (the
-      sequence's next lights) and interpolation. Either way it captures exactly what one of the two
+      sequence's next lights) and interpolation (in kernel space where its estimate says so). Either way it captures exactly what one of the two
       baselines captures, and it never sees the truth.
 
     Parameters
@@ -458,11 +461,14 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         images_ = np.asarray(rig.columns(lights), dtype=np.float32)
         return np.ascontiguousarray(images_.reshape(len(lights), H * W * C).T)
 
-    def interpolate(lights):
-        return interpolation_model(columns_at(lights), lights, (H, W, C), light_shape, coordinates, seed=seed)
+    def interpolate(lights, kernel="plain"):
+        model = interpolation_model(columns_at(lights), lights, (H, W, C), light_shape, coordinates, seed=seed, gamma=kernel)
+        model.info["method"] = "interpolation" if kernel == "plain" else "kernel-interpolation"
+        return model
 
-    if method == "interpolation":
-        model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions))
+    if method in ("interpolation", "kernel-interpolation"):
+        model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions),
+                            "plain" if method == "interpolation" else "auto")
     elif method in ("kernel-nystrom", "nystrom"):
         s = take_samples(rig, budget_pixels((H, W, C), r, seed=seed),
                          budget_lights(light_shape, c, seed=seed, light_positions=light_positions))
@@ -483,7 +489,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             s = Samples(columns, rows, pixels, lights, (H, W, C), light_shape, False)
             model = relume_default(s, coordinates, gamma=gamma, seed=seed)
         else:
-            model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions))
+            model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions), "auto")
+            model.info["method"] = "interpolation"
     seconds = time.perf_counter() - t0
     error = model_relative_error(model, truth)
     return BudgetTrial(seed=seed, images=images, rows=len(model.pixels), cols=len(model.lights),
