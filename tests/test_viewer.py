@@ -149,7 +149,7 @@ def test_export_web_writes_the_folder_and_replaces_only_its_own(stored, tmp_path
     assert json.loads((tmp_path / "web" / "model" / "manifest.json").read_text())["truth"] is None
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.txt").write_text("keep")
-    with pytest.raises(InputError, match="export folder .* must be"):
+    with pytest.raises(InputError, match="--out .* must be absent or a relume web viewer folder"):
         export_web(folder / "m.zarr", tmp_path / "mine")
     assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["thesis.txt"]
 

@@ -97,10 +97,10 @@ def export_web(model_path, out_dir, *, truth=None, force: bool = False) -> Path:
 
     out = Path(out_dir)
     inputs = [("model", model_path)] + ([("--truth", truth)] if truth is not None else [])
-    check_output(out, "viewer", inputs=inputs, force=force, what="export folder")
+    check_output(out, "viewer", inputs=inputs, force=force, what="--out")
     try:
         packed = load_packed(model_path, truth=truth)
-        with publish(out, "viewer", force=force, suffix="", what="export folder") as tmp:
+        with publish(out, "viewer", force=force, suffix="", what="--out") as tmp:
             write_viewer_folder(Path(tmp), packed)
     finally:
         release(out)
