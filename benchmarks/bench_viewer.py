@@ -169,7 +169,7 @@ def main() -> None:
             # every light at unit power (a 32x32 pattern of ones), evaluated in full once per timing
             page.evaluate("window.relume.state.pattern = {h: 32, w: 32, k: 1, data: new Float32Array(1024).fill(1)}")
             ms = page.evaluate(f"window.relume.debug.timeFrames({args.area}, i => [])")
-            passes = page.evaluate("window.relume.state.passTotal")
+            passes = page.evaluate("window.relume.state.passCount")
             full = statistics.median(ms)
             print(f"full-plane area light, 32x32 = 1024 lights, k={speed.rank}: median {full / 1e3:.2f} s per image, "
                   f"{passes} passes of up to 64 lights shown progressively ({full / passes:.0f} ms per pass; {load_avg()})")

@@ -263,6 +263,9 @@ def test_paged_columns_and_a_full_plane_area_light(browser, site, tmp_path):
                   {"h": 8, "w": 10, "k": 3, "data": grid.ravel().tolist()})
     pages_used = page.evaluate("window.relume.debug.columnPages()")
     assert pages_used["layers"] == 3 and pages_used["uploads"] >= 20  # all 20 sampled columns through 3 layers
+    # evaluated progressively, in passes sized to the GPU's speed, with the progress bar shown full at the end
+    assert page.evaluate("window.relume.state.passCount") >= 7
+    assert page.is_visible("#relight-progress") and page.evaluate("document.getElementById('relight-progress').value") == 1
     write_exr(tmp_path / "plane.exr", grid)
     want = rendered(site, "grid.zarr", tmp_path, pattern=str(tmp_path / "plane.exr"))
     assert rel(linear(page, site["grid"].image_shape), want) < TOLERANCE

@@ -8,6 +8,8 @@ const MODEL_URL = "model/";
 const BATCH = 64;
 // Milliseconds of GPU work queued per animation frame when an area light is evaluated progressively.
 const FRAME_BUDGET_MS = 30;
+// Lights in the first pass of a progressive evaluation, before the GPU's time per light is known.
+const FIRST_PASS = 16;
 // GPU bytes for the measured columns (C, one texture layer per sampled light). They are paged:
 // a layer is uploaded when a lit light needs it, least recently used first out, so a model with
 // more columns than fit keeps at most this much on the GPU (a pass then lights at most that many
@@ -17,7 +19,7 @@ const $ = (id) => document.getElementById(id);
 
 const state = {
   man: null, gl: null, lights: [], selected: 0, pattern: null, mode: 0, tonemap: 1, exposure: 0,
-  zoom: 1, pan: [0, 0], keyframes: [], playing: null, pending: [], passDone: 0, passTotal: 0,
+  zoom: 1, pan: [0, 0], keyframes: [], playing: null, queue: [], queuePos: 0, passCount: 0, msPerLight: 0,
   lighting: new Map(), generation: 0, error: null, ready: false, brush: false, brushRadius: 0.08,
 };
 
@@ -243,18 +245,10 @@ function startRelight() {
   state.generation++;
   const sampledCol = new Map(man.lights.map((j, q) => [j, q]));
   const entries = [...lighting.entries()];
-  // batches of at most BATCH lights, of which at most colLayers sampled (their columns resident together)
-  state.pending = [];
-  let cur = [], sampledIn = 0;
-  for (const e of entries) {
-    const isSampled = sampledCol.has(e[0]);
-    if (cur.length === BATCH || (isSampled && sampledIn === g.colLayers)) { state.pending.push(cur); cur = []; sampledIn = 0; }
-    cur.push(e);
-    if (isSampled) sampledIn++;
-  }
-  if (cur.length) state.pending.push(cur);
-  state.passTotal = state.pending.length;
-  state.passDone = 0;
+  // the lit lights, taken in passes by nextBatch (sized to the GPU's speed: passSize)
+  state.queue = entries;
+  state.queuePos = 0;
+  state.passCount = 0;
   state.sampledCol = sampledCol;
   g.hasSum = false;
   gl.bindTexture(gl.TEXTURE_2D, g.measured);
@@ -288,7 +282,38 @@ function columnLayer(q, keep) {
   return slot;
 }
 
+function pending() { return state.queue.length - state.queuePos; }
+
+function nextBatch(size) {
+  // up to size lit lights, of which at most colLayers sampled (their columns resident together)
+  const g = state.g, out = [];
+  let sampledIn = 0;
+  while (state.queuePos < state.queue.length && out.length < size) {
+    const e = state.queue[state.queuePos], isSampled = state.sampledCol.has(e[0]);
+    if (isSampled && sampledIn === g.colLayers) break;
+    out.push(e);
+    if (isSampled) sampledIn++;
+    state.queuePos++;
+  }
+  return out;
+}
+
+function passSize() {
+  // lights per pass so that one pass takes about FRAME_BUDGET_MS (whole groups, at most BATCH)
+  if (!state.msPerLight) return FIRST_PASS;
+  return Math.max(GROUP, Math.min(BATCH, Math.floor(FRAME_BUDGET_MS / state.msPerLight / GROUP) * GROUP));
+}
+
+function syncGPU() {
+  // wait for the queued passes (WebGL's finish() may return early; a read cannot)
+  const g = state.g, gl = g.gl, px = new Float32Array(4);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, g.acc[g.src].fb);
+  gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.FLOAT, px);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+}
+
 function runPass(batch) {
+  state.passCount++;
   const man = state.man, g = state.g, gl = g.gl, k = man.k, G = man.groups;
   const keep = new Set();
   const right = state.data["right.bin"];
@@ -386,23 +411,26 @@ function frame() {
   const t0 = performance.now();
   const gl = state.g.gl;
   // progressive: queue passes until the frame's budget is spent (gl.finish makes the time real)
-  while (state.pending.length) {
-    runPass(state.pending.shift());
-    state.passDone++;
-    if (state.pending.length) { gl.finish(); if (performance.now() - t0 > FRAME_BUDGET_MS) break; }
+  while (pending()) {
+    const tp = performance.now(), batch = nextBatch(passSize());
+    runPass(batch);
+    if (!pending()) break;
+    syncGPU();  // a progressive evaluation: time the pass, size the next one, keep the frame in budget
+    state.msPerLight = (performance.now() - tp) / batch.length;
+    if (performance.now() - t0 > FRAME_BUDGET_MS) break;
   }
   resolve();
   display();
   state.lastFrameMs = performance.now() - t0;
   const prog = $("relight-progress");
-  if (state.passTotal > 1) {
+  if (state.passCount > 1) {
     prog.hidden = false;
-    prog.value = state.passDone / state.passTotal;
-    $("relight-text").textContent = state.pending.length ? `area light: ${state.passDone} / ${state.passTotal} passes` : `${state.lighting.size} lights`;
+    prog.value = state.queuePos / Math.max(1, state.queue.length);
+    $("relight-text").textContent = pending() ? `area light: ${state.queuePos} / ${state.queue.length} lights` : `${state.lighting.size} lights`;
   } else { prog.hidden = true; $("relight-text").textContent = `${state.lighting.size} lit light${state.lighting.size === 1 ? "" : "s"}`; }
-  if (!state.pending.length && state.errorDirty) { state.errorDirty = false; updateError(); }
+  if (!pending() && state.errorDirty) { state.errorDirty = false; updateError(); }
   drawWidget();
-  if (state.pending.length) schedule();
+  if (pending()) schedule();
 }
 
 // ---- readback ---------------------------------------------------------------------------------------
@@ -747,7 +775,7 @@ function showError(msg) {
 
 function idle() {
   return new Promise((resolve) => {
-    const check = () => (state.pending.length || frameRequested ? requestAnimationFrame(check) : resolve());
+    const check = () => (pending() || frameRequested ? requestAnimationFrame(check) : resolve());
     check();
   });
 }
@@ -783,7 +811,7 @@ window.relume = {
         const t0 = performance.now();
         state.lights = makeLights(i).map((l) => ({ on: true, color: [1.0], ...l }));
         startRelight();
-        while (state.pending.length) { runPass(state.pending.shift()); state.passDone++; }
+        while (pending()) runPass(nextBatch(BATCH));  // full passes: the GPU's fastest
         resolve(); display(); gl.finish();
         const px = new Float32Array(4); gl.bindFramebuffer(gl.FRAMEBUFFER, state.g.resolved.fb);
         gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.FLOAT, px); gl.bindFramebuffer(gl.FRAMEBUFFER, null);
