@@ -223,7 +223,7 @@ def test_light_list_model(pages, site, tmp_path):
     assert errors == []
 
 
-def test_truth_error_and_tone_maps_match_relume(pages, site):
+def test_truth_error_and_tone_maps_match_relume(pages, site, tmp_path):
     from relume.io.datasets import load_dataset
     from relume.io.images import tone_map
     from relume.lighting.jobs import compare_lighting
@@ -251,6 +251,13 @@ def test_truth_error_and_tone_maps_match_relume(pages, site):
         shot = np.array(page.evaluate("window.relume.debug.shot()"), dtype=np.int16).reshape(model.image_shape[:2] + (4,))
         assert np.abs(shot[:, :, :3] - tone_map(shown, exposure=1.5, tonemap="aces")).max() <= 1, mode
     page.evaluate("window.relume.debug.setMode(0)")
+    with page.expect_download() as download:  # "save PNG": the view at the model's resolution
+        page.click("#save-png")
+    download.value.save_as(tmp_path / "view.png")
+    import imageio.v3 as iio
+
+    shot = np.array(page.evaluate("window.relume.debug.shot()"), dtype=np.uint8).reshape(model.image_shape[:2] + (4,))
+    assert np.array_equal(iio.imread(tmp_path / "view.png")[:, :, :3], shot[:, :, :3])
     assert errors == []
 
 
