@@ -138,13 +138,16 @@ def bench_precision(args) -> dict:
     out = []
     for name, T, S in sets:
         for gamma in (0.3, 1.0):
-            z, kappa, same = {0: [], 1: []}, {0: [], 1: []}, 0
+            z, kappa, same, excess = {0: [], 1: []}, {0: [], 1: []}, 0, []
             for seed in range(args.seeds):
                 s = uniform_random_samples(MatrixRig(T), S, seed=seed)
                 full_scores = H.holdout_scores(s, gamma, seed=seed, rows=None, lights=None)
                 sub_scores = H.holdout_scores(s, gamma, seed=seed, rows=args.rows, lights=args.lights)
                 full = H.best_score(full_scores)
-                same += H.best_score(sub_scores).cutoff == full.cutoff
+                chosen = H.best_score(sub_scores).cutoff
+                same += chosen == full.cutoff
+                # the full computation's error at the subset's choice, over its best: what a different choice costs
+                excess.append(next(x.holdout_error for x in full_scores if x.cutoff == chosen) / full.holdout_error - 1)
                 sub = next(x for x in sub_scores if x.cutoff == full.cutoff)
                 for side, N in ((0, args.lights), (1, args.rows)):
                     se, e = sub.standard_errors[side], sub.side_errors[side]
@@ -152,6 +155,7 @@ def bench_precision(args) -> dict:
                         z[side].append((e - full.side_errors[side]) / se)
                         kappa[side].append(2 * se / e * np.sqrt(N))
             rec = {"data": name, "samples": S, "gamma": gamma, "seeds": args.seeds, "same_cutoff": same,
+                   "choice_excess_error_max": round(float(max(excess)), 4),
                    "rows_side_lights_drawn": args.lights, "columns_side_rows_drawn": args.rows}
             for side, key in ((0, "rows_side"), (1, "columns_side")):
                 rec[f"{key}_z_rms"] = round(float(np.sqrt(np.mean(np.square(z[side])))), 2) if z[side] else None
