@@ -614,6 +614,12 @@ STOPPED_TARGET = "target-error"
 STOPPED_MAX_IMAGES = "max-images"
 STOPPED_NO_IMPROVEMENT = "no-improvement"
 
+#: The target rule probes whether rows pay (:func:`relume.core.method.probe_rows`) from this many
+#: lights on, and again each time the lights have grown by this factor since the last probe: the
+#: probe costs two kernel Nyström fits, and its answer changes slowly with the budget.
+PROBE_MIN_LIGHTS = 16
+PROBE_GROWTH = 1.25
+
 #: Methods the target rule can force (``relume acquire --method``); ``default`` chooses.
 TARGET_METHODS = ("default", "interpolation", "kernel-nystrom")
 
@@ -757,6 +763,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
                            at_rig_limit=full)
 
     model = None
+    probed = 0  # the light count of the last probe
     stopped = stop_of(state.samples, state.history)
     rows_pay = method == "kernel-nystrom" or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0)
     while stopped is None:
@@ -766,10 +773,12 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         c = 0 if current is None else len(current.lights)
         room = max_images - images_of(current)
         size = min(int(batch), room)
-        if method == "default" and not rows_pay and not symmetric and current is not None and c >= 16:
+        if (method == "default" and not rows_pay and not symmetric and current is not None and c >= PROBE_MIN_LIGHTS
+                and c >= PROBE_GROWTH * probed):
             from ..core.method import probe_rows
 
             rows_pay = probe_rows(current.columns, current.lights, (H, W, C), coordinates, gamma=gamma, seed=seed).rows_pay
+            probed = c
         if symmetric or not rows_pay:
             add_rows, add_cols = 0, size
         elif r < c and method == "default":
