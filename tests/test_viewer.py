@@ -276,3 +276,17 @@ def test_grey_model():
     model = fit(uniform_random_samples(MatrixRig(T), 8, seed=0), gamma=0.5, truncation=Truncation("relative", 1e-6))
     L = point_lights_vector([PointLight(0.42, 0.77)], model.light_shape, 1)
     assert rel(relight_packed(pack_model(model, half=False), L), flat_relit(model, L)) < 1e-5
+
+
+def test_a_dim_sampled_light_keeps_its_precision_in_half_floats():
+    from dataclasses import replace
+
+    model, _ = grid_model()
+    cols = model.columns.copy()
+    cols[:, 2] *= np.float32(1e-6)  # a light that barely reaches the scene: its image sits in half floats' subnormals
+    dim = replace(model, columns=cols)
+    p = pack_model(dim)
+    assert p.manifest["columns_dtype"] == "float16" and half_columns_error(dim) < HALF_TOLERANCE
+    L = np.zeros(dim.n, np.float32)
+    L[int(dim.lights[2])] = 1
+    assert rel(relight_packed(p, L), flat_relit(dim, L)) < 1e-3

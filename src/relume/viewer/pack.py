@@ -21,9 +21,11 @@ Files (all little-endian, C order), described by ``manifest.json``:
     float32 ``(n, k, G)``: light ``j``'s column of the right factor, per group; the page gathers
     the columns of the lit lights into a small texture each time the lighting changes.
 ``columns.bin``
-    float16 or float32 ``(c, H, W, C)``: the measured columns ``C / scale`` (a texture array, one
-    layer per sampled light), multiplied back by ``scale`` in the shader. Half floats where the
-    relit images they make stay within :data:`HALF_TOLERANCE` of float32 (:func:`half_columns_error`).
+    float16 or float32 ``(c, H, W, C)``: the measured columns, each divided by its own largest
+    value (``column_scales`` in the manifest, folded into the light's weight on the page), so that
+    half floats keep 11 bits relative to every column's range (a dim sampled light's image is not
+    lost to half floats' subnormals). A texture array, one layer per sampled light. Half floats
+    where every column's image stays within :data:`HALF_TOLERANCE` of float32 (:func:`half_columns_error`).
 ``rows.bin``
     float32 ``(r, C, n)``: the measured rows ``R`` with ``C``'s values at sampled lights (the
     overwrite order of :meth:`Model.block`), summed on the CPU for the sampled pixels.
@@ -95,21 +97,28 @@ def measured_rows(model) -> np.ndarray:
     return R
 
 
+def column_scales(model) -> np.ndarray:
+    """``(c,)`` float32: each measured column's largest value (1 for a black column)."""
+    top = np.asarray(model.columns, dtype=np.float32).max(axis=0)
+    return np.where(top > 0, top, np.float32(1)).astype(np.float32)
+
+
 def half_columns_error(model, columns16: np.ndarray | None = None) -> float:
-    """Relative error (eq 15) of the images of every sampled light when ``C / scale`` is rounded to half floats.
+    """The largest relative error (eq 15) of a sampled light's image when its column, divided by
+    its largest value, is rounded to half floats.
 
     Returns
     -------
     float
-        ``‖C₁₆ - C‖_F / ‖C‖_F`` over the measured columns (each column is the image of a sampled
-        light at a grid position); ``inf`` when a value overflows half floats.
+        ``max_q ‖c₁₆ - c‖ / ‖c‖`` over the measured columns ``c`` (each the image of a sampled
+        light at a grid position; black columns have none).
     """
-    Cn = np.asarray(model.columns, dtype=np.float64) / model.scale
+    Cn = np.asarray(model.columns, dtype=np.float32) / column_scales(model)
     h = (Cn.astype(np.float16) if columns16 is None else columns16).astype(np.float64)
-    if not np.all(np.isfinite(h)):
-        return float("inf")
-    den = float(np.linalg.norm(Cn))
-    return float(np.linalg.norm(h - Cn) / den) if den > 0 else 0.0
+    Cn = Cn.astype(np.float64)
+    den = np.linalg.norm(Cn, axis=0)
+    num = np.linalg.norm(h - Cn, axis=0)
+    return float(np.max(np.where(den > 0, num / np.where(den > 0, den, 1), 0))) if den.size else 0.0
 
 
 def pack_model(model, *, half: bool | None = None, light_positions=None, truth_shape=None) -> PackedModel:
@@ -142,7 +151,8 @@ def pack_model(model, *, half: bool | None = None, light_positions=None, truth_s
     G = int(right.shape[0])
     left_t = np.ascontiguousarray(left.reshape(H, W, C, k).transpose(3, 0, 1, 2))
     right_t = np.ascontiguousarray(right.transpose(2, 1, 0))  # (n, k, G)
-    colsn = np.asarray(model.columns, dtype=np.float32) / np.float32(model.scale)
+    scales = column_scales(model)
+    colsn = np.asarray(model.columns, dtype=np.float32) / scales
     c = int(model.lights.size)
     cols16 = colsn.astype(np.float16)
     half_error = half_columns_error(model, cols16)
@@ -179,7 +189,8 @@ def pack_model(model, *, half: bool | None = None, light_positions=None, truth_s
         "pixels_sampled": int(model.pixels.size),
         "estimated_error": info.get("estimated_error"),
         "columns_dtype": "float16" if use_half else "float32",
-        "columns_half_error": half_error if math.isfinite(half_error) else None,
+        "columns_half_error": half_error,
+        "column_scales": [float(v) for v in scales],
         "light_positions": _list_positions(model, light_positions),
         "truth": None,
         "files": {name: {"dtype": str(a.dtype), "shape": [int(s) for s in a.shape], "bytes": int(a.nbytes)}
@@ -251,7 +262,7 @@ def relight_packed(packed: PackedModel, weights: np.ndarray) -> np.ndarray:
     out = np.zeros((H, W, C), dtype=np.float32)
     for j in active:
         if int(j) in sampled:
-            v = cols[sampled[int(j)]] * np.float32(man["scale"])
+            v = cols[sampled[int(j)]] * np.float32(man["column_scales"][sampled[int(j)]])
         else:
             z = right[j]  # (k, G)
             zg = np.broadcast_to(z, (z.shape[0], C)) if z.shape[1] == 1 else z

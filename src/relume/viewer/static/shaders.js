@@ -19,14 +19,14 @@ precision highp sampler2D;
 precision highp sampler2DArray;
 #define GROUP ${GROUP}
 uniform sampler2DArray uLeft;     // (k layers) H x W, channels in texels: l = scale^g f(C) V  (or f(C))
-uniform sampler2DArray uCols;     // H x W layers: C / scale, measured columns (paged: the layer is in q)
+uniform sampler2DArray uCols;     // H x W layers: measured columns / their largest values (paged: the layer is in q)
 uniform sampler2D uRight;         // B x k: z_j of the batch's lights, per group in r, g, b
 uniform sampler2D uParams;        // B x 1: (w_0, w_1, w_2, q): q the column's layer, -1 computed, -2 padding
 uniform sampler2D uPrev;          // the sum so far
 uniform int uCount;               // lights in this batch (a multiple of GROUP, padded)
 uniform int uK;                   // inner dimension k
 uniform int uFirst;               // 1: start from zero
-uniform float uInvGamma, uPost, uScale, uBound;
+uniform float uInvGamma, uPost, uBound;
 uniform int uBounded;
 out vec4 outColor;
 void main() {
@@ -50,7 +50,7 @@ void main() {
     for (int i = 0; i < GROUP; i++) {
       vec3 v;
       if (prm[i].w >= 0.0) {
-        v = texelFetch(uCols, ivec3(p, int(prm[i].w + 0.5)), 0).rgb * uScale;
+        v = texelFetch(uCols, ivec3(p, int(prm[i].w + 0.5)), 0).rgb;  // the column's scale is in the weights
       } else if (prm[i].w == -1.0) {
         vec3 a = max(acc[i], vec3(0.0));
         if (uBounded == 1) a = min(a, vec3(uBound));

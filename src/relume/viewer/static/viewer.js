@@ -321,8 +321,10 @@ function runPass(batch) {
   for (let b = batch.length; b < BATCH; b++) prm[b * 4 + 3] = -2;  // padding up to a whole group
   batch.forEach(([j, w], b) => {
     for (let t = 0; t < k; t++) for (let ch = 0; ch < 3; ch++) z[(t * BATCH + b) * 4 + ch] = right[(j * k + t) * G + (G > 1 ? ch : 0)];
-    for (let ch = 0; ch < 3; ch++) prm[b * 4 + ch] = ch < w.length ? w[ch] : 0;
-    prm[b * 4 + 3] = state.sampledCol.has(j) ? columnLayer(state.sampledCol.get(j), keep) : -1;
+    const q = state.sampledCol.has(j) ? state.sampledCol.get(j) : -1;
+    const colScale = q >= 0 ? man.column_scales[q] : 1;  // a sampled light's column is stored divided by it
+    for (let ch = 0; ch < 3; ch++) prm[b * 4 + ch] = ch < w.length ? Math.fround(w[ch] * colScale) : 0;
+    prm[b * 4 + 3] = q >= 0 ? columnLayer(q, keep) : -1;
   });
   gl.bindTexture(gl.TEXTURE_2D, g.right);
   gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, BATCH, k, gl.RGBA, gl.FLOAT, z);
@@ -343,7 +345,6 @@ function runPass(batch) {
   gl.uniform1i(p.uni.uFirst, g.hasSum ? 0 : 1);
   gl.uniform1f(p.uni.uInvGamma, man.inv_gamma);
   gl.uniform1f(p.uni.uPost, man.post_scale);
-  gl.uniform1f(p.uni.uScale, man.scale);
   gl.uniform1f(p.uni.uBound, man.kernel_bound === null ? 0 : man.kernel_bound);
   gl.uniform1i(p.uni.uBounded, man.kernel_bound === null ? 0 : 1);
   gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
