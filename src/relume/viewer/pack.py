@@ -56,6 +56,10 @@ VIEWER_FORMAT_VERSION = 1
 #: for the rest (float32 sums in another order, the GPU's ``pow``).
 HALF_TOLERANCE = 5e-4
 
+#: Largest ground truth the page holds (``truth.bin``, every light's image in float32): the page
+#: sums the lit lights' images on the CPU, and browsers refuse single buffers of a few GB.
+MAX_TRUTH_BYTES = 1 << 30
+
 #: Image channels the shaders carry (a texel holds at most RGB of a pixel, plus the light's weight).
 MAX_VIEWER_CHANNELS = 3
 
@@ -229,6 +233,10 @@ def add_truth(packed: PackedModel, dataset, model) -> None:
             f"--truth must have the model's shape: images {tuple(model.image_shape)} and lights {tuple(model.light_shape)}, "
             f"got images {tuple(dataset.image_shape)} and lights {tuple(dataset.light_shape)}")
     H, W, C = model.image_shape
+    size = H * W * C * model.n * 4
+    require(size <= MAX_TRUTH_BYTES,
+            f"--truth must hold at most {MAX_TRUTH_BYTES >> 20} MB of images for the viewer (every light's image, float32), "
+            f"got {size / 2**20:.0f} MB; compare a few lights with relume compare instead")
     flat = np.asarray(T[...], dtype=np.float32).reshape(H, W, C, model.n)
     packed.arrays["truth.bin"] = np.ascontiguousarray(flat.transpose(3, 0, 1, 2))
     packed.manifest["truth"] = {"file": "truth.bin"}
