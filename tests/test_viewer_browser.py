@@ -27,7 +27,7 @@ TOLERANCE = 1e-3
 
 if not CHROMIUM.exists():
     pytest.skip(f"the browser tests need Chromium at {CHROMIUM} (make env installs it with apt-get when root)", allow_module_level=True)
-sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need playwright (the test extra)")
+from playwright import sync_api  # noqa: E402 - the test extra installs it; only a missing browser skips
 
 
 def rel(a, b):
