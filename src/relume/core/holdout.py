@@ -831,9 +831,18 @@ def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, r
     bound = PLAUSIBLE_FACTOR * scale
     step = 1 << 14
     a_norm = np.empty(rows.size)
+    # a_i for every row kept where that is small (at most 2^24 values), else made again where needed
+    A_all = np.empty((rows.size, P.shape[1])) if rows.size * P.shape[1] <= 1 << 24 else None
     for lo in range(0, rows.size, step):
         a = kernel_map(samples.columns[rows[lo:lo + step]], gamma, scale, dtype=np.float64) @ P
         a_norm[lo:lo + step] = np.sqrt(np.einsum("ij,ij->i", a, a))
+        if A_all is not None:
+            A_all[lo:lo + step] = a
+
+    def a_of(positions):
+        if A_all is not None:
+            return A_all[positions]
+        return kernel_map(samples.columns[rows[positions]], gamma, scale, dtype=np.float64) @ P
     B = np.empty((Ut.shape[0], lights.size))  # b_j for every unsampled light, (k, n - c): kept
     for lo in range(0, lights.size, step):
         B[:, lo:lo + step] = Ut @ kernel_map(Rg[:, lights[lo:lo + step]], gamma, scale, dtype=np.float64)
@@ -855,8 +864,7 @@ def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, r
         for lo in range(0, order.size, 256):
             chunk = order[lo:lo + 256]
             width = int(counts[chunk[0]])
-            a = kernel_map(samples.columns[rows[chunk]], gamma, scale, dtype=np.float64) @ P
-            x = _value(a @ B[:, by_b[:width]], gamma, scale)
+            x = _value(a_of(chunk) @ B[:, by_b[:width]], gamma, scale)
             x[np.arange(width)[None, :] >= counts[chunk][:, None]] = 0.0  # pairs the norms rule out
             E += float(np.sum(np.maximum(x - bound, 0.0) ** 2))
             T += float(np.sum(np.minimum(x, bound) ** 2))
@@ -867,8 +875,7 @@ def _excess_where_possible(samples, rows, lights, P, Ut, Rg, gamma, scale, kb, r
     l_pick = by_b[np.floor(rng.random(N) * counts[r_pick]).astype(np.int64)]
     x = np.empty(N)
     for lo in range(0, N, step):
-        a = kernel_map(samples.columns[rows[r_pick[lo:lo + step]]], gamma, scale, dtype=np.float64) @ P
-        x[lo:lo + step] = _value(np.einsum("ij,ji->i", a, B[:, l_pick[lo:lo + step]]), gamma, scale)
+        x[lo:lo + step] = _value(np.einsum("ij,ji->i", a_of(r_pick[lo:lo + step]), B[:, l_pick[lo:lo + step]]), gamma, scale)
     y, z = np.maximum(x - bound, 0.0) ** 2, np.minimum(x, bound) ** 2
     root = np.sqrt(N)
     return float(total * y.mean()), float(total * y.std(ddof=1) / root), float(total * z.mean()), float(total * z.std(ddof=1) / root)

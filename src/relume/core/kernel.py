@@ -254,10 +254,12 @@ def power_inplace(x: np.ndarray, p: float) -> np.ndarray:
 
 def singular_values(X: np.ndarray) -> np.ndarray:
     """Singular values of ``X`` in float64, largest first."""
+    from .linalg import small_svd
+
     X = np.asarray(X, dtype=np.float64)
     if X.size == 0:
         return np.zeros(0)
-    return np.linalg.svd(X, compute_uv=False)
+    return small_svd(X, compute_uv=False)
 
 
 def rank_factor(fA: np.ndarray) -> float:

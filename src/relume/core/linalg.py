@@ -142,6 +142,20 @@ DEFAULT_TRUNCATION = Truncation("holdout", 10)
 HOLDOUT_CUTOFFS = (1e-6, 1e-5, 1e-4, 1e-3, 2e-3, 3e-3, 5e-3, 7e-3, 1e-2, 1.5e-2, 2e-2, 3e-2, 5e-2, 1e-1)
 
 
+def small_svd(A: np.ndarray, *, compute_uv: bool = True):
+    """``np.linalg.svd(A, full_matrices=False)`` on one BLAS thread, for the small matrices of the fit.
+
+    ``A`` is ``r·C x c`` or smaller (450 x 150 at the paper's sample counts): threads gain nothing
+    there, and on a machine busy with other work they lose a great deal (measured on 2 shared cores:
+    one 450 x 150 SVD took 3.7 s with two OpenBLAS threads, 10-20 ms with one). One thread also
+    keeps the bits the same whatever the core count.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return np.linalg.svd(A, full_matrices=False, compute_uv=compute_uv)
+
+
 def truncated_pinv(A: np.ndarray, truncation: Truncation = DEFAULT_TRUNCATION) -> tuple[np.ndarray, int]:
     """The pseudoinverse of A from its SVD, keeping the singular values the rule accepts (eq 6-7).
 
@@ -164,7 +178,7 @@ def truncated_pinv(A: np.ndarray, truncation: Truncation = DEFAULT_TRUNCATION) -
     the reconstruction's accuracy.
     """
     A = np.asarray(A, dtype=np.float64)
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    U, s, Vt = small_svd(A)
     k = max(1, min(truncation.kept(s, A.shape), s.size)) if s.size and s[0] > 0 else 0
     if k == 0:
         return np.zeros(A.shape[::-1]), 0
