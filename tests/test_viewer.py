@@ -290,3 +290,20 @@ def test_a_dim_sampled_light_keeps_its_precision_in_half_floats():
     L = np.zeros(dim.n, np.float32)
     L[int(dim.lights[2])] = 1
     assert rel(relight_packed(p, L), flat_relit(dim, L)) < 1e-3
+
+
+def interpolation_model_of(T, lights):
+    from relume.core.interpolation import interpolation_model, light_coordinates
+
+    H, W, C = T.shape[:3]
+    flat = T.reshape(H * W * C, -1)
+    return interpolation_model(flat[:, lights], lights, (H, W, C), T.shape[3:], light_coordinates(T.shape[3:]), estimate=False)
+
+
+def test_an_interpolation_model_without_rows():
+    _, T = grid_model()
+    model = interpolation_model_of(T, np.array([0, 9, 33, 44, 70, 79, 15, 62]))
+    p = pack_model(model, half=False)
+    assert p.manifest["pixels_sampled"] == 0 and p.arrays["rows.bin"].nbytes == 0
+    L = point_lights_vector([PointLight(0.31, 0.57), PointLight(0.05, 0.05, (1, 0.5, 0.2))], model.light_shape, 3)
+    assert rel(relight_packed(p, L), flat_relit(model, L)) < 1e-5

@@ -90,12 +90,19 @@ def site(tmp_path_factory):
     grey = fit(uniform_random_samples(MatrixRig(TG), 8, seed=0), gamma=0.5, truncation=Truncation("relative", 1e-6))
     save_model(folder / "grey.zarr", grey)
     export_web(folder / "grey.zarr", folder / "grey-web")
+    from relume.core.interpolation import interpolation_model, light_coordinates
+
+    flat = T.reshape(12 * 16 * 3, 80)
+    lights = np.array([0, 9, 33, 44, 70, 79, 15, 62])
+    interp = interpolation_model(flat[:, lights], lights, (12, 16, 3), (8, 10), light_coordinates((8, 10)), estimate=False)
+    save_model(folder / "interp.zarr", interp)
+    export_web(folder / "interp.zarr", folder / "interp-web")
     servers = [make_server(load_packed(folder / "grid.zarr", truth=folder / "truth.npz"), port=0)]
     urls = {"view": _serve(servers[0])}
-    for name in ("web", "dome-web", "sym-web", "grey-web"):
+    for name in ("web", "dome-web", "sym-web", "grey-web", "interp-web"):
         servers.append(http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_Quiet, directory=str(folder / name))))
         urls[name] = _serve(servers[-1])
-    yield {"folder": folder, "urls": urls, "grid": grid, "dome": dome, "sym": sym, "grey": grey}
+    yield {"folder": folder, "urls": urls, "grid": grid, "dome": dome, "sym": sym, "grey": grey, "interp": interp}
     for s in servers:
         s.shutdown()
         s.server_close()
@@ -340,6 +347,14 @@ def test_pattern_image_sequences_and_keyframes(pages, site, tmp_path):
     page.evaluate("window.relume.debug.stopSequence()")
     x = page.evaluate("window.relume.debug.lightsState()")[0]["x"]  # frame 0, or a later one if the timer ticked
     assert any(abs(x - f[0].x) < 1e-12 for f in anim.frames)
+    assert errors == []
+
+
+def test_interpolation_model_with_no_sampled_pixels(pages, site, tmp_path):
+    page, errors = pages["interp-web"]
+    page.evaluate("window.relume.debug.setLights([{x: 0.31, y: 0.57}, {x: 0.05, y: 0.05, color: [1, 0.5, 0.2]}])")
+    want = rendered(site, "interp.zarr", tmp_path, lights=(point(0.31, 0.57), point(0.05, 0.05, [1, 0.5, 0.2])))
+    assert rel(linear(page, site["interp"].image_shape), want) < TOLERANCE
     assert errors == []
 
 
