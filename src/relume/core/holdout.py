@@ -25,6 +25,14 @@ scoring with two fold counts gives the error at two capture sizes, and a power l
 One SVD of each fold's ``f(A')`` serves every candidate cutoff, so choosing the cutoff costs little
 more than scoring one.
 
+Nothing here reads eq 15's whole ``m x n`` block: the held-out predictions are scored at random
+subsets of the unsampled lights and rows (:data:`HOLDOUT_LIGHTS`, :data:`HOLDOUT_ROWS`, drawn by
+:func:`draw_units` in proportion to their energy in the samples), whose sizes are set by the
+precision they need (:data:`SUBSET_PRECISION`, :func:`subset_size`) and whose standard errors each
+score states (:func:`ratio_standard_error`); the blow-up check reconstructs only the pairs whose
+norms allow a blow-up (:func:`blow_up_estimate`). ``exact=True`` scores every unsampled entry (the
+reference computation, ``m x n`` work).
+
 References
 ----------
 Wang et al. 2009, equation 15 (the error estimated) and section 3.3 (the paper's own estimator,
