@@ -238,6 +238,14 @@ def test_render_png_auto_exposure_and_tone_maps(stored, tmp_path):
     from relume.lighting.jobs import auto_exposure
     from relume.lighting.products import relight_points
 
+    from typer.testing import CliRunner
+
+    from relume.cli import app
+
+    def run_cli(*args):  # in process: the command's own code, without a Python start per call
+        r = CliRunner().invoke(app, list(args))
+        return subprocess.CompletedProcess(args, r.exit_code, r.stdout, r.output)
+
     model, folder = stored
     relit = relight_points(model, [PointLight(0.3, 0.3), PointLight(0.7, 0.6)])
     stops = auto_exposure(relit)
