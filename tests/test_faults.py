@@ -519,14 +519,18 @@ def _orchestrator(specs, work: Path, sc: Scenario, old: dict, new: dict, saved: 
         S.on = False
         snapshot = work.parent / f"{work.name}.snapshot"
         copy_dir(work, snapshot)
-        t0 = time.monotonic()  # how long a grandchild writes, for the kills at random times
-        pid = os.fork()
-        if pid == 0:
-            S.grandchild, S.kill, S.record, S.on = True, None, None, False
-            return
-        wait(pid)
-        seconds = time.monotonic() - t0
-        restore(work, snapshot, sc.needs)
+        # how long a grandchild writes, for the kills at random times: the shorter of two runs, so
+        # one run slowed by a busy machine does not push every timed kill past the writes' end
+        seconds = float("inf")
+        for _ in range(2):
+            t0 = time.monotonic()
+            pid = os.fork()
+            if pid == 0:
+                S.grandchild, S.kill, S.record, S.on = True, None, None, False
+                return
+            wait(pid)
+            seconds = min(seconds, time.monotonic() - t0)
+            restore(work, snapshot, sc.needs)
         for i, spec in enumerate(specs):
             pid = os.fork()
             if pid == 0:  # the grandchild: carries on, killed at spec
