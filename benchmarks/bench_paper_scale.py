@@ -159,7 +159,7 @@ def paper(args) -> None:
             render_partial_truth(truth_path, job, test_lights=args.test_lights, dask=args.dask)
         truth_seconds = time.perf_counter() - t0
         pt = load_partial_truth(truth_path)
-        rig = TimedRig(MitsubaRig(scene, size=size, lights=lights, spp=args.spp, seed=0))
+        rig = TimedRig(MitsubaRig(scene, size=size, lights=lights, spp=args.spp, seed=0, row_spp=args.row_spp))
         rig.rig.columns([0]), rig.rig.rows([0])  # warm-up outside the clock
         positions = rig.rig.renderer.plane.positions()
         result = acquire(rig, eps=args.eps, max_samples=args.max_samples, seed=0, light_positions=positions, fit_model=False,
@@ -190,7 +190,7 @@ def paper(args) -> None:
         rows.append(rec)
     print(machine_line())
     print(f"{size[0]}x{size[1]} px, {lights[0]}x{lights[1]} lights, {args.spp} spp, eps {args.eps}, max {args.max_samples} samples, "
-          f"gamma {args.gamma}, {args.test_lights} test lights")
+          f"gamma {args.gamma}, row spp {args.row_spp or 'as a column'}, {args.test_lights} test lights")
     print("| scene | images (rows + columns) | columns | rows | fit | relight 1 light | eq 15 [95 % interval] | "
           "interpolation, same count [interval] | brute force |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -228,6 +228,7 @@ def main(argv=None) -> None:
     pp.add_argument("--max-samples", type=int, default=150)
     pp.add_argument("--test-lights", type=int, default=200)
     pp.add_argument("--gamma", default="auto")
+    pp.add_argument("--row-spp", type=int, default=None, help="paths per dual-camera pixel of a row (default: as many paths as a column)")
     pp.add_argument("--dask", default=None, help="render the test lights on Dask")
     pp.add_argument("--cache", default="data/paper-scale")
     args = ap.parse_args(argv)
