@@ -758,14 +758,15 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
             return None
         r = 0 if s is None or s.symmetric else len(s.pixels)
         c = 0 if s is None else len(s.lights)
-        full = c >= max_cols and (symmetric or method == "interpolation" or r >= max_rows)
+        # Columns exhausted: done unless rows are being spent (rows that did not pay are not bought now).
+        full = c >= max_cols and (symmetric or method == "interpolation" or not rows_pay or r >= max_rows)
         return target_stop(history, target_error=target_error, max_images=max_images, images=images_of(s),
                            at_rig_limit=full)
 
     model = None
     probed = 0  # the light count of the last probe
-    stopped = stop_of(state.samples, state.history)
     rows_pay = method == "kernel-nystrom" or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0)
+    stopped = stop_of(state.samples, state.history)
     while stopped is None:
         t0 = time.perf_counter()
         current = state.samples
@@ -789,7 +790,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         add_rows = min(add_rows, max_rows - r)
         if add_rows == 0 and add_cols == 0:  # one kind is exhausted: spend the batch on the other
             add_cols = min(size, max_cols - c)
-            add_rows = 0 if symmetric or method == "interpolation" else min(size - add_cols, max_rows - r)
+            add_rows = 0 if symmetric or not rows_pay else min(size - add_cols, max_rows - r)
         iteration = len(state.history) + 1
         clock = _CaptureClock(rig)
         samples = current
