@@ -11,7 +11,8 @@ given:
    noise from a second render with another seed: the rows again, and ``--noise-lights`` random
    columns, enough to measure the columns' noise on those pixels);
 4. eq 15 of ``relume acquire --rig scene:FILE,... --batch S --max-samples S`` (S rows + S columns)
-   against the ground truth.
+   against the ground truth, and, to tell the rows' noise from the scene's difficulty, of the same
+   acquire on ``dataset:TRUTH`` (rows cut from the ground truth's columns instead of rendered).
 
     .venv/bin/python benchmarks/bench_scene_files.py --lights 32x32 --size 64x48 --spp 16
 
@@ -88,6 +89,10 @@ def bench(name, lights, size, spp, n_rows, n_noise, samples, out: Path) -> dict:
                           str(samples), "-o", str(model), "--force", "--json"], check=True, capture_output=True, text=True)
     acquire_s = time.perf_counter() - t
     record = json.loads(res.stdout)
+    res = subprocess.run([RELUME, "acquire", "--rig", f"dataset:{gt}", "--truth", str(gt), "--batch", str(samples),
+                          "--max-samples", str(samples), "-o", str(out / f"{name}_dataset_model.zarr"), "--force", "--json"],
+                         check=True, capture_output=True, text=True)
+    cut = json.loads(res.stdout)
     return {"scene": name, "file": str(path.relative_to(HERE.parent)), "image": [W, H], "lights": list(lights), "spp": spp,
             "plane": rigs[0].renderer.spec.place_plane.describe(size),
             "column_estimator": rigs[0].renderer.spec.column_estimator,
@@ -96,7 +101,8 @@ def bench(name, lights, size, spp, n_rows, n_noise, samples, out: Path) -> dict:
             "column_noise": col_noise, "ratio_sum_rows_over_columns": float(R0.sum() / full.sum()),
             "frozen_noise_check": frozen,
             "acquire": {k: record[k] for k in ("rows", "cols", "images", "gamma", "relative_error", "stopped")},
-            "acquire_seconds": acquire_s}
+            "acquire_seconds": acquire_s,
+            "acquire_rows_cut_from_truth": {k: cut[k] for k in ("rows", "cols", "gamma", "relative_error", "stopped")}}
 
 
 def main(argv=None) -> None:
@@ -117,7 +123,7 @@ def main(argv=None) -> None:
     print(f"lights {args.lights}, size {args.size}, spp {args.spp}, rows checked {args.rows}, acquire {args.samples} + "
           f"{args.samples}; {os.cpu_count()} CPU cores, no GPU; timings on a machine shared with other jobs", flush=True)
     print(f"{'scene':<14} {'s/col':>6} {'s/row':>6} {'row err':>8} {'2σ bound':>9} {'agree':>6} {'sum ratio':>9} "
-          f"{'eq15 (acquire)':>15}", flush=True)
+          f"{'eq15 (acquire)':>15} {'eq15 (rows cut)':>15}", flush=True)
     results = []
     for name in args.scenes.split(","):
         r = bench(name, lights, size, args.spp, args.rows, args.noise_lights, args.samples, out)
@@ -125,7 +131,8 @@ def main(argv=None) -> None:
         a = r["acquire"]
         print(f"{name:<14} {r['seconds_per_column']:>6.2f} {r['seconds_per_row']:>6.2f} {r['row_error']:>8.3f} "
               f"{r['row_bound_2sigma']:>9.3f} {str(r['rows_agree']):>6} {r['ratio_sum_rows_over_columns']:>9.3f} "
-              f"{a['relative_error']:>8.4f} ({a['rows']}+{a['cols']})", flush=True)
+              f"{a['relative_error']:>8.4f} ({a['rows']}+{a['cols']}) "
+              f"{r['acquire_rows_cut_from_truth']['relative_error']:>8.4f}", flush=True)
         print(f"    {r['plane']}", flush=True)
     if args.json:
         json.dump(results, sys.stdout)
