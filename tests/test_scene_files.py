@@ -294,7 +294,15 @@ def test_render_acquire_relight_end_to_end(scene_path, tmp_path):
     assert res.exit_code == 0, res.output
     from PIL import Image
 
-    assert np.asarray(Image.open(tmp_path / "p.png")).shape == (12, 3 * 16 + 4, 3)  # all | centre | plane overview
+    png = np.asarray(Image.open(tmp_path / "p.png"))
+    assert png.shape == (12, 3 * 16 + 4, 3)  # all | centre | plane overview
+    from relume.scenes.preview import DOT_RGB, OUTLINE_RGB
+
+    overview = png[:, 2 * 16 + 4:]
+    for colour in (OUTLINE_RGB, DOT_RGB):  # the plane's outline and its dots are drawn in the overview
+        assert (overview == colour).all(axis=-1).any()
+    res = runner.invoke(app, ["scene", "preview", "shadow", "--plane", "auto", "-o", str(tmp_path / "q.png")])
+    _one_line(res, "--plane")
 
 
 def test_rig_from_a_dictionary_cornell_box():
