@@ -55,6 +55,14 @@ def test_interpolation_model_is_the_baseline_and_survives_a_store(small_T, tmp_p
     back = load_model(tmp_path / "i.zarr")
     np.testing.assert_array_equal(back.matrix(), model.matrix())
     assert back.info["estimated_error"] == pytest.approx(model.info["estimated_error"])
+    # relume render relights it like any model
+    res = CliRunner().invoke(app, ["render", str(tmp_path / "i.zarr"), "--light-index", "7", "-o", str(tmp_path / "r.exr")])
+    assert res.exit_code == 0, res.output
+    # in kernel space (γ by the held-out estimate): f⁻¹(f(C) W), still exact at the sampled lights
+    kernel = interpolation_model(T[:, lights], lights, small_T.shape[:3], (12, 12), coords, gamma="auto")
+    assert kernel.gamma in (1.0, 0.5, 0.25, 0.125)
+    assert kernel.info["estimated_error"] == pytest.approx(min(v for v in kernel.info["gamma_scores"].values()))
+    np.testing.assert_allclose(kernel.matrix()[:, lights], T[:, lights], rtol=1e-6)
 
 
 def test_interpolation_holdout_is_nan_without_enough_lights():
