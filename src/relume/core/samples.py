@@ -171,7 +171,8 @@ def _squared_norms(a: np.ndarray, *, axis: int) -> np.ndarray:
 
 def _check_indices(idx: np.ndarray, size: int, name: str) -> None:
     require(idx.ndim == 1, f"{name} must be a 1-D index array, got shape {idx.shape}")
-    require(idx.size == 0 or (idx.min() >= 0 and idx.max() < size), f"{name} must be in [0, {size}), got range [{idx.min()}, {idx.max()}]")
+    if idx.size:  # an empty index array is in range (its min and max do not exist)
+        require(idx.min() >= 0 and idx.max() < size, f"{name} must be in [0, {size}), got range [{idx.min()}, {idx.max()}]")
     require(np.unique(idx).size == idx.size, f"{name} must not repeat an index")
 
 
