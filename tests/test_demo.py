@@ -24,6 +24,11 @@ def test_demo_acquires_validates_and_reruns(tmp_path, capsys):
         assert lo <= e["relative_error"] <= hi
         assert 1 <= e["test_lights"] <= s.test_lights  # test lights the loop sampled are left out
     assert kn["entries"] == ip["entries"]  # the two are measured on the same entries
+    eq = summary["interpolation_equal_images"]  # interpolation with as many images as the capture used
+    assert eq["entries"] == kn["entries"]
+    lo, hi = eq["relative_error_interval"]
+    assert lo <= eq["relative_error"] <= hi
+    assert f"interpolation of {summary['images']} column images" in printed
     assert summary["brute_force"]["renders"] == 64
     assert summary["brute_force"]["seconds"] == pytest.approx(64 * summary["seconds_per_column"])
     for f in summary["figures"]:

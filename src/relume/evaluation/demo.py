@@ -10,7 +10,9 @@
    (:func:`relume.scenes.ground_truth.render_partial_truth`, cached under ``data/``), eq 15 over
    their columns with a bootstrap 95 % interval (:func:`relume.core.metrics.model_partial_error`);
    the same for interpolating the same column images over the light plane
-   (:func:`relume.evaluation.baselines.interpolate_lights`).
+   (:func:`relume.evaluation.baselines.interpolate_lights`), and for interpolating as many column
+   images as the capture used images (rows + columns: the equal-image comparison, the extra
+   columns at the next lights of the same Sobol sequence, :func:`equal_image_columns`).
 4. **Relight** and write PNGs: a test light (truth | relit | error x4) and a spread of lights; the
    brute-force cost (one render per light at the measured seconds per column); the model exported
    for the web viewer when :mod:`relume.viewer` is installed.
@@ -139,22 +141,59 @@ def capture(s: DemoSettings, progress=_log):
     return result, rig
 
 
-def interpolation_error(samples, partial, light_positions, **kw) -> dict:
-    """Eq 15 (with its interval) of interpolating the sampled columns over the light plane, at the test lights.
+def interpolation_error(samples, partial, light_positions, *, columns=None, lights=None, **kw) -> dict:
+    """Eq 15 (with its interval) of interpolating column images over the light plane, at the test lights.
 
-    Measured over the same entries as the model's (sampled rows left out), so the two compare.
+    Parameters
+    ----------
+    samples : Samples
+        The capture; its columns are interpolated unless ``columns`` and ``lights`` are given.
+    partial : PartialTruth
+    light_positions : ndarray of shape light_shape + (d,)
+    columns : ndarray of shape (m, c'), optional
+        Other column images to interpolate (e.g. as many as the capture's rows + columns).
+    lights : array of int, shape (c',), optional
+        Their lights.
+
+    Measured over the same entries as the model's (the capture's sampled rows and lights left out),
+    so the two compare.
     """
     from .baselines import interpolate_lights, light_coordinates
 
+    columns = samples.columns if columns is None else columns
+    lights = np.asarray(samples.lights if lights is None else lights)
     coords = light_coordinates(tuple(partial.light_shape), light_positions)
     targets = np.asarray(partial.lights)
-    est = interpolate_lights(samples.columns, samples.lights, targets, coords)
-    measured = np.isin(targets, samples.lights)
-    if measured.any():  # a test light that was sampled is measured (and left out of eq 15)
-        where = np.searchsorted(samples.lights, targets[measured], sorter=np.argsort(samples.lights))
-        est[:, measured] = samples.columns[:, np.argsort(samples.lights)[where]]
+    est = interpolate_lights(columns, lights, targets, coords)
+    measured = np.isin(targets, lights)
+    if measured.any():  # a test light that was captured is measured (and left out of eq 15)
+        where = np.searchsorted(lights, targets[measured], sorter=np.argsort(lights))
+        est[:, measured] = columns[:, np.argsort(lights)[where]]
     return partial_relative_error(partial.column_matrix(), est, partial.lights, n_channels=samples.image_shape[2],
                                   sampled_pixels=samples.pixels, sampled_lights=samples.lights, **kw)
+
+
+def equal_image_columns(rig, samples, partial, light_positions, *, seed: int) -> dict:
+    """As many column images as the capture used images (rows + columns): the capture's columns and
+    one more per row, at the next lights of the same Sobol sequence (test lights skipped, so the
+    comparison stays on held-out lights); rendered here, outside the capture's count.
+
+    Returns
+    -------
+    dict
+        ``columns`` (m, r + c) float32, ``lights`` (r + c,) int64, ``seconds`` spent rendering.
+    """
+    from ..capture.sampling import next_lights
+
+    extra = next_lights(tuple(samples.light_shape), len(samples.pixels), seed=seed, light_positions=light_positions,
+                        taken=np.union1d(samples.lights, partial.lights))
+    t0 = time.perf_counter()
+    images = np.asarray(rig.columns(extra), dtype=np.float32)
+    seconds = time.perf_counter() - t0
+    new = images.reshape(len(extra), -1).T
+    return {"columns": np.ascontiguousarray(np.hstack([samples.columns, new])),
+            "lights": np.concatenate([np.asarray(samples.lights, np.int64), extra.astype(np.int64)]),
+            "seconds": seconds}
 
 
 def relit_figures(model, partial, out: Path, *, force: bool = False) -> list[str]:
@@ -245,7 +284,12 @@ def run_demo(out: str = "demo", settings: DemoSettings = DEFAULT, *, force: bool
                provenance={"rig": f"scene:{s.scene},lights={Lx}x{Ly},size={W}x{H},spp={s.spp}", "demo": asdict(s),
                            "method": "kernel-nystrom", "stopped": result.stopped}, force=force)
     kn = model_partial_error(model, partial, seed=s.seed)
-    interp = interpolation_error(samples, partial, rig.rig.renderer.plane.positions(), seed=s.seed)
+    positions = rig.rig.renderer.plane.positions()
+    interp = interpolation_error(samples, partial, positions, seed=s.seed)
+    equal = equal_image_columns(rig.rig, samples, partial, positions, seed=s.seed)
+    interp_equal = interpolation_error(samples, partial, positions, columns=equal["columns"], lights=equal["lights"],
+                                       seed=s.seed)
+    interp_equal["seconds_rendering"] = equal["seconds"]
     figures, relit_light, relight_seconds = relit_figures(model, partial, outdir, force=force)
     per_column = rig.per("columns")
     images = rig.count["columns"] + rig.count["rows"]
@@ -256,7 +300,7 @@ def run_demo(out: str = "demo", settings: DemoSettings = DEFAULT, *, force: bool
         "seconds": {"columns": rig.seconds["columns"], "rows": rig.seconds["rows"], "fit": fit_seconds,
                     "relight_one_light": relight_seconds, "validation_set": test_seconds},
         "seconds_per_column": per_column, "seconds_per_row": rig.per("rows"),
-        "kernel_nystrom": kn, "interpolation": interp,
+        "kernel_nystrom": kn, "interpolation": interp, "interpolation_equal_images": interp_equal,
         "brute_force": {"renders": n, "seconds": n * per_column},
         "relit_test_light": relit_light, "figures": figures, "model": str(model_path),
     }
@@ -284,6 +328,11 @@ def print_summary(summary: dict) -> None:
           f"(95 % interval {lo:.4f}-{hi:.4f})")
     print(f"interpolation of the same {summary['columns']} column images: {ip['relative_error']:.4f} "
           f"(95 % interval {ilo:.4f}-{ihi:.4f})")
+    eq = summary.get("interpolation_equal_images")
+    if eq:
+        elo, ehi = eq["relative_error_interval"]
+        print(f"interpolation of {summary['images']} column images (as many images as kernel Nystrom used): "
+              f"{eq['relative_error']:.4f} (95 % interval {elo:.4f}-{ehi:.4f})")
     print(f"brute force: {bf['renders']} renders x {summary['seconds_per_column']:.3f} s = {bf['seconds'] / 60:.1f} min")
     for f in summary["figures"]:
         print(f"wrote {f}")
@@ -291,5 +340,6 @@ def print_summary(summary: dict) -> None:
         print(f"viewer: {summary['viewer']} (static folder); interactive: relume view {summary['model']}")
 
 
-__all__ = ["DemoSettings", "DEFAULT", "TimedRig", "capture", "validation_set", "interpolation_error", "relit_figures",
+__all__ = ["DemoSettings", "DEFAULT", "TimedRig", "capture", "validation_set", "interpolation_error", "equal_image_columns",
+           "relit_figures",
            "run_demo", "print_summary"]
