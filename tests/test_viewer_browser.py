@@ -46,16 +46,9 @@ def _serve(server):
 
 def symmetric_model():
     """A symmetric (subsurface) model, one set of coefficients per channel: 7x6 px, lights = pixels."""
-    from relume.capture.rigs import MatrixRig
-    from relume.capture.sampling import take_samples
-    from relume.core.method import fit
+    from test_viewer import symmetric_model as made  # the one tests/test_viewer.py checks the packing of
 
-    H, W, C = 6, 7, 3
-    rng = np.random.default_rng(4)
-    mats = [(X @ X.T) ** 2 for X in (rng.uniform(0, 1, (H * W, 3)) for _ in range(C))]
-    T = np.stack(mats, axis=1).reshape(H, W, C, H, W).astype(np.float32)
-    lights = np.array([0, 5, 11, 17, 23, 30, 40])
-    return fit(take_samples(MatrixRig(T), lights, lights, symmetric=True), gamma=0.5)
+    return made()
 
 
 @pytest.fixture(scope="module")

@@ -76,17 +76,23 @@ class _Handler(BaseHTTPRequestHandler):
                 data = self.cache[path]
         return kind, data
 
-    def do_GET(self):  # noqa: N802 - http.server's name
-        path = self.path.split("?", 1)[0].split("#", 1)[0]
+    def _send_head(self, path: str) -> bytes | None:
+        """The status line and headers for ``path`` (a 404 for anything outside the table); its body or None."""
         if path not in self.table:
             self.send_error(HTTPStatus.NOT_FOUND, "not part of this viewer")
-            return
+            return None
         kind, data = self._body(path)
         self.send_response(HTTPStatus.OK)
         self.send_header("Content-Type", kind)
         self.send_header("Content-Length", str(len(data)))
         self.send_header("Cache-Control", "no-store")
         self.end_headers()
+        return data
+
+    def do_GET(self):  # noqa: N802 - http.server's name
+        data = self._send_head(self.path.split("?", 1)[0].split("#", 1)[0])
+        if data is None:
+            return
         view = memoryview(data)
         try:
             for a in range(0, len(view), SEND_CHUNK):
@@ -95,15 +101,7 @@ class _Handler(BaseHTTPRequestHandler):
             pass
 
     def do_HEAD(self):  # noqa: N802
-        path = self.path.split("?", 1)[0]
-        if path not in self.table:
-            self.send_error(HTTPStatus.NOT_FOUND, "not part of this viewer")
-            return
-        kind, data = self._body(path)
-        self.send_response(HTTPStatus.OK)
-        self.send_header("Content-Type", kind)
-        self.send_header("Content-Length", str(len(data)))
-        self.end_headers()
+        self._send_head(self.path.split("?", 1)[0].split("#", 1)[0])
 
 
 def make_server(packed, *, host: str = LOCAL_HOST, port: int = 8765, explicit_host: bool = False) -> ThreadingHTTPServer:
