@@ -205,6 +205,51 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
     return float(np.sqrt(se / st)) if st > 0 else 0.0
 
 
+def interpolation_gamma(columns: np.ndarray, sampled: np.ndarray, coordinates: np.ndarray, *, seed: int = 0,
+                        scale: float | None = None) -> tuple[float, dict]:
+    """The γ of :data:`INTERPOLATION_GAMMAS` whose held-out estimate (:func:`interpolation_holdout_error`) is least.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+    sampled : ndarray of shape (c,), int
+    coordinates : ndarray of shape (n, d)
+    seed, scale : keyword-only
+        As for :func:`interpolation_holdout_error`.
+
+    Returns
+    -------
+    (float, dict)
+        The γ (1 when no estimate is finite) and every γ's estimate (NaN where none).
+    """
+    scores = {g: interpolation_holdout_error(columns, sampled, coordinates, seed=seed, gamma=g, scale=scale)
+              for g in INTERPOLATION_GAMMAS}
+    finite = {g: v for g, v in scores.items() if np.isfinite(v)}
+    return (min(finite, key=finite.get) if finite else 1.0), scores
+
+
+def kernel_interpolate(columns: np.ndarray, sampled: np.ndarray, targets: np.ndarray, coordinates: np.ndarray, *,
+                       gamma: float, scale: float) -> np.ndarray:
+    """:func:`interpolate_lights` in kernel space: ``scale · interp((C / scale)^γ)^{1/γ}``.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+    sampled, targets : ndarray of shape (c,) and (t,), int
+    coordinates : ndarray of shape (n, d)
+    gamma, scale : float, keyword-only
+        γ = 1 is plain interpolation.
+
+    Returns
+    -------
+    ndarray of shape (m, t)
+    """
+    if gamma == 1.0:
+        return interpolate_lights(columns, sampled, targets, coordinates)
+    mapped = (np.asarray(columns, dtype=np.float64) / scale) ** gamma
+    return scale * np.asarray(interpolate_lights(mapped, sampled, targets, coordinates), dtype=np.float64) ** (1.0 / gamma)
+
+
 def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, light_shape, coordinates: np.ndarray, *,
                         rows: np.ndarray | None = None, pixels: np.ndarray | None = None, estimate: bool = True,
                         seed: int = 0, gamma="plain") -> Model:
@@ -249,10 +294,7 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
     if gamma == "plain":
         gamma = 1.0
     if gamma == "auto":
-        scores = {g: interpolation_holdout_error(columns, lights, coordinates, seed=seed, gamma=g, scale=scale)
-                  for g in INTERPOLATION_GAMMAS}
-        finite = {g: v for g, v in scores.items() if np.isfinite(v)}
-        gamma = min(finite, key=finite.get) if finite else 1.0
+        gamma, scores = interpolation_gamma(columns, lights, coordinates, seed=seed, scale=scale)
         info["gamma_scores"] = {str(g): (None if not np.isfinite(v) else v) for g, v in scores.items()}
         if estimate:
             info["estimated_error"] = scores[gamma]

@@ -251,17 +251,11 @@ class Probe:
 def _kernel_interpolation(columns: np.ndarray, keep: np.ndarray, held: np.ndarray, coordinates: np.ndarray, *,
                           seed: int) -> np.ndarray:
     """Columns ``held`` interpolated from columns ``keep`` in kernel space, γ chosen by the held-out estimate."""
-    from .interpolation import INTERPOLATION_GAMMAS, interpolate_lights, interpolation_holdout_error
+    from .interpolation import interpolation_gamma, kernel_interpolate
 
     scale = float(np.max(columns[:, keep])) or 1.0
-    scores = {g: interpolation_holdout_error(columns[:, keep], keep, coordinates, seed=seed, gamma=g, scale=scale)
-              for g in INTERPOLATION_GAMMAS}
-    finite = {g: v for g, v in scores.items() if np.isfinite(v)}
-    g = min(finite, key=finite.get) if finite else 1.0
-    if g == 1.0:
-        return interpolate_lights(columns[:, keep], keep, held, coordinates)
-    mapped = (np.asarray(columns[:, keep], dtype=np.float64) / scale) ** g
-    return scale * np.asarray(interpolate_lights(mapped, keep, held, coordinates), dtype=np.float64) ** (1.0 / g)
+    g, _ = interpolation_gamma(columns[:, keep], keep, coordinates, seed=seed, scale=scale)
+    return kernel_interpolate(columns[:, keep], keep, held, coordinates, gamma=g, scale=scale)
 
 
 def probe_rows(columns: np.ndarray, lights: np.ndarray, image_shape, coordinates: np.ndarray, *, gamma="auto",
