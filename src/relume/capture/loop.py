@@ -982,17 +982,8 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     rows = None if symmetric else np.asarray(a["rows"], dtype=np.float32)
     pixels, lights = a["pixels"].astype(np.int64), a["lights"].astype(np.int64)
     try:
-        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric)
-        if symmetric or len(pixels):
-            samples.validate()
-        else:  # the target rule's columns-only start (acquire_to_target)
-            n = int(np.prod(light_shape))
-            require(rows.shape == (0, n), f"rows must have shape (0, {n}) with no pixels, got {rows.shape}")
-            H_, W_, C_ = image_shape
-            require(columns.shape == (H_ * W_ * C_, len(lights)), f"columns must have shape {(H_ * W_ * C_, len(lights))}, got {columns.shape}")
-            require(lights.size >= 1 and lights.min() >= 0 and lights.max() < n and np.unique(lights).size == lights.size,
-                    f"lights must be distinct indices in [0, {n})")
-            require(bool(np.all(np.isfinite(columns))) and float(columns.min()) >= 0, "columns must be finite and non-negative")
+        # the target rule's captures start with columns alone (acquire_to_target)
+        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric).validate(rows_required=False)
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
     last = history[-1]

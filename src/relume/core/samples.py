@@ -121,8 +121,14 @@ class Samples(TransportShape):
         C = self.n_channels
         return symmetric_rows(self.columns, C)
 
-    def validate(self) -> "Samples":
+    def validate(self, *, rows_required: bool = True) -> "Samples":
         """Check shapes, indices and values; return self.
+
+        Parameters
+        ----------
+        rows_required : bool, keyword-only
+            A non-symmetric capture must hold at least one pixel (row); False accepts columns
+            alone (``rows`` of shape ``(0, n)``), as a capture that has not bought rows yet.
 
         Raises
         ------
@@ -141,7 +147,7 @@ class Samples(TransportShape):
             require(tuple(self.light_shape) == (H, W), f"symmetric samples need light_shape == (H, W) = {(H, W)}, got {self.light_shape}")
             require(np.array_equal(self.pixels, self.lights), "symmetric samples must light the sampled points: pixels must equal lights")
         else:
-            require(r >= 1, "samples must include at least one pixel (row), got 0")
+            require(r >= 1 or not rows_required, "samples must include at least one pixel (row), got 0")
             require(self.rows is not None and self.rows.shape == (r * C, n),
                     f"rows must have shape (r*C, n) = ({r * C}, {n}), got {None if self.rows is None else self.rows.shape}")
         for name, a in (("columns", self.columns), ("rows", self.rows)):
