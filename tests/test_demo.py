@@ -34,9 +34,8 @@ def test_demo_acquires_validates_and_reruns(tmp_path, capsys):
     for f in summary["figures"]:
         assert (tmp_path / "demo" / f.split("/")[-1]).stat().st_size > 0
     assert (out / "model.zarr").is_dir()
-    if summary["viewer"]:
-        assert (out / "viewer" / "index.html").exists()
-        assert f"relume view {out / 'model.zarr'}" in printed
+    assert (out / "viewer" / "index.html").exists()  # the viewer ships with relume: always exported
+    assert f"relume view {out / 'model.zarr'}" in printed
     for word in ("images used", "95 % interval", "interpolation", "brute force"):
         assert word in printed
     assert validation_set_path(s).exists()

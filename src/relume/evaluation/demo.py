@@ -15,7 +15,7 @@
    columns at the next lights of the same Sobol sequence, :func:`equal_image_columns`).
 4. **Relight** and write PNGs: a test light (truth | relit | error x4) and a spread of lights; the
    brute-force cost (one render per light at the measured seconds per column); the model exported
-   for the web viewer when :mod:`relume.viewer` is installed.
+   for the web viewer (:func:`relume.viewer.export_web`).
 
 Every output goes through :mod:`relume.io.atomic` (a second run replaces the demo's own outputs, and
 refuses anything else at those paths). The pieces are functions of a :class:`DemoSettings`, so the
@@ -234,12 +234,10 @@ def relit_figures(model, partial, out: Path, *, force: bool = False) -> list[str
     return [str(p) for p in paths], int(partial.lights[k]), seconds
 
 
-def export_viewer(model_path: Path, out: Path, *, force: bool = False) -> str | None:
-    """Export the model for the web viewer when :mod:`relume.viewer` provides ``export_web``; the folder or None."""
-    try:
-        from ..viewer import export_web
-    except ImportError:  # a build without the viewer
-        return None
+def export_viewer(model_path: Path, out: Path, *, force: bool = False) -> str:
+    """Export the model for the web viewer (:func:`relume.viewer.export_web`); the path of its ``index.html``."""
+    from ..viewer import export_web
+
     return str(export_web(str(model_path), str(out), force=force))
 
 
@@ -250,7 +248,7 @@ def run_demo(out: str = "demo", settings: DemoSettings = DEFAULT, *, force: bool
     ----------
     out : str
         Folder of the outputs: ``model.zarr``, ``relit_test_light.png``, ``relit_spread_lights.png``,
-        and (with the viewer) ``viewer/``.
+        and ``viewer/``.
     settings : DemoSettings
     force : bool, keyword-only
         Replace outputs that are not relume's.
@@ -336,8 +334,7 @@ def print_summary(summary: dict) -> None:
     print(f"brute force: {bf['renders']} renders x {summary['seconds_per_column']:.3f} s = {bf['seconds'] / 60:.1f} min")
     for f in summary["figures"]:
         print(f"wrote {f}")
-    if summary.get("viewer"):
-        print(f"viewer: {summary['viewer']} (static folder); interactive: relume view {summary['model']}")
+    print(f"viewer: {summary['viewer']} (static folder); interactive: relume view {summary['model']}")
 
 
 __all__ = ["DemoSettings", "DEFAULT", "TimedRig", "capture", "validation_set", "interpolation_error", "equal_image_columns",
