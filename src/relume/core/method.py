@@ -3,9 +3,10 @@ reconstruct (paper, section 3).
 
 This is where the choices that need held-out scoring are made (:mod:`relume.core.holdout`): γ
 (``gamma="auto"``) and the ``holdout`` pseudoinverse rule, which :func:`fit` resolves to a relative
-cutoff before :func:`relume.core.nystrom.nystrom_fit` reconstructs. The held-out estimator itself
-fits with :func:`~relume.core.nystrom.nystrom_fit`, so the imports run one way:
-``nystrom <- holdout <- method``.
+cutoff before :func:`relume.core.nystrom.nystrom_fit` reconstructs. The held-out estimator scores
+its own small pseudoinverses on subsets of the samples and imports neither, so the imports run
+one way: ``nystrom, holdout <- method``. relume's default beyond the paper, interpolation or kernel
+Nyström by their held-out estimates (:func:`relume_default`, :func:`probe_rows`), is here too.
 
 References
 ----------
