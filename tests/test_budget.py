@@ -14,7 +14,7 @@ from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
                                        light_coordinates)
-from relume.core.method import choose_method, probe_rows, relume_default
+from relume.core.method import ESTIMATE_COMPARISON_SPREAD, choose_method, probe_rows, relume_default
 from relume.core.metrics import model_relative_error
 from relume.core.samples import Samples
 from relume.errors import InputError
@@ -100,10 +100,40 @@ def test_choose_method_takes_the_least_estimate(small_T):
     model = relume_default(s, coords, gamma=1.0)
     est = model.info["candidates"]
     assert set(est) == {"interpolation", "kernel-nystrom"}
-    assert model.info["method"] == min(est, key=est.get)
-    assert model.info["estimated_error"] == pytest.approx(min(est.values()))
+    # A capture with rows keeps kernel Nyström unless interpolation's estimate is lower beyond the spread.
+    beyond = est["interpolation"] < est["kernel-nystrom"] * np.exp(-ESTIMATE_COMPARISON_SPREAD)
+    assert model.info["method"] == ("interpolation" if beyond else "kernel-nystrom")
+    assert model.info["estimated_error"] == pytest.approx(est[model.info["method"]])
     with pytest.raises(InputError):
         choose_method({})
+
+
+def _with_estimate(model, value):
+    model.info["estimated_error"] = value
+    return model
+
+
+def test_choose_method_keeps_the_preferred_model_within_the_estimates_spread(small_T):
+    T = _flat(small_T)
+    coords = light_coordinates((12, 12))
+    lights = np.arange(0, 144, 7)
+
+    def cands(interp, nys):
+        make = lambda: interpolation_model(T[:, lights], lights, small_T.shape[:3], (12, 12), coords, estimate=False)
+        return {"interpolation": _with_estimate(make(), interp), "kernel-nystrom": _with_estimate(make(), nys)}
+
+    m = ESTIMATE_COMPARISON_SPREAD
+    assert choose_method(cands(0.95, 1.0))[0] == "interpolation"  # no preference: the least estimate
+    assert choose_method(cands(0.95, 1.0), prefer="kernel-nystrom", margin=m)[0] == "kernel-nystrom"
+    assert choose_method(cands(0.70, 1.0), prefer="kernel-nystrom", margin=m)[0] == "interpolation"
+    name, chosen = choose_method(cands(1.0, 0.9), prefer="interpolation", margin=m)
+    assert name == "interpolation" and chosen.info["method"] == "interpolation"
+    assert chosen.info["candidates"] == {"interpolation": 1.0, "kernel-nystrom": 0.9}
+    # a preferred model with no estimate is not kept blindly
+    assert choose_method(cands(0.9, float("nan")), prefer="kernel-nystrom", margin=m)[0] == "interpolation"
+    for kw in ({"prefer": "magic"}, {"margin": -0.1}):
+        with pytest.raises(InputError):
+            choose_method(cands(1.0, 1.0), **kw)
 
 
 # ---- evaluate --budget -----------------------------------------------------------------------------

@@ -160,29 +160,46 @@ PROBE_SPLITS = 2
 #: rows and columns of the columns) is too small to rank the methods.
 PROBE_MIN_LIGHTS = 16
 
+#: How far apart two held-out estimates of *different* methods must be before the lower one is
+#: believed, as a log ratio: the standard deviation of ``log(estimate / true)`` of interpolation
+#: minus that of kernel Nyström, paired over the same capture's trials, is 0.155 (40 pairs, six
+#: datasets at 100-400 images, ``python benchmarks/bench_budget.py ...`` prints it as "paired
+#: estimate spread"). Each method's estimate is calibrated on its own held-out scheme, so a gap
+#: smaller than this says nothing about which model is better; 0.15 is that spread, rounded.
+ESTIMATE_COMPARISON_SPREAD = 0.15
+
 
 def _model_estimate(model: Model) -> float:
     value = model.info.get("estimated_error")
     return float("inf") if value is None or not np.isfinite(value) else float(value)
 
 
-def choose_method(candidates: dict) -> tuple[str, Model]:
-    """The candidate model with the least held-out estimate (``info["estimated_error"]``).
+def choose_method(candidates: dict, *, prefer: str | None = None, margin: float = 0.0) -> tuple[str, Model]:
+    """The candidate model with the least held-out estimate (``info["estimated_error"]``), or a preferred one on a tie.
 
     Parameters
     ----------
     candidates : dict of str -> Model
         Method name to fitted model, e.g. ``{"interpolation": ..., "kernel-nystrom": ...}``.
+    prefer : str, keyword-only, optional
+        A candidate kept unless another's estimate is below its own by more than ``margin``.
+    margin : float, keyword-only
+        The tie band, a log ratio (:data:`ESTIMATE_COMPARISON_SPREAD`): ``prefer`` loses only to an
+        estimate below ``exp(-margin)`` times its own.
 
     Returns
     -------
     (str, Model)
         The chosen name and model; the model's ``info["method"]`` is the name and
-        ``info["candidates"]`` every candidate's estimate (ties go to the first candidate).
+        ``info["candidates"]`` every candidate's estimate (ties go to ``prefer``, else the first candidate).
     """
     require(bool(candidates), "candidates must hold at least one model")
+    require(prefer is None or prefer in candidates, f"prefer must be one of the candidates {tuple(candidates)}, got {prefer!r}")
+    require(np.isfinite(margin) and margin >= 0, f"margin must be a log ratio >= 0, got {margin!r}")
     estimates = {name: _model_estimate(m) for name, m in candidates.items()}
     name = min(estimates, key=lambda k: estimates[k])
+    if prefer is not None and np.isfinite(estimates[prefer]) and estimates[name] >= estimates[prefer] * np.exp(-margin):
+        name = prefer
     model = candidates[name]
     model.info["method"] = name
     model.info["candidates"] = {k: (None if not np.isfinite(v) else v) for k, v in estimates.items()}
@@ -196,7 +213,13 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     to the rows and columns, interpolation over the light plane
     (:func:`relume.core.interpolation.interpolation_model`, in kernel space with the γ its held-out
     estimate prefers, γ = 1 among them) to the columns, the rows kept as measured. Each has its own
-    held-out estimate of eq 15; the smaller wins (:func:`choose_method`).
+    held-out estimate of eq 15; the smaller wins (:func:`choose_method`), except that a capture with
+    rows keeps kernel Nyström unless interpolation's estimate is lower by more than
+    :data:`ESTIMATE_COMPARISON_SPREAD`. Rows are captured only once the equal-images comparison on
+    the columns (:func:`probe_rows`, both methods scored on the same targets) says they pay; the
+    two estimates here come from different held-out schemes on different captures (interpolation
+    from half the images), and a gap within their spread cannot overturn that comparison. A
+    symmetric capture (every image a row and a column, no probe) takes the least estimate.
 
     Parameters
     ----------
@@ -222,6 +245,8 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
         pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto")}
     if samples.symmetric or len(samples.pixels):
         candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
+    if not samples.symmetric and len(samples.pixels):
+        return choose_method(candidates, prefer="kernel-nystrom", margin=ESTIMATE_COMPARISON_SPREAD)[1]
     return choose_method(candidates)[1]
 
 
