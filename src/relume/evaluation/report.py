@@ -350,18 +350,30 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
 
 def figure8_images(result: dict) -> bytes:
     """Figure 8 with images on the axis: eq 15 error against the image budget per method (mean,
-    min-max over trials), and brute force (every column, ``n`` images, error 0) as a reference line."""
+    min-max over trials), and brute force (every column, ``n`` images, error 0) as a reference line.
+
+    Against a partial truth (records carry ``relative_error_interval``) the spread is the 95 %
+    bootstrap interval over the test lights and pixels instead (the union over trials), drawn as
+    error bars.
+    """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.4))
     by: dict[str, list[dict]] = {}
     for r in result["results"]:
         by.setdefault(r["method"], []).append(r)
+    intervals = all("relative_error_interval" in r for r in result["results"])
     for m, recs in by.items():
         recs = sorted(recs, key=lambda r: r["images"])
         B = np.array([r["images"] for r in recs])
         vals = [np.array([t["relative_error"] for t in r["trials"]]) for r in recs]
-        ax.plot(B, [v.mean() for v in vals], "o-", label=m, ms=3)
-        ax.fill_between(B, [v.min() for v in vals], [v.max() for v in vals], alpha=0.2)
+        mean = np.array([v.mean() for v in vals])
+        if intervals:
+            lo = np.array([r["relative_error_interval"][0] for r in recs])
+            hi = np.array([r["relative_error_interval"][1] for r in recs])
+            ax.errorbar(B, mean, yerr=[np.maximum(mean - lo, 0), np.maximum(hi - mean, 0)], fmt="o-", ms=3, capsize=3, label=m)
+        else:
+            ax.plot(B, mean, "o-", label=m, ms=3)
+            ax.fill_between(B, [v.min() for v in vals], [v.max() for v in vals], alpha=0.2)
     n = result.get("brute_force_images")
     if n:
         ax.axvline(n, color="black", ls="--", label=f"brute force: {n} images, error 0")
@@ -369,32 +381,98 @@ def figure8_images(result: dict) -> bytes:
     ax.set_ylabel("relative error (eq 15)")
     ax.set_yscale("log")
     ax.legend(fontsize=7)
-    ax.set_title("Figure 8: error against images (mean, min-max)")
+    truth = result.get("truth") or {}
+    if intervals and truth.get("partial"):
+        ax.set_title(f"Figure 8: error against images (95 % intervals, {truth['test_lights']} test lights)", fontsize=9)
+    else:
+        ax.set_title("Figure 8: error against images (mean, min-max)")
     return figure_png(fig)
 
 
+def budget_image_rows(result: dict, images: dict) -> dict[str, bytes]:
+    """The figure light's images: truth and every method's reconstruction (largest budget, first
+    trial), then ``|difference| x 10`` (Figure 12's gain), on one white point (the truth's).
+
+    Returns
+    -------
+    dict
+        ``{"light_images": PNG, "light_differences": PNG}``, empty without images.
+    """
+    if not images or "truth" not in images:
+        return {}
+    truth = images["truth"]
+    methods = [m for m in images if m != "truth"]
+    white = float(np.percentile(truth, DISPLAY_PERCENTILE)) or float(truth.max()) or 1.0
+    light = result.get("figure_light")
+    B = max(r["images"] for r in result["results"])
+    err = {r["method"]: r["trials"][0]["relative_error"] for r in result["results"] if r["images"] == B}
+    titles = ["truth"] + [f"{m} ({err[m]:.3f})" if m in err else m for m in methods]
+    what = "test light" if (result.get("truth") or {}).get("partial") else "light"
+    return {
+        "light_images": image_row([truth] + [images[m] for m in methods], titles, white,
+                                  title=f"{what} {light} (sampled by no method), {B} images"),
+        "light_differences": image_row([np.abs(images[m] - truth) * DIFFERENCE_GAIN for m in methods],
+                                       [f"|{m} - truth| x {DIFFERENCE_GAIN:g}" for m in methods], white,
+                                       title=f"{what} {light}: differences x {DIFFERENCE_GAIN:g}"),
+    }
+
+
 def budget_html(result: dict, figures: dict[str, bytes]) -> str:
-    """The self-contained page of an equal-images evaluation: its records and Figure 8."""
-    data = base64.b64encode(figures["fig8"]).decode("ascii")
+    """The self-contained page of an equal-images evaluation: its records, Figure 8 and, where
+    given, the figure light's images (:func:`budget_image_rows`)."""
+    def img(key, alt):
+        data = base64.b64encode(figures[key]).decode("ascii")
+        return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+    intervals = all("relative_error_interval" in r for r in result["results"])
     rows = []
     for r in result["results"]:
         chosen = ", ".join(sorted({t["method"] for t in r["trials"]}))
-        rows.append(f"<tr><td>{html.escape(r['method'])}</td><td>{r['images']}</td><td>{r['mean_relative_error']:.4f}</td>"
+        iv = (f"<td>[{r['relative_error_interval'][0]:.4f}, {r['relative_error_interval'][1]:.4f}]</td>" if intervals else "")
+        rows.append(f"<tr><td>{html.escape(r['method'])}</td><td>{r['images']}</td><td>{r['mean_relative_error']:.4f}</td>{iv}"
                     f"<td>{r['mean_estimated_error']:.4f}</td><td>{html.escape(chosen)}</td><td>{len(r['trials'])}</td></tr>")
+    truth = result.get("truth") or {}
+    notes = []
+    if truth.get("partial"):
+        notes.append(
+            f"<p>The truth is partial ({html.escape(str(truth.get('path', '')))}): {truth['test_lights']} test lights "
+            f"and {truth['test_pixels']} test pixels. Eq 15 is measured over the entries it holds (the test lights' "
+            "columns at every unsampled pixel, the test pixels' rows at every other unsampled light), with a 95 % "
+            "bootstrap interval over the test lights and pixels; with several trials the interval shown is the "
+            "union of the trials' intervals. The images below are of a test light, whose column the truth holds "
+            "whole; figures that need every column (the rank of f(T), a γ sweep's eq 15) are not made.</p>")
+    rendered = result.get("rendered")
+    if rendered:
+        notes.append(f"<p>Rendered on the rig {html.escape(str(result.get('rig', '')))}: {rendered['columns']} columns "
+                     f"and {rendered['rows']} rows ({rendered['images']} images, {rendered['seconds']:.1f} s), shared by "
+                     f"every method and budget ({rendered['asked']} images asked for).</p>")
+    head = "<th>method</th><th>images</th><th>mean error (eq 15)</th>" + ("<th>95 % interval</th>" if intervals else "")
     body = [f"<h1>relume at equal images: {html.escape(result['dataset'])}</h1>",
-            f"<p>Brute force: {result.get('brute_force_images')} images, error 0.</p>",
-            "<table><tr><th>method</th><th>images</th><th>mean error (eq 15)</th><th>mean held-out estimate</th>"
+            f"<p>Brute force: {result.get('brute_force_images')} images, error 0.</p>", *notes,
+            f"<table><tr>{head}<th>mean held-out estimate</th>"
             "<th>reconstruction used</th><th>trials</th></tr>", "".join(rows), "</table>",
-            f'<figure><img alt="Figure 8" src="data:image/png;base64,{data}"><figcaption>Figure 8: error against images</figcaption></figure>']
+            img("fig8", "Figure 8: error against images")]
+    if "light_images" in figures:
+        body += [img("light_images", "truth and reconstructions at a light no method sampled (largest budget, first trial)"),
+                 img("light_differences", f"differences x {DIFFERENCE_GAIN:g}")]
     style = "body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;text-align:left}img{max-width:100%}"
     return f"<!doctype html><html><head><meta charset='utf-8'><title>relume at equal images</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
 
 
 @releasing_claims
-def write_budget_report(result: dict, out_dir, *, force: bool = False) -> dict:
+def write_budget_report(result: dict, out_dir, *, force: bool = False, images: dict | None = None) -> dict:
     """Write ``report.html``, ``results.json`` and ``fig8.png`` of an equal-images evaluation into ``out_dir``.
 
     Published as :func:`write_report`'s folder (:func:`relume.io.atomic.publish`).
+
+    Parameters
+    ----------
+    result : dict
+        :func:`relume.evaluation.trials.evaluate_budgets`'s or
+        :func:`relume.evaluation.rig_budget.evaluate_budgets_on_rig`'s records.
+    images : dict of str -> ndarray of shape (H, W, C), optional, keyword-only
+        :class:`relume.evaluation.rig_budget.RigEvaluation`'s images: adds ``light_images.png``
+        and ``light_differences.png`` (:func:`budget_image_rows`).
 
     Returns
     -------
@@ -405,10 +483,11 @@ def write_budget_report(result: dict, out_dir, *, force: bool = False) -> dict:
 
     out = Path(out_dir)
     check_output(out, "report", force=force, what="--report", make_parents=True)
-    figures = {"fig8": figure8_images(result)}
+    figures = {"fig8": figure8_images(result), **budget_image_rows(result, images or {})}
     with publish(out, "report", force=force, what="--report") as tmp:
         tmp.mkdir()
-        (tmp / "fig8.png").write_bytes(figures["fig8"])
+        for key, png in figures.items():
+            (tmp / f"{key}.png").write_bytes(png)
         (tmp / "report.html").write_bytes(budget_html(result, figures).encode("utf-8"))
         (tmp / "results.json").write_bytes((json.dumps(jsonable(result)) + "\n").encode("utf-8"))
     return result

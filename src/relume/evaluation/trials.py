@@ -395,6 +395,9 @@ class BudgetTrial:
     probe : dict or None
         ``default`` only: the columns-only comparison that decided where the second half of the
         images went (:func:`relume.core.method.probe_rows`).
+    partial : dict or None
+        Scored against a partial truth (``score`` of :func:`run_budget_trial`): eq 15 over its
+        entries with the bootstrap interval (:func:`relume.core.metrics.partial_relative_error`).
     """
 
     seed: int
@@ -407,16 +410,19 @@ class BudgetTrial:
     gamma: float
     seconds: float
     probe: dict | None = None
+    partial: dict | None = None
 
     def record(self) -> dict:
+        extra = ({"relative_error_interval": self.partial["relative_error_interval"], "partial_truth": self.partial}
+                 if self.partial is not None else {})
         return {"seed": self.seed, "images": self.images, "rows": self.rows, "cols": self.cols, "method": self.method,
                 "relative_error": self.relative_error, "estimated_error": self.estimated_error, "gamma": self.gamma,
-                "seconds": self.seconds, "probe": self.probe}
+                "seconds": self.seconds, "probe": self.probe, **extra}
 
 
 def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma="auto", seed: int = 0,
                      truncation: Truncation = DEFAULT_TRUNCATION, coordinates: np.ndarray,
-                     light_positions=None) -> BudgetTrial:
+                     light_positions=None, score=None, symmetric: bool = False) -> BudgetTrial:
     """Spend ``images`` images the way ``method`` does, reconstruct, measure eq 15.
 
     - ``interpolation``: every image a column, at the first ``images`` lights of the Sobol sequence
@@ -431,6 +437,12 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       Nyström and interpolation by their held-out estimates; if not, ``r`` more columns (the
       sequence's next lights) and interpolation (in kernel space where its estimate says so). Either way it captures exactly what one of the two
       baselines captures, and it never sees the truth.
+    - ``symmetric`` (a symmetric rig, lights = pixels): every image is a column that doubles as a
+      row by reciprocity, so every method captures the first ``images`` lights of the sequence;
+      the Nyström methods reconstruct with the symmetric Nyström (S samples from S images), the
+      interpolations from the same columns, and ``default`` chooses between kernel Nyström and
+      (kernel-space) interpolation by their estimates (:func:`relume.core.method.relume_default`;
+      no probe: the images are the same whichever wins).
 
     Parameters
     ----------
@@ -440,6 +452,10 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     method : one of :data:`BUDGET_METHODS`
     coordinates : ndarray of shape (n, d), keyword-only
         Light coordinates (:func:`relume.core.interpolation.light_coordinates`).
+    score : callable (Model) -> dict, keyword-only, optional
+        Scores the reconstruction instead of eq 15 against ``truth`` (then unused, may be None):
+        a dict with ``relative_error`` and ``relative_error_interval``, kept as the trial's
+        ``partial`` (:func:`relume.evaluation.partial.partial_score`).
 
     Returns
     -------
@@ -466,7 +482,18 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         model.info["method"] = "interpolation" if kernel == "plain" else "kernel-interpolation"
         return model
 
-    if method in ("interpolation", "kernel-interpolation"):
+    if symmetric:
+        lights = budget_lights(light_shape, images, seed=seed, light_positions=light_positions)
+        if method in ("interpolation", "kernel-interpolation"):
+            model = interpolate(lights, "plain" if method == "interpolation" else "auto")
+        else:
+            s = take_samples(rig, lights, lights, symmetric=True)
+            if method == "default":
+                model = relume_default(s, coordinates, gamma=gamma, seed=seed)
+            else:
+                model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
+                model.info["method"] = method
+    elif method in ("interpolation", "kernel-interpolation"):
         model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions),
                             "plain" if method == "interpolation" else "auto")
     elif method in ("kernel-nystrom", "nystrom"):
@@ -492,16 +519,21 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions), "auto")
             model.info["method"] = "interpolation"
     seconds = time.perf_counter() - t0
-    error = model_relative_error(model, truth)
+    partial = None if score is None else dict(score(model))
+    error = model_relative_error(model, truth) if partial is None else float(partial["relative_error"])
     return BudgetTrial(seed=seed, images=images, rows=len(model.pixels), cols=len(model.lights),
                        method=str(model.info.get("method", method)), relative_error=error,
                        estimated_error=float(model.info.get("estimated_error", float("nan"))),
-                       gamma=float(model.gamma), seconds=seconds, probe=probe)
+                       gamma=float(model.gamma), seconds=seconds, probe=probe, partial=partial)
 
 
 def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHODS, gamma="auto", trials: int = 1,
-                     seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, progress=None) -> dict:
+                     seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, progress=None,
+                     symmetric: bool = False) -> dict:
     """Evaluation records at equal images: every method, every budget, the same seeds.
+
+    ``symmetric``: a symmetric dataset (``light_shape == (H, W)``), every image a column and a row
+    (:func:`run_budget_trial`).
 
     Parameters
     ----------
@@ -531,6 +563,9 @@ def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHOD
     require(min(budgets) >= 8 and max(budgets) <= limit,
             f"budget must be >= 8 and <= {limit} images (all lights but one) for this dataset, got {min(budgets)}-{max(budgets)}")
     require(max(budgets) // 2 <= H * W - 1, f"budget must leave one pixel unsampled ({H * W} pixels), got {max(budgets)}")
+    if symmetric:
+        require(tuple(dataset.light_shape) == (H, W),
+                f"--symmetric needs light_shape == (H, W) = {(H, W)}, got {dataset.light_shape}")
     methods = list(methods)
     for m in methods:
         require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
@@ -545,7 +580,8 @@ def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHOD
             done = []
             for k in range(trials):
                 done.append(run_budget_trial(rig, truth, B, method=m, gamma=gamma, seed=seed + k, truncation=truncation,
-                                             coordinates=coords, light_positions=dataset.light_positions))
+                                             coordinates=coords, light_positions=dataset.light_positions,
+                                             symmetric=symmetric))
                 if progress is not None:
                     progress(B, m, k + 1, trials, done[-1])
             results.append({

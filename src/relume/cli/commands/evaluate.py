@@ -1,5 +1,6 @@
 """``relume evaluate``: the validation of section 5.1 on a known matrix (one count, or a sweep), with
-the baselines, figures and report of issue 7."""
+the baselines, figures and report of issue 7; and equal images on a rig (``--rig SPEC --truth PATH
+--budget B``), rendered on demand and scored against a partial truth (issue 17)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from . import FORCE_HELP
 def register(app: typer.Typer) -> None:
     @app.command()
     def evaluate(
-        dataset: str = typer.Argument(..., help="A dataset file (.npz or Zarr store)."),
+        dataset: Optional[str] = typer.Argument(None, help="A dataset file (.npz or Zarr store); or give --rig and --truth instead."),
         samples: Optional[int] = typer.Option(None, "--samples", help="S: pixels and lights sampled at random per trial (one count)."),
         sweep: Optional[str] = typer.Option(None, "--sweep", help="START:STOP:STEP sample counts, STOP inclusive (e.g. 20:300:20)."),
         budget: Optional[str] = typer.Option(None, "--budget", help="Equal images: IMAGES[,IMAGES...] or a sweep START:STOP:STEP; every method gets that many images."),
@@ -24,6 +25,8 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
         truncation: str = typer.Option("holdout:10", "--truncation", help="Pseudoinverse rule RULE:VALUE (holdout, relative, energy, noise)."),
         symmetric: bool = typer.Option(False, "--symmetric", help="Symmetric dataset (light_shape == (H, W)): sample columns only."),
+        rig: Optional[str] = typer.Option(None, "--rig", help="With --budget: capture on this rig instead (scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N], dataset:PATH, session:DIR), every image rendered once per run."),
+        truth: Optional[str] = typer.Option(None, "--truth", help="With --rig: the ground truth, a partial truth (scene render --test-lights: eq 15 with a 95 % interval) or a dataset [default: the rig's own matrix, if it has one]."),
         report: Optional[str] = typer.Option(None, "--report", help="Write report.html (figures 7-10, 12, baselines) and results.json here."),
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
         force: bool = typer.Option(False, "--force", help="With --report: " + FORCE_HELP),
@@ -32,7 +35,9 @@ def register(app: typer.Typer) -> None:
 
         One count and one method print the evaluation record; a sweep, several methods or a
         report print {"dataset", "results"} with one record per count and method. With --budget
-        every method gets the same number of images (records carry "images").
+        every method gets the same number of images (records carry "images"); with --rig and
+        --truth they capture on the rig (columns and rows rendered on demand, each once per run)
+        and against a partial truth every record carries "relative_error_interval".
         """
         from ...io.atomic import check_output, claims, recover
         from ..output import fail, print_json
@@ -55,22 +60,37 @@ def register(app: typer.Typer) -> None:
                 if len(given) != 1:
                     raise InputError("give exactly one of --samples S, --sweep START:STOP:STEP or --budget IMAGES[,IMAGES...], "
                                      f"got {', '.join(given) or 'none'}")
+                if (dataset is None) == (rig is None):
+                    raise InputError("give a DATASET or --rig SPEC (with --truth PATH), "
+                                     f"got {'both' if dataset is not None else 'neither'}")
+                if rig is None and truth is not None:
+                    raise InputError(f"--truth is for --rig (a DATASET is its own truth), got --truth {truth!r} with DATASET {dataset!r}")
+                if rig is not None and budget is None:
+                    raise InputError(f"--rig runs the equal-image evaluation only: give --budget IMAGES[,IMAGES...], got {given[0]}")
                 if budget is not None:
                     counts = parse_budgets(budget)
                     methods = parse_methods(method, BUDGET_METHODS) if method is not None else list(BUDGET_DEFAULT_METHODS)
-                    if symmetric:
-                        raise InputError("--budget must not be combined with --symmetric (equal-image comparisons are for rows and columns), got both")
                 else:
                     counts = [samples] if samples is not None else parse_sweep(sweep)
                     methods = parse_methods(method if method is not None else "kernel-nystrom")
                 rule = Truncation.parse(truncation)
+                if rig is not None:
+                    result, images = _evaluate_rig(rig, truth, counts, methods=methods, gamma=gamma, trials=trials, seed=seed,
+                                                   truncation=rule, report=report, force=force,
+                                                   progress=lambda line: typer.echo(line, err=True))
+                    if report is not None:
+                        from ...evaluation.report import write_budget_report
+
+                        result = write_budget_report(result, report, force=force, images=images)
+                    _print_rig(result, report, as_json)
+                    return
                 if report is not None:
                     check_output(report, "report", inputs=(("DATASET", dataset),), force=force, what="--report", make_parents=True)
                 recover(dataset)  # an old store a killed writer left aside is put back first
                 ds = load_dataset(dataset)
                 if budget is not None:
                     result = evaluate_budgets(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed,
-                                              truncation=rule, progress=budget_progress)
+                                              truncation=rule, progress=budget_progress, symmetric=symmetric)
                 else:
                     result = evaluate_sweep(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=rule,
                                             symmetric=symmetric, progress=progress)
@@ -107,3 +127,61 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"mean relative error {record['mean_relative_error']:.4f}")
         if report is not None:
             typer.echo(f"report: {report}/report.html, {report}/results.json")
+
+
+def _evaluate_rig(spec: str, truth, budgets, *, methods, gamma, trials, seed, truncation, report, force, progress):
+    """Open the rig and the truth, check they belong together, run every method at every budget."""
+    from ...capture.rigs.registry import open_rig
+    from ...evaluation.rig_budget import check_truth_for_rig, evaluate_budgets_on_rig
+    from ...io.atomic import check_output, recover
+    from ...io.datasets import is_partial_truth, load_dataset, load_partial_truth
+
+    scheme, _, where = str(spec).partition(":")
+    inputs = ((f"--rig {spec}", where if scheme in ("dataset", "session") else None), ("--truth", truth))
+    if report is not None:
+        check_output(report, "report", inputs=inputs, force=force, what="--report", make_parents=True)
+    opened = open_rig(spec)
+    if opened.symmetric:
+        raise InputError(f"--rig {spec!r} is symmetric (columns only): --budget compares rows and columns, got a symmetric rig")
+    if truth is not None:
+        recover(truth)  # an old store a killed writer left aside is put back first
+        data = load_partial_truth(truth) if is_partial_truth(truth) else load_dataset(truth)
+        check_truth_for_rig(data, opened.rig, where=f"--truth {truth!r}", rig_description=opened.description)
+    elif opened.truth is not None:  # dataset:PATH knows its matrix
+        data, truth = load_dataset(where), where
+    else:
+        raise InputError(f"--rig {spec!r} needs --truth PATH (a partial truth: relume scene render NAME --test-lights K), "
+                         "the rig knows no matrix of its own, got none")
+
+    def say(B, m, k, n, t):
+        iv = t.partial.get("relative_error_interval") if t.partial else None
+        progress(f"images={B} {m} trial {k}/{n}: {t.method} r={t.rows} c={t.cols} error {t.relative_error:.4f}"
+                 + (f" [{iv[0]:.4f}, {iv[1]:.4f}]" if iv else "") + f" estimate {t.estimated_error:.4f} ({t.seconds:.2f} s)")
+
+    ev = evaluate_budgets_on_rig(opened.rig, data, budgets, methods=methods, gamma=gamma, trials=trials, seed=seed,
+                                 truncation=truncation, light_positions=opened.light_positions, name=spec,
+                                 truth_path=str(truth), progress=say)
+    return ev.result, ev.images
+
+
+def _print_rig(result: dict, report, as_json: bool) -> None:
+    from ..output import print_json
+
+    if as_json:
+        print_json(result)
+        return
+    tr, rd = result["truth"], result["rendered"]
+    kind = (f"partial truth, {tr['test_lights']} test lights, {tr['test_pixels']} test pixels" if tr["partial"]
+            else "full truth")
+    typer.echo(f"{result['rig']}: equal images against {tr['path']} ({kind}); brute force: {result['brute_force_images']} images")
+    typer.echo(f"rendered {rd['columns']} columns + {rd['rows']} rows = {rd['images']} images in {rd['seconds']:.1f} s "
+               f"({rd['asked']} asked for by every method and budget)")
+    typer.echo(f"{'images':>7} {'method':>20} {'error':>9} {'95 % interval':>19} {'estimate':>9} {'chosen (per trial)':>20}")
+    for record in result["results"]:
+        chosen = ",".join(t["method"] for t in record["trials"])
+        iv = record.get("relative_error_interval")
+        ivs = f"[{iv[0]:.4f}, {iv[1]:.4f}]" if iv else "-"
+        typer.echo(f"{record['images']:>7} {record['method']:>20} {record['mean_relative_error']:>9.4f} {ivs:>19} "
+                   f"{record['mean_estimated_error']:>9.4f} {chosen:>20}")
+    if report is not None:
+        typer.echo(f"report: {report}/report.html, {report}/results.json")

@@ -1,0 +1,307 @@
+"""Equal images on a rig: every budget method renders its columns and rows on demand, and is scored
+against a ground truth, usually a partial one (test lights and test pixels only, issue 17).
+
+:func:`relume.evaluation.trials.evaluate_budgets` simulates captures on a full dataset; at the
+paper's 1024x768 lights there is none (a full truth is 786432 renders). Here the captures are real
+renders of the rig (``relume evaluate --rig scene:NAME,... --truth truth.npz --budget B``), and
+eq 15 is measured over the entries a partial truth holds, with its bootstrap interval
+(:func:`relume.core.metrics.model_partial_error`). The methods and budgets of one run ask for the
+same lights and pixels again (every method takes its lights from one Sobol sequence and its pixels
+from one seeded draw, :func:`relume.evaluation.trials.budget_lights`, ``budget_pixels``), so the
+rig is wrapped in a :class:`CachingRig` that renders each image once per run.
+
+References
+----------
+Wang et al. 2009, section 5.1 (the validation) and equation 15 (the error).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import check_int, check_seed, require
+from ..core.linalg import DEFAULT_TRUNCATION, Truncation
+from ..core.method import parse_gamma
+from ..capture.rigs.base import check_light_indices, check_pixel_indices
+from ..io.datasets import Dataset, PartialTruth
+from .trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, MAX_TRIALS, budget_lights, budget_split,
+                     light_coordinates_of, run_budget_trial)
+
+#: Budgets below this many images leave too few lights for the held-out estimates (as
+#: :func:`relume.evaluation.trials.evaluate_budgets`).
+MIN_BUDGET = 8
+
+
+@dataclass
+class CachingRig:
+    """A rig that renders each column and row once and answers repeated requests from memory.
+
+    Parameters
+    ----------
+    rig : Rig
+        Any rig (:class:`relume.capture.rigs.base.Rig`).
+
+    Attributes
+    ----------
+    asked_columns, asked_rows : int
+        Images requested (one per index per call, repeats included).
+    rendering_seconds : float
+        Wall time spent in the wrapped rig.
+
+    Notes
+    -----
+    The cache holds every image it rendered: a column is ``H·W·C`` float32, a row ``C·n``
+    (9.4 MB at 1024x768 lights and C = 3), so a run of budget B holds about ``B`` columns and
+    ``B / 2`` rows.
+    """
+
+    rig: object
+    asked_columns: int = 0
+    asked_rows: int = 0
+    rendering_seconds: float = 0.0
+    _columns: dict = field(default_factory=dict, repr=False)
+    _rows: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        return tuple(self.rig.image_shape)
+
+    @property
+    def light_shape(self) -> tuple[int, ...]:
+        return tuple(self.rig.light_shape)
+
+    @property
+    def rendered_columns(self) -> int:
+        """Distinct columns rendered."""
+        return len(self._columns)
+
+    @property
+    def rendered_rows(self) -> int:
+        """Distinct rows rendered."""
+        return len(self._rows)
+
+    def _fetch(self, idx: np.ndarray, cache: dict, render) -> np.ndarray:
+        missing = [int(i) for i in dict.fromkeys(idx.tolist()) if int(i) not in cache]
+        if missing:
+            t0 = time.perf_counter()
+            images = np.asarray(render(np.asarray(missing, dtype=np.int64)), dtype=np.float32)
+            self.rendering_seconds += time.perf_counter() - t0
+            for i, image in zip(missing, images):
+                cache[i] = image
+        return np.stack([cache[int(i)] for i in idx]) if idx.size else None
+
+    def columns(self, lights) -> np.ndarray:
+        """Images under single lights, ``(k, H, W, C)`` float32 (each rendered once)."""
+        idx = check_light_indices(lights, int(np.prod(self.light_shape)))
+        self.asked_columns += int(idx.size)
+        out = self._fetch(idx, self._columns, self.rig.columns)
+        return np.zeros((0,) + self.image_shape, np.float32) if out is None else out
+
+    def rows(self, pixels) -> np.ndarray:
+        """Responses of single pixels to every light, ``(k, C) + light_shape`` float32 (each rendered once)."""
+        H, W, C = self.image_shape
+        idx = check_pixel_indices(pixels, H * W)
+        self.asked_rows += int(idx.size)
+        out = self._fetch(idx, self._rows, self.rig.rows)
+        return np.zeros((0, C) + self.light_shape, np.float32) if out is None else out
+
+    def record(self) -> dict:
+        """``{"columns", "rows", "images", "asked", "seconds"}``: distinct images rendered, requests, time."""
+        return {"columns": self.rendered_columns, "rows": self.rendered_rows,
+                "images": self.rendered_columns + self.rendered_rows,
+                "asked": self.asked_columns + self.asked_rows, "seconds": float(self.rendering_seconds)}
+
+
+def _scene_of(description) -> str | None:
+    if isinstance(description, dict):
+        d = description
+    else:
+        try:
+            d = json.loads(description) if description else {}
+        except ValueError:
+            return None
+    return d.get("scene") if isinstance(d, dict) and isinstance(d.get("scene"), str) else None
+
+
+def check_truth_for_rig(truth, rig, *, where: str, rig_description: dict | None = None) -> None:
+    """Refuse a truth that is not of this rig's matrix: its image and light shapes, and its scene.
+
+    The renders' sampler settings (``spp``, ``seed``, ``row_spp``) may differ: the truth is then an
+    independent, differently noisy measurement of the same matrix.
+
+    Parameters
+    ----------
+    truth : PartialTruth or Dataset
+    rig : Rig
+    where : str, keyword-only
+        How the truth is named in the message (``--truth 'PATH'``).
+    rig_description : dict, optional
+        The rig's provenance (:class:`relume.capture.rigs.base.OpenedRig`); its ``scene`` must
+        equal the truth's where both name one.
+
+    Raises
+    ------
+    InputError
+    """
+    image_shape, light_shape = tuple(rig.image_shape), tuple(rig.light_shape)
+    require(tuple(truth.image_shape) == image_shape and tuple(truth.light_shape) == light_shape,
+            f"{where} must match the rig's image (H, W, C) = {image_shape} and lights {light_shape}, "
+            f"got image {tuple(truth.image_shape)} and lights {tuple(truth.light_shape)}")
+    mine, theirs = _scene_of(rig_description or {}), _scene_of(getattr(truth, "description", ""))
+    require(mine is None or theirs is None or mine == theirs,
+            f"{where} must be rendered from the rig's scene {mine!r}, got scene {theirs!r}")
+
+
+def truth_summary(truth, path: str) -> dict:
+    """What the JSON and the report say about the truth: ``{"path", "partial", "test_lights", "test_pixels"}``."""
+    if isinstance(truth, PartialTruth):
+        return {"path": str(path), "partial": True, "test_lights": int(truth.lights.size), "test_pixels": int(truth.pixels.size)}
+    return {"path": str(path), "partial": False, "test_lights": int(np.prod(truth.light_shape)),
+            "test_pixels": int(np.prod(truth.image_shape[:2]))}
+
+
+def figure_light(truth, light_shape, budgets, *, seed: int, light_positions=None) -> int | None:
+    """The light the report's images show: the first test light (every light, for a full truth)
+    that no method of the first trial sampled at the largest budget, or None if there is none.
+
+    Every method's lights are a prefix of the same Sobol sequence (:func:`budget_lights`), at most
+    the largest budget long, so this light is unsampled by all of them.
+    """
+    n = int(np.prod(light_shape))
+    candidates = truth.lights if isinstance(truth, PartialTruth) else np.arange(n)
+    used = budget_lights(light_shape, min(max(budgets), n), seed=seed, light_positions=light_positions)
+    free = candidates[~np.isin(candidates, used)]
+    return int(free[0]) if free.size else None
+
+
+def truth_image(truth, light: int) -> np.ndarray:
+    """The truth's image ``(H, W, C)`` under ``light`` (a test light of a partial truth)."""
+    if isinstance(truth, PartialTruth):
+        k = int(np.searchsorted(truth.lights, light))
+        return np.asarray(truth.columns[..., k], dtype=np.float32)
+    H, W, C = truth.image_shape
+    return np.asarray(truth.matrix()[:, light], dtype=np.float32).reshape(H, W, C)
+
+
+@dataclass(frozen=True)
+class RigEvaluation:
+    """What :func:`evaluate_budgets_on_rig` gives.
+
+    Attributes
+    ----------
+    result : dict
+        The JSON-able records (the ``results.json`` of the report).
+    images : dict of str -> ndarray of shape (H, W, C), float32
+        Method -> its reconstruction under ``result["figure_light"]`` at the largest budget in
+        the first trial, and ``"truth"`` -> the truth's image there (a test light's column);
+        empty when every test light was sampled.
+    """
+
+    result: dict
+    images: dict
+
+
+def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHODS, gamma="auto", trials: int = 1,
+                            seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, light_positions=None,
+                            name: str = "<rig>", truth_path: str = "<memory>", progress=None) -> dict:
+    """Equal images on a rig: every method and budget captures by rendering, scored against ``truth``.
+
+    Parameters
+    ----------
+    rig : Rig
+        Columns and rows rendered on demand; wrapped in a :class:`CachingRig` so that the same
+        light or pixel is rendered once in the run.
+    truth : PartialTruth or Dataset
+        A partial truth: eq 15 over its entries with a bootstrap interval
+        (:func:`relume.core.metrics.model_partial_error`); a dataset: eq 15 over every entry.
+        Checked against the rig by the caller (:func:`check_truth_for_rig`).
+    budgets : sequence of int
+        Image budgets, each in [8, n - 1] with ``budget // 2 < H·W``.
+    methods : sequence of str, keyword-only
+        Among :data:`relume.evaluation.trials.BUDGET_METHODS`.
+    trials, seed, gamma, truncation : keyword-only
+        As :func:`relume.evaluation.trials.evaluate_budgets` (trial k has seed ``seed + k``).
+    light_positions : ndarray of shape light_shape + (3,), optional, keyword-only
+        The rig's light positions (interpolation's coordinates and the Sobol lights' grid).
+    name, truth_path : str, keyword-only
+        The rig spec and the truth's path, for the record.
+    progress : callable (images, method, k, trials, BudgetTrial), optional
+
+    Returns
+    -------
+    RigEvaluation
+        ``result``: ``{"dataset" (the rig spec), "rig", "truth" (:func:`truth_summary`), "budget": True,
+        "brute_force_images", "rendered" (:meth:`CachingRig.record`), "figure_light",
+        "results": [record, ...]}``; one record per (budget, method), budgets outer, as
+        :func:`~relume.evaluation.trials.evaluate_budgets`'s (a trial's ``seconds`` without the
+        renders it waited for, which ``rendered["seconds"]`` counts), and against a partial truth each
+        trial carries ``relative_error_interval`` and ``partial_truth``, each record
+        ``relative_error_interval`` (the union of its trials' intervals; one trial: its interval).
+        ``images``: the report's images (:class:`RigEvaluation`).
+    """
+    from ..core.metrics import model_partial_error, model_relative_error
+
+    trials = check_int(trials, "trials", 1, MAX_TRIALS)
+    seed = check_seed(seed, "seed", count=trials)
+    budgets = sorted({int(b) for b in budgets})
+    require(bool(budgets), "budget must hold at least one image count")
+    H, W, C = rig.image_shape
+    light_shape = tuple(rig.light_shape)
+    n = int(np.prod(light_shape))
+    limit = n - 1
+    require(min(budgets) >= MIN_BUDGET and max(budgets) <= limit,
+            f"budget must be >= {MIN_BUDGET} and <= {limit} images (all lights but one) for this rig, "
+            f"got {min(budgets)}-{max(budgets)}")
+    require(max(budgets) // 2 <= H * W - 1, f"budget must leave one pixel unsampled ({H * W} pixels), got {max(budgets)}")
+    methods = list(methods)
+    for m in methods:
+        require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
+    require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
+    gamma = parse_gamma(gamma)
+    partial = isinstance(truth, PartialTruth)
+    require(partial or isinstance(truth, Dataset), f"truth must be a PartialTruth or a Dataset, got {type(truth).__name__}")
+    cached = rig if isinstance(rig, CachingRig) else CachingRig(rig)
+    coords = light_coordinates_of(light_shape, light_positions)
+    matrix = None if partial else truth.matrix()
+    light = figure_light(truth, light_shape, budgets, seed=seed, light_positions=light_positions)
+    images: dict = {}
+    results = []
+    for B in budgets:
+        for m in methods:
+            done = []
+            for k in range(trials):
+                keep = light is not None and B == budgets[-1] and k == 0
+
+                def score(model, keep=keep, m=m):
+                    if keep:
+                        images[m] = model.columns_at([light])[0]
+                    if partial:
+                        return model_partial_error(model, truth)
+                    return {"relative_error": model_relative_error(model, matrix)}
+
+                before = cached.rendering_seconds
+                t = run_budget_trial(cached, matrix, B, method=m, gamma=gamma, seed=seed + k, truncation=truncation,
+                                     coordinates=coords, light_positions=light_positions, score=score)
+                # the trial's seconds are its fit: the renders it waited for are the run's ("rendered")
+                t = replace(t, seconds=max(t.seconds - (cached.rendering_seconds - before), 0.0),
+                            partial=t.partial if partial else None)  # a full truth: eq 15, no interval
+                done.append(t)
+                if progress is not None:
+                    progress(B, m, k + 1, trials, t)
+            rec = {"dataset": name, "method": m, "images": B, "trials": [t.record() for t in done],
+                   "mean_relative_error": float(np.mean([t.relative_error for t in done])),
+                   "mean_estimated_error": float(np.mean([t.estimated_error for t in done]))}
+            if partial:
+                rec["relative_error_interval"] = [float(min(t.partial["relative_error_interval"][0] for t in done)),
+                                                  float(max(t.partial["relative_error_interval"][1] for t in done))]
+            results.append(rec)
+    if light is not None and images:
+        images["truth"] = truth_image(truth, light)
+    result = {"dataset": name, "rig": name, "truth": truth_summary(truth, truth_path), "budget": True,
+              "brute_force_images": n, "rendered": cached.record(), "figure_light": light,
+              "split": {str(B): list(budget_split(B)) for B in budgets}, "results": results}
+    return RigEvaluation(result, images)

@@ -1,0 +1,164 @@
+"""Equal images on a rig against a partial truth (issue 17): `relume evaluate --rig SPEC --truth PATH
+--budget B`, every budget method rendering on demand through one cache, eq 15 with its interval."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from relume.capture.rigs import MatrixRig
+from relume.cli import app
+from relume.errors import InputError
+from relume.evaluation.rig_budget import CachingRig, check_truth_for_rig, evaluate_budgets_on_rig
+from relume.evaluation.trials import BUDGET_METHODS, evaluate_budgets
+from relume.io.datasets import Dataset, PartialTruth, save_dataset, save_partial_truth
+
+BUDGETS = [20, 40]
+
+
+def cut_partial(ds: Dataset, K: int, P: int, *, seed: int = 7, description=None) -> PartialTruth:
+    """K random columns and P random rows of a full dataset, as a partial truth."""
+    H, W, C = ds.image_shape
+    n = int(np.prod(ds.light_shape))
+    rng = np.random.default_rng(seed)
+    lights = np.sort(rng.choice(n, K, replace=False))
+    pixels = np.sort(rng.choice(H * W, P, replace=False))
+    T = np.asarray(ds.T, dtype=np.float32)
+    cols = np.ascontiguousarray(T.reshape(H, W, C, n)[..., lights])
+    rows = np.ascontiguousarray(T.reshape(H * W, C, *ds.light_shape)[pixels])
+    return PartialTruth(cols, lights, rows, pixels, tuple(ds.light_shape), ds.light_positions,
+                        ds.description if description is None else description)
+
+
+class RecordingRig:
+    """A MatrixRig that remembers every index it was asked to render."""
+
+    def __init__(self, T):
+        self.inner = MatrixRig(T)
+        self.image_shape, self.light_shape = self.inner.image_shape, self.inner.light_shape
+        self.column_calls: list[int] = []
+        self.row_calls: list[int] = []
+
+    def columns(self, lights):
+        self.column_calls += [int(i) for i in lights]
+        return self.inner.columns(lights)
+
+    def rows(self, pixels):
+        self.row_calls += [int(p) for p in pixels]
+        return self.inner.rows(pixels)
+
+
+@pytest.fixture(scope="module")
+def runs(scene_dataset):
+    """Every budget method at 20 and 40 images on the rendered dataset's rig: against the full truth
+    (the simulated captures of evaluate_budgets) and against a partial truth cut from it."""
+    pt = cut_partial(scene_dataset, 96, 24)
+    rig = RecordingRig(scene_dataset.T)
+    partial = evaluate_budgets_on_rig(rig, pt, BUDGETS, methods=BUDGET_METHODS, light_positions=scene_dataset.light_positions)
+    full = evaluate_budgets(scene_dataset, BUDGETS, methods=BUDGET_METHODS)
+    return {"partial": partial, "full": full, "rig": rig, "pt": pt}
+
+
+def test_partial_eq15_is_within_its_interval_of_the_full_eq15(runs):
+    """The same captures (the rig is the dataset's matrix): the partial truth's eq 15 estimates the
+    full eq 15, and its 95 % interval holds it for nearly every method and budget."""
+    part, full = runs["partial"].result["results"], runs["full"]["results"]
+    assert [(r["method"], r["images"]) for r in part] == [(r["method"], r["images"]) for r in full]
+    held = 0
+    for p, f in zip(part, full):
+        t = p["trials"][0]
+        assert t["method"] == f["trials"][0]["method"] and t["rows"] == f["trials"][0]["rows"]  # the same capture
+        lo, hi = t["relative_error_interval"]
+        assert lo <= t["relative_error"] <= hi and p["relative_error_interval"] == [lo, hi]
+        assert t["partial_truth"]["test_lights"] <= 96 and t["partial_truth"]["test_pixels"] <= 24
+        held += lo <= f["mean_relative_error"] <= hi
+        assert abs(t["relative_error"] - f["mean_relative_error"]) <= 0.25 * f["mean_relative_error"]
+    assert held >= 0.9 * len(part)
+
+
+def test_full_truth_on_a_rig_is_evaluate_budgets(scene_dataset, runs):
+    """With the whole matrix as truth the rig run is the simulated one, number for number."""
+    ev = evaluate_budgets_on_rig(MatrixRig(scene_dataset.T), scene_dataset, [20], methods=["interpolation", "kernel-nystrom"],
+                                 light_positions=scene_dataset.light_positions)
+    want = {r["method"]: r["mean_relative_error"] for r in runs["full"]["results"] if r["images"] == 20}
+    for r in ev.result["results"]:
+        assert r["mean_relative_error"] == pytest.approx(want[r["method"]], rel=1e-9)
+        assert "relative_error_interval" not in r and "relative_error_interval" not in r["trials"][0]
+    assert ev.result["truth"]["partial"] is False
+
+
+def test_every_image_is_rendered_once(runs):
+    rig, rendered = runs["rig"], runs["partial"].result["rendered"]
+    assert len(rig.column_calls) == len(set(rig.column_calls)) == rendered["columns"]
+    assert len(rig.row_calls) == len(set(rig.row_calls)) == rendered["rows"]
+    assert rendered["images"] == rendered["columns"] + rendered["rows"]
+    # 5 methods at 20 and 40 images ask for far more than they render: 40 Sobol lights serve every method
+    assert rendered["columns"] == 40 and rendered["asked"] > 3 * rendered["images"]
+    cache = CachingRig(MatrixRig(np.arange(24, dtype=np.float32).reshape(2, 3, 1, 4)))
+    np.testing.assert_array_equal(cache.columns([3, 1, 3]), MatrixRig(cache.rig.T).columns([3, 1, 3]))
+    assert cache.record()["columns"] == 2 and cache.record()["asked"] == 3
+
+
+def test_a_truth_of_another_matrix_is_refused(scene_dataset):
+    rig = MatrixRig(scene_dataset.T)
+    pt = cut_partial(scene_dataset, 8, 0)
+    other = PartialTruth(pt.columns, pt.lights[pt.lights < 128], pt.rows[:, :, :8], pt.pixels, (8, 16))
+    other = PartialTruth(pt.columns[..., : other.lights.size], other.lights, other.rows, other.pixels, (8, 16))
+    with pytest.raises(InputError, match=r"--truth 'x' must match the rig's image .* and lights \(16, 16\), got .*lights \(8, 16\)"):
+        check_truth_for_rig(other, rig, where="--truth 'x'")
+    small = PartialTruth(pt.columns[:, :40], pt.lights, pt.rows, pt.pixels, pt.light_shape)
+    with pytest.raises(InputError, match=r"must match the rig's image \(H, W, C\) = \(36, 48, 3\) .*got image \(36, 40, 3\)"):
+        check_truth_for_rig(small, rig, where="--truth 'x'")
+    shadow = cut_partial(scene_dataset, 8, 0, description=json.dumps({"scene": "shadow", "spp": 4}))
+    with pytest.raises(InputError, match="must be rendered from the rig's scene 'interreflection', got scene 'shadow'"):
+        check_truth_for_rig(shadow, rig, where="--truth 'x'", rig_description={"scene": "interreflection", "spp": 128})
+    # other sampler settings (spp, seed) of the same scene: an independent measurement, accepted
+    check_truth_for_rig(cut_partial(scene_dataset, 8, 0, description=json.dumps({"scene": "interreflection", "spp": 4, "seed": 9})),
+                        rig, where="--truth 'x'", rig_description={"scene": "interreflection", "spp": 128, "seed": 0})
+
+
+def test_cli_rig_budget_against_a_partial_truth(scene_dataset, scene_dataset_path, tmp_path):
+    truth = tmp_path / "truth.npz"
+    save_partial_truth(truth, cut_partial(scene_dataset, 64, 0))
+    runner = CliRunner()
+    rig = f"dataset:{scene_dataset_path}"
+    res = runner.invoke(app, ["evaluate", "--rig", rig, "--truth", str(truth), "--budget", "20",
+                              "--method", "interpolation,default", "--report", str(tmp_path / "rep"), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["truth"] == {"path": str(truth), "partial": True, "test_lights": 64, "test_pixels": 0}
+    assert out["rendered"]["columns"] == 20 and out["rendered"]["rows"] in (0, 10)
+    for r in out["results"]:
+        lo, hi = r["relative_error_interval"]
+        assert lo <= r["mean_relative_error"] <= hi
+    files = {p.name for p in (tmp_path / "rep").iterdir()}
+    assert {"report.html", "results.json", "fig8.png", "light_images.png", "light_differences.png"} <= files
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "The truth is partial" in page and "64 test lights and 0 test pixels" in page and "95 % interval" in page
+    assert json.loads((tmp_path / "rep" / "results.json").read_text())["results"][0]["relative_error_interval"] == out["results"][0]["relative_error_interval"]
+    # the plain table says the interval and what was rendered
+    res = runner.invoke(app, ["evaluate", "--rig", rig, "--truth", str(truth), "--budget", "20", "--method", "interpolation"])
+    assert res.exit_code == 0, res.output
+    assert "partial truth, 64 test lights" in res.stdout and "rendered 20 columns + 0 rows = 20 images" in res.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--budget", "20"], "give a DATASET or --rig SPEC"),
+    (["--rig", "RIG", "--samples", "20"], "--rig runs the equal-image evaluation only"),
+    (["DATASET", "--truth", "TRUTH", "--budget", "20"], "--truth is for --rig"),
+    (["--rig", "RIG", "--truth", "WRONG", "--budget", "20"], "--truth 'WRONG' must match the rig's image"),
+])
+def test_cli_rig_errors(scene_dataset, scene_dataset_path, tmp_path, args, message):
+    wrong = tmp_path / "wrong.npz"
+    small = Dataset(np.asarray(scene_dataset.T)[:, :, :, :8, :8])
+    save_partial_truth(wrong, cut_partial(small, 8, 0))
+    subs = {"RIG": f"dataset:{scene_dataset_path}", "DATASET": str(scene_dataset_path), "TRUTH": str(wrong), "WRONG": str(wrong)}
+    args = [subs.get(a, a) for a in args]
+    message = message.replace("WRONG", str(wrong))
+    res = CliRunner().invoke(app, ["evaluate", *args])
+    assert res.exit_code == 2, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("relume: error: ") and message in lines[0], res.stderr
