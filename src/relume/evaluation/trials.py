@@ -455,7 +455,7 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     score : callable (Model) -> dict, keyword-only, optional
         Scores the reconstruction instead of eq 15 against ``truth`` (then unused, may be None):
         a dict with ``relative_error`` and ``relative_error_interval``, kept as the trial's
-        ``partial`` (:func:`relume.evaluation.partial.partial_score`).
+        ``partial`` (:func:`relume.evaluation.rig_budget.evaluate_budgets_on_rig`).
 
     Returns
     -------
