@@ -8,8 +8,12 @@ For every dataset, budget and seed: each method's eq 15 error at the same number
 (``relume evaluate --budget``), the default's choice and its probe (the columns-only comparison,
 :func:`relume.core.method.probe_rows`), and the held-out estimate against the truth. Prints, per
 dataset and budget, the mean errors, the default's ratio to the better of the two, and at the end
-the share of trials whose estimate is within 1.5x of the truth; and the images each method needs
-for 10 % and 5 % (among the budgets run). Budgets above a dataset's lights - 1 are skipped.
+the share of trials whose estimate is within 1.5x of the truth; the paired estimate spread (the
+standard deviation of ``log(estimate / true)`` of interpolation, in kernel space where run, minus
+that of kernel Nyström over the same captures: how far apart two methods' estimates must be to
+mean anything, :data:`relume.core.method.ESTIMATE_COMPARISON_SPREAD`); and the images each method
+needs for 10 % and 5 % (among the budgets run). Budgets above a dataset's lights - 1 are skipped.
+``--symmetric`` evaluates symmetric datasets (every image a column and, by reciprocity, a row).
 """
 
 from __future__ import annotations
@@ -33,16 +37,18 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=2)
     ap.add_argument("--methods", default="interpolation,kernel-nystrom,default")
     ap.add_argument("--json", default=None, help="Also write every record here.")
+    ap.add_argument("--symmetric", action="store_true", help="Symmetric datasets (light_shape == image size).")
     a = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs (timings indicative only)")
     methods = a.methods.split(",")
     everything = {}
     within, total = 0, 0
+    paired = []
     for path in a.datasets:
         ds = load_dataset(path)
         budgets = [b for b in (int(x) for x in a.budgets.split(",")) if b <= budget_limit(ds)]
         t0 = time.perf_counter()
-        out = evaluate_budgets(ds, budgets, methods=methods, trials=a.trials)
+        out = evaluate_budgets(ds, budgets, methods=methods, trials=a.trials, **({"symmetric": True} if a.symmetric else {}))
         everything[path] = out
         by = {(r["method"], r["images"]): r for r in out["results"]}
         print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}, brute force {out['brute_force_images']} images "
@@ -55,7 +61,8 @@ def main(argv=None) -> int:
                 better = min(errs["interpolation"], errs["kernel-nystrom"])
                 d = by["default", B]["trials"]
                 chosen = ",".join(t["method"][:6] for t in d)
-                probe = ",".join(f"{t['probe']['nystrom_error'] / t['probe']['interpolation_error']:.2f}" for t in d)
+                probe = ",".join(f"{t['probe']['nystrom_error'] / t['probe']['interpolation_error']:.2f}"
+                                 if t["probe"] else "-" for t in d)
                 line += f"  {errs['default'] / better:>14.3f}  {chosen:<17} {probe}"
             print(line)
             for m in methods:
@@ -63,11 +70,20 @@ def main(argv=None) -> int:
                     ratio = t["estimated_error"] / t["relative_error"] if t["relative_error"] > 0 else np.nan
                     total += 1
                     within += bool(1 / 1.5 <= ratio <= 1.5)
+            interp = "kernel-interpolation" if "kernel-interpolation" in methods else "interpolation"
+            if interp in methods and "kernel-nystrom" in methods:
+                for ti, tn in zip(by[interp, B]["trials"], by["kernel-nystrom", B]["trials"]):
+                    if min(ti["relative_error"], tn["relative_error"], ti["estimated_error"], tn["estimated_error"]) > 0:
+                        paired.append(np.log(ti["estimated_error"] / ti["relative_error"])
+                                      - np.log(tn["estimated_error"] / tn["relative_error"]))
         for target in (0.10, 0.05):
             needs = {m: images_for_error([r for r in out["results"] if r["method"] == m], target) for m in methods}
             print(f"images for {target:.0%}: " + ", ".join(f"{m} {v if v is not None else '> ' + str(max(budgets))}"
                                                           for m, v in needs.items()))
     print(f"\nestimated_error within 1.5x of the truth: {within}/{total} trials ({within / max(total, 1):.0%})")
+    if len(paired) > 1:
+        print(f"paired estimate spread (sd of log(est/true), interpolation minus kernel Nystrom): "
+              f"{np.std(paired, ddof=1):.3f} over {len(paired)} pairs")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(everything, fh)

@@ -165,6 +165,32 @@ def test_every_method_gets_the_same_images(small_T):
     assert images_for_error(out["results"], 1.0) == 40 and images_for_error(out["results"], 0.0) is None
 
 
+def _symmetric_T(H=8, W=9, C=3, rank=3, seed=0):
+    """Symmetric per channel, ``T_ch = X_ch X_chᵀ``, light_shape == (H, W)."""
+    X = np.random.default_rng(seed).random((C, H * W, rank))
+    return np.einsum("cpk,cqk->pcq", X, X).reshape(H, W, C, H, W).astype(np.float32)
+
+
+def test_symmetric_budget_spends_each_image_once(tmp_path):
+    T = _symmetric_T()
+    out = evaluate_budgets(Dataset(T=T, path="sym.npz"), [20], methods=["interpolation", "kernel-nystrom", "default"],
+                           gamma=1.0, trials=1, symmetric=True)
+    by = {r["method"]: r["trials"][0] for r in out["results"]}
+    # every method: the same 20 lights; Nyström's rows are those lights (reciprocity), not 10 + 10
+    assert by["interpolation"]["cols"] == by["kernel-nystrom"]["cols"] == 20 and by["interpolation"]["rows"] == 0
+    assert by["kernel-nystrom"]["rows"] == 20 and all(t["images"] == 20 for t in by.values())
+    assert by["kernel-nystrom"]["relative_error"] < 1e-3  # rank 3 from 20 symmetric samples: exact
+    assert by["default"]["method"] == "kernel-nystrom" and by["default"]["probe"] is None
+    with pytest.raises(InputError, match="symmetric needs light_shape"):
+        evaluate_budgets(Dataset(T=synthetic_transport(image_shape=(6, 6, 3), light_shape=(6, 7), seed=0), path="x.npz"),
+                         [20], trials=1, symmetric=True)
+    save_dataset(tmp_path / "sym.npz", T)
+    res = CliRunner().invoke(app, ["evaluate", str(tmp_path / "sym.npz"), "--budget", "20", "--symmetric",
+                                   "--method", "kernel-nystrom", "--gamma", "1", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["results"][0]["trials"][0]["cols"] == 20
+
+
 def test_cli_budget_json_and_report(scene_dataset_path, tmp_path):
     runner = CliRunner()
     res = runner.invoke(app, ["evaluate", str(scene_dataset_path), "--budget", "30", "--method", "interpolation,default",
