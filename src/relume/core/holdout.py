@@ -46,7 +46,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import kernel
-from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, rank_factor, sample_scale  # noqa: F401 (holdout.sample_scale: tests)
+from .kernel import GammaEstimate, inverse_kernel_map, kernel_map, power_inplace, rank_factor, sample_scale  # noqa: F401 (holdout.sample_scale: tests)
 from .linalg import FLOAT64_FLOOR, HOLDOUT_CUTOFFS, Truncation
 from .metrics import ratio_error
 from .samples import Samples
@@ -308,6 +308,231 @@ def fold_count(samples: Samples, folds: int) -> int:
     return int(max(2, min(folds, r, c)))
 
 
+@dataclass(frozen=True)
+class _Target:
+    """One side of one fold, the same for every γ: the measured entries its predictions are scored against.
+
+    Attributes
+    ----------
+    truth : ndarray of shape (h, w), float32, Fortran order
+        The measured entries over the kernel's scale, ``t / scale``: the errors are summed in
+        those units and multiplied by ``scale²`` (one pass fewer than scaling every prediction).
+    row_weights, column_weights : ndarray of shape (h,), (w,), float64
+        Each entry's squared error and truth count with ``row_weights[i] · column_weights[j]``.
+    unit : int
+        Held-out units: ``g > 0`` for ``g`` consecutive rows each (a pixel's channels), 0 for one
+        column each. A side's error is summed per unit, then over units.
+    drawn : (axis, count) or None
+        The side's first ``count`` rows (axis 0) or columns (axis 1) are the units of its random
+        subset, in the order drawn (the rest are scored whatever the draw). The drawn axis is the
+        one the units are not on.
+    squared_truth : float
+        ``Σ_ij w_i v_j t_ij²`` in value units.
+    drawn_truth : ndarray of shape (count,), or None
+        Each drawn unit's share of ``squared_truth``.
+    unit_truth : ndarray of shape (u,)
+        Each held-out unit's share of ``squared_truth``.
+    """
+
+    truth: np.ndarray
+    row_weights: np.ndarray
+    column_weights: np.ndarray
+    unit: int
+    drawn: tuple | None
+    squared_truth: float
+    drawn_truth: np.ndarray | None
+    unit_truth: np.ndarray
+
+
+def _target(truth: np.ndarray, row_weights: np.ndarray, column_weights: np.ndarray, unit: int, drawn, scale: float) -> _Target:
+    """A :class:`_Target` from measured entries ``truth`` ``(h, w)`` (value units) and their weights."""
+    t = np.asarray(truth, dtype=np.float64)
+    w = np.outer(row_weights, column_weights)
+    truth2 = w * t**2
+    drawn_truth = None
+    if drawn is not None:
+        axis, count = drawn
+        drawn_truth = truth2[:count].sum(axis=1, dtype=np.float64) if axis == 0 else truth2[:, :count].sum(axis=0, dtype=np.float64)
+    unit_truth = truth2.sum(1).reshape(-1, unit).sum(1) if unit else truth2.sum(0)
+    return _Target(np.asfortranarray((t / scale).astype(np.float32)), np.asarray(row_weights, dtype=np.float64),
+                   np.asarray(column_weights, dtype=np.float64), int(unit), drawn, float(np.sum(truth2)), drawn_truth,
+                   unit_truth)
+
+
+@dataclass(frozen=True)
+class _Side:
+    """One side of one fold at one γ: the factors of its predictions and the target they are scored against.
+
+    The prediction of eq 8 from a reduced capture with kernel-space intersection ``f(A') = U Σ Vᵀ`` is
+    ``left' · V_k Σ_k⁻¹ U_kᵀ · right'`` (``f(C) f(A')⁺ f(R)`` restricted to the entries scored), where
+    ``left'`` holds the columns ``left_columns`` of ``left`` (the reduced capture's lights) and
+    ``right'`` the rows ``right_rows`` of ``right`` (its pixels' rows). Selecting them by scattering
+    ``V_k`` and ``U_k`` into zero-padded factors (:func:`_embedded`) instead of copying ``left`` and
+    ``right`` costs ``c / c'`` more multiplications and no copy of the large unsampled blocks.
+
+    Attributes
+    ----------
+    left : ndarray of shape (h, a), float64
+        Kernel-mapped; None of ``left_columns`` means ``a = c'``, in ``f(A')``'s column order.
+    left_columns : ndarray of int, shape (c',), or None
+    right : tuple of ndarray of shape (b, w_i), float64
+        Kernel-mapped blocks, side by side (``Σ w_i = w``).
+    right_rows : ndarray of int, shape (r',), or None
+    target : _Target
+    """
+
+    left: np.ndarray
+    left_columns: np.ndarray | None
+    right: tuple
+    right_rows: np.ndarray | None
+    target: _Target
+
+
+def _embedded(factor: np.ndarray, index: np.ndarray | None, size: int) -> np.ndarray:
+    """``factor`` ``(k, p)`` scattered into the columns ``index`` of a zero ``(k, size)`` array (``factor`` itself if ``index`` is None)."""
+    if index is None:
+        return factor
+    out = np.zeros((factor.shape[0], size))
+    out[:, index] = factor
+    return out
+
+
+def reduced_svd(fA: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The singular values and right singular vectors of ``f(A')`` ``(p, q)``: ``s`` ``(q',)``, ``Vᵀ`` ``(q', q)`` (eq 6).
+
+    For ``p > q`` (the reduced captures' ``r'·C x c'``) from the SVD of the triangular factor of a QR
+    decomposition, ``f(A') = Q R``, ``R = U_R Σ Vᵀ``: the same ``Σ`` and ``V`` (to round-off) without
+    forming ``U = Q U_R``, which the prediction gets as ``f(A') V_k Σ_k⁻¹`` for the ranks it uses
+    (:meth:`_Accumulator.score`). Measured: a third less time than ``numpy.linalg.svd`` at
+    ``405 x 135`` (``benchmarks/bench_fit_scale.py small`` prints the stages).
+    """
+    if fA.shape[0] > fA.shape[1]:
+        R = np.linalg.qr(fA, mode="r")
+        return np.linalg.svd(R, compute_uv=True)[1:]
+    return np.linalg.svd(fA, full_matrices=False)[1:]
+
+
+def prediction_factors(side: _Side, Ut: np.ndarray, s: np.ndarray, Vt: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The rank-``k`` factors ``P`` ``(h, k)`` and ``Z`` ``(k, w)`` of a side's predictions, ``K_k = P Z``.
+
+    Parameters
+    ----------
+    side : _Side
+    Ut, s, Vt : ndarray
+        From the SVD of the reduced capture's ``f(A') = U Σ Vᵀ`` (eq 6): ``U_kᵀ`` ``(k, r')``,
+        ``s`` ``(>= k,)``, ``Vᵀ`` ``(>= k, c')``.
+    k : int
+        The largest rank scored.
+
+    Returns
+    -------
+    P : ndarray of shape (h, k), Fortran order
+        ``left' V_k`` (its leading columns are the factors of every smaller rank).
+    Z : ndarray of shape (k, w)
+        ``Σ_k⁻¹ U_kᵀ right'``.
+
+    Notes
+    -----
+    .. math:: K_k = f(C') V_k \\Sigma_k^{-1} U_k^T f(R') = \\sum_{i \\le k} (f(C') v_i)(u_i^T f(R')) / \\sigma_i
+
+    (eq 7 in eq 8), so ``K`` at each rank is ``K`` at the previous one plus the next columns of
+    ``P`` times the next rows of ``Z``.
+    """
+    Vk = _embedded(Vt[:k], side.left_columns, side.left.shape[1])
+    P = (Vk @ side.left.T).T  # (h, k), Fortran order: its column blocks feed dgemm without a copy
+    Uk = _embedded(Ut[:k], side.right_rows, side.right[0].shape[0])
+    Z = np.concatenate([Uk @ block for block in side.right], axis=1) if len(side.right) > 1 else Uk @ side.right[0]
+    return P, Z / s[:k, None]
+
+
+def retained_ranks(s: np.ndarray, cutoffs) -> np.ndarray:
+    """The rank each relative cutoff keeps: ``#{σ_i > max(cutoff, FLOAT64_FLOOR) · σ_1}`` (eq 7's truncation), shape ``(len(cutoffs),)``."""
+    if s.size == 0 or s[0] <= 0:
+        return np.zeros(len(cutoffs), int)
+    thresholds = np.maximum(np.asarray(cutoffs, dtype=np.float64), FLOAT64_FLOOR) * s[0]
+    return np.count_nonzero(s[None, :] > thresholds[:, None], axis=1)
+
+
+def score_ranks(P: np.ndarray, Z: np.ndarray, ks: np.ndarray, target: _Target, gamma: float, scale: float, *,
+                units: bool = False):
+    """Score a side's predictions at each rank of ``ks`` against its target (eq 15's sums, weighted).
+
+    Parameters
+    ----------
+    P, Z : ndarray of shape (h, k), (k, w)
+        :func:`prediction_factors` at ``k >= max(ks)``.
+    ks : ndarray of int, shape (n,)
+        The rank of each cutoff (:func:`retained_ranks`).
+    target : _Target
+    gamma, scale : float
+        The kernel ``f(x) = (x / scale)^γ``.
+    units : bool, keyword-only
+        Also return each held-out unit's (weighted squared error, weighted squared truth).
+
+    Returns
+    -------
+    error : ndarray of shape (n,)
+        ``Σ_ij w_i v_j (f⁻¹(K_k)_ij - t_ij)²`` per cutoff (``inf`` where not finite).
+    drawn : ndarray of shape (count, n), or None
+        Each drawn unit's share of ``error`` (the target's ``drawn``).
+    per_unit : list of ndarray of shape (u, 2), or None
+
+    Notes
+    -----
+    ``K_k = P_{:, :k} Z_{:k}`` is accumulated in float64 rank block by rank block (its rank-one terms
+    can cancel), one BLAS ``dgemm`` with ``β = 1`` each; the error of each distinct rank in float32
+    (a few ulps relative, far below any error compared): ``X = (max(K, 0)^{1/γ} - t / scale)²``, then
+    its weighted sums along each axis by two matrix-vector products, ``X v`` and ``wᵀ X``: the one
+    along the units gives the error (so it is the sum of the units' shares), the other the drawn
+    units' shares.
+    """
+    from scipy.linalg.blas import dgemm
+
+    h, w = target.truth.shape
+    n = len(ks)
+    error = np.zeros(n)
+    drawn = None if target.drawn is None else np.zeros((target.drawn[1], n))
+    per_unit = [None] * n if units else None
+    row_w32, col_w32 = target.row_weights.astype(np.float32), target.column_weights.astype(np.float32)
+    scale2 = float(scale) ** 2
+    K = np.zeros((h, w), order="F")
+    X = np.empty((h, w), dtype=np.float32, order="F")
+    k_done, scored = 0, -1
+    e = d = u = None
+    for i in np.argsort(ks, kind="stable"):
+        k = int(ks[i])
+        if k != scored:
+            if k > k_done:
+                K = dgemm(1.0, P[:, k_done:k], Z[k_done:k], beta=1.0, c=K, overwrite_c=True)
+            k_done = scored = k
+            with np.errstate(over="ignore", invalid="ignore"):
+                X[...] = K
+                np.maximum(X, 0, out=X)
+                power_inplace(X, 1.0 / gamma)
+                X -= target.truth
+                np.square(X, out=X)
+                by_row = (X @ col_w32) * target.row_weights  # (h,): each row's weighted squared error
+                by_col = (row_w32 @ X) * target.column_weights  # (w,)
+            if target.unit:
+                shares = by_row.reshape(-1, target.unit).sum(1)
+                other = by_col
+            else:
+                shares, other = by_col, by_row
+            e = scale2 * float(np.sum(shares))
+            if not np.isfinite(e):
+                e = float("inf")
+            if drawn is not None:
+                d = scale2 * other[:target.drawn[1]]
+            if units:
+                u = np.stack([scale2 * shares, target.unit_truth], axis=1)
+        error[i] = e
+        if drawn is not None:
+            drawn[:, i] = d
+        if units:
+            per_unit[i] = u
+    return error, drawn, per_unit
+
+
 class _Accumulator:
     """Sums of squared error and truth per cutoff over the folds."""
 
@@ -325,73 +550,49 @@ class _Accumulator:
         # Per cutoff and side, the per-unit sums of each fold (lists of (u, 2) arrays).
         self.units = [[[] for _ in range(sides)] for _ in cutoffs] if units else None
 
-    def add(self, fA: np.ndarray, targets) -> None:
-        """Score ``f⁻¹(left · f(A)⁺_k · right)`` against ``truth`` for every cutoff's rank k.
+    def score(self, fA: np.ndarray, sides) -> list:
+        """One fold's scores: per side, :func:`score_ranks` of its predictions from ``f(A')`` ``(p, q)`` (one SVD for every cutoff)."""
+        s, Vt = reduced_svd(fA)
+        ks = retained_ranks(s, self.cutoffs)
+        kmax = int(ks.max()) if ks.size else 0
+        Ut = (Vt[:kmax] @ fA.T) / s[:kmax, None]  # U_kᵀ = Σ_k⁻¹ V_kᵀ f(A')ᵀ
+        out = []
+        for side in sides:
+            if side.target.truth.size == 0:
+                out.append(None)
+                continue
+            P, Z = prediction_factors(side, Ut, s, Vt, kmax)
+            out.append(score_ranks(P, Z, ks, side.target, self.gamma, self.scale, units=self.units is not None))
+        return out
+
+    def merge(self, sides, scored) -> None:
+        """Add one fold's scores (:meth:`score`) to the sums, in fold order."""
+        for i, (side, result) in enumerate(zip(sides, scored)):
+            if result is None:
+                continue
+            error, drawn, per_unit = result
+            target = side.target
+            self.st[i] += target.squared_truth
+            self.entries += target.truth.size
+            self.se[i] += error
+            if drawn is not None:
+                count = target.drawn[1]
+                self.sub_t[i][:count] += target.drawn_truth
+                self.sub_e[i][:count] += drawn
+            if self.units is not None:
+                for j, u in enumerate(per_unit):
+                    self.units[j][i].append(u)
+
+    def add(self, fA: np.ndarray, sides) -> None:
+        """Score ``f⁻¹(left' · f(A')⁺_k · right')`` against each side's target for every cutoff's rank k, and add it.
 
         Parameters
         ----------
         fA : ndarray of shape (p, q)
             The reduced capture's kernel-mapped intersection.
-        targets : sequence of (left (h, q), right (p, w), truth (h, w), row_weights (h,), column_weights (w,), unit, drawn), one per side
-            Each entry's squared error and truth count with its row's weight times its column's.
-            ``unit`` groups entries into held-out units: ``g > 0`` for ``g`` consecutive rows
-            each (a pixel's channels), 0 for one column each. ``drawn`` is ``(axis, count)``: the
-            side's first ``count`` rows (axis 0) or columns (axis 1) are the units of its random
-            subset, in the order drawn (the rest are scored whatever the draw); or None.
+        sides : sequence of _Side
         """
-        U, s, Vt = np.linalg.svd(fA, full_matrices=False)
-        if s.size == 0 or s[0] <= 0:
-            ks = np.zeros(len(self.cutoffs), int)
-        else:
-            ks = np.array([np.count_nonzero(s > max(c, FLOAT64_FLOOR) * s[0]) for c in self.cutoffs])
-        kmax = int(ks.max()) if ks.size else 0
-        order = np.argsort(ks, kind="stable")
-        for side, (left, right, truth, row_w, col_w, unit, drawn) in enumerate(targets):
-            t = np.asarray(truth, dtype=np.float64)
-            if t.size == 0:
-                continue
-            w = np.outer(row_w, col_w)
-            truth2 = w * t**2
-            if drawn is not None:
-                axis, count = drawn
-                # the side's drawn units: its first ``count`` rows (axis 0) or columns (axis 1), in order
-                per_drawn = (lambda x: x[:count].sum(axis=1, dtype=np.float64)) if axis == 0 else (  # noqa: E731
-                    lambda x: x[:, :count].sum(axis=0, dtype=np.float64))
-                self.sub_t[side][:count] += per_drawn(truth2)
-            P = left @ Vt[:kmax].T  # (h, kmax)
-            Z = (U[:, :kmax].T @ right) / s[:kmax, None] if kmax else np.zeros((0, right.shape[1]))
-            self.st[side] += float(np.sum(truth2))
-            self.entries += t.size
-            # The errors in float32 (K itself in float64: its rank-one terms can cancel): a few
-            # ulps of relative error, far below any error compared, at half the cost.
-            t32, w32 = t.astype(np.float32), w.astype(np.float32)
-            X = np.empty(t.shape, dtype=np.float32)
-            # Predictions for increasing ranks, each the previous plus the next singular triplets.
-            K = np.zeros(t.shape)
-            k_done, scored, err = 0, -1, 0.0
-            for i in order:
-                k = int(ks[i])
-                if k != scored:
-                    K += P[:, k_done:k] @ Z[k_done:k]
-                    k_done = scored = k
-                    with np.errstate(over="ignore", invalid="ignore"):
-                        X[...] = K
-                        inverse_kernel_map(X, self.gamma, self.scale, out=X)
-                        X -= t32
-                        np.square(X, out=X)
-                        X *= w32
-                        err = float(np.sum(X, dtype=np.float64))
-                    if not np.isfinite(err):
-                        err = float("inf")
-                    if self.units is not None:
-                        per_unit = _unit_sums(X.astype(np.float64), truth2, unit)
-                    if drawn is not None:
-                        drawn_sums = per_drawn(X)
-                if drawn is not None:
-                    self.sub_e[side][:count, i] += drawn_sums
-                self.se[side, i] += err
-                if self.units is not None:
-                    self.units[i][side].append(per_unit)
+        self.merge(sides, self.score(fA, sides))
 
     def scores(self) -> list[HoldoutScore]:
         st = tuple(float(x) for x in self.st)
@@ -523,7 +724,7 @@ def draw_units(candidates: np.ndarray, energy: np.ndarray, size: int | None,
 
 def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, folds: int = HOLDOUT_FOLDS,
                    seed: int = 0, scale: float | None = None, units: bool = False,
-                   rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS) -> list[HoldoutScore]:
+                   rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS, plan: "HoldoutPlan | None" = None) -> list[HoldoutScore]:
     """Predict held-out sampled rows and columns from the rest, for each relative cutoff.
 
     Parameters
@@ -545,6 +746,10 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         the held-out pixels' rows (:data:`HOLDOUT_ROWS`, :data:`HOLDOUT_LIGHTS`, set by
         :data:`SUBSET_PRECISION`); None scores every one. The cost is then independent of ``m``
         and ``n``: about ``K · (r·C · lights + rows · c/K) · |cutoffs|`` entries.
+    plan : HoldoutPlan, keyword-only, optional
+        :func:`holdout_plan` of these samples with these ``folds``, ``seed``, ``scale``, ``rows``
+        and ``lights`` (which it then overrides): a search over γ makes it once and scores every
+        γ with it.
 
     Returns
     -------
@@ -553,17 +758,44 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):  # small products: threads only contend (and bits stay fixed)
-        return _holdout_scores(samples, gamma, cutoffs=cutoffs, folds=folds, seed=seed, scale=scale, units=units,
-                               rows=rows, lights=lights)
+        if plan is None:
+            plan = holdout_plan(samples, folds=folds, seed=seed, scale=scale, rows=rows, lights=lights)
+        return _holdout_scores(plan, gamma, cutoffs=cutoffs, units=units)
 
 
-def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows, lights) -> list[HoldoutScore]:
+@dataclass(frozen=True)
+class HoldoutPlan:
+    """What :func:`holdout_scores` scores, the same for every γ: the fold split, the subsets and the targets.
+
+    Attributes
+    ----------
+    scale : float
+        The kernel's normalisation.
+    symmetric : bool
+    sources : dict of str to ndarray
+        The measured blocks the kernel maps (float32, value units).
+    folds : list of dict
+        Per fold (and channel, for symmetric samples), the index arrays into ``sources`` and the
+        :class:`_Target` of each side.
+    subsets : list of (int, int or None)
+        Per side, the units drawn and the population they were drawn from (:class:`_Accumulator`).
+    """
+
+    scale: float
+    symmetric: bool
+    sources: dict
+    folds: list
+    subsets: list
+
+
+def holdout_plan(samples: Samples, *, folds: int = HOLDOUT_FOLDS, seed: int = 0, scale: float | None = None,
+                 rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS) -> HoldoutPlan:
+    """The γ-independent part of :func:`holdout_scores` (same parameters): fold split, subsets, targets."""
     rng = np.random.default_rng(seed)  # the fold split only
     row_rng = np.random.default_rng([seed, _ROWS_STREAM])
     light_rng = np.random.default_rng([seed, _LIGHTS_STREAM])
     scale = samples.scale if scale is None else scale
     Cn = samples.n_channels
-    f = lambda x: kernel_map(x, gamma, scale, dtype=np.float64)  # noqa: E731
     K = fold_count(samples, folds)
 
     if samples.symmetric:
@@ -576,8 +808,8 @@ def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows,
         mask[pts] = False
         free = np.flatnonzero(mask)
         targets = draw_subset(free, None if rows is None else max(1, rows // Cn), row_rng)
-        acc = _Accumulator(cutoffs, gamma, scale, sides=1, units=units, subsets=[(targets.size, free.size)])
         point_w = cell_weights(pts, samples.image_shape[:2], np.random.default_rng([seed, 1]))
+        entries = []
         for held in _split(c, K, rng):
             rest = np.setdiff1d(np.arange(c), held)
             drawn = (0, targets.size)
@@ -586,8 +818,9 @@ def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows,
                 A = C_ch[pts[rest]][:, rest]
                 left = np.concatenate([C_ch[targets][:, rest], C_ch[pts[held]][:, rest]])
                 truth = np.concatenate([C_ch[targets][:, held], C_ch[pts[held]][:, held]])
-                acc.add(f(0.5 * (A + A.T)), [(f(left), f(C_ch[pts[rest]][:, held]), truth, np.ones(len(left)), point_w[held], 0, drawn)])
-        return acc.scores()
+                entries.append({"A": 0.5 * (A + A.T), "left": left, "right": C_ch[pts[rest]][:, held],
+                                "target": _target(truth, np.ones(len(left)), point_w[held], 0, drawn, scale)})
+        return HoldoutPlan(scale, True, {}, entries, [(targets.size, free.size)])
 
     R = samples.measured_rows()
     r, c = len(samples.pixels), len(samples.lights)
@@ -599,18 +832,15 @@ def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows,
     row_mask[samples.row_index] = False
     free_rows = np.flatnonzero(row_mask)
     unsampled_rows, row_weight, rows_drawn = draw_units(free_rows, samples.row_energy, rows, row_rng)
-    acc = _Accumulator(cutoffs, gamma, scale, sides=2, units=units,
-                       subsets=[(light_subset.size, None if lights_drawn else light_subset.size),
-                                (unsampled_rows.size, None if rows_drawn else unsampled_rows.size)])
-    R_lit = R[:, samples.lights]  # (rC, c): A as the rows measured it
-    fA = f(R_lit)  # column j is light lights[j]
+    subsets = [(light_subset.size, None if lights_drawn else light_subset.size),
+               (unsampled_rows.size, None if rows_drawn else unsampled_rows.size)]
+    R_lit = R[:, samples.lights]  # (rC, c): A as the rows measured it; column j is light lights[j]
     R_sub = R[:, light_subset]  # (rC, N): the rows at the drawn unsampled lights
-    fR_sub = f(R_sub)
     C_unsampled = samples.columns[unsampled_rows]
-    fC_unsampled = f(C_unsampled)
     cell_rng = np.random.default_rng([seed, 1])  # its own stream: the fold split stays that of the seed
     pixel_w = np.repeat(cell_weights(samples.pixels, samples.image_shape[:2], cell_rng), Cn)  # (rC,)
     light_w = cell_weights(samples.lights, samples.light_shape, cell_rng)  # (c,)
+    entries = []
     for held_px, held_l in zip(_split(r, K, rng), _split(c, K, rng)):
         keep_px = np.setdiff1d(np.arange(r), held_px)
         keep_l = np.setdiff1d(np.arange(c), held_l)
@@ -618,15 +848,37 @@ def _holdout_scores(samples, gamma, *, cutoffs, folds, seed, scale, units, rows,
         held_rows = (held_px[:, None] * Cn + np.arange(Cn)).ravel()
         # The lights the reduced capture did not sample: the drawn unsampled ones, then its held-out ones.
         unseen_weight = np.concatenate([light_weight, np.ones(held_l.size)])
-        unseen_drawn = (1, light_subset.size)
+        entries.append({
+            "keep_rows": keep_rows, "held_rows": held_rows, "keep_l": keep_l, "held_l": held_l,
+            # held-out pixels' rows at the unseen lights
+            "rows_side": _target(np.concatenate([R_sub[held_rows], R_lit[held_rows][:, held_l]], axis=1),
+                                 pixel_w[held_rows], unseen_weight, Cn, (1, light_subset.size), scale),
+            # held-out lights' columns at the unsampled pixels
+            "columns_side": _target(C_unsampled[:, held_l], row_weight, light_w[held_l], 0, (0, unsampled_rows.size), scale),
+        })
+    return HoldoutPlan(scale, False, {"R_lit": R_lit, "R_sub": R_sub, "C_unsampled": C_unsampled}, entries, subsets)
+
+
+def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units) -> list[HoldoutScore]:
+    f = lambda x: kernel_map(x, gamma, plan.scale, dtype=np.float64)  # noqa: E731
+    if plan.symmetric:
+        acc = _Accumulator(cutoffs, gamma, plan.scale, sides=1, units=units, subsets=plan.subsets)
+        for e in plan.folds:
+            acc.add(f(e["A"]), [_Side(f(e["left"]), None, (f(e["right"]),), None, e["target"])])
+        return acc.scores()
+
+    acc = _Accumulator(cutoffs, gamma, plan.scale, sides=2, units=units, subsets=plan.subsets)
+    fA = f(plan.sources["R_lit"])
+    fR_sub = f(plan.sources["R_sub"])
+    fC_unsampled = f(plan.sources["C_unsampled"])
+    for e in plan.folds:
+        keep_rows, held_rows, keep_l, held_l = e["keep_rows"], e["held_rows"], e["keep_l"], e["held_l"]
+        fA_held_l = fA[:, held_l]
         acc.add(fA[keep_rows][:, keep_l], [
             # held-out pixels' rows at the unseen lights
-            (fA[held_rows][:, keep_l], np.concatenate([fR_sub[keep_rows], fA[keep_rows][:, held_l]], axis=1),
-             np.concatenate([R_sub[held_rows], R_lit[held_rows][:, held_l]], axis=1),
-             pixel_w[held_rows], unseen_weight, Cn, unseen_drawn),
+            _Side(fA[held_rows][:, keep_l], None, (fR_sub, fA_held_l), keep_rows, e["rows_side"]),
             # held-out lights' columns at the unsampled pixels
-            (fC_unsampled[:, keep_l], fA[keep_rows][:, held_l], C_unsampled[:, held_l],
-             row_weight, light_w[held_l], 0, (0, unsampled_rows.size)),
+            _Side(fC_unsampled, keep_l, (fA_held_l,), keep_rows, e["columns_side"]),
         ])
     return acc.scores()
 
@@ -960,10 +1212,13 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     """
     scale = samples.scale
     cache: dict[tuple[float, int], list[HoldoutScore]] = {}
+    plans: dict[int, HoldoutPlan] = {}  # per fold count: the split, subsets and targets, the same for every γ
 
     def scores(t: float, k: int) -> list[HoldoutScore]:
         if (t, k) not in cache:
-            cache[t, k] = holdout_scores(samples, float(np.exp(t)), folds=k, seed=seed, scale=scale, **_sizes(exact))
+            if k not in plans:
+                plans[k] = holdout_plan(samples, folds=k, seed=seed, scale=scale, **_sizes(exact))
+            cache[t, k] = holdout_scores(samples, float(np.exp(t)), scale=scale, plan=plans[k])
         return cache[t, k]
 
     t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
