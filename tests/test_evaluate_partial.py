@@ -10,10 +10,13 @@ import pytest
 from typer.testing import CliRunner
 
 from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import uniform_random_samples
+from relume.core.interpolation import interpolation_model
+from relume.core.metrics import model_relative_error
 from relume.cli import app
 from relume.errors import InputError
-from relume.evaluation.rig_budget import CachingRig, check_truth_for_rig, evaluate_budgets_on_rig
-from relume.evaluation.trials import BUDGET_METHODS, evaluate_budgets
+from relume.evaluation.rig_budget import CachingRig, check_truth_for_rig, evaluate_budgets_on_rig, evaluate_sweep_on_rig
+from relume.evaluation.trials import BUDGET_METHODS, evaluate_budgets, evaluate_sweep, light_coordinates_of
 from relume.io.datasets import Dataset, PartialTruth, save_dataset, save_partial_truth
 
 BUDGETS = [20, 40]
@@ -143,11 +146,17 @@ def test_cli_rig_budget_against_a_partial_truth(scene_dataset, scene_dataset_pat
     res = runner.invoke(app, ["evaluate", "--rig", rig, "--truth", str(truth), "--budget", "20", "--method", "interpolation"])
     assert res.exit_code == 0, res.output
     assert "partial truth, 64 test lights" in res.stdout and "rendered 20 columns + 0 rows = 20 images" in res.stdout
+    # section 5.1's random samples on the rig
+    res = runner.invoke(app, ["evaluate", "--rig", rig, "--truth", str(truth), "--samples", "20", "--method", "kernel-nystrom,interpolation", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert [r["samples"] for r in out["results"]] == [20, 20] and out["rendered"]["images"] == 40
+    assert all(len(r["relative_error_interval"]) == 2 for r in out["results"])
 
 
 @pytest.mark.parametrize("args, message", [
     (["--budget", "20"], "give a DATASET or --rig SPEC"),
-    (["--rig", "RIG", "--samples", "20"], "--rig runs the equal-image evaluation only"),
+    (["--rig", "RIG", "--samples", "20", "--symmetric"], "--symmetric is for a DATASET"),
     (["DATASET", "--truth", "TRUTH", "--budget", "20"], "--truth is for --rig"),
     (["--rig", "RIG", "--truth", "WRONG", "--budget", "20"], "--truth 'WRONG' must match the rig's image"),
 ])
@@ -162,3 +171,31 @@ def test_cli_rig_errors(scene_dataset, scene_dataset_path, tmp_path, args, messa
     assert res.exit_code == 2, res.output
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("relume: error: ") and message in lines[0], res.stderr
+
+
+def test_sweep_on_a_rig_is_the_simulated_sweep(scene_dataset):
+    """--sweep on a rig: the captures of evaluate_sweep (number for number against the full truth),
+    interpolation as a model (nothing m x n), and against a partial truth eq 15 with its interval."""
+    methods = ["kernel-nystrom", "interpolation"]
+    want = evaluate_sweep(scene_dataset, [30], methods=methods)["results"]
+    full = evaluate_sweep_on_rig(MatrixRig(scene_dataset.T), scene_dataset, [30], methods=methods,
+                                 light_positions=scene_dataset.light_positions).result["results"]
+    # interpolation on a rig is the spline as a model, clamped to [0, margin * scale] as every model
+    # (evaluate_sweep scores the unclamped m x n spline): the same 30 lights, fitted here directly
+    lights = uniform_random_samples(MatrixRig(scene_dataset.T), 30, seed=0).lights
+    H, W, C = scene_dataset.image_shape
+    cols = MatrixRig(scene_dataset.T).columns(lights).reshape(30, H * W * C).T
+    spline = interpolation_model(np.ascontiguousarray(cols), lights, (H, W, C), scene_dataset.light_shape,
+                                 light_coordinates_of(scene_dataset))
+    want[1] = {**want[1], "mean_relative_error": model_relative_error(spline, scene_dataset.matrix())}
+    for a, b in zip(full, want):
+        assert (a["method"], a["samples"]) == (b["method"], b["samples"])
+        assert a["mean_relative_error"] == pytest.approx(b["mean_relative_error"], rel=1e-6)
+        assert a["trials"][0]["rank_fA"] == b["trials"][0]["rank_fA"]
+    ev = evaluate_sweep_on_rig(RecordingRig(scene_dataset.T), cut_partial(scene_dataset, 96, 24), [30], methods=methods,
+                               light_positions=scene_dataset.light_positions)
+    assert ev.result["rendered"] == {**ev.result["rendered"], "columns": 30, "rows": 30, "images": 60}
+    for a, b in zip(ev.result["results"], want):
+        lo, hi = a["relative_error_interval"]
+        assert lo <= b["mean_relative_error"] <= hi and a["images"] == (60 if a["method"] == "kernel-nystrom" else 30)
+    assert set(ev.images) == {"kernel-nystrom", "interpolation", "truth"}

@@ -427,7 +427,7 @@ def budget_html(result: dict, figures: dict[str, bytes]) -> str:
     intervals = all("relative_error_interval" in r for r in result["results"])
     rows = []
     for r in result["results"]:
-        chosen = ", ".join(sorted({t["method"] for t in r["trials"]}))
+        chosen = ", ".join(sorted({t.get("method", r["method"]) for t in r["trials"]}))
         iv = (f"<td>[{r['relative_error_interval'][0]:.4f}, {r['relative_error_interval'][1]:.4f}]</td>" if intervals else "")
         rows.append(f"<tr><td>{html.escape(r['method'])}</td><td>{r['images']}</td><td>{r['mean_relative_error']:.4f}</td>{iv}"
                     f"<td>{r['mean_estimated_error']:.4f}</td><td>{html.escape(chosen)}</td><td>{len(r['trials'])}</td></tr>")
@@ -447,7 +447,8 @@ def budget_html(result: dict, figures: dict[str, bytes]) -> str:
                      f"and {rendered['rows']} rows ({rendered['images']} images, {rendered['seconds']:.1f} s), shared by "
                      f"every method and budget ({rendered['asked']} images asked for).</p>")
     head = "<th>method</th><th>images</th><th>mean error (eq 15)</th>" + ("<th>95 % interval</th>" if intervals else "")
-    body = [f"<h1>relume at equal images: {html.escape(result['dataset'])}</h1>",
+    what = "at equal images" if result.get("budget") else "at random samples (section 5.1), against images"
+    body = [f"<h1>relume {what}: {html.escape(result['dataset'])}</h1>",
             f"<p>Brute force: {result.get('brute_force_images')} images, error 0.</p>", *notes,
             f"<table><tr>{head}<th>mean held-out estimate</th>"
             "<th>reconstruction used</th><th>trials</th></tr>", "".join(rows), "</table>",

@@ -305,3 +305,115 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
               "brute_force_images": n, "rendered": cached.record(), "figure_light": light,
               "split": {str(B): list(budget_split(B)) for B in budgets}, "results": results}
     return RigEvaluation(result, images)
+
+
+def evaluate_sweep_on_rig(rig, truth, counts, *, methods=("kernel-nystrom",), gamma="auto", trials: int = 1, seed: int = 0,
+                          truncation: Truncation = DEFAULT_TRUNCATION, light_positions=None, name: str = "<rig>",
+                          truth_path: str = "<memory>", progress=None) -> RigEvaluation:
+    """Section 5.1's sweep on a rig: S pixels and S lights at random, rendered, scored against ``truth``.
+
+    The captures are :func:`relume.evaluation.trials.run_trial`'s (the same seeded draw of pixels
+    and lights, :func:`relume.capture.sampling.uniform_random_samples`); ``interpolation`` renders
+    only its S columns and is the plain spline as a model
+    (:func:`relume.core.interpolation.interpolation_model`), so nothing of size m x n is made.
+
+    Parameters
+    ----------
+    rig, truth, trials, seed, gamma, truncation, light_positions, name, truth_path
+        As :func:`evaluate_budgets_on_rig`.
+    counts : sequence of int
+        Sample counts S, each in [1, min(H·W, n) - 1].
+    methods : sequence of str, keyword-only
+        Among :data:`relume.evaluation.trials.METHODS`.
+    progress : callable (S, method, k, trials, record), optional
+
+    Returns
+    -------
+    RigEvaluation
+        ``result``: ``{"dataset", "rig", "truth", "rendered", "figure_light", "results"}``, one
+        record ``{"dataset", "method", "samples", "images", "trials", "mean_relative_error"}``
+        per (count, method), counts outer; trials as :class:`relume.evaluation.trials.Trial`'s
+        records (``seconds`` without rendering), against a partial truth with
+        ``relative_error_interval`` and ``partial_truth``, and the record with
+        ``relative_error_interval`` (the union over trials). ``images``: as
+        :func:`evaluate_budgets_on_rig`'s, at the largest count.
+    """
+    from ..capture.sampling import random_indices, take_samples
+    from ..core.interpolation import interpolation_model
+    from ..core.kernel import kernel_map, rank_factor
+    from ..core.method import kernel_nystrom
+    from ..core.metrics import model_partial_error, model_relative_error, rank_at_energy
+    from .trials import MAX_SWEEP_COUNTS, METHODS, Trial
+
+    trials = check_int(trials, "trials", 1, MAX_TRIALS)
+    seed = check_seed(seed, "seed", count=trials)
+    counts = sorted({int(S) for S in counts})
+    require(bool(counts) and len(counts) <= MAX_SWEEP_COUNTS, f"sweep must hold 1 to {MAX_SWEEP_COUNTS} sample counts, got {len(counts)}")
+    H, W, C = rig.image_shape
+    light_shape = tuple(rig.light_shape)
+    n = int(np.prod(light_shape))
+    limit = min(H * W, n) - 1
+    require(min(counts) >= 1 and max(counts) <= limit,
+            f"samples must be >= 1 and < min(pixels, lights) = {limit + 1} for this rig, got {max(counts)}")
+    methods = list(methods)
+    for m in methods:
+        require(m in METHODS, f"method must be one of {METHODS}, got {m!r}")
+    gamma = parse_gamma(gamma)
+    partial = isinstance(truth, PartialTruth)
+    require(partial or isinstance(truth, Dataset), f"truth must be a PartialTruth or a Dataset, got {type(truth).__name__}")
+    cached = rig if isinstance(rig, CachingRig) else CachingRig(rig)
+    coords = light_coordinates_of(light_shape, light_positions)
+    matrix = None if partial else truth.matrix()
+    # the figure light: a test light no draw of the first trial sampled at the largest count
+    drawn = random_indices(counts[-1], n, np.random.default_rng(seed), "samples")
+    candidates = truth.lights if partial else np.arange(n)
+    free = candidates[~np.isin(candidates, drawn)]
+    light = int(free[0]) if free.size else None
+    images: dict = {}
+    results = []
+    for S in counts:
+        for m in methods:
+            done = []
+            for k in range(trials):
+                before = cached.rendering_seconds
+                t0 = time.perf_counter()
+                if m == "interpolation":
+                    lights = random_indices(S, n, np.random.default_rng(seed + k), "samples")
+                    cols = cached.columns(lights).reshape(S, H * W * C).T
+                    model = interpolation_model(np.ascontiguousarray(cols), lights, (H, W, C), light_shape, coords, seed=seed + k)
+                    fA, used = None, S
+                else:
+                    rng = np.random.default_rng(seed + k)
+                    lights = random_indices(S, n, rng, "samples")
+                    s = take_samples(cached, random_indices(S, H * W, rng, "samples"), lights)
+                    model = kernel_nystrom(s, gamma=1.0 if m == "nystrom" else gamma, truncation=truncation, seed=seed + k)
+                    fA, used = kernel_map(s.columns[s.row_index], model.gamma, model.scale, dtype=np.float64), 2 * S
+                seconds = time.perf_counter() - t0 - (cached.rendering_seconds - before)
+                if light is not None and S == counts[-1] and k == 0:
+                    images[m] = model.columns_at([light])[0]
+                score = model_partial_error(model, truth) if partial else None
+                error = score["relative_error"] if partial else model_relative_error(model, matrix)
+                t = Trial(seed=seed + k, relative_error=float(error), gamma=float(model.gamma) if fA is not None else float("nan"),
+                          rank_fA=rank_at_energy(fA) if fA is not None else 0, seconds=max(seconds, 0.0),
+                          estimated_error=float(model.info.get("estimated_error", float("nan"))),
+                          truncation=model.truncation if fA is not None else "",
+                          rank_factor=rank_factor(fA) if fA is not None else float("nan"), images=used,
+                          clipped_entries=model.clipped_entries if fA is not None else 0)
+                rec = t.record()
+                if partial:
+                    rec.update(relative_error_interval=score["relative_error_interval"], partial_truth=score)
+                done.append(rec)
+                if progress is not None:
+                    progress(S, m, k + 1, trials, rec)
+            out = {"dataset": name, "method": m, "samples": S, "images": done[0]["images"], "trials": done,
+                   "mean_relative_error": float(np.mean([t["relative_error"] for t in done])),
+                   "mean_estimated_error": float(np.mean([t["estimated_error"] for t in done]))}
+            if partial:
+                out["relative_error_interval"] = [float(min(t["relative_error_interval"][0] for t in done)),
+                                                  float(max(t["relative_error_interval"][1] for t in done))]
+            results.append(out)
+    if light is not None and images:
+        images["truth"] = truth_image(truth, light)
+    result = {"dataset": name, "rig": name, "truth": truth_summary(truth, truth_path), "brute_force_images": n,
+              "rendered": cached.record(), "figure_light": light, "results": results}
+    return RigEvaluation(result, images)

@@ -65,8 +65,8 @@ def register(app: typer.Typer) -> None:
                                      f"got {'both' if dataset is not None else 'neither'}")
                 if rig is None and truth is not None:
                     raise InputError(f"--truth is for --rig (a DATASET is its own truth), got --truth {truth!r} with DATASET {dataset!r}")
-                if rig is not None and budget is None:
-                    raise InputError(f"--rig runs the equal-image evaluation only: give --budget IMAGES[,IMAGES...], got {given[0]}")
+                if rig is not None and symmetric:
+                    raise InputError("--symmetric is for a DATASET (a rig says whether it is symmetric), got --symmetric with --rig")
                 if budget is not None:
                     counts = parse_budgets(budget)
                     methods = parse_methods(method, BUDGET_METHODS) if method is not None else list(BUDGET_DEFAULT_METHODS)
@@ -76,7 +76,7 @@ def register(app: typer.Typer) -> None:
                 rule = Truncation.parse(truncation)
                 if rig is not None:
                     result, images = _evaluate_rig(rig, truth, counts, methods=methods, gamma=gamma, trials=trials, seed=seed,
-                                                   truncation=rule, report=report, force=force,
+                                                   truncation=rule, report=report, force=force, budget=budget is not None,
                                                    progress=lambda line: typer.echo(line, err=True))
                     if report is not None:
                         from ...evaluation.report import write_budget_report
@@ -129,10 +129,11 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"report: {report}/report.html, {report}/results.json")
 
 
-def _evaluate_rig(spec: str, truth, budgets, *, methods, gamma, trials, seed, truncation, report, force, progress):
-    """Open the rig and the truth, check they belong together, run every method at every budget."""
+def _evaluate_rig(spec: str, truth, counts, *, methods, gamma, trials, seed, truncation, report, force, budget, progress):
+    """Open the rig and the truth, check they belong together, run every method at every budget
+    (``budget``) or sample count."""
     from ...capture.rigs.registry import open_rig
-    from ...evaluation.rig_budget import check_truth_for_rig, evaluate_budgets_on_rig
+    from ...evaluation.rig_budget import check_truth_for_rig, evaluate_budgets_on_rig, evaluate_sweep_on_rig
     from ...io.atomic import check_output, recover
     from ...io.datasets import is_partial_truth, load_dataset, load_partial_truth
 
@@ -142,7 +143,8 @@ def _evaluate_rig(spec: str, truth, budgets, *, methods, gamma, trials, seed, tr
         check_output(report, "report", inputs=inputs, force=force, what="--report", make_parents=True)
     opened = open_rig(spec)
     if opened.symmetric:
-        raise InputError(f"--rig {spec!r} is symmetric (columns only): --budget compares rows and columns, got a symmetric rig")
+        raise InputError(f"--rig {spec!r} must not be symmetric (columns only): the rig evaluation samples rows and columns, "
+                         "got a symmetric rig")
     if truth is not None:
         recover(truth)  # an old store a killed writer left aside is put back first
         data = load_partial_truth(truth) if is_partial_truth(truth) else load_dataset(truth)
@@ -158,9 +160,14 @@ def _evaluate_rig(spec: str, truth, budgets, *, methods, gamma, trials, seed, tr
         progress(f"images={B} {m} trial {k}/{n}: {t.method} r={t.rows} c={t.cols} error {t.relative_error:.4f}"
                  + (f" [{iv[0]:.4f}, {iv[1]:.4f}]" if iv else "") + f" estimate {t.estimated_error:.4f} ({t.seconds:.2f} s)")
 
-    ev = evaluate_budgets_on_rig(opened.rig, data, budgets, methods=methods, gamma=gamma, trials=trials, seed=seed,
-                                 truncation=truncation, light_positions=opened.light_positions, name=spec,
-                                 truth_path=str(truth), progress=say)
+    def say_sweep(S, m, k, n, t):
+        iv = t.get("relative_error_interval")
+        progress(f"S={S} {m} trial {k}/{n}: error {t['relative_error']:.4f}" + (f" [{iv[0]:.4f}, {iv[1]:.4f}]" if iv else "")
+                 + f" estimate {t['estimated_error']:.4f} gamma {t['gamma']:.3g} ({t['seconds']:.2f} s)")
+
+    run = evaluate_budgets_on_rig if budget else evaluate_sweep_on_rig
+    ev = run(opened.rig, data, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=truncation,
+             light_positions=opened.light_positions, name=spec, truth_path=str(truth), progress=say if budget else say_sweep)
     return ev.result, ev.images
 
 
@@ -173,12 +180,13 @@ def _print_rig(result: dict, report, as_json: bool) -> None:
     tr, rd = result["truth"], result["rendered"]
     kind = (f"partial truth, {tr['test_lights']} test lights, {tr['test_pixels']} test pixels" if tr["partial"]
             else "full truth")
-    typer.echo(f"{result['rig']}: equal images against {tr['path']} ({kind}); brute force: {result['brute_force_images']} images")
+    what = "equal images" if result.get("budget") else "random samples (section 5.1)"
+    typer.echo(f"{result['rig']}: {what} against {tr['path']} ({kind}); brute force: {result['brute_force_images']} images")
     typer.echo(f"rendered {rd['columns']} columns + {rd['rows']} rows = {rd['images']} images in {rd['seconds']:.1f} s "
-               f"({rd['asked']} asked for by every method and budget)")
+               f"({rd['asked']} asked for by every method and count)")
     typer.echo(f"{'images':>7} {'method':>20} {'error':>9} {'95 % interval':>19} {'estimate':>9} {'chosen (per trial)':>20}")
     for record in result["results"]:
-        chosen = ",".join(t["method"] for t in record["trials"])
+        chosen = ",".join(t.get("method", record["method"]) for t in record["trials"])
         iv = record.get("relative_error_interval")
         ivs = f"[{iv[0]:.4f}, {iv[1]:.4f}]" if iv else "-"
         typer.echo(f"{record['images']:>7} {record['method']:>20} {record['mean_relative_error']:>9.4f} {ivs:>19} "
