@@ -26,9 +26,9 @@ def per_fold(s, gamma, cutoff, seed, folds=10):
     out_se, out_st = [], []
 
     class Acc(H._Accumulator):  # records each fold's contribution (the library pools them)
-        def add(self, fA, targets):
+        def merge(self, sides, scored):
             se0, st0 = self.se.copy(), self.st.copy()
-            super().add(fA, targets)
+            super().merge(sides, scored)
             out_se.append((self.se - se0)[:, 0].copy()); out_st.append((self.st - st0).copy())
     orig = H._Accumulator
     H._Accumulator = Acc

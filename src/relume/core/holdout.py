@@ -168,6 +168,13 @@ AUTO_GAMMA_GRID = 7
 #: error curve (the error changes by well under 1 % across it).
 AUTO_GAMMA_XTOL = 0.05
 
+#: Threads the folds of a held-out scoring are spread over (:func:`fold_threads`): two, the cores
+#: of the machine the fit's goal is set on. The folds are independent and numpy's and LAPACK's
+#: kernels release the GIL, so they run side by side; each fold's sums are added in fold order
+#: afterwards, so the result is the same bits on any number of threads. Measured on 2 cores:
+#: ``benchmarks/bench_fit_scale.py small`` (docs/engine.md).
+HOLDOUT_THREADS = 2
+
 #: Brent iterations after the grid (each one held-out scoring; parabolic steps reach AUTO_GAMMA_XTOL
 #: on a smooth curve in a few).
 AUTO_GAMMA_STEPS = 4
@@ -859,27 +866,47 @@ def holdout_plan(samples: Samples, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
     return HoldoutPlan(scale, False, {"R_lit": R_lit, "R_sub": R_sub, "C_unsampled": C_unsampled}, entries, subsets)
 
 
+def fold_threads(folds: int) -> int:
+    """Threads :func:`holdout_scores` scores ``folds`` folds on: :data:`HOLDOUT_THREADS`, at most the cores and the folds."""
+    import os
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        cores = os.cpu_count() or 1
+    return max(1, min(HOLDOUT_THREADS, cores, folds))
+
+
 def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units) -> list[HoldoutScore]:
     f = lambda x: kernel_map(x, gamma, plan.scale, dtype=np.float64)  # noqa: E731
     if plan.symmetric:
         acc = _Accumulator(cutoffs, gamma, plan.scale, sides=1, units=units, subsets=plan.subsets)
+        jobs = [(f(e["A"]), [_Side(f(e["left"]), None, (f(e["right"]),), None, e["target"])]) for e in plan.folds]
+    else:
+        acc = _Accumulator(cutoffs, gamma, plan.scale, sides=2, units=units, subsets=plan.subsets)
+        fA = f(plan.sources["R_lit"])
+        fR_sub = f(plan.sources["R_sub"])
+        fC_unsampled = f(plan.sources["C_unsampled"])
+        jobs = []
         for e in plan.folds:
-            acc.add(f(e["A"]), [_Side(f(e["left"]), None, (f(e["right"]),), None, e["target"])])
-        return acc.scores()
+            keep_rows, held_rows, keep_l, held_l = e["keep_rows"], e["held_rows"], e["keep_l"], e["held_l"]
+            fA_held_l = fA[:, held_l]
+            jobs.append((fA[keep_rows][:, keep_l], [
+                # held-out pixels' rows at the unseen lights
+                _Side(fA[held_rows][:, keep_l], None, (fR_sub, fA_held_l), keep_rows, e["rows_side"]),
+                # held-out lights' columns at the unsampled pixels
+                _Side(fC_unsampled, keep_l, (fA_held_l,), keep_rows, e["columns_side"]),
+            ]))
+    threads = fold_threads(len(jobs))
+    if threads > 1:
+        from concurrent.futures import ThreadPoolExecutor
 
-    acc = _Accumulator(cutoffs, gamma, plan.scale, sides=2, units=units, subsets=plan.subsets)
-    fA = f(plan.sources["R_lit"])
-    fR_sub = f(plan.sources["R_sub"])
-    fC_unsampled = f(plan.sources["C_unsampled"])
-    for e in plan.folds:
-        keep_rows, held_rows, keep_l, held_l = e["keep_rows"], e["held_rows"], e["keep_l"], e["held_l"]
-        fA_held_l = fA[:, held_l]
-        acc.add(fA[keep_rows][:, keep_l], [
-            # held-out pixels' rows at the unseen lights
-            _Side(fA[held_rows][:, keep_l], None, (fR_sub, fA_held_l), keep_rows, e["rows_side"]),
-            # held-out lights' columns at the unsampled pixels
-            _Side(fC_unsampled, keep_l, (fA_held_l,), keep_rows, e["columns_side"]),
-        ])
+        with ThreadPoolExecutor(threads) as pool:
+            scored = list(pool.map(lambda job: acc.score(*job), jobs))
+    else:
+        scored = [acc.score(*job) for job in jobs]
+    for (_, sides), result in zip(jobs, scored):  # in fold order, whatever the threads: the same sums
+        acc.merge(sides, result)
     return acc.scores()
 
 
@@ -1214,11 +1241,11 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     cache: dict[tuple[float, int], list[HoldoutScore]] = {}
     plans: dict[int, HoldoutPlan] = {}  # per fold count: the split, subsets and targets, the same for every γ
 
-    def scores(t: float, k: int) -> list[HoldoutScore]:
+    def scores(t: float, k: int, cutoffs=HOLDOUT_CUTOFFS) -> list[HoldoutScore]:
         if (t, k) not in cache:
             if k not in plans:
                 plans[k] = holdout_plan(samples, folds=k, seed=seed, scale=scale, **_sizes(exact))
-            cache[t, k] = holdout_scores(samples, float(np.exp(t)), scale=scale, plan=plans[k])
+            cache[t, k] = holdout_scores(samples, float(np.exp(t)), cutoffs=cutoffs, scale=scale, plan=plans[k])
         return cache[t, k]
 
     t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
@@ -1234,7 +1261,7 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
             return chosen
         value = chosen.holdout_error
         if can_extrapolate:
-            far = next(s for s in scores(u, far_folds) if s.cutoff == chosen.cutoff)
+            far = scores(u, far_folds, cutoffs=(chosen.cutoff,))[0]  # the chosen cutoff only: one rank per fold
             value = extrapolated_error(chosen, far, fraction_kept(samples, folds), fraction_kept(samples, far_folds))
         return replace(chosen, extrapolated=_combined(value, blow[u]))
 
