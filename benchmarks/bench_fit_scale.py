@@ -4,7 +4,7 @@ the small-size check, and the precision of the subset estimates against the full
 
     .venv/bin/python benchmarks/bench_fit_scale.py paper   [--image 1752x1168] [--lights 1024x768] [--samples 150]
     .venv/bin/python benchmarks/bench_fit_scale.py sizes
-    .venv/bin/python benchmarks/bench_fit_scale.py small   [--repeat 3]
+    .venv/bin/python benchmarks/bench_fit_scale.py small   [--repeat 5]
     .venv/bin/python benchmarks/bench_fit_scale.py precision [--dataset PATH.npz] [--seeds 8]
 
 Samples come from :func:`relume.evaluation.synthetic_models.lowrank_samples` (factors only: the
@@ -102,16 +102,124 @@ def bench_sizes(args) -> dict:
     return {"part": "sizes", "rows": rows, "machine": machine()}
 
 
+class StageClock:
+    """Wall and CPU (process) seconds per stage of ``kernel_nystrom``'s default fit, by wrapping the
+    functions each stage calls (on the calling thread; the fold threads run inside them):
+
+    - ``plan``: :func:`relume.core.holdout.holdout_plan` (fold split, subsets, targets, once per fold count);
+    - ``search``: the 10-fold held-out scorings of the γ search (:func:`~relume.core.holdout.holdout_scores`);
+    - ``extrapolation``: the scoring with the second fold count;
+    - ``fit``: the final fit at the chosen γ and cutoff (:func:`relume.core.method.fit`);
+    - ``rest``: everything else, chiefly the two blow-up checks (:func:`~relume.core.holdout.blow_up_estimate`)
+      and eq 12's rank factor.
+
+    The blow-up checks run side by side on two threads, so they are also reported on their own
+    (``blow_up_checks``: each check's wall and thread CPU seconds, summed), inside ``rest``.
+    """
+
+    def __init__(self):
+        self.wall, self.cpu = {}, {}
+        self.checks = {"wall_s": 0.0, "thread_cpu_s": 0.0, "count": 0}
+
+    def wrap_check(self, fn):
+        def timed(*a, **k):
+            t, c = time.perf_counter(), time.thread_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                self.checks["wall_s"] += time.perf_counter() - t
+                self.checks["thread_cpu_s"] += time.thread_time() - c
+                self.checks["count"] += 1
+        return timed
+
+    def wrap(self, fn, stage):
+        def timed(*a, **k):
+            name = stage(*a, **k) if callable(stage) else stage
+            t, c = time.perf_counter(), time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                self.wall[name] = self.wall.get(name, 0.0) + time.perf_counter() - t
+                self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c
+        return timed
+
+    def run(self, s) -> dict:
+        from relume.core import holdout as H
+        from relume.core import method as M
+
+        saved = H.holdout_plan, H.holdout_scores, M.fit, H._blow_up
+
+        def scoring(*a, plan=None, folds=H.HOLDOUT_FOLDS, **k):
+            n = len(plan.folds) if plan is not None else folds
+            return "search" if n >= H.HOLDOUT_FOLDS else "extrapolation"
+        H.holdout_plan = self.wrap(H.holdout_plan, "plan")
+        H.holdout_scores = self.wrap(H.holdout_scores, scoring)
+        M.fit = self.wrap(M.fit, "fit")
+        H._blow_up = self.wrap_check(H._blow_up)
+        try:
+            t, c = time.perf_counter(), time.process_time()
+            model = M.kernel_nystrom(s)
+            wall, cpu = time.perf_counter() - t, time.process_time() - c
+        finally:
+            H.holdout_plan, H.holdout_scores, M.fit, H._blow_up = saved
+        self.wall["rest"] = wall - sum(self.wall.values())
+        self.cpu["rest"] = cpu - sum(self.cpu.values())
+        return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "gamma": round(model.gamma, 4), "truncation": model.truncation,
+                "estimated_error": model.info.get("estimated_error"),
+                "stages_wall_s": {k: round(v, 3) for k, v in self.wall.items()},
+                "stages_cpu_s": {k: round(v, 3) for k, v in self.cpu.items()},
+                "blow_up_checks": {k: round(v, 3) for k, v in self.checks.items()}}
+
+
+def reference_fit(s, gamma: float, truncation: str) -> dict:
+    """References measured in the same run as the default fit: the fit at a fixed γ and cutoff (no
+    estimator), and one held-out scoring at that γ (10 folds, every cutoff: the unit of the search)."""
+    from relume.core import holdout as H
+    from relume.core.linalg import Truncation
+    from relume.core.method import fit
+
+    t, c = time.perf_counter(), time.process_time()
+    fit(s, gamma=gamma, truncation=Truncation.parse(truncation))
+    out = {"fixed_fit_wall_s": round(time.perf_counter() - t, 3), "fixed_fit_cpu_s": round(time.process_time() - c, 3)}
+    t, c = time.perf_counter(), time.process_time()
+    H.holdout_scores(s, gamma)
+    out.update(scoring_wall_s=round(time.perf_counter() - t, 3), scoring_cpu_s=round(time.process_time() - c, 3))
+    return out
+
+
 def bench_small(args) -> dict:
+    """``kernel_nystrom`` with the defaults at 64x48 px, 32x32 lights (goal: 1 s), per stage, with a reference.
+
+    Each run times the default fit (wall and CPU, per stage: :class:`StageClock`) and then, in the
+    same run, the references of :func:`reference_fit`; ``wall_over_one_scoring`` and
+    ``cpu_over_one_scoring`` (the default fit in held-out scorings) are steadier under load than
+    either time. The best of ``--repeat`` runs (least wall) is reported, with the load average
+    during each run: on a shared machine only the least wall of several runs says much.
+    """
+    from relume.core import holdout as H
+
     out = []
     for c in (50, 100, 150):
         s = synthetic((64, 48), (32, 32), c)
-        runs = [timed_fit(s)[0] for _ in range(args.repeat)]
+        runs = []
+        for _ in range(args.repeat):
+            rec = StageClock().run(s)
+            rec["reference"] = reference_fit(s, rec["gamma"], rec["truncation"])
+            ref = rec["reference"]
+            rec["wall_over_one_scoring"] = round(rec["wall_s"] / max(ref["scoring_wall_s"], 1e-9), 1)
+            rec["cpu_over_one_scoring"] = round(rec["cpu_s"] / max(ref["scoring_cpu_s"], 1e-9), 1)
+            rec["load_average_1min"] = round(os.getloadavg()[0], 2)
+            runs.append(rec)
         best = min(runs, key=lambda r: r["wall_s"])
         out.append({"c": c, "best_wall_s": best["wall_s"], "best_cpu_s": min(r["cpu_s"] for r in runs),
-                    "gamma": best["gamma"], "truncation": best["truncation"]})
-        log(f"64x48 px, 32x32 lights, {c} + {c}: best wall {best['wall_s']:.2f} s")
-    return {"part": "small", "image": "64x48", "lights": "32x32", "goal_s": 1.0, "runs": out, "machine": machine()}
+                    "gamma": best["gamma"], "truncation": best["truncation"], "estimated_error": best["estimated_error"],
+                    "best_run": best, "walls_s": [r["wall_s"] for r in runs]})
+        log(f"64x48 px, 32x32 lights, {c} + {c}: best wall {best['wall_s']:.2f} s, cpu {best['cpu_s']:.2f} s "
+            f"(stages wall {best['stages_wall_s']}), fixed-γ fit {best['reference']['fixed_fit_wall_s']:.3f} s, "
+            f"one scoring {best['reference']['scoring_wall_s']:.3f} s, "
+            f"load {best['load_average_1min']}")
+    return {"part": "small", "image": "64x48", "lights": "32x32", "goal_s": 1.0, "fold_threads": H.fold_threads(H.HOLDOUT_FOLDS),
+            "runs": out, "machine": machine()}
 
 
 def bench_precision(args) -> dict:
@@ -171,7 +279,7 @@ def main() -> None:
     p.add_argument("--image", default="1752x1168", help="WxH (paper)")
     p.add_argument("--lights", default="1024x768", help="LXxLY (paper)")
     p.add_argument("--samples", type=int, default=150, help="r = c (paper)")
-    p.add_argument("--repeat", type=int, default=3, help="runs per size (small)")
+    p.add_argument("--repeat", type=int, default=5, help="runs per size (small): the least wall is reported")
     p.add_argument("--dataset", default=None, help="a rendered dataset .npz (precision)")
     p.add_argument("--seeds", type=int, default=8, help="seeds (precision)")
     p.add_argument("--rows", type=int, default=300, help="rows drawn on the columns side (precision)")

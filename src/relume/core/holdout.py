@@ -877,6 +877,17 @@ def fold_threads(folds: int) -> int:
     return max(1, min(HOLDOUT_THREADS, cores, folds))
 
 
+def _thread_map(fn, items: list) -> list:
+    """``[fn(x) for x in items]`` on :func:`fold_threads` threads, in order (call with BLAS held to one thread)."""
+    threads = fold_threads(len(items))
+    if threads < 2:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(fn, items))
+
+
 def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units) -> list[HoldoutScore]:
     f = lambda x: kernel_map(x, gamma, plan.scale, dtype=np.float64)  # noqa: E731
     if plan.symmetric:
@@ -897,14 +908,7 @@ def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units) -> list[Holdout
                 # held-out lights' columns at the unsampled pixels
                 _Side(fC_unsampled, keep_l, (fA_held_l,), keep_rows, e["columns_side"]),
             ]))
-    threads = fold_threads(len(jobs))
-    if threads > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(threads) as pool:
-            scored = list(pool.map(lambda job: acc.score(*job), jobs))
-    else:
-        scored = [acc.score(*job) for job in jobs]
+    scored = _thread_map(lambda job: acc.score(*job), jobs)
     for (_, sides), result in zip(jobs, scored):  # in fold order, whatever the threads: the same sums
         acc.merge(sides, result)
     return acc.scores()
@@ -1253,7 +1257,12 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     far_folds = EXTRAPOLATION_FOLDS
     can_extrapolate = extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds)
 
-    blow = {u: _blow_up(samples, float(np.exp(u)), final[u].cutoff, scale, seed=seed, exact=exact) for u in final}
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):  # the two checks side by side, each on one BLAS thread
+        keys = sorted(final)
+        blow = dict(zip(keys, _thread_map(lambda u: _blow_up(samples, float(np.exp(u)), final[u].cutoff, scale, seed=seed,
+                                                                exact=exact), keys)))
 
     def estimate(u: float) -> HoldoutScore:
         chosen = final[u]
