@@ -14,6 +14,8 @@ that of kernel Nyström over the same captures: how far apart two methods' estim
 mean anything, :data:`relume.core.method.ESTIMATE_COMPARISON_SPREAD`); and the images each method
 needs for 10 % and 5 % (among the budgets run). Budgets above a dataset's lights - 1 are skipped.
 ``--symmetric`` evaluates symmetric datasets (every image a column and, by reciprocity, a row).
+``--from-json OUT [OUT ...]`` prints the same tables from the records of earlier runs (``--json``)
+instead of running, pooling their trials (the spread over several datasets' runs).
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ from relume.io.datasets import load_dataset
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
+    ap.add_argument("datasets", nargs="*")
+    ap.add_argument("--from-json", nargs="+", default=None, help="Print from these --json records instead of running.")
     ap.add_argument("--budgets", default="100,200,300,400")
     ap.add_argument("--trials", type=int, default=2)
     ap.add_argument("--methods", default="interpolation,kernel-nystrom,default")
@@ -44,15 +47,26 @@ def main(argv=None) -> int:
     everything = {}
     within, total = 0, 0
     paired = []
-    for path in a.datasets:
-        ds = load_dataset(path)
-        budgets = [b for b in (int(x) for x in a.budgets.split(",")) if b <= budget_limit(ds)]
-        t0 = time.perf_counter()
-        out = evaluate_budgets(ds, budgets, methods=methods, trials=a.trials, **({"symmetric": True} if a.symmetric else {}))
+    def runs():
+        if a.from_json:
+            for f in a.from_json:
+                with open(f) as fh:
+                    for path, out in json.load(fh).items():
+                        yield path, out, f"from {f}"
+            return
+        for path in a.datasets:
+            ds = load_dataset(path)
+            budgets = [b for b in (int(x) for x in a.budgets.split(",")) if b <= budget_limit(ds)]
+            t0 = time.perf_counter()
+            out = evaluate_budgets(ds, budgets, methods=methods, trials=a.trials, **({"symmetric": True} if a.symmetric else {}))
+            yield path, out, (f"image {ds.image_shape}, lights {ds.light_shape}, brute force {out['brute_force_images']} "
+                              f"images ({time.perf_counter() - t0:.0f} s)")
+
+    for path, out, what in runs():
         everything[path] = out
         by = {(r["method"], r["images"]): r for r in out["results"]}
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}, brute force {out['brute_force_images']} images "
-              f"({time.perf_counter() - t0:.0f} s)")
+        budgets = sorted({r["images"] for r in out["results"]})
+        print(f"\n{path}: {what}")
         print(f"{'images':>6} " + " ".join(f"{m:>15}" for m in methods) + "  default/better  chosen            probe N/I")
         for B in budgets:
             errs = {m: by[m, B]["mean_relative_error"] for m in methods}
