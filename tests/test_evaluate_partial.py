@@ -199,3 +199,26 @@ def test_sweep_on_a_rig_is_the_simulated_sweep(scene_dataset):
         lo, hi = a["relative_error_interval"]
         assert lo <= b["mean_relative_error"] <= hi and a["images"] == (60 if a["method"] == "kernel-nystrom" else 30)
     assert set(ev.images) == {"kernel-nystrom", "interpolation", "truth"}
+
+
+def test_cli_scene_rig_other_sampler_settings_are_allowed_other_shapes_not(tmp_path):
+    """The virtual rig end to end at a toy size: a truth rendered at 4 spp, seed 0 scores a rig at
+    2 spp, seed 3 (an independent measurement of the same matrix); another light grid is refused."""
+    pytest.importorskip("mitsuba")
+    truth = tmp_path / "t.npz"
+    runner = CliRunner()
+    res = runner.invoke(app, ["scene", "render", "shadow", "--lights", "8x8", "--size", "8x6", "--spp", "4",
+                              "--test-lights", "16", "-o", str(truth)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["evaluate", "--rig", "scene:shadow,lights=8x8,size=8x6,spp=2,seed=3", "--truth", str(truth),
+                              "--budget", "8", "--method", "interpolation", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["rendered"] == {**out["rendered"], "columns": 8, "rows": 0, "images": 8}
+    assert all(np.isfinite(r["relative_error_interval"]).all() for r in out["results"])
+    res = runner.invoke(app, ["evaluate", "--rig", "scene:shadow,lights=8x4,size=8x6,spp=2", "--truth", str(truth), "--budget", "8"])
+    assert res.exit_code == 2
+    assert res.stderr.strip() == (f"relume: error: --truth {str(truth)!r} must match the rig's image (H, W, C) = (6, 8, 3) "
+                                  "and lights (4, 8), got image (6, 8, 3) and lights (8, 8)")
+    res = runner.invoke(app, ["evaluate", "--rig", "scene:shadow,lights=8x8,size=8x6", "--budget", "8"])
+    assert res.exit_code == 2 and "needs --truth PATH" in res.stderr
