@@ -31,7 +31,7 @@ def register(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
         force: bool = typer.Option(False, "--force", help="With --report: " + FORCE_HELP),
     ):
-        """Simulate captures (section 5.1) on a known matrix and report the eq 15 error.
+        """Simulate captures (section 5.1) on a known matrix, or capture on a rig (--rig, --truth), and report the eq 15 error.
 
         One count and one method print the evaluation record; a sweep, several methods or a
         report print {"dataset", "results"} with one record per count and method. With --budget
