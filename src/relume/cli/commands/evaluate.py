@@ -104,6 +104,12 @@ def register(app: typer.Typer) -> None:
                                               progress=lambda line: typer.echo(line, err=True), force=force)
         except InputError as exc:
             fail(str(exc))
+        except BaseException as exc:  # Ctrl-C during a rig's renders (Dr.Jit may wrap it), or a bug
+            from ..output import interrupted, is_interrupt
+
+            if is_interrupt(exc):
+                interrupted("no report was written" if report is not None else "")
+            raise
         single = samples is not None and len(methods) == 1 and report is None
         if as_json:
             print_json(result["results"][0] if single else result)
