@@ -190,9 +190,10 @@ def _print_rig(result: dict, report, as_json: bool) -> None:
     typer.echo(f"{result['rig']}: {what} against {tr['path']} ({kind}); brute force: {result['brute_force_images']} images")
     typer.echo(f"rendered {rd['columns']} columns + {rd['rows']} rows = {rd['images']} images in {rd['seconds']:.1f} s "
                f"({rd['asked']} asked for by every method and count)")
-    typer.echo(f"{'images':>7} {'method':>20} {'error':>9} {'95 % interval':>19} {'estimate':>9} {'chosen (per trial)':>20}")
+    last = "chosen (per trial)" if result.get("budget") else "samples S"
+    typer.echo(f"{'images':>7} {'method':>20} {'error':>9} {'95 % interval':>19} {'estimate':>9} {last:>20}")
     for record in result["results"]:
-        chosen = ",".join(t.get("method", record["method"]) for t in record["trials"])
+        chosen = ",".join(t["method"] for t in record["trials"]) if result.get("budget") else str(record["samples"])
         iv = record.get("relative_error_interval")
         ivs = f"[{iv[0]:.4f}, {iv[1]:.4f}]" if iv else "-"
         typer.echo(f"{record['images']:>7} {record['method']:>20} {record['mean_relative_error']:>9.4f} {ivs:>19} "
