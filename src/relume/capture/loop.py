@@ -662,6 +662,19 @@ def _columns_only(current: Samples | None, new_columns: np.ndarray, lights: np.n
     return merge_samples(current, batch)
 
 
+def rows_refuted(samples: Samples | None, chosen: str | None, *, method: str) -> bool:
+    """Whether the measured rows lost: a ``default`` capture holds rows and its model is interpolation.
+
+    relume's default buys rows only after the columns-only probe (:func:`relume.core.method.probe_rows`)
+    said they pay. If, with the rows the rig actually returned, relume's choice
+    (:func:`relume.core.method.relume_default`, which keeps kernel Nyström unless interpolation's
+    estimate is clearly lower) is interpolation, the rows did not pay, and the next batches go to
+    columns. ``chosen`` is the last model's ``info["method"]``.
+    """
+    return (method == "default" and samples is not None and not samples.symmetric and len(samples.pixels) > 0
+            and chosen == "interpolation")
+
+
 def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0) -> Model | None:
     """The model the target rule would stop with now, and its held-out estimate (``info``), or None.
 
@@ -703,7 +716,11 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
       pay (:func:`relume.core.method.probe_rows`, run once 16 lights are in); once they say rows
       pay, rows (pixels by k-means) until ``r = c``, then half rows and half columns (the
       paper's split). Every iteration's model is the better of interpolation and kernel Nyström by
-      their held-out estimates (:func:`relume.core.method.relume_default`).
+      their held-out estimates (:func:`relume.core.method.relume_default`). The probe sees only
+      the columns, so it cannot see how noisy the rig's rows are (a reciprocal render at a high
+      light resolution has about one path per entry): once the measured rows are in and the
+      choice still goes to interpolation, no more rows are bought (:func:`rows_refuted`), in
+      this run or a resumed one.
     - ``interpolation``: columns only. ``kernel-nystrom``: half rows, half columns, from the start.
     - A symmetric rig: columns only (its rows are its columns); default chooses as above.
 
@@ -765,7 +782,10 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
 
     model = None
     probed = 0  # the light count of the last probe
-    rows_pay = method == "kernel-nystrom" or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0)
+    last_method = state.history[-1].method if state.history else None
+    refuted = rows_refuted(state.samples, last_method, method=method)  # a resumed capture keeps the verdict
+    rows_pay = method == "kernel-nystrom" or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0
+                                              and not refuted)
     stopped = stop_of(state.samples, state.history)
     while stopped is None:
         t0 = time.perf_counter()
@@ -774,8 +794,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         c = 0 if current is None else len(current.lights)
         room = max_images - images_of(current)
         size = min(int(batch), room)
-        if (method == "default" and not rows_pay and not symmetric and current is not None and c >= PROBE_MIN_LIGHTS
-                and c >= PROBE_GROWTH * probed):
+        if (method == "default" and not rows_pay and not refuted and not symmetric and current is not None
+                and c >= PROBE_MIN_LIGHTS and c >= PROBE_GROWTH * probed):
             from ..core.method import probe_rows
 
             rows_pay = probe_rows(current.columns, current.lights, (H, W, C), coordinates, gamma=gamma, seed=seed).rows_pay
@@ -817,6 +837,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
                            time.perf_counter() - t0, clock.seconds, estimated_error=est,
                            method=None if model is None else str(model.info.get("method", method)))
         state = AcquisitionState(samples, state.history + (record,))
+        if rows_refuted(samples, record.method, method=method):
+            refuted, rows_pay = True, False
         if on_iteration is not None:
             on_iteration(record, state)
         stopped = stop_of(samples, state.history)

@@ -1,0 +1,72 @@
+"""The target rule (`relume acquire`, issue 16) stops buying rows the rig's measurements show do not pay.
+
+The columns-only probe cannot see how noisy a rig's rows are (a reciprocal render at 1024x768
+lights has about one path per entry); once the measured rows are in and relume's default still
+chooses interpolation, the next batches go to columns, also after a resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from relume.capture.loop import acquire_to_target, load_checkpoint, rows_refuted, save_checkpoint
+from relume.capture.rigs import MatrixRig
+
+
+class NoisyRowsRig:
+    """A matrix rig whose rows carry multiplicative Monte Carlo-like noise (relative std ``noise``)."""
+
+    def __init__(self, T, noise: float, seed: int = 0):
+        self.rig = MatrixRig(T)
+        self.noise = float(noise)
+        self.rng = np.random.default_rng(seed)
+        self.image_shape, self.light_shape = self.rig.image_shape, self.rig.light_shape
+        self.n_lights, self.n_pixels = self.rig.n_lights, self.rig.n_pixels
+
+    def columns(self, lights):
+        return self.rig.columns(lights)
+
+    def rows(self, pixels):
+        clean = self.rig.rows(pixels)
+        k = 1.0 / self.noise**2  # a gamma variate of mean 1 and standard deviation `noise`
+        return (clean * self.rng.gamma(k, 1.0 / k, clean.shape)).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def rough_T():
+    """Exactly rank 3 with columns that jump from light to light: rows pay, interpolation does not."""
+    rng = np.random.default_rng(0)
+    return (rng.random((12 * 16 * 3, 3)) @ rng.random((3, 144))).astype(np.float32).reshape(12, 16, 3, 12, 12)
+
+
+def test_clean_rows_are_bought_and_kept(rough_T):
+    a = acquire_to_target(MatrixRig(rough_T), target_error=1e-6, max_images=60, batch=20, gamma=1.0)
+    assert a.rows == 20 and a.model.info["method"] == "kernel-nystrom"
+    assert a.history[-1].estimated_error < 1e-3
+
+
+def test_noisy_rows_are_bought_once_then_columns(rough_T, tmp_path):
+    rig = NoisyRowsRig(rough_T, noise=2.0)
+    seen = []
+    a = acquire_to_target(rig, target_error=1e-6, max_images=100, batch=20, gamma=1.0,
+                          on_iteration=lambda it, st: seen.append(st))
+    # The probe on 20 columns said rows pay; the 20 measured rows lost to interpolation; the other 60 images are columns.
+    assert [(h.rows, h.cols) for h in a.history] == [(0, 20), (20, 20), (20, 40), (20, 60), (20, 80)]
+    assert a.model.info["method"] == "interpolation"
+    assert rows_refuted(seen[1].samples, seen[1].history[-1].method, method="default")
+    # A resumed capture keeps the verdict: no more rows after the checkpoint of the refuting iteration.
+    save_checkpoint(tmp_path / "ck.npz", seen[1])
+    back, _ = load_checkpoint(tmp_path / "ck.npz")
+    resumed = acquire_to_target(rig, target_error=1e-6, max_images=100, batch=20, gamma=1.0, resume=back)
+    assert resumed.rows == 20 and resumed.cols == 80
+
+
+def test_rows_refuted_only_for_the_default_with_measured_rows(rough_T):
+    a = acquire_to_target(MatrixRig(rough_T), target_error=1e-6, max_images=20, batch=20, gamma=1.0)
+    assert a.rows == 0 and not rows_refuted(a.samples, "interpolation", method="default")
+    assert not rows_refuted(None, "interpolation", method="default")
+    b = acquire_to_target(MatrixRig(rough_T), target_error=1e-6, max_images=40, batch=20, gamma=1.0)
+    assert b.rows == 20
+    assert rows_refuted(b.samples, "interpolation", method="default")
+    assert not rows_refuted(b.samples, "kernel-nystrom", method="default")
+    assert not rows_refuted(b.samples, "interpolation", method="kernel-nystrom")
