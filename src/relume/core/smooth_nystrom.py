@@ -1,0 +1,279 @@
+"""Kernel Nyström with coefficients fit to the rows under two priors: near the interpolation
+weights, and smooth over the light plane (beyond the paper; issue 16, equal images).
+
+Nyström writes the image under every light ``j`` as a combination of the sampled columns in
+kernel space, ``f(T)[:, j] ≈ f(C) q_j`` (eq 8), with ``q_j = f(A)⁺ f(R)[:, j]`` the least-squares
+fit of the sampled rows (eq 4-5). Interpolation over the light plane is the same form with
+``q_j = w_j``, the thin-plate spline's weights (:func:`relume.core.interpolation.interpolation_weights`),
+which use the lights' positions and no rows. Here the coefficients ``Q = [q_1 … q_n]`` (c x n)
+minimise
+
+.. math::
+
+    \\|f(A) Q - f(R)\\|_F^2 + λ \\|Q - W\\|_F^2 + μ\\, \\mathrm{tr}(Q\\, L\\, Q^T),
+
+the rows' fit (eq 5's), a pull toward the interpolation weights (λ → ∞ is interpolation in kernel
+space from the ``c`` columns), and smoothness over the light plane (``L``: the graph Laplacian of
+neighbouring lights, so ``tr(Q L Qᵀ) = Σ_{j~k} ||q_j - q_k||²``: neighbouring lights get similar
+coefficients). λ = μ = 0 is the kernel Nyström of eq 8 without truncation. The normal equations
+
+.. math::
+
+    (f(A)^T f(A) + λ I)\\, Q + μ\\, Q L = f(A)^T f(R) + λ W
+
+are a Sylvester equation; with ``f(A)ᵀf(A) = V D Vᵀ`` and ``L = U Λ Uᵀ`` it is diagonal,
+``Q = V X Uᵀ`` with ``X_ik = (Vᵀ (f(A)ᵀf(R) + λW) U)_ik / (D_i + λ + μ Λ_k)``
+(:func:`smooth_coefficients`). γ, λ and μ are chosen by predicting held-out sampled pixels' rows
+at the unsampled lights (:func:`select_smooth`), the same rows the fit uses, so the choice needs
+no truth.
+
+Measured at equal images (``benchmarks/bench_budget_smooth_rows.py``, docs/validation.md "Trying to
+win at equal images"): on the shadow scene (32x32 lights) 0.88x kernel Nyström's error at 300
+images; where interpolation wins (smooth scenes) it chooses a large λ and falls back to
+interpolation from its columns, which costs it the images spent on rows.
+
+References
+----------
+Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
+doi:10.1145/1531326.1531335, equations 4, 5, 8 and 15.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import require
+from .interpolation import interpolation_weights
+from .kernel import kernel_map, reconstruction_bound
+from .nystrom import Model
+from .samples import Samples, sampled_rows
+
+#: The kernel exponents tried (``f(x) = (x / scale)^γ``, eq 8). On the shadow scene the held-out
+#: choice was γ = 0.75-1 (the smoothness prior does part of what a small γ does for plain Nyström);
+#: smaller γ never won there and cost a third more time per γ.
+SMOOTH_GAMMAS = (1.0, 0.75, 0.5)
+
+#: λ as multiples of ``||f(A)||²_F / c`` (the mean squared norm of a column of ``f(A)``, so the grid
+#: does not depend on the images' units): from a light touch (1e-4) to interpolation (1e3).
+SMOOTH_LAMBDAS = (1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 1.0, 1e3)
+
+#: μ in the same unit; the Laplacian's eigenvalues lie in [0, 8] on a 4-neighbour grid, so μ = 0.1
+#: already smooths the highest-frequency coefficient patterns as strongly as λ = 0.8 pulls.
+SMOOTH_MUS = (0.0, 3e-3, 1e-2, 3e-2, 0.1)
+
+#: Folds of sampled pixels for the held-out choice (each predicted from the other four fifths).
+SMOOTH_FOLDS = 5
+
+#: Lights closer than this multiple of the median nearest-light distance are neighbours: on a grid
+#: the four axis neighbours (distance 1) and not the diagonal ones (√2).
+NEIGHBOUR_RADIUS = 1.2
+
+#: The most lights the dense eigendecomposition of the Laplacian (O(n³) time, n² memory) is run on:
+#: 4096 lights take about 20 s and 128 MiB; the paper's 1024x768 lights would need a grid solver.
+MAX_SMOOTH_LIGHTS = 4096
+
+
+def light_graph_laplacian(coordinates: np.ndarray, *, radius: float = NEIGHBOUR_RADIUS) -> np.ndarray:
+    """The graph Laplacian of neighbouring lights, ``(n, n)``: degree on the diagonal, -1 per neighbour pair.
+
+    Parameters
+    ----------
+    coordinates : ndarray of shape (n, d)
+        Light coordinates (:func:`relume.core.interpolation.light_coordinates`).
+    radius : float, keyword-only
+        Lights closer than ``radius`` times the median nearest-light distance are neighbours.
+
+    Returns
+    -------
+    ndarray of shape (n, n), float64
+        Symmetric, rows summing to 0, so ``tr(Q L Qᵀ) = Σ_{j~k} ||q_j - q_k||²``.
+    """
+    P = np.asarray(coordinates, dtype=np.float64)
+    n = P.shape[0]
+    require(n <= MAX_SMOOTH_LIGHTS, f"lights must number at most {MAX_SMOOTH_LIGHTS} for the smoothness prior, got {n}")
+    D = np.sqrt(np.maximum(np.sum(P**2, 1)[:, None] + np.sum(P**2, 1)[None] - 2 * P @ P.T, 0.0))
+    np.fill_diagonal(D, np.inf)
+    near = float(np.median(D.min(axis=1))) if n > 1 else 1.0
+    adj = (D < radius * near).astype(np.float64)
+    return np.diag(adj.sum(axis=1)) - adj
+
+
+class CoefficientSolver:
+    """``Q(λ, μ)`` of the Sylvester equation for fixed ``f(A)``, ``f(R)``, ``W``, in the eigenbases of ``f(A)ᵀf(A)`` and ``L``.
+
+    Parameters
+    ----------
+    fA : ndarray of shape (r·C, c)
+    fR : ndarray of shape (r·C, n)
+    W : ndarray of shape (c, n)
+        The interpolation weights the coefficients are pulled toward.
+    laplacian_eig : (ndarray (n,), ndarray (n, n))
+        ``np.linalg.eigh`` of :func:`light_graph_laplacian`.
+    """
+
+    def __init__(self, fA: np.ndarray, fR: np.ndarray, W: np.ndarray, laplacian_eig):
+        fA = np.asarray(fA, dtype=np.float64)
+        self.d, self.V = np.linalg.eigh(fA.T @ fA)
+        self.lam_L, self.U = laplacian_eig
+        self.G = self.V.T @ (fA.T @ np.asarray(fR, dtype=np.float64)) @ self.U
+        self.Wt = self.V.T @ W @ self.U
+        self.unit = float(np.sum(fA**2)) / max(fA.shape[1], 1) or 1.0
+
+    def transformed(self, lam: float, mu: float) -> np.ndarray:
+        """``X`` with ``Q = V X Uᵀ``, ``(c, n)``; ``lam`` and ``mu`` in units of ``||f(A)||²_F / c``."""
+        lam, mu = lam * self.unit, mu * self.unit
+        return (self.G + lam * self.Wt) / (self.d[:, None] + lam + mu * self.lam_L[None, :])
+
+    def coefficients(self, lam: float, mu: float) -> np.ndarray:
+        """``Q``, ``(c, n)``."""
+        return self.V @ self.transformed(lam, mu) @ self.U.T
+
+
+def smooth_coefficients(fA: np.ndarray, fR: np.ndarray, W: np.ndarray, laplacian: np.ndarray, lam: float, mu: float) -> np.ndarray:
+    """The coefficients ``Q`` minimising the rows' fit plus λ·(pull to ``W``) plus μ·(smoothness), ``(c, n)``.
+
+    Parameters
+    ----------
+    fA : ndarray of shape (r·C, c)
+        ``f(A)``.
+    fR : ndarray of shape (r·C, n)
+        ``f(R)``.
+    W : ndarray of shape (c, n)
+        Interpolation weights.
+    laplacian : ndarray of shape (n, n)
+        :func:`light_graph_laplacian`.
+    lam, mu : float >= 0
+        In units of ``||f(A)||²_F / c``.
+
+    Returns
+    -------
+    ndarray of shape (c, n), float64
+        Solves ``(f(A)ᵀf(A) + λI) Q + μ Q L = f(A)ᵀf(R) + λW``.
+    """
+    require(lam >= 0 and mu >= 0, f"lam and mu must be >= 0, got {lam}, {mu}")
+    return CoefficientSolver(fA, fR, W, np.linalg.eigh(laplacian)).coefficients(lam, mu)
+
+
+@dataclass(frozen=True)
+class SmoothChoice:
+    """What :func:`select_smooth` chose: γ, λ, μ and the held-out error (eq 15's measure over held-out rows)."""
+
+    gamma: float
+    lam: float
+    mu: float
+    holdout_error: float
+
+
+def _power(x: np.ndarray, g: float, scale: float) -> np.ndarray:
+    return kernel_map(np.maximum(np.asarray(x, dtype=np.float64), 0.0), g, scale, dtype=np.float64)
+
+
+def _inverse(k: np.ndarray, g: float, scale: float, bound: float) -> np.ndarray:
+    return scale * np.clip(k, 0.0, (bound / scale) ** g) ** (1.0 / g)
+
+
+def select_smooth(samples: Samples, W: np.ndarray, laplacian_eig, *, gammas=SMOOTH_GAMMAS, lambdas=SMOOTH_LAMBDAS,
+                  mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0) -> SmoothChoice:
+    """Choose γ, λ, μ by predicting held-out sampled pixels' rows at the unsampled lights.
+
+    Each fold of sampled pixels is predicted as ``f⁻¹(f(A_held) Q)`` with ``Q`` fit to the other
+    pixels' rows; the error is pooled over folds in value space (eq 15's ratio).
+
+    Parameters
+    ----------
+    samples : Samples
+        With rows (not symmetric).
+    W : ndarray of shape (c, n)
+    laplacian_eig : (ndarray (n,), ndarray (n, n))
+    gammas, lambdas, mus : sequences, keyword-only
+    folds, seed : int, keyword-only
+
+    Returns
+    -------
+    SmoothChoice
+    """
+    require(samples.rows is not None and not samples.symmetric, "samples must have rows (not symmetric) for the smooth fit")
+    Ch = samples.n_channels
+    r = samples.pixels.size
+    require(r >= 2, f"samples must have at least 2 sampled pixels for a held-out choice, got {r}")
+    scale = samples.scale
+    bound = reconstruction_bound(scale)
+    free = np.setdiff1d(np.arange(samples.n), samples.lights)
+    R = np.asarray(samples.rows, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    parts = [p for p in np.array_split(rng.permutation(r), max(2, min(folds, r))) if p.size]
+    best = None
+    for g in gammas:
+        fR = _power(R, g, scale)
+        fA = fR[:, samples.lights]
+        err = np.zeros((len(lambdas), len(mus)))
+        total = 0.0
+        for held in parts:
+            hk = sampled_rows(np.setdiff1d(np.arange(r), held), Ch)
+            hh = sampled_rows(held, Ch)
+            sol = CoefficientSolver(fA[hk], fR[hk], W, laplacian_eig)
+            truth = R[hh][:, free]
+            total += float(np.sum(truth**2))
+            left = fA[hh] @ sol.V
+            Uf = sol.U[free]
+            for i, lam in enumerate(lambdas):
+                for k, mu in enumerate(mus):
+                    pred = _inverse((left @ sol.transformed(lam, mu)) @ Uf.T, g, scale, bound)
+                    err[i, k] += float(np.sum((pred - truth) ** 2))
+        i, k = np.unravel_index(int(np.argmin(err)), err.shape)
+        e = float(np.sqrt(err[i, k] / total)) if total > 0 else 0.0
+        if best is None or e < best.holdout_error:
+            best = SmoothChoice(float(g), float(lambdas[i]), float(mus[k]), e)
+    return best
+
+
+def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_GAMMAS, lambdas=SMOOTH_LAMBDAS,
+                   mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0) -> Model:
+    """Kernel Nyström with row-fitted coefficients pulled toward interpolation and smooth over the light plane.
+
+    Parameters
+    ----------
+    samples : Samples
+        Columns ``C`` ``(m, c)`` and rows ``R`` ``(r·C, n)`` (not symmetric).
+    coordinates : ndarray of shape (n, d)
+        Light coordinates (:func:`relume.core.interpolation.light_coordinates`).
+    gammas, lambdas, mus : sequences, keyword-only
+        The grids :func:`select_smooth` chooses from (:data:`SMOOTH_GAMMAS`, :data:`SMOOTH_LAMBDAS`, :data:`SMOOTH_MUS`).
+    folds, seed : int, keyword-only
+
+    Returns
+    -------
+    Model
+        ``T ≈ f⁻¹(f(C) Q)`` with ``Q`` of :func:`smooth_coefficients` (``coefficients`` ``(1, c, n)``),
+        measured rows and columns kept as measured, values clamped to ``[0, margin · scale]`` as
+        any model's; ``truncation`` ``"smooth"``; ``info``: ``method`` ``"smooth-nystrom"``,
+        ``estimated_error`` (the held-out error of the choice), ``lambda``, ``mu``.
+    """
+    samples.validate()
+    require(samples.rows is not None and not samples.symmetric, "samples must have rows (not symmetric) for smooth_nystrom")
+    coordinates = np.asarray(coordinates, dtype=np.float64)
+    require(coordinates.shape[0] == samples.n, f"coordinates must have one row per light ({samples.n}), got {coordinates.shape[0]}")
+    W = interpolation_weights(samples.lights, np.arange(samples.n), coordinates)
+    lap_eig = np.linalg.eigh(light_graph_laplacian(coordinates))
+    choice = select_smooth(samples, W, lap_eig, gammas=gammas, lambdas=lambdas, mus=mus, folds=folds, seed=seed)
+    scale = samples.scale
+    fR = _power(samples.rows, choice.gamma, scale)
+    Q = CoefficientSolver(fR[:, samples.lights], fR, W, lap_eig).coefficients(choice.lam, choice.mu)
+    return Model(
+        columns=np.ascontiguousarray(samples.columns, dtype=np.float32),
+        rows=np.ascontiguousarray(samples.rows, dtype=np.float32),
+        coefficients=np.ascontiguousarray(Q[None].astype(np.float32)),
+        pixels=np.asarray(samples.pixels, dtype=np.int64),
+        lights=np.asarray(samples.lights, dtype=np.int64),
+        gamma=choice.gamma,
+        scale=scale,
+        image_shape=tuple(int(s) for s in samples.image_shape),
+        light_shape=tuple(int(s) for s in samples.light_shape),
+        symmetric=False,
+        rank=0,
+        truncation="smooth",
+        info={"clipped_entries": 0, "method": "smooth-nystrom", "estimated_error": choice.holdout_error,
+              "lambda": choice.lam, "mu": choice.mu},
+    )

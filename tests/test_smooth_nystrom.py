@@ -1,0 +1,89 @@
+"""Kernel Nyström with row-fitted coefficients under an interpolation pull and a light-plane
+smoothness prior (relume.core.smooth_nystrom, issue 16)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import take_samples
+from relume.core.interpolation import interpolation_model, interpolation_weights, light_coordinates
+from relume.core.metrics import model_relative_error
+from relume.core.smooth_nystrom import (CoefficientSolver, light_graph_laplacian, select_smooth, smooth_coefficients,
+                                        smooth_nystrom)
+from relume.errors import InputError
+from relume.evaluation.synthetic import synthetic_transport
+
+LIGHTS = (12, 12)
+
+
+@pytest.fixture(scope="module")
+def small_T():
+    return synthetic_transport(image_shape=(12, 16, 3), light_shape=LIGHTS, rank=6, shadows=2, seed=2)
+
+
+def _flat(T):
+    H, W, C = T.shape[:3]
+    return T.reshape(H * W * C, -1)
+
+
+def test_laplacian_of_a_grid_links_the_four_axis_neighbours():
+    L = light_graph_laplacian(light_coordinates((3, 4)))
+    np.testing.assert_allclose(L, L.T)
+    np.testing.assert_allclose(L.sum(axis=1), 0.0, atol=1e-12)
+    degree = np.diag(L).reshape(3, 4)
+    np.testing.assert_array_equal(degree, [[2, 3, 3, 2], [3, 4, 4, 3], [2, 3, 3, 2]])
+    assert L[0, 1] == -1 and L[0, 4] == -1 and L[0, 5] == 0  # right and below, not the diagonal
+
+
+def test_coefficients_solve_the_sylvester_equation_and_reach_both_limits():
+    rng = np.random.default_rng(0)
+    coords = light_coordinates((5, 6))
+    n, c, rows = 30, 8, 20
+    lights = rng.choice(n, c, replace=False)
+    fR = rng.random((rows, n))
+    fA = fR[:, lights]
+    W = interpolation_weights(lights, np.arange(n), coords)
+    L = light_graph_laplacian(coords)
+    lam, mu = 0.3, 0.05
+    Q = smooth_coefficients(fA, fR, W, L, lam, mu)
+    unit = np.sum(fA**2) / c
+    lhs = (fA.T @ fA + lam * unit * np.eye(c)) @ Q + mu * unit * Q @ L
+    np.testing.assert_allclose(lhs, fA.T @ fR + lam * unit * W, atol=1e-9)
+    # λ = μ = 0 is the least-squares fit of the rows (eq 5 with a full-column-rank f(A)); λ → ∞ is W
+    np.testing.assert_allclose(smooth_coefficients(fA, fR, W, L, 0.0, 0.0), np.linalg.pinv(fA) @ fR, atol=1e-8)
+    np.testing.assert_allclose(smooth_coefficients(fA, fR, W, L, 1e9, 0.0), W, atol=1e-6)
+    with pytest.raises(InputError, match="lam and mu must be >= 0"):
+        smooth_coefficients(fA, fR, W, L, -1.0, 0.0)
+
+
+def test_smooth_nystrom_keeps_the_measurements_and_chooses_from_the_rows_alone(small_T):
+    T = _flat(small_T)
+    rig = MatrixRig(small_T)
+    coords = light_coordinates(LIGHTS)
+    rng = np.random.default_rng(1)
+    s = take_samples(rig, np.sort(rng.choice(12 * 16, 24, replace=False)), np.sort(rng.choice(144, 24, replace=False)))
+    model = smooth_nystrom(s, coords, seed=0)
+    M = model.matrix()
+    np.testing.assert_allclose(M[:, s.lights], s.columns, rtol=1e-6)
+    np.testing.assert_allclose(M[s.row_index], s.rows, rtol=1e-6)
+    assert model.info["method"] == "smooth-nystrom" and model.truncation == "smooth"
+    assert np.isfinite(model.info["estimated_error"]) and model.info["estimated_error"] > 0
+    # with the same 48 images, better than interpolation from 48 columns on a low-rank matrix with shadows
+    lights48 = np.union1d(s.lights, np.setdiff1d(np.arange(144), s.lights)[::5][:24])
+    interp = interpolation_model(T[:, lights48], lights48, small_T.shape[:3], LIGHTS, coords, estimate=False)
+    assert model_relative_error(model, T) < model_relative_error(interp, T)
+
+
+def test_the_choice_pools_held_out_rows_and_prefers_the_grid_point_that_predicts_them(small_T):
+    rig = MatrixRig(small_T)
+    coords = light_coordinates(LIGHTS)
+    rng = np.random.default_rng(3)
+    s = take_samples(rig, np.sort(rng.choice(12 * 16, 20, replace=False)), np.sort(rng.choice(144, 20, replace=False)))
+    W = interpolation_weights(s.lights, np.arange(144), coords)
+    eig = np.linalg.eigh(light_graph_laplacian(coords))
+    full = select_smooth(s, W, eig, seed=0)
+    only_interp = select_smooth(s, W, eig, lambdas=(1e3,), mus=(0.0,), gammas=(1.0,), seed=0)
+    assert full.holdout_error <= only_interp.holdout_error
+    assert isinstance(CoefficientSolver(s.intersection, s.rows, W, eig).coefficients(0.1, 0.1), np.ndarray)
