@@ -132,3 +132,44 @@ def test_coefficients_fitted_in_light_slabs_equal_the_whole_product():
     W, k = truncated_pinv(fA, Truncation("relative", 1e-6))
     np.testing.assert_allclose(Q, W @ kernel_map(R, 0.5, 1.0, dtype=np.float64), rtol=1e-6, atol=1e-6)
     assert kept == k and Q.dtype == np.float32 and Q.shape == (4, n)
+
+
+def test_ratio_standard_error_of_a_blow_up_does_not_overflow():
+    # Held-out errors of a blow-up are finite but huge (f⁻¹ = x^100 at γ = 0.01): the variance of
+    # the drawn units' errors must not square them past the float64 range (it did: "overflow
+    # encountered in square" from numpy's var, at 1024x768 lights). se scales with the errors.
+    rng = np.random.default_rng(0)
+    a, b = rng.gamma(0.5, 1.0, 200), rng.gamma(0.5, 1.0, 200)
+    E, T = 3.0 * a.sum(), 2.0 * b.sum()
+    base = H.ratio_standard_error(E, T, a, b, None)
+    with np.errstate(all="raise"):
+        huge = H.ratio_standard_error(1e200 * E, T, 1e200 * a, b, None)
+        assert huge == pytest.approx(1e200 * base, rel=1e-12)
+        assert H.ratio_standard_error(1e300 * E, 1e-10 * T, 1e300 * a, b, 5000) == np.inf  # beyond float64: inf, quietly
+    assert 0 < base < np.inf
+
+
+def test_held_out_scoring_of_noise_dominated_rows_is_quiet_and_scores_blow_ups_as_infinite():
+    # Rows as the virtual rig renders them at 1024x768 lights (one path per dual-camera pixel): an
+    # unbiased but mostly-zero shot noise of the transport. Small γ inverts that noise to values
+    # past the float32 range; the scoring must say inf for them, without a RuntimeWarning.
+    import warnings
+
+    from relume.core.samples import Samples
+
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(32, 32), rank=4, shadows=2, seed=5)
+    clean = uniform_random_samples(MatrixRig(T), 24, seed=0)
+    rng = np.random.default_rng(1)
+    hits = rng.random(clean.rows.shape) < 0.1  # 90 % zeros, as measured on the shadow scene (92 %)
+    noisy = np.where(hits, clean.rows / 0.1, 0.0).astype(np.float32)
+    s = Samples(clean.columns, noisy, clean.pixels, clean.lights, clean.image_shape, clean.light_shape)
+    gammas = (0.01, 0.3, 1.0, 3.0, 10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scores = {g: H.best_score(H.holdout_scores(s, g)).holdout_error for g in gammas}
+    assert scores[0.01] == np.inf
+    # Why γ can run to its bound there (docs/engine.md): no γ predicts the held-out entries much
+    # better than predicting zero (error 1), so the least error is where the kernel flattens the
+    # predictions most; the same transport with clean rows is predicted to a few per cent.
+    assert min(scores.values()) > 0.8 and scores[10.0] < scores[1.0]
+    assert min(H.best_score(H.holdout_scores(clean, g)).holdout_error for g in gammas) < 0.05

@@ -526,7 +526,7 @@ def score_ranks(P: np.ndarray, Z: np.ndarray, ks: np.ndarray, target: _Target, g
             else:
                 shares, other = by_col, by_row
             e = scale2 * float(np.sum(shares))
-            if not np.isfinite(e):
+            if not (np.isfinite(e) and np.isfinite(other).all()):  # a float32 sum overflowed: a blow-up
                 e = float("inf")
             if drawn is not None:
                 d = scale2 * other[:target.drawn[1]]
@@ -636,6 +636,10 @@ def ratio_standard_error(total_error: float, total_truth: float, error: np.ndarr
         (Cochran, "Sampling Techniques", 3rd ed., 1977, section 6.4), with ``s²`` the sample variance.
         Its relative value is ``κ / sqrt(N)`` for ``κ`` the coefficient of variation of
         ``(a_j - (E/T) b_j) / mean(b)`` (:func:`subset_size`).
+
+        ``s`` is computed as ``max|y| · s(y / max|y|)``, so a blow-up's errors (finite, up to the
+        largest float64) never overflow in the squares of the variance; ``inf`` where the standard
+        error itself exceeds the float64 range, or any ``y`` is not finite.
     """
     n = int(np.size(error))
     if n < 2 or (population is not None and n >= population) or total_truth <= 0:
@@ -643,8 +647,14 @@ def ratio_standard_error(total_error: float, total_truth: float, error: np.ndarr
     if not np.isfinite(total_error):
         return float("inf")
     fpc = 1.0 if population is None else 1.0 - n / population
-    y = np.asarray(error, dtype=np.float64) - (total_error / total_truth) * np.asarray(truth, dtype=np.float64)
-    return float(np.sqrt(n * fpc * np.var(y, ddof=1)) / total_truth)
+    with np.errstate(over="ignore", invalid="ignore"):
+        y = np.asarray(error, dtype=np.float64) - (total_error / total_truth) * np.asarray(truth, dtype=np.float64)
+        peak = float(np.max(np.abs(y)))
+        if not np.isfinite(peak):
+            return float("inf")
+        if peak == 0:
+            return 0.0
+        return float(np.sqrt(n * fpc) * (peak * np.std(y / peak, ddof=1)) / total_truth)
 
 
 def _side_standard_error(E: float, T: float, a: np.ndarray, b: np.ndarray, population: int) -> float:
