@@ -161,11 +161,13 @@ PROBE_SPLITS = 2
 PROBE_MIN_LIGHTS = 16
 
 #: How far apart two held-out estimates of *different* methods must be before the lower one is
-#: believed, as a log ratio: the standard deviation of ``log(estimate / true)`` of interpolation
-#: minus that of kernel Nyström, paired over the same capture's trials, is 0.155 (40 pairs, six
-#: datasets at 100-400 images, ``python benchmarks/bench_budget.py ...`` prints it as "paired
-#: estimate spread"). Each method's estimate is calibrated on its own held-out scheme, so a gap
-#: smaller than this says nothing about which model is better; 0.15 is that spread, rounded.
+#: believed, as a log ratio: the standard deviation of ``log(estimate / true)`` of (kernel-space)
+#: interpolation minus that of kernel Nyström, paired over the same seed and budget, is 0.155 over
+#: 40 pairs (shadow, interreflection, caustic, general at 32x32 lights, dev.npz and the test
+#: fixture, 100-400 images; 0.142 with marble's 8 added): ``python benchmarks/bench_budget.py
+#: --from-json ...`` prints it as "paired estimate spread". Each estimate is calibrated on its own
+#: held-out scheme (interpolation's has no blow-up term, kernel Nyström's has), so a gap smaller
+#: than this says nothing about which model is better; 0.15 is that spread, rounded.
 ESTIMATE_COMPARISON_SPREAD = 0.15
 
 
