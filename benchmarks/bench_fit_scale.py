@@ -203,7 +203,9 @@ def bench_small(args) -> dict:
         s = synthetic((64, 48), (32, 32), c)
         runs = []
         for _ in range(args.repeat):
+            threads = H.fold_threads(H.HOLDOUT_FOLDS)  # 2 where the cores are idle, else 1 (by the load average)
             rec = StageClock().run(s)
+            rec["fold_threads"] = threads
             rec["reference"] = reference_fit(s, rec["gamma"], rec["truncation"])
             ref = rec["reference"]
             rec["wall_over_one_scoring"] = round(rec["wall_s"] / max(ref["scoring_wall_s"], 1e-9), 1)
@@ -217,8 +219,8 @@ def bench_small(args) -> dict:
         log(f"64x48 px, 32x32 lights, {c} + {c}: best wall {best['wall_s']:.2f} s, cpu {best['cpu_s']:.2f} s "
             f"(stages wall {best['stages_wall_s']}), fixed-γ fit {best['reference']['fixed_fit_wall_s']:.3f} s, "
             f"one scoring {best['reference']['scoring_wall_s']:.3f} s, "
-            f"load {best['load_average_1min']}")
-    return {"part": "small", "image": "64x48", "lights": "32x32", "goal_s": 1.0, "fold_threads": H.fold_threads(H.HOLDOUT_FOLDS),
+            f"load {best['load_average_1min']}, {best['fold_threads']} fold thread(s)")
+    return {"part": "small", "image": "64x48", "lights": "32x32", "goal_s": 1.0,
             "runs": out, "machine": machine()}
 
 

@@ -168,11 +168,11 @@ AUTO_GAMMA_GRID = 7
 #: error curve (the error changes by well under 1 % across it).
 AUTO_GAMMA_XTOL = 0.05
 
-#: Threads the folds of a held-out scoring are spread over (:func:`fold_threads`): two, the cores
-#: of the machine the fit's goal is set on. The folds are independent and numpy's and LAPACK's
-#: kernels release the GIL, so they run side by side; each fold's sums are added in fold order
-#: afterwards, so the result is the same bits on any number of threads. Measured on 2 cores:
-#: ``benchmarks/bench_fit_scale.py small`` (docs/engine.md).
+#: Threads the folds of a held-out scoring are spread over where cores are idle (:func:`fold_threads`):
+#: two, the cores of the machine the fit's goal is set on. The folds are independent and numpy's and
+#: LAPACK's kernels release the GIL, so they run side by side; each fold's sums are added in fold
+#: order afterwards, so the result is the same bits on any number of threads
+#: (``benchmarks/bench_fit_scale.py small`` prints the count it used).
 HOLDOUT_THREADS = 2
 
 #: Brent iterations after the grid (each one held-out scoring; parabolic steps reach AUTO_GAMMA_XTOL
@@ -404,16 +404,32 @@ def _embedded(factor: np.ndarray, index: np.ndarray | None, size: int) -> np.nda
     return out
 
 
-def reduced_svd(fA: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+#: How far above the Gram matrix's round-off the smallest cutoff must lie for :func:`reduced_svd` to
+#: take ``Σ`` and ``V`` from the eigenvectors of ``f(A')ᵀ f(A')``: its eigenvalues carry an absolute
+#: error of about ``q · ε · σ_1²`` (``q`` columns, ``ε`` float64's epsilon), so singular values are
+#: resolved down to ``sqrt(q ε) σ_1`` (1.7e-7 at q = 135) and a cutoff four times that keeps the
+#: count of every rank within a few per cent of its threshold. Below it (q > 290 at the smallest
+#: cutoff, 1e-6), the SVD of a QR decomposition's triangle is taken instead.
+GRAM_MARGIN = 4.0
+
+
+def reduced_svd(fA: np.ndarray, smallest_cutoff: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The singular values and right singular vectors of ``f(A')`` ``(p, q)``: ``s`` ``(q',)``, ``Vᵀ`` ``(q', q)`` (eq 6).
 
-    For ``p > q`` (the reduced captures' ``r'·C x c'``) from the SVD of the triangular factor of a QR
-    decomposition, ``f(A') = Q R``, ``R = U_R Σ Vᵀ``: the same ``Σ`` and ``V`` (to round-off) without
-    forming ``U = Q U_R``, which the prediction gets as ``f(A') V_k Σ_k⁻¹`` for the ranks it uses
-    (:meth:`_Accumulator.score`). Measured: a third less time than ``numpy.linalg.svd`` at
-    ``405 x 135`` (``benchmarks/bench_fit_scale.py small`` prints the stages).
+    The held-out prediction needs ``Σ`` and ``V`` only (it gets ``U_k = f(A') V_k Σ_k⁻¹`` for the
+    ranks it uses, :meth:`_Accumulator.score`), so for ``p >= q`` they come from the eigenvectors of
+    the ``q x q`` Gram matrix ``f(A')ᵀ f(A') = V Σ² Vᵀ`` where the smallest relative cutoff scored,
+    ``smallest_cutoff``, is resolved there (:data:`GRAM_MARGIN`), else from the SVD of the triangle
+    of ``f(A') = Q R`` (``R = U_R Σ Vᵀ``). Measured at ``405 x 135`` (150 samples): the Gram path
+    takes 14 % less time per held-out scoring than the QR path, which takes a third less than
+    ``numpy.linalg.svd``; the held-out errors it gives agree with the full SVD's to 2.3e-5
+    (relative, on the test scene and synthetic sets; the same γ and cutoff everywhere).
     """
-    if fA.shape[0] > fA.shape[1]:
+    p, q = fA.shape
+    if p >= q and q and smallest_cutoff >= GRAM_MARGIN * np.sqrt(q * np.finfo(np.float64).eps):
+        w, v = np.linalg.eigh(fA.T @ fA)  # ascending
+        return np.sqrt(np.maximum(w[::-1], 0.0)), np.ascontiguousarray(v[:, ::-1].T)
+    if p > q:
         R = np.linalg.qr(fA, mode="r")
         return np.linalg.svd(R, compute_uv=True)[1:]
     return np.linalg.svd(fA, full_matrices=False)[1:]
@@ -559,7 +575,7 @@ class _Accumulator:
 
     def score(self, fA: np.ndarray, sides) -> list:
         """One fold's scores: per side, :func:`score_ranks` of its predictions from ``f(A')`` ``(p, q)`` (one SVD for every cutoff)."""
-        s, Vt = reduced_svd(fA)
+        s, Vt = reduced_svd(fA, float(self.cutoffs.min()) if self.cutoffs.size else 0.0)
         ks = retained_ranks(s, self.cutoffs)
         kmax = int(ks.max()) if ks.size else 0
         Ut = (Vt[:kmax] @ fA.T) / s[:kmax, None]  # U_kᵀ = Σ_k⁻¹ V_kᵀ f(A')ᵀ
@@ -877,14 +893,25 @@ def holdout_plan(samples: Samples, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
 
 
 def fold_threads(folds: int) -> int:
-    """Threads :func:`holdout_scores` scores ``folds`` folds on: :data:`HOLDOUT_THREADS`, at most the cores and the folds."""
+    """Threads :func:`holdout_scores` scores ``folds`` folds on.
+
+    :data:`HOLDOUT_THREADS`, at most the cores and the folds, where the cores are not already busy
+    (1-minute load average below the core count); one thread otherwise: on a machine whose cores
+    other work keeps busy a second thread only contends (measured on 2 cores at load average 5:
+    1.7 s wall on one thread, 2.3 s on two, for the fit of ``bench_fit_scale.py small`` at 150 + 150).
+    The result is the same bits either way.
+    """
     import os
 
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on every platform
         cores = os.cpu_count() or 1
-    return max(1, min(HOLDOUT_THREADS, cores, folds))
+    try:
+        busy = os.getloadavg()[0] >= cores
+    except OSError:  # no load average on this platform
+        busy = False
+    return 1 if busy else max(1, min(HOLDOUT_THREADS, cores, folds))
 
 
 def _thread_map(fn, items: list) -> list:
