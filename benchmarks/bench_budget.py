@@ -47,6 +47,7 @@ def main(argv=None) -> int:
     everything = {}
     within, total = 0, 0
     paired = []
+    probes = []  # (probe's Nyström / interpolation, the truth's at the full budget)
     def runs():
         if a.from_json:
             for f in a.from_json:
@@ -85,6 +86,11 @@ def main(argv=None) -> int:
                     total += 1
                     within += bool(1 / 1.5 <= ratio <= 1.5)
             interp = "kernel-interpolation" if "kernel-interpolation" in methods else "interpolation"
+            if interp in methods and "kernel-nystrom" in methods and "default" in methods:
+                for td, ti, tn in zip(by["default", B]["trials"], by[interp, B]["trials"], by["kernel-nystrom", B]["trials"]):
+                    if td["probe"] and ti["relative_error"] > 0:
+                        probes.append((td["probe"]["nystrom_error"] / td["probe"]["interpolation_error"],
+                                       tn["relative_error"] / ti["relative_error"]))
             if interp in methods and "kernel-nystrom" in methods:
                 for ti, tn in zip(by[interp, B]["trials"], by["kernel-nystrom", B]["trials"]):
                     if min(ti["relative_error"], tn["relative_error"], ti["estimated_error"], tn["estimated_error"]) > 0:
@@ -95,6 +101,13 @@ def main(argv=None) -> int:
             print(f"images for {target:.0%}: " + ", ".join(f"{m} {v if v is not None else '> ' + str(max(budgets))}"
                                                           for m, v in needs.items()))
     print(f"\nestimated_error within 1.5x of the truth: {within}/{total} trials ({within / max(total, 1):.0%})")
+    if probes:
+        pr = np.array(probes)
+        agree = int(np.sum((pr[:, 0] < 1) == (pr[:, 1] < 1)))
+        close = int(np.sum(((pr[:, 0] < 1) != (pr[:, 1] < 1)) & (np.abs(np.log(pr[:, 1])) <= np.log(1.05))))
+        d = np.log(pr[:, 1] / pr[:, 0])
+        print(f"probe against the truth (kernel Nystrom / interpolation): same winner in {agree} of {len(pr)} trials "
+              f"({close} of the others within 5 % in truth); mean log(true / probe) {d.mean():+.3f}, sd {d.std(ddof=1) if len(d) > 1 else 0:.3f}")
     if len(paired) > 1:
         print(f"paired estimate spread (sd of log(est/true), interpolation minus kernel Nystrom): "
               f"{np.std(paired, ddof=1):.3f} over {len(paired)} pairs")
