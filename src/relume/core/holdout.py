@@ -522,13 +522,13 @@ def score_ranks(P: np.ndarray, Z: np.ndarray, ks: np.ndarray, target: _Target, g
     X = np.empty((h, w), dtype=np.float32, order="F")
     k_done, scored = 0, -1
     e = d = u = None
-    for i in np.argsort(ks, kind="stable"):
-        k = int(ks[i])
-        if k != scored:
-            if k > k_done:
-                K = dgemm(1.0, P[:, k_done:k], Z[k_done:k], beta=1.0, c=K, overwrite_c=True)
-            k_done = scored = k
-            with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # blow-ups: inf, scored as such
+        for i in np.argsort(ks, kind="stable"):
+            k = int(ks[i])
+            if k != scored:
+                if k > k_done:
+                    K = dgemm(1.0, P[:, k_done:k], Z[k_done:k], beta=1.0, c=K, overwrite_c=True)
+                k_done = scored = k
                 X[...] = K
                 np.maximum(X, 0, out=X)
                 power_inplace(X, 1.0 / gamma)
@@ -536,23 +536,23 @@ def score_ranks(P: np.ndarray, Z: np.ndarray, ks: np.ndarray, target: _Target, g
                 np.square(X, out=X)
                 by_row = (X @ col_w32) * target.row_weights  # (h,): each row's weighted squared error
                 by_col = (row_w32 @ X) * target.column_weights  # (w,)
-            if target.unit:
-                shares = by_row.reshape(-1, target.unit).sum(1)
-                other = by_col
-            else:
-                shares, other = by_col, by_row
-            e = scale2 * float(np.sum(shares))
-            if not (np.isfinite(e) and np.isfinite(other).all()):  # a float32 sum overflowed: a blow-up
-                e = float("inf")
+                if target.unit:
+                    shares = by_row.reshape(-1, target.unit).sum(1)
+                    other = by_col
+                else:
+                    shares, other = by_col, by_row
+                e = scale2 * float(np.sum(shares))
+                if not (np.isfinite(e) and np.isfinite(other).all()):  # a float32 sum overflowed: a blow-up
+                    e = float("inf")
+                if drawn is not None:
+                    d = scale2 * other[:target.drawn[1]]
+                if units:
+                    u = np.stack([scale2 * shares, target.unit_truth], axis=1)
+            error[i] = e
             if drawn is not None:
-                d = scale2 * other[:target.drawn[1]]
+                drawn[:, i] = d
             if units:
-                u = np.stack([scale2 * shares, target.unit_truth], axis=1)
-        error[i] = e
-        if drawn is not None:
-            drawn[:, i] = d
-        if units:
-            per_unit[i] = u
+                per_unit[i] = u
     return error, drawn, per_unit
 
 
