@@ -1,0 +1,139 @@
+"""Idea (issue 16, b): coefficients fit to the rows, pulled toward interpolation and smooth over the light plane.
+
+Usage::
+
+    python benchmarks/bench_budget_smooth_rows.py DATASET [DATASET ...] [--budgets 300] [--seeds 0,1] [--row-shares 0.25,0.5]
+
+The method is :func:`relume.core.smooth_nystrom.smooth_nystrom`. Every unsampled light ``j``'s image is a combination ``f(C) q_j`` of the sampled columns in kernel
+space (eq 8, ``f(x) = (x/scale)^γ``), as in Nyström (``q_j = f(A)⁺ f(R)_j``, eq 5) and in
+interpolation in kernel space (``q_j = w_j``, the thin-plate spline's weights). Here the
+coefficients ``Q = [q_1 ... q_n]`` (c x n) minimise
+
+    ||f(A) Q - f(R)||² + λ ||Q - W||² + μ tr(Q Lap Qᵀ),
+
+the rows' fit, a pull toward the interpolation weights, and smoothness over the light plane
+(``Lap``: the 4-neighbour graph Laplacian of the light grid: neighbouring lights get similar
+coefficients). The normal equations ``(f(A)ᵀf(A) + λI) Q + μ Q Lap = f(A)ᵀf(R) + λW`` are a
+Sylvester equation, solved in the eigenbases of ``f(A)ᵀf(A)`` and ``Lap``. ``γ, λ, μ`` are chosen
+by predicting held-out sampled rows (5 folds of pixels) at the unsampled lights, in value space.
+λ → ∞ is kernel-space interpolation from the ``c`` columns; λ = μ = 0 is kernel Nyström without
+truncation.
+
+Samples are ``relume evaluate --budget``'s (Sobol lights, random pixels), with ``r = share · B``
+rows and ``c = B - r`` columns. Prints eq 15 for interpolation and kernel-space interpolation with
+all ``B`` images as columns, kernel Nyström (r = c), this method per share, the chosen (γ, λ, μ)
+and its held-out estimate over eq 15. The machine: 2 cores, no GPU, shared with other jobs.
+
+Measured (48x36 px, 32x32 lights, 16 spp renders ``relume scene render NAME --lights 32x32 --size
+48x36 --spp 16``, dev.npz at 16x16 lights; the default grids of :mod:`relume.core.smooth_nystrom`
+unless named; 2 cores shared with four other jobs, load 6-12)::
+
+    python benchmarks/bench_budget_smooth_rows.py data/shadow.npz --budgets 200,300,400 --seeds 0 --row-shares 0.5   (300: --seeds 0,1)
+
+    dataset          images seed  interp  k-interp  kernel-N  smooth (share)   /better  (γ, λ, μ; est/eq15)
+    shadow              200    0  0.2246   0.2246    0.1636   0.1490 (0.5)     0.911   (0.75, 0.01, 0.01; 1.14)
+    shadow              300    0  0.1949   0.1949    0.1395   0.1229 (0.5)     0.881   (0.75, 0.01, 0.01; 1.22)
+    shadow              300    1  0.1955   0.1955    0.1397   0.1236 (0.5)     0.885   (0.75, 0.01, 0.01; 1.14)
+    shadow              400    0  0.1679   0.1679    0.1233   0.1077 (0.5)     0.874   (0.75, 0.003, 0.003; 1.06)
+    interreflection     300    0  0.3996   0.3757    0.3851   0.3774 (0.25)    0.980   (0.5, 0.01, 0.01; 1.06)
+    caustic             300    0  1.0961   0.9178    0.8997   0.9706 (0.5)     1.079   (0.5, 1000, 0.1; 0.74)
+    general             300    0  1.2375   0.9754    0.9749   0.9700 (0.5)     0.995   (0.5, 0.01, 0.1; 1.00)
+    dev.npz             100    0  0.0896   0.0840    0.1215   0.0911 (0.25)    1.016   (0.5, 1000, 0; 0.55)
+    dev.npz             200    0  0.0889   0.0808    0.1024   0.0833 (0.25)    0.938   (0.5, 1000, 0.1; 0.74)
+
+    ablation, shadow at 300, seed 0, share 0.5 (--gammas 1,0.5,0.25 unless named):
+    the pull alone (--mus 0)                           0.1288  0.924
+    the smoothness alone (--lambdas 0.0001)            0.1300  0.932
+    both, the coarse grid (λ 1e-3..1e3, μ 0..1)        0.1253  0.899
+    both, the default grids (γ 1, 0.75, 0.5)           0.1229  0.881
+
+    against an independent render (--truth data/shadow-seed1.npz, relume scene render ... --seed 1), 300, seed 0:
+    interp 0.2955, kernel Nyström 0.2718, smooth 0.2637 (0.970x)
+
+Kept as :mod:`relume.core.smooth_nystrom` (0.87-0.91x kernel Nyström on shadow, the one scene where
+rows pay); not the 0.8x of the goal, and on the smooth scenes it falls back to interpolation from
+its columns (λ = 1000), which costs it the images spent on rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import take_samples
+from relume.core.interpolation import interpolation_model, light_coordinates
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error
+from relume.core.samples import Samples
+from relume.core.smooth_nystrom import SMOOTH_GAMMAS, SMOOTH_LAMBDAS, SMOOTH_MUS, smooth_nystrom
+from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
+from relume.io.datasets import load_dataset
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("datasets", nargs="+")
+    ap.add_argument("--budgets", default="300")
+    ap.add_argument("--row-shares", default="0.25,0.5")
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--gammas", default=",".join(map(str, SMOOTH_GAMMAS)))
+    ap.add_argument("--lambdas", default=",".join(map(str, SMOOTH_LAMBDAS)), help="λ grid, multiples of ||f(A)||²_F / c")
+    ap.add_argument("--mus", default=",".join(map(str, SMOOTH_MUS)), help="μ grid, the same unit")
+    ap.add_argument("--truth", default=None, help="evaluate against this dataset instead (an independent render of the same scene)")
+    a = ap.parse_args(argv)
+    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
+    shares = [float(x) for x in a.row_shares.split(",")]
+    grids = {k: tuple(float(x) for x in getattr(a, k).split(",")) for k in ("gammas", "lambdas", "mus")}
+    print(f"grids: {grids}")
+    for path in a.datasets:
+        ds = load_dataset(path)
+        T = ds.matrix()
+        E = T if a.truth is None else load_dataset(a.truth).matrix()
+        rig = MatrixRig(ds.T)
+        Ch = ds.image_shape[2]
+        n = T.shape[1]
+        coords = light_coordinates(ds.light_shape, ds.light_positions)
+        t0 = time.perf_counter()
+        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}" + (f", truth {a.truth}" if a.truth else ""))
+        print(f"{'images':>6} {'seed':>4} {'interp':>8} {'k-interp':>8} {'kernel-N':>8} "
+              + " ".join(f"{'smooth r=' + str(s):>14}" for s in shares) + "  best/better  (γ, λ, μ; est/eq15) per share")
+        for B in (int(x) for x in a.budgets.split(",")):
+            if B >= n:
+                continue
+            ratios = []
+            for seed in (int(x) for x in a.seeds.split(",")):
+                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
+                ei = model_relative_error(interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords,
+                                                              estimate=False), E)
+                eki = model_relative_error(interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords,
+                                                               estimate=False, gamma="auto", seed=seed), E)
+                r, c = budget_split(B)
+                smp = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L[:c])
+                ek = model_relative_error(kernel_nystrom(smp, seed=seed), E)
+                errs, notes = [], []
+                for share in shares:
+                    rr = int(round(share * B))
+                    cc = B - rr
+                    P = budget_pixels(ds.image_shape, rr, seed=seed)
+                    Lc = L[:cc]
+                    R = np.asarray(rig.rows(P), np.float32).reshape(rr * Ch, n)
+                    smp_s = Samples(np.ascontiguousarray(T[:, Lc]), R, P, Lc, ds.image_shape, ds.light_shape, False)
+                    m = smooth_nystrom(smp_s, coords, seed=seed, **grids)
+                    e = model_relative_error(m, E)
+                    errs.append(e)
+                    notes.append(f"({m.gamma:g}, {m.info['lambda']:g}, {m.info['mu']:g}; {m.info['estimated_error'] / e:.2f})")
+                ratio = min(errs) / min(ei, ek)
+                ratios.append(ratio)
+                print(f"{B:>6} {seed:>4} {ei:>8.4f} {eki:>8.4f} {ek:>8.4f} " + " ".join(f"{e:>14.4f}" for e in errs)
+                      + f"  {ratio:>11.3f}  " + " ".join(notes), flush=True)
+            print(f"{B:>6} mean best/better {np.mean(ratios):.3f}  ({time.perf_counter() - t0:.0f} s so far)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
