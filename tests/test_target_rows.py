@@ -70,3 +70,16 @@ def test_rows_refuted_only_for_the_default_with_measured_rows(rough_T):
     assert rows_refuted(b.samples, "interpolation", method="default")
     assert not rows_refuted(b.samples, "kernel-nystrom", method="default")
     assert not rows_refuted(b.samples, "interpolation", method="kernel-nystrom")
+
+
+def test_budget_default_spends_refuted_rows_on_columns(rough_T):
+    from relume.core.interpolation import light_coordinates
+    from relume.evaluation.trials import run_budget_trial
+
+    truth = rough_T.reshape(12 * 16 * 3, -1)
+    coords = light_coordinates((12, 12))
+    clean = run_budget_trial(MatrixRig(rough_T), truth, 100, method="default", gamma=1.0, coordinates=coords)
+    assert (clean.rows, clean.cols, clean.method) == (50, 50, "kernel-nystrom") and clean.relative_error < 1e-3
+    noisy = run_budget_trial(NoisyRowsRig(rough_T, noise=2.0), truth, 100, method="default", gamma=1.0, coordinates=coords)
+    # 20 rows bought and refuted; the other 30 images went to columns: 20 + 80 = 100 images.
+    assert (noisy.rows, noisy.cols, noisy.method) == (20, 80, "interpolation")

@@ -432,11 +432,15 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       :func:`budget_pixels`) and ``c`` columns (the first ``c`` lights of the same sequence).
     - ``kernel-interpolation``: as ``interpolation``, in kernel space (γ by its held-out estimate).
     - ``default`` (relume's): the ``c`` columns first; then the columns alone decide whether rows
-      pay (:func:`relume.core.method.probe_rows`): if so the ``r`` rows (the same pixels as
-      ``kernel-nystrom``'s) and :func:`relume.core.method.relume_default` chooses between kernel
-      Nyström and interpolation by their held-out estimates; if not, ``r`` more columns (the
-      sequence's next lights) and interpolation (in kernel space where its estimate says so). Either way it captures exactly what one of the two
-      baselines captures, and it never sees the truth.
+      pay (:func:`relume.core.method.probe_rows`): if so, as ``relume acquire`` buys them, a first
+      batch of 20 rows (the first of ``kernel-nystrom``'s pixels) and
+      :func:`relume.core.method.relume_default`; if that keeps kernel Nyström, the other rows and
+      the same choice again, which then captures what ``kernel-nystrom`` captures; if it takes
+      interpolation, the measured rows did not pay (a rig's noisy rows, which the columns cannot
+      show: :func:`relume.capture.loop.rows_refuted`) and the rest of the images are columns. If
+      the probe says rows do not pay, ``r`` more columns (the sequence's next lights) and
+      interpolation (in kernel space where its estimate says so), what ``interpolation``
+      captures. It never sees the truth.
     - ``symmetric`` (a symmetric rig, lights = pixels): every image is a column that doubles as a
       row by reciprocity, so every method captures the first ``images`` lights of the sequence;
       the Nyström methods reconstruct with the symmetric Nyström (S samples from S images), the
@@ -509,12 +513,29 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             pr = probe_rows(columns, lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
             probe, rows_pay = pr.record(), pr.rows_pay
         if rows_pay:
-            pixels = budget_pixels((H, W, C), r, seed=seed)
-            rows = np.asarray(rig.rows(pixels), dtype=np.float32).reshape(r * C, -1)
+            from ..capture.loop import DEFAULT_TARGET_BATCH, rows_refuted
             from ..core.samples import Samples
 
-            s = Samples(columns, rows, pixels, lights, (H, W, C), light_shape, False)
+            pixels = budget_pixels((H, W, C), r, seed=seed)
+
+            def rows_at(p):
+                return np.asarray(rig.rows(p), dtype=np.float32).reshape(len(p) * C, -1)
+
+            # As `relume acquire` buys them: a first batch of rows, which can refute the probe (a rig's
+            # noisy rows, which the columns cannot show); the rest as rows if they did not, else as columns.
+            first = min(r, DEFAULT_TARGET_BATCH)
+            rows = rows_at(pixels[:first])
+            s = Samples(columns, rows, pixels[:first], lights, (H, W, C), light_shape, False)
             model = relume_default(s, coordinates, gamma=gamma, seed=seed)
+            if first < r and rows_refuted(s, model.info.get("method"), method="default"):
+                more = budget_lights(light_shape, images - first, seed=seed, light_positions=light_positions)
+                added = np.concatenate([columns, columns_at(more[len(lights):])], axis=1)  # the sequence extends `lights`
+                s = Samples(added, rows, pixels[:first], more, (H, W, C), light_shape, False)
+                model = relume_default(s, coordinates, gamma=gamma, seed=seed)
+            elif first < r:
+                s = Samples(columns, np.concatenate([rows, rows_at(pixels[first:])]), pixels, lights, (H, W, C),
+                            light_shape, False)
+                model = relume_default(s, coordinates, gamma=gamma, seed=seed)
         else:
             model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions), "auto")
             model.info["method"] = "interpolation"
