@@ -173,3 +173,13 @@ def test_held_out_scoring_of_noise_dominated_rows_is_quiet_and_scores_blow_ups_a
     # predictions most; the same transport with clean rows is predicted to a few per cent.
     assert min(scores.values()) > 0.8 and scores[10.0] < scores[1.0]
     assert min(H.best_score(H.holdout_scores(clean, g)).holdout_error for g in gammas) < 0.05
+
+
+def test_fold_threads_give_the_same_bits(scene_dataset, monkeypatch):
+    # The folds (and the two blow-up checks) may run on threads; their sums are added in fold order.
+    s = _scene_samples(scene_dataset, S=30)
+    one = H.estimate_gamma_holdout(s)
+    monkeypatch.setattr(H, "fold_threads", lambda folds: min(2, folds))
+    two = H.estimate_gamma_holdout(s)
+    assert (one.gamma, one.truncation, one.objective, one.evaluations) == (two.gamma, two.truncation, two.objective, two.evaluations)
+    assert H.holdout_scores(s, 0.4)[3].squared_error == H.holdout_scores(s, 0.4)[3].squared_error

@@ -168,12 +168,14 @@ AUTO_GAMMA_GRID = 7
 #: error curve (the error changes by well under 1 % across it).
 AUTO_GAMMA_XTOL = 0.05
 
-#: Threads the folds of a held-out scoring are spread over where cores are idle (:func:`fold_threads`):
-#: two, the cores of the machine the fit's goal is set on. The folds are independent and numpy's and
-#: LAPACK's kernels release the GIL, so they run side by side; each fold's sums are added in fold
-#: order afterwards, so the result is the same bits on any number of threads
-#: (``benchmarks/bench_fit_scale.py small`` prints the count it used).
-HOLDOUT_THREADS = 2
+#: Threads the folds of a held-out scoring (and the two blow-up checks) may be spread over, where
+#: the cores are idle (:func:`fold_threads`). The folds are independent and numpy's and LAPACK's
+#: kernels release the GIL; each fold's sums are added in fold order afterwards, so the result is
+#: the same bits on any number of threads. One by default: on the 2 shared cores this was measured
+#: on, two threads were slower whatever the load (``bench_fit_scale.py small``'s fit at 150 + 150,
+#: load average 2.6-3.0: 1.31-1.99 s wall on one thread, 2.07-2.47 s on two, with 15-40 % more CPU
+#: time), and no idle moment came to measure them without other work.
+HOLDOUT_THREADS = 1
 
 #: Brent iterations after the grid (each one held-out scoring; parabolic steps reach AUTO_GAMMA_XTOL
 #: on a smooth curve in a few).
@@ -899,7 +901,7 @@ def fold_threads(folds: int) -> int:
     (1-minute load average below the core count); one thread otherwise: on a machine whose cores
     other work keeps busy a second thread only contends (measured on 2 cores at load average 5:
     1.7 s wall on one thread, 2.3 s on two, for the fit of ``bench_fit_scale.py small`` at 150 + 150).
-    The result is the same bits either way.
+    The result is the same bits either way (``tests/test_fit_scale.py``).
     """
     import os
 
