@@ -6,6 +6,7 @@ the small-size check, and the precision of the subset estimates against the full
     .venv/bin/python benchmarks/bench_fit_scale.py sizes
     .venv/bin/python benchmarks/bench_fit_scale.py small   [--repeat 5]
     .venv/bin/python benchmarks/bench_fit_scale.py precision [--dataset PATH.npz] [--seeds 8]
+    .venv/bin/python benchmarks/bench_fit_scale.py rows    [--rig scene:shadow,lights=1024x768,size=64x48] [--samples 50]
 
 Samples come from :func:`relume.evaluation.synthetic_models.lowrank_samples` (factors only: the
 ``m x n`` matrix is never formed): rank 16, γ0 = 0.5, ``samples`` pixels and lights. ``paper``
@@ -275,12 +276,50 @@ def bench_precision(args) -> dict:
     return {"part": "precision", "results": out, "machine": machine()}
 
 
+def bench_rows(args) -> dict:
+    """How noisy a rig's rows are, and the held-out error by γ on them (docs/engine.md, 1024x768 lights).
+
+    Renders ``--samples`` uniformly random pixels and lights on ``--rig`` (seed 0), then prints: the
+    share of zero row entries, ``A`` as the rows measure it against ``A`` as the columns do (the
+    ratio of their sums, and the root-mean-square difference over the columns' norm), the kernel's
+    scale over the columns' largest value, the held-out error at the best cutoff for each γ of
+    ``--gammas``, and the held-out estimator's choice.
+    """
+    from relume.capture.rigs.registry import open_rig
+    from relume.capture.sampling import uniform_random_samples
+    from relume.core import holdout as H
+
+    opened = open_rig(args.rig)
+    t = time.perf_counter()
+    s = uniform_random_samples(opened.rig, args.samples, seed=0)
+    rendered = time.perf_counter() - t
+    A_cols = s.intersection.astype(np.float64)
+    A_rows = s.rows[:, s.lights].astype(np.float64)
+    by_gamma = {}
+    for g in (float(x) for x in args.gammas.split(",")):
+        best = H.best_score(H.holdout_scores(s, g))
+        by_gamma[str(g)] = {"holdout_error": best.holdout_error if np.isfinite(best.holdout_error) else None,
+                            "cutoff": best.cutoff}
+        log(f"gamma {g:g}: held-out error {best.holdout_error:.4g} at cutoff {best.cutoff:g}")
+    est = H.estimate_gamma_holdout(s)
+    return {"part": "rows", "rig": args.rig, "samples": args.samples, "render_s": round(rendered, 1),
+            "row_zero_share": round(float(np.mean(s.rows == 0)), 4),
+            "A_rows_sum_over_A_columns_sum": round(float(A_rows.sum() / A_cols.sum()), 4),
+            "A_rms_difference_over_A_columns_norm": round(float(np.linalg.norm(A_rows - A_cols) / np.linalg.norm(A_cols)), 3),
+            "scale_over_columns_max": round(float(s.scale / s.columns.max()), 2),
+            "holdout_by_gamma": by_gamma, "chosen": {"gamma": est.gamma, "truncation": est.truncation,
+                                                     "estimate": est.objective},
+            "machine": machine()}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("part", choices=["paper", "sizes", "small", "precision"])
+    p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows"])
+    p.add_argument("--rig", default="scene:shadow,lights=1024x768,size=64x48", help="rig spec (rows)")
+    p.add_argument("--gammas", default="0.01,0.1,0.3,1,3,10", help="comma list of γ to score (rows)")
     p.add_argument("--image", default="1752x1168", help="WxH (paper)")
     p.add_argument("--lights", default="1024x768", help="LXxLY (paper)")
-    p.add_argument("--samples", type=int, default=150, help="r = c (paper)")
+    p.add_argument("--samples", type=int, default=None, help="r = c (paper: 150, rows: 50)")
     p.add_argument("--repeat", type=int, default=5, help="runs per size (small): the least wall is reported")
     p.add_argument("--dataset", default=None, help="a rendered dataset .npz (precision)")
     p.add_argument("--seeds", type=int, default=8, help="seeds (precision)")
@@ -289,7 +328,10 @@ def main() -> None:
     args = p.parse_args()
     if args.part == "precision":
         args.lights = args.lights_drawn
-    record = {"paper": bench_paper, "sizes": bench_sizes, "small": bench_small, "precision": bench_precision}[args.part](args)
+    if args.samples is None:
+        args.samples = 50 if args.part == "rows" else 150
+    record = {"paper": bench_paper, "sizes": bench_sizes, "small": bench_small, "precision": bench_precision,
+              "rows": bench_rows}[args.part](args)
     print(json.dumps(record, indent=1))
 
 
