@@ -28,13 +28,15 @@ Measured (48x36 px, 32x32 lights, 16 spp renders ``relume scene render NAME --li
 48x36 --spp 16``, dev.npz at 16x16 lights; the default grids of :mod:`relume.core.smooth_nystrom`
 unless named; 2 cores shared with four other jobs, load 6-12)::
 
-    python benchmarks/bench_budget_smooth_rows.py data/shadow.npz --budgets 200,300,400 --seeds 0 --row-shares 0.5   (300: --seeds 0,1)
+    python benchmarks/bench_budget_smooth_rows.py data/shadow.npz --budgets 200,300,400 --seeds 0,1 --row-shares 0.5
 
     dataset          images seed  interp  k-interp  kernel-N  smooth (share)   /better  (γ, λ, μ; est/eq15)
     shadow              200    0  0.2246   0.2246    0.1636   0.1490 (0.5)     0.911   (0.75, 0.01, 0.01; 1.14)
     shadow              300    0  0.1949   0.1949    0.1395   0.1229 (0.5)     0.881   (0.75, 0.01, 0.01; 1.22)
     shadow              300    1  0.1955   0.1955    0.1397   0.1236 (0.5)     0.885   (0.75, 0.01, 0.01; 1.14)
     shadow              400    0  0.1679   0.1679    0.1233   0.1077 (0.5)     0.874   (0.75, 0.003, 0.003; 1.06)
+    shadow              200    1  0.2244   0.2244    0.1661   0.1516 (0.5)     0.913   (0.75, 0.003, 0.01; 0.98)
+    shadow              400    1  0.1643   0.1643    0.1226   0.1061 (0.5)     0.865   (0.75, 0.003, 0.003; 1.12)
     interreflection     300    0  0.3996   0.3757    0.3851   0.3774 (0.25)    0.980   (0.5, 0.01, 0.01; 1.06)
     caustic             300    0  1.0961   0.9178    0.8997   0.9706 (0.5)     1.079   (0.5, 1000, 0.1; 0.74)
     general             300    0  1.2375   0.9754    0.9749   0.9700 (0.5)     0.995   (0.5, 0.01, 0.1; 1.00)
@@ -46,6 +48,7 @@ unless named; 2 cores shared with four other jobs, load 6-12)::
     the smoothness alone (--lambdas 0.0001)            0.1300  0.932
     both, the coarse grid (λ 1e-3..1e3, μ 0..1)        0.1253  0.899
     both, the default grids (γ 1, 0.75, 0.5)           0.1229  0.881
+    the share of rows (default grids): r = 0.35 B 0.1243 (0.891), 0.5 B 0.1229 (0.881), 0.65 B 0.1364 (0.978)
 
     against an independent render (--truth data/shadow-seed1.npz, relume scene render ... --seed 1), 300, seed 0:
     interp 0.2955, kernel Nyström 0.2718, smooth 0.2637 (0.970x)
