@@ -49,12 +49,14 @@ unless named; 2 cores shared with four other jobs, load 6-12)::
     both, the coarse grid (λ 1e-3..1e3, μ 0..1)        0.1253  0.899
     both, the default grids (γ 1, 0.75, 0.5)           0.1229  0.881
     the share of rows (default grids): r = 0.35 B 0.1243 (0.891), 0.5 B 0.1229 (0.881), 0.65 B 0.1364 (0.978)
+    the prior's power (--laplacian-power p, μ grid 0..0.3; p = 1 is smooth_nystrom): p = 2 0.1242 (0.891),
+    p = 0.5 0.1216 (0.872; seed 1: 0.1219, 0.873), p = 0.25 0.1214 (0.870)
 
     against an independent render (--truth data/shadow-seed1.npz, relume scene render ... --seed 1), 300, seed 0:
     interp 0.2955, kernel Nyström 0.2718, smooth 0.2637 (0.970x)
 
 Kept as :mod:`relume.core.smooth_nystrom` (0.87-0.91x kernel Nyström on shadow, the one scene where
-rows pay); not the 0.8x of the goal, and on the smooth scenes it falls back to interpolation from
+rows pay; a prior on a fractional power of the Laplacian adds about 1 %); not the 0.8x of the goal, and on the smooth scenes it falls back to interpolation from
 its columns (λ = 1000), which costs it the images spent on rows.
 """
 
@@ -71,9 +73,28 @@ from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import take_samples
 from relume.core.interpolation import interpolation_model, light_coordinates
 from relume.core.method import kernel_nystrom
-from relume.core.metrics import model_relative_error
+from relume.core.metrics import model_relative_error, relative_error
 from relume.core.samples import Samples
-from relume.core.smooth_nystrom import SMOOTH_GAMMAS, SMOOTH_LAMBDAS, SMOOTH_MUS, smooth_nystrom
+from relume.core.smooth_nystrom import (SMOOTH_GAMMAS, SMOOTH_LAMBDAS, SMOOTH_MUS, light_graph_laplacian, select_smooth,
+                                        smooth_nystrom)
+from relume.core.interpolation import interpolation_weights
+from relume.core.kernel import kernel_map
+from relume.core.smooth_nystrom import CoefficientSolver
+
+
+def smooth_power(s, coords, seed, power, **grids):
+    """The smooth fit with the prior ``μ tr(Q L^power Qᵀ)`` (power 1: :func:`smooth_nystrom`); ``(estimate, γ, λ, μ, held-out)``."""
+    lam_L, U = np.linalg.eigh(light_graph_laplacian(coords))
+    eig = (np.maximum(lam_L, 0.0) ** power, U)
+    W = interpolation_weights(s.lights, np.arange(s.n), coords)
+    ch = select_smooth(s, W, eig, seed=seed, **grids)
+    fR = kernel_map(np.asarray(s.rows, np.float64), ch.gamma, s.scale, dtype=np.float64)
+    Q = CoefficientSolver(fR[:, s.lights], fR, W, eig).coefficients(ch.lam, ch.mu)
+    fC = kernel_map(np.asarray(s.columns, np.float64), ch.gamma, s.scale, dtype=np.float64)
+    est = s.scale * np.clip(fC @ Q, 0, None) ** (1 / ch.gamma)
+    est[s.row_index] = s.rows
+    est[:, s.lights] = s.columns
+    return est, ch
 from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
 from relume.io.datasets import load_dataset
 
@@ -87,6 +108,7 @@ def main(argv=None) -> int:
     ap.add_argument("--gammas", default=",".join(map(str, SMOOTH_GAMMAS)))
     ap.add_argument("--lambdas", default=",".join(map(str, SMOOTH_LAMBDAS)), help="λ grid, multiples of ||f(A)||²_F / c")
     ap.add_argument("--mus", default=",".join(map(str, SMOOTH_MUS)), help="μ grid, the same unit")
+    ap.add_argument("--laplacian-power", type=float, default=1.0, help="the prior μ tr(Q L^p Qᵀ); 1 is smooth_nystrom's")
     ap.add_argument("--truth", default=None, help="evaluate against this dataset instead (an independent render of the same scene)")
     a = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
@@ -126,10 +148,16 @@ def main(argv=None) -> int:
                     Lc = L[:cc]
                     R = np.asarray(rig.rows(P), np.float32).reshape(rr * Ch, n)
                     smp_s = Samples(np.ascontiguousarray(T[:, Lc]), R, P, Lc, ds.image_shape, ds.light_shape, False)
-                    m = smooth_nystrom(smp_s, coords, seed=seed, **grids)
-                    e = model_relative_error(m, E)
+                    if a.laplacian_power == 1.0:
+                        m = smooth_nystrom(smp_s, coords, seed=seed, **grids)
+                        e = model_relative_error(m, E)
+                        g_, l_, u_, h_ = m.gamma, m.info["lambda"], m.info["mu"], m.info["estimated_error"]
+                    else:
+                        est, ch = smooth_power(smp_s, coords, seed, a.laplacian_power, **grids)
+                        e = relative_error(E, est, sampled_rows=smp_s.row_index, sampled_lights=Lc)
+                        g_, l_, u_, h_ = ch.gamma, ch.lam, ch.mu, ch.holdout_error
                     errs.append(e)
-                    notes.append(f"({m.gamma:g}, {m.info['lambda']:g}, {m.info['mu']:g}; {m.info['estimated_error'] / e:.2f})")
+                    notes.append(f"({g_:g}, {l_:g}, {u_:g}; {h_ / e:.2f})")
                 ratio = min(errs) / min(ei, ek)
                 ratios.append(ratio)
                 print(f"{B:>6} {seed:>4} {ei:>8.4f} {eki:>8.4f} {ek:>8.4f} " + " ".join(f"{e:>14.4f}" for e in errs)
