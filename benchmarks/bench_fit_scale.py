@@ -108,7 +108,8 @@ class StageClock:
     functions each stage calls (on the calling thread; the fold threads run inside them):
 
     - ``plan``: :func:`relume.core.holdout.holdout_plan` (fold split, subsets, targets, once per fold count);
-    - ``search``: the 10-fold held-out scorings of the γ search (:func:`~relume.core.holdout.holdout_scores`);
+    - ``search``: the 10-fold held-out scorings of the γ search (:func:`~relume.core.holdout.holdout_scores`,
+      the grid's cut short where they cannot be its best);
     - ``extrapolation``: the scoring with the second fold count;
     - ``fit``: the final fit at the chosen γ and cutoff (:func:`relume.core.method.fit`);
     - ``rest``: everything else, chiefly the two blow-up checks (:func:`~relume.core.holdout.blow_up_estimate`)
@@ -148,13 +149,12 @@ class StageClock:
         from relume.core import holdout as H
         from relume.core import method as M
 
-        saved = H.holdout_plan, H.holdout_scores, M.fit, H._blow_up
+        saved = H.holdout_plan, H._holdout_scores, M.fit, H._blow_up
 
-        def scoring(*a, plan=None, folds=H.HOLDOUT_FOLDS, **k):
-            n = len(plan.folds) if plan is not None else folds
-            return "search" if n >= H.HOLDOUT_FOLDS else "extrapolation"
+        def scoring(plan, *a, **k):  # every held-out scoring, whole or cut short, goes through _holdout_scores
+            return "search" if len(plan.folds) >= H.HOLDOUT_FOLDS else "extrapolation"
         H.holdout_plan = self.wrap(H.holdout_plan, "plan")
-        H.holdout_scores = self.wrap(H.holdout_scores, scoring)
+        H._holdout_scores = self.wrap(H._holdout_scores, scoring)
         M.fit = self.wrap(M.fit, "fit")
         H._blow_up = self.wrap_check(H._blow_up)
         try:
@@ -162,11 +162,11 @@ class StageClock:
             model = M.kernel_nystrom(s)
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         finally:
-            H.holdout_plan, H.holdout_scores, M.fit, H._blow_up = saved
+            H.holdout_plan, H._holdout_scores, M.fit, H._blow_up = saved
         self.wall["rest"] = wall - sum(self.wall.values())
         self.cpu["rest"] = cpu - sum(self.cpu.values())
         return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "gamma": round(model.gamma, 4), "truncation": model.truncation,
-                "estimated_error": model.info.get("estimated_error"),
+                "estimated_error": model.info.get("estimated_error"), "evaluations": model.info["gamma_estimate"].evaluations,
                 "stages_wall_s": {k: round(v, 3) for k, v in self.wall.items()},
                 "stages_cpu_s": {k: round(v, 3) for k, v in self.cpu.items()},
                 "blow_up_checks": {k: round(v, 3) for k, v in self.checks.items()}}

@@ -183,3 +183,33 @@ def test_fold_threads_give_the_same_bits(scene_dataset, monkeypatch):
     two = H.estimate_gamma_holdout(s)
     assert (one.gamma, one.truncation, one.objective, one.evaluations) == (two.gamma, two.truncation, two.objective, two.evaluations)
     assert H.holdout_scores(s, 0.4)[3].squared_error == H.holdout_scores(s, 0.4)[3].squared_error
+
+
+def test_grid_points_cut_short_change_nothing(scene_dataset, monkeypatch):
+    # The γ search stops a grid point's scoring once its folds prove it above the grid's least error;
+    # the choice, the estimate and the count of evaluations are those of scoring every fold.
+    s = _scene_samples(scene_dataset, S=40)
+    cut = H.estimate_gamma_holdout(s)
+    whole = H.minimise_log_gamma
+    monkeypatch.setattr(H, "minimise_log_gamma", lambda f, lo, hi, bounded_objective=None, **k: whole(f, lo, hi, **k))
+    full = H.estimate_gamma_holdout(s)
+    assert (cut.gamma, cut.truncation, cut.objective, cut.evaluations) == (full.gamma, full.truncation, full.objective, full.evaluations)
+
+
+def test_holdout_error_bound_is_below_the_error_and_cuts_short_only_above_the_ceiling(scene_dataset):
+    s = _scene_samples(scene_dataset, S=40)
+    plan = H.holdout_plan(s)
+    scores = H.holdout_scores(s, 0.3, plan=plan)
+    least = min(x.holdout_error for x in scores)
+    se = np.array([x.squared_error for x in scores]).T  # (sides, cutoffs)
+    assert H.holdout_error_bound(se, np.array(scores[0].squared_truth)) == pytest.approx(least, rel=1e-12)
+    best = H.best_score(scores).holdout_error
+    kw = dict(cutoffs=H.HOLDOUT_CUTOFFS, units=False)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):  # as holdout_scores runs them
+        result, value = H._holdout_scores(plan, 0.3, ceiling=best, **kw)  # never above its own error: scored whole
+        assert result is not None and value == best
+        assert [x.squared_error for x in result] == [x.squared_error for x in scores]
+        result, bound = H._holdout_scores(plan, 0.3, ceiling=0.2 * least, **kw)
+    assert result is None and 0.2 * least < bound <= least

@@ -927,7 +927,10 @@ def _thread_map(fn, items: list) -> list:
         return list(pool.map(fn, items))
 
 
-def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units) -> list[HoldoutScore]:
+def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units, ceiling: float | None = None):
+    """:func:`holdout_scores` from a plan; with ``ceiling``, ``(scores, bound)``: ``(None, bound)`` as
+    soon as the folds scored prove every cutoff's held-out error above ``ceiling``
+    (:func:`holdout_error_bound`), else ``(scores, best error)`` after every fold."""
     f = lambda x: kernel_map(x, gamma, plan.scale, dtype=np.float64)  # noqa: E731
     if plan.symmetric:
         acc = _Accumulator(cutoffs, gamma, plan.scale, sides=1, units=units, subsets=plan.subsets)
@@ -947,10 +950,48 @@ def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units) -> list[Holdout
                 # held-out lights' columns at the unsampled pixels
                 _Side(fC_unsampled, keep_l, (fA_held_l,), keep_rows, e["columns_side"]),
             ]))
+    if ceiling is not None:
+        truth = np.zeros(len(acc.st))  # each side's squared truth over every fold (known before any is scored)
+        for _, sides in jobs:
+            for i, side in enumerate(sides):
+                if side.target.truth.size:
+                    truth[i] += side.target.squared_truth
+        for fA_reduced, sides in jobs:
+            acc.merge(sides, acc.score(fA_reduced, sides))
+            bound = holdout_error_bound(acc.se, truth)
+            if bound > ceiling:
+                return None, bound
+        scores = acc.scores()
+        return scores, best_score(scores).holdout_error
     scored = _thread_map(lambda job: acc.score(*job), jobs)
     for (_, sides), result in zip(jobs, scored):  # in fold order, whatever the threads: the same sums
         acc.merge(sides, result)
     return acc.scores()
+
+
+def holdout_error_bound(squared_error: np.ndarray, squared_truth: np.ndarray) -> float:
+    """A lower bound on the held-out error of :func:`best_score` from the folds scored so far.
+
+    Parameters
+    ----------
+    squared_error : ndarray of shape (sides, cutoffs)
+        The sums of squared error over the folds scored so far (each fold only adds to them).
+    squared_truth : ndarray of shape (sides,)
+        The sums of squared truth over every fold (they do not depend on γ: known beforehand).
+
+    Returns
+    -------
+    float
+        ``min_c sqrt(mean_s E_sc / T_s)`` over the sides with ``T_s > 0``: each cutoff's
+        :attr:`HoldoutScore.holdout_error` once every fold is scored is at least its term, and the
+        error :func:`best_score` returns is at least the least of them.
+    """
+    keep = np.asarray(squared_truth) > 0
+    if not keep.any():
+        return 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        ratios = np.asarray(squared_error)[keep] / np.asarray(squared_truth)[keep][:, None]
+        return float(np.sqrt(np.min(np.mean(ratios, axis=0))))
 
 
 def best_score(scores: list[HoldoutScore], *, tolerance: float = CUTOFF_TOLERANCE) -> HoldoutScore:
@@ -1250,11 +1291,13 @@ def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FO
 
 
 def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AUTO_GAMMA_GRID,
-                       xtol: float = AUTO_GAMMA_XTOL, steps: int = AUTO_GAMMA_STEPS) -> float:
+                       xtol: float = AUTO_GAMMA_XTOL, steps: int = AUTO_GAMMA_STEPS, bounded_objective=None) -> float:
     """The held-out estimator's search over ``t = log γ``: :func:`relume.core.kernel.minimise_log_gamma`
     with this estimator's grid, tolerance and steps, by Brent's method (each evaluation is a held-out
-    scoring, so parabolic steps pay)."""
-    return kernel.minimise_log_gamma(objective, lo, hi, grid_points=grid_points, xtol=xtol, steps=steps, method="brent")
+    scoring, so parabolic steps pay); ``bounded_objective`` lets a grid point's scoring stop once it
+    cannot be the grid's best (:func:`estimate_gamma_holdout`)."""
+    return kernel.minimise_log_gamma(objective, lo, hi, grid_points=grid_points, xtol=xtol, steps=steps, method="brent",
+                                     bounded_objective=bounded_objective)
 
 
 def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, bounds: tuple[float, float] = AUTO_GAMMA_BOUNDS,
@@ -1291,7 +1334,26 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
             cache[t, k] = holdout_scores(samples, float(np.exp(t)), cutoffs=cutoffs, scale=scale, plan=plans[k])
         return cache[t, k]
 
-    t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]))
+    cut_short: dict[float, float] = {}  # grid points whose scoring stopped above the grid's least error
+
+    def bounded(t: float, ceiling: float) -> float:
+        if (t, folds) in cache:
+            return best_score(cache[t, folds]).holdout_error
+        if folds not in plans:
+            plans[folds] = holdout_plan(samples, folds=folds, seed=seed, scale=scale, **_sizes(exact))
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            result, bound = _holdout_scores(plans[folds], float(np.exp(t)), cutoffs=HOLDOUT_CUTOFFS, units=False,
+                                            ceiling=ceiling)
+        if result is None:
+            cut_short[t] = bound
+            return bound
+        cache[t, folds] = result
+        return best_score(result).holdout_error
+
+    t = minimise_log_gamma(lambda t: best_score(scores(t, folds)).holdout_error, np.log(bounds[0]), np.log(bounds[1]),
+                           bounded_objective=bounded)
     final = {u: best_score(scores(u, folds)) for u in {t, 0.0}}
     far_folds = EXTRAPOLATION_FOLDS
     can_extrapolate = extrapolate and far_folds < folds and fold_count(samples, far_folds) < fold_count(samples, folds)
@@ -1320,5 +1382,6 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     gamma = float(np.exp(t))
     chosen = estimates[t]
     fA = kernel_map(samples.columns[samples.row_index], gamma, scale, dtype=np.float64)
-    return GammaEstimate(gamma, chosen.relative_error, rank_factor(fA), float("nan"), len(cache), "holdout",
+    evaluations = len(cache) + sum(1 for u in cut_short if (u, folds) not in cache)
+    return GammaEstimate(gamma, chosen.relative_error, rank_factor(fA), float("nan"), evaluations, "holdout",
                          truncation=str(Truncation("relative", chosen.cutoff)))

@@ -381,7 +381,7 @@ def estimate_gamma_paper(A: np.ndarray, *, scale: float | None = None, bounds: t
 
 
 def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int, xtol: float, steps: int,
-                       method: str = "golden", refine_ends: bool = False) -> float:
+                       method: str = "golden", refine_ends: bool = False, bounded_objective=None) -> float:
     """Minimise a function of ``t = log γ`` on ``[lo, hi]``: relume's one γ search.
 
     A grid over ``[lo, hi]`` (with ``t = 0``, γ = 1, always on it) brackets the minimum; scipy's
@@ -402,6 +402,14 @@ def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int, xto
         The grid, the refinement's tolerance in ``log γ`` and its most iterations.
     method : {"golden", "brent"}, keyword-only
     refine_ends : bool, keyword-only
+    bounded_objective : callable (t, ceiling) -> float, keyword-only, optional
+        For the grid points: the objective at ``t``, or any value above ``ceiling`` where the
+        objective is above it (a held-out scoring stops once its partial sums prove it). The grid
+        is then scored from ``t = 0`` outwards, each point against the least value found so far, and
+        the result is the same as with exact values: a point cut short lies above the grid's least
+        value, so it is neither the grid's best point nor below it, and Brent's method reads only the
+        value at the bracket's middle (scipy validates the ends against it, nothing more). Only with
+        ``method="brent"`` and without ``refine_ends``.
 
     Returns
     -------
@@ -426,7 +434,17 @@ def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int, xto
         return points[t]
 
     grid = np.unique(np.concatenate([np.linspace(lo, hi, grid_points), [0.0]]))
-    values = np.array([score(t) for t in grid])
+    if bounded_objective is None:
+        values = np.array([score(t) for t in grid])
+    else:
+        require(method == "brent" and not refine_ends, "a bounded grid objective needs method='brent' without refine_ends")
+        least = np.inf
+        for t in sorted((float(x) for x in grid), key=lambda x: (abs(x), x)):  # γ = 1 first, then outwards
+            if t not in points:
+                v = float(bounded_objective(t, least))
+                points[t] = v if np.isfinite(v) else np.inf
+            least = min(least, points[t])
+        values = np.array([points[float(t)] for t in grid])
     i = int(np.argmin(values))
     if 0 < i < grid.size - 1 and values[i] < min(values[i - 1], values[i + 1]):
         # A strict bracket: scipy's golden and Brent searches stay inside it (xtol is relative to |t|
