@@ -43,6 +43,10 @@ unless named; 2 cores shared with four other jobs, load 6-12)::
     dev.npz             100    0  0.0896   0.0840    0.1215   0.0911 (0.25)    1.016   (0.5, 1000, 0; 0.55)
     dev.npz             200    0  0.0889   0.0808    0.1024   0.0833 (0.25)    0.938   (0.5, 1000, 0.1; 0.74)
 
+    interreflection, 16x16 lights, 128 spp (relume scene render interreflection --lights 16x16 --size 48x36 --spp 128),
+    --budgets 100,200 --seeds 0,1 --row-shares 0.25,0.5: smooth r=0.25 0.1170, 0.1241 (100) and 0.1057, 0.1041 (200)
+    against k-interp 0.1120, 0.1139 and 0.1106, 0.0926; 0.92-0.98x the better of interp and kernel-N
+
     ablation, shadow at 300, seed 0, share 0.5 (--gammas 1,0.5,0.25 unless named):
     the pull alone (--mus 0)                           0.1288  0.924
     the smoothness alone (--lambdas 0.0001)            0.1300  0.932
