@@ -87,3 +87,22 @@ def test_the_choice_pools_held_out_rows_and_prefers_the_grid_point_that_predicts
     only_interp = select_smooth(s, W, eig, lambdas=(1e3,), mus=(0.0,), gammas=(1.0,), seed=0)
     assert full.holdout_error <= only_interp.holdout_error
     assert isinstance(CoefficientSolver(s.intersection, s.rows, W, eig).coefficients(0.1, 0.1), np.ndarray)
+
+
+def test_a_smooth_model_survives_a_store_and_relume_render_relights_it(small_T, tmp_path):
+    from typer.testing import CliRunner
+
+    from relume.cli import app
+    from relume.io.models import load_model, save_model
+
+    rng = np.random.default_rng(4)
+    s = take_samples(MatrixRig(small_T), np.sort(rng.choice(12 * 16, 16, replace=False)),
+                     np.sort(rng.choice(144, 16, replace=False)))
+    model = smooth_nystrom(s, light_coordinates(LIGHTS), seed=0)
+    save_model(tmp_path / "s.zarr", model)
+    back = load_model(tmp_path / "s.zarr")
+    np.testing.assert_array_equal(back.matrix(), model.matrix())
+    assert back.truncation == "smooth" and back.gamma == model.gamma
+    res = CliRunner().invoke(app, ["render", str(tmp_path / "s.zarr"), "--light-index", "7", "-o", str(tmp_path / "r.exr")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "r.exr").is_file()
