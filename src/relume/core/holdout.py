@@ -1315,7 +1315,10 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
 
     Every scoring reads the samples and random subsets of the unsampled rows and lights
     (:func:`holdout_scores`, :func:`blow_up_estimate`), so the cost does not grow with ``m x n``;
-    ``exact=True`` scores every unsampled row and light instead (the reference computation).
+    ``exact=True`` scores every unsampled row and light instead (the reference computation). The
+    fold split, subsets and targets are made once per fold count (:func:`holdout_plan`), and the
+    grid's points are scored from γ = 1 outwards, each stopped as soon as its folds prove its error
+    above the least one found (:func:`holdout_error_bound`): what the search chooses is unchanged.
 
     Returns
     -------
