@@ -53,6 +53,8 @@ unless named; 2 cores shared with four other jobs, load 6-12)::
     both, the coarse grid (λ 1e-3..1e3, μ 0..1)        0.1253  0.899
     both, the default grids (γ 1, 0.75, 0.5)           0.1229  0.881
     the share of rows (default grids): r = 0.35 B 0.1243 (0.891), 0.5 B 0.1229 (0.881), 0.65 B 0.1364 (0.978)
+    --projection (the best combination of the c sampled columns, every pixel known: eq 15's block):
+    r = 0.35 B: 0.1243 against the bound 0.0701; r = 0.5 B: 0.1229 against 0.0833
     the prior's power (--laplacian-power p, μ grid 0..0.3; p = 1 is smooth_nystrom): p = 2 0.1242 (0.891),
     p = 0.5 0.1216 (0.872; seed 1: 0.1219, 0.873), p = 0.25 0.1214 (0.870)
 
@@ -99,6 +101,7 @@ def smooth_power(s, coords, seed, power, **grids):
     est[s.row_index] = s.rows
     est[:, s.lights] = s.columns
     return est, ch
+from relume.evaluation.baselines import projection_error
 from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
 from relume.io.datasets import load_dataset
 
@@ -112,6 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--gammas", default=",".join(map(str, SMOOTH_GAMMAS)))
     ap.add_argument("--lambdas", default=",".join(map(str, SMOOTH_LAMBDAS)), help="λ grid, multiples of ||f(A)||²_F / c")
     ap.add_argument("--mus", default=",".join(map(str, SMOOTH_MUS)), help="μ grid, the same unit")
+    ap.add_argument("--projection", action="store_true",
+                    help="also print the projection bound per share: the best combination of its c columns, every pixel known")
     ap.add_argument("--laplacian-power", type=float, default=1.0, help="the prior μ tr(Q L^p Qᵀ); 1 is smooth_nystrom's")
     ap.add_argument("--truth", default=None, help="evaluate against this dataset instead (an independent render of the same scene)")
     a = ap.parse_args(argv)
@@ -161,7 +166,8 @@ def main(argv=None) -> int:
                         e = relative_error(E, est, sampled_rows=smp_s.row_index, sampled_lights=Lc)
                         g_, l_, u_, h_ = ch.gamma, ch.lam, ch.mu, ch.holdout_error
                     errs.append(e)
-                    notes.append(f"({g_:g}, {l_:g}, {u_:g}; {h_ / e:.2f})")
+                    notes.append(f"({g_:g}, {l_:g}, {u_:g}; {h_ / e:.2f}"
+                                 + (f"; projection {projection_error(E, Lc, smp_s.row_index):.4f})" if a.projection else ")"))
                 ratio = min(errs) / min(ei, ek)
                 ratios.append(ratio)
                 print(f"{B:>6} {seed:>4} {ei:>8.4f} {eki:>8.4f} {ek:>8.4f} " + " ".join(f"{e:>14.4f}" for e in errs)
