@@ -410,7 +410,7 @@ def _embedded(factor: np.ndarray, index: np.ndarray | None, size: int) -> np.nda
 #: take ``Σ`` and ``V`` from the eigenvectors of ``f(A')ᵀ f(A')``: its eigenvalues carry an absolute
 #: error of about ``q · ε · σ_1²`` (``q`` columns, ``ε`` float64's epsilon), so singular values are
 #: resolved down to ``sqrt(q ε) σ_1`` (1.7e-7 at q = 135) and a cutoff four times that keeps the
-#: count of every rank within a few per cent of its threshold. Below it (q > 290 at the smallest
+#: count of every rank within a few per cent of its threshold. Below it (q > 284 at the smallest
 #: cutoff, 1e-6), the SVD of a QR decomposition's triangle is taken instead.
 GRAM_MARGIN = 4.0
 
@@ -684,15 +684,6 @@ def _side_standard_error(E: float, T: float, a: np.ndarray, b: np.ndarray, popul
     if not np.isfinite(se_ratio) or not np.isfinite(ratio):
         return float("inf")
     return float(se_ratio / (2.0 * np.sqrt(ratio))) if ratio > 0 else float(np.sqrt(se_ratio))
-
-
-def _unit_sums(error2: np.ndarray, truth2: np.ndarray, unit: int) -> np.ndarray:
-    """Sums of (h, w) squared errors and truths per unit: ``unit`` rows each, or one column each (0), shape (u, 2)."""
-    if unit:
-        e, t = error2.sum(1).reshape(-1, unit).sum(1), truth2.sum(1).reshape(-1, unit).sum(1)
-    else:
-        e, t = error2.sum(0), truth2.sum(0)
-    return np.stack([e, t], axis=1)
 
 
 #: Streams of the random subsets (with the seed): their own, so the fold split is the same
