@@ -106,3 +106,16 @@ def test_a_smooth_model_survives_a_store_and_relume_render_relights_it(small_T, 
     res = CliRunner().invoke(app, ["render", str(tmp_path / "s.zarr"), "--light-index", "7", "-o", str(tmp_path / "r.exr")])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "r.exr").is_file()
+
+
+def test_smooth_nystrom_is_an_equal_images_method(small_T):
+    from relume.evaluation.trials import evaluate_budgets
+    from relume.io.datasets import Dataset
+
+    result = evaluate_budgets(Dataset(small_T), [40], methods=["kernel-nystrom", "smooth-nystrom"], gamma=1.0)
+    kn, smooth = result["results"]
+    assert smooth["method"] == "smooth-nystrom" and smooth["images"] == kn["images"] == 40
+    (t_kn,), (t_sm,) = kn["trials"], smooth["trials"]
+    assert (t_sm["rows"], t_sm["cols"]) == (t_kn["rows"], t_kn["cols"]) == (20, 20)
+    assert t_sm["method"] == "smooth-nystrom" and np.isfinite(t_sm["estimated_error"])
+    assert 0 < t_sm["relative_error"] < 1

@@ -304,7 +304,10 @@ def adaptive_stop(records: list[dict], *, epsilon: float = ADAPTIVE_EPSILON) -> 
 #: ``kernel-interpolation`` interpolates in kernel space (every image a column, γ by its held-out
 #: estimate, :func:`relume.core.interpolation.interpolation_model`), ``default``
 #: is relume's default (:func:`run_budget_trial`), which chooses from the samples alone.
-BUDGET_METHODS = ("interpolation", "kernel-interpolation", "kernel-nystrom", "nystrom", "default")
+#: ``smooth-nystrom`` (:func:`relume.core.smooth_nystrom.smooth_nystrom`, at most 4096 lights) is
+#: opt-in: 0.87-0.91x kernel Nyström on the shadow scene, interpolation's fallback elsewhere, and its
+#: held-out estimate is optimistic on caustic (docs/validation.md, "Trying to win at equal images").
+BUDGET_METHODS = ("interpolation", "kernel-interpolation", "kernel-nystrom", "nystrom", "default", "smooth-nystrom")
 
 #: Methods a budget evaluation runs when none is named.
 BUDGET_DEFAULT_METHODS = ("interpolation", "kernel-nystrom", "default")
@@ -431,6 +434,9 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     - ``kernel-nystrom``, ``nystrom``: :func:`budget_split` into ``r`` rows (random pixels,
       :func:`budget_pixels`) and ``c`` columns (the first ``c`` lights of the same sequence).
     - ``kernel-interpolation``: as ``interpolation``, in kernel space (γ by its held-out estimate).
+    - ``smooth-nystrom``: ``kernel-nystrom``'s samples, coefficients fit to the rows, pulled toward
+      the interpolation weights and smooth over the light plane
+      (:func:`relume.core.smooth_nystrom.smooth_nystrom`).
     - ``default`` (relume's): the ``c`` columns first; then the columns alone decide whether rows
       pay (:func:`relume.core.method.probe_rows`): if so, as ``relume acquire`` buys them, a first
       batch of 20 rows (the first of ``kernel-nystrom``'s pixels) and
@@ -500,10 +506,15 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     elif method in ("interpolation", "kernel-interpolation"):
         model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions),
                             "plain" if method == "interpolation" else "auto")
-    elif method in ("kernel-nystrom", "nystrom"):
+    elif method in ("kernel-nystrom", "nystrom", "smooth-nystrom"):
         s = take_samples(rig, budget_pixels((H, W, C), r, seed=seed),
                          budget_lights(light_shape, c, seed=seed, light_positions=light_positions))
-        model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
+        if method == "smooth-nystrom":
+            from ..core.smooth_nystrom import smooth_nystrom
+
+            model = smooth_nystrom(s, coordinates, seed=seed)
+        else:
+            model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
         model.info["method"] = method
     else:
         lights = budget_lights(light_shape, c, seed=seed, light_positions=light_positions)

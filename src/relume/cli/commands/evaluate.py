@@ -19,7 +19,7 @@ def register(app: typer.Typer) -> None:
         samples: Optional[int] = typer.Option(None, "--samples", help="S: pixels and lights sampled at random per trial (one count)."),
         sweep: Optional[str] = typer.Option(None, "--sweep", help="START:STOP:STEP sample counts, STOP inclusive (e.g. 20:300:20)."),
         budget: Optional[str] = typer.Option(None, "--budget", help="Equal images: IMAGES[,IMAGES...] or a sweep START:STOP:STEP; every method gets that many images."),
-        method: Optional[str] = typer.Option(None, "--method", help="Comma list of kernel-nystrom, nystrom, interpolation (with --budget also default) [default: kernel-nystrom; with --budget interpolation,kernel-nystrom,default]."),
+        method: Optional[str] = typer.Option(None, "--method", help="Comma list of kernel-nystrom, nystrom, interpolation (with --budget also kernel-interpolation, default, smooth-nystrom) [default: kernel-nystrom; with --budget interpolation,kernel-nystrom,default]."),
         gamma: str = typer.Option("auto", "--gamma", help="auto (held-out estimate), paper (eq 12-14) or a number."),
         trials: int = typer.Option(1, "--trials", help="Trials per count, each with its own seed (seed, seed+1, ...)."),
         seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
