@@ -52,21 +52,16 @@ pixel, rows spent this way are lost columns (1.34x).
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 
 import numpy as np
 
-from relume.capture.rigs import MatrixRig
-from relume.capture.sampling import take_samples
-from relume.core.interpolation import (INTERPOLATION_FOLDS, interpolation_gamma, interpolation_model, kernel_interpolate,
-                                       light_coordinates)
+from budget_experiment import (ROW_HEAD, budget_samples, budgets_below, dataset_line, experiment_parser, float_list,
+                               int_list, machine_line, open_dataset, row_head, sobol_lights, truth_matrix)
+from relume.core.interpolation import INTERPOLATION_FOLDS, interpolation_gamma, interpolation_model, kernel_interpolate
 from relume.core.method import kernel_nystrom
 from relume.core.samples import sampled_rows
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
 
 
 def heldout_residual_energy(C, lights, coords, Ch, seed):
@@ -128,44 +123,35 @@ def errors(est, E, rows, lights, common_rows, common_cols):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="300")
+    ap = experiment_parser(__doc__, budgets="300", seeds="0,1")
     ap.add_argument("--row-shares", default="0.05,0.1,0.25")
-    ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--truth", default=None, help="score against this dataset instead (an independent render of the same scene)")
     ap.add_argument("--describe", action="store_true", help="only print where each dataset's energy sits (describe())")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
-    shares = [float(x) for x in a.row_shares.split(",")]
+    print(machine_line())
+    shares = float_list(a.row_shares)
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
+        ds, T, rig, coords = open_dataset(path)
         if a.describe:
             print(f"{path}: {describe(T, ds.image_shape, ds.light_shape)}", flush=True)
             continue
-        E = (T if a.truth is None else load_dataset(a.truth).matrix()).astype(np.float64)
-        rig = MatrixRig(ds.T)
+        E = truth_matrix(a.truth, T).astype(np.float64)
         Ch = ds.image_shape[2]
         n = T.shape[1]
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
         t0 = time.perf_counter()
         names = ["interp", "k-interp", "KN random"] + [f"rows {s:g}" for s in shares]
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}" + (f", scored against {a.truth}" if a.truth else ""))
-        print(f"{'images':>6} {'seed':>4} | " + " | ".join(f"{x:>17}" for x in names) + " | best whole/better, best common/better  (γ)")
+        print(dataset_line(path, ds) + (f", scored against {a.truth}" if a.truth else ""))
+        print(f"{ROW_HEAD} | " + " | ".join(f"{x:>17}" for x in names) + " | best whole/better, best common/better  (γ)")
         summary = {}
-        for B in (int(x) for x in a.budgets.split(",")):
-            if B >= n:
-                continue
-            for seed in (int(x) for x in a.seeds.split(",")):
-                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
+        for B in budgets_below(a.budgets, n):
+            for seed in int_list(a.seeds):
+                L = sobol_lights(ds, B, seed=seed)
                 C = np.ascontiguousarray(T[:, L], dtype=np.float32)
                 cand = []  # (estimate, rows measured, lights measured)
                 for gam in ("plain", "auto"):
                     m = interpolation_model(C, L, ds.image_shape, ds.light_shape, coords, estimate=False, gamma=gam, seed=seed)
                     cand.append((m.matrix().astype(np.float64), np.zeros(0, np.int64), L))
-                r, c = budget_split(B)
-                s = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L[:c])
+                s = budget_samples(rig, ds, B, seed=seed)
                 cand.append((kernel_nystrom(s, seed=seed).matrix().astype(np.float64), s.row_index, s.lights))
                 gs = []
                 for share in shares:
@@ -184,7 +170,7 @@ def main(argv=None) -> int:
                 rw = min(e[1] for e in errs[3:]) / bw
                 rc = min(e[2] for e in errs[3:]) / bc
                 summary.setdefault(B, []).append([x for e in errs for x in e] + [rw, rc])
-                print(f"{B:>6} {seed:>4} | " + " | ".join(f"{e[0]:.3f}/{e[1]:.3f}/{e[2]:.3f}" for e in errs)
+                print(f"{row_head(B, seed)} | " + " | ".join(f"{e[0]:.3f}/{e[1]:.3f}/{e[2]:.3f}" for e in errs)
                       + f" | {rw:.3f}, {rc:.3f}  ({', '.join(f'{g:g}' for g in gs)})", flush=True)
         for B, v in summary.items():
             m = np.mean(v, axis=0)

@@ -15,16 +15,14 @@ and its error. The machine: 2 cores, no GPU, shared with other jobs.
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 
 import numpy as np
 
-from relume.core.interpolation import interpolate_lights, light_coordinates
+from budget_experiment import (ROW_HEAD, budgets_below, experiment_parser, int_list, machine_line, open_dataset,
+                               row_head, sobol_lights)
+from relume.core.interpolation import interpolate_lights
 from relume.core.metrics import relative_error
-from relume.evaluation.trials import budget_lights
-from relume.io.datasets import load_dataset
 
 GAMMAS = (1.0, 0.5, 0.25, 0.125)
 
@@ -46,24 +44,17 @@ def holdout(C, lights, coords, gamma, scale, seed, folds=10):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="300")
-    ap.add_argument("--seeds", default="0,1")
+    ap = experiment_parser(__doc__, budgets="300", seeds="0,1")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
+    print(machine_line())
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
+        ds, T, _, coords = open_dataset(path)
         n = T.shape[1]
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
         print(f"\n{path}: lights {ds.light_shape}")
-        print(f"{'images':>6} {'seed':>4} " + " ".join(f"{'gamma ' + str(g):>10}" for g in GAMMAS) + "  chosen  error  chosen/plain")
-        for B in (int(x) for x in a.budgets.split(",")):
-            if B >= n:
-                continue
-            for seed in (int(x) for x in a.seeds.split(",")):
-                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
+        print(f"{ROW_HEAD} " + " ".join(f"{'gamma ' + str(g):>10}" for g in GAMMAS) + "  chosen  error  chosen/plain")
+        for B in budgets_below(a.budgets, n):
+            for seed in int_list(a.seeds):
+                L = sobol_lights(ds, B, seed=seed)
                 C = T[:, L].astype(np.float64)
                 scale = float(C.max())
                 targets = np.setdiff1d(np.arange(n), L)
@@ -75,7 +66,7 @@ def main(argv=None) -> int:
                     errs.append(relative_error(T, est, sampled_lights=L))
                     ests.append(holdout(C, L, coords, g, scale, seed))
                 i = int(np.argmin(ests))
-                print(f"{B:>6} {seed:>4} " + " ".join(f"{e:>10.4f}" for e in errs)
+                print(f"{row_head(B, seed)} " + " ".join(f"{e:>10.4f}" for e in errs)
                       + f"  {GAMMAS[i]:>6} {errs[i]:.4f} {errs[i] / errs[0]:>12.3f}", flush=True)
     return 0
 

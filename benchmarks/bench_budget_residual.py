@@ -22,19 +22,17 @@ kernel Nyström (r = c), and this method per share; the chosen k. The machine: 2
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 
 import numpy as np
 
-from relume.capture.rigs import MatrixRig
-from relume.capture.sampling import take_samples
-from relume.core.interpolation import interpolation_model, interpolation_weights, light_coordinates
+from budget_experiment import (ROW_HEAD, budget_samples, budgets_below, dataset_line, experiment_parser, float_list,
+                               int_list, interpolation_baseline, keep_measured, machine_line, open_dataset, row_head,
+                               sobol_lights)
+from relume.core.interpolation import interpolation_weights
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error, relative_error
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
+from relume.core.samples import Samples
 
 #: Ranks tried for the residual's pseudoinverse (0: interpolation alone).
 RANKS = (0, 1, 2, 4, 8, 16, 32, 64)
@@ -59,10 +57,11 @@ def pinv_rank(X: np.ndarray, k: int) -> np.ndarray:
     return (Vt[:k].T / s[:k]) @ U[:, :k].T
 
 
-def residual_nystrom(C, lights, R, pixels, Ch, coords, seed):
-    """``(T̂ (m, n), chosen k)``."""
+def residual_nystrom(s: Samples, coords, seed):
+    """``(T̂ (m, n), chosen k)`` from the samples ``s``."""
+    C, lights, R, pixels, Ch = s.columns, s.lights, s.rows, s.pixels, s.n_channels
     W = interpolation_weights(lights, np.arange(coords.shape[0]), coords)
-    rows_idx = (pixels[:, None] * Ch + np.arange(Ch)).ravel()
+    rows_idx = s.row_index
     A = C[rows_idx].astype(np.float64)
     E_R = R.astype(np.float64) - A @ W
     E_loo = loo_residuals(C, coords[lights])
@@ -83,56 +82,36 @@ def residual_nystrom(C, lights, R, pixels, Ch, coords, seed):
     est = C.astype(np.float64) @ W
     if k:
         est += E_loo @ (pinv_rank(E_A, k) @ E_R)
-    est = np.maximum(est, 0.0)
-    est[rows_idx] = R
-    est[:, lights] = C
-    return est, k
+    return keep_measured(np.maximum(est, 0.0), s), k
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="300")
+    ap = experiment_parser(__doc__, budgets="300", seeds="0,1")
     ap.add_argument("--row-shares", default="0.15,0.25,0.5")
-    ap.add_argument("--seeds", default="0,1")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
-    shares = [float(x) for x in a.row_shares.split(",")]
+    print(machine_line())
+    shares = float_list(a.row_shares)
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
-        rig = MatrixRig(ds.T)
-        H, W_, Ch = ds.image_shape
+        ds, T, rig, coords = open_dataset(path)
         n = T.shape[1]
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}")
-        print(f"{'images':>6} {'seed':>4} {'interp':>8} {'kernel-N':>8} " + " ".join(f"{'res r=' + str(s):>12}" for s in shares)
+        print(dataset_line(path, ds))
+        print(f"{ROW_HEAD} {'interp':>8} {'kernel-N':>8} " + " ".join(f"{'res r=' + str(s):>12}" for s in shares)
               + "  best/better  (chosen k per share)")
-        for B in (int(x) for x in a.budgets.split(",")):
-            if B >= n:
-                continue
+        for B in budgets_below(a.budgets, n):
             ratios = []
-            for seed in (int(x) for x in a.seeds.split(",")):
-                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
-                ei = model_relative_error(interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords,
-                                                              estimate=False), T)
-                r, c = budget_split(B)
-                s = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L[:c])
-                ek = model_relative_error(kernel_nystrom(s, seed=seed), T)
+            for seed in int_list(a.seeds):
+                L = sobol_lights(ds, B, seed=seed)
+                ei = model_relative_error(interpolation_baseline(T, L, ds, coords), T)
+                ek = model_relative_error(kernel_nystrom(budget_samples(rig, ds, B, seed=seed), seed=seed), T)
                 errs, ks = [], []
                 for share in shares:
-                    rr = int(round(share * B))
-                    cc = B - rr
-                    P = budget_pixels(ds.image_shape, rr, seed=seed)
-                    Lc = L[:cc]
-                    R = np.asarray(rig.rows(P), np.float32).reshape(rr * Ch, n)
-                    est, k = residual_nystrom(T[:, Lc], Lc, R, P, Ch, coords, seed)
-                    rows_idx = (P[:, None] * Ch + np.arange(Ch)).ravel()
-                    errs.append(relative_error(T, est, sampled_rows=rows_idx, sampled_lights=Lc))
+                    s = budget_samples(rig, ds, B, seed=seed, row_share=share)
+                    est, k = residual_nystrom(s, coords, seed)
+                    errs.append(relative_error(T, est, sampled_rows=s.row_index, sampled_lights=s.lights))
                     ks.append(k)
                 ratio = min(errs) / min(ei, ek)
                 ratios.append(ratio)
-                print(f"{B:>6} {seed:>4} {ei:>8.4f} {ek:>8.4f} " + " ".join(f"{e:>12.4f}" for e in errs)
+                print(f"{row_head(B, seed)} {ei:>8.4f} {ek:>8.4f} " + " ".join(f"{e:>12.4f}" for e in errs)
                       + f"  {ratio:>11.3f}  {ks}", flush=True)
             print(f"{B:>6} mean best/better {np.mean(ratios):.3f}")
     return 0

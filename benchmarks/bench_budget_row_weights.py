@@ -34,21 +34,17 @@ unweighted fits keep nearly the same subspace of ``f(A)``; where Nyström loses 
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 
 import numpy as np
 
-from relume.capture.rigs import MatrixRig
-from relume.capture.sampling import take_samples
-from relume.core.interpolation import interpolation_model, light_coordinates
+from budget_experiment import (ROW_HEAD, budget_samples, budgets_below, dataset_line, experiment_parser, float_list,
+                               int_list, interpolation_baseline, keep_measured, machine_line, open_dataset, row_head,
+                               sobol_lights)
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error, relative_error
-from relume.core.samples import Samples, sampled_rows
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
+from relume.core.samples import Samples
 
 
 def weighted_kernel_nystrom(s: Samples, power: float, seed: int):
@@ -64,47 +60,34 @@ def weighted_kernel_nystrom(s: Samples, power: float, seed: int):
     ws = Samples(cols.astype(np.float32), (s.rows / wr[:, None]).astype(np.float32), s.pixels, s.lights,
                  s.image_shape, s.light_shape, False)
     model = kernel_nystrom(ws, seed=seed)
-    est = model.matrix().astype(np.float64)
-    est[ridx] = s.rows
-    est[:, s.lights] = s.columns
-    return est, model
+    return keep_measured(model.matrix().astype(np.float64), s), model
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="300")
+    ap = experiment_parser(__doc__, budgets="300", seeds="0,1")
     ap.add_argument("--powers", default="0.5,1")
-    ap.add_argument("--seeds", default="0,1")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
-    powers = [float(x) for x in a.powers.split(",")]
+    print(machine_line())
+    powers = float_list(a.powers)
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
-        rig = MatrixRig(ds.T)
+        ds, T, rig, coords = open_dataset(path)
         n = T.shape[1]
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
         t0 = time.perf_counter()
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}")
-        print(f"{'images':>6} {'seed':>4} {'interp':>8} {'kernel-N':>8} " + " ".join(f"{'p=' + str(p):>16}" for p in powers)
+        print(dataset_line(path, ds))
+        print(f"{ROW_HEAD} {'interp':>8} {'kernel-N':>8} " + " ".join(f"{'p=' + str(p):>16}" for p in powers)
               + "   (each: eq 15 γ est/eq15)")
-        for B in (int(x) for x in a.budgets.split(",")):
-            if B >= n:
-                continue
-            for seed in (int(x) for x in a.seeds.split(",")):
-                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
-                ei = model_relative_error(interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords,
-                                                              estimate=False), T)
-                r, c = budget_split(B)
-                s = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L[:c])
+        for B in budgets_below(a.budgets, n):
+            for seed in int_list(a.seeds):
+                L = sobol_lights(ds, B, seed=seed)
+                ei = model_relative_error(interpolation_baseline(T, L, ds, coords), T)
+                s = budget_samples(rig, ds, B, seed=seed)
                 ek = model_relative_error(kernel_nystrom(s, seed=seed), T)
                 cells = []
                 for p in powers:
                     est, m = weighted_kernel_nystrom(s, p, seed)
                     e = relative_error(T, est, sampled_rows=s.row_index, sampled_lights=s.lights)
                     cells.append(f"{e:.4f} {m.gamma:.2f} {m.info.get('estimated_error', np.nan) / e:.2f}")
-                print(f"{B:>6} {seed:>4} {ei:>8.4f} {ek:>8.4f} " + " ".join(f"{x:>16}" for x in cells), flush=True)
+                print(f"{row_head(B, seed)} {ei:>8.4f} {ek:>8.4f} " + " ".join(f"{x:>16}" for x in cells), flush=True)
         print(f"({time.perf_counter() - t0:.0f} s)")
     return 0
 

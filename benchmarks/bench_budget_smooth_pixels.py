@@ -30,22 +30,18 @@ is no better than the light side alone.
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 
 import numpy as np
 
-from relume.capture.rigs import MatrixRig
-from relume.capture.sampling import take_samples
+from budget_experiment import (ROW_HEAD, budget_samples, dataset_line, experiment_parser, int_list, machine_line,
+                               open_dataset, row_head, truth_matrix)
 from relume.core.interpolation import light_coordinates
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error, relative_error
 from relume.core.samples import Samples
 from relume.core.smooth_nystrom import smooth_nystrom
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
 
 
 def pixel_side(s: Samples, seed: int) -> np.ndarray:
@@ -65,33 +61,25 @@ def pixel_side(s: Samples, seed: int) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="300")
-    ap.add_argument("--seeds", default="0")
+    ap = experiment_parser(__doc__, budgets="300", seeds="0")
     ap.add_argument("--truth", default=None)
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
+    print(machine_line())
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
-        E = T if a.truth is None else load_dataset(a.truth).matrix()
-        rig = MatrixRig(ds.T)
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
+        ds, T, rig, coords = open_dataset(path)
+        E = truth_matrix(a.truth, T)
         t0 = time.perf_counter()
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}")
-        print(f"{'images':>6} {'seed':>4} {'kernel-N':>8} {'light-side':>10} {'pixel-side':>10} {'mean':>8}  mean/KN")
-        for B in (int(x) for x in a.budgets.split(",")):
-            for seed in (int(x) for x in a.seeds.split(",")):
-                r, c = budget_split(B)
-                L = budget_lights(ds.light_shape, c, seed=seed, light_positions=ds.light_positions)
-                s = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L)
+        print(dataset_line(path, ds))
+        print(f"{ROW_HEAD} {'kernel-N':>8} {'light-side':>10} {'pixel-side':>10} {'mean':>8}  mean/KN")
+        for B in int_list(a.budgets):
+            for seed in int_list(a.seeds):
+                s = budget_samples(rig, ds, B, seed=seed)
                 ek = model_relative_error(kernel_nystrom(s, seed=seed), E)
                 light = smooth_nystrom(s, coords, seed=seed).matrix().astype(np.float64)
                 pix = pixel_side(s, seed)
                 errs = [relative_error(E, X, sampled_rows=s.row_index, sampled_lights=s.lights)
                         for X in (light, pix, (light + pix) / 2)]
-                print(f"{B:>6} {seed:>4} {ek:>8.4f} {errs[0]:>10.4f} {errs[1]:>10.4f} {errs[2]:>8.4f}  {errs[2] / ek:.3f}"
+                print(f"{row_head(B, seed)} {ek:>8.4f} {errs[0]:>10.4f} {errs[1]:>10.4f} {errs[2]:>8.4f}  {errs[2] / ek:.3f}"
                       f"  ({time.perf_counter() - t0:.0f} s)", flush=True)
     return 0
 

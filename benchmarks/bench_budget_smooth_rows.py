@@ -68,24 +68,21 @@ its columns (λ = 1000), which costs it the images spent on rows.
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 
 import numpy as np
 
-from relume.capture.rigs import MatrixRig
-from relume.capture.sampling import take_samples
-from relume.core.interpolation import interpolation_model, light_coordinates
-from relume.core.method import kernel_nystrom
-from relume.core.metrics import model_relative_error, relative_error
-from relume.core.samples import Samples
-from relume.core.smooth_nystrom import (SMOOTH_GAMMAS, SMOOTH_LAMBDAS, SMOOTH_MUS, light_graph_laplacian, select_smooth,
-                                        smooth_nystrom)
+from budget_experiment import (ROW_HEAD, budget_samples, budgets_below, dataset_line, experiment_parser, float_list,
+                               int_list, interpolation_baseline, keep_measured, machine_line, open_dataset, row_head,
+                               sobol_lights, truth_matrix)
 from relume.core.interpolation import interpolation_weights
 from relume.core.kernel import kernel_map
-from relume.core.smooth_nystrom import CoefficientSolver
+from relume.core.method import kernel_nystrom
+from relume.core.metrics import model_relative_error, relative_error
+from relume.core.smooth_nystrom import (SMOOTH_GAMMAS, SMOOTH_LAMBDAS, SMOOTH_MUS, CoefficientSolver, light_graph_laplacian,
+                                        select_smooth, smooth_nystrom)
+from relume.evaluation.baselines import projection_error
 
 
 def smooth_power(s, coords, seed, power, **grids):
@@ -97,21 +94,12 @@ def smooth_power(s, coords, seed, power, **grids):
     fR = kernel_map(np.asarray(s.rows, np.float64), ch.gamma, s.scale, dtype=np.float64)
     Q = CoefficientSolver(fR[:, s.lights], fR, W, eig).coefficients(ch.lam, ch.mu)
     fC = kernel_map(np.asarray(s.columns, np.float64), ch.gamma, s.scale, dtype=np.float64)
-    est = s.scale * np.clip(fC @ Q, 0, None) ** (1 / ch.gamma)
-    est[s.row_index] = s.rows
-    est[:, s.lights] = s.columns
-    return est, ch
-from relume.evaluation.baselines import projection_error
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
+    return keep_measured(s.scale * np.clip(fC @ Q, 0, None) ** (1 / ch.gamma), s), ch
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="300")
+    ap = experiment_parser(__doc__, budgets="300", seeds="0,1")
     ap.add_argument("--row-shares", default="0.25,0.5")
-    ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--gammas", default=",".join(map(str, SMOOTH_GAMMAS)))
     ap.add_argument("--lambdas", default=",".join(map(str, SMOOTH_LAMBDAS)), help="λ grid, multiples of ||f(A)||²_F / c")
     ap.add_argument("--mus", default=",".join(map(str, SMOOTH_MUS)), help="μ grid, the same unit")
@@ -120,43 +108,29 @@ def main(argv=None) -> int:
     ap.add_argument("--laplacian-power", type=float, default=1.0, help="the prior μ tr(Q L^p Qᵀ); 1 is smooth_nystrom's")
     ap.add_argument("--truth", default=None, help="evaluate against this dataset instead (an independent render of the same scene)")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
-    shares = [float(x) for x in a.row_shares.split(",")]
+    print(machine_line())
+    shares = float_list(a.row_shares)
     grids = {k: tuple(float(x) for x in getattr(a, k).split(",")) for k in ("gammas", "lambdas", "mus")}
     print(f"grids: {grids}")
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
-        E = T if a.truth is None else load_dataset(a.truth).matrix()
-        rig = MatrixRig(ds.T)
-        Ch = ds.image_shape[2]
+        ds, T, rig, coords = open_dataset(path)
+        E = truth_matrix(a.truth, T)
         n = T.shape[1]
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
         t0 = time.perf_counter()
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}" + (f", truth {a.truth}" if a.truth else ""))
-        print(f"{'images':>6} {'seed':>4} {'interp':>8} {'k-interp':>8} {'kernel-N':>8} "
+        print(dataset_line(path, ds) + (f", truth {a.truth}" if a.truth else ""))
+        print(f"{ROW_HEAD} {'interp':>8} {'k-interp':>8} {'kernel-N':>8} "
               + " ".join(f"{'smooth r=' + str(s):>14}" for s in shares) + "  best/better  (γ, λ, μ; est/eq15) per share")
-        for B in (int(x) for x in a.budgets.split(",")):
-            if B >= n:
-                continue
+        for B in budgets_below(a.budgets, n):
             ratios = []
-            for seed in (int(x) for x in a.seeds.split(",")):
-                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
-                ei = model_relative_error(interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords,
-                                                              estimate=False), E)
-                eki = model_relative_error(interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords,
-                                                               estimate=False, gamma="auto", seed=seed), E)
-                r, c = budget_split(B)
-                smp = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L[:c])
-                ek = model_relative_error(kernel_nystrom(smp, seed=seed), E)
+            for seed in int_list(a.seeds):
+                L = sobol_lights(ds, B, seed=seed)
+                ei = model_relative_error(interpolation_baseline(T, L, ds, coords), E)
+                eki = model_relative_error(interpolation_baseline(T, L, ds, coords, gamma="auto", seed=seed), E)
+                ek = model_relative_error(kernel_nystrom(budget_samples(rig, ds, B, seed=seed), seed=seed), E)
                 errs, notes = [], []
                 for share in shares:
-                    rr = int(round(share * B))
-                    cc = B - rr
-                    P = budget_pixels(ds.image_shape, rr, seed=seed)
-                    Lc = L[:cc]
-                    R = np.asarray(rig.rows(P), np.float32).reshape(rr * Ch, n)
-                    smp_s = Samples(np.ascontiguousarray(T[:, Lc]), R, P, Lc, ds.image_shape, ds.light_shape, False)
+                    smp_s = budget_samples(rig, ds, B, seed=seed, row_share=share)
+                    Lc = smp_s.lights
                     if a.laplacian_power == 1.0:
                         m = smooth_nystrom(smp_s, coords, seed=seed, **grids)
                         e = model_relative_error(m, E)
@@ -170,7 +144,7 @@ def main(argv=None) -> int:
                                  + (f"; projection {projection_error(E, Lc, smp_s.row_index):.4f})" if a.projection else ")"))
                 ratio = min(errs) / min(ei, ek)
                 ratios.append(ratio)
-                print(f"{B:>6} {seed:>4} {ei:>8.4f} {eki:>8.4f} {ek:>8.4f} " + " ".join(f"{e:>14.4f}" for e in errs)
+                print(f"{row_head(B, seed)} {ei:>8.4f} {eki:>8.4f} {ek:>8.4f} " + " ".join(f"{e:>14.4f}" for e in errs)
                       + f"  {ratio:>11.3f}  " + " ".join(notes), flush=True)
             print(f"{B:>6} mean best/better {np.mean(ratios):.3f}  ({time.perf_counter() - t0:.0f} s so far)", flush=True)
     return 0

@@ -26,51 +26,36 @@ against 0.116 on random pixels).
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 
-import numpy as np
-
-from bench_budget_volume import common_error, whole_error
+from bench_budget_volume import common_error
 from bench_budget_volume_oneshot import volume_pixels
-from relume.capture.rigs import MatrixRig
-from relume.capture.sampling import take_samples
-from relume.core.interpolation import light_coordinates
+from budget_experiment import (ROW_HEAD, budget_samples, dataset_line, experiment_parser, int_list, machine_line,
+                               open_dataset, row_head, whole_error)
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error
 from relume.core.smooth_nystrom import smooth_nystrom
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="300")
-    ap.add_argument("--seeds", default="0")
+    ap = experiment_parser(__doc__, budgets="300", seeds="0")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
+    print(machine_line())
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
-        rig = MatrixRig(ds.T)
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
+        ds, T, rig, coords = open_dataset(path)
         t0 = time.perf_counter()
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}")
-        print(f"{'images':>6} {'seed':>4} | {'KN random':>17} | {'smooth random':>17} | {'KN vol pixels':>17} | {'smooth vol pixels':>17}")
-        for B in (int(x) for x in a.budgets.split(",")):
-            for seed in (int(x) for x in a.seeds.split(",")):
-                r, c = budget_split(B)
-                L = budget_lights(ds.light_shape, c, seed=seed, light_positions=ds.light_positions)
-                sr = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L)
-                sv = volume_pixels(rig, L, r, ds.image_shape, seed)
+        print(dataset_line(path, ds))
+        print(f"{ROW_HEAD} | {'KN random':>17} | {'smooth random':>17} | {'KN vol pixels':>17} | {'smooth vol pixels':>17}")
+        for B in int_list(a.budgets):
+            for seed in int_list(a.seeds):
+                sr = budget_samples(rig, ds, B, seed=seed)
+                sv = volume_pixels(rig, sr.lights, len(sr.pixels), ds.image_shape, seed)
                 models = [kernel_nystrom(sr, seed=seed), smooth_nystrom(sr, coords, seed=seed),
                           kernel_nystrom(sv, seed=seed), smooth_nystrom(sv, coords, seed=seed)]
                 common = common_error(models, T)
-                print(f"{B:>6} {seed:>4} | " + " | ".join(f"{model_relative_error(m, T):.3f}/{whole_error(m, T):.3f}/{e:.3f}"
-                                                          for m, e in zip(models, common))
+                print(f"{row_head(B, seed)} | " + " | ".join(f"{model_relative_error(m, T):.3f}/{whole_error(m, T):.3f}/{e:.3f}"
+                                                            for m, e in zip(models, common))
                       + f"  ({time.perf_counter() - t0:.0f} s)", flush=True)
     return 0
 

@@ -42,29 +42,21 @@ leave eq 15. Its held-out estimate is 1.8-3.2x pessimistic there.
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 
 import numpy as np
 
+from budget_experiment import (ROW_HEAD, budget_samples, budgets_below, dataset_line, experiment_parser, int_list,
+                               interpolation_baseline, machine_line, open_dataset, row_head, sobol_lights, truth_matrix,
+                               whole_error)
 from relume.capture.loop import acquire
-from relume.capture.rigs import MatrixRig
-from relume.capture.sampling import take_samples
-from relume.core.interpolation import interpolation_model, light_coordinates
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error
 from relume.core.samples import sampled_rows
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
+from relume.evaluation.trials import budget_split
 
 BATCH = 10
-
-
-def whole_error(model, truth) -> float:
-    """The error over the whole matrix, sampled entries as measured."""
-    return float(np.linalg.norm(model.matrix() - truth) / np.linalg.norm(truth))
 
 
 def common_error(models, truth) -> list[float]:
@@ -92,43 +84,34 @@ def loop_samples(rig, counts, selection: str, seed: int, light_positions=None) -
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="200,300,400")
-    ap.add_argument("--seeds", default="0,1")
+    ap = experiment_parser(__doc__, budgets="200,300,400", seeds="0,1")
     ap.add_argument("--truth", default=None, help="score against this dataset instead (an independent render of the same scene)")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
-    budgets = [int(x) for x in a.budgets.split(",")]
+    print(machine_line())
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
-        E = T if a.truth is None else load_dataset(a.truth).matrix()
-        rig = MatrixRig(ds.T)
+        ds, T, rig, coords = open_dataset(path)
+        E = truth_matrix(a.truth, T)
         n = T.shape[1]
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
-        bs = [B for B in budgets if B < n]
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}" + (f", scored against {a.truth}" if a.truth else ""))
-        print(f"{'images':>6} {'seed':>4} | {'interp':>17} | {'KN random':>17} | {'KN paper loop':>17} | {'KN volume loop':>17} | "
+        bs = budgets_below(a.budgets, n)
+        print(dataset_line(path, ds) + (f", scored against {a.truth}" if a.truth else ""))
+        print(f"{ROW_HEAD} | {'interp':>17} | {'KN random':>17} | {'KN paper loop':>17} | {'KN volume loop':>17} | "
               f"{'est/eq15 vol':>12} {'vol/better':>10}   (each: eq 15 / whole matrix / common entries; ratio on common)", flush=True)
         t0 = time.perf_counter()
         summary = {B: [] for B in bs}
-        for seed in (int(x) for x in a.seeds.split(",")):
+        for seed in int_list(a.seeds):
             S_of = {B: budget_split(B)[0] for B in bs}
             loops = {sel: loop_samples(rig, sorted(set(S_of.values())), sel, seed, ds.light_positions) for sel in ("paper", "volume")}
             for B in bs:
-                r, c = budget_split(B)
-                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
-                mi = interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords, estimate=False)
-                s = take_samples(rig, budget_pixels(ds.image_shape, r, seed=seed), L[:c])
-                mk = kernel_nystrom(s, seed=seed)
+                r, _ = budget_split(B)
+                mi = interpolation_baseline(T, sobol_lights(ds, B, seed=seed), ds, coords)
+                mk = kernel_nystrom(budget_samples(rig, ds, B, seed=seed), seed=seed)
                 models = [mi, mk] + [kernel_nystrom(loops[sel][r], seed=seed) for sel in ("paper", "volume")]
                 common = common_error(models, E)
                 row = [(model_relative_error(m, E), whole_error(m, E), e3) for m, e3 in zip(models, common)]
                 est = models[3].info["estimated_error"] / row[3][0]
                 ratio = row[3][2] / min(row[0][2], row[1][2])
                 summary[B].append([x for t in row for x in t] + [est, ratio])
-                print(f"{B:>6} {seed:>4} | " + " | ".join(f"{e:.3f}/{w:.3f}/{c_:.3f}" for e, w, c_ in row)
+                print(f"{row_head(B, seed)} | " + " | ".join(f"{e:.3f}/{w:.3f}/{c_:.3f}" for e, w, c_ in row)
                       + f" | {est:>12.3f} {ratio:>10.3f}", flush=True)
         for B in bs:
             m = np.mean(summary[B], axis=0)

@@ -35,30 +35,24 @@ is the measured spike pixels, not the entries left to predict.
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 
 import numpy as np
 
-from relume.capture.rigs import MatrixRig
+from budget_experiment import (ROW_HEAD, budgets_below, dataset_line, experiment_parser, int_list,
+                               interpolation_baseline, machine_line, open_dataset, row_head, sobol_lights, truth_matrix,
+                               whole_error)
 from relume.capture.sampling import take_samples
 from relume.capture.volume_sampling import next_lights_by_volume, next_pixels_by_volume
-from relume.core.interpolation import interpolation_model, light_coordinates
 from relume.core.kernel import kernel_map
 from relume.core.method import estimate_gamma, kernel_nystrom
 from relume.core.metrics import model_relative_error
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split
-from relume.io.datasets import load_dataset
+from relume.evaluation.trials import budget_pixels, budget_split
 
 #: Share of the rows (or columns) taken the plain way before the volume choice: enough rows for the
 #: paper's γ estimate on ``A`` (and the first Sobol lights as the span the QR starts from).
 SEED_SHARE = 0.1
-
-
-def whole_error(model, truth) -> float:
-    return float(np.linalg.norm(model.matrix() - truth) / np.linalg.norm(truth))
 
 
 def volume_pixels(rig, lights, r, image_shape, seed):
@@ -84,33 +78,25 @@ def volume_lights(rig, lights_seq, c, pixels, seed):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    ap.add_argument("--budgets", default="200,300,400")
-    ap.add_argument("--seeds", default="0,1")
+    ap = experiment_parser(__doc__, budgets="200,300,400", seeds="0,1")
     ap.add_argument("--truth", default=None, help="score against this dataset instead (an independent render of the same scene)")
     a = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs")
+    print(machine_line())
     for path in a.datasets:
-        ds = load_dataset(path)
-        T = ds.matrix()
-        E = T if a.truth is None else load_dataset(a.truth).matrix()
-        rig = MatrixRig(ds.T)
+        ds, T, rig, coords = open_dataset(path)
+        E = truth_matrix(a.truth, T)
         n = T.shape[1]
-        coords = light_coordinates(ds.light_shape, ds.light_positions)
         t0 = time.perf_counter()
-        print(f"\n{path}: image {ds.image_shape}, lights {ds.light_shape}" + (f", scored against {a.truth}" if a.truth else ""))
-        print(f"{'images':>6} {'seed':>4} | {'interp':>15} | {'KN random':>15} | {'vol pixels':>15} | {'vol lights':>15} | "
+        print(dataset_line(path, ds) + (f", scored against {a.truth}" if a.truth else ""))
+        print(f"{ROW_HEAD} | {'interp':>15} | {'KN random':>15} | {'vol pixels':>15} | {'vol lights':>15} | "
               f"{'est/eq15':>8} {'volpix/better':>13}", flush=True)
         summary = {}
-        for B in (int(x) for x in a.budgets.split(",")):
-            if B >= n:
-                continue
-            for seed in (int(x) for x in a.seeds.split(",")):
+        for B in budgets_below(a.budgets, n):
+            for seed in int_list(a.seeds):
                 r, c = budget_split(B)
-                L = budget_lights(ds.light_shape, B, seed=seed, light_positions=ds.light_positions)
+                L = sobol_lights(ds, B, seed=seed)
                 P = budget_pixels(ds.image_shape, r, seed=seed)
-                mi = interpolation_model(T[:, L], L, ds.image_shape, ds.light_shape, coords, estimate=False)
+                mi = interpolation_baseline(T, L, ds, coords)
                 models = [mi, kernel_nystrom(take_samples(rig, P, L[:c]), seed=seed),
                           kernel_nystrom(volume_pixels(rig, L[:c], r, ds.image_shape, seed), seed=seed),
                           kernel_nystrom(volume_lights(rig, L, c, P, seed), seed=seed)]
@@ -118,7 +104,7 @@ def main(argv=None) -> int:
                 est = models[2].info["estimated_error"] / row[2][0]
                 ratio = row[2][1] / min(row[0][1], row[1][1])
                 summary.setdefault(B, []).append([x for pair in row for x in pair] + [est, ratio])
-                print(f"{B:>6} {seed:>4} | " + " | ".join(f"{e:.4f}/{w:.4f}" for e, w in row) + f" | {est:>8.3f} {ratio:>13.3f}", flush=True)
+                print(f"{row_head(B, seed)} | " + " | ".join(f"{e:.4f}/{w:.4f}" for e, w in row) + f" | {est:>8.3f} {ratio:>13.3f}", flush=True)
         for B, v in summary.items():
             m = np.mean(v, axis=0)
             print(f"{B:>6} mean | " + " | ".join(f"{m[2*i]:.4f}/{m[2*i+1]:.4f}" for i in range(4)) + f" | {m[8]:>8.3f} {m[9]:>13.3f}")

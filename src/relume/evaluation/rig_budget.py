@@ -187,6 +187,27 @@ def truth_image(truth, light: int) -> np.ndarray:
     return np.asarray(truth.matrix()[:, light], dtype=np.float32).reshape(H, W, C)
 
 
+def _prepare_rig_evaluation(rig, truth, gamma, light_shape, light_positions):
+    """What an evaluation on a rig starts from: ``(gamma, partial, rig, coordinates, matrix)``.
+
+    ``gamma`` parsed (:func:`relume.core.method.parse_gamma`); ``partial``, whether ``truth`` is a
+    :class:`~relume.io.datasets.PartialTruth`; the rig in a :class:`CachingRig` (each image rendered
+    once); the lights' coordinates ``(n, d)``; the full truth's matrix ``(m, n)`` (None for a partial one).
+
+    Raises
+    ------
+    InputError
+        Unless ``truth`` is a PartialTruth or a Dataset.
+    """
+    gamma = parse_gamma(gamma)
+    partial = isinstance(truth, PartialTruth)
+    require(partial or isinstance(truth, Dataset), f"truth must be a PartialTruth or a Dataset, got {type(truth).__name__}")
+    cached = rig if isinstance(rig, CachingRig) else CachingRig(rig)
+    coords = light_coordinates_of(light_shape, light_positions)
+    matrix = None if partial else truth.matrix()
+    return gamma, partial, cached, coords, matrix
+
+
 @dataclass(frozen=True)
 class RigEvaluation:
     """What :func:`evaluate_budgets_on_rig` gives.
@@ -261,12 +282,7 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     for m in methods:
         require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
     require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
-    gamma = parse_gamma(gamma)
-    partial = isinstance(truth, PartialTruth)
-    require(partial or isinstance(truth, Dataset), f"truth must be a PartialTruth or a Dataset, got {type(truth).__name__}")
-    cached = rig if isinstance(rig, CachingRig) else CachingRig(rig)
-    coords = light_coordinates_of(light_shape, light_positions)
-    matrix = None if partial else truth.matrix()
+    gamma, partial, cached, coords, matrix = _prepare_rig_evaluation(rig, truth, gamma, light_shape, light_positions)
     light = figure_light(truth, light_shape, budgets, seed=seed, light_positions=light_positions)
     images: dict = {}
     results = []
@@ -358,12 +374,7 @@ def evaluate_sweep_on_rig(rig, truth, counts, *, methods=("kernel-nystrom",), ga
     methods = list(methods)
     for m in methods:
         require(m in METHODS, f"method must be one of {METHODS}, got {m!r}")
-    gamma = parse_gamma(gamma)
-    partial = isinstance(truth, PartialTruth)
-    require(partial or isinstance(truth, Dataset), f"truth must be a PartialTruth or a Dataset, got {type(truth).__name__}")
-    cached = rig if isinstance(rig, CachingRig) else CachingRig(rig)
-    coords = light_coordinates_of(light_shape, light_positions)
-    matrix = None if partial else truth.matrix()
+    gamma, partial, cached, coords, matrix = _prepare_rig_evaluation(rig, truth, gamma, light_shape, light_positions)
     # the figure light: a test light no draw of the first trial sampled at the largest count
     drawn = random_indices(counts[-1], n, np.random.default_rng(seed), "samples")
     candidates = truth.lights if partial else np.arange(n)
