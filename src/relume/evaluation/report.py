@@ -377,6 +377,9 @@ def figure8_images(result: dict) -> bytes:
     n = result.get("brute_force_images")
     if n:
         ax.axvline(n, color="black", ls="--", label=f"brute force: {n} images, error 0")
+        budgets = [r["images"] for r in result["results"]]
+        if budgets and n > 10 * max(budgets):  # e.g. 786432 lights against a few hundred images: a linear axis hides the budgets
+            ax.set_xscale("log")
     ax.set_xlabel("images (rows + columns)")
     ax.set_ylabel("relative error (eq 15)")
     ax.set_yscale("log")
