@@ -47,6 +47,7 @@ gives light ``j`` the seed ``seed + 1 + j`` (row ``p``: ``seed + 1 + p``), like 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,6 +72,12 @@ MAX_IMAGE_SIDE = 8192
 #: precision, while a 64x48 column takes 3·10^9 paths: ``--spp 1e12`` is a typo, refused before
 #: anything is loaded or rendered.
 MAX_SPP = 2**20
+
+#: Below this many light paths per row entry the rig warns, once, when it renders a row by the
+#: equal-paths rule: a reciprocal row's per-entry noise falls as 1/√paths (1.2 at one path on
+#: `shadow`), and on `shadow` at 1024x768 lights kernel Nyström from such rows lost to
+#: interpolation at 1 and 16 paths and tied it at 64 (docs/virtual-rig.md).
+FEW_ROW_PATHS = 16
 
 
 def pixel_area(fov_x: float, width: int) -> float:
@@ -382,6 +389,12 @@ class SceneRenderer:
         scene, params = self._dual_scene()
         self._set_laser(params, pixel)
         spp = int(self.row_spp) if self.row_spp is not None else dual_spp(self.spp, self.image_shape, self.light_shape)
+        if self.row_spp is None and spp < FEW_ROW_PATHS:
+            lights = "x".join(str(int(v)) for v in self.light_shape)
+            warnings.warn(f"rows get {spp} light path(s) per entry at {lights} lights (as many paths as a column); "
+                          f"their noise enters every reconstructed column, so kernel Nyström pays only with cleaner rows: "
+                          f"row_spp=64 in the rig spec gives 64 (each row costs more); relume's default stops buying "
+                          f"rows that do not pay", stacklevel=2)
         img = mi.render(scene, spp=spp, seed=self._seed(int(pixel)))
         vals = np.asarray(img, dtype=np.float32)[..., :3] * np.float32(self.scale)
         row = np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))
