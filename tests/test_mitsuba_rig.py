@@ -167,14 +167,14 @@ def test_a_list_of_directions():
 def test_rows_with_few_paths_per_entry_warn_once():
     import warnings
 
-    few = MitsubaRig("shadow", size=(8, 6), lights=(16, 16), spp=4, seed=0)  # 4·48 paths over 256 lights: 1 each
+    few = MitsubaRig("shadow", size=(8, 6), lights=(16, 8), spp=4, seed=0)  # 4·48 paths over 128 lights: 2 each
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         few.rows(PIXELS[:1] % 48)
         few.rows(PIXELS[1:2] % 48)
     said = [str(w.message) for w in caught if "path(s) per entry" in str(w.message)]
-    assert len(said) == 1 and "1 light path(s) per entry at 16x16 lights" in said[0] and "row_spp=64" in said[0]
-    clean = MitsubaRig("shadow", size=(8, 6), lights=(16, 16), spp=4, seed=0, row_spp=16)
+    assert len(said) == 1 and "2 light path(s) per entry at 16x8 lights" in said[0] and "row_spp=64" in said[0]
+    clean = MitsubaRig("shadow", size=(8, 6), lights=(16, 8), spp=4, seed=0, row_spp=16)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         clean.rows(PIXELS[:1] % 48)

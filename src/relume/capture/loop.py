@@ -675,29 +675,42 @@ def rows_refuted(samples: Samples | None, chosen: str | None, *, method: str) ->
             and chosen == "interpolation")
 
 
-def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0) -> Model | None:
+def interpolation_ahead(model: Model, margin: float) -> bool:
+    """Whether a :func:`relume.core.method.relume_default` model's interpolation candidate has an
+    estimate below kernel Nyström's by more than ``margin`` (a log ratio), from ``info["candidates"]``."""
+    cand = model.info.get("candidates") or {}
+    interp, kn = cand.get("interpolation"), cand.get("kernel-nystrom")
+    return interp is not None and kn is not None and interp < kn * float(np.exp(-margin))
+
+
+def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0,
+                refuted: bool = False) -> Model | None:
     """The model the target rule would stop with now, and its held-out estimate (``info``), or None.
 
     ``interpolation`` (or no rows yet): the columns interpolated
     (:func:`relume.core.interpolation.interpolation_model`); ``kernel-nystrom``: the paper's method;
-    ``default``: :func:`relume.core.method.relume_default`, the better of the two by their estimates.
-    None while too few lights are sampled to interpolate from.
+    ``default``: :func:`relume.core.method.relume_default`, the better of the two by their estimates,
+    or, once the measured rows are ``refuted`` (:func:`rows_refuted`), interpolation in kernel space
+    (the rows kept as measured): rows that lost are not fitted again. None while too few lights are
+    sampled to interpolate from.
     """
     from ..core.interpolation import interpolation_model
     from ..core.method import relume_default
 
     has_rows = samples.symmetric or len(samples.pixels) > 0
-    if len(samples.lights) < coordinates.shape[1] + 1 and not (has_rows and method != "interpolation"):
+    if len(samples.lights) < coordinates.shape[1] + 1 and not (has_rows and method != "interpolation" and not refuted):
         return None
     if method == "kernel-nystrom" and has_rows:
         model = kernel_nystrom(samples, gamma=gamma, seed=seed)
         model.info["method"] = "kernel-nystrom"
         return model
-    if method == "interpolation" or not has_rows:
+    if method == "interpolation" or not has_rows or (refuted and not samples.symmetric):
         rows = None if samples.symmetric or not len(samples.pixels) else samples.rows
         pixels = None if rows is None else samples.pixels
-        return interpolation_model(samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
-                                   rows=rows, pixels=pixels, seed=seed, gamma="auto" if method == "default" else "plain")
+        model = interpolation_model(samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
+                                    rows=rows, pixels=pixels, seed=seed, gamma="auto" if method == "default" else "plain")
+        model.info["method"] = "interpolation"
+        return model
     return relume_default(samples, coordinates, gamma=gamma, seed=seed)
 
 
@@ -830,7 +843,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
             samples = Samples(samples.columns, np.concatenate([samples.rows, measured.reshape(len(pixels) * C, n)]),
                               np.concatenate([samples.pixels, pixels]), samples.lights, (H, W, C), light_shape, False)
         final = aligned(samples) if align_rows and not symmetric and len(samples.pixels) else samples
-        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed)
+        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
         est = None if model is None else float(model.info.get("estimated_error", float("nan")))
         record = Iteration(iteration, 0 if symmetric else len(samples.pixels), len(samples.lights),
                            float("nan") if model is None else float(model.gamma), float("nan"), float("nan"), 0,
@@ -844,7 +857,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         stopped = stop_of(samples, state.history)
     final = aligned(state.samples) if align_rows and not symmetric and len(state.samples.pixels) else state.samples
     if model is None:  # resumed at a stop, or never fitted
-        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed)
+        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
     require(model is not None, f"the target rule needs at least {coordinates.shape[1] + 1} lights to interpolate from, "
                                f"got {len(final.lights)}; raise --max-images or use --eps")
     return Acquisition(final, state.history, stopped, model)

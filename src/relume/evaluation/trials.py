@@ -441,9 +441,11 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       pay (:func:`relume.core.method.probe_rows`): if so, as ``relume acquire`` buys them, a first
       batch of 20 rows (the first of ``kernel-nystrom``'s pixels) and
       :func:`relume.core.method.relume_default`; if that keeps kernel Nyström, the other rows and
-      the same choice again, which then captures what ``kernel-nystrom`` captures; if it takes
-      interpolation, the measured rows did not pay (a rig's noisy rows, which the columns cannot
-      show: :func:`relume.capture.loop.rows_refuted`) and the rest of the images are columns. If
+      the same choice again, which then captures what ``kernel-nystrom`` captures; if
+      interpolation's estimate is below kernel Nyström's by more than twice
+      :data:`relume.core.method.ESTIMATE_COMPARISON_SPREAD` (20 rows against ``c`` columns: kernel
+      Nyström is behind its full-rows self), the measured rows did not pay (a rig's noisy rows,
+      which the columns cannot show) and the rest of the images are columns, interpolated. If
       the probe says rows do not pay, ``r`` more columns (the sequence's next lights) and
       interpolation (in kernel space where its estimate says so), what ``interpolation``
       captures. It never sees the truth.
@@ -524,7 +526,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             pr = probe_rows(columns, lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
             probe, rows_pay = pr.record(), pr.rows_pay
         if rows_pay:
-            from ..capture.loop import DEFAULT_TARGET_BATCH, rows_refuted
+            from ..capture.loop import DEFAULT_TARGET_BATCH, fit_current, interpolation_ahead
+            from ..core.method import ESTIMATE_COMPARISON_SPREAD
             from ..core.samples import Samples
 
             pixels = budget_pixels((H, W, C), r, seed=seed)
@@ -538,11 +541,13 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             rows = rows_at(pixels[:first])
             s = Samples(columns, rows, pixels[:first], lights, (H, W, C), light_shape, False)
             model = relume_default(s, coordinates, gamma=gamma, seed=seed)
-            if first < r and rows_refuted(s, model.info.get("method"), method="default"):
+            # 20 rows against c columns: kernel Nyström is behind its full-rows self, so the rows are
+            # refuted only when interpolation is ahead by twice the estimates' spread.
+            if first < r and interpolation_ahead(model, 2 * ESTIMATE_COMPARISON_SPREAD):
                 more = budget_lights(light_shape, images - first, seed=seed, light_positions=light_positions)
                 added = np.concatenate([columns, columns_at(more[len(lights):])], axis=1)  # the sequence extends `lights`
                 s = Samples(added, rows, pixels[:first], more, (H, W, C), light_shape, False)
-                model = relume_default(s, coordinates, gamma=gamma, seed=seed)
+                model = fit_current(s, coordinates, method="default", gamma=gamma, seed=seed, refuted=True)
             elif first < r:
                 s = Samples(columns, np.concatenate([rows, rows_at(pixels[first:])]), pixels, lights, (H, W, C),
                             light_shape, False)

@@ -390,7 +390,7 @@ class SceneRenderer:
         self._set_laser(params, pixel)
         spp = int(self.row_spp) if self.row_spp is not None else dual_spp(self.spp, self.image_shape, self.light_shape)
         if self.row_spp is None and spp < FEW_ROW_PATHS:
-            lights = "x".join(str(int(v)) for v in self.light_shape)
+            lights = "x".join(str(int(v)) for v in reversed(self.light_shape))  # W x H, as the rig spec writes it
             warnings.warn(f"rows get {spp} light path(s) per entry at {lights} lights (as many paths as a column); "
                           f"their noise enters every reconstructed column, so kernel Nyström pays only with cleaner rows: "
                           f"row_spp=64 in the rig spec gives 64 (each row costs more); relume's default stops buying "
