@@ -20,10 +20,15 @@ import numpy as np
 from ..errors import check_int, check_seed, require
 from ..core.kernel import kernel_map, rank_factor
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
-from ..core.method import kernel_nystrom, parse_gamma
+from ..core.interpolation import interpolation_model
+from ..core.method import (ESTIMATE_COMPARISON_SPREAD, PROBE_MIN_LIGHTS, kernel_nystrom, parse_gamma, probe_rows,
+                           relume_default)
 from ..core.metrics import model_relative_error, rank_at_energy, relative_error
+from ..core.samples import Samples
+from ..core.smooth_nystrom import smooth_nystrom
+from ..capture.loop import DEFAULT_TARGET_BATCH, fit_current, interpolation_ahead
 from ..capture.rigs import MatrixRig
-from ..capture.sampling import uniform_random_samples
+from ..capture.sampling import take_samples, uniform_random_samples
 from ..io.datasets import Dataset
 
 #: Methods a trial can evaluate. ``interpolation`` is the baseline of Figure 11e
@@ -473,10 +478,6 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     -------
     BudgetTrial
     """
-    from ..capture.sampling import take_samples
-    from ..core.interpolation import interpolation_model
-    from ..core.method import PROBE_MIN_LIGHTS, probe_rows, relume_default
-
     require(method in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {method!r}")
     H, W, C = rig.image_shape
     light_shape = tuple(rig.light_shape)
@@ -512,8 +513,6 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         s = take_samples(rig, budget_pixels((H, W, C), r, seed=seed),
                          budget_lights(light_shape, c, seed=seed, light_positions=light_positions))
         if method == "smooth-nystrom":
-            from ..core.smooth_nystrom import smooth_nystrom
-
             model = smooth_nystrom(s, coordinates, seed=seed)
         else:
             model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
@@ -521,15 +520,17 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     else:
         lights = budget_lights(light_shape, c, seed=seed, light_positions=light_positions)
         columns = columns_at(lights)
+
+        def more_columns(count):
+            """The first ``count`` lights of the sequence (it extends ``lights``) and their columns, ``(m, count)``."""
+            more = budget_lights(light_shape, count, seed=seed, light_positions=light_positions)
+            return more, np.concatenate([columns, columns_at(more[len(lights):])], axis=1)
+
         rows_pay = False  # too few lights for a probe: columns serve both methods, so spend on them
         if len(lights) >= PROBE_MIN_LIGHTS:
             pr = probe_rows(columns, lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
             probe, rows_pay = pr.record(), pr.rows_pay
         if rows_pay:
-            from ..capture.loop import DEFAULT_TARGET_BATCH, fit_current, interpolation_ahead
-            from ..core.method import ESTIMATE_COMPARISON_SPREAD
-            from ..core.samples import Samples
-
             pixels = budget_pixels((H, W, C), r, seed=seed)
 
             def rows_at(p):
@@ -544,8 +545,7 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             # 20 rows against c columns: kernel Nyström is behind its full-rows self, so the rows are
             # refuted only when interpolation is ahead by twice the estimates' spread.
             if first < r and interpolation_ahead(model, 2 * ESTIMATE_COMPARISON_SPREAD):
-                more = budget_lights(light_shape, images - first, seed=seed, light_positions=light_positions)
-                added = np.concatenate([columns, columns_at(more[len(lights):])], axis=1)  # the sequence extends `lights`
+                more, added = more_columns(images - first)
                 s = Samples(added, rows, pixels[:first], more, (H, W, C), light_shape, False)
                 model = fit_current(s, coordinates, method="default", gamma=gamma, seed=seed, refuted=True)
             elif first < r:
@@ -553,7 +553,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
                             light_shape, False)
                 model = relume_default(s, coordinates, gamma=gamma, seed=seed)
         else:
-            model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions), "auto")
+            more, added = more_columns(images)
+            model = interpolation_model(added, more, (H, W, C), light_shape, coordinates, seed=seed, gamma="auto")
             model.info["method"] = "interpolation"
     seconds = time.perf_counter() - t0
     partial = None if score is None else dict(score(model))
