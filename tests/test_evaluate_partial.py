@@ -15,7 +15,8 @@ from relume.core.interpolation import interpolation_model
 from relume.core.metrics import model_relative_error
 from relume.cli import app
 from relume.errors import InputError
-from relume.evaluation.rig_budget import CachingRig, check_truth_for_rig, evaluate_budgets_on_rig, evaluate_sweep_on_rig
+from relume.capture.acquisition import check_truth_for_rig
+from relume.evaluation.rig_budget import CachingRig, evaluate_budgets_on_rig, evaluate_sweep_on_rig
 from relume.evaluation.trials import BUDGET_METHODS, evaluate_budgets, evaluate_sweep, light_coordinates_of
 from relume.io.datasets import Dataset, PartialTruth, save_dataset, save_partial_truth
 
@@ -222,3 +223,19 @@ def test_cli_scene_rig_other_sampler_settings_are_allowed_other_shapes_not(tmp_p
                                   "and lights (4, 8), got image (6, 8, 3) and lights (8, 8)")
     res = runner.invoke(app, ["evaluate", "--rig", "scene:shadow,lights=8x8,size=8x6", "--budget", "8"])
     assert res.exit_code == 2 and "needs --truth PATH" in res.stderr
+
+
+def test_acquire_refuses_a_truth_of_another_scene(tmp_path):
+    """`relume acquire --truth` shares the check: a truth rendered from another scene is refused before any render."""
+    pytest.importorskip("mitsuba")
+    truth = tmp_path / "t.npz"
+    runner = CliRunner()
+    res = runner.invoke(app, ["scene", "render", "interreflection", "--lights", "8x8", "--size", "8x6", "--spp", "2",
+                              "--test-lights", "4", "-o", str(truth)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["acquire", "--rig", "scene:shadow,lights=8x8,size=8x6,spp=2", "--truth", str(truth),
+                              "--max-images", "8", "-o", str(tmp_path / "m.zarr")])
+    assert res.exit_code == 2, res.output
+    assert res.stderr.strip() == (f"relume: error: truth {str(truth)!r} must be rendered from the rig's scene 'shadow', "
+                                  "got scene 'interreflection'")
+    assert not (tmp_path / "m.zarr").exists()

@@ -8,6 +8,7 @@ imports run one way: ``loop <- rigs <- acquisition``.
 
 from __future__ import annotations
 
+import json
 from typing import Callable
 
 import numpy as np
@@ -23,6 +24,46 @@ from .loop import (AcquisitionState, DEFAULT_BATCH, DEFAULT_EPS, DEFAULT_MAX_IMA
 #: or the paper's rank rule e_r / min(r, c) < ε (Figure 3; chosen by ``--eps`` or ``--max-samples``).
 RULE_TARGET = "target-error"
 RULE_PAPER = "paper"
+
+
+def _scene_of(description) -> str | None:
+    if isinstance(description, dict):
+        d = description
+    else:
+        try:
+            d = json.loads(description) if description else {}
+        except ValueError:
+            return None
+    return d.get("scene") if isinstance(d, dict) and isinstance(d.get("scene"), str) else None
+
+
+def check_truth_for_rig(truth, rig, *, where: str, rig_description: dict | None = None) -> None:
+    """Refuse a truth that is not of this rig's matrix: its image and light shapes, and its scene.
+
+    The renders' sampler settings (``spp``, ``seed``, ``row_spp``) may differ: the truth is then an
+    independent, differently noisy measurement of the same matrix.
+
+    Parameters
+    ----------
+    truth : PartialTruth or Dataset
+    rig : Rig
+    where : str, keyword-only
+        How the truth is named in the message (``--truth 'PATH'``).
+    rig_description : dict, optional
+        The rig's provenance (:class:`relume.capture.rigs.base.OpenedRig`); its ``scene`` must
+        equal the truth's where both name one.
+
+    Raises
+    ------
+    InputError
+    """
+    image_shape, light_shape = tuple(rig.image_shape), tuple(rig.light_shape)
+    require(tuple(truth.image_shape) == image_shape and tuple(truth.light_shape) == light_shape,
+            f"{where} must match the rig's image (H, W, C) = {image_shape} and lights {light_shape}, "
+            f"got image {tuple(truth.image_shape)} and lights {tuple(truth.light_shape)}")
+    mine, theirs = _scene_of(rig_description or {}), _scene_of(getattr(truth, "description", ""))
+    require(mine is None or theirs is None or mine == theirs,
+            f"{where} must be rendered from the rig's scene {mine!r}, got scene {theirs!r}")
 
 
 def progress_line(it: Iteration, eps: float | None) -> str:
@@ -118,13 +159,11 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     sym = opened.symmetric if symmetric is None else bool(symmetric)
     truth_matrix = partial = None
     if truth is not None:
-        from ..io.datasets import is_partial_truth, load_dataset, load_partial_truth
+        from ..io.datasets import PartialTruth, load_truth
 
-        ds = load_partial_truth(truth) if is_partial_truth(truth) else load_dataset(truth)
-        require(ds.image_shape == tuple(rig.image_shape) and ds.light_shape == tuple(rig.light_shape),
-                f"truth {truth!r} must match the rig's image {tuple(rig.image_shape)} and lights {tuple(rig.light_shape)}, "
-                f"got image {ds.image_shape} and lights {ds.light_shape}")
-        if is_partial_truth(truth):  # test lights (and pixels) only: eq 15 over them, with an interval
+        ds = load_truth(truth)
+        check_truth_for_rig(ds, rig, where=f"truth {str(truth)!r}", rig_description=opened.description)
+        if isinstance(ds, PartialTruth):  # test lights (and pixels) only: eq 15 over them, with an interval
             partial = ds
         else:
             truth_matrix = ds.matrix

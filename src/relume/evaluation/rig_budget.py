@@ -17,7 +17,6 @@ Wang et al. 2009, section 5.1 (the validation) and equation 15 (the error).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field, replace
 
@@ -116,46 +115,6 @@ class CachingRig:
                 "asked": self.asked_columns + self.asked_rows, "seconds": float(self.rendering_seconds)}
 
 
-def _scene_of(description) -> str | None:
-    if isinstance(description, dict):
-        d = description
-    else:
-        try:
-            d = json.loads(description) if description else {}
-        except ValueError:
-            return None
-    return d.get("scene") if isinstance(d, dict) and isinstance(d.get("scene"), str) else None
-
-
-def check_truth_for_rig(truth, rig, *, where: str, rig_description: dict | None = None) -> None:
-    """Refuse a truth that is not of this rig's matrix: its image and light shapes, and its scene.
-
-    The renders' sampler settings (``spp``, ``seed``, ``row_spp``) may differ: the truth is then an
-    independent, differently noisy measurement of the same matrix.
-
-    Parameters
-    ----------
-    truth : PartialTruth or Dataset
-    rig : Rig
-    where : str, keyword-only
-        How the truth is named in the message (``--truth 'PATH'``).
-    rig_description : dict, optional
-        The rig's provenance (:class:`relume.capture.rigs.base.OpenedRig`); its ``scene`` must
-        equal the truth's where both name one.
-
-    Raises
-    ------
-    InputError
-    """
-    image_shape, light_shape = tuple(rig.image_shape), tuple(rig.light_shape)
-    require(tuple(truth.image_shape) == image_shape and tuple(truth.light_shape) == light_shape,
-            f"{where} must match the rig's image (H, W, C) = {image_shape} and lights {light_shape}, "
-            f"got image {tuple(truth.image_shape)} and lights {tuple(truth.light_shape)}")
-    mine, theirs = _scene_of(rig_description or {}), _scene_of(getattr(truth, "description", ""))
-    require(mine is None or theirs is None or mine == theirs,
-            f"{where} must be rendered from the rig's scene {mine!r}, got scene {theirs!r}")
-
-
 def truth_summary(truth, path: str) -> dict:
     """What the JSON and the report say about the truth: ``{"path", "partial", "test_lights", "test_pixels"}``."""
     if isinstance(truth, PartialTruth):
@@ -239,7 +198,7 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     truth : PartialTruth or Dataset
         A partial truth: eq 15 over its entries with a bootstrap interval
         (:func:`relume.core.metrics.model_partial_error`); a dataset: eq 15 over every entry.
-        Checked against the rig by the caller (:func:`check_truth_for_rig`).
+        Checked against the rig by the caller (:func:`relume.capture.acquisition.check_truth_for_rig`).
     budgets : sequence of int
         Image budgets, each in [8, n - 1] with ``budget // 2 < H·W``.
     methods : sequence of str, keyword-only

@@ -509,3 +509,9 @@ def load_partial_truth(path: str | os.PathLike) -> PartialTruth:
     pt = PartialTruth(arrays["test_columns"], arrays["test_lights"], arrays["test_rows"], arrays["test_pixels"],
                       tuple(int(s) for s in shape), arrays.get("light_positions"), desc, str(p))
     return check_partial_truth(pt, where)
+
+
+def load_truth(path: str | os.PathLike) -> "Dataset | PartialTruth":
+    """A ground truth for ``--truth``: a partial truth (:func:`load_partial_truth`, test lights and
+    pixels only) if the file is one, else a full dataset (:func:`load_dataset`)."""
+    return load_partial_truth(path) if is_partial_truth(path) else load_dataset(path)

@@ -139,9 +139,10 @@ def _evaluate_rig(spec: str, truth, counts, *, methods, gamma, trials, seed, tru
     """Open the rig and the truth, check they belong together, run every method at every budget
     (``budget``) or sample count."""
     from ...capture.rigs.registry import open_rig
-    from ...evaluation.rig_budget import check_truth_for_rig, evaluate_budgets_on_rig, evaluate_sweep_on_rig
+    from ...capture.acquisition import check_truth_for_rig
+    from ...evaluation.rig_budget import evaluate_budgets_on_rig, evaluate_sweep_on_rig
     from ...io.atomic import check_output, recover
-    from ...io.datasets import is_partial_truth, load_dataset, load_partial_truth
+    from ...io.datasets import load_dataset, load_truth
 
     scheme, _, where = str(spec).partition(":")
     inputs = ((f"--rig {spec}", where if scheme in ("dataset", "session") else None), ("--truth", truth))
@@ -153,7 +154,7 @@ def _evaluate_rig(spec: str, truth, counts, *, methods, gamma, trials, seed, tru
                          "got a symmetric rig")
     if truth is not None:
         recover(truth)  # an old store a killed writer left aside is put back first
-        data = load_partial_truth(truth) if is_partial_truth(truth) else load_dataset(truth)
+        data = load_truth(truth)
         check_truth_for_rig(data, opened.rig, where=f"--truth {truth!r}", rig_description=opened.description)
     elif opened.truth is not None:  # dataset:PATH knows its matrix
         data, truth = load_dataset(where), where
