@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_noise_floor.py DATASET [DATASET ...] [--lights 32] [--seed-offset 1] [--json OUT]
+    python benchmarks/bench_noise_floor.py DATASET|PARTIAL_TRUTH [...] [--lights 32] [--seed-offset 1] [--json OUT]
 
 A rendered dataset ``T`` is the light transport plus the Monte Carlo noise of its spp. For ``K``
 of its lights (drawn uniformly, :func:`relume.scenes.ground_truth.draw_test_set` with seed 0) the
@@ -14,7 +14,8 @@ would score against ``T``, which no method can beat on unsampled entries by more
 it happens to share with ``T`` (one sampler seed for every column makes the noise of nearby
 lights alike). Prints the floor with a bootstrap 95 % interval over the K lights (2000 resamples)
 and the render time. Datasets without a render description (not rendered by ``relume scene
-render``) are skipped with a note.
+render``) are skipped with a note. A partial truth (``relume scene render --test-lights K``) is
+rendered again at its own first ``--lights`` test lights.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import time
 
 import numpy as np
 
-from relume.io.datasets import load_dataset
+from relume.io.datasets import PartialTruth, load_truth
 from relume.scenes.ground_truth import RenderJob, draw_test_set
 
 #: Bootstrap resamples of the K lights for the interval.
@@ -35,10 +36,14 @@ RESAMPLES = 2000
 
 
 def render_key(dataset) -> dict | None:
-    """The ``relume scene render`` job stored in the dataset's description, or None."""
+    """The ``relume scene render`` job stored in the dataset's description (a partial truth's is
+    the renderer's own description), or None."""
     try:
-        return dict(json.loads(dataset.description)["render"])
-    except (ValueError, KeyError, TypeError):
+        d = json.loads(dataset.description)
+        d = dict(d.get("render", d))
+        return d if {"scene", "size", "lights", "spp", "seed"} <= d.keys() else (
+            dict(d, lights=list(dataset.light_shape)[::-1]) if {"scene", "size", "spp", "seed"} <= d.keys() else None)
+    except (ValueError, KeyError, TypeError, AttributeError):
         return None
 
 
@@ -64,7 +69,7 @@ def main(argv=None) -> int:
     print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs (timings indicative only)")
     out = {}
     for path in a.datasets:
-        ds = load_dataset(path)
+        ds = load_truth(path)
         key = render_key(ds)
         if key is None:
             print(f"{path}: no render description (not made by relume scene render): skipped")
@@ -80,8 +85,12 @@ def main(argv=None) -> int:
             return np.stack([np.asarray(r.column(int(j)), dtype=np.float64).reshape(-1) for j in lights], axis=1)
 
         H, W, C = ds.image_shape
-        lights, _ = draw_test_set(ds.n_lights, H * W, min(a.lights, ds.n_lights), 0, seed=0)
-        T1 = np.asarray(ds.matrix()[:, lights], dtype=np.float64)
+        if isinstance(ds, PartialTruth):  # its test lights, the first K of them
+            lights = ds.lights[: a.lights]
+            T1 = np.asarray(ds.columns[..., : lights.size], dtype=np.float64).reshape(-1, lights.size)
+        else:
+            lights, _ = draw_test_set(ds.n_lights, H * W, min(a.lights, ds.n_lights), 0, seed=0)
+            T1 = np.asarray(ds.matrix()[:, lights], dtype=np.float64)
         if key.get("scene_version") != scene_version(get_scene(key["scene"])):
             # The scene's source changed since this render: go on only if its own seed reproduces the columns.
             again = render(job_with(key["seed"]), lights[:4])

@@ -164,3 +164,18 @@ def test_row_spp_lowers_the_per_entry_noise_of_rows():
 
     default, more = noise(""), noise(",row_spp=64")
     assert more < default / 3  # 1 -> 64 paths per entry: noise / 8 in expectation
+
+
+def test_independent_noise_in_the_rig_spec_gives_each_image_its_own_seed():
+    """``independent_noise=1`` seeds light j with 1 + j: the same light renders the same image
+    again, and not the image of the frozen rig (seed 0 for every light)."""
+    from relume.capture.rigs.registry import open_rig
+
+    frozen = open_rig("scene:shadow,lights=8x8,size=8x6,spp=2").rig
+    independent = open_rig("scene:shadow,lights=8x8,size=8x6,spp=2,independent_noise=1").rig
+    assert independent.independent_noise and not frozen.independent_noise
+    a, b = independent.columns([3, 3])
+    assert np.array_equal(a, b)  # a light's seed is fixed: renders are reproducible
+    assert not np.array_equal(frozen.columns([3])[0], a)  # light 3 has seed 0 + 1 + 3, not 0
+    with pytest.raises(InputError, match="independent_noise must be 0 or 1"):
+        open_rig("scene:shadow,lights=8x8,size=8x6,independent_noise=yes")

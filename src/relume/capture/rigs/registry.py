@@ -37,8 +37,8 @@ def open_rig(spec: str) -> OpenedRig:
     Parameters
     ----------
     spec : str
-        ``dataset:PATH`` (a ``.npz`` or Zarr dataset), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N]``
-        (the virtual Mitsuba rig; NAME a built-in scene or a Mitsuba scene file ``PATH.xml``, which also
+        ``dataset:PATH`` (a ``.npz`` or Zarr dataset), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N,independent_noise=1]``
+        (the virtual Mitsuba rig, ``independent_noise=1``: a seed per image, camera-like noise; NAME a built-in scene or a Mitsuba scene file ``PATH.xml``, which also
         takes ``plane=auto|CENTER;NORMAL;UP;WxH`` and ``keep_emitters=1``, docs/virtual-rig.md) or ``session:DIR`` (a capture session of a physical rig).
 
     Returns
@@ -102,7 +102,7 @@ def _open_dataset(path: str, spec: str) -> OpenedRig:
     )
 
 
-SCENE_OPTIONS = ("lights", "size", "spp", "seed", "row_spp")
+SCENE_OPTIONS = ("lights", "size", "spp", "seed", "row_spp", "independent_noise")
 #: Options of a scene file only (relume.scenes.files): where the light plane goes, whether the
 #: file's own emitters stay (as a constant ambient term).
 SCENE_FILE_OPTIONS = ("plane", "keep_emitters")
@@ -142,6 +142,8 @@ def _open_scene(text: str, spec: str) -> OpenedRig:
         if key in options:
             require(options[key].isdigit(), f"rig {spec!r}: {key} must be a non-negative integer, got {options[key]!r}")
             kwargs[key] = int(options[key])
+    if "independent_noise" in options:
+        kwargs["independent_noise"] = parse_flag(options["independent_noise"], f"rig {spec!r}: independent_noise")
     rig = MitsubaRig(name, **kwargs)
     _ = rig.image_shape, rig.light_shape  # checks the scene name, size, spp and seed now (no rendering)
     symmetric = bool(getattr(rig, "symmetric", False))

@@ -14,7 +14,7 @@ from . import FORCE_HELP
 def register(app: typer.Typer) -> None:
     @app.command()
     def acquire(
-        rig: str = typer.Option(..., "--rig", help="dataset:PATH, scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N,row_spp=N] or session:DIR."),
+        rig: str = typer.Option(..., "--rig", help="dataset:PATH, scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N,row_spp=N,independent_noise=1] or session:DIR."),
         out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
         batch: Optional[int] = typer.Option(None, "--batch", help="Images per iteration (target rule) [default: 20]; with --eps pixels and lights per batch [default: 10, or a session's]."),
         target_error: Optional[float] = typer.Option(None, "--target-error", help="Stop when the held-out estimate of eq 15 reaches E, or stops improving [default: 0.05]."),

@@ -25,7 +25,7 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
         truncation: str = typer.Option("holdout:10", "--truncation", help="Pseudoinverse rule RULE:VALUE (holdout, relative, energy, noise)."),
         symmetric: bool = typer.Option(False, "--symmetric", help="Symmetric dataset (light_shape == (H, W)): sample columns only."),
-        rig: Optional[str] = typer.Option(None, "--rig", help="Capture on this rig instead of a DATASET (with --budget, --samples or --sweep; scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N], dataset:PATH, session:DIR), every image rendered once per run."),
+        rig: Optional[str] = typer.Option(None, "--rig", help="Capture on this rig instead of a DATASET (with --budget, --samples or --sweep; scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N,independent_noise=1], dataset:PATH, session:DIR), every image rendered once per run."),
         truth: Optional[str] = typer.Option(None, "--truth", help="With --rig: the ground truth, a partial truth (scene render --test-lights: eq 15 with a 95 % interval) or a dataset [default: the rig's own matrix, if it has one]."),
         report: Optional[str] = typer.Option(None, "--report", help="Write report.html (figures 7-10, 12, baselines) and results.json here."),
         as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
