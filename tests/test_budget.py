@@ -189,6 +189,10 @@ def test_symmetric_budget_spends_each_image_once(tmp_path):
                                    "--method", "kernel-nystrom", "--gamma", "1", "--json"])
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["results"][0]["trials"][0]["cols"] == 20
+    # the smooth fit's coefficients are fit to rows of its own: refused, not run as kernel Nyström
+    res = CliRunner().invoke(app, ["evaluate", str(tmp_path / "sym.npz"), "--budget", "20", "--symmetric",
+                                   "--method", "smooth-nystrom"])
+    assert res.exit_code == 2 and "smooth-nystrom must have rows of its own" in res.stderr
 
 
 def test_cli_budget_json_and_report(scene_dataset_path, tmp_path):

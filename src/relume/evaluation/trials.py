@@ -479,6 +479,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     BudgetTrial
     """
     require(method in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {method!r}")
+    require(not (symmetric and method == "smooth-nystrom"),
+            "method smooth-nystrom must have rows of its own (a rig that is not symmetric), got a symmetric one")
     H, W, C = rig.image_shape
     light_shape = tuple(rig.light_shape)
     images = int(images)
@@ -608,6 +610,9 @@ def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHOD
     for m in methods:
         require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
     require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
+    require(not (symmetric and "smooth-nystrom" in methods),
+            "method smooth-nystrom must have rows of its own (a dataset that is not symmetric): its coefficients "
+            "are fit to the rows, got --symmetric")
     gamma = parse_gamma(gamma)
     rig = MatrixRig(dataset.T)
     truth = dataset.matrix()
