@@ -239,3 +239,29 @@ def test_acquire_refuses_a_truth_of_another_scene(tmp_path):
     assert res.stderr.strip() == (f"relume: error: truth {str(truth)!r} must be rendered from the rig's scene 'shadow', "
                                   "got scene 'interreflection'")
     assert not (tmp_path / "m.zarr").exists()
+
+
+def test_symmetric_rig_budget_is_the_symmetric_dataset_budget(tmp_path):
+    """A symmetric rig (lights = pixels) spends every image as a column and a row, as
+    ``evaluate DATASET --budget --symmetric`` does; its sweep and the smooth fit are refused."""
+    H, W, C = 8, 9, 3
+    X = np.random.default_rng(0).random((C, H * W, 3))
+    T = np.einsum("cpk,cqk->pcq", X, X).reshape(H, W, C, H, W).astype(np.float32)
+    path = tmp_path / "sym.npz"
+    save_dataset(path, T, description=json.dumps({"symmetric": True}))
+    runner = CliRunner()
+    res = runner.invoke(app, ["evaluate", "--rig", f"dataset:{path}", "--budget", "20", "--method",
+                              "interpolation,kernel-nystrom", "--gamma", "1", "--json"])
+    assert res.exit_code == 0, res.output
+    on_rig = {r["method"]: r["trials"][0] for r in json.loads(res.stdout)["results"]}
+    simulated = evaluate_budgets(Dataset(T=T, path=str(path)), [20], methods=["interpolation", "kernel-nystrom"],
+                                 gamma=1.0, trials=1, symmetric=True)
+    for r in simulated["results"]:
+        t = on_rig[r["method"]]
+        assert (t["rows"], t["cols"]) == (r["trials"][0]["rows"], r["trials"][0]["cols"])
+        assert t["relative_error"] == pytest.approx(r["trials"][0]["relative_error"], rel=1e-6)
+    assert on_rig["kernel-nystrom"]["rows"] == on_rig["kernel-nystrom"]["cols"] == 20
+    for args, needle in ((["--budget", "20", "--method", "smooth-nystrom"], "smooth-nystrom must have rows of its own"),
+                         (["--samples", "10"], "must not be symmetric")):
+        res = runner.invoke(app, ["evaluate", "--rig", f"dataset:{path}", *args])
+        assert res.exit_code == 2 and needle in res.stderr, res.output

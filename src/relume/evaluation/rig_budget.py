@@ -187,7 +187,8 @@ class RigEvaluation:
 
 def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHODS, gamma="auto", trials: int = 1,
                             seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, light_positions=None,
-                            name: str = "<rig>", truth_path: str = "<memory>", progress=None) -> dict:
+                            name: str = "<rig>", truth_path: str = "<memory>", progress=None,
+                            symmetric: bool = False) -> dict:
     """Equal images on a rig: every method and budget captures by rendering, scored against ``truth``.
 
     Parameters
@@ -210,6 +211,9 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     name, truth_path : str, keyword-only
         The rig spec and the truth's path, for the record.
     progress : callable (images, method, k, trials, BudgetTrial), optional
+    symmetric : bool, keyword-only
+        A symmetric rig (lights = pixels, ``scene:marble``): every image is a column and, by
+        reciprocity, a row (:func:`relume.evaluation.trials.run_budget_trial`'s ``symmetric``).
 
     Returns
     -------
@@ -241,6 +245,8 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     for m in methods:
         require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
     require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
+    require(not (symmetric and "smooth-nystrom" in methods),
+            "method smooth-nystrom must have rows of its own (a rig that is not symmetric), got a symmetric rig")
     gamma, partial, cached, coords, matrix = _prepare_rig_evaluation(rig, truth, gamma, light_shape, light_positions)
     light = figure_light(truth, light_shape, budgets, seed=seed, light_positions=light_positions)
     images: dict = {}
@@ -260,7 +266,8 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
 
                 before = cached.rendering_seconds
                 t = run_budget_trial(cached, matrix, B, method=m, gamma=gamma, seed=seed + k, truncation=truncation,
-                                     coordinates=coords, light_positions=light_positions, score=score)
+                                     coordinates=coords, light_positions=light_positions, score=score,
+                                     symmetric=symmetric)
                 # the trial's seconds are its fit: the renders it waited for are the run's ("rendered")
                 t = replace(t, seconds=max(t.seconds - (cached.rendering_seconds - before), 0.0),
                             partial=t.partial if partial else None)  # a full truth: eq 15, no interval

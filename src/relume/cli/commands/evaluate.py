@@ -149,9 +149,9 @@ def _evaluate_rig(spec: str, truth, counts, *, methods, gamma, trials, seed, tru
     if report is not None:
         check_output(report, "report", inputs=inputs, force=force, what="--report", make_parents=True)
     opened = open_rig(spec)
-    if opened.symmetric:
-        raise InputError(f"--rig {spec!r} must not be symmetric (columns only): the rig evaluation samples rows and columns, "
-                         "got a symmetric rig")
+    if opened.symmetric and not budget:
+        raise InputError(f"--rig {spec!r} must not be symmetric (columns only) for --samples or --sweep, which sample rows "
+                         "and columns: use --budget (every image a column and a row), got a symmetric rig")
     if truth is not None:
         recover(truth)  # an old store a killed writer left aside is put back first
         data = load_truth(truth)
@@ -173,8 +173,10 @@ def _evaluate_rig(spec: str, truth, counts, *, methods, gamma, trials, seed, tru
                  + f" estimate {t['estimated_error']:.4f} gamma {t['gamma']:.3g} ({t['seconds']:.2f} s)")
 
     run = evaluate_budgets_on_rig if budget else evaluate_sweep_on_rig
+    extra = {"symmetric": True} if opened.symmetric else {}
     ev = run(opened.rig, data, counts, methods=methods, gamma=gamma, trials=trials, seed=seed, truncation=truncation,
-             light_positions=opened.light_positions, name=spec, truth_path=str(truth), progress=say if budget else say_sweep)
+             light_positions=opened.light_positions, name=spec, truth_path=str(truth), progress=say if budget else say_sweep,
+             **extra)
     return ev.result, ev.images
 
 
