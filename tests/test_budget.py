@@ -189,10 +189,12 @@ def test_symmetric_budget_spends_each_image_once(tmp_path):
                                    "--method", "kernel-nystrom", "--gamma", "1", "--json"])
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["results"][0]["trials"][0]["cols"] == 20
-    # the smooth fit's coefficients are fit to rows of its own: refused, not run as kernel Nyström
-    res = CliRunner().invoke(app, ["evaluate", str(tmp_path / "sym.npz"), "--budget", "20", "--symmetric",
-                                   "--method", "smooth-nystrom"])
-    assert res.exit_code == 2 and "smooth-nystrom must have rows of its own" in res.stderr
+    # the smooth fit: the same 20 images, its rows by reciprocity (it was kernel Nyström under its name)
+    both = evaluate_budgets(Dataset(T=T, path="sym.npz"), [20], methods=["kernel-nystrom", "smooth-nystrom"],
+                            gamma=1.0, trials=1, symmetric=True)
+    kn, sm = (r["trials"][0] for r in both["results"])
+    assert sm["method"] == "smooth-nystrom" and (sm["rows"], sm["cols"], sm["images"]) == (20, 20, 20)
+    assert sm["relative_error"] != kn["relative_error"] and sm["relative_error"] < 0.05
 
 
 def test_cli_budget_json_and_report(scene_dataset_path, tmp_path):

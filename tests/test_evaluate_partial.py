@@ -243,7 +243,7 @@ def test_acquire_refuses_a_truth_of_another_scene(tmp_path):
 
 def test_symmetric_rig_budget_is_the_symmetric_dataset_budget(tmp_path):
     """A symmetric rig (lights = pixels) spends every image as a column and a row, as
-    ``evaluate DATASET --budget --symmetric`` does; its sweep and the smooth fit are refused."""
+    ``evaluate DATASET --budget --symmetric`` does; its sweep is refused."""
     H, W, C = 8, 9, 3
     X = np.random.default_rng(0).random((C, H * W, 3))
     T = np.einsum("cpk,cqk->pcq", X, X).reshape(H, W, C, H, W).astype(np.float32)
@@ -261,7 +261,5 @@ def test_symmetric_rig_budget_is_the_symmetric_dataset_budget(tmp_path):
         assert (t["rows"], t["cols"]) == (r["trials"][0]["rows"], r["trials"][0]["cols"])
         assert t["relative_error"] == pytest.approx(r["trials"][0]["relative_error"], rel=1e-6)
     assert on_rig["kernel-nystrom"]["rows"] == on_rig["kernel-nystrom"]["cols"] == 20
-    for args, needle in ((["--budget", "20", "--method", "smooth-nystrom"], "smooth-nystrom must have rows of its own"),
-                         (["--samples", "10"], "must not be symmetric")):
-        res = runner.invoke(app, ["evaluate", "--rig", f"dataset:{path}", *args])
-        assert res.exit_code == 2 and needle in res.stderr, res.output
+    res = runner.invoke(app, ["evaluate", "--rig", f"dataset:{path}", "--samples", "10"])
+    assert res.exit_code == 2 and "must not be symmetric" in res.stderr, res.output

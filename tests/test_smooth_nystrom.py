@@ -119,3 +119,43 @@ def test_smooth_nystrom_is_an_equal_images_method(small_T):
     assert (t_sm["rows"], t_sm["cols"]) == (t_kn["rows"], t_kn["cols"]) == (20, 20)
     assert t_sm["method"] == "smooth-nystrom" and np.isfinite(t_sm["estimated_error"])
     assert 0 < t_sm["relative_error"] < 1
+
+
+class NoisyColumnsRig:
+    """The matrix's rows as they are, its columns with independent noise (a rig measures ``A``
+    twice, once per kind of image, and the two measurements differ)."""
+
+    def __init__(self, T, noise):
+        self.base, self.noise = MatrixRig(T), noise
+        self.image_shape, self.light_shape = self.base.image_shape, self.base.light_shape
+
+    def columns(self, lights):
+        clean = self.base.columns(lights)
+        out = [c + self.noise * float(np.mean(clean)) * np.random.default_rng(int(j)).standard_normal(c.shape)
+               for c, j in zip(clean, lights)]
+        return np.maximum(np.asarray(out, dtype=np.float32), 0.0)
+
+    def rows(self, pixels):
+        return self.base.rows(pixels)
+
+
+def test_the_choice_predicts_held_out_pixels_from_their_columns_noise_included(small_T):
+    """Every unsampled pixel is reconstructed from its entries in the noisy columns, so the held-out
+    choice predicts held-out rows from those entries too: its estimate carries the columns' noise
+    (predicting from the rows' own clean ``A`` would not see it), and on a rig that measures ``A``
+    twice it also chooses which measurement the coefficients are fit on."""
+    T = _flat(small_T)
+    coords = light_coordinates(LIGHTS)
+    rng = np.random.default_rng(5)
+    pixels, lights = np.sort(rng.choice(12 * 16, 30, replace=False)), np.sort(rng.choice(144, 30, replace=False))
+    clean = smooth_nystrom(take_samples(MatrixRig(small_T), pixels, lights), coords, seed=0)
+    noisy_s = take_samples(NoisyColumnsRig(small_T, 1.0), pixels, lights)
+    noisy = smooth_nystrom(noisy_s, coords, seed=0)
+    assert clean.info["design"] == "rows"  # one measurement of A: one design tried
+    assert noisy.info["design"] in ("rows", "columns")
+    true_error = model_relative_error(noisy, T)
+    assert true_error > 2 * model_relative_error(clean, T)  # the columns' noise reaches the reconstruction
+    assert noisy.info["estimated_error"] > 2 * clean.info["estimated_error"]  # and the estimate sees it
+    assert true_error / 1.5 < noisy.info["estimated_error"] < 1.5 * true_error
+    with pytest.raises(InputError, match="designs must be among"):
+        smooth_nystrom(noisy_s, coords, designs=("pixels",))

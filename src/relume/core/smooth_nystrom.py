@@ -40,7 +40,7 @@ doi:10.1145/1531326.1531335, equations 4, 5, 8 and 15.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -156,14 +156,29 @@ def smooth_coefficients(fA: np.ndarray, fR: np.ndarray, W: np.ndarray, laplacian
     return CoefficientSolver(fA, fR, W, np.linalg.eigh(laplacian)).coefficients(lam, mu)
 
 
+#: Which measurement of the block ``A`` (sampled pixels x sampled lights) the coefficients are fit
+#: on: ``"rows"`` (the rows' entries at the sampled lights, eq 5's ``A``) or ``"columns"`` (the
+#: columns' entries at the sampled pixels). A rig measures ``A`` twice, and the two differ by its
+#: noise; the held-out choice tries both (:func:`select_smooth`).
+SMOOTH_DESIGNS = ("rows", "columns")
+
+
 @dataclass(frozen=True)
 class SmoothChoice:
-    """What :func:`select_smooth` chose: γ, λ, μ and the held-out error (eq 15's measure over held-out rows)."""
+    """What :func:`select_smooth` chose: γ, λ, μ, the measurement of ``A`` fit on (:data:`SMOOTH_DESIGNS`)
+    and the held-out error (eq 15's measure over held-out rows)."""
 
     gamma: float
     lam: float
     mu: float
     holdout_error: float
+    design: str = "rows"
+
+
+def column_block(samples: Samples) -> np.ndarray:
+    """``A`` as the columns measured it: the sampled pixels' entries of ``C``, ``(r·C, c)`` float64
+    (the rows' own measurement is ``R[:, lights]``)."""
+    return np.asarray(samples.columns, dtype=np.float64)[sampled_rows(samples.pixels, samples.n_channels)]
 
 
 def _power(x: np.ndarray, g: float, scale: float) -> np.ndarray:
@@ -175,11 +190,16 @@ def _inverse(k: np.ndarray, g: float, scale: float, bound: float) -> np.ndarray:
 
 
 def select_smooth(samples: Samples, W: np.ndarray, laplacian_eig, *, gammas=SMOOTH_GAMMAS, lambdas=SMOOTH_LAMBDAS,
-                  mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0) -> SmoothChoice:
-    """Choose γ, λ, μ by predicting held-out sampled pixels' rows at the unsampled lights.
+                  mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0, designs=SMOOTH_DESIGNS) -> SmoothChoice:
+    """Choose γ, λ, μ and the design by predicting held-out sampled pixels' rows at the unsampled lights.
 
-    Each fold of sampled pixels is predicted as ``f⁻¹(f(A_held) Q)`` with ``Q`` fit to the other
-    pixels' rows; the error is pooled over folds in value space (eq 15's ratio).
+    Each fold of sampled pixels is predicted as the reconstruction predicts an unsampled pixel,
+    from the pixel's entries in the sampled columns: ``f⁻¹(f(A_held) Q)`` with ``A_held`` the
+    held-out pixels' entries of ``C`` (their noise included) and ``Q`` fit to the other pixels'
+    rows, on ``A`` as the rows measured it (``design="rows"``) or as the columns did
+    (``"columns"``); the error against the held-out rows is pooled over folds in value space
+    (eq 15's ratio). Where the two measurements of ``A`` agree (captures simulated on one matrix)
+    the designs are the same fit and only ``"rows"`` is tried.
 
     Parameters
     ----------
@@ -189,6 +209,8 @@ def select_smooth(samples: Samples, W: np.ndarray, laplacian_eig, *, gammas=SMOO
     laplacian_eig : (ndarray (n,), ndarray (n, n))
     gammas, lambdas, mus : sequences, keyword-only
     folds, seed : int, keyword-only
+    designs : sequence of str, keyword-only
+        Among :data:`SMOOTH_DESIGNS`.
 
     Returns
     -------
@@ -201,46 +223,56 @@ def select_smooth(samples: Samples, W: np.ndarray, laplacian_eig, *, gammas=SMOO
     scale = samples.scale
     bound = reconstruction_bound(scale)
     free = np.setdiff1d(np.arange(samples.n), samples.lights)
+    designs = tuple(designs)
+    require(bool(designs) and all(d in SMOOTH_DESIGNS for d in designs),
+            f"designs must be among {SMOOTH_DESIGNS}, got {designs!r}")
     R = np.asarray(samples.rows, dtype=np.float64)
+    Ac = column_block(samples)
+    if np.array_equal(Ac, R[:, samples.lights]):
+        designs = designs[:1]  # one measurement of A: the designs are the same fit
     rng = np.random.default_rng(seed)
     parts = [p for p in np.array_split(rng.permutation(r), max(2, min(folds, r))) if p.size]
     best = None
     for g in gammas:
         fR = _power(R, g, scale)
-        fA = fR[:, samples.lights]
-        err = np.zeros((len(lambdas), len(mus)))
-        total = 0.0
-        for held in parts:
-            hk = sampled_rows(np.setdiff1d(np.arange(r), held), Ch)
-            hh = sampled_rows(held, Ch)
-            sol = CoefficientSolver(fA[hk], fR[hk], W, laplacian_eig)
-            truth = R[hh][:, free]
-            total += float(np.sum(truth**2))
-            left = fA[hh] @ sol.V
-            Uf = sol.U[free]
-            for i, lam in enumerate(lambdas):
-                for k, mu in enumerate(mus):
-                    pred = _inverse((left @ sol.transformed(lam, mu)) @ Uf.T, g, scale, bound)
-                    err[i, k] += float(np.sum((pred - truth) ** 2))
-        i, k = np.unravel_index(int(np.argmin(err)), err.shape)
-        e = float(np.sqrt(err[i, k] / total)) if total > 0 else 0.0
-        if best is None or e < best.holdout_error:
-            best = SmoothChoice(float(g), float(lambdas[i]), float(mus[k]), e)
+        fAc = _power(Ac, g, scale)
+        for design in designs:
+            fA = fR[:, samples.lights] if design == "rows" else fAc
+            err = np.zeros((len(lambdas), len(mus)))
+            total = 0.0
+            for held in parts:
+                hk = sampled_rows(np.setdiff1d(np.arange(r), held), Ch)
+                hh = sampled_rows(held, Ch)
+                sol = CoefficientSolver(fA[hk], fR[hk], W, laplacian_eig)
+                truth = R[hh][:, free]
+                total += float(np.sum(truth**2))
+                left = fAc[hh] @ sol.V  # as an unsampled pixel is reconstructed: from its columns' entries
+                Uf = sol.U[free]
+                for i, lam in enumerate(lambdas):
+                    for k, mu in enumerate(mus):
+                        pred = _inverse((left @ sol.transformed(lam, mu)) @ Uf.T, g, scale, bound)
+                        err[i, k] += float(np.sum((pred - truth) ** 2))
+            i, k = np.unravel_index(int(np.argmin(err)), err.shape)
+            e = float(np.sqrt(err[i, k] / total)) if total > 0 else 0.0
+            if best is None or e < best.holdout_error:
+                best = SmoothChoice(float(g), float(lambdas[i]), float(mus[k]), e, design)
     return best
 
 
 def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_GAMMAS, lambdas=SMOOTH_LAMBDAS,
-                   mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0) -> Model:
+                   mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0, designs=SMOOTH_DESIGNS) -> Model:
     """Kernel Nyström with row-fitted coefficients pulled toward interpolation and smooth over the light plane.
 
     Parameters
     ----------
     samples : Samples
-        Columns ``C`` ``(m, c)`` and rows ``R`` ``(r·C, n)`` (not symmetric).
+        Columns ``C`` ``(m, c)`` and rows ``R`` ``(r·C, n)``; symmetric samples (lights = pixels)
+        give their rows from their columns (:meth:`relume.core.samples.Samples.measured_rows`).
     coordinates : ndarray of shape (n, d)
         Light coordinates (:func:`relume.core.interpolation.light_coordinates`).
-    gammas, lambdas, mus : sequences, keyword-only
-        The grids :func:`select_smooth` chooses from (:data:`SMOOTH_GAMMAS`, :data:`SMOOTH_LAMBDAS`, :data:`SMOOTH_MUS`).
+    gammas, lambdas, mus, designs : sequences, keyword-only
+        The grids :func:`select_smooth` chooses from (:data:`SMOOTH_GAMMAS`, :data:`SMOOTH_LAMBDAS`,
+        :data:`SMOOTH_MUS`, :data:`SMOOTH_DESIGNS`).
     folds, seed : int, keyword-only
 
     Returns
@@ -249,18 +281,22 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
         ``T ≈ f⁻¹(f(C) Q)`` with ``Q`` of :func:`smooth_coefficients` (``coefficients`` ``(1, c, n)``),
         measured rows and columns kept as measured, values clamped to ``[0, margin · scale]`` as
         any model's; ``truncation`` ``"smooth"``; ``info``: ``method`` ``"smooth-nystrom"``,
-        ``estimated_error`` (the held-out error of the choice), ``lambda``, ``mu``.
+        ``estimated_error`` (the held-out error of the choice), ``lambda``, ``mu``, ``design``.
     """
     samples.validate()
-    require(samples.rows is not None and not samples.symmetric, "samples must have rows (not symmetric) for smooth_nystrom")
+    if samples.symmetric:  # every sampled light's column is, by reciprocity, its point's row
+        samples = replace(samples, rows=samples.measured_rows(), symmetric=False)
+    require(samples.rows is not None, "samples must have rows (or be symmetric) for smooth_nystrom")
     coordinates = np.asarray(coordinates, dtype=np.float64)
     require(coordinates.shape[0] == samples.n, f"coordinates must have one row per light ({samples.n}), got {coordinates.shape[0]}")
     W = interpolation_weights(samples.lights, np.arange(samples.n), coordinates)
     lap_eig = np.linalg.eigh(light_graph_laplacian(coordinates))
-    choice = select_smooth(samples, W, lap_eig, gammas=gammas, lambdas=lambdas, mus=mus, folds=folds, seed=seed)
+    choice = select_smooth(samples, W, lap_eig, gammas=gammas, lambdas=lambdas, mus=mus, folds=folds, seed=seed,
+                           designs=designs)
     scale = samples.scale
     fR = _power(samples.rows, choice.gamma, scale)
-    Q = CoefficientSolver(fR[:, samples.lights], fR, W, lap_eig).coefficients(choice.lam, choice.mu)
+    fA = fR[:, samples.lights] if choice.design == "rows" else _power(column_block(samples), choice.gamma, scale)
+    Q = CoefficientSolver(fA, fR, W, lap_eig).coefficients(choice.lam, choice.mu)
     return Model(
         columns=np.ascontiguousarray(samples.columns, dtype=np.float32),
         rows=np.ascontiguousarray(samples.rows, dtype=np.float32),
@@ -275,5 +311,5 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
         rank=0,
         truncation="smooth",
         info={"clipped_entries": 0, "method": "smooth-nystrom", "estimated_error": choice.holdout_error,
-              "lambda": choice.lam, "mu": choice.mu},
+              "lambda": choice.lam, "mu": choice.mu, "design": choice.design},
     )

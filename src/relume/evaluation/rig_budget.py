@@ -245,8 +245,6 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     for m in methods:
         require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
     require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
-    require(not (symmetric and "smooth-nystrom" in methods),
-            "method smooth-nystrom must have rows of its own (a rig that is not symmetric), got a symmetric rig")
     gamma, partial, cached, coords, matrix = _prepare_rig_evaluation(rig, truth, gamma, light_shape, light_positions)
     light = figure_light(truth, light_shape, budgets, seed=seed, light_positions=light_positions)
     images: dict = {}

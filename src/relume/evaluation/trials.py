@@ -456,8 +456,9 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       captures. It never sees the truth.
     - ``symmetric`` (a symmetric rig, lights = pixels): every image is a column that doubles as a
       row by reciprocity, so every method captures the first ``images`` lights of the sequence;
-      the Nyström methods reconstruct with the symmetric Nyström (S samples from S images), the
-      interpolations from the same columns, and ``default`` chooses between kernel Nyström and
+      the Nyström methods reconstruct with the symmetric Nyström (S samples from S images),
+      ``smooth-nystrom`` fits the same S columns to their reciprocal rows, the
+      interpolations use the same columns, and ``default`` chooses between kernel Nyström and
       (kernel-space) interpolation by their estimates (:func:`relume.core.method.relume_default`;
       no probe: the images are the same whichever wins).
 
@@ -479,8 +480,6 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     BudgetTrial
     """
     require(method in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {method!r}")
-    require(not (symmetric and method == "smooth-nystrom"),
-            "method smooth-nystrom must have rows of its own (a rig that is not symmetric), got a symmetric one")
     H, W, C = rig.image_shape
     light_shape = tuple(rig.light_shape)
     images = int(images)
@@ -505,6 +504,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             s = take_samples(rig, lights, lights, symmetric=True)
             if method == "default":
                 model = relume_default(s, coordinates, gamma=gamma, seed=seed)
+            elif method == "smooth-nystrom":  # the same S images, their rows by reciprocity
+                model = smooth_nystrom(s, coordinates, seed=seed)
             else:
                 model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
                 model.info["method"] = method
@@ -610,9 +611,6 @@ def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHOD
     for m in methods:
         require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
     require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
-    require(not (symmetric and "smooth-nystrom" in methods),
-            "method smooth-nystrom must have rows of its own (a dataset that is not symmetric): its coefficients "
-            "are fit to the rows, got --symmetric")
     gamma = parse_gamma(gamma)
     rig = MatrixRig(dataset.T)
     truth = dataset.matrix()

@@ -1,0 +1,157 @@
+"""Equal images against a clean truth: noisy captures on the virtual rig, scored against test lights rendered with 64x the paths.
+
+Usage::
+
+    python benchmarks/bench_clean_truth.py [--scenes shadow,interreflection,general,caustic,marble]
+        [--spp 64] [--independent-noise] [--budgets 100,200,300,400] [--trials 2]
+        [--methods interpolation,kernel-interpolation,kernel-nystrom,default,smooth-nystrom]
+        [--truth-spp 4096] [--test-lights 48] [--size 48x36] [--lights 32x32] [--json OUT]
+
+The tables of ``bench_budget.py`` simulate captures on one rendered dataset and score them on its
+own unsampled entries: the captures and the truth are the same render, so they share its Monte
+Carlo noise (one sampler seed for every column makes that noise alike from light to light, and
+rows record it like structure). Here, as a user's capture would be, every method renders its
+columns and rows on the rig at ``--spp`` (``relume evaluate --rig scene:NAME,...,spp=N``), and is
+scored (eq 15 of Wang et al. 2009, with its 95 % bootstrap interval over the test lights) against
+a partial truth of ``--test-lights`` columns rendered at ``--truth-spp`` with another seed
+(``relume scene render NAME --test-lights K --spp 4096 --seed 7``; rendered here into
+``data/clean/`` when missing). The truth's own noise is printed by ``bench_noise_floor.py`` on it.
+The symmetric scene (``marble``: its lights are its pixels) is run at 24x18 px, every image a
+column and a row (``evaluate --rig --budget`` on a symmetric rig), without ``smooth-nystrom``.
+
+Rendered images are kept in ``data/clean/cache-*.npz`` (one per scene and capture setting), so a
+second run with other methods or budgets renders nothing it rendered before. For every scene and
+budget it prints each method's error and estimate, and each method's error over the better of
+interpolation and kernel Nyström.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from relume.capture.acquisition import check_truth_for_rig
+from relume.capture.rigs.registry import open_rig
+from relume.evaluation.rig_budget import CachingRig, evaluate_budgets_on_rig
+from relume.io.datasets import load_truth
+from relume.scenes import SCENES
+
+#: Where the truths and the render caches go (git-ignored).
+CLEAN_DIR = os.path.join("data", "clean")
+#: The truth's sampler seed: any seed but the rig's (0), so its noise is independent of the captures'.
+TRUTH_SEED = 7
+METHODS = "interpolation,kernel-interpolation,kernel-nystrom,default,smooth-nystrom"
+
+
+#: The symmetric scene's image (its lights are its pixels), as in the README's equal-images table.
+SYMMETRIC_SIZE = "24x18"
+
+
+def truth_path(scene: str, size: str, lights: str | None, spp: int, test_lights: int) -> str:
+    grid = f"-{lights}" if lights else ""
+    return os.path.join(CLEAN_DIR, f"{scene}-{size}{grid}-truth-{spp}spp-seed{TRUTH_SEED}-K{test_lights}.npz")
+
+
+def render_truth(scene: str, size: str, lights: str | None, spp: int, test_lights: int) -> str:
+    """The partial truth's path, rendered by ``relume scene render --test-lights`` if missing
+    (``lights`` None: a symmetric scene, whose lights are its pixels)."""
+    path = truth_path(scene, size, lights, spp, test_lights)
+    if not os.path.exists(path):
+        t0 = time.perf_counter()
+        grid = ["--lights", lights] if lights else []
+        subprocess.run([sys.executable, "-m", "relume", "scene", "render", scene, *grid, "--size", size,
+                        "--spp", str(spp), "--seed", str(TRUTH_SEED), "--test-lights", str(test_lights), "-o", path],
+                       check=True)
+        print(f"{scene}: rendered the truth ({test_lights} test lights, {spp} spp) in {time.perf_counter() - t0:.0f} s")
+    return path
+
+
+def load_cache(path: str, cached: CachingRig) -> None:
+    """Fill ``cached`` with the images a previous run rendered (``c<light>`` and ``r<pixel>`` arrays)."""
+    if os.path.exists(path):
+        with np.load(path) as z:
+            for key in z.files:
+                (cached._columns if key[0] == "c" else cached._rows)[int(key[1:])] = z[key]
+
+
+def save_cache(path: str, cached: CachingRig) -> None:
+    """Write every image ``cached`` holds, atomically."""
+    arrays = {f"c{j}": a for j, a in cached._columns.items()} | {f"r{p}": a for p, a in cached._rows.items()}
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", default="shadow,interreflection,general,caustic,marble")
+    ap.add_argument("--spp", type=int, default=64, help="The captures' samples per pixel (the rig's default: 64).")
+    ap.add_argument("--independent-noise", action="store_true", help="A seed per image (camera-like noise).")
+    ap.add_argument("--budgets", default="100,200,300,400")
+    ap.add_argument("--trials", type=int, default=2)
+    ap.add_argument("--methods", default=METHODS)
+    ap.add_argument("--truth-spp", type=int, default=4096)
+    ap.add_argument("--test-lights", type=int, default=48)
+    ap.add_argument("--size", default="48x36")
+    ap.add_argument("--lights", default="32x32")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    print(f"machine: {os.cpu_count()} cores, no GPU (timings indicative only); captures at {a.spp} spp, "
+          f"{'independent' if a.independent_noise else 'frozen (one seed for every image)'} noise; "
+          f"truths at {a.truth_spp} spp, seed {TRUTH_SEED}, {a.test_lights} test lights")
+    os.makedirs(CLEAN_DIR, exist_ok=True)
+    budgets = [int(b) for b in a.budgets.split(",")]
+    methods = a.methods.split(",")
+    out = {}
+    for scene in a.scenes.split(","):
+        symmetric = SCENES[scene].symmetric
+        size, lights = (SYMMETRIC_SIZE, None) if symmetric else (a.size, a.lights)
+        tpath = render_truth(scene, size, lights, a.truth_spp, a.test_lights)
+        spec = (f"scene:{scene}" + (f",lights={lights}" if lights else "") + f",size={size},spp={a.spp}"
+                + (",independent_noise=1" if a.independent_noise else ""))
+        opened = open_rig(spec)
+        todo = [m for m in methods if not (symmetric and m == "smooth-nystrom")]  # it needs rows of its own
+        truth = load_truth(tpath)
+        check_truth_for_rig(truth, opened.rig, where=f"truth {tpath!r}", rig_description=opened.description)
+        cache_path = os.path.join(CLEAN_DIR, f"cache-{scene}-{size}-{lights or 'symmetric'}-{a.spp}spp"
+                                  f"{'-independent' if a.independent_noise else ''}.npz")
+        cached = CachingRig(opened.rig)
+        load_cache(cache_path, cached)
+        before = cached.rendered_columns + cached.rendered_rows
+        t0 = time.perf_counter()
+        ev = evaluate_budgets_on_rig(cached, truth, budgets, methods=todo, trials=a.trials, seed=0,
+                                     light_positions=opened.light_positions, name=spec, truth_path=tpath,
+                                     symmetric=symmetric)
+        save_cache(cache_path, cached)
+        rendered = cached.rendered_columns + cached.rendered_rows - before
+        print(f"\n{spec} against {tpath}: {time.perf_counter() - t0:.0f} s, {rendered} images rendered "
+              f"({cached.rendering_seconds:.0f} s), {before} from the cache")
+        print(f"{'images':>6} {'method':<22} {'eq 15':>7} {'95 % interval':>17} {'estimate':>8} {'est/err':>7} {'/better':>7}")
+        recs = ev.result["results"]
+        for B in budgets:
+            at = {r["method"]: r for r in recs if r["images"] == B}
+            base = [at[m]["mean_relative_error"] for m in ("interpolation", "kernel-nystrom") if m in at]
+            better = min(base) if len(base) == 2 else None
+            for m, r in at.items():
+                e, est = r["mean_relative_error"], r["mean_estimated_error"]
+                lo, hi = r.get("relative_error_interval", [float("nan")] * 2)
+                chosen = ",".join(sorted({t.get("method", m) for t in r["trials"]}))
+                ratio = f"{e / better:7.2f}" if better else f"{'':>7}"
+                print(f"{B:>6} {m:<22} {e:7.3f} [{lo:6.3f}, {hi:6.3f}] {est:8.3f} {est / e:7.2f} {ratio}"
+                      + (f"  ({chosen})" if m == "default" else ""))
+        out[scene] = ev.result
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(out, fh)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
