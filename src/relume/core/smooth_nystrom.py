@@ -25,12 +25,17 @@ are a Sylvester equation; with ``f(A)ᵀf(A) = V D Vᵀ`` and ``L = U Λ Uᵀ`` 
 ``Q = V X Uᵀ`` with ``X_ik = (Vᵀ (f(A)ᵀf(R) + λW) U)_ik / (D_i + λ + μ Λ_k)``
 (:func:`smooth_coefficients`). γ, λ and μ are chosen by predicting held-out sampled pixels' rows
 at the unsampled lights (:func:`select_smooth`), the same rows the fit uses, so the choice needs
-no truth.
+no truth. A rig measures the block ``A`` twice, in the columns (at the sampled pixels) and in the
+rows (at the sampled lights), each with its own noise; an unsampled pixel is reconstructed from its
+entries in the columns, so the held-out pixels are predicted from theirs too, and the coefficients
+are fit on whichever measurement of ``A`` predicts them better.
 
 Measured at equal images (``benchmarks/bench_budget_smooth_rows.py``, docs/validation.md "Trying to
 win at equal images"): on the shadow scene (32x32 lights) 0.88x kernel Nyström's error at 300
 images; where interpolation wins (smooth scenes) it chooses a large λ and falls back to
-interpolation from its columns, which costs it the images spent on rows.
+interpolation from its columns, which costs it the images spent on rows. With captures rendered
+on the rig and a clean truth (``benchmarks/bench_clean_truth.py``) it is ahead of interpolation
+and kernel Nyström on every built-in scene (docs/validation.md "Against a clean truth").
 
 References
 ----------
@@ -51,9 +56,12 @@ from .nystrom import Model
 from .samples import Samples, sampled_rows
 
 #: The kernel exponents tried (``f(x) = (x / scale)^γ``, eq 8). On the shadow scene the held-out
-#: choice was γ = 0.75-1 (the smoothness prior does part of what a small γ does for plain Nyström);
-#: smaller γ never won there and cost a third more time per γ.
-SMOOTH_GAMMAS = (1.0, 0.75, 0.5)
+#: choice was γ = 0.75-1 (the smoothness prior does part of what a small γ does for plain Nyström).
+#: Noisy captures want smaller γ, as kernel-space interpolation's grid has
+#: (:data:`relume.core.interpolation.INTERPOLATION_GAMMAS`): on the caustic and interreflection
+#: scenes at 64 spp, scored against a 4096-spp truth (``benchmarks/bench_clean_truth.py``), the
+#: choice went to 0.125 and the error fell by 12 % and 4 % from the grid that stopped at 0.5.
+SMOOTH_GAMMAS = (1.0, 0.75, 0.5, 0.25, 0.125)
 
 #: λ as multiples of ``||f(A)||²_F / c`` (the mean squared norm of a column of ``f(A)``, so the grid
 #: does not depend on the images' units): from a light touch (1e-4) to interpolation (1e3).
