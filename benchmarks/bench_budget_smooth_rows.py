@@ -80,8 +80,8 @@ from relume.core.interpolation import interpolation_weights
 from relume.core.kernel import kernel_map
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error, relative_error
-from relume.core.smooth_nystrom import (SMOOTH_GAMMAS, SMOOTH_LAMBDAS, SMOOTH_MUS, CoefficientSolver, light_graph_laplacian,
-                                        select_smooth, smooth_nystrom)
+from relume.core.smooth_nystrom import (SMOOTH_GAMMAS, SMOOTH_LAMBDAS, SMOOTH_MUS, CoefficientSolver, column_block,
+                                        light_graph_laplacian, select_smooth, smooth_nystrom)
 from relume.evaluation.baselines import projection_error
 
 
@@ -90,9 +90,10 @@ def smooth_power(s, coords, seed, power, **grids):
     lam_L, U = np.linalg.eigh(light_graph_laplacian(coords))
     eig = (np.maximum(lam_L, 0.0) ** power, U)
     W = interpolation_weights(s.lights, np.arange(s.n), coords)
-    ch = select_smooth(s, W, eig, seed=seed, **grids)
+    ch = select_smooth(s, coords, eig, seed=seed, **grids)
     fR = kernel_map(np.asarray(s.rows, np.float64), ch.gamma, s.scale, dtype=np.float64)
-    Q = CoefficientSolver(fR[:, s.lights], fR, W, eig).coefficients(ch.lam, ch.mu)
+    fA = fR[:, s.lights] if ch.design == "rows" else kernel_map(column_block(s), ch.gamma, s.scale, dtype=np.float64)
+    Q = CoefficientSolver(fA, fR, W, eig).coefficients(ch.lam, ch.mu)
     fC = kernel_map(np.asarray(s.columns, np.float64), ch.gamma, s.scale, dtype=np.float64)
     return keep_measured(s.scale * np.clip(fC @ Q, 0, None) ** (1 / ch.gamma), s), ch
 

@@ -17,7 +17,7 @@ a partial truth of ``--test-lights`` columns rendered at ``--truth-spp`` with an
 (``relume scene render NAME --test-lights K --spp 4096 --seed 7``; rendered here into
 ``data/clean/`` when missing). The truth's own noise is printed by ``bench_noise_floor.py`` on it.
 The symmetric scene (``marble``: its lights are its pixels) is run at 24x18 px, every image a
-column and a row (``evaluate --rig --budget`` on a symmetric rig), without ``smooth-nystrom``.
+column and a row (``evaluate --rig --budget`` on a symmetric rig).
 
 Rendered images are kept in ``data/clean/cache-*.npz`` (one per scene and capture setting), so a
 second run with other methods or budgets renders nothing it rendered before. For every scene and
@@ -65,7 +65,7 @@ def render_truth(scene: str, size: str, lights: str | None, spp: int, test_light
     if not os.path.exists(path):
         t0 = time.perf_counter()
         grid = ["--lights", lights] if lights else []
-        subprocess.run([sys.executable, "-m", "relume", "scene", "render", scene, *grid, "--size", size,
+        subprocess.run([sys.executable, "-m", "relume.cli", "scene", "render", scene, *grid, "--size", size,
                         "--spp", str(spp), "--seed", str(TRUTH_SEED), "--test-lights", str(test_lights), "-o", path],
                        check=True)
         print(f"{scene}: rendered the truth ({test_lights} test lights, {spp} spp) in {time.perf_counter() - t0:.0f} s")
@@ -117,7 +117,6 @@ def main(argv=None) -> int:
         spec = (f"scene:{scene}" + (f",lights={lights}" if lights else "") + f",size={size},spp={a.spp}"
                 + (",independent_noise=1" if a.independent_noise else ""))
         opened = open_rig(spec)
-        todo = [m for m in methods if not (symmetric and m == "smooth-nystrom")]  # it needs rows of its own
         truth = load_truth(tpath)
         check_truth_for_rig(truth, opened.rig, where=f"truth {tpath!r}", rig_description=opened.description)
         cache_path = os.path.join(CLEAN_DIR, f"cache-{scene}-{size}-{lights or 'symmetric'}-{a.spp}spp"
@@ -126,7 +125,7 @@ def main(argv=None) -> int:
         load_cache(cache_path, cached)
         before = cached.rendered_columns + cached.rendered_rows
         t0 = time.perf_counter()
-        ev = evaluate_budgets_on_rig(cached, truth, budgets, methods=todo, trials=a.trials, seed=0,
+        ev = evaluate_budgets_on_rig(cached, truth, budgets, methods=methods, trials=a.trials, seed=0,
                                      light_positions=opened.light_positions, name=spec, truth_path=tpath,
                                      symmetric=symmetric)
         save_cache(cache_path, cached)
@@ -147,9 +146,9 @@ def main(argv=None) -> int:
                 print(f"{B:>6} {m:<22} {e:7.3f} [{lo:6.3f}, {hi:6.3f}] {est:8.3f} {est / e:7.2f} {ratio}"
                       + (f"  ({chosen})" if m == "default" else ""))
         out[scene] = ev.result
-    if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(out, fh)
+        if a.json:  # after every scene, so an interrupted run keeps the scenes it finished
+            with open(a.json, "w") as fh:
+                json.dump(out, fh)
     return 0
 
 

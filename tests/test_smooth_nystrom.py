@@ -83,8 +83,8 @@ def test_the_choice_pools_held_out_rows_and_prefers_the_grid_point_that_predicts
     s = take_samples(rig, np.sort(rng.choice(12 * 16, 20, replace=False)), np.sort(rng.choice(144, 20, replace=False)))
     W = interpolation_weights(s.lights, np.arange(144), coords)
     eig = np.linalg.eigh(light_graph_laplacian(coords))
-    full = select_smooth(s, W, eig, seed=0)
-    only_interp = select_smooth(s, W, eig, lambdas=(1e3,), mus=(0.0,), gammas=(1.0,), seed=0)
+    full = select_smooth(s, coords, eig, seed=0)
+    only_interp = select_smooth(s, coords, eig, lambdas=(1e3,), mus=(0.0,), gammas=(1.0,), seed=0)
     assert full.holdout_error <= only_interp.holdout_error
     assert isinstance(CoefficientSolver(s.intersection, s.rows, W, eig).coefficients(0.1, 0.1), np.ndarray)
 

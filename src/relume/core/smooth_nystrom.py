@@ -23,12 +23,13 @@ coefficients). λ = μ = 0 is the kernel Nyström of eq 8 without truncation. Th
 
 are a Sylvester equation; with ``f(A)ᵀf(A) = V D Vᵀ`` and ``L = U Λ Uᵀ`` it is diagonal,
 ``Q = V X Uᵀ`` with ``X_ik = (Vᵀ (f(A)ᵀf(R) + λW) U)_ik / (D_i + λ + μ Λ_k)``
-(:func:`smooth_coefficients`). γ, λ and μ are chosen by predicting held-out sampled pixels' rows
-at the unsampled lights (:func:`select_smooth`), the same rows the fit uses, so the choice needs
-no truth. A rig measures the block ``A`` twice, in the columns (at the sampled pixels) and in the
-rows (at the sampled lights), each with its own noise; an unsampled pixel is reconstructed from its
-entries in the columns, so the held-out pixels are predicted from theirs too, and the coefficients
-are fit on whichever measurement of ``A`` predicts them better.
+(:func:`smooth_coefficients`). γ, λ and μ are chosen by predicting held-out samples
+(:func:`select_smooth`): folds of sampled pixels and of sampled lights held out together, as
+kernel Nyström's estimate does (:mod:`relume.core.holdout`), so the choice needs no truth. A rig
+measures the block ``A`` twice, in the columns (at the sampled pixels) and in the rows (at the
+sampled lights), each with its own noise; an unsampled pixel is reconstructed from its entries in
+the columns, so the held-out pixels are predicted from theirs too, and the coefficients are fit on
+whichever measurement of ``A`` predicts them better.
 
 Measured at equal images (``benchmarks/bench_budget_smooth_rows.py``, docs/validation.md "Trying to
 win at equal images"): on the shadow scene (32x32 lights) 0.88x kernel Nyström's error at 300
@@ -73,6 +74,12 @@ SMOOTH_MUS = (0.0, 3e-3, 1e-2, 3e-2, 0.1)
 
 #: Folds of sampled pixels for the held-out choice (each predicted from the other four fifths).
 SMOOTH_FOLDS = 5
+
+#: The held-out rows are scored at most at this many of the lights a fold did not sample (a uniform
+#: draw, weighted back to all of them). At 300 images on 32x32 lights (``bench_clean_truth.py``'s
+#: general and shadow captures) the choice was the same as scoring every light and the estimate
+#: within 0.1 %, in half the time.
+SMOOTH_SCORED_LIGHTS = 256
 
 #: Lights closer than this multiple of the median nearest-light distance are neighbours: on a grid
 #: the four axis neighbours (distance 1) and not the diagonal ones (√2).
@@ -197,24 +204,35 @@ def _inverse(k: np.ndarray, g: float, scale: float, bound: float) -> np.ndarray:
     return scale * np.clip(k, 0.0, (bound / scale) ** g) ** (1.0 / g)
 
 
-def select_smooth(samples: Samples, W: np.ndarray, laplacian_eig, *, gammas=SMOOTH_GAMMAS, lambdas=SMOOTH_LAMBDAS,
-                  mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0, designs=SMOOTH_DESIGNS) -> SmoothChoice:
-    """Choose γ, λ, μ and the design by predicting held-out sampled pixels' rows at the unsampled lights.
+def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, gammas=SMOOTH_GAMMAS,
+                  lambdas=SMOOTH_LAMBDAS, mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0,
+                  designs=SMOOTH_DESIGNS) -> SmoothChoice:
+    """Choose γ, λ, μ and the design by predicting held-out samples, as :mod:`relume.core.holdout` does.
 
-    Each fold of sampled pixels is predicted as the reconstruction predicts an unsampled pixel,
-    from the pixel's entries in the sampled columns: ``f⁻¹(f(A_held) Q)`` with ``A_held`` the
-    held-out pixels' entries of ``C`` (their noise included) and ``Q`` fit to the other pixels'
-    rows, on ``A`` as the rows measured it (``design="rows"``) or as the columns did
-    (``"columns"``); the error against the held-out rows is pooled over folds in value space
-    (eq 15's ratio). Where the two measurements of ``A`` agree (captures simulated on one matrix)
-    the designs are the same fit and only ``"rows"`` is tried.
+    The sampled pixels and the sampled lights are split into ``folds`` folds each, paired; holding
+    out pixel fold ``i`` and light fold ``i`` leaves a smaller capture of the same aspect. Its
+    coefficients ``Q'`` are fit to the kept pixels' rows over the kept lights' columns (pulled toward
+    the kept lights' interpolation weights), on ``A`` as the rows measured it (``design="rows"``) or
+    as the columns did (``"columns"``). It then predicts what it did not measure, as the
+    reconstruction predicts an unsampled entry, from the kept columns:
+
+    - the held-out pixels' rows at every light it did not sample, ``f⁻¹(f(A_held) Q')`` with
+      ``A_held`` the held-out pixels' entries of the kept columns (their noise included);
+    - the held-out lights' columns at every unsampled pixel, ``f⁻¹(f(C_kept) Q'_held)`` (eq 15's
+      block: a pixel whose response the random rows rarely measure, a firefly's, counts here).
+
+    The squared errors are pooled over folds in value space (eq 15's ratio). Where the two
+    measurements of ``A`` agree (captures simulated on one matrix) the designs are the same fit
+    and only ``"rows"`` is tried.
 
     Parameters
     ----------
     samples : Samples
         With rows (not symmetric).
-    W : ndarray of shape (c, n)
+    coordinates : ndarray of shape (n, d)
+        Light coordinates (each fold's interpolation weights).
     laplacian_eig : (ndarray (n,), ndarray (n, n))
+        ``np.linalg.eigh`` of :func:`light_graph_laplacian`.
     gammas, lambdas, mus : sequences, keyword-only
     folds, seed : int, keyword-only
     designs : sequence of str, keyword-only
@@ -225,45 +243,60 @@ def select_smooth(samples: Samples, W: np.ndarray, laplacian_eig, *, gammas=SMOO
     SmoothChoice
     """
     require(samples.rows is not None and not samples.symmetric, "samples must have rows (not symmetric) for the smooth fit")
-    Ch = samples.n_channels
-    r = samples.pixels.size
-    require(r >= 2, f"samples must have at least 2 sampled pixels for a held-out choice, got {r}")
-    scale = samples.scale
-    bound = reconstruction_bound(scale)
-    free = np.setdiff1d(np.arange(samples.n), samples.lights)
     designs = tuple(designs)
     require(bool(designs) and all(d in SMOOTH_DESIGNS for d in designs),
             f"designs must be among {SMOOTH_DESIGNS}, got {designs!r}")
+    Ch = samples.n_channels
+    r, c, n = samples.pixels.size, samples.lights.size, samples.n
+    require(r >= 2 and c >= 2, f"samples must have at least 2 sampled pixels and 2 sampled lights for a held-out choice, got {r} and {c}")
+    scale = samples.scale
+    bound = reconstruction_bound(scale)
     R = np.asarray(samples.rows, dtype=np.float64)
+    Cm = np.asarray(samples.columns, dtype=np.float64)
     Ac = column_block(samples)
     if np.array_equal(Ac, R[:, samples.lights]):
         designs = designs[:1]  # one measurement of A: the designs are the same fit
+    unsampled = np.ones(Cm.shape[0], dtype=bool)
+    unsampled[sampled_rows(samples.pixels, Ch)] = False  # eq 15's pixels, flat rows
     rng = np.random.default_rng(seed)
-    parts = [p for p in np.array_split(rng.permutation(r), max(2, min(folds, r))) if p.size]
+    k = max(2, min(folds, r, c))
+    plans = []
+    for held_p, held_l in zip(np.array_split(rng.permutation(r), k), np.array_split(rng.permutation(c), k)):
+        kept_l = np.setdiff1d(np.arange(c), held_l)
+        unseen = np.setdiff1d(np.arange(n), samples.lights[kept_l])  # lights the smaller capture did not sample
+        weight = 1.0  # the rows' part scored at a uniform subset of them, scaled back to all
+        if unseen.size > SMOOTH_SCORED_LIGHTS:
+            weight = unseen.size / SMOOTH_SCORED_LIGHTS
+            unseen = np.sort(rng.choice(unseen, SMOOTH_SCORED_LIGHTS, replace=False))
+        hh = sampled_rows(held_p, Ch)
+        plans.append((sampled_rows(np.setdiff1d(np.arange(r), held_p), Ch), hh, kept_l, held_l, unseen, weight,
+                      interpolation_weights(samples.lights[kept_l], np.arange(n), coordinates),
+                      R[hh][:, unseen], Cm[unsampled][:, held_l]))
+    total = sum(w * float(np.sum(tr**2)) + float(np.sum(tc**2)) for *_, w, _W, tr, tc in plans)
     best = None
     for g in gammas:
         fR = _power(R, g, scale)
         fAc = _power(Ac, g, scale)
+        fC = _power(Cm[unsampled], g, scale)
         for design in designs:
             fA = fR[:, samples.lights] if design == "rows" else fAc
             err = np.zeros((len(lambdas), len(mus)))
-            total = 0.0
-            for held in parts:
-                hk = sampled_rows(np.setdiff1d(np.arange(r), held), Ch)
-                hh = sampled_rows(held, Ch)
-                sol = CoefficientSolver(fA[hk], fR[hk], W, laplacian_eig)
-                truth = R[hh][:, free]
-                total += float(np.sum(truth**2))
-                left = fAc[hh] @ sol.V  # as an unsampled pixel is reconstructed: from its columns' entries
-                Uf = sol.U[free]
+            for hk, hh, kept_l, held_l, unseen, weight, Wk, rows_truth, cols_truth in plans:
+                sol = CoefficientSolver(fA[hk][:, kept_l], fR[hk], Wk, laplacian_eig)
+                left_rows = fAc[hh][:, kept_l] @ sol.V  # as an unsampled pixel: from its columns' entries
+                left_cols = fC[:, kept_l] @ sol.V
+                U_scored = np.concatenate([sol.U[unseen], sol.U[samples.lights[held_l]]]).T  # (n, u + h)
                 for i, lam in enumerate(lambdas):
-                    for k, mu in enumerate(mus):
-                        pred = _inverse((left @ sol.transformed(lam, mu)) @ Uf.T, g, scale, bound)
-                        err[i, k] += float(np.sum((pred - truth) ** 2))
-            i, k = np.unravel_index(int(np.argmin(err)), err.shape)
-            e = float(np.sqrt(err[i, k] / total)) if total > 0 else 0.0
+                    for j, mu in enumerate(mus):
+                        XU = sol.transformed(lam, mu) @ U_scored  # Q' at the scored lights, in V's basis
+                        pred = _inverse(left_rows @ XU[:, :unseen.size], g, scale, bound)
+                        err[i, j] += weight * float(np.sum((pred - rows_truth) ** 2))
+                        pred = _inverse(left_cols @ XU[:, unseen.size:], g, scale, bound)
+                        err[i, j] += float(np.sum((pred - cols_truth) ** 2))
+            i, j = np.unravel_index(int(np.argmin(err)), err.shape)
+            e = float(np.sqrt(err[i, j] / total)) if total > 0 else 0.0
             if best is None or e < best.holdout_error:
-                best = SmoothChoice(float(g), float(lambdas[i]), float(mus[k]), e, design)
+                best = SmoothChoice(float(g), float(lambdas[i]), float(mus[j]), e, design)
     return best
 
 
@@ -299,8 +332,8 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
     require(coordinates.shape[0] == samples.n, f"coordinates must have one row per light ({samples.n}), got {coordinates.shape[0]}")
     W = interpolation_weights(samples.lights, np.arange(samples.n), coordinates)
     lap_eig = np.linalg.eigh(light_graph_laplacian(coordinates))
-    choice = select_smooth(samples, W, lap_eig, gammas=gammas, lambdas=lambdas, mus=mus, folds=folds, seed=seed,
-                           designs=designs)
+    choice = select_smooth(samples, coordinates, lap_eig, gammas=gammas, lambdas=lambdas, mus=mus, folds=folds,
+                           seed=seed, designs=designs)
     scale = samples.scale
     fR = _power(samples.rows, choice.gamma, scale)
     fA = fR[:, samples.lights] if choice.design == "rows" else _power(column_block(samples), choice.gamma, scale)
