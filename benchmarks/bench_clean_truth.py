@@ -89,6 +89,15 @@ def save_cache(path: str, cached: CachingRig) -> None:
     os.replace(tmp, path)
 
 
+def capture_noise(cached: CachingRig, truth, count: int) -> float:
+    """eq 15's ratio of one capture against the truth, ``||C - T|| / ||T||``, over the truth's
+    first ``count`` test lights rendered on the rig: the noise a capture brings (kept in the cache)."""
+    lights = truth.lights[:count]
+    captured = np.asarray(cached.columns(lights), dtype=np.float64).reshape(lights.size, -1).T
+    clean = np.asarray(truth.column_matrix()[:, : lights.size], dtype=np.float64)
+    return float(np.linalg.norm(captured - clean) / np.linalg.norm(clean))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", default="shadow,interreflection,general,caustic,marble")
@@ -102,6 +111,9 @@ def main(argv=None) -> int:
     ap.add_argument("--size", default="48x36")
     ap.add_argument("--lights", default="32x32")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--noise-lights", type=int, default=8,
+                    help="Test lights rendered on the rig to measure one capture's noise (default 8).")
+    ap.add_argument("--noise-only", action="store_true", help="Measure the captures' noise, and evaluate nothing.")
     a = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, no GPU (timings indicative only); captures at {a.spp} spp, "
           f"{'independent' if a.independent_noise else 'frozen (one seed for every image)'} noise; "
@@ -123,6 +135,16 @@ def main(argv=None) -> int:
                                   f"{'-independent' if a.independent_noise else ''}.npz")
         cached = CachingRig(opened.rig)
         load_cache(cache_path, cached)
+        noise = capture_noise(cached, truth, a.noise_lights)
+        print(f"{spec}: one capture against the truth, over {min(a.noise_lights, truth.lights.size)} test lights: "
+              f"{noise:.3f}")
+        if a.noise_only:
+            save_cache(cache_path, cached)
+            out[scene] = {"capture_noise": noise}
+            if a.json:
+                with open(a.json, "w") as fh:
+                    json.dump(out, fh)
+            continue
         before = cached.rendered_columns + cached.rendered_rows
         t0 = time.perf_counter()
         ev = evaluate_budgets_on_rig(cached, truth, budgets, methods=methods, trials=a.trials, seed=0,
@@ -145,7 +167,7 @@ def main(argv=None) -> int:
                 ratio = f"{e / better:7.2f}" if better else f"{'':>7}"
                 print(f"{B:>6} {m:<22} {e:7.3f} [{lo:6.3f}, {hi:6.3f}] {est:8.3f} {est / e:7.2f} {ratio}"
                       + (f"  ({chosen})" if m == "default" else ""))
-        out[scene] = ev.result
+        out[scene] = dict(ev.result, capture_noise=noise)
         if a.json:  # after every scene, so an interrupted run keeps the scenes it finished
             with open(a.json, "w") as fh:
                 json.dump(out, fh)
