@@ -35,8 +35,9 @@ Measured at equal images (``benchmarks/bench_budget_smooth_rows.py``, docs/valid
 win at equal images"): on the shadow scene (32x32 lights) 0.88x kernel Nyström's error at 300
 images; where interpolation wins (smooth scenes) it chooses a large λ and falls back to
 interpolation from its columns, which costs it the images spent on rows. With captures rendered
-on the rig and a clean truth (``benchmarks/bench_clean_truth.py``) it is ahead of interpolation
-and kernel Nyström on every built-in scene (docs/validation.md "Against a clean truth").
+on the rig and a clean truth (``benchmarks/bench_clean_truth.py``) it is 0.69-0.94x the better of
+interpolation and kernel Nyström at 300 images on every built-in scene (docs/validation.md
+"Against a clean truth").
 
 References
 ----------
