@@ -73,7 +73,8 @@ SMOOTH_LAMBDAS = (1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 1.0, 1e3)
 #: already smooths the highest-frequency coefficient patterns as strongly as λ = 0.8 pulls.
 SMOOTH_MUS = (0.0, 3e-3, 1e-2, 3e-2, 0.1)
 
-#: Folds of sampled pixels for the held-out choice (each predicted from the other four fifths).
+#: Folds of sampled pixels and of sampled lights, paired, for the held-out choice (each fold
+#: predicted from the other four fifths of both).
 SMOOTH_FOLDS = 5
 
 #: The held-out rows are scored at most at this many of the lights a fold did not sample (a uniform
@@ -182,7 +183,7 @@ SMOOTH_DESIGNS = ("rows", "columns")
 @dataclass(frozen=True)
 class SmoothChoice:
     """What :func:`select_smooth` chose: γ, λ, μ, the measurement of ``A`` fit on (:data:`SMOOTH_DESIGNS`)
-    and the held-out error (eq 15's measure over held-out rows)."""
+    and the held-out error (eq 15's measure over the held-out rows and columns)."""
 
     gamma: float
     lam: float
