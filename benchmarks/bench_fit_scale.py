@@ -5,6 +5,7 @@ the small-size check, and the precision of the subset estimates against the full
     .venv/bin/python benchmarks/bench_fit_scale.py paper   [--image 1752x1168] [--lights 1024x768] [--samples 150]
     .venv/bin/python benchmarks/bench_fit_scale.py sizes
     .venv/bin/python benchmarks/bench_fit_scale.py small   [--repeat 5]
+    .venv/bin/python benchmarks/bench_fit_scale.py threads [--repeat 5]
     .venv/bin/python benchmarks/bench_fit_scale.py precision [--dataset PATH.npz] [--seeds 8]
     .venv/bin/python benchmarks/bench_fit_scale.py rows    [--rig scene:shadow,lights=1024x768,size=64x48] [--samples 50]
 
@@ -312,9 +313,36 @@ def bench_rows(args) -> dict:
             "machine": machine()}
 
 
+def bench_threads(args) -> dict:
+    """The small fit at 150 + 150 on one fold thread and on two, alternately (``--repeat`` pairs):
+    whether :data:`relume.core.holdout.HOLDOUT_THREADS` = 2 pays on this machine. Each run's load
+    average is kept: only runs on idle cores say what two threads give."""
+    from relume.core import holdout as H
+
+    s = synthetic((64, 48), (32, 32), 150)
+    timed_fit(s)  # warm-up
+    walls = {1: [], 2: []}
+    loads = []
+    original = H.fold_threads
+    try:
+        for _ in range(args.repeat):
+            for threads in (1, 2):
+                H.fold_threads = lambda folds, t=threads: max(1, min(t, folds))
+                rec, _ = timed_fit(s)
+                walls[threads].append(rec["wall_s"])
+                loads.append(round(os.getloadavg()[0], 2))
+    finally:
+        H.fold_threads = original
+    out = {str(t): {"best_wall_s": min(w), "median_wall_s": float(np.median(w)), "walls_s": w} for t, w in walls.items()}
+    log(f"150 + 150 at 64x48 px, 32x32 lights: one thread best {out['1']['best_wall_s']:.2f} s (median "
+        f"{out['1']['median_wall_s']:.2f}), two threads best {out['2']['best_wall_s']:.2f} s (median "
+        f"{out['2']['median_wall_s']:.2f}); load average {min(loads)}-{max(loads)}")
+    return {"part": "threads", "threads": out, "load_average_1min": loads, "machine": machine()}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows"])
+    p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows", "threads"])
     p.add_argument("--rig", default="scene:shadow,lights=1024x768,size=64x48", help="rig spec (rows)")
     p.add_argument("--gammas", default="0.01,0.1,0.3,1,3,10", help="comma list of γ to score (rows)")
     p.add_argument("--image", default="1752x1168", help="WxH (paper)")
@@ -331,7 +359,7 @@ def main() -> None:
     if args.samples is None:
         args.samples = 50 if args.part == "rows" else 150
     record = {"paper": bench_paper, "sizes": bench_sizes, "small": bench_small, "precision": bench_precision,
-              "rows": bench_rows}[args.part](args)
+              "rows": bench_rows, "threads": bench_threads}[args.part](args)
     print(json.dumps(record, indent=1))
 
 

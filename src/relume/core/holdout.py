@@ -174,7 +174,9 @@ AUTO_GAMMA_XTOL = 0.05
 #: the same bits on any number of threads. One by default: on the 2 shared cores this was measured
 #: on, two threads were slower whatever the load (``bench_fit_scale.py small``'s fit at 150 + 150,
 #: load average 2.6-3.0: 1.31-1.99 s wall on one thread, 2.07-2.47 s on two, with 15-40 % more CPU
-#: time), and no idle moment came to measure them without other work.
+#: time). On the same 2 cores idle (load average 0.9-1.1, ``bench_fit_scale.py threads --repeat
+#: 6``, the two alternately) two threads gave no gain either: best 0.73 s against 0.76 s, median
+#: 0.91 s against 0.83 s. Whether they pay on more cores is not measured.
 HOLDOUT_THREADS = 1
 
 #: Brent iterations after the grid (each one held-out scoring; parabolic steps reach AUTO_GAMMA_XTOL
