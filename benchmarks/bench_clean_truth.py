@@ -6,6 +6,7 @@ Usage::
         [--spp 64] [--independent-noise] [--budgets 100,200,300,400] [--trials 2]
         [--methods interpolation,kernel-interpolation,kernel-nystrom,default,smooth-nystrom]
         [--truth-spp 4096] [--test-lights 48] [--size 48x36] [--lights 32x32] [--json OUT]
+        [--noise-lights 8] [--noise-only]
 
 The tables of ``bench_budget.py`` simulate captures on one rendered dataset and score them on its
 own unsampled entries: the captures and the truth are the same render, so they share its Monte
@@ -22,7 +23,8 @@ column and a row (``evaluate --rig --budget`` on a symmetric rig).
 Rendered images are kept in ``data/clean/cache-*.npz`` (one per scene and capture setting), so a
 second run with other methods or budgets renders nothing it rendered before. For every scene and
 budget it prints each method's error and estimate, and each method's error over the better of
-interpolation and kernel Nyström.
+interpolation and kernel Nyström. First, per scene, one capture's own noise: ``--noise-lights``
+test lights rendered on the rig, against the truth (``--noise-only``: that and nothing else).
 """
 
 from __future__ import annotations
