@@ -25,17 +25,14 @@ from dataclasses import replace
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_clean_truth import CLEAN_DIR, load_cache, truth_path  # noqa: E402
+from bench_clean_truth import open_clean_rig  # noqa: E402
 
-from relume.capture.rigs.registry import open_rig  # noqa: E402
 from relume.capture.sampling import take_samples  # noqa: E402
 from relume.core.interpolation import interpolation_model  # noqa: E402
 from relume.core.method import kernel_nystrom  # noqa: E402
 from relume.core.metrics import model_partial_error  # noqa: E402
 from relume.core.smooth_nystrom import smooth_nystrom  # noqa: E402
-from relume.evaluation.rig_budget import CachingRig  # noqa: E402
 from relume.evaluation.trials import budget_lights, budget_pixels, budget_split, light_coordinates_of  # noqa: E402
-from relume.io.datasets import load_truth  # noqa: E402
 
 
 def gavish_donoho_omega(beta: float) -> float:
@@ -62,12 +59,7 @@ def main(argv=None) -> int:
     print(f"machine: {os.cpu_count()} cores, no GPU; captures at {a.spp} spp, "
           f"{'independent' if a.independent_noise else 'one seed'}; {a.budget} images, trial seed {a.seed}")
     for scene in a.scenes.split(","):
-        spec = f"scene:{scene},lights=32x32,size=48x36,spp={a.spp}" + (",independent_noise=1" if a.independent_noise else "")
-        opened = open_rig(spec)
-        cached = CachingRig(opened.rig)
-        load_cache(os.path.join(CLEAN_DIR, f"cache-{scene}-48x36-32x32-{a.spp}spp"
-                                f"{'-independent' if a.independent_noise else ''}.npz"), cached)
-        truth = load_truth(truth_path(scene, "48x36", "32x32", 4096, 48))
+        _, opened, cached, truth, _ = open_clean_rig(scene, spp=a.spp, independent_noise=a.independent_noise)
         H, W, C = opened.rig.image_shape
         shape = tuple(opened.rig.light_shape)
         coords = light_coordinates_of(shape, opened.light_positions)

@@ -100,6 +100,26 @@ def capture_noise(cached: CachingRig, truth, count: int) -> float:
     return float(np.linalg.norm(captured - clean) / np.linalg.norm(clean))
 
 
+def open_clean_rig(scene: str, *, spp: int, independent_noise: bool, size: str = "48x36", lights: str = "32x32",
+                   truth_spp: int = 4096, test_lights: int = 48):
+    """``(spec, opened, cached, truth, cache_path)`` for a scene: the rig spec at ``spp``, the rig
+    opened, wrapped in a :class:`CachingRig` filled from its cache file, and the clean partial truth
+    (rendered if missing, checked against the rig). A symmetric scene is taken at
+    :data:`SYMMETRIC_SIZE` with its pixels as its lights."""
+    size, lights = (SYMMETRIC_SIZE, None) if SCENES[scene].symmetric else (size, lights)
+    tpath = render_truth(scene, size, lights, truth_spp, test_lights)
+    spec = (f"scene:{scene}" + (f",lights={lights}" if lights else "") + f",size={size},spp={spp}"
+            + (",independent_noise=1" if independent_noise else ""))
+    opened = open_rig(spec)
+    truth = load_truth(tpath)
+    check_truth_for_rig(truth, opened.rig, where=f"truth {tpath!r}", rig_description=opened.description)
+    cache_path = os.path.join(CLEAN_DIR, f"cache-{scene}-{size}-{lights or 'symmetric'}-{spp}spp"
+                              f"{'-independent' if independent_noise else ''}.npz")
+    cached = CachingRig(opened.rig)
+    load_cache(cache_path, cached)
+    return spec, opened, cached, truth, cache_path
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", default="shadow,interreflection,general,caustic,marble")
@@ -126,17 +146,9 @@ def main(argv=None) -> int:
     out = {}
     for scene in a.scenes.split(","):
         symmetric = SCENES[scene].symmetric
-        size, lights = (SYMMETRIC_SIZE, None) if symmetric else (a.size, a.lights)
-        tpath = render_truth(scene, size, lights, a.truth_spp, a.test_lights)
-        spec = (f"scene:{scene}" + (f",lights={lights}" if lights else "") + f",size={size},spp={a.spp}"
-                + (",independent_noise=1" if a.independent_noise else ""))
-        opened = open_rig(spec)
-        truth = load_truth(tpath)
-        check_truth_for_rig(truth, opened.rig, where=f"truth {tpath!r}", rig_description=opened.description)
-        cache_path = os.path.join(CLEAN_DIR, f"cache-{scene}-{size}-{lights or 'symmetric'}-{a.spp}spp"
-                                  f"{'-independent' if a.independent_noise else ''}.npz")
-        cached = CachingRig(opened.rig)
-        load_cache(cache_path, cached)
+        spec, opened, cached, truth, cache_path = open_clean_rig(
+            scene, spp=a.spp, independent_noise=a.independent_noise, size=a.size, lights=a.lights,
+            truth_spp=a.truth_spp, test_lights=a.test_lights)
         noise = capture_noise(cached, truth, a.noise_lights)
         print(f"{spec}: one capture against the truth, over {min(a.noise_lights, truth.lights.size)} test lights: "
               f"{noise:.3f}")
@@ -150,11 +162,11 @@ def main(argv=None) -> int:
         before = cached.rendered_columns + cached.rendered_rows
         t0 = time.perf_counter()
         ev = evaluate_budgets_on_rig(cached, truth, budgets, methods=methods, trials=a.trials, seed=0,
-                                     light_positions=opened.light_positions, name=spec, truth_path=tpath,
+                                     light_positions=opened.light_positions, name=spec, truth_path=truth.path,
                                      symmetric=symmetric)
         save_cache(cache_path, cached)
         rendered = cached.rendered_columns + cached.rendered_rows - before
-        print(f"\n{spec} against {tpath}: {time.perf_counter() - t0:.0f} s, {rendered} images rendered "
+        print(f"\n{spec} against {truth.path}: {time.perf_counter() - t0:.0f} s, {rendered} images rendered "
               f"({cached.rendering_seconds:.0f} s), {before} from the cache")
         print(f"{'images':>6} {'method':<22} {'eq 15':>7} {'95 % interval':>17} {'estimate':>8} {'est/err':>7} {'/better':>7}")
         recs = ev.result["results"]

@@ -41,10 +41,10 @@ def render_key(dataset) -> dict | None:
     try:
         d = json.loads(dataset.description)
         d = dict(d.get("render", d))
-        return d if {"scene", "size", "lights", "spp", "seed"} <= d.keys() else (
-            dict(d, lights=list(dataset.light_shape)[::-1]) if {"scene", "size", "spp", "seed"} <= d.keys() else None)
-    except (ValueError, KeyError, TypeError, AttributeError):
+    except (ValueError, TypeError, AttributeError):
         return None
+    d.setdefault("lights", list(dataset.light_shape)[::-1])  # a partial truth's: LX x LY
+    return d if {"scene", "size", "spp", "seed"} <= d.keys() else None
 
 
 def noise_floor(T1: np.ndarray, T2: np.ndarray, *, seed: int = 0) -> tuple[float, float, float]:

@@ -152,7 +152,9 @@ def test_the_choice_predicts_held_out_pixels_from_their_columns_noise_included(s
     noisy_s = take_samples(NoisyColumnsRig(small_T, 1.0), pixels, lights)
     noisy = smooth_nystrom(noisy_s, coords, seed=0)
     assert clean.info["design"] == "rows"  # one measurement of A: one design tried
-    assert noisy.info["design"] in ("rows", "columns")
+    # two measurements of A: the design whose held-out error is less is the one kept
+    each = {d: smooth_nystrom(noisy_s, coords, seed=0, designs=(d,)).info["estimated_error"] for d in ("rows", "columns")}
+    assert noisy.info["design"] == min(each, key=each.get) and noisy.info["estimated_error"] == min(each.values())
     true_error = model_relative_error(noisy, T)
     assert true_error > 2 * model_relative_error(clean, T)  # the columns' noise reaches the reconstruction
     assert noisy.info["estimated_error"] > 2 * clean.info["estimated_error"]  # and the estimate sees it

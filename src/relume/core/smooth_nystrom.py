@@ -60,9 +60,10 @@ from .samples import Samples, sampled_rows
 #: The kernel exponents tried (``f(x) = (x / scale)^γ``, eq 8). On the shadow scene the held-out
 #: choice was γ = 0.75-1 (the smoothness prior does part of what a small γ does for plain Nyström).
 #: Noisy captures want smaller γ, as kernel-space interpolation's grid has
-#: (:data:`relume.core.interpolation.INTERPOLATION_GAMMAS`): on the caustic and interreflection
-#: scenes at 64 spp, scored against a 4096-spp truth (``benchmarks/bench_clean_truth.py``), the
-#: choice went to 0.125 and the error fell by 12 % and 4 % from the grid that stopped at 0.5.
+#: (:data:`relume.core.interpolation.INTERPOLATION_GAMMAS`). With 64-spp captures on the rig
+#: (``benchmarks/bench_clean_truth.py``, both noise modes) caustic chose 1/8 in 16 of 16 trials and
+#: interreflection 1/8-1/4 in 9 of 16; on caustic at 300 images (``bench_smooth_choice.py``) eq 15
+#: against the clean truth was 0.314, against 0.364 with γ ≥ 1/2 only.
 SMOOTH_GAMMAS = (1.0, 0.75, 0.5, 0.25, 0.125)
 
 #: λ as multiples of ``||f(A)||²_F / c`` (the mean squared norm of a column of ``f(A)``, so the grid
@@ -78,9 +79,11 @@ SMOOTH_MUS = (0.0, 3e-3, 1e-2, 3e-2, 0.1)
 SMOOTH_FOLDS = 5
 
 #: The held-out rows are scored at most at this many of the lights a fold did not sample (a uniform
-#: draw, weighted back to all of them). At 300 images on 32x32 lights (``bench_clean_truth.py``'s
-#: general and shadow captures) the choice was the same as scoring every light and the estimate
-#: within 0.1 %, in half the time.
+#: draw, weighted back to all of them). At 300 images on 32x32 lights (``bench_smooth_choice.py``,
+#: 64-spp captures with a seed per image) the choice was that of scoring every light on general,
+#: shadow and interreflection, with estimates within 0.3 %; on caustic μ differed (0.03 against
+#: 0.1: eq 15 0.314 against 0.347, estimate within 0.6 %). The fit took 0.61-0.63x the time on
+#: caustic and interreflection.
 SMOOTH_SCORED_LIGHTS = 256
 
 #: Lights closer than this multiple of the median nearest-light distance are neighbours: on a grid
