@@ -14,7 +14,7 @@ from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
                                        light_coordinates)
-from relume.core.method import ESTIMATE_COMPARISON_SPREAD, choose_method, probe_rows, relume_default
+from relume.core.method import DEFAULT_CANDIDATES, ESTIMATE_COMPARISON_SPREAD, choose_method, probe_rows, relume_default
 from relume.core.metrics import model_relative_error
 from relume.core.samples import Samples
 from relume.errors import InputError
@@ -99,10 +99,12 @@ def test_choose_method_takes_the_least_estimate(small_T):
     s = Samples(np.ascontiguousarray(T[:, lights]), np.ascontiguousarray(rows), pixels, lights, small_T.shape[:3], (12, 12))
     model = relume_default(s, coords, gamma=1.0)
     est = model.info["candidates"]
-    assert set(est) == {"interpolation", "kernel-nystrom"}
-    # A capture with rows keeps kernel Nyström unless interpolation's estimate is lower beyond the spread.
-    beyond = est["interpolation"] < est["kernel-nystrom"] * np.exp(-ESTIMATE_COMPARISON_SPREAD)
-    assert model.info["method"] == ("interpolation" if beyond else "kernel-nystrom")
+    assert set(est) == {"interpolation", "kernel-nystrom", "smooth-nystrom"}
+    # Of the two row methods the lower estimate; a capture with rows keeps it unless interpolation's
+    # estimate is lower beyond the spread.
+    rows_best = min(("kernel-nystrom", "smooth-nystrom"), key=est.get)
+    beyond = est["interpolation"] < est[rows_best] * np.exp(-ESTIMATE_COMPARISON_SPREAD)
+    assert model.info["method"] == ("interpolation" if beyond else rows_best)
     assert model.info["estimated_error"] == pytest.approx(est[model.info["method"]])
     with pytest.raises(InputError):
         choose_method({})
@@ -157,7 +159,7 @@ def test_every_method_gets_the_same_images(small_T):
         assert np.isfinite(t["estimated_error"]) and t["relative_error"] > 0
     assert (by["interpolation"]["trials"][0]["rows"], by["kernel-nystrom"]["trials"][0]["rows"]) == (0, 20)
     d = by["default"]["trials"][0]
-    assert d["method"] in ("interpolation", "kernel-nystrom") and d["probe"]["images"] > 0  # 20 lights: probed
+    assert d["method"] in DEFAULT_CANDIDATES and d["probe"]["images"] > 0  # 20 lights: probed
     if d["rows"] == 0:  # it captured exactly what interpolation captured
         assert d["relative_error"] == pytest.approx(by["interpolation"]["mean_relative_error"])
     elif d["method"] == "kernel-nystrom":
@@ -258,7 +260,7 @@ def test_cli_acquire_target_rule(small_path, small_T, tmp_path):
     rec = json.loads(res.stdout)
     assert rec["rule"] == "target-error" and rec["stopped"] in ("max-images", "target-error", "no-improvement")
     assert rec["images"] <= 40 and rec["images"] == rec["rows"] + rec["cols"]
-    assert rec["method"] in ("interpolation", "kernel-nystrom") and rec["estimated_error"] > 0
+    assert rec["method"] in DEFAULT_CANDIDATES and rec["estimated_error"] > 0
     assert rec["iterations"][-1]["estimated_error"] == pytest.approx(rec["estimated_error"])
     model = load_model(out)
     assert model.info["provenance"]["method"] == rec["method"] and model.info["provenance"]["rule"] == "target-error"

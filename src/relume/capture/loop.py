@@ -621,7 +621,7 @@ PROBE_MIN_LIGHTS = 16
 PROBE_GROWTH = 1.25
 
 #: Methods the target rule can force (``relume acquire --method``); ``default`` chooses.
-TARGET_METHODS = ("default", "interpolation", "kernel-nystrom")
+TARGET_METHODS = ("default", "interpolation", "kernel-nystrom", "smooth-nystrom")
 
 
 def target_stop(history, *, target_error: float, max_images: int, images: int, at_rig_limit: bool) -> str | None:
@@ -677,10 +677,14 @@ def rows_refuted(samples: Samples | None, chosen: str | None, *, method: str) ->
 
 def interpolation_ahead(model: Model, margin: float) -> bool:
     """Whether a :func:`relume.core.method.relume_default` model's interpolation candidate has an
-    estimate below kernel Nyström's by more than ``margin`` (a log ratio), from ``info["candidates"]``."""
+    estimate below the better row method's (:data:`relume.core.method.ROW_METHODS`) by more than
+    ``margin`` (a log ratio), from ``info["candidates"]``."""
+    from ..core.method import ROW_METHODS
+
     cand = model.info.get("candidates") or {}
-    interp, kn = cand.get("interpolation"), cand.get("kernel-nystrom")
-    return interp is not None and kn is not None and interp < kn * float(np.exp(-margin))
+    interp = cand.get("interpolation")
+    rows = [cand[m] for m in ROW_METHODS if cand.get(m) is not None]
+    return interp is not None and bool(rows) and interp < min(rows) * float(np.exp(-margin))
 
 
 def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0,
@@ -689,7 +693,8 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
 
     ``interpolation`` (or no rows yet): the columns interpolated
     (:func:`relume.core.interpolation.interpolation_model`); ``kernel-nystrom``: the paper's method;
-    ``default``: :func:`relume.core.method.relume_default`, the better of the two by their estimates,
+    ``smooth-nystrom``: the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`);
+    ``default``: :func:`relume.core.method.relume_default`, the best of the three by their estimates,
     or, once the measured rows are ``refuted`` (:func:`rows_refuted`), interpolation in kernel space
     (the rows kept as measured): rows that lost are not fitted again. None while too few lights are
     sampled to interpolate from.
@@ -704,6 +709,11 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
         model = kernel_nystrom(samples, gamma=gamma, seed=seed)
         model.info["method"] = "kernel-nystrom"
         return model
+    if method == "smooth-nystrom" and has_rows:
+        from ..core.smooth_nystrom import SMOOTH_GAMMAS, smooth_nystrom
+
+        g = parse_gamma(gamma)
+        return smooth_nystrom(samples, coordinates, seed=seed, gammas=(g,) if isinstance(g, float) else SMOOTH_GAMMAS)
     if method == "interpolation" or not has_rows or (refuted and not samples.symmetric):
         rows = None if samples.symmetric or not len(samples.pixels) else samples.rows
         pixels = None if rows is None else samples.pixels
@@ -728,13 +738,14 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     - ``default``: columns (lights of the Sobol sequence) while the columns alone say rows do not
       pay (:func:`relume.core.method.probe_rows`, run once 16 lights are in); once they say rows
       pay, rows (pixels by k-means) until ``r = c``, then half rows and half columns (the
-      paper's split). Every iteration's model is the better of interpolation and kernel Nyström by
-      their held-out estimates (:func:`relume.core.method.relume_default`). The probe sees only
+      paper's split). Every iteration's model is the best of interpolation, kernel Nyström and the
+      smoothed row fit by their held-out estimates (:func:`relume.core.method.relume_default`). The probe sees only
       the columns, so it cannot see how noisy the rig's rows are (a reciprocal render at a high
       light resolution has about one path per entry): once the measured rows are in and the
       choice still goes to interpolation, no more rows are bought (:func:`rows_refuted`), in
       this run or a resumed one.
-    - ``interpolation``: columns only. ``kernel-nystrom``: half rows, half columns, from the start.
+    - ``interpolation``: columns only. ``kernel-nystrom``, ``smooth-nystrom``: half rows, half
+      columns, from the start.
     - A symmetric rig: columns only (its rows are its columns); default chooses as above.
 
     It stops (:func:`target_stop`) when the estimate reaches ``target_error``, at ``max_images``
@@ -748,7 +759,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     max_images : int, keyword-only
     batch : int, keyword-only
         Images per iteration (at least 2).
-    method : {"default", "interpolation", "kernel-nystrom"}, keyword-only
+    method : {"default", "interpolation", "kernel-nystrom", "smooth-nystrom"}, keyword-only
     seed, gamma, symmetric, light_positions, resume, on_iteration, align_rows : keyword-only
         As for :func:`acquire`.
 
@@ -797,7 +808,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     probed = 0  # the light count of the last probe
     last_method = state.history[-1].method if state.history else None
     refuted = rows_refuted(state.samples, last_method, method=method)  # a resumed capture keeps the verdict
-    rows_pay = method == "kernel-nystrom" or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0
+    rows_pay = method in ("kernel-nystrom", "smooth-nystrom") or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0
                                               and not refuted)
     stopped = stop_of(state.samples, state.history)
     while stopped is None:

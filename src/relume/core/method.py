@@ -143,10 +143,10 @@ def kernel_nystrom(samples: Samples, *, gamma="auto", truncation: Truncation = D
     return model
 
 
-# ---- relume's default: interpolation or kernel Nyström, chosen from the samples alone ------------
+# ---- relume's default: interpolation, kernel Nyström or the smoothed row fit, chosen from the samples alone
 
 #: The methods :func:`relume_default` chooses between (the names of ``relume evaluate --method``).
-DEFAULT_CANDIDATES = ("interpolation", "kernel-nystrom")
+DEFAULT_CANDIDATES = ("interpolation", "kernel-nystrom", "smooth-nystrom")
 
 #: Share of the probe's sampled lights held out as its targets (:func:`probe_rows`): a quarter
 #: leaves three quarters to predict from, about the budget the probe compares the methods at.
@@ -208,20 +208,41 @@ def choose_method(candidates: dict, *, prefer: str | None = None, margin: float 
     return name, model
 
 
-def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0) -> Model:
-    """relume's default reconstruction: interpolation or kernel Nyström, whichever the samples predict better.
+#: The methods that fit the rows, among :func:`relume_default`'s candidates: kernel Nyström (the
+#: paper's) and the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`). Both
+#: estimate eq 15 on paired folds of the sampled pixels and lights, so the lower estimate of the two
+#: is taken as is; interpolation's estimate comes from another scheme (:data:`ESTIMATE_COMPARISON_SPREAD`).
+ROW_METHODS = ("kernel-nystrom", "smooth-nystrom")
 
-    Both are fitted to the same samples: kernel Nyström (:func:`kernel_nystrom`, the paper's method)
-    to the rows and columns, interpolation over the light plane
+
+def smooth_applies(samples: Samples) -> bool:
+    """Whether :func:`relume_default` also fits the smoothed row fit: rows (or a symmetric capture)
+    with at least 2 sampled pixels and 2 sampled lights, on at most
+    :data:`relume.core.smooth_nystrom.MAX_SMOOTH_LIGHTS` lights (its dense Laplacian eigenbasis)."""
+    from .smooth_nystrom import MAX_SMOOTH_LIGHTS
+
+    r = len(samples.lights) if samples.symmetric else len(samples.pixels)
+    return samples.n <= MAX_SMOOTH_LIGHTS and r >= 2 and len(samples.lights) >= 2
+
+
+def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0) -> Model:
+    """relume's default reconstruction: interpolation, kernel Nyström or the smoothed row fit, whichever the samples predict best.
+
+    All are fitted to the same samples: kernel Nyström (:func:`kernel_nystrom`, the paper's method)
+    and the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`: Nyström's
+    coefficients fit to the rows, pulled toward the interpolation weights and smooth over the light
+    plane; beyond the paper) to the rows and columns, interpolation over the light plane
     (:func:`relume.core.interpolation.interpolation_model`, in kernel space with the γ its held-out
     estimate prefers, γ = 1 among them) to the columns, the rows kept as measured. Each has its own
-    held-out estimate of eq 15; the smaller wins (:func:`choose_method`), except that a capture with
-    rows keeps kernel Nyström unless interpolation's estimate is lower by more than
-    :data:`ESTIMATE_COMPARISON_SPREAD`. Rows are captured only once the equal-images comparison on
-    the columns (:func:`probe_rows`, both methods scored on the same targets) says they pay; the
-    two estimates here come from different held-out schemes on different captures (interpolation
-    from half the images), and a gap within their spread cannot overturn that comparison. A
-    symmetric capture (every image a row and a column, no probe) takes the least estimate.
+    held-out estimate of eq 15. Of the two row methods (:data:`ROW_METHODS`, the same held-out
+    scheme) the lower estimate is kept; against interpolation the smaller wins (:func:`choose_method`),
+    except that a capture with rows keeps the row method unless interpolation's estimate is lower
+    by more than :data:`ESTIMATE_COMPARISON_SPREAD`. Rows are captured only once the equal-images
+    comparison on the columns (:func:`probe_rows`, both methods scored on the same targets) says
+    they pay; the estimates here come from different held-out schemes on different captures
+    (interpolation from half the images), and a gap within their spread cannot overturn that
+    comparison. A symmetric capture (every image a row and a column, no probe) takes the least
+    estimate.
 
     Parameters
     ----------
@@ -230,26 +251,34 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     coordinates : ndarray of shape (n, d)
         The lights' coordinates (:func:`relume.core.interpolation.light_coordinates`).
     gamma : keyword-only
-        Kernel Nyström's γ rule (see :func:`estimate_gamma`).
+        Kernel Nyström's γ rule (see :func:`estimate_gamma`); a number also fixes the smoothed fit's γ.
     seed : int, keyword-only
 
     Returns
     -------
     Model
-        With ``info["method"]`` (``"interpolation"`` or ``"kernel-nystrom"``), ``info["candidates"]``
-        and ``info["estimated_error"]``.
+        With ``info["method"]`` (``"interpolation"``, ``"kernel-nystrom"`` or ``"smooth-nystrom"``),
+        ``info["candidates"]`` (each candidate's estimate) and ``info["estimated_error"]``.
     """
     from .interpolation import interpolation_model
+    from .smooth_nystrom import SMOOTH_GAMMAS, smooth_nystrom
 
+    has_rows = samples.symmetric or len(samples.pixels) > 0
     candidates = {"interpolation": interpolation_model(
         samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
         rows=None if samples.symmetric or not len(samples.pixels) else samples.rows,
         pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto")}
-    if samples.symmetric or len(samples.pixels):
-        candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
-    if not samples.symmetric and len(samples.pixels):
-        return choose_method(candidates, prefer="kernel-nystrom", margin=ESTIMATE_COMPARISON_SPREAD)[1]
-    return choose_method(candidates)[1]
+    if not has_rows:
+        return choose_method(candidates)[1]
+    candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
+    if smooth_applies(samples):
+        g = parse_gamma(gamma)
+        candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed,
+                                                      gammas=(g,) if isinstance(g, float) else SMOOTH_GAMMAS)
+    rows_best = min((m for m in ROW_METHODS if m in candidates), key=lambda m: _model_estimate(candidates[m]))
+    if samples.symmetric:
+        return choose_method(candidates, prefer=rows_best)[1]
+    return choose_method(candidates, prefer=rows_best, margin=ESTIMATE_COMPARISON_SPREAD)[1]
 
 
 @dataclass(frozen=True)

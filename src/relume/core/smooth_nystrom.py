@@ -120,6 +120,28 @@ def light_graph_laplacian(coordinates: np.ndarray, *, radius: float = NEIGHBOUR_
     return np.diag(adj.sum(axis=1)) - adj
 
 
+_EIGEN_CACHE: dict = {}
+
+
+def laplacian_eigen(coordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.linalg.eigh`` of :func:`light_graph_laplacian`: eigenvalues ``(n,)`` and eigenvectors ``(n, n)``.
+
+    The dense decomposition costs O(n³) (about 20 s at 4096 lights on 2 cores) and depends on the
+    lights alone, so the last one computed is kept and returned again for the same coordinates (an
+    adaptive capture refits on the same light plane every iteration). The arrays are read-only.
+    """
+    P = np.ascontiguousarray(coordinates, dtype=np.float64)
+    key = (P.shape, P.tobytes())
+    eig = _EIGEN_CACHE.get(key)
+    if eig is None:
+        lam, U = np.linalg.eigh(light_graph_laplacian(P))
+        lam.setflags(write=False)
+        U.setflags(write=False)
+        _EIGEN_CACHE.clear()
+        _EIGEN_CACHE[key] = eig = (lam, U)
+    return eig
+
+
 class CoefficientSolver:
     """``Q(λ, μ)`` of the Sylvester equation for fixed ``f(A)``, ``f(R)``, ``W``, in the eigenbases of ``f(A)ᵀf(A)`` and ``L``.
 
@@ -336,7 +358,7 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
     coordinates = np.asarray(coordinates, dtype=np.float64)
     require(coordinates.shape[0] == samples.n, f"coordinates must have one row per light ({samples.n}), got {coordinates.shape[0]}")
     W = interpolation_weights(samples.lights, np.arange(samples.n), coordinates)
-    lap_eig = np.linalg.eigh(light_graph_laplacian(coordinates))
+    lap_eig = laplacian_eigen(coordinates)
     choice = select_smooth(samples, coordinates, lap_eig, gammas=gammas, lambdas=lambdas, mus=mus, folds=folds,
                            seed=seed, designs=designs)
     scale = samples.scale
