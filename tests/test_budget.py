@@ -265,6 +265,15 @@ def test_cli_acquire_target_rule(small_path, small_T, tmp_path):
     model = load_model(out)
     assert model.info["provenance"]["method"] == rec["method"] and model.info["provenance"]["rule"] == "target-error"
     assert rec["relative_error"] == pytest.approx(model_relative_error(model, _flat(small_T)), rel=1e-5)
+    # Forced: the smoothed row fit, half rows and half columns from the start, stored and loaded like any model.
+    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--max-images", "40", "--method", "smooth-nystrom",
+                              "-o", str(tmp_path / "s.zarr"), "--json"])
+    assert res.exit_code == 0, res.output
+    rec = json.loads(res.stdout)
+    assert rec["method"] == "smooth-nystrom" and rec["rows"] == rec["cols"] == 20
+    smooth = load_model(tmp_path / "s.zarr")
+    assert smooth.truncation == "smooth" and smooth.info["provenance"]["method"] == "smooth-nystrom"
+    assert rec["relative_error"] == pytest.approx(model_relative_error(smooth, _flat(small_T)), rel=1e-5)
     res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--eps", "0.05", "--target-error", "0.1",
                               "-o", str(tmp_path / "bad.zarr")])
     assert res.exit_code == 2 and "target rule" in res.stderr and not (tmp_path / "bad.zarr").exists()

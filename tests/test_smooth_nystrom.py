@@ -10,8 +10,8 @@ from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import take_samples
 from relume.core.interpolation import interpolation_model, interpolation_weights, light_coordinates
 from relume.core.metrics import model_relative_error
-from relume.core.smooth_nystrom import (CoefficientSolver, light_graph_laplacian, select_smooth, smooth_coefficients,
-                                        smooth_nystrom)
+from relume.core.smooth_nystrom import (CoefficientSolver, laplacian_eigen, light_graph_laplacian, select_smooth,
+                                        smooth_coefficients, smooth_nystrom)
 from relume.errors import InputError
 from relume.evaluation.synthetic import synthetic_transport
 
@@ -35,6 +35,20 @@ def test_laplacian_of_a_grid_links_the_four_axis_neighbours():
     degree = np.diag(L).reshape(3, 4)
     np.testing.assert_array_equal(degree, [[2, 3, 3, 2], [3, 4, 4, 3], [2, 3, 3, 2]])
     assert L[0, 1] == -1 and L[0, 4] == -1 and L[0, 5] == 0  # right and below, not the diagonal
+
+
+def test_the_laplacian_eigenbasis_is_kept_for_the_same_lights_and_recomputed_for_others():
+    coords = light_coordinates((5, 6))
+    lam, U = laplacian_eigen(coords)
+    L = light_graph_laplacian(coords)
+    np.testing.assert_allclose(U @ np.diag(lam) @ U.T, L, atol=1e-10)
+    again = laplacian_eigen(coords.copy())  # equal coordinates, another array: the same decomposition
+    assert again[0] is lam and again[1] is U
+    assert not U.flags.writeable  # shared: nobody may change it in place
+    other = laplacian_eigen(light_coordinates((6, 5)))
+    assert other[1].shape == (30, 30) and other[1] is not U
+    np.testing.assert_allclose(other[1] @ np.diag(other[0]) @ other[1].T, light_graph_laplacian(light_coordinates((6, 5))),
+                               atol=1e-10)
 
 
 def test_coefficients_solve_the_sylvester_equation_and_reach_both_limits():

@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Capture until the held-out error estimate reaches --target-error (or stops improving, or
-        --max-images), choosing interpolation or kernel Nyström; --eps runs the paper's rule (Figure 3)."""
+        --max-images), choosing interpolation, kernel Nyström or the smoothed row fit; --eps runs the paper's rule (Figure 3)."""
         from ...capture.acquisition import run_acquire
         from ...io.atomic import claims
         from ..output import fail, print_json
