@@ -47,6 +47,7 @@ def main(argv=None) -> int:
     everything = {}
     within, total = 0, 0
     paired = []
+    row_pairs = []  # (smooth / kernel Nyström in truth, the same of their estimates), paired trials
     probes = []  # (probe's Nyström / interpolation, the truth's at the full budget)
     def runs():
         if a.from_json:
@@ -91,6 +92,11 @@ def main(argv=None) -> int:
                     if td["probe"] and ti["relative_error"] > 0:
                         probes.append((td["probe"]["nystrom_error"] / td["probe"]["interpolation_error"],
                                        tn["relative_error"] / ti["relative_error"]))
+            if "smooth-nystrom" in methods and "kernel-nystrom" in methods:
+                for ts, tn in zip(by["smooth-nystrom", B]["trials"], by["kernel-nystrom", B]["trials"]):
+                    if min(ts["relative_error"], tn["relative_error"], ts["estimated_error"], tn["estimated_error"]) > 0:
+                        row_pairs.append((ts["relative_error"] / tn["relative_error"],
+                                          ts["estimated_error"] / tn["estimated_error"]))
             if interp in methods and "kernel-nystrom" in methods:
                 for ti, tn in zip(by[interp, B]["trials"], by["kernel-nystrom", B]["trials"]):
                     if min(ti["relative_error"], tn["relative_error"], ti["estimated_error"], tn["estimated_error"]) > 0:
@@ -111,6 +117,18 @@ def main(argv=None) -> int:
     if len(paired) > 1:
         print(f"paired estimate spread (sd of log(est/true), interpolation minus kernel Nystrom): "
               f"{np.std(paired, ddof=1):.3f} over {len(paired)} pairs")
+    if row_pairs:
+        rp = np.array(row_pairs)
+        worse, higher = rp[:, 0] > 1, rp[:, 1] > 1
+        from relume.core.method import ROW_COMPARISON_MARGIN
+
+        kn_taken = rp[:, 1] > np.exp(ROW_COMPARISON_MARGIN)  # the default's rule: kernel Nyström lower beyond the margin
+        print(f"row methods (smooth-nystrom against kernel-nystrom, {len(rp)} paired trials): smooth worse in truth in "
+              f"{int(worse.sum())} (at most {rp[:, 0].max():.2f}x); its estimate the higher in {int(higher.sum())}, "
+              f"at most {rp[~worse, 1].max() if (~worse).any() else float('nan'):.2f}x where it was the better fit; "
+              f"the lower estimate picks the worse fit in {int(np.sum(higher != worse))}, the default's rule "
+              f"(kernel Nystrom only when lower by more than {np.exp(ROW_COMPARISON_MARGIN):.2f}x) in "
+              f"{int(np.sum(kn_taken != worse))}")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(everything, fh)

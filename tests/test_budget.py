@@ -14,7 +14,9 @@ from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
                                        light_coordinates)
-from relume.core.method import DEFAULT_CANDIDATES, ESTIMATE_COMPARISON_SPREAD, choose_method, probe_rows, relume_default
+from relume.core.method import (DEFAULT_CANDIDATES, ESTIMATE_COMPARISON_SPREAD, choose_method, choose_row_method,
+                                probe_rows, relume_default, smooth_applies)
+from relume.core.smooth_nystrom import MAX_SMOOTH_LIGHTS
 from relume.core.metrics import model_relative_error
 from relume.core.samples import Samples
 from relume.errors import InputError
@@ -99,15 +101,40 @@ def test_choose_method_takes_the_least_estimate(small_T):
     s = Samples(np.ascontiguousarray(T[:, lights]), np.ascontiguousarray(rows), pixels, lights, small_T.shape[:3], (12, 12))
     model = relume_default(s, coords, gamma=1.0)
     est = model.info["candidates"]
+    # The row fit is the smoothed one unless kernel Nyström's estimate is lower beyond its margin; a
+    # capture with rows keeps it unless interpolation's estimate is lower beyond the spread.
     assert set(est) == {"interpolation", "kernel-nystrom", "smooth-nystrom"}
-    # Of the two row methods the lower estimate; a capture with rows keeps it unless interpolation's
-    # estimate is lower beyond the spread.
-    rows_best = min(("kernel-nystrom", "smooth-nystrom"), key=est.get)
-    beyond = est["interpolation"] < est[rows_best] * np.exp(-ESTIMATE_COMPARISON_SPREAD)
-    assert model.info["method"] == ("interpolation" if beyond else rows_best)
+    row = "kernel-nystrom" if est["kernel-nystrom"] < est["smooth-nystrom"] / 1.5 else "smooth-nystrom"
+    beyond = est["interpolation"] < est[row] * np.exp(-ESTIMATE_COMPARISON_SPREAD)
+    assert model.info["method"] == ("interpolation" if beyond else row)
     assert model.info["estimated_error"] == pytest.approx(est[model.info["method"]])
     with pytest.raises(InputError):
         choose_method({})
+
+
+def test_the_row_fit_is_the_smoothed_one_unless_kernel_nystrom_is_lower_beyond_the_margin():
+    assert choose_row_method({"smooth-nystrom": 0.30, "kernel-nystrom": 0.25}) == "smooth-nystrom"  # 1.2x: within
+    assert choose_row_method({"smooth-nystrom": 0.30, "kernel-nystrom": 0.19}) == "kernel-nystrom"  # 1.58x: beyond
+    assert choose_row_method({"smooth-nystrom": 1e-4, "kernel-nystrom": 1e-7}) == "kernel-nystrom"  # exact low rank
+    assert choose_row_method({"kernel-nystrom": 0.3}) == "kernel-nystrom"
+    assert choose_row_method({"smooth-nystrom": float("inf"), "kernel-nystrom": 0.3}) == "kernel-nystrom"
+
+
+def test_the_default_fits_kernel_nystrom_where_the_smoothed_fit_does_not_apply(small_T):
+    T = _flat(small_T)
+    coords = light_coordinates((12, 12))
+    lights = np.arange(0, 144, 7)
+    C = small_T.shape[2]
+    one = np.array([40])
+    rows = T[(one[:, None] * C + np.arange(C)).ravel()]
+    s = Samples(np.ascontiguousarray(T[:, lights]), np.ascontiguousarray(rows), one, lights, small_T.shape[:3], (12, 12))
+    assert not smooth_applies(s)  # one sampled pixel: no held-out choice for the smoothed fit
+    assert set(relume_default(s, coords, gamma=1.0).info["candidates"]) == {"interpolation", "kernel-nystrom"}
+    n = MAX_SMOOTH_LIGHTS + 1  # beyond the dense Laplacian eigenbasis
+    wide = Samples(np.zeros((12, 3), np.float32), np.zeros((6, n), np.float32), np.array([0, 1]), np.array([0, 5, 9]),
+                   (2, 2, 3), (1, n))
+    assert not smooth_applies(wide)
+    assert smooth_applies(Samples(wide.columns, np.zeros((6, 100), np.float32), wide.pixels, wide.lights, (2, 2, 3), (10, 10)))
 
 
 def _with_estimate(model, value):

@@ -677,14 +677,14 @@ def rows_refuted(samples: Samples | None, chosen: str | None, *, method: str) ->
 
 def interpolation_ahead(model: Model, margin: float) -> bool:
     """Whether a :func:`relume.core.method.relume_default` model's interpolation candidate has an
-    estimate below the better row method's (:data:`relume.core.method.ROW_METHODS`) by more than
-    ``margin`` (a log ratio), from ``info["candidates"]``."""
-    from ..core.method import ROW_METHODS
+    estimate below that of the row fit the default takes (:func:`relume.core.method.choose_row_method`)
+    by more than ``margin`` (a log ratio), from ``info["candidates"]``."""
+    from ..core.method import choose_row_method
 
-    cand = model.info.get("candidates") or {}
-    interp = cand.get("interpolation")
-    rows = [cand[m] for m in ROW_METHODS if cand.get(m) is not None]
-    return interp is not None and bool(rows) and interp < min(rows) * float(np.exp(-margin))
+    cand = {k: (np.inf if v is None else v) for k, v in (model.info.get("candidates") or {}).items()}
+    if "interpolation" not in cand or "kernel-nystrom" not in cand:
+        return False
+    return cand["interpolation"] < cand[choose_row_method(cand)] * float(np.exp(-margin))
 
 
 def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0,

@@ -208,11 +208,39 @@ def choose_method(candidates: dict, *, prefer: str | None = None, margin: float 
     return name, model
 
 
-#: The methods that fit the rows, among :func:`relume_default`'s candidates: kernel Nyström (the
-#: paper's) and the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`). Both
-#: estimate eq 15 on paired folds of the sampled pixels and lights, so the lower estimate of the two
-#: is taken as is; interpolation's estimate comes from another scheme (:data:`ESTIMATE_COMPARISON_SPREAD`).
-ROW_METHODS = ("kernel-nystrom", "smooth-nystrom")
+#: The methods that fit the rows, among :func:`relume_default`'s candidates: the smoothed row fit
+#: (:func:`relume.core.smooth_nystrom.smooth_nystrom`) and kernel Nyström (the paper's).
+ROW_METHODS = ("smooth-nystrom", "kernel-nystrom")
+
+#: How far below the smoothed fit's estimate kernel Nyström's must be for the default to take
+#: kernel Nyström instead, as a log ratio (log 1.5). Over 120 paired trials (the same samples; the
+#: five built-in scenes at 100-400 images, on 16-spp renders and against a clean truth; ``python
+#: benchmarks/bench_budget.py --from-json ...`` prints them as "row methods") the smoothed fit was
+#: worse than kernel Nyström in 2, by at most 1.08x, while its held-out estimate was the higher of
+#: the two in 69 (its scheme scores held-out pixels from their noisy columns, which kernel
+#: Nyström's does not), at most 1.36x kernel Nyström's where it was the better fit: the lower
+#: estimate would pick the worse fit in 67 of 120. Kernel Nyström keeps the cases the smoothed
+#: fit's ridge cannot reach, an exactly low-rank transport that it reconstructs exactly.
+ROW_COMPARISON_MARGIN = float(np.log(1.5))
+
+
+def choose_row_method(estimates: dict) -> str:
+    """The row method :func:`relume_default` takes, from the candidates' held-out estimates.
+
+    ``"smooth-nystrom"`` unless ``"kernel-nystrom"``'s estimate is below its own by more than
+    :data:`ROW_COMPARISON_MARGIN`; ``"kernel-nystrom"`` when the smoothed fit was not fitted or
+    has no finite estimate.
+
+    Parameters
+    ----------
+    estimates : dict of str -> float
+        Method name to held-out estimate (``inf`` for none), among :data:`ROW_METHODS`.
+    """
+    smooth = estimates.get("smooth-nystrom")
+    if smooth is None or not np.isfinite(smooth):
+        return "kernel-nystrom"
+    kn = estimates.get("kernel-nystrom", np.inf)
+    return "kernel-nystrom" if kn < smooth * np.exp(-ROW_COMPARISON_MARGIN) else "smooth-nystrom"
 
 
 def smooth_applies(samples: Samples) -> bool:
@@ -226,23 +254,24 @@ def smooth_applies(samples: Samples) -> bool:
 
 
 def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0) -> Model:
-    """relume's default reconstruction: interpolation, kernel Nyström or the smoothed row fit, whichever the samples predict best.
+    """relume's default reconstruction: interpolation or a row fit, whichever the samples predict better.
 
-    All are fitted to the same samples: kernel Nyström (:func:`kernel_nystrom`, the paper's method)
-    and the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`: Nyström's
-    coefficients fit to the rows, pulled toward the interpolation weights and smooth over the light
-    plane; beyond the paper) to the rows and columns, interpolation over the light plane
+    All are fitted to the same samples: the row fits, the smoothed row fit
+    (:func:`relume.core.smooth_nystrom.smooth_nystrom`: Nyström's coefficients fit to the rows,
+    pulled toward the interpolation weights and smooth over the light plane; beyond the paper;
+    where :func:`smooth_applies`) and kernel Nyström (:func:`kernel_nystrom`, the paper's method),
+    to the rows and columns; interpolation over the light plane
     (:func:`relume.core.interpolation.interpolation_model`, in kernel space with the γ its held-out
     estimate prefers, γ = 1 among them) to the columns, the rows kept as measured. Each has its own
-    held-out estimate of eq 15. Of the two row methods (:data:`ROW_METHODS`, the same held-out
-    scheme) the lower estimate is kept; against interpolation the smaller wins (:func:`choose_method`),
-    except that a capture with rows keeps the row method unless interpolation's estimate is lower
-    by more than :data:`ESTIMATE_COMPARISON_SPREAD`. Rows are captured only once the equal-images
-    comparison on the columns (:func:`probe_rows`, both methods scored on the same targets) says
-    they pay; the estimates here come from different held-out schemes on different captures
-    (interpolation from half the images), and a gap within their spread cannot overturn that
-    comparison. A symmetric capture (every image a row and a column, no probe) takes the least
-    estimate.
+    held-out estimate of eq 15. The row fit is the smoothed one unless kernel Nyström's estimate is
+    lower by more than :data:`ROW_COMPARISON_MARGIN` (:func:`choose_row_method`, which says why).
+    Between it and interpolation the smaller estimate wins (:func:`choose_method`), except that a
+    capture with rows keeps the row fit unless interpolation's estimate is lower by more than
+    :data:`ESTIMATE_COMPARISON_SPREAD`. Rows are captured only once the equal-images comparison on
+    the columns (:func:`probe_rows`, both methods scored on the same targets) says they pay; the
+    two estimates here come from different held-out schemes on different captures (interpolation
+    from half the images), and a gap within their spread cannot overturn that comparison. A
+    symmetric capture (every image a row and a column, no probe) takes the smaller estimate.
 
     Parameters
     ----------
@@ -257,28 +286,29 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     Returns
     -------
     Model
-        With ``info["method"]`` (``"interpolation"``, ``"kernel-nystrom"`` or ``"smooth-nystrom"``),
-        ``info["candidates"]`` (each candidate's estimate) and ``info["estimated_error"]``.
+        With ``info["method"]`` (``"interpolation"``, ``"smooth-nystrom"`` or ``"kernel-nystrom"``),
+        ``info["candidates"]`` (every candidate's estimate) and ``info["estimated_error"]``.
     """
     from .interpolation import interpolation_model
     from .smooth_nystrom import SMOOTH_GAMMAS, smooth_nystrom
 
-    has_rows = samples.symmetric or len(samples.pixels) > 0
     candidates = {"interpolation": interpolation_model(
         samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
         rows=None if samples.symmetric or not len(samples.pixels) else samples.rows,
         pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto")}
-    if not has_rows:
+    if not (samples.symmetric or len(samples.pixels)):
         return choose_method(candidates)[1]
     candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
     if smooth_applies(samples):
         g = parse_gamma(gamma)
         candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed,
                                                       gammas=(g,) if isinstance(g, float) else SMOOTH_GAMMAS)
-    rows_best = min((m for m in ROW_METHODS if m in candidates), key=lambda m: _model_estimate(candidates[m]))
-    if samples.symmetric:
-        return choose_method(candidates, prefer=rows_best)[1]
-    return choose_method(candidates, prefer=rows_best, margin=ESTIMATE_COMPARISON_SPREAD)[1]
+    estimates = {name: _model_estimate(m) for name, m in candidates.items()}
+    row = choose_row_method(estimates)
+    _, model = choose_method({"interpolation": candidates["interpolation"], row: candidates[row]}, prefer=row,
+                             margin=0.0 if samples.symmetric else ESTIMATE_COMPARISON_SPREAD)
+    model.info["candidates"] = {k: (None if not np.isfinite(v) else v) for k, v in estimates.items()}
+    return model
 
 
 @dataclass(frozen=True)
