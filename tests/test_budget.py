@@ -15,7 +15,7 @@ from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
                                        light_coordinates)
 from relume.core.method import (DEFAULT_CANDIDATES, ESTIMATE_COMPARISON_SPREAD, choose_method, choose_row_method,
-                                probe_rows, relume_default, smooth_applies)
+                                interpolation_beats_rows, probe_rows, relume_default, smooth_applies)
 from relume.core.smooth_nystrom import MAX_SMOOTH_LIGHTS
 from relume.core.metrics import model_relative_error
 from relume.core.samples import Samples
@@ -105,7 +105,7 @@ def test_choose_method_takes_the_least_estimate(small_T):
     # capture with rows keeps it unless interpolation's estimate is lower beyond the spread.
     assert set(est) == {"interpolation", "kernel-nystrom", "smooth-nystrom"}
     row = "kernel-nystrom" if est["kernel-nystrom"] < est["smooth-nystrom"] / 1.5 else "smooth-nystrom"
-    beyond = est["interpolation"] < est[row] * np.exp(-ESTIMATE_COMPARISON_SPREAD)
+    beyond = est["interpolation"] < min(est["kernel-nystrom"], est["smooth-nystrom"]) * np.exp(-ESTIMATE_COMPARISON_SPREAD)
     assert model.info["method"] == ("interpolation" if beyond else row)
     assert model.info["estimated_error"] == pytest.approx(est[model.info["method"]])
     with pytest.raises(InputError):
@@ -118,6 +118,13 @@ def test_the_row_fit_is_the_smoothed_one_unless_kernel_nystrom_is_lower_beyond_t
     assert choose_row_method({"smooth-nystrom": 1e-4, "kernel-nystrom": 1e-7}) == "kernel-nystrom"  # exact low rank
     assert choose_row_method({"kernel-nystrom": 0.3}) == "kernel-nystrom"
     assert choose_row_method({"smooth-nystrom": float("inf"), "kernel-nystrom": 0.3}) == "kernel-nystrom"
+    # Interpolation must beat both row fits' estimates (kernel Nyström's is the one its spread was measured against).
+    est = {"interpolation": 0.20, "smooth-nystrom": 0.30, "kernel-nystrom": 0.22}
+    assert not interpolation_beats_rows(est, margin=ESTIMATE_COMPARISON_SPREAD)  # 0.20 > 0.22 · 0.86
+    assert interpolation_beats_rows(est, margin=0.0)
+    assert interpolation_beats_rows({"interpolation": 0.15, "smooth-nystrom": 0.30, "kernel-nystrom": 0.22},
+                                    margin=ESTIMATE_COMPARISON_SPREAD)
+    assert interpolation_beats_rows({"interpolation": 0.15}, margin=ESTIMATE_COMPARISON_SPREAD)
 
 
 def test_the_default_fits_kernel_nystrom_where_the_smoothed_fit_does_not_apply(small_T):

@@ -677,14 +677,14 @@ def rows_refuted(samples: Samples | None, chosen: str | None, *, method: str) ->
 
 def interpolation_ahead(model: Model, margin: float) -> bool:
     """Whether a :func:`relume.core.method.relume_default` model's interpolation candidate has an
-    estimate below that of the row fit the default takes (:func:`relume.core.method.choose_row_method`)
-    by more than ``margin`` (a log ratio), from ``info["candidates"]``."""
-    from ..core.method import choose_row_method
+    estimate below every row fit's by more than ``margin`` (a log ratio), from ``info["candidates"]``
+    (:func:`relume.core.method.interpolation_beats_rows`)."""
+    from ..core.method import ROW_METHODS, interpolation_beats_rows
 
     cand = {k: (np.inf if v is None else v) for k, v in (model.info.get("candidates") or {}).items()}
-    if "interpolation" not in cand or "kernel-nystrom" not in cand:
+    if "interpolation" not in cand or not any(m in cand for m in ROW_METHODS):
         return False
-    return cand["interpolation"] < cand[choose_row_method(cand)] * float(np.exp(-margin))
+    return interpolation_beats_rows(cand, margin=margin)
 
 
 def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0,

@@ -263,11 +263,11 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     to the rows and columns; interpolation over the light plane
     (:func:`relume.core.interpolation.interpolation_model`, in kernel space with the γ its held-out
     estimate prefers, γ = 1 among them) to the columns, the rows kept as measured. Each has its own
-    held-out estimate of eq 15. The row fit is the smoothed one unless kernel Nyström's estimate is
-    lower by more than :data:`ROW_COMPARISON_MARGIN` (:func:`choose_row_method`, which says why).
-    Between it and interpolation the smaller estimate wins (:func:`choose_method`), except that a
-    capture with rows keeps the row fit unless interpolation's estimate is lower by more than
-    :data:`ESTIMATE_COMPARISON_SPREAD`. Rows are captured only once the equal-images comparison on
+    held-out estimate of eq 15. A capture with rows keeps a row fit unless interpolation's estimate
+    is below both row fits' by more than :data:`ESTIMATE_COMPARISON_SPREAD`
+    (:func:`interpolation_beats_rows`); the row fit is then the smoothed one unless kernel Nyström's
+    estimate is lower by more than :data:`ROW_COMPARISON_MARGIN` (:func:`choose_row_method`, which
+    says why). Rows are captured only once the equal-images comparison on
     the columns (:func:`probe_rows`, both methods scored on the same targets) says they pay; the
     two estimates here come from different held-out schemes on different captures (interpolation
     from half the images), and a gap within their spread cannot overturn that comparison. A
@@ -304,11 +304,34 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
         candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed,
                                                       gammas=(g,) if isinstance(g, float) else SMOOTH_GAMMAS)
     estimates = {name: _model_estimate(m) for name, m in candidates.items()}
-    row = choose_row_method(estimates)
-    _, model = choose_method({"interpolation": candidates["interpolation"], row: candidates[row]}, prefer=row,
-                             margin=0.0 if samples.symmetric else ESTIMATE_COMPARISON_SPREAD)
+    ahead = interpolation_beats_rows(estimates, margin=0.0 if samples.symmetric else ESTIMATE_COMPARISON_SPREAD)
+    name = "interpolation" if ahead else choose_row_method(estimates)
+    model = candidates[name]
+    model.info["method"] = name
     model.info["candidates"] = {k: (None if not np.isfinite(v) else v) for k, v in estimates.items()}
     return model
+
+
+def interpolation_beats_rows(estimates: dict, *, margin: float) -> bool:
+    """Whether interpolation's held-out estimate is below every row method's by more than ``margin`` (a log ratio).
+
+    The lower of the row methods' estimates is compared: the interpolation-against-rows spread
+    (:data:`ESTIMATE_COMPARISON_SPREAD`) was measured against kernel Nyström's estimate, and the
+    smoothed fit's is the more pessimistic of the two (:data:`ROW_COMPARISON_MARGIN`), so
+    comparing it alone would hand interpolation captures whose rows pay. Which row fit is then
+    taken is :func:`choose_row_method`'s.
+
+    Parameters
+    ----------
+    estimates : dict of str -> float
+        ``"interpolation"`` and at least one of :data:`ROW_METHODS`, to held-out estimates (``inf``: none).
+    margin : float >= 0, keyword-only
+    """
+    rows = [estimates[m] for m in ROW_METHODS if m in estimates and np.isfinite(estimates[m])]
+    interp = estimates.get("interpolation", np.inf)
+    if not rows:
+        return bool(np.isfinite(interp))
+    return bool(interp < min(rows) * np.exp(-margin))
 
 
 @dataclass(frozen=True)
