@@ -8,6 +8,7 @@ the small-size check, and the precision of the subset estimates against the full
     .venv/bin/python benchmarks/bench_fit_scale.py threads [--repeat 5]
     .venv/bin/python benchmarks/bench_fit_scale.py precision [--dataset PATH.npz] [--seeds 8]
     .venv/bin/python benchmarks/bench_fit_scale.py rows    [--rig scene:shadow,lights=1024x768,size=64x48] [--samples 50]
+    .venv/bin/python benchmarks/bench_fit_scale.py smooth  [--grids 16,32,64] [--samples 150]
 
 Samples come from :func:`relume.evaluation.synthetic_models.lowrank_samples` (factors only: the
 ``m x n`` matrix is never formed): rank 16, γ0 = 0.5, ``samples`` pixels and lights. ``paper``
@@ -340,9 +341,43 @@ def bench_threads(args) -> dict:
     return {"part": "threads", "threads": out, "load_average_1min": loads, "machine": machine()}
 
 
+def bench_smooth(args) -> dict:
+    """What the smoothed row fit adds to relume's default, by light grid: the light Laplacian's
+    eigenbasis (first call, then kept), ``smooth_nystrom``, ``kernel_nystrom`` and ``relume_default``
+    on the same ``samples`` pixels and lights of a synthetic transport (48x36 px, rank 8, 2 shadows)."""
+    from relume.capture.rigs import MatrixRig
+    from relume.capture.sampling import take_samples
+    from relume.core import smooth_nystrom as SN
+    from relume.core.interpolation import light_coordinates
+    from relume.core.method import kernel_nystrom, relume_default
+    from relume.evaluation.synthetic import synthetic_transport
+
+    out = {"machine": machine(), "samples": args.samples, "grids": []}
+    for L in (int(x) for x in args.grids.split(",")):
+        T = synthetic_transport(image_shape=(36, 48, 3), light_shape=(L, L), rank=8, shadows=2, seed=1)
+        rng = np.random.default_rng(0)
+        k = min(args.samples, L * L - 1)
+        s = take_samples(MatrixRig(T), np.sort(rng.choice(36 * 48, k, replace=False)), np.sort(rng.choice(L * L, k, replace=False)))
+        coords = light_coordinates((L, L))
+        SN._EIGEN_CACHE.clear()
+        rec = {"lights": L * L}
+        for name, run in (("laplacian_eigen_first", lambda: SN.laplacian_eigen(coords)),
+                          ("laplacian_eigen_kept", lambda: SN.laplacian_eigen(coords)),
+                          ("smooth_nystrom", lambda: SN.smooth_nystrom(s, coords)),
+                          ("kernel_nystrom", lambda: kernel_nystrom(s)),
+                          ("relume_default", lambda: relume_default(s, coords))):
+            t = time.perf_counter()
+            run()
+            rec[f"{name}_s"] = round(time.perf_counter() - t, 3)
+            log(f"{L}x{L} lights: {name} {rec[f'{name}_s']} s")
+        out["grids"].append(rec)
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows", "threads"])
+    p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows", "threads", "smooth"])
+    p.add_argument("--grids", default="16,32,64", help="comma list of L for LxL light grids (smooth)")
     p.add_argument("--rig", default="scene:shadow,lights=1024x768,size=64x48", help="rig spec (rows)")
     p.add_argument("--gammas", default="0.01,0.1,0.3,1,3,10", help="comma list of γ to score (rows)")
     p.add_argument("--image", default="1752x1168", help="WxH (paper)")
@@ -359,7 +394,7 @@ def main() -> None:
     if args.samples is None:
         args.samples = 50 if args.part == "rows" else 150
     record = {"paper": bench_paper, "sizes": bench_sizes, "small": bench_small, "precision": bench_precision,
-              "rows": bench_rows, "threads": bench_threads}[args.part](args)
+              "rows": bench_rows, "threads": bench_threads, "smooth": bench_smooth}[args.part](args)
     print(json.dumps(record, indent=1))
 
 

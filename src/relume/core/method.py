@@ -214,8 +214,9 @@ ROW_METHODS = ("smooth-nystrom", "kernel-nystrom")
 
 #: How far below the smoothed fit's estimate kernel Nyström's must be for the default to take
 #: kernel Nyström instead, as a log ratio (log 1.5). Over 120 paired trials (the same samples; the
-#: five built-in scenes at 100-400 images, on 16-spp renders and against a clean truth; ``python
-#: benchmarks/bench_budget.py --from-json ...`` prints them as "row methods") the smoothed fit was
+#: five built-in scenes at 100-400 images, 2 trials, on the README's rendered datasets and against
+#: the clean truths of both noise modes; ``python benchmarks/bench_budget.py --from-json ...``
+#: prints them as "row methods", docs/validation.md "The smoothed row fit in the default") the smoothed fit was
 #: worse than kernel Nyström in 2, by at most 1.08x, while its held-out estimate was the higher of
 #: the two in 69 (its scheme scores held-out pixels from their noisy columns, which kernel
 #: Nyström's does not), at most 1.36x kernel Nyström's where it was the better fit: the lower
