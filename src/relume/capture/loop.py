@@ -694,7 +694,7 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
     ``interpolation`` (or no rows yet): the columns interpolated
     (:func:`relume.core.interpolation.interpolation_model`); ``kernel-nystrom``: the paper's method;
     ``smooth-nystrom``: the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`);
-    ``default``: :func:`relume.core.method.relume_default`, the best of the three by their estimates,
+    ``default``: :func:`relume.core.method.relume_default`, interpolation or a row fit by their estimates,
     or, once the measured rows are ``refuted`` (:func:`rows_refuted`), interpolation in kernel space
     (the rows kept as measured): rows that lost are not fitted again. None while too few lights are
     sampled to interpolate from.
@@ -738,8 +738,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     - ``default``: columns (lights of the Sobol sequence) while the columns alone say rows do not
       pay (:func:`relume.core.method.probe_rows`, run once 16 lights are in); once they say rows
       pay, rows (pixels by k-means) until ``r = c``, then half rows and half columns (the
-      paper's split). Every iteration's model is the best of interpolation, kernel Nyström and the
-      smoothed row fit by their held-out estimates (:func:`relume.core.method.relume_default`). The probe sees only
+      paper's split). Every iteration's model is interpolation or a row fit (the smoothed one, or
+      kernel Nyström), chosen by their held-out estimates (:func:`relume.core.method.relume_default`). The probe sees only
       the columns, so it cannot see how noisy the rig's rows are (a reciprocal render at a high
       light resolution has about one path per entry): once the measured rows are in and the
       choice still goes to interpolation, no more rows are bought (:func:`rows_refuted`), in

@@ -213,15 +213,16 @@ def choose_method(candidates: dict, *, prefer: str | None = None, margin: float 
 ROW_METHODS = ("smooth-nystrom", "kernel-nystrom")
 
 #: How far below the smoothed fit's estimate kernel Nyström's must be for the default to take
-#: kernel Nyström instead, as a log ratio (log 1.5). Over 120 paired trials (the same samples; the
-#: five built-in scenes at 100-400 images, 2 trials, on the README's rendered datasets and against
-#: the clean truths of both noise modes; ``python benchmarks/bench_budget.py --from-json ...``
-#: prints them as "row methods", docs/validation.md "The smoothed row fit in the default") the smoothed fit was
-#: worse than kernel Nyström in 2, by at most 1.08x, while its held-out estimate was the higher of
-#: the two in 69 (its scheme scores held-out pixels from their noisy columns, which kernel
-#: Nyström's does not), at most 1.36x kernel Nyström's where it was the better fit: the lower
-#: estimate would pick the worse fit in 67 of 120. Kernel Nyström keeps the cases the smoothed
-#: fit's ridge cannot reach, an exactly low-rank transport that it reconstructs exactly.
+#: kernel Nyström instead, as a log ratio (log 1.5). Over 152 paired trials (the same samples, 2
+#: trials per budget: the README's rendered datasets at 100-400 images, its three cleaner 24x18
+#: truths, and the clean truths of both noise modes; ``python benchmarks/bench_budget.py
+#: --from-json ...`` prints them as "row methods", docs/validation.md "The smoothed row fit in the
+#: default") the smoothed fit was worse than kernel Nyström in 4, by at most 1.17x, while its
+#: held-out estimate was the higher of the two in 82 (its scheme scores held-out pixels from their
+#: noisy columns, which kernel Nyström's does not), at most 1.36x kernel Nyström's where it was the
+#: better fit: the lower estimate would pick the worse fit in 80 of 152, this rule in the 4.
+#: Kernel Nyström keeps the cases the smoothed fit's ridge cannot reach, an exactly low-rank
+#: transport that it reconstructs exactly.
 ROW_COMPARISON_MARGIN = float(np.log(1.5))
 
 
@@ -257,11 +258,11 @@ def smooth_applies(samples: Samples) -> bool:
 def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0) -> Model:
     """relume's default reconstruction: interpolation or a row fit, whichever the samples predict better.
 
-    All are fitted to the same samples: the row fits, the smoothed row fit
-    (:func:`relume.core.smooth_nystrom.smooth_nystrom`: Nyström's coefficients fit to the rows,
+    All are fitted to the same samples. The two row fits use the rows and columns: the smoothed row
+    fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`: Nyström's coefficients fit to the rows,
     pulled toward the interpolation weights and smooth over the light plane; beyond the paper;
-    where :func:`smooth_applies`) and kernel Nyström (:func:`kernel_nystrom`, the paper's method),
-    to the rows and columns; interpolation over the light plane
+    where :func:`smooth_applies`) and kernel Nyström (:func:`kernel_nystrom`, the paper's method).
+    Interpolation over the light plane
     (:func:`relume.core.interpolation.interpolation_model`, in kernel space with the γ its held-out
     estimate prefers, γ = 1 among them) to the columns, the rows kept as measured. Each has its own
     held-out estimate of eq 15. A capture with rows keeps a row fit unless interpolation's estimate

@@ -91,7 +91,7 @@ SMOOTH_SCORED_LIGHTS = 256
 NEIGHBOUR_RADIUS = 1.2
 
 #: The most lights the dense eigendecomposition of the Laplacian (O(n³) time, n² memory) is run on:
-#: 4096 lights take about 20 s and 128 MiB; the paper's 1024x768 lights would need a grid solver.
+#: 4096 lights take 8.4 s (``bench_fit_scale.py smooth``, 2 cores) and 128 MiB; the paper's 1024x768 lights would need a grid solver.
 MAX_SMOOTH_LIGHTS = 4096
 
 
@@ -126,7 +126,8 @@ _EIGEN_CACHE: dict = {}
 def laplacian_eigen(coordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.linalg.eigh`` of :func:`light_graph_laplacian`: eigenvalues ``(n,)`` and eigenvectors ``(n, n)``.
 
-    The dense decomposition costs O(n³) (about 20 s at 4096 lights on 2 cores) and depends on the
+    The dense decomposition costs O(n³) (8.4 s at 4096 lights on 2 cores, ``python
+    benchmarks/bench_fit_scale.py smooth``) and depends on the
     lights alone, so the last one computed is kept and returned again for the same coordinates (an
     adaptive capture refits on the same light plane every iteration). The arrays are read-only.
     """
