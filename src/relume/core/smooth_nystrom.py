@@ -53,7 +53,7 @@ import numpy as np
 
 from ..errors import require
 from .interpolation import interpolation_weights
-from .kernel import kernel_map, reconstruction_bound
+from .kernel import inverse_kernel_map, kernel_map, reconstruction_bound
 from .nystrom import Model
 from .samples import Samples, sampled_rows
 
@@ -228,10 +228,6 @@ def _power(x: np.ndarray, g: float, scale: float) -> np.ndarray:
     return kernel_map(np.maximum(np.asarray(x, dtype=np.float64), 0.0), g, scale, dtype=np.float64)
 
 
-def _inverse(k: np.ndarray, g: float, scale: float, bound: float) -> np.ndarray:
-    return scale * np.clip(k, 0.0, (bound / scale) ** g) ** (1.0 / g)
-
-
 def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, gammas=SMOOTH_GAMMAS,
                   lambdas=SMOOTH_LAMBDAS, mus=SMOOTH_MUS, folds: int = SMOOTH_FOLDS, seed: int = 0,
                   designs=SMOOTH_DESIGNS) -> SmoothChoice:
@@ -317,9 +313,9 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
                 for i, lam in enumerate(lambdas):
                     for j, mu in enumerate(mus):
                         XU = sol.transformed(lam, mu) @ U_scored  # Q' at the scored lights, in V's basis
-                        pred = _inverse(left_rows @ XU[:, :unseen.size], g, scale, bound)
+                        pred = inverse_kernel_map(left_rows @ XU[:, :unseen.size], g, scale, bound=bound)
                         err[i, j] += weight * float(np.sum((pred - rows_truth) ** 2))
-                        pred = _inverse(left_cols @ XU[:, unseen.size:], g, scale, bound)
+                        pred = inverse_kernel_map(left_cols @ XU[:, unseen.size:], g, scale, bound=bound)
                         err[i, j] += float(np.sum((pred - cols_truth) ** 2))
             i, j = np.unravel_index(int(np.argmin(err)), err.shape)
             e = float(np.sqrt(err[i, j] / total)) if total > 0 else 0.0
