@@ -25,14 +25,13 @@ from dataclasses import replace
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_clean_truth import open_clean_rig  # noqa: E402
+from bench_clean_truth import add_trial_arguments, open_clean_rig, trial_samples  # noqa: E402
 
-from relume.capture.sampling import take_samples  # noqa: E402
 from relume.core.interpolation import interpolation_model  # noqa: E402
 from relume.core.method import kernel_nystrom  # noqa: E402
 from relume.core.metrics import model_partial_error  # noqa: E402
 from relume.core.smooth_nystrom import smooth_nystrom  # noqa: E402
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split, light_coordinates_of  # noqa: E402
+from relume.evaluation.trials import budget_lights  # noqa: E402
 
 
 def gavish_donoho_omega(beta: float) -> float:
@@ -50,11 +49,7 @@ def denoised(M: np.ndarray, factor: float = 1.0) -> tuple[np.ndarray, int]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenes", default="shadow,interreflection")
-    ap.add_argument("--spp", type=int, default=64)
-    ap.add_argument("--independent-noise", action="store_true")
-    ap.add_argument("--budget", type=int, default=300)
-    ap.add_argument("--seed", type=int, default=0)
+    add_trial_arguments(ap, scenes="shadow,interreflection")
     a = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, no GPU; captures at {a.spp} spp, "
           f"{'independent' if a.independent_noise else 'one seed'}; {a.budget} images, trial seed {a.seed}")
@@ -62,13 +57,10 @@ def main(argv=None) -> int:
         _, opened, cached, truth, _ = open_clean_rig(scene, spp=a.spp, independent_noise=a.independent_noise)
         H, W, C = opened.rig.image_shape
         shape = tuple(opened.rig.light_shape)
-        coords = light_coordinates_of(shape, opened.light_positions)
-        r, c = budget_split(a.budget)
         rendered = cached.rendered_columns + cached.rendered_rows
         lights = budget_lights(shape, a.budget, seed=a.seed, light_positions=opened.light_positions)
         columns = np.ascontiguousarray(np.asarray(cached.columns(lights), np.float32).reshape(len(lights), -1).T)
-        s = take_samples(cached, budget_pixels((H, W, C), r, seed=a.seed),
-                         budget_lights(shape, c, seed=a.seed, light_positions=opened.light_positions))
+        s, coords = trial_samples(cached, opened, a.budget, seed=a.seed)
 
         def score(model):
             return model_partial_error(model, truth)["relative_error"]

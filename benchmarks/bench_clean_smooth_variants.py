@@ -47,17 +47,16 @@ from scipy.sparse.linalg import LinearOperator, cg
 from sklearn.cluster import KMeans
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_clean_truth import CLEAN_DIR, TRUTH_SEED, open_clean_rig, save_cache  # noqa: E402
+from bench_clean_truth import CLEAN_DIR, TRUTH_SEED, open_clean_rig, save_cache, trial_samples  # noqa: E402
 
 from relume.capture.rigs.registry import open_rig  # noqa: E402
 from relume.capture.sampling import kmeans_pixels, pixel_features, take_samples  # noqa: E402
 from relume.core.interpolation import interpolation_weights  # noqa: E402
-from relume.core.kernel import kernel_map, reconstruction_bound  # noqa: E402
+from relume.core.kernel import inverse_kernel_map, kernel_map, reconstruction_bound  # noqa: E402
 from relume.core.method import kernel_nystrom  # noqa: E402
 from relume.core.samples import sampled_rows  # noqa: E402
 from relume.core.smooth_nystrom import (CoefficientSolver, column_block, laplacian_eigen, light_graph_laplacian,  # noqa: E402
                                         smooth_nystrom)
-from relume.evaluation.trials import budget_lights, budget_pixels, light_coordinates_of  # noqa: E402
 
 
 def power(x, g, scale):
@@ -67,7 +66,7 @@ def power(x, g, scale):
 
 def inverse(k, g, scale):
     """``f⁻¹`` clamped to the reconstruction bound, as the models do."""
-    return scale * np.clip(k, 0.0, (reconstruction_bound(scale) / scale) ** g) ** (1.0 / g)
+    return inverse_kernel_map(k, g, scale, bound=reconstruction_bound(scale))
 
 
 class Scorer:
@@ -84,6 +83,10 @@ class Scorer:
         d = (np.asarray(P, dtype=np.float64) - self.T)[self.pixels][:, self.keep]
         return float(np.linalg.norm(d) / np.linalg.norm(self.T[self.pixels][:, self.keep]))
 
+    def model(self, model) -> float:
+        """eq 15 of a model's columns at the test lights."""
+        return self(model.columns_at(self.lights).reshape(self.lights.size, -1).T)
+
 
 def global_fit(samples, model, coordinates):
     """The smoothed fit's pieces for its own choice: ``(g, fA, fR, W, Q)``."""
@@ -95,8 +98,8 @@ def global_fit(samples, model, coordinates):
     return g, fA, fR, W, Q
 
 
-def per_cluster(samples, model, coordinates, score, clusters, weights):
-    g, fA, fR, W, Q = global_fit(samples, model, coordinates)
+def per_cluster(samples, model, fit, coordinates, score, clusters, weights):
+    g, fA, fR, W, Q = fit
     Ch, c = samples.n_channels, samples.lights.size
     Cm = np.asarray(samples.columns, dtype=np.float64)
     X = Cm.reshape(-1, Ch, c).sum(1)
@@ -124,8 +127,8 @@ def per_cluster(samples, model, coordinates, score, clusters, weights):
     return out
 
 
-def residual_over_image(samples, model, coordinates, score, alphas):
-    g, fA, fR, W, Q = global_fit(samples, model, coordinates)
+def residual_over_image(samples, fit, score, alphas):
+    g, fA, fR, W, Q = fit
     H, Wd, Ch = samples.image_shape
     Cm = np.asarray(samples.columns, dtype=np.float64)
     P = inverse(power(Cm, g, samples.scale) @ Q[:, score.lights], g, samples.scale)
@@ -137,8 +140,8 @@ def residual_over_image(samples, model, coordinates, score, alphas):
     return {str(a): score(np.maximum(P + a * spread, 0.0)) for a in alphas}
 
 
-def distance_pull(samples, model, coordinates, score, exponents, lambdas, mus):
-    g, fA, fR, W, Q = global_fit(samples, model, coordinates)
+def distance_pull(samples, fit, coordinates, score, exponents, lambdas, mus):
+    g, fA, fR, W, Q = fit
     c, n = samples.lights.size, samples.n
     Cm = np.asarray(samples.columns, dtype=np.float64)
     fC = power(Cm, g, samples.scale)
@@ -166,7 +169,7 @@ def distance_pull(samples, model, coordinates, score, exponents, lambdas, mus):
     return out
 
 
-def clean_columns(scene, samples, independent_noise, cache):
+def clean_columns(scene, samples, independent_noise, spec):
     """The trial's columns rendered at 4096 spp, ``(m, c)``, kept in ``data/clean/`` (git-ignored)."""
     path = os.path.join(CLEAN_DIR, f"clean-columns-{scene}-{'independent' if independent_noise else 'frozen'}-"
                                    f"{samples.lights.size}-{zlib.crc32(samples.lights.tobytes()):08x}.npz")
@@ -174,7 +177,7 @@ def clean_columns(scene, samples, independent_noise, cache):
         with np.load(path) as z:
             if np.array_equal(z["lights"], samples.lights):
                 return z["columns"].astype(np.float64)
-    spec = cache["spec"].replace("spp=64", f"spp=4096,seed={TRUTH_SEED}")  # the truth's seed, not the captures'
+    spec = spec.replace("spp=64", f"spp=4096,seed={TRUTH_SEED}")  # the truth's seed, not the captures'
     rig = open_rig(spec).rig
     t0 = time.perf_counter()
     cols = np.asarray(rig.columns(samples.lights), dtype=np.float32).reshape(samples.lights.size, -1).T
@@ -185,8 +188,8 @@ def clean_columns(scene, samples, independent_noise, cache):
     return cols.astype(np.float64)
 
 
-def decomposition(samples, model, coordinates, score, C0):
-    g, fA, fR, W, Q = global_fit(samples, model, coordinates)
+def decomposition(samples, fit, score, C0):
+    g, fA, fR, W, Q = fit
     Cm = np.asarray(samples.columns, dtype=np.float64)
     out = {"column noise": float(np.linalg.norm(Cm - C0) / np.linalg.norm(C0)),
            "smooth, noisy columns": score(inverse(power(Cm, g, samples.scale) @ Q[:, score.lights], g, samples.scale)),
@@ -215,53 +218,47 @@ def main(argv=None) -> int:
     print(f"machine: {os.cpu_count()} cores, no GPU; {a.scene} at {a.images} images, captures at 64 spp, "
           f"{'a seed per image' if independent else 'one seed'}; eq 15 against the clean truth")
     spec, opened, cached, truth, cache_path = open_clean_rig(a.scene, spp=64, independent_noise=independent)
-    H, W, C = cached.image_shape
-    shape = tuple(cached.light_shape)
-    coords = light_coordinates_of(shape, opened.light_positions)
+    C = cached.image_shape[2]
     out = {"scene": a.scene, "images": a.images, "independent_noise": independent, "trials": []}
     for seed in (int(s) for s in a.seeds.split(",")):
         rec = {"seed": seed, "split": {}}
-        lights_of = lambda c: budget_lights(shape, c, seed=seed, light_positions=opened.light_positions)  # noqa: E731
-        for r in (int(x) for x in a.splits.split(",")):
-            s = take_samples(cached, budget_pixels((H, W, C), r, seed=seed), lights_of(a.images - r))
-            m = smooth_nystrom(s, coords, seed=seed)
-            rec["split"][str(r)] = Scorer(truth, s)(m.columns_at(truth.lights).reshape(truth.lights.size, -1).T)
-            print(f"seed {seed}: split r={r} c={a.images - r}: smooth {rec['split'][str(r)]:.4f}", flush=True)
-        save_cache(cache_path, cached)
         r = a.images // 2
-        lights = lights_of(a.images - r)
-        base = take_samples(cached, budget_pixels((H, W, C), r, seed=seed), lights)
+        fits = {}  # rows -> (samples, the smoothed fit)
+        for rows in sorted({int(x) for x in a.splits.split(",")} | {r}):
+            s, coords = trial_samples(cached, opened, a.images, seed=seed, rows=rows)
+            fits[rows] = s, smooth_nystrom(s, coords, seed=seed)
+            rec["split"][str(rows)] = Scorer(truth, s).model(fits[rows][1])
+            print(f"seed {seed}: split r={rows} c={a.images - rows}: smooth {rec['split'][str(rows)]:.4f}", flush=True)
+        save_cache(cache_path, cached)
+        base, model = fits[r]
         score = Scorer(truth, base)
-        model = smooth_nystrom(base, coords, seed=seed)
-        kn = kernel_nystrom(base, seed=seed)
-        columns = np.asarray(base.columns)
-        km = take_samples(cached, np.sort(kmeans_pixels(pixel_features(columns, C), r, seed=seed)), lights)
+        km = take_samples(cached, np.sort(kmeans_pixels(pixel_features(np.asarray(base.columns), C), r, seed=seed)),
+                          base.lights)
         save_cache(cache_path, cached)
         score_km = Scorer(truth, km)
-        rec["random pixels"] = {"smooth": score(model.columns_at(truth.lights).reshape(truth.lights.size, -1).T),
-                                "kernel-nystrom": score(kn.columns_at(truth.lights).reshape(truth.lights.size, -1).T)}
-        rec["k-means pixels"] = {
-            "smooth": score_km(smooth_nystrom(km, coords, seed=seed).columns_at(truth.lights).reshape(truth.lights.size, -1).T),
-            "kernel-nystrom": score_km(kernel_nystrom(km, seed=seed).columns_at(truth.lights).reshape(truth.lights.size, -1).T)}
+        rec["random pixels"] = {"smooth": score.model(model), "kernel-nystrom": score.model(kernel_nystrom(base, seed=seed))}
+        rec["k-means pixels"] = {"smooth": score_km.model(smooth_nystrom(km, coords, seed=seed)),
+                                 "kernel-nystrom": score_km.model(kernel_nystrom(km, seed=seed))}
         print(f"seed {seed}: pixels at random: smooth {rec['random pixels']['smooth']:.4f}, kernel Nyström "
               f"{rec['random pixels']['kernel-nystrom']:.4f}; by k-means: smooth {rec['k-means pixels']['smooth']:.4f}, "
               f"kernel Nyström {rec['k-means pixels']['kernel-nystrom']:.4f}", flush=True)
         print(f"seed {seed}: the smoothed fit's choice: γ {model.gamma}, λ {model.info['lambda']}, μ {model.info['mu']}, "
               f"design {model.info['design']}")
-        rec["per-cluster"] = per_cluster(base, model, coords, score, (2, 4), (0.03, 0.1, 0.3, 1.0, 3.0, 10.0))
+        fit = global_fit(base, model, coords)
+        rec["per-cluster"] = per_cluster(base, model, fit, coords, score, (2, 4), (0.03, 0.1, 0.3, 1.0, 3.0, 10.0))
         for k, errs in rec["per-cluster"].items():
             print(f"seed {seed}: per-cluster coefficients, {k} clusters, by λ₂: "
                   + ", ".join(f"{w}: {e:.4f}" for w, e in errs.items()), flush=True)
-        rec["residual"] = residual_over_image(base, model, coords, score, (0.0, 0.1, 0.25, 0.5, 1.0))
+        rec["residual"] = residual_over_image(base, fit, score, (0.0, 0.1, 0.25, 0.5, 1.0))
         print(f"seed {seed}: residual over the image, by α: " + ", ".join(f"{w}: {e:.4f}" for w, e in rec["residual"].items()))
-        rec["distance pull"] = distance_pull(base, model, coords, score, (1, 2), (1e-3, 3e-3, 1e-2), (0.0, 3e-3, 1e-2, 3e-2))
+        rec["distance pull"] = distance_pull(base, fit, coords, score, (1, 2), (1e-3, 3e-3, 1e-2), (0.0, 3e-3, 1e-2, 3e-2))
         best = min(rec["distance pull"], key=rec["distance pull"].get)
         print(f"seed {seed}: distance-weighted pull, best of {len(rec['distance pull'])} against the truth: "
               f"{best}: {rec['distance pull'][best]:.4f}; without smoothness: "
               + ", ".join(f"{k}: {v:.4f}" for k, v in rec["distance pull"].items() if k.endswith("mu=0.0")), flush=True)
         if a.clean_columns:
-            C0 = clean_columns(a.scene, base, independent, {"spec": spec})
-            rec["decomposition"] = decomposition(base, model, coords, score, C0)
+            C0 = clean_columns(a.scene, base, independent, spec)
+            rec["decomposition"] = decomposition(base, fit, score, C0)
             print(f"seed {seed}: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["decomposition"].items()), flush=True)
         out["trials"].append(rec)
         if a.json:

@@ -39,8 +39,10 @@ import time
 import numpy as np
 
 from relume.capture.acquisition import check_truth_for_rig
+from relume.capture.sampling import take_samples
 from relume.capture.rigs.registry import open_rig
 from relume.evaluation.rig_budget import CachingRig, evaluate_budgets_on_rig
+from relume.evaluation.trials import budget_lights, budget_pixels, budget_split, light_coordinates_of
 from relume.io.datasets import load_truth
 from relume.scenes import SCENES
 
@@ -118,6 +120,28 @@ def open_clean_rig(scene: str, *, spp: int, independent_noise: bool, size: str =
     cached = CachingRig(opened.rig)
     load_cache(cache_path, cached)
     return spec, opened, cached, truth, cache_path
+
+
+def add_trial_arguments(ap: argparse.ArgumentParser, *, scenes: str) -> None:
+    """The options of the one-budget benchmarks on these captures: ``--scenes``, ``--spp``,
+    ``--independent-noise``, ``--budget`` and ``--seed`` (one trial)."""
+    ap.add_argument("--scenes", default=scenes)
+    ap.add_argument("--spp", type=int, default=64)
+    ap.add_argument("--independent-noise", action="store_true")
+    ap.add_argument("--budget", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=0)
+
+
+def trial_samples(rig, opened, images: int, *, seed: int, rows: int | None = None):
+    """``(samples, coordinates)`` of one Nyström budget trial on ``rig`` (a :class:`CachingRig`), as
+    ``evaluate --budget`` takes them: ``rows`` pixels at random (:func:`budget_split`'s share by
+    default) and ``images - rows`` lights of the Sobol sequence; the lights' coordinates ``(n, d)``."""
+    H, W, C = rig.image_shape
+    shape = tuple(rig.light_shape)
+    r = budget_split(images)[0] if rows is None else int(rows)
+    samples = take_samples(rig, budget_pixels((H, W, C), r, seed=seed),
+                           budget_lights(shape, images - r, seed=seed, light_positions=opened.light_positions))
+    return samples, light_coordinates_of(shape, opened.light_positions)
 
 
 def main(argv=None) -> int:

@@ -23,33 +23,22 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_clean_truth import open_clean_rig  # noqa: E402
+from bench_clean_truth import add_trial_arguments, open_clean_rig, trial_samples  # noqa: E402
 
-from relume.capture.sampling import take_samples  # noqa: E402
 from relume.core import smooth_nystrom as sn  # noqa: E402
 from relume.core.metrics import model_partial_error  # noqa: E402
-from relume.evaluation.trials import budget_lights, budget_pixels, budget_split, light_coordinates_of  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenes", default="general,shadow,caustic,interreflection")
-    ap.add_argument("--spp", type=int, default=64)
-    ap.add_argument("--independent-noise", action="store_true")
-    ap.add_argument("--budget", type=int, default=300)
-    ap.add_argument("--seed", type=int, default=0)
+    add_trial_arguments(ap, scenes="general,shadow,caustic,interreflection")
     a = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, no GPU (seconds indicative only); captures at {a.spp} spp, "
           f"{'independent' if a.independent_noise else 'one seed'}; {a.budget} images, trial seed {a.seed}")
     shipped = sn.SMOOTH_SCORED_LIGHTS
     for scene in a.scenes.split(","):
         _, opened, cached, truth, _ = open_clean_rig(scene, spp=a.spp, independent_noise=a.independent_noise)
-        H, W, C = opened.rig.image_shape
-        shape = tuple(opened.rig.light_shape)
-        coords = light_coordinates_of(shape, opened.light_positions)
-        r, c = budget_split(a.budget)
-        s = take_samples(cached, budget_pixels((H, W, C), r, seed=a.seed),
-                         budget_lights(shape, c, seed=a.seed, light_positions=opened.light_positions))
+        s, coords = trial_samples(cached, opened, a.budget, seed=a.seed)
         for tag, gammas, scored in (("as shipped", sn.SMOOTH_GAMMAS, shipped),
                                     ("gamma >= 1/2 only", tuple(g for g in sn.SMOOTH_GAMMAS if g >= 0.5), shipped),
                                     ("rows scored at every light", sn.SMOOTH_GAMMAS, 10**9)):
