@@ -15,8 +15,8 @@ from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
                                        light_coordinates)
 from relume.core.method import (DEFAULT_CANDIDATES, ESTIMATE_COMPARISON_SPREAD, choose_method, choose_row_method,
-                                interpolation_beats_rows, probe_rows, relume_default, smooth_applies)
-from relume.core.smooth_nystrom import MAX_SMOOTH_LIGHTS
+                                interpolation_beats_rows, probe_rows, relume_default, smooth_applies, smooth_gammas)
+from relume.core.smooth_nystrom import MAX_SMOOTH_LIGHTS, SMOOTH_GAMMAS
 from relume.core.metrics import model_relative_error
 from relume.core.samples import Samples
 from relume.errors import InputError
@@ -125,6 +125,10 @@ def test_the_row_fit_is_the_smoothed_one_unless_kernel_nystrom_is_lower_beyond_t
     assert interpolation_beats_rows({"interpolation": 0.15, "smooth-nystrom": 0.30, "kernel-nystrom": 0.22},
                                     margin=ESTIMATE_COMPARISON_SPREAD)
     assert interpolation_beats_rows({"interpolation": 0.15}, margin=ESTIMATE_COMPARISON_SPREAD)
+    # A fixed γ (--gamma 0.5) fixes the smoothed fit's too; the rules leave it its grid.
+    assert smooth_gammas(0.5) == (0.5,) and smooth_gammas("auto") == smooth_gammas("paper") == SMOOTH_GAMMAS
+    with pytest.raises(InputError, match="gamma must be"):
+        smooth_gammas("best")
 
 
 def test_the_default_fits_kernel_nystrom_where_the_smoothed_fit_does_not_apply(small_T):

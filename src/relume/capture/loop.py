@@ -710,10 +710,10 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
         model.info["method"] = "kernel-nystrom"
         return model
     if method == "smooth-nystrom" and has_rows:
-        from ..core.smooth_nystrom import SMOOTH_GAMMAS, smooth_nystrom
+        from ..core.method import smooth_gammas
+        from ..core.smooth_nystrom import smooth_nystrom
 
-        g = parse_gamma(gamma)
-        return smooth_nystrom(samples, coordinates, seed=seed, gammas=(g,) if isinstance(g, float) else SMOOTH_GAMMAS)
+        return smooth_nystrom(samples, coordinates, seed=seed, gammas=smooth_gammas(gamma))
     if method == "interpolation" or not has_rows or (refuted and not samples.symmetric):
         rows = None if samples.symmetric or not len(samples.pixels) else samples.rows
         pixels = None if rows is None else samples.pixels

@@ -245,6 +245,15 @@ def choose_row_method(estimates: dict) -> str:
     return "kernel-nystrom" if kn < smooth * np.exp(-ROW_COMPARISON_MARGIN) else "smooth-nystrom"
 
 
+def smooth_gammas(gamma="auto") -> tuple[float, ...]:
+    """The γ grid of the smoothed row fit for a γ rule: a number fixes it, ``"auto"`` and
+    ``"paper"`` leave its own held-out choice (:data:`relume.core.smooth_nystrom.SMOOTH_GAMMAS`)."""
+    from .smooth_nystrom import SMOOTH_GAMMAS
+
+    g = parse_gamma(gamma)
+    return (g,) if isinstance(g, float) else SMOOTH_GAMMAS
+
+
 def smooth_applies(samples: Samples) -> bool:
     """Whether :func:`relume_default` also fits the smoothed row fit: rows (or a symmetric capture)
     with at least 2 sampled pixels and 2 sampled lights, on at most
@@ -292,7 +301,7 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
         ``info["candidates"]`` (every candidate's estimate) and ``info["estimated_error"]``.
     """
     from .interpolation import interpolation_model
-    from .smooth_nystrom import SMOOTH_GAMMAS, smooth_nystrom
+    from .smooth_nystrom import smooth_nystrom
 
     candidates = {"interpolation": interpolation_model(
         samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
@@ -302,9 +311,7 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
         return choose_method(candidates)[1]
     candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
     if smooth_applies(samples):
-        g = parse_gamma(gamma)
-        candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed,
-                                                      gammas=(g,) if isinstance(g, float) else SMOOTH_GAMMAS)
+        candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed, gammas=smooth_gammas(gamma))
     estimates = {name: _model_estimate(m) for name, m in candidates.items()}
     ahead = interpolation_beats_rows(estimates, margin=0.0 if samples.symmetric else ESTIMATE_COMPARISON_SPREAD)
     name = "interpolation" if ahead else choose_row_method(estimates)

@@ -22,7 +22,7 @@ from ..core.kernel import kernel_map, rank_factor
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.interpolation import interpolation_model
 from ..core.method import (ESTIMATE_COMPARISON_SPREAD, PROBE_MIN_LIGHTS, kernel_nystrom, parse_gamma, probe_rows,
-                           relume_default)
+                           relume_default, smooth_gammas)
 from ..core.metrics import model_relative_error, rank_at_energy, relative_error
 from ..core.samples import Samples
 from ..core.smooth_nystrom import smooth_nystrom
@@ -445,9 +445,9 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     - ``default`` (relume's): the ``c`` columns first; then the columns alone decide whether rows
       pay (:func:`relume.core.method.probe_rows`): if so, as ``relume acquire`` buys them, a first
       batch of 20 rows (the first of ``kernel-nystrom``'s pixels) and
-      :func:`relume.core.method.relume_default`; if that keeps kernel Nyström, the other rows and
+      :func:`relume.core.method.relume_default`; if that keeps a row fit, the other rows and
       the same choice again, which then captures what ``kernel-nystrom`` captures; if
-      interpolation's estimate is below kernel Nyström's by more than twice
+      interpolation's estimate is below the row fits' by more than twice
       :data:`relume.core.method.ESTIMATE_COMPARISON_SPREAD` (20 rows against ``c`` columns: kernel
       Nyström is behind its full-rows self), the measured rows did not pay (a rig's noisy rows,
       which the columns cannot show) and the rest of the images are columns, interpolated. If
@@ -458,7 +458,7 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       row by reciprocity, so every method captures the first ``images`` lights of the sequence;
       the Nyström methods reconstruct with the symmetric Nyström (S samples from S images),
       ``smooth-nystrom`` fits the same S columns to their reciprocal rows, the
-      interpolations use the same columns, and ``default`` chooses between kernel Nyström and
+      interpolations use the same columns, and ``default`` chooses between its row fit and
       (kernel-space) interpolation by their estimates (:func:`relume.core.method.relume_default`;
       no probe: the images are the same whichever wins).
 
@@ -505,7 +505,7 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
             if method == "default":
                 model = relume_default(s, coordinates, gamma=gamma, seed=seed)
             elif method == "smooth-nystrom":  # the same S images, their rows by reciprocity
-                model = smooth_nystrom(s, coordinates, seed=seed)
+                model = smooth_nystrom(s, coordinates, seed=seed, gammas=smooth_gammas(gamma))
             else:
                 model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
                 model.info["method"] = method
@@ -516,7 +516,7 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         s = take_samples(rig, budget_pixels((H, W, C), r, seed=seed),
                          budget_lights(light_shape, c, seed=seed, light_positions=light_positions))
         if method == "smooth-nystrom":
-            model = smooth_nystrom(s, coordinates, seed=seed)
+            model = smooth_nystrom(s, coordinates, seed=seed, gammas=smooth_gammas(gamma))
         else:
             model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
         model.info["method"] = method
