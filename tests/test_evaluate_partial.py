@@ -106,6 +106,26 @@ def test_every_image_is_rendered_once(runs):
     assert cache.record()["columns"] == 2 and cache.record()["asked"] == 3
 
 
+def test_a_caching_rig_preloaded_with_anothers_images_renders_none_of_them():
+    T = np.arange(24, dtype=np.float32).reshape(2, 3, 1, 4)  # 2x3 px, 1 channel, 4 lights
+    first = CachingRig(MatrixRig(T))
+    first.columns([0, 2]), first.rows([1])
+    columns, rows = first.images()
+    assert sorted(columns) == [0, 2] and sorted(rows) == [1]
+    second = CachingRig(MatrixRig(T))
+    second.preload(columns, rows)
+    again = second.columns([2, 0]), second.rows([1])
+    assert second.rendering_seconds == 0.0 and second.record()["asked"] == 3
+    np.testing.assert_array_equal(again[0], MatrixRig(T).columns([2, 0]))
+    np.testing.assert_array_equal(again[1], MatrixRig(T).rows([1]))
+    second.columns([1])  # not preloaded: rendered
+    assert second.rendered_columns == 3
+    with pytest.raises(InputError, match=r"preloaded column 7 must have an index in \[0, 4\) and shape \(2, 3, 1\)"):
+        second.preload(columns={7: np.zeros((2, 3, 1))})
+    with pytest.raises(InputError, match=r"preloaded row 0 must have .* shape \(1, 4\), got shape \(4,\)"):
+        second.preload(rows={0: np.zeros(4)})
+
+
 def test_a_truth_of_another_matrix_is_refused(scene_dataset):
     rig = MatrixRig(scene_dataset.T)
     pt = cut_partial(scene_dataset, 8, 0)

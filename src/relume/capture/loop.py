@@ -36,8 +36,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..io.atomic import marker_array, publish, recover_before_read, releasing_claims
-from ..errors import InputError, check_seed, require
+from ..io.atomic import marker_array, publish, recover_before_read
+from ..errors import InputError, require
 from ..io.checks import is_int
 from ..core.kernel import kernel_map
 from ..core.method import estimate_gamma, kernel_nystrom, parse_gamma

@@ -108,6 +108,27 @@ class CachingRig:
         out = self._fetch(idx, self._rows, self.rig.rows)
         return np.zeros((0, C) + self.light_shape, np.float32) if out is None else out
 
+    def images(self) -> tuple[dict, dict]:
+        """Every image held: ``({light: (H, W, C)}, {pixel: (C,) + light_shape})``, float32 (new dicts, the same arrays)."""
+        return dict(self._columns), dict(self._rows)
+
+    def preload(self, columns: dict | None = None, rows: dict | None = None) -> None:
+        """Hold images rendered before (by :meth:`images` of a rig with the same settings), so they are not rendered again.
+
+        Parameters
+        ----------
+        columns : dict of int to ndarray of shape (H, W, C), optional
+        rows : dict of int to ndarray of shape (C,) + light_shape, optional
+        """
+        H, W, C = self.image_shape
+        n = int(np.prod(self.light_shape))
+        for what, images, shape, count in (("column", columns, (H, W, C), n), ("row", rows, (C,) + self.light_shape, H * W)):
+            for i, image in (images or {}).items():
+                image = np.asarray(image, dtype=np.float32)
+                require(0 <= int(i) < count and image.shape == shape,
+                        f"preloaded {what} {i} must have an index in [0, {count}) and shape {shape}, got shape {image.shape}")
+                (self._columns if what == "column" else self._rows)[int(i)] = image
+
     def record(self) -> dict:
         """``{"columns", "rows", "images", "asked", "seconds"}``: distinct images rendered, requests, time."""
         return {"columns": self.rendered_columns, "rows": self.rendered_rows,
