@@ -8,7 +8,7 @@ the small-size check, and the precision of the subset estimates against the full
     .venv/bin/python benchmarks/bench_fit_scale.py threads [--repeat 5]
     .venv/bin/python benchmarks/bench_fit_scale.py precision [--dataset PATH.npz] [--seeds 8]
     .venv/bin/python benchmarks/bench_fit_scale.py rows    [--rig scene:shadow,lights=1024x768,size=64x48] [--samples 50]
-    .venv/bin/python benchmarks/bench_fit_scale.py smooth  [--grids 16,32,64] [--samples 150]
+    .venv/bin/python benchmarks/bench_fit_scale.py smooth  [--grids 16,32,64,96] [--samples 150]
 
 Samples come from :func:`relume.evaluation.synthetic_models.lowrank_samples` (factors only: the
 ``m x n`` matrix is never formed): rank 16, γ0 = 0.5, ``samples`` pixels and lights. ``paper``
@@ -342,9 +342,11 @@ def bench_threads(args) -> dict:
 
 
 def bench_smooth(args) -> dict:
-    """What the smoothed row fit adds to relume's default, by light grid: the light Laplacian's
-    eigenbasis (first call, then kept), ``smooth_nystrom``, ``kernel_nystrom`` and ``relume_default``
-    on the same ``samples`` pixels and lights of a synthetic transport (48x36 px, rank 8, 2 shadows)."""
+    """What the smoothed row fit adds to relume's default, by light grid: the held-out choice
+    (``select_smooth``) in the grid's DCT eigenbasis (what ``smooth_nystrom`` uses on a grid) and in
+    the dense eigenbasis (up to 4096 lights, with its first ``eigh``), ``smooth_nystrom``,
+    ``kernel_nystrom`` and ``relume_default``, on the same ``samples`` pixels and lights of a
+    synthetic transport (48x36 px, rank 8, 2 shadows)."""
     from relume.capture.rigs import MatrixRig
     from relume.capture.sampling import take_samples
     from relume.core import smooth_nystrom as SN
@@ -361,11 +363,14 @@ def bench_smooth(args) -> dict:
         coords = light_coordinates((L, L))
         SN._EIGEN_CACHE.clear()
         rec = {"lights": L * L}
-        for name, run in (("laplacian_eigen_first", lambda: SN.laplacian_eigen(coords)),
-                          ("laplacian_eigen_kept", lambda: SN.laplacian_eigen(coords)),
-                          ("smooth_nystrom", lambda: SN.smooth_nystrom(s, coords)),
-                          ("kernel_nystrom", lambda: kernel_nystrom(s)),
-                          ("relume_default", lambda: relume_default(s, coords))):
+        runs = [("select_smooth_grid_basis", lambda: SN.select_smooth(s, coords, SN.laplacian_basis(coords, (L, L))))]
+        if L * L <= SN.MAX_SMOOTH_LIGHTS:
+            runs += [("laplacian_eigen_first", lambda: SN.laplacian_eigen(coords)),
+                     ("select_smooth_dense_basis", lambda: SN.select_smooth(s, coords, SN.laplacian_eigen(coords)))]
+        runs += [("smooth_nystrom", lambda: SN.smooth_nystrom(s, coords)),
+                 ("kernel_nystrom", lambda: kernel_nystrom(s)),
+                 ("relume_default", lambda: relume_default(s, coords))]
+        for name, run in runs:
             t = time.perf_counter()
             run()
             rec[f"{name}_s"] = round(time.perf_counter() - t, 3)
@@ -377,7 +382,7 @@ def bench_smooth(args) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows", "threads", "smooth"])
-    p.add_argument("--grids", default="16,32,64", help="comma list of L for LxL light grids (smooth)")
+    p.add_argument("--grids", default="16,32,64,96", help="comma list of L for LxL light grids (smooth)")
     p.add_argument("--rig", default="scene:shadow,lights=1024x768,size=64x48", help="rig spec (rows)")
     p.add_argument("--gammas", default="0.01,0.1,0.3,1,3,10", help="comma list of γ to score (rows)")
     p.add_argument("--image", default="1752x1168", help="WxH (paper)")

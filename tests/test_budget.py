@@ -145,6 +145,9 @@ def test_the_default_fits_kernel_nystrom_where_the_smoothed_fit_does_not_apply(s
     wide = Samples(np.zeros((12, 3), np.float32), np.zeros((6, n), np.float32), np.array([0, 1]), np.array([0, 5, 9]),
                    (2, 2, 3), (1, n))
     assert not smooth_applies(wide)
+    assert smooth_applies(wide, light_coordinates((1, n)))  # on a grid: the DCT basis, no dense decomposition
+    line = light_coordinates((1, n))
+    assert not smooth_applies(wide, np.sign(line) * np.abs(line) ** 1.01)  # spacing grows along the line: dense
     assert smooth_applies(Samples(wide.columns, np.zeros((6, 100), np.float32), wide.pixels, wide.lights, (2, 2, 3), (10, 10)))
 
 

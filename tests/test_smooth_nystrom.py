@@ -9,9 +9,12 @@ import pytest
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import take_samples
 from relume.core.interpolation import interpolation_model, interpolation_weights, light_coordinates
+from relume.core.kernel import kernel_map
 from relume.core.metrics import model_relative_error
-from relume.core.smooth_nystrom import (CoefficientSolver, laplacian_eigen, light_graph_laplacian, select_smooth,
-                                        smooth_coefficients, smooth_nystrom)
+from relume.core.smooth_nystrom import (MAX_SMOOTH_GRID_LIGHTS, MAX_SMOOTH_LIGHTS, CoefficientSolver, DenseLaplacianBasis,
+                                        GridLaplacianBasis, column_block, grid_spacing, laplacian_basis, laplacian_eigen,
+                                        light_graph_laplacian, select_smooth, smooth_coefficients, smooth_light_limit,
+                                        smooth_nystrom)
 from relume.errors import InputError
 from relume.evaluation.synthetic import synthetic_transport
 
@@ -49,6 +52,58 @@ def test_the_laplacian_eigenbasis_is_kept_for_the_same_lights_and_recomputed_for
     assert other[1].shape == (30, 30) and other[1] is not U
     np.testing.assert_allclose(other[1] @ np.diag(other[0]) @ other[1].T, light_graph_laplacian(light_coordinates((6, 5))),
                                atol=1e-10)
+
+
+@pytest.mark.parametrize("shape", [(5, 7), (6, 6), (1, 9), (9,)])
+def test_the_grid_basis_diagonalises_the_grid_laplacian_without_a_decomposition(shape):
+    coords = light_coordinates(shape)
+    n = int(np.prod(shape))
+    assert grid_spacing(coords, shape) == pytest.approx(1.0)
+    basis = laplacian_basis(coords, shape)
+    assert isinstance(basis, GridLaplacianBasis)
+    U = basis.rows(np.arange(n))  # (n, n): the eigenvectors' entries at every light
+    np.testing.assert_allclose(U.T @ U, np.eye(n), atol=1e-12)
+    np.testing.assert_allclose(U @ np.diag(basis.eigenvalues) @ U.T, light_graph_laplacian(coords), atol=1e-10)
+    M = np.random.default_rng(1).random((4, n))
+    np.testing.assert_allclose(basis.forward(M), M @ U, atol=1e-12)
+    np.testing.assert_allclose(basis.inverse(basis.forward(M)), M, atol=1e-12)
+    np.testing.assert_allclose(np.sort(basis.eigenvalues), laplacian_eigen(coords)[0], atol=1e-10)
+
+
+def test_lights_off_a_square_grid_keep_the_dense_basis_and_its_limit():
+    coords = light_coordinates((4, 5))
+    assert grid_spacing(coords, (5, 4)) is None  # another order of the same lights
+    xx, yy = np.meshgrid(np.arange(5) * 2.0, np.arange(4.0))
+    stretched = light_coordinates((4, 5), np.stack([xx, yy, np.zeros_like(xx)], -1))
+    assert grid_spacing(stretched, (4, 5)) is None  # 2 apart along x, 1 along y: not the four-neighbour grid
+    jittered = coords + np.random.default_rng(0).normal(0, 0.05, coords.shape)
+    assert grid_spacing(jittered, (4, 5)) is None
+    assert isinstance(laplacian_basis(jittered, (4, 5)), DenseLaplacianBasis)
+    assert isinstance(laplacian_basis(coords), DenseLaplacianBasis)  # no shape: no grid assumed
+    assert smooth_light_limit(coords, (4, 5)) == MAX_SMOOTH_GRID_LIGHTS
+    assert smooth_light_limit(jittered, (4, 5)) == smooth_light_limit(None, (4, 5)) == MAX_SMOOTH_LIGHTS
+    with pytest.raises(InputError, match=f"lights must number at most {MAX_SMOOTH_GRID_LIGHTS} on a grid"):
+        laplacian_basis(light_coordinates((129, 128)), (129, 128))
+
+
+def test_the_smoothed_fit_is_the_same_in_the_grid_and_the_dense_basis(small_T):
+    T = _flat(small_T)
+    coords = light_coordinates(LIGHTS)
+    rig = MatrixRig(small_T)
+    rng = np.random.default_rng(3)
+    s = take_samples(rig, np.sort(rng.choice(12 * 16, 20, replace=False)), np.sort(rng.choice(144, 20, replace=False)))
+    grid = smooth_nystrom(s, coords, seed=0)  # light_shape (12, 12) on the grid: the DCT basis
+    choice = select_smooth(s, coords, laplacian_eigen(coords), seed=0)  # the dense basis
+    assert (choice.gamma, choice.lam, choice.mu, choice.design) == (grid.gamma, grid.info["lambda"], grid.info["mu"],
+                                                                    grid.info["design"])
+    assert choice.holdout_error == pytest.approx(grid.info["estimated_error"], rel=1e-9)
+    g = choice.gamma
+    fR = kernel_map(np.maximum(s.rows, 0), g, s.scale, dtype=np.float64)
+    fA = fR[:, s.lights] if choice.design == "rows" else kernel_map(np.maximum(column_block(s), 0), g, s.scale, dtype=np.float64)
+    W = interpolation_weights(s.lights, np.arange(144), coords)
+    dense = CoefficientSolver(fA, fR, W, laplacian_eigen(coords)).coefficients(choice.lam, choice.mu)
+    np.testing.assert_allclose(grid.coefficients[0], dense, rtol=1e-4, atol=1e-5 * np.abs(dense).max())
+    assert model_relative_error(grid, T) < 1.0
 
 
 def test_coefficients_solve_the_sylvester_equation_and_reach_both_limits():

@@ -254,14 +254,15 @@ def smooth_gammas(gamma="auto") -> tuple[float, ...]:
     return (g,) if isinstance(g, float) else SMOOTH_GAMMAS
 
 
-def smooth_applies(samples: Samples) -> bool:
+def smooth_applies(samples: Samples, coordinates: np.ndarray | None = None) -> bool:
     """Whether :func:`relume_default` also fits the smoothed row fit: rows (or a symmetric capture)
     with at least 2 sampled pixels and 2 sampled lights, on at most
-    :data:`relume.core.smooth_nystrom.MAX_SMOOTH_LIGHTS` lights (its dense Laplacian eigenbasis)."""
-    from .smooth_nystrom import MAX_SMOOTH_LIGHTS
+    :func:`relume.core.smooth_nystrom.smooth_light_limit` lights (16384 on a regular grid of
+    ``coordinates``, whose Laplacian eigenbasis is a DCT; 4096 otherwise, a dense eigenbasis)."""
+    from .smooth_nystrom import smooth_light_limit
 
     r = len(samples.lights) if samples.symmetric else len(samples.pixels)
-    return samples.n <= MAX_SMOOTH_LIGHTS and r >= 2 and len(samples.lights) >= 2
+    return samples.n <= smooth_light_limit(coordinates, samples.light_shape) and r >= 2 and len(samples.lights) >= 2
 
 
 def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0) -> Model:
@@ -310,7 +311,7 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     if not (samples.symmetric or len(samples.pixels)):
         return choose_method(candidates)[1]
     candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
-    if smooth_applies(samples):
+    if smooth_applies(samples, coordinates):
         candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed, gammas=smooth_gammas(gamma))
     estimates = {name: _model_estimate(m) for name, m in candidates.items()}
     ahead = interpolation_beats_rows(estimates, margin=0.0 if samples.symmetric else ESTIMATE_COMPARISON_SPREAD)

@@ -91,8 +91,17 @@ SMOOTH_SCORED_LIGHTS = 256
 NEIGHBOUR_RADIUS = 1.2
 
 #: The most lights the dense eigendecomposition of the Laplacian (O(n³) time, n² memory) is run on:
-#: 4096 lights take 8.4 s (``bench_fit_scale.py smooth``, 2 cores) and 128 MiB; the paper's 1024x768 lights would need a grid solver.
+#: 4096 lights take 8.4 s (``bench_fit_scale.py smooth``, 2 cores) and 128 MiB. Lights on a regular
+#: grid need no decomposition (:class:`GridLaplacianBasis`) and go up to :data:`MAX_SMOOTH_GRID_LIGHTS`.
 MAX_SMOOTH_LIGHTS = 4096
+
+#: The most lights of a regular grid the smoothed fit is run on (its DCT eigenbasis costs nothing;
+#: the held-out choice's time grows with the lights: ``bench_fit_scale.py smooth``). 128x128 lights;
+#: the paper's 1024x768 would hold a c x n coefficient matrix of 0.9 GB per 150 columns.
+MAX_SMOOTH_GRID_LIGHTS = 16384
+
+#: Relative tolerance of :func:`grid_spacing`'s check that coordinates are a regular grid.
+GRID_TOLERANCE = 1e-6
 
 
 def light_graph_laplacian(coordinates: np.ndarray, *, radius: float = NEIGHBOUR_RADIUS) -> np.ndarray:
@@ -118,6 +127,163 @@ def light_graph_laplacian(coordinates: np.ndarray, *, radius: float = NEIGHBOUR_
     near = float(np.median(D.min(axis=1))) if n > 1 else 1.0
     adj = (D < radius * near).astype(np.float64)
     return np.diag(adj.sum(axis=1)) - adj
+
+
+def grid_spacing(coordinates: np.ndarray, light_shape) -> float | None:
+    """The spacing of ``coordinates`` if they are a regular square grid in ``light_shape``'s flat order, else None.
+
+    Parameters
+    ----------
+    coordinates : ndarray of shape (n, d)
+        Light coordinates (:func:`relume.core.interpolation.light_coordinates`).
+    light_shape : (Ly, Lx) or (L,)
+        Lights in row-major order: light ``y·Lx + x`` at grid position ``(y, x)``.
+
+    Returns
+    -------
+    float or None
+        ``h`` when light ``(y, x)`` sits at ``origin + x·a + y·b`` with ``|a| = |b| = h`` and ``a ⟂ b``
+        (within :data:`GRID_TOLERANCE`): then :func:`light_graph_laplacian` links exactly the four
+        axis neighbours, the Laplacian of the grid graph.
+    """
+    P = np.asarray(coordinates, dtype=np.float64)
+    shape = tuple(int(v) for v in light_shape)
+    if len(shape) not in (1, 2) or P.ndim != 2 or P.shape[0] != int(np.prod(shape)) or P.shape[0] < 2:
+        return None
+    Ly, Lx = (1, shape[0]) if len(shape) == 1 else shape
+    G = P.reshape(Ly, Lx, -1)
+    steps = [G[0, 1] - G[0, 0]] if Lx > 1 else []
+    steps += [G[1, 0] - G[0, 0]] if Ly > 1 else []
+    h = float(np.linalg.norm(steps[0]))
+    if h <= 0 or any(abs(float(np.linalg.norm(v)) - h) > GRID_TOLERANCE * h for v in steps):
+        return None
+    if len(steps) == 2 and abs(float(steps[0] @ steps[1])) > GRID_TOLERANCE * h * h:
+        return None
+    a = steps[0] if Lx > 1 else np.zeros_like(steps[0])
+    b = steps[-1] if Ly > 1 else np.zeros_like(steps[0])
+    yy, xx = np.meshgrid(np.arange(Ly), np.arange(Lx), indexing="ij")
+    ideal = G[0, 0] + xx[..., None] * a + yy[..., None] * b
+    return h if float(np.max(np.abs(ideal - G))) <= GRID_TOLERANCE * h * max(Lx, Ly) else None
+
+
+def _dct_basis(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The path graph's Laplacian eigenpairs on ``size`` nodes: ``2 - 2 cos(πk / size)`` and the
+    orthonormal DCT-II vectors ``(size, size)`` (column ``k``), as ``scipy.fft.dct(norm="ortho")`` applies them."""
+    from scipy.fft import dct
+
+    return 2.0 - 2.0 * np.cos(np.pi * np.arange(size) / size), dct(np.eye(size), axis=0, norm="ortho").T
+
+
+class GridLaplacianBasis:
+    """The eigenbasis of the Laplacian of a ``Ly x Lx`` grid graph (the four axis neighbours), without a decomposition.
+
+    The grid graph is the Cartesian product of two paths, whose Laplacian eigenvectors are the
+    DCT-II basis (Strang, "The discrete cosine transform", SIAM Review 41(1), 1999), so
+    ``L = U Λ Uᵀ`` with ``U = U_y ⊗ U_x`` and ``Λ_(k,l) = λ_k + λ_l``: ``M @ U`` is a 2-D orthonormal
+    DCT of each row of ``M`` (:func:`scipy.fft.dctn`), O(n log n) per row against the dense basis's
+    O(n²), and nothing of size n² is held.
+
+    Parameters
+    ----------
+    light_shape : (Ly, Lx) or (L,)
+
+    Attributes
+    ----------
+    eigenvalues : ndarray of shape (n,)
+        In the flat order of ``(k, l)``, not sorted.
+    """
+
+    def __init__(self, light_shape):
+        shape = tuple(int(v) for v in light_shape)
+        require(len(shape) in (1, 2) and all(v >= 1 for v in shape),
+                f"light_shape must be (Ly, Lx) or (L,) with sizes >= 1, got {light_shape!r}")
+        self.shape = (1, shape[0]) if len(shape) == 1 else shape
+        (ly, self._Uy), (lx, self._Ux) = _dct_basis(self.shape[0]), _dct_basis(self.shape[1])
+        self.eigenvalues = (ly[:, None] + lx[None, :]).ravel()
+        self.eigenvalues.setflags(write=False)
+
+    def forward(self, M: np.ndarray) -> np.ndarray:
+        """``M @ U`` for ``M`` ``(k, n)``: each row's coefficients in the eigenbasis, ``(k, n)``."""
+        from scipy.fft import dctn
+
+        M = np.asarray(M, dtype=np.float64)
+        return dctn(M.reshape((-1,) + self.shape), axes=(1, 2), norm="ortho").reshape(M.shape)
+
+    def inverse(self, X: np.ndarray) -> np.ndarray:
+        """``X @ Uᵀ`` for ``X`` ``(k, n)``: rows back on the lights, ``(k, n)``."""
+        from scipy.fft import idctn
+
+        X = np.asarray(X, dtype=np.float64)
+        return idctn(X.reshape((-1,) + self.shape), axes=(1, 2), norm="ortho").reshape(X.shape)
+
+    def rows(self, lights: np.ndarray) -> np.ndarray:
+        """``U[lights]``: the eigenvectors' entries at those lights, ``(k, n)``."""
+        y, x = np.divmod(np.asarray(lights, dtype=np.int64), self.shape[1])
+        return (self._Uy[y][:, :, None] * self._Ux[x][:, None, :]).reshape(y.size, -1)
+
+
+class DenseLaplacianBasis:
+    """An eigenbasis held as a matrix: ``np.linalg.eigh`` of :func:`light_graph_laplacian` (any lights).
+
+    Parameters
+    ----------
+    eigenvalues : ndarray of shape (n,)
+    eigenvectors : ndarray of shape (n, n)
+        Orthonormal columns.
+    """
+
+    def __init__(self, eigenvalues: np.ndarray, eigenvectors: np.ndarray):
+        self.eigenvalues, self.U = eigenvalues, eigenvectors
+
+    def forward(self, M: np.ndarray) -> np.ndarray:
+        """``M @ U``, ``(k, n)``."""
+        return np.asarray(M, dtype=np.float64) @ self.U
+
+    def inverse(self, X: np.ndarray) -> np.ndarray:
+        """``X @ Uᵀ``, ``(k, n)``."""
+        return np.asarray(X, dtype=np.float64) @ self.U.T
+
+    def rows(self, lights: np.ndarray) -> np.ndarray:
+        """``U[lights]``, ``(k, n)``."""
+        return self.U[np.asarray(lights, dtype=np.int64)]
+
+
+def laplacian_basis(coordinates: np.ndarray, light_shape=None):
+    """The eigenbasis of :func:`light_graph_laplacian` that the smoothed fit works in.
+
+    Lights on a regular square grid in ``light_shape``'s order (:func:`grid_spacing`) get the
+    :class:`GridLaplacianBasis` (no decomposition, up to :data:`MAX_SMOOTH_GRID_LIGHTS` lights);
+    any others the dense :func:`laplacian_eigen` (kept between calls, up to :data:`MAX_SMOOTH_LIGHTS`).
+
+    Parameters
+    ----------
+    coordinates : ndarray of shape (n, d)
+    light_shape : tuple, optional
+        The lights' shape; None: no grid is assumed.
+
+    Returns
+    -------
+    GridLaplacianBasis or DenseLaplacianBasis
+        With ``eigenvalues`` ``(n,)``, ``forward(M)`` = ``M @ U``, ``inverse(X)`` = ``X @ Uᵀ``, ``rows(lights)`` = ``U[lights]``.
+    """
+    if light_shape is not None and grid_spacing(coordinates, light_shape) is not None:
+        n = int(np.prod(light_shape))
+        require(n <= MAX_SMOOTH_GRID_LIGHTS, f"lights must number at most {MAX_SMOOTH_GRID_LIGHTS} on a grid for the "
+                                             f"smoothness prior, got {n}")
+        return GridLaplacianBasis(light_shape)
+    return DenseLaplacianBasis(*laplacian_eigen(coordinates))
+
+
+def smooth_light_limit(coordinates: np.ndarray | None, light_shape) -> int:
+    """The most lights the smoothed fit takes for these lights: :data:`MAX_SMOOTH_GRID_LIGHTS` on a
+    regular grid (:func:`grid_spacing`), else :data:`MAX_SMOOTH_LIGHTS`."""
+    on_grid = coordinates is not None and grid_spacing(coordinates, light_shape) is not None
+    return MAX_SMOOTH_GRID_LIGHTS if on_grid else MAX_SMOOTH_LIGHTS
+
+
+def _as_basis(basis):
+    """A basis object, from one or from an ``(eigenvalues, eigenvectors)`` pair."""
+    return basis if hasattr(basis, "forward") else DenseLaplacianBasis(*basis)
 
 
 _EIGEN_CACHE: dict = {}
@@ -152,16 +318,18 @@ class CoefficientSolver:
     fR : ndarray of shape (r·C, n)
     W : ndarray of shape (c, n)
         The interpolation weights the coefficients are pulled toward.
-    laplacian_eig : (ndarray (n,), ndarray (n, n))
-        ``np.linalg.eigh`` of :func:`light_graph_laplacian`.
+    basis : GridLaplacianBasis, DenseLaplacianBasis or (ndarray (n,), ndarray (n, n))
+        The eigenbasis of :func:`light_graph_laplacian` (:func:`laplacian_basis`), or its
+        ``np.linalg.eigh`` pair.
     """
 
-    def __init__(self, fA: np.ndarray, fR: np.ndarray, W: np.ndarray, laplacian_eig):
+    def __init__(self, fA: np.ndarray, fR: np.ndarray, W: np.ndarray, basis):
         fA = np.asarray(fA, dtype=np.float64)
+        self.basis = _as_basis(basis)
         self.d, self.V = np.linalg.eigh(fA.T @ fA)
-        self.lam_L, self.U = laplacian_eig
-        self.G = self.V.T @ (fA.T @ np.asarray(fR, dtype=np.float64)) @ self.U
-        self.Wt = self.V.T @ W @ self.U
+        self.lam_L = self.basis.eigenvalues
+        self.G = self.V.T @ self.basis.forward(fA.T @ np.asarray(fR, dtype=np.float64))
+        self.Wt = self.V.T @ self.basis.forward(W)
         self.unit = float(np.sum(fA**2)) / max(fA.shape[1], 1) or 1.0
 
     def transformed(self, lam: float, mu: float) -> np.ndarray:
@@ -171,7 +339,7 @@ class CoefficientSolver:
 
     def coefficients(self, lam: float, mu: float) -> np.ndarray:
         """``Q``, ``(c, n)``."""
-        return self.V @ self.transformed(lam, mu) @ self.U.T
+        return self.V @ self.basis.inverse(self.transformed(lam, mu))
 
 
 def smooth_coefficients(fA: np.ndarray, fR: np.ndarray, W: np.ndarray, laplacian: np.ndarray, lam: float, mu: float) -> np.ndarray:
@@ -255,8 +423,8 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
         With rows (not symmetric).
     coordinates : ndarray of shape (n, d)
         Light coordinates (each fold's interpolation weights).
-    laplacian_eig : (ndarray (n,), ndarray (n, n))
-        ``np.linalg.eigh`` of :func:`light_graph_laplacian`.
+    laplacian_eig : basis or (ndarray (n,), ndarray (n, n))
+        The eigenbasis of :func:`light_graph_laplacian` (:func:`laplacian_basis`), or its ``np.linalg.eigh`` pair.
     gammas, lambdas, mus : sequences, keyword-only
     folds, seed : int, keyword-only
     designs : sequence of str, keyword-only
@@ -268,6 +436,7 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
     """
     require(samples.rows is not None and not samples.symmetric, "samples must have rows (not symmetric) for the smooth fit")
     designs = tuple(designs)
+    laplacian_eig = _as_basis(laplacian_eig)
     require(bool(designs) and all(d in SMOOTH_DESIGNS for d in designs),
             f"designs must be among {SMOOTH_DESIGNS}, got {designs!r}")
     Ch = samples.n_channels
@@ -309,7 +478,7 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
                 sol = CoefficientSolver(fA[hk][:, kept_l], fR[hk], Wk, laplacian_eig)
                 left_rows = fAc[hh][:, kept_l] @ sol.V  # as an unsampled pixel: from its columns' entries
                 left_cols = fC[:, kept_l] @ sol.V
-                U_scored = np.concatenate([sol.U[unseen], sol.U[samples.lights[held_l]]]).T  # (n, u + h)
+                U_scored = sol.basis.rows(np.concatenate([unseen, samples.lights[held_l]])).T  # (n, u + h)
                 for i, lam in enumerate(lambdas):
                     for j, mu in enumerate(mus):
                         XU = sol.transformed(lam, mu) @ U_scored  # Q' at the scored lights, in V's basis
@@ -355,7 +524,7 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
     coordinates = np.asarray(coordinates, dtype=np.float64)
     require(coordinates.shape[0] == samples.n, f"coordinates must have one row per light ({samples.n}), got {coordinates.shape[0]}")
     W = interpolation_weights(samples.lights, np.arange(samples.n), coordinates)
-    lap_eig = laplacian_eigen(coordinates)
+    lap_eig = laplacian_basis(coordinates, samples.light_shape)
     choice = select_smooth(samples, coordinates, lap_eig, gammas=gammas, lambdas=lambdas, mus=mus, folds=folds,
                            seed=seed, designs=designs)
     scale = samples.scale
