@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_clean_truth.py [--scenes shadow,interreflection,general,caustic,marble]
         [--spp 64] [--independent-noise] [--budgets 100,200,300,400] [--trials 2]
         [--methods interpolation,kernel-interpolation,kernel-nystrom,default,smooth-nystrom]
-        [--truth-spp 4096] [--test-lights 48] [--size 48x36] [--lights 32x32] [--json OUT]
+        [--row-spp N] [--truth-spp 4096] [--test-lights 48] [--size 48x36] [--lights 32x32] [--json OUT]
         [--noise-lights 8] [--noise-only]
 
 The tables of ``bench_budget.py`` simulate captures on one rendered dataset and score them on its
@@ -76,17 +76,19 @@ def render_truth(scene: str, size: str, lights: str | None, spp: int, test_light
     return path
 
 
-def load_cache(path: str, cached: CachingRig) -> None:
-    """Fill ``cached`` with the images a previous run rendered (``c<light>`` and ``r<pixel>`` arrays)."""
+def load_cache(path: str, cached: CachingRig, *, rows: bool = True) -> None:
+    """Fill ``cached`` with the images a previous run rendered (``c<light>`` and ``r<pixel>`` arrays;
+    ``rows`` False: the columns only)."""
     if os.path.exists(path):
         with np.load(path) as z:
-            for key in z.files:
-                (cached._columns if key[0] == "c" else cached._rows)[int(key[1:])] = z[key]
+            cached.preload(columns={int(k[1:]): z[k] for k in z.files if k[0] == "c"},
+                           rows={int(k[1:]): z[k] for k in z.files if k[0] == "r"} if rows else None)
 
 
 def save_cache(path: str, cached: CachingRig) -> None:
     """Write every image ``cached`` holds, atomically."""
-    arrays = {f"c{j}": a for j, a in cached._columns.items()} | {f"r{p}": a for p, a in cached._rows.items()}
+    columns, rows = cached.images()
+    arrays = {f"c{j}": a for j, a in columns.items()} | {f"r{p}": a for p, a in rows.items()}
     tmp = path + ".tmp"
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
@@ -103,21 +105,29 @@ def capture_noise(cached: CachingRig, truth, count: int) -> float:
 
 
 def open_clean_rig(scene: str, *, spp: int, independent_noise: bool, size: str = "48x36", lights: str = "32x32",
-                   truth_spp: int = 4096, test_lights: int = 48):
+                   truth_spp: int = 4096, test_lights: int = 48, row_spp: int | None = None):
     """``(spec, opened, cached, truth, cache_path)`` for a scene: the rig spec at ``spp``, the rig
     opened, wrapped in a :class:`CachingRig` filled from its cache file, and the clean partial truth
     (rendered if missing, checked against the rig). A symmetric scene is taken at
-    :data:`SYMMETRIC_SIZE` with its pixels as its lights."""
+    :data:`SYMMETRIC_SIZE` with its pixels as its lights. ``row_spp``: the rows' paths per entry
+    (the rig's ``row_spp``; None: as many paths per row as a column traces)."""
     size, lights = (SYMMETRIC_SIZE, None) if SCENES[scene].symmetric else (size, lights)
     tpath = render_truth(scene, size, lights, truth_spp, test_lights)
     spec = (f"scene:{scene}" + (f",lights={lights}" if lights else "") + f",size={size},spp={spp}"
+            + (f",row_spp={row_spp}" if row_spp and not SCENES[scene].symmetric else "")
             + (",independent_noise=1" if independent_noise else ""))
     opened = open_rig(spec)
     truth = load_truth(tpath)
     check_truth_for_rig(truth, opened.rig, where=f"truth {tpath!r}", rig_description=opened.description)
-    cache_path = os.path.join(CLEAN_DIR, f"cache-{scene}-{size}-{lights or 'symmetric'}-{spp}spp"
-                              f"{'-independent' if independent_noise else ''}.npz")
+    def cache_file(rows: str) -> str:
+        return os.path.join(CLEAN_DIR, f"cache-{scene}-{size}-{lights or 'symmetric'}-{spp}spp{rows}"
+                            f"{'-independent' if independent_noise else ''}.npz")
+
     cached = CachingRig(opened.rig)
+    cache_path = cache_file("")
+    if row_spp and not SCENES[scene].symmetric:  # the columns do not depend on the rows' paths
+        load_cache(cache_path, cached, rows=False)
+        cache_path = cache_file(f"-rows{row_spp}spp")
     load_cache(cache_path, cached)
     return spec, opened, cached, truth, cache_path
 
@@ -128,6 +138,7 @@ def add_trial_arguments(ap: argparse.ArgumentParser, *, scenes: str) -> None:
     ap.add_argument("--scenes", default=scenes)
     ap.add_argument("--spp", type=int, default=64)
     ap.add_argument("--independent-noise", action="store_true")
+    ap.add_argument("--row-spp", type=int, default=None, help="The rows' paths per entry (default: a column's paths per row).")
     ap.add_argument("--budget", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
 
@@ -152,6 +163,8 @@ def main(argv=None) -> int:
     ap.add_argument("--budgets", default="100,200,300,400")
     ap.add_argument("--trials", type=int, default=2)
     ap.add_argument("--methods", default=METHODS)
+    ap.add_argument("--row-spp", type=int, default=None,
+                    help="The rows' paths per entry (the rig's row_spp; default: as many paths per row as a column).")
     ap.add_argument("--truth-spp", type=int, default=4096)
     ap.add_argument("--test-lights", type=int, default=48)
     ap.add_argument("--size", default="48x36")
@@ -163,7 +176,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, no GPU (timings indicative only); captures at {a.spp} spp, "
           f"{'independent' if a.independent_noise else 'frozen (one seed for every image)'} noise; "
-          f"truths at {a.truth_spp} spp, seed {TRUTH_SEED}, {a.test_lights} test lights")
+          f"truths at {a.truth_spp} spp, seed {TRUTH_SEED}, {a.test_lights} test lights; rows at "
+          f"{f'{a.row_spp} paths per entry' if a.row_spp else 'a column' + chr(39) + 's paths per row'}")
     os.makedirs(CLEAN_DIR, exist_ok=True)
     budgets = [int(b) for b in a.budgets.split(",")]
     methods = a.methods.split(",")
@@ -172,7 +186,7 @@ def main(argv=None) -> int:
         symmetric = SCENES[scene].symmetric
         spec, opened, cached, truth, cache_path = open_clean_rig(
             scene, spp=a.spp, independent_noise=a.independent_noise, size=a.size, lights=a.lights,
-            truth_spp=a.truth_spp, test_lights=a.test_lights)
+            truth_spp=a.truth_spp, test_lights=a.test_lights, row_spp=a.row_spp)
         noise = capture_noise(cached, truth, a.noise_lights)
         print(f"{spec}: one capture against the truth, over {min(a.noise_lights, truth.lights.size)} test lights: "
               f"{noise:.3f}")
