@@ -12,7 +12,7 @@ of entries of the same matrix. This prints, per scene and per row setting, eq 15
 al. 2009) of each against the clean partial truth of ``bench_clean_truth.py`` (48 test lights at
 4096 spp, seed 7; ``data/clean/``): the rows of ``--pixels`` pixels at random, at the test lights,
 and the columns of 8 test lights at the same pixels; and the seconds per image, each rendered
-with a seed per image. ``default`` is the rig's own choice: as many paths per row as a column
+with a seed per image, each scene loaded before it is timed. ``default`` is the rig's own choice: as many paths per row as a column
 traces (``relume.scenes.renderer.dual_spp``). A row whose entries are noisier than the columns'
 brings its noise into every reconstructed column of kernel Nyström and of the smoothed row fit.
 """
@@ -59,6 +59,7 @@ def main(argv=None) -> int:
         pixels = np.sort(np.random.default_rng(0).choice(H * W, a.pixels, replace=False))
         flat = sampled_rows(pixels, C)
         K = np.asarray(truth.lights)
+        rig.columns(K[8:9])  # the column scene loaded once, not timed
         t0 = time.perf_counter()
         cols = np.asarray(rig.columns(K[:8]), dtype=np.float64).reshape(8, -1).T
         col_s = (time.perf_counter() - t0) / 8
