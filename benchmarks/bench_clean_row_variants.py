@@ -24,7 +24,12 @@ taken over the test lights no method sampled, at the unsampled pixels, as in
 - **a light graph from the rows**: each light joined to its ``k`` nearest lights by its entries of
   ``f(R)`` (and to its grid neighbours), the smoothness prior on that graph;
 - **noisy rows weighed down**: each sampled pixel's row and its columns' entries scaled by
-  ``(v / median v + τ)^(-p/2)``, ``v`` the squared difference of its two measurements of ``A``.
+  ``(v / median v + τ)^(-p/2)``, ``v`` the squared difference of its two measurements of ``A``;
+- **rows denoised along the light plane**: each row, as an image over the lights, through a
+  Gaussian filter (σ = 0.5 light; ``scipy.ndimage``) or, where scikit-image is installed (it is not
+  a dependency of relume: ``pip install scikit-image``), a wavelet (BayesShrink), total-variation
+  (weight 0.1 and 0.3 of the row's spread) or non-local-means denoiser, before the smoothed fit and
+  kernel Nyström; with the rows' own error against the truth.
 
 Transposed fit and residual correction pick their weights (γ, λ, μ, α) with the truth: they bound
 what a held-out choice could gain. The others choose as the smoothed fit does, by held-out samples.
@@ -47,6 +52,7 @@ from bench_clean_smooth_variants import Scorer, clean_columns, global_fit, inver
 from bench_clean_truth import open_clean_rig, save_cache, trial_samples  # noqa: E402
 
 from relume.core.interpolation import interpolation_weights  # noqa: E402
+from relume.core.method import kernel_nystrom  # noqa: E402
 from relume.core.samples import sampled_rows  # noqa: E402
 from relume.core.smooth_nystrom import (SMOOTH_MUS, CoefficientSolver, DenseLaplacianBasis, column_block,  # noqa: E402
                                         laplacian_eigen, light_graph_laplacian, select_smooth, smooth_nystrom)
@@ -153,12 +159,57 @@ def rows_weighed(samples, coords, score, seed, settings=((1, 1.0), (1, 0.3), (2,
     return out
 
 
+def denoised_rows(R: np.ndarray, light_shape, kind: str) -> np.ndarray:
+    """Each row of ``R`` ``(r·C, n)`` denoised as a ``light_shape`` image, clipped at 0, ``(r·C, n)`` float32."""
+    from scipy.ndimage import gaussian_filter
+
+    out = np.zeros(R.shape, dtype=np.float64)
+    for i, row in enumerate(np.asarray(R, dtype=np.float64)):
+        img = row.reshape(light_shape)
+        if img.max() <= 0:
+            continue
+        if kind == "gaussian 0.5":
+            d = gaussian_filter(img, 0.5, mode="nearest")
+        else:
+            from skimage.restoration import denoise_nl_means, denoise_tv_chambolle, denoise_wavelet, estimate_sigma
+
+            if kind == "wavelet":
+                d = denoise_wavelet(img, method="BayesShrink", mode="soft", rescale_sigma=True)
+            elif kind.startswith("tv"):
+                d = denoise_tv_chambolle(img, weight=float(kind.split()[1]) * img.std())
+            else:
+                sigma = estimate_sigma(img)
+                d = denoise_nl_means(img, h=0.8 * sigma, sigma=sigma, patch_size=3, patch_distance=5, fast_mode=True)
+        out[i] = np.nan_to_num(d).ravel()
+    return np.maximum(out, 0.0).astype(np.float32)
+
+
+def rows_denoised(samples, coords, score, seed):
+    try:
+        import skimage  # noqa: F401
+        kinds = ("gaussian 0.5", "wavelet", "tv 0.1", "tv 0.3", "nl-means")
+    except ImportError:
+        print("scikit-image not installed: the wavelet, TV and non-local-means denoisers are skipped")
+        kinds = ("gaussian 0.5",)
+    sr = sampled_rows(samples.pixels, samples.n_channels)
+    clean = score.T[sr]
+    out = {}
+    for kind in ("none",) + kinds:
+        R = np.asarray(samples.rows) if kind == "none" else denoised_rows(samples.rows, samples.light_shape, kind)
+        s = replace(samples, rows=R)
+        out[kind] = {"rows": float(np.linalg.norm(R[:, score.lights] - clean) / np.linalg.norm(clean)),
+                     "smooth-nystrom": score.model(smooth_nystrom(s, coords, seed=seed)),
+                     "kernel-nystrom": score.model(kernel_nystrom(s, seed=seed))}
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="shadow")
     ap.add_argument("--images", type=int, default=300)
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--frozen-noise", action="store_true", help="One seed for every image (the rig's default).")
+    ap.add_argument("--only-denoised", action="store_true", help="Run the denoised rows' variant alone.")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     independent = not a.frozen_noise
@@ -175,18 +226,23 @@ def main(argv=None) -> int:
         rec = {"seed": seed, "smooth-nystrom": score.model(model)}
         print(f"seed {seed}: the smoothed fit {rec['smooth-nystrom']:.4f} (γ {model.gamma}, λ {model.info['lambda']}, "
               f"μ {model.info['mu']}, design {model.info['design']})", flush=True)
-        C0 = clean_columns(a.scene, s, independent, spec)
-        rec["rows' noise"] = ridge_errors(s, model.gamma, model.info["lambda"], score, C0)
-        print(f"seed {seed}: ridge per test light (λ {model.info['lambda']}): "
-              + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' noise"].items()), flush=True)
-        rec["transposed"] = transposed(s, model, fit, score)
-        print(f"seed {seed}: best against the truth: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["transposed"].items()), flush=True)
-        rec["rows' low rank"] = rows_low_rank(s, coords, score, seed)
-        print(f"seed {seed}: rows' truncated SVD: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' low rank"].items()), flush=True)
-        rec["rows' light graph"] = rows_graph(s, coords, score, seed)
-        print(f"seed {seed}: light graph from the rows, k nearest: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' light graph"].items()), flush=True)
-        rec["rows weighed"] = rows_weighed(s, coords, score, seed)
-        print(f"seed {seed}: noisy rows weighed down: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows weighed"].items()), flush=True)
+        if not a.only_denoised:
+            C0 = clean_columns(a.scene, s, independent, spec)
+            rec["rows' noise"] = ridge_errors(s, model.gamma, model.info["lambda"], score, C0)
+            print(f"seed {seed}: ridge per test light (λ {model.info['lambda']}): "
+                  + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' noise"].items()), flush=True)
+            rec["transposed"] = transposed(s, model, fit, score)
+            print(f"seed {seed}: best against the truth: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["transposed"].items()), flush=True)
+            rec["rows' low rank"] = rows_low_rank(s, coords, score, seed)
+            print(f"seed {seed}: rows' truncated SVD: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' low rank"].items()), flush=True)
+            rec["rows' light graph"] = rows_graph(s, coords, score, seed)
+            print(f"seed {seed}: light graph from the rows, k nearest: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' light graph"].items()), flush=True)
+            rec["rows weighed"] = rows_weighed(s, coords, score, seed)
+            print(f"seed {seed}: noisy rows weighed down: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows weighed"].items()), flush=True)
+        rec["rows denoised"] = rows_denoised(s, coords, score, seed)
+        print(f"seed {seed}: rows denoised along the light plane (rows' error, smoothed fit, kernel Nyström): "
+              + "; ".join(f"{k} {v['rows']:.3f} {v['smooth-nystrom']:.4f} {v['kernel-nystrom']:.4f}"
+                          for k, v in rec["rows denoised"].items()), flush=True)
         out["trials"].append(rec)
         if a.json:
             with open(a.json, "w") as fh:
