@@ -23,7 +23,9 @@ coefficients). λ = μ = 0 is the kernel Nyström of eq 8 without truncation. Th
 
 are a Sylvester equation; with ``f(A)ᵀf(A) = V D Vᵀ`` and ``L = U Λ Uᵀ`` it is diagonal,
 ``Q = V X Uᵀ`` with ``X_ik = (Vᵀ (f(A)ᵀf(R) + λW) U)_ik / (D_i + λ + μ Λ_k)``
-(:func:`smooth_coefficients`). γ, λ and μ are chosen by predicting held-out samples
+(:func:`smooth_coefficients`); on a regular grid of lights ``U`` is the 2-D DCT
+(:class:`GridLaplacianBasis`, no decomposition), otherwise a dense ``eigh`` (:func:`laplacian_basis`).
+γ, λ and μ are chosen by predicting held-out samples
 (:func:`select_smooth`): folds of sampled pixels and of sampled lights held out together, as
 kernel Nyström's estimate does (:mod:`relume.core.holdout`), so the choice needs no truth. A rig
 measures the block ``A`` twice, in the columns (at the sampled pixels) and in the rows (at the
@@ -91,7 +93,7 @@ SMOOTH_SCORED_LIGHTS = 256
 NEIGHBOUR_RADIUS = 1.2
 
 #: The most lights the dense eigendecomposition of the Laplacian (O(n³) time, n² memory) is run on:
-#: 4096 lights take 8.4 s (``bench_fit_scale.py smooth``, 2 cores) and 128 MiB. Lights on a regular
+#: 4096 lights take 8.4-10.9 s (``bench_fit_scale.py smooth``, 2 cores, two runs) and 128 MiB. Lights on a regular
 #: grid need no decomposition (:class:`GridLaplacianBasis`) and go up to :data:`MAX_SMOOTH_GRID_LIGHTS`.
 MAX_SMOOTH_LIGHTS = 4096
 
