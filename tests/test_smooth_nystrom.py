@@ -230,3 +230,34 @@ def test_the_choice_predicts_held_out_pixels_from_their_columns_noise_included(s
     assert true_error / 1.5 < noisy.info["estimated_error"] < 1.5 * true_error
     with pytest.raises(InputError, match="designs must be among"):
         smooth_nystrom(noisy_s, coords, designs=("pixels",))
+
+
+class NoisyRowsRig:
+    """The matrix's columns as they are, its rows with independent noise (a rig whose reciprocal
+    rows are the noisier images)."""
+
+    def __init__(self, T, noise):
+        self.base, self.noise = MatrixRig(T), noise
+        self.image_shape, self.light_shape = self.base.image_shape, self.base.light_shape
+
+    def columns(self, lights):
+        return self.base.columns(lights)
+
+    def rows(self, pixels):
+        clean = self.base.rows(pixels)
+        out = [r + self.noise * float(np.mean(clean)) * np.random.default_rng(int(p) + 1000).standard_normal(r.shape)
+               for r, p in zip(clean, pixels)]
+        return np.maximum(np.asarray(out, dtype=np.float32), 0.0)
+
+
+def test_the_estimate_reports_its_rows_and_columns_parts_and_noisy_rows_weigh_on_the_first(small_T):
+    coords = light_coordinates(LIGHTS)
+    rng = np.random.default_rng(5)
+    pixels, lights = np.sort(rng.choice(12 * 16, 30, replace=False)), np.sort(rng.choice(144, 30, replace=False))
+    clean = smooth_nystrom(take_samples(MatrixRig(small_T), pixels, lights), coords, seed=0)
+    noisy = smooth_nystrom(take_samples(NoisyRowsRig(small_T, 3.0), pixels, lights), coords, seed=0)
+    for m in (clean, noisy):
+        parts = sorted([m.info["estimated_error_rows"], m.info["estimated_error_columns"]])
+        assert parts[0] <= m.info["estimated_error"] <= parts[1]  # the pooled error: between its two parts
+    assert noisy.info["estimated_error_rows"] > 3 * noisy.info["estimated_error_columns"]
+    assert noisy.info["estimated_error_rows"] > 10 * clean.info["estimated_error_rows"]

@@ -386,6 +386,11 @@ class SmoothChoice:
     mu: float
     holdout_error: float
     design: str = "rows"
+    #: The held-out error's two parts at the choice, each over its own entries: the held-out
+    #: pixels' rows at unsampled lights (against the rows as measured, their noise included) and
+    #: the held-out lights' columns at unsampled pixels (against the columns as measured).
+    rows_error: float = float("nan")
+    columns_error: float = float("nan")
 
 
 def column_block(samples: Samples) -> np.ndarray:
@@ -467,7 +472,9 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
         plans.append((sampled_rows(np.setdiff1d(np.arange(r), held_p), Ch), hh, kept_l, held_l, unseen, weight,
                       interpolation_weights(samples.lights[kept_l], np.arange(n), coordinates),
                       R[hh][:, unseen], Cm[unsampled][:, held_l]))
-    total = sum(w * float(np.sum(tr**2)) + float(np.sum(tc**2)) for *_, w, _W, tr, tc in plans)
+    total_rows = sum(w * float(np.sum(tr**2)) for *_, w, _W, tr, _tc in plans)
+    total_columns = sum(float(np.sum(tc**2)) for *_, tc in plans)
+    total = total_rows + total_columns
     best = None
     for g in gammas:
         fR = _power(R, g, scale)
@@ -475,7 +482,8 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
         fC = _power(Cm[unsampled], g, scale)
         for design in designs:
             fA = fR[:, samples.lights] if design == "rows" else fAc
-            err = np.zeros((len(lambdas), len(mus)))
+            err_rows = np.zeros((len(lambdas), len(mus)))
+            err_columns = np.zeros_like(err_rows)
             for hk, hh, kept_l, held_l, unseen, weight, Wk, rows_truth, cols_truth in plans:
                 sol = CoefficientSolver(fA[hk][:, kept_l], fR[hk], Wk, laplacian_eig)
                 left_rows = fAc[hh][:, kept_l] @ sol.V  # as an unsampled pixel: from its columns' entries
@@ -485,13 +493,16 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
                     for j, mu in enumerate(mus):
                         XU = sol.transformed(lam, mu) @ U_scored  # Q' at the scored lights, in V's basis
                         pred = inverse_kernel_map(left_rows @ XU[:, :unseen.size], g, scale, bound=bound)
-                        err[i, j] += weight * float(np.sum((pred - rows_truth) ** 2))
+                        err_rows[i, j] += weight * float(np.sum((pred - rows_truth) ** 2))
                         pred = inverse_kernel_map(left_cols @ XU[:, unseen.size:], g, scale, bound=bound)
-                        err[i, j] += float(np.sum((pred - cols_truth) ** 2))
+                        err_columns[i, j] += float(np.sum((pred - cols_truth) ** 2))
+            err = err_rows + err_columns
             i, j = np.unravel_index(int(np.argmin(err)), err.shape)
             e = float(np.sqrt(err[i, j] / total)) if total > 0 else 0.0
             if best is None or e < best.holdout_error:
-                best = SmoothChoice(float(g), float(lambdas[i]), float(mus[j]), e, design)
+                best = SmoothChoice(float(g), float(lambdas[i]), float(mus[j]), e, design,
+                                    float(np.sqrt(err_rows[i, j] / total_rows)) if total_rows > 0 else 0.0,
+                                    float(np.sqrt(err_columns[i, j] / total_columns)) if total_columns > 0 else 0.0)
     return best
 
 
@@ -517,7 +528,9 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
         ``T ≈ f⁻¹(f(C) Q)`` with ``Q`` of :func:`smooth_coefficients` (``coefficients`` ``(1, c, n)``),
         measured rows and columns kept as measured, values clamped to ``[0, margin · scale]`` as
         any model's; ``truncation`` ``"smooth"``; ``info``: ``method`` ``"smooth-nystrom"``,
-        ``estimated_error`` (the held-out error of the choice), ``lambda``, ``mu``, ``design``.
+        ``estimated_error`` (the held-out error of the choice), ``lambda``, ``mu``, ``design``, and
+        the held-out error's parts ``estimated_error_rows`` and ``estimated_error_columns``
+        (:class:`SmoothChoice`: where rows are noisier than columns, the rows' part is the larger).
     """
     samples.validate()
     if samples.symmetric:  # every sampled light's column is, by reciprocity, its point's row
@@ -547,5 +560,6 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
         rank=0,
         truncation="smooth",
         info={"clipped_entries": 0, "method": "smooth-nystrom", "estimated_error": choice.holdout_error,
-              "lambda": choice.lam, "mu": choice.mu, "design": choice.design},
+              "lambda": choice.lam, "mu": choice.mu, "design": choice.design,
+              "estimated_error_rows": choice.rows_error, "estimated_error_columns": choice.columns_error},
     )
