@@ -25,8 +25,6 @@ import json
 import os
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_clean_smooth_variants import Scorer  # noqa: E402
 from bench_clean_truth import open_clean_rig, save_cache, trial_samples  # noqa: E402
