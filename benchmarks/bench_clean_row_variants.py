@@ -48,8 +48,9 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_clean_denoise import gavish_donoho_omega  # noqa: E402
-from bench_clean_smooth_variants import Scorer, clean_columns, global_fit, inverse, power  # noqa: E402
-from bench_clean_truth import open_clean_rig, save_cache, trial_samples  # noqa: E402
+from bench_clean_smooth_variants import (Scorer, add_variant_arguments, clean_columns, global_fit, inverse,  # noqa: E402
+                                         open_variant_captures, power)
+from bench_clean_truth import save_cache, trial_samples  # noqa: E402
 
 from relume.core.interpolation import interpolation_weights  # noqa: E402
 from relume.core.method import kernel_nystrom  # noqa: E402
@@ -205,17 +206,11 @@ def rows_denoised(samples, coords, score, seed):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="shadow")
-    ap.add_argument("--images", type=int, default=300)
-    ap.add_argument("--seeds", default="0,1")
-    ap.add_argument("--frozen-noise", action="store_true", help="One seed for every image (the rig's default).")
+    add_variant_arguments(ap)
     ap.add_argument("--only-denoised", action="store_true", help="Run the denoised rows' variant alone.")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
-    independent = not a.frozen_noise
-    print(f"machine: {os.cpu_count()} cores, no GPU; {a.scene} at {a.images} images, captures at 64 spp, "
-          f"{'a seed per image' if independent else 'one seed'}; eq 15 against the clean truth")
-    spec, opened, cached, truth, cache_path = open_clean_rig(a.scene, spp=64, independent_noise=independent)
+    independent, spec, opened, cached, truth, cache_path = open_variant_captures(a)
     out = {"scene": a.scene, "images": a.images, "independent_noise": independent, "trials": []}
     for seed in (int(x) for x in a.seeds.split(",")):
         s, coords = trial_samples(cached, opened, a.images, seed=seed)

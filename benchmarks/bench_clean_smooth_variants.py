@@ -204,20 +204,31 @@ def decomposition(samples, fit, score, C0):
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_variant_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of the one-scene variant benchmarks: ``--scene``, ``--images``, ``--seeds``, ``--frozen-noise``."""
     ap.add_argument("--scene", default="shadow")
     ap.add_argument("--images", type=int, default=300)
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--frozen-noise", action="store_true", help="One seed for every image (the rig's default).")
+
+
+def open_variant_captures(a):
+    """Print the run's header and open its captures: ``(independent, spec, opened, cached, truth, cache_path)``
+    (:func:`bench_clean_truth.open_clean_rig` at 64 spp)."""
+    independent = not a.frozen_noise
+    print(f"machine: {os.cpu_count()} cores, no GPU; {a.scene} at {a.images} images, captures at 64 spp, "
+          f"{'a seed per image' if independent else 'one seed'}; eq 15 against the clean truth")
+    return (independent,) + tuple(open_clean_rig(a.scene, spp=64, independent_noise=independent))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_variant_arguments(ap)
     ap.add_argument("--splits", default="75,100,150,175,200", help="Rows r of the split (columns: images - r).")
     ap.add_argument("--clean-columns", action="store_true", help="Also render the columns at 4096 spp and decompose.")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
-    independent = not a.frozen_noise
-    print(f"machine: {os.cpu_count()} cores, no GPU; {a.scene} at {a.images} images, captures at 64 spp, "
-          f"{'a seed per image' if independent else 'one seed'}; eq 15 against the clean truth")
-    spec, opened, cached, truth, cache_path = open_clean_rig(a.scene, spp=64, independent_noise=independent)
+    independent, spec, opened, cached, truth, cache_path = open_variant_captures(a)
     C = cached.image_shape[2]
     out = {"scene": a.scene, "images": a.images, "independent_noise": independent, "trials": []}
     for seed in (int(s) for s in a.seeds.split(",")):
