@@ -38,6 +38,7 @@ what a held-out choice could gain. The others choose as the smoothed fit does, b
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import sys
@@ -74,7 +75,7 @@ def ridge_errors(samples, g, lam_units, score, C0):
     return out
 
 
-def transposed(samples, model, fit, score, alphas=(0.25, 0.5, 0.75, 1.0)):
+def transposed(samples, fit, score, alphas=(0.25, 0.5, 0.75, 1.0)):
     """The transposed smoothed fit, its average with the smoothed fit, and the residual correction, best against the truth."""
     g0, _, _, _, Q = fit
     H, Wd, Ch = samples.image_shape
@@ -83,29 +84,30 @@ def transposed(samples, model, fit, score, alphas=(0.25, 0.5, 0.75, 1.0)):
     basis = DenseLaplacianBasis(*laplacian_eigen(pcoords))
     Cm, R = np.asarray(samples.columns, dtype=np.float64), np.asarray(samples.rows, dtype=np.float64)
     Wp = interpolation_weights(samples.pixels, np.arange(H * Wd), pcoords)  # (r, H·W)
-    P_col = inverse(power(Cm, g0, samples.scale) @ Q[:, score.lights], g0, samples.scale)
+    fQ = Q[:, score.lights]
+    fit_k = [power(Cm[ch::Ch], g0, samples.scale) @ fQ for ch in range(Ch)]  # the smoothed fit, kernel space, (H·W, K)
+    residual = [power(R[ch::Ch][:, score.lights], g0, samples.scale) - fit_k[ch][samples.pixels] for ch in range(Ch)]  # (r, K)
+    P_col = inverse(power(Cm, g0, samples.scale) @ fQ, g0, samples.scale)
     best = {"transposed": np.inf, "average with the smoothed fit": np.inf, "residual correction": np.inf}
     for g in (1.0, 0.75, 0.5, 0.25):
+        rows_k = [power(R[ch::Ch][:, score.lights], g, samples.scale).T for ch in range(Ch)]  # (K, r)
+        fR = np.vstack([power(Cm[ch::Ch].T, g, samples.scale) for ch in range(Ch)])
         for design in ("rows", "columns"):
             blocks = [(R[ch::Ch][:, samples.lights] if design == "rows" else Cm[ch::Ch][samples.pixels]).T for ch in range(Ch)]
-            fA = np.vstack([power(b, g, samples.scale) for b in blocks])
-            fR = np.vstack([power(Cm[ch::Ch].T, g, samples.scale) for ch in range(Ch)])
-            sol = CoefficientSolver(fA, fR, Wp, basis)
+            sol = CoefficientSolver(np.vstack([power(b, g, samples.scale) for b in blocks]), fR, Wp, basis)
             for lam in (1e-4, 1e-3, 1e-2, 0.1, 1.0):
                 for mu in (0.0, 3e-3, 1e-2, 3e-2, 0.1, 0.3):
                     Pt = sol.coefficients(lam, mu)  # (r, H·W)
                     pred = np.empty_like(P_col)
                     for ch in range(Ch):
-                        pred[ch::Ch] = inverse(power(R[ch::Ch][:, score.lights], g, samples.scale).T @ Pt, g, samples.scale).T
+                        pred[ch::Ch] = inverse(rows_k[ch] @ Pt, g, samples.scale).T
                     best["transposed"] = min(best["transposed"], score(pred))
                     best["average with the smoothed fit"] = min(best["average with the smoothed fit"], score(0.5 * (pred + P_col)))
                     if g == g0:
                         for a in alphas:
                             out = np.empty_like(P_col)
                             for ch in range(Ch):
-                                fQ = Q[:, score.lights]
-                                E = power(R[ch::Ch][:, score.lights], g, samples.scale) - power(Cm[ch::Ch][samples.pixels], g, samples.scale) @ fQ
-                                out[ch::Ch] = inverse(power(Cm[ch::Ch], g, samples.scale) @ fQ + a * (Pt.T @ E), g, samples.scale)
+                                out[ch::Ch] = inverse(fit_k[ch] + a * (Pt.T @ residual[ch]), g, samples.scale)
                             best["residual correction"] = min(best["residual correction"], score(out))
     return best
 
@@ -186,12 +188,10 @@ def denoised_rows(R: np.ndarray, light_shape, kind: str) -> np.ndarray:
 
 
 def rows_denoised(samples, coords, score, seed):
-    try:
-        import skimage  # noqa: F401
-        kinds = ("gaussian 0.5", "wavelet", "tv 0.1", "tv 0.3", "nl-means")
-    except ImportError:
+    kinds = ("gaussian 0.5", "wavelet", "tv 0.1", "tv 0.3", "nl-means")
+    if importlib.util.find_spec("skimage") is None:
         print("scikit-image not installed: the wavelet, TV and non-local-means denoisers are skipped")
-        kinds = ("gaussian 0.5",)
+        kinds = kinds[:1]
     sr = sampled_rows(samples.pixels, samples.n_channels)
     clean = score.T[sr]
     out = {}
@@ -226,7 +226,7 @@ def main(argv=None) -> int:
             rec["rows' noise"] = ridge_errors(s, model.gamma, model.info["lambda"], score, C0)
             print(f"seed {seed}: ridge per test light (λ {model.info['lambda']}): "
                   + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' noise"].items()), flush=True)
-            rec["transposed"] = transposed(s, model, fit, score)
+            rec["transposed"] = transposed(s, fit, score)
             print(f"seed {seed}: best against the truth: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["transposed"].items()), flush=True)
             rec["rows' low rank"] = rows_low_rank(s, coords, score, seed)
             print(f"seed {seed}: rows' truncated SVD: " + "; ".join(f"{k} {v:.4f}" for k, v in rec["rows' low rank"].items()), flush=True)

@@ -294,7 +294,7 @@ _EIGEN_CACHE: dict = {}
 def laplacian_eigen(coordinates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.linalg.eigh`` of :func:`light_graph_laplacian`: eigenvalues ``(n,)`` and eigenvectors ``(n, n)``.
 
-    The dense decomposition costs O(n³) (8.4 s at 4096 lights on 2 cores, ``python
+    The dense decomposition costs O(n³) (8.4-10.9 s at 4096 lights on 2 cores in two runs, ``python
     benchmarks/bench_fit_scale.py smooth``) and depends on the
     lights alone, so the last one computed is kept and returned again for the same coordinates (an
     adaptive capture refits on the same light plane every iteration). The arrays are read-only.
