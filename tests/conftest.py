@@ -130,3 +130,21 @@ def make_stored_model(tmp_path_factory):
         return model, path
 
     return make
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """With ``RELUME_NO_SKIPS=1`` (CI: ``.ci/run``), a skipped test fails the run, naming why it skipped.
+
+    A test skips only where the machine lacks what it needs (Mitsuba, Chromium, Dask); in CI that is
+    a broken set-up, not a pass.
+    """
+    if not os.environ.get("RELUME_NO_SKIPS"):
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    skipped = reporter.stats.get("skipped", []) if reporter is not None else []
+    if skipped:
+        for report in skipped:
+            reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+            reporter.write_line(f"RELUME_NO_SKIPS: skipped {report.nodeid}: {reason}", red=True)
+        reporter.write_line(f"RELUME_NO_SKIPS: {len(skipped)} skipped tests fail this run", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -61,7 +61,7 @@ def test_counts_add_up_over_calls_and_are_the_same_streamed(shadowed, tmp_path):
     assert fresh.count_clipped() == total and fresh.clipped_entries == 2 * total  # a running count
     L = np.ones((1, model.n), np.float32)
     local, streamed = replace(model, info={}), stored_from_model(replace(model, info={}))
-    np.testing.assert_array_equal(relight(local, L), relight_stored(streamed, L, window_rows=48, block_rows=24))
+    np.testing.assert_array_equal(relight(local, L, block_rows=24), relight_stored(streamed, L, window_rows=48, block_rows=24))
     assert streamed.clipped_entries == local.clipped_entries == total  # every light: every entry once
     source = stored_from_model(replace(model, info={}))
     reconstruct_to_zarr(source, tmp_path / "T.zarr")

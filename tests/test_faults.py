@@ -45,8 +45,9 @@ from relume.io import atomic
 
 SEED = 13
 RANDOM_POINTS = 20
-#: Seconds a forked run may take before it counts as hung (the slowest, evaluate --report, takes ~3).
-HANG_SECONDS = 60
+#: Seconds a forked run may take before it counts as hung: a hang guard only (the slowest,
+#: evaluate --report, takes about 3 s on an idle machine, several times that on a busy one).
+HANG_SECONDS = 300
 
 
 def wait(pid: int, timeout: float = HANG_SECONDS):

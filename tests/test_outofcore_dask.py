@@ -1,4 +1,6 @@
-"""Relighting and reconstruction on a Dask LocalCluster equal the local path, bit for bit."""
+"""Relighting and reconstruction on a Dask LocalCluster equal the local path (streamed or in memory) bit for
+bit, for the same ``block_rows``: the workers run other BLAS thread counts and windows of rows, which
+must not change a single bit."""
 
 import numpy as np
 import pytest
@@ -44,10 +46,11 @@ def test_dask_reconstruction_writes_the_same_dataset(stored, client, tmp_path):
 
     model, path = stored
     rdist.reconstruct_dask(path, tmp_path / "a.zarr", client, block_rows=30)
-    reconstruct_to_zarr(path, tmp_path / "b.zarr", block_rows=30)
-    a, b = load_dataset(tmp_path / "a.zarr"), load_dataset(tmp_path / "b.zarr")
+    reconstruct_to_zarr(path, tmp_path / "b.zarr", block_rows=30)      # streamed from the store
+    reconstruct_to_zarr(model, tmp_path / "c.zarr", block_rows=30)     # the model in memory
+    a, b, c = (load_dataset(tmp_path / f"{x}.zarr") for x in "abc")
     np.testing.assert_array_equal(a.matrix(), b.matrix())
-    np.testing.assert_array_equal(a.matrix(), model.matrix())
+    np.testing.assert_array_equal(a.matrix(), c.matrix())
 
 
 @pytest.mark.parametrize("spec, kind", [("local", ("local", 2)), ("local:3", ("local", 3)), ("tcp://h:8786", ("remote", "tcp://h:8786"))])

@@ -65,7 +65,7 @@ def test_row_scale_is_the_inverse_of_pi_times_pixel_area():
 
 
 def _relume(*args):
-    return subprocess.run([sys.executable, "-m", "relume.cli", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, "-m", "relume.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_scene_list():
@@ -85,7 +85,7 @@ def test_scene_list():
     ["scene", "preview", "teapot", "-o", "x.png"],
 ])
 def test_bad_arguments_give_one_line_and_exit_2(args, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "relume.cli", *args], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    r = subprocess.run([sys.executable, "-m", "relume.cli", *args], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("relume: error:"), r.stderr

@@ -26,6 +26,10 @@ from relume.viewer.export import load_packed
 from relume.viewer.pack import HALF_TOLERANCE, half_columns_error
 from relume.viewer.server import make_server, url_of
 
+#: A bound on how long a step of a subprocess may take before the test calls it hung. It is only a
+#: hang guard: every wait below returns as soon as its event happens (a line, a reply, an exit).
+HANG_GUARD_S = 300
+
 
 def rel(a, b):
     return float(np.linalg.norm(np.asarray(a, np.float64) - b) / np.linalg.norm(b))
@@ -180,7 +184,7 @@ def server(stored):
 
 
 def get(srv, path):
-    conn = http.client.HTTPConnection(*srv.server_address[:2], timeout=10)
+    conn = http.client.HTTPConnection(*srv.server_address[:2], timeout=HANG_GUARD_S)
     conn.request("GET", path)
     r = conn.getresponse()
     return r.status, r.read()
@@ -214,7 +218,7 @@ def test_server_refuses_a_non_local_host_unless_asked_and_a_port_in_use(server):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "relume.cli", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, "-m", "relume.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_cli_errors_are_one_line(stored, tmp_path):
@@ -261,6 +265,7 @@ def test_render_png_auto_exposure_and_tone_maps(stored, tmp_path):
 
 
 def test_view_prints_its_url_serves_and_stops_on_ctrl_c(stored):
+    import selectors
     import signal
     import urllib.request
 
@@ -268,15 +273,20 @@ def test_view_prints_its_url_serves_and_stops_on_ctrl_c(stored):
     proc = subprocess.Popen([sys.executable, "-m", "relume.cli", "view", str(folder / "m.zarr"), "--port", "0", "--no-browser"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        with selectors.DefaultSelector() as sel:  # the URL line, however long the start takes
+            sel.register(proc.stdout, selectors.EVENT_READ)
+            assert sel.select(HANG_GUARD_S), "relume view printed no URL"
         url = proc.stdout.readline().strip()
         assert url.startswith("http://127.0.0.1:") and url.endswith("/")
-        with urllib.request.urlopen(url + "model/manifest.json", timeout=10) as r:
+        with urllib.request.urlopen(url + "model/manifest.json", timeout=HANG_GUARD_S) as r:
             assert json.loads(r.read())["format"] == "relume-viewer"
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=HANG_GUARD_S)
     finally:
         proc.kill()
-    assert proc.returncode == 0 and "stopped" in err and "Traceback" not in err
+        proc.wait()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "relume: interrupted; relume view stopped" and "Traceback" not in err
 
 
 def test_grey_model():

@@ -33,6 +33,7 @@ is 4/√3", IEEE Trans. Inf. Theory 60(8), 2014.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,6 +141,21 @@ DEFAULT_TRUNCATION = Truncation("holdout", 10)
 #: to 10 % (heavily noisy samples): decades where the error is flat, finer steps around 1e-2,
 #: where rendered data put the best cutoff.
 HOLDOUT_CUTOFFS = (1e-6, 1e-5, 1e-4, 1e-3, 2e-3, 3e-3, 5e-3, 7e-3, 1e-2, 1.5e-2, 2e-2, 3e-2, 5e-2, 1e-1)
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """BLAS (OpenBLAS, MKL) on one thread inside the block, whatever the process's default.
+
+    Every product of a reconstruction runs this way, in memory, streamed or on a Dask worker
+    (whose BLAS is single-threaded too), so that a product's summation order, and with it its
+    float32 bits, depends only on the operands' shapes and the CPU, never on how many threads a
+    library chose for it.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 def small_svd(A: np.ndarray, *, compute_uv: bool = True):

@@ -28,12 +28,18 @@ import numpy as np
 from ..errors import InputError, require
 from .kernel import (RECONSTRUCTION_MARGIN, check_gamma, inverse_kernel_map, kernel_map, kernel_space_bound,
                      reconstruction_bound)
-from .linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv
+from .linalg import DEFAULT_TRUNCATION, Truncation, one_blas_thread, truncated_pinv
 from .samples import Samples, TransportShape, sampled_rows
 
 #: Rows of the flat matrix per block in blockwise products: 256 rows x 4096 lights of float32 is
 #: 4 MiB, a block that stays in cache between the product and the inverse kernel map.
 BLOCK_ROWS = 256
+#: Bytes of one block of reconstructed rows (``rows x k`` float32 entries of K) made at once.
+#: 4 MiB: 256 rows x 4096 lights, :data:`BLOCK_ROWS`, which stays in cache between the product,
+#: the inverse kernel map and the light sum.
+BLOCK_BYTES = 4 << 20
+#: Bytes of one window of whole image rows of a full reconstruction (a chunk of its Zarr store).
+WINDOW_BYTES = 64 << 20
 
 #: Entries of a block's sub-block made at once (:meth:`Model.block`): 2^18 float32 (1 MiB), so the
 #: product's output stays in a core's 2 MiB L2 cache through the clamp, the logarithm, the multiply,
@@ -229,12 +235,21 @@ class Model(TransportShape):
 
         Made block by block from C, so ``f(C)`` itself is never held; a block of the matrix is
         then ``f⁻¹(L[rows] · Z)``, and a few lights read ``k`` values per row instead of ``c``.
+
+        Each pixel's ``C`` rows are one product of their own (a stacked ``matmul``), so a row's
+        bits do not depend on which rows share its product: a window of rows (streamed, on a Dask
+        worker) gets exactly the rows of the whole model's factor. (BLAS kernels sum a row in an
+        order that depends on its place in the product's tiling, which differs between CPUs.)
         """
         V, _ = self._low_rank
-        L = np.empty((self.m, V.shape[1]), dtype=np.float32)
-        for a in range(0, self.m, BLOCK_ROWS):
-            b = min(a + BLOCK_ROWS, self.m)
-            np.matmul(kernel_map(self.columns[a:b], self.gamma, self._left_scale), V, out=L[a:b])
+        C, k = self.n_channels, V.shape[1]
+        L = np.empty((self.m, k), dtype=np.float32)
+        step = max(1, BLOCK_ROWS // C) * C
+        with one_blas_thread():
+            for a in range(0, self.m, step):
+                b = min(a + step, self.m)
+                fC = kernel_map(self.columns[a:b], self.gamma, self._left_scale)
+                np.matmul(fC.reshape(-1, C, fC.shape[1]), V, out=L[a:b].reshape(-1, C, k))
         return L
 
     # ---- blockwise products ---------------------------------------------------------------
@@ -350,6 +365,9 @@ class Model(TransportShape):
     def matrix(self, *, out: np.ndarray | None = None) -> np.ndarray:
         """The whole reconstructed flat matrix (only for matrices that fit in memory).
 
+        Made on :func:`reconstruction_bounds`'s blocks, so it equals a reconstruction to Zarr
+        (streamed or on Dask) bit for bit.
+
         Parameters
         ----------
         out : ndarray of shape (m, n), float32, C-contiguous, keyword-only, optional
@@ -363,7 +381,7 @@ class Model(TransportShape):
             out = np.empty((self.m, self.n), dtype=np.float32)
         require(out.shape == (self.m, self.n) and out.dtype == np.float32 and out.flags.c_contiguous,
                 f"out must be a C-contiguous float32 array of shape {(self.m, self.n)}, got {out.dtype} {out.shape}")
-        self._for_blocks(lambda a, b: self.block(a, b, out=out[a:b]))
+        self._for_blocks(lambda a, b: self.block(a, b, out=out[a:b]), reconstruction_bounds(self.image_shape, self.n))
         return out
 
     def columns_at(self, lights) -> np.ndarray:
@@ -427,32 +445,68 @@ class Model(TransportShape):
     #: The former name of :meth:`relight_flat` (public API).
     relight = relight_flat
 
-    def _for_blocks(self, work) -> None:
-        """Run ``work(start, stop)`` over row blocks of :data:`BLOCK_ROWS` on all cores."""
-        if self._low_rank is None:  # compute the factors once, outside the threads
-            _ = self.kernel_columns
-        else:
-            _ = self._low_rank_left
+    def _for_blocks(self, work, bounds: list[tuple[int, int]] | None = None) -> None:
+        """Run ``work(start, stop)`` over row blocks (``bounds``; of :data:`BLOCK_ROWS` by default) on all cores."""
+        with one_blas_thread():  # compute the factors once, outside the threads (and with their bits)
+            if self._low_rank is None:
+                _ = self.kernel_columns
+            else:
+                _ = self._low_rank_left
         _ = self._sampled_rows_sorted
-        run_blocks(work, [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)])
+        run_blocks(work, bounds or [(a, min(a + BLOCK_ROWS, self.m)) for a in range(0, self.m, BLOCK_ROWS)])
 
 
 def run_blocks(work, bounds: list[tuple[int, int]], *, workers: int | None = None) -> None:
     """Run ``work(a, b)`` for each row range on ``workers`` threads (all cores by default).
 
-    BLAS is limited to one thread meanwhile: the blocks, not the products, are the parallel unit,
-    so each core runs its block's product and elementwise kernel map back to back on cached data.
+    BLAS is limited to one thread meanwhile, also when one worker runs them all
+    (:func:`~relume.core.linalg.one_blas_thread`): the blocks, not the products, are the parallel
+    unit, so each core runs its block's product and elementwise kernel map back to back on cached
+    data, and a block's bits do not depend on how many threads or processes share the work.
     """
-    from threadpoolctl import threadpool_limits
-
     workers = max(1, min(len(bounds), workers or os.cpu_count() or 1))
-    if workers == 1:
-        for a, b in bounds:
-            work(a, b)
-        return
-    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(workers) as pool:
-        for f in [pool.submit(work, a, b) for a, b in bounds]:
-            f.result()
+    with one_blas_thread():
+        if workers == 1:
+            for a, b in bounds:
+                work(a, b)
+            return
+        with ThreadPoolExecutor(workers) as pool:
+            for f in [pool.submit(work, a, b) for a, b in bounds]:
+                f.result()
+
+
+def reconstruction_block_rows(n: int, n_channels: int, *, block_bytes: int = BLOCK_BYTES) -> int:
+    """Rows of a block of the full reconstruction (every light): about ``block_bytes``, whole pixels."""
+    rows = max(1, block_bytes // (4 * max(1, n)))
+    return max(n_channels, rows // n_channels * n_channels)
+
+
+def block_bounds(start: int, stop: int, block_rows: int) -> list[tuple[int, int]]:
+    """Consecutive ``[a, b)`` row ranges of ``block_rows`` covering ``[start, stop)``, on global multiples."""
+    first = start - start % block_rows
+    return [(max(a, start), min(a + block_rows, stop)) for a in range(first, stop, block_rows)]
+
+
+def image_row_windows(image_shape, n: int, *, window_bytes: int = WINDOW_BYTES) -> list[tuple[int, int]]:
+    """Ranges of image rows ``[y0, y1)`` whose reconstruction (``rows x n`` float32) is about ``window_bytes``."""
+    H, W, C = image_shape
+    per_row = W * C * n * 4
+    step = max(1, min(H, window_bytes // max(1, per_row)))
+    return [(y, min(y + step, H)) for y in range(0, H, step)]
+
+
+def reconstruction_bounds(image_shape, n: int, *, block_rows: int | None = None) -> list[tuple[int, int]]:
+    """The blocks of flat rows every full reconstruction is made on: windows of whole image rows
+    (:func:`image_row_windows`), each cut on global multiples of ``block_rows``
+    (:func:`reconstruction_block_rows` by default).
+
+    :meth:`Model.matrix`, :func:`relume.lighting.outofcore.reconstruct_to_zarr` and
+    :func:`relume.lighting.distributed.reconstruct_dask` all use these blocks, so they write the
+    same bits: a BLAS product's rounding depends on the rows it is made with.
+    """
+    H, W, C = image_shape
+    block_rows = block_rows or reconstruction_block_rows(n, C)
+    return [ab for y0, y1 in image_row_windows(image_shape, n) for ab in block_bounds(y0 * W * C, y1 * W * C, block_rows)]
 
 
 def _as_index(idx, size: int, name: str) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 from ..io.atomic import releasing_claims
 from ..errors import require
 from ..core.kernel import RECONSTRUCTION_MARGIN
-from ..core.nystrom import Model
+from ..core.nystrom import Model, image_row_windows  # noqa: F401 (re-exported)
 from ..core.samples import TransportShape
 from .lights import as_light_batch, lights_to_vector
 from .products import block_rows_for, reconstruction_block_rows, flat_to_images, light_support, relight_rows
@@ -265,14 +265,6 @@ def relight_stored(source, lights, *, block_rows: int | None = None, window_rows
         if progress is not None:
             progress(k + 1, len(windows))
     return flat_to_images(out, source.image_shape, batch)
-
-
-def image_row_windows(image_shape, n: int, *, window_bytes: int = 64 << 20) -> list[tuple[int, int]]:
-    """Ranges of image rows ``[y0, y1)`` whose reconstruction (``rows x n`` float32) is about ``window_bytes``."""
-    H, W, C = image_shape
-    per_row = W * C * n * 4
-    step = max(1, min(H, window_bytes // max(1, per_row)))
-    return [(y, min(y + step, H)) for y in range(0, H, step)]
 
 
 @releasing_claims

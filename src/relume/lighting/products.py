@@ -25,7 +25,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import require
-from ..core.nystrom import run_blocks
+from ..core.nystrom import BLOCK_BYTES as NYSTROM_BLOCK_BYTES, block_bounds, reconstruction_block_rows, run_blocks  # noqa: F401 (re-exported)
 from ..io.images import MAX_EXPOSURE_STOPS, check_exposure  # noqa: F401 (re-exported: relume.lighting)
 from .lights import PointLight, as_light_batch, lights_to_vector, pattern_vector, point_lights_vector
 
@@ -37,10 +37,9 @@ MAX_UNTILED_LIGHTS = 8192
 
 TILED_BLOCK_ROWS = 1024
 
-#: Bytes of one block of reconstructed rows (``rows x k`` float32 entries of K) made at once.
-#: 4 MiB: 256 rows x 4096 lights, the engine's own block (nystrom.BLOCK_ROWS), which stays in
-#: cache between the product, the inverse kernel map and the light sum.
-BLOCK_BYTES = 4 << 20
+#: Bytes of one block of reconstructed rows (``rows x k`` float32 entries of K) made at once
+#: (:data:`relume.core.nystrom.BLOCK_BYTES`).
+BLOCK_BYTES = NYSTROM_BLOCK_BYTES
 
 
 def clipped_line(model) -> str:
@@ -60,12 +59,6 @@ def block_rows_for(k: int, n_channels: int, *, block_bytes: int = BLOCK_BYTES) -
     if k > MAX_UNTILED_LIGHTS:
         return max(n_channels, TILED_BLOCK_ROWS // n_channels * n_channels)
     rows = max(1, block_bytes // (4 * max(1, k)))
-    return max(n_channels, rows // n_channels * n_channels)
-
-
-def reconstruction_block_rows(n: int, n_channels: int, *, block_bytes: int = BLOCK_BYTES) -> int:
-    """Rows of a block of the full reconstruction (every light): about ``block_bytes``, whole pixels."""
-    rows = max(1, block_bytes // (4 * max(1, n)))
     return max(n_channels, rows // n_channels * n_channels)
 
 
@@ -104,12 +97,6 @@ def block_product(model, start: int, stop: int, L: np.ndarray, support: np.ndarr
     for ch in range(C):
         np.matmul(K[ch::C], L[ch], out=out[ch::C])
     return out
-
-
-def block_bounds(start: int, stop: int, block_rows: int) -> list[tuple[int, int]]:
-    """Consecutive ``[a, b)`` row ranges of ``block_rows`` covering ``[start, stop)``, on global multiples."""
-    first = start - start % block_rows
-    return [(max(a, start), min(a + block_rows, stop)) for a in range(first, stop, block_rows)]
 
 
 def relight_rows(model, L: np.ndarray, out: np.ndarray, *, offset: int = 0, block_rows: int | None = None,

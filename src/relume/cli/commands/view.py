@@ -20,7 +20,7 @@ def register(app: typer.Typer) -> None:
         no_browser: bool = typer.Option(False, "--no-browser", help="Print the URL without opening a browser."),
     ):
         """Relight a model interactively in the browser (WebGL2, exact as relume render); Ctrl-C stops."""
-        from ..output import fail
+        from ..output import fail, interrupted
         from ...viewer.export import load_packed
         from ...viewer.server import LOCAL_HOST, LOCAL_HOSTS, attach, make_server, url_of
 
@@ -45,7 +45,7 @@ def register(app: typer.Typer) -> None:
         try:
             server.serve_forever()
         except KeyboardInterrupt:
-            typer.echo("relume view: stopped", err=True)
+            interrupted("relume view stopped")  # exit 130, as every command's Ctrl-C
         finally:
             server.server_close()
 
