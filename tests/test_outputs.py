@@ -164,7 +164,7 @@ def test_a_folder_holding_an_input_is_refused(work):
     (work / "sub.zarr").mkdir()
     os.rename(work / "m.zarr", work / "sub.zarr" / "m.zarr")
     one_line_error(run("reconstruct", "sub.zarr/m.zarr", "-o", "sub.zarr", "--force"), "a folder holding the input")
-    one_line_error(run("reconstruct", "sub.zarr/m.zarr", "-o", "sub.zarr/m.zarr/inside.zarr", "--force"), "inside the input store")
+    one_line_error(run("reconstruct", "sub.zarr/m.zarr", "-o", "sub.zarr/m.zarr/inside.zarr", "--force"), "inside the input folder")
     assert load_model(work / "sub.zarr" / "m.zarr").lights.size > 0
 
 
@@ -253,9 +253,13 @@ def test_report_keeps_a_users_folder_and_replaces_its_own_whole(work):
     (work / "empty").mkdir()
     ok(run(*EVAL, "--report", "empty"))
     assert atomic.output_kind("empty") == "report" and (work / "empty" / "report.html").is_file()
-    (work / "empty" / "fig_old.png").write_bytes(b"stale figure of an old report")
-    ok(run(*EVAL, "--report", "empty"))  # a relume report: replaced whole
-    assert not (work / "empty" / "fig_old.png").exists() and (work / "empty" / "results.json").is_file()
+    ok(run(*EVAL, "--report", "empty"))  # a relume report holding only what relume wrote: replaced whole
+    (work / "empty" / "notes.txt").write_text("mine\n")  # a user's file inside makes it the user's too
+    before = tree(work / "empty")
+    one_line_error(run(*EVAL, "--report", "empty"), "--report", "'notes.txt', which relume did not write", "--force")
+    assert tree(work / "empty") == before
+    ok(run(*EVAL, "--report", "empty", "--force"))
+    assert not (work / "empty" / "notes.txt").exists() and (work / "empty" / "results.json").is_file()
     assert leftovers(work) == []
 
 
@@ -347,7 +351,7 @@ def test_a_killed_reconstructs_big_temporary_is_removed_by_the_next_run(work):
     stale = work / f".r.zarr.relume-tmp.{pid}.0a1b2c3d.zarr"
     (stale / "T" / "c").mkdir(parents=True)
     (stale / "T" / "c" / "0").write_bytes(os.urandom(1 << 20))
-    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(3600)"])
     try:
         busy = work / f".r.zarr.relume-tmp.{live.pid}.0a1b2c3e.zarr"  # a live writer's: kept
         busy.mkdir()
@@ -506,3 +510,61 @@ def test_a_render_that_fails_before_its_first_batch_leaves_no_partial_store(work
     assert atomic.output_kind(work / "g.zarr.partial.zarr") == "partial"
     report = render_ground_truth(work / "g.zarr", job)
     assert report.rendered == 8 and not (work / "g.zarr.partial.zarr").exists() and leftovers(work) == []
+
+
+# ---- round 2 (issue 30): inputs inside outputs, foreign files inside relume's folders, channels -----
+
+def test_a_users_file_inside_a_viewer_folder_or_model_store_keeps_it(work):
+    ok(run("export-web", "m.zarr", "-o", "web"))
+    ok(run("export-web", "m.zarr", "-o", "web"))  # only what relume wrote: replaced
+    (work / "web" / "photos").mkdir()
+    (work / "web" / "photos" / "me.jpg").write_bytes(b"a photo")
+    before = tree(work / "web")
+    one_line_error(run("export-web", "m.zarr", "-o", "web"), "'photos/me.jpg', which relume did not write", "--force")
+    assert tree(work / "web") == before
+    ok(run(*ACQUIRE, "-o", "v.zarr"))
+    ok(run(*ACQUIRE, "-o", "v.zarr"))
+    (work / "v.zarr" / "README.txt").write_text("what this model is\n")
+    before = tree(work / "v.zarr")
+    one_line_error(run(*ACQUIRE, "-o", "v.zarr"), "'README.txt', which relume did not write", "--force")
+    one_line_error(run("reconstruct", "m.zarr", "-o", "v.zarr"), "README.txt")
+    assert tree(work / "v.zarr") == before
+    ok(run(*ACQUIRE, "-o", "v.zarr", "--force"))
+    assert not (work / "v.zarr" / "README.txt").exists()
+
+
+def test_a_users_file_among_a_stores_chunks_keeps_the_store(work):
+    ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
+    chunks = work / "r.zarr" / "T" / "c"
+    (chunks / "notes.txt").write_text("mine\n")
+    before = tree(work / "r.zarr")
+    one_line_error(run("reconstruct", "m.zarr", "-o", "r.zarr"), "T/c/notes.txt")
+    assert tree(work / "r.zarr") == before
+
+
+def test_a_sequences_own_images_are_never_its_frames(work):
+    """Pattern images named like the frames (``fr/f_0000.png`` for ``-o fr/f_%04d.png``) are inputs:
+    refused, even with --force, and left as they were."""
+    (work / "fr").mkdir()
+    ok(run("render", "m.zarr", "--light", "0.3,0.3", "-o", "fr/f_0000.png"))
+    ok(run("render", "m.zarr", "--light", "0.7,0.6", "-o", "fr/f_0001.png"))
+    seq = work / "fr" / "seq.json"
+    seq.write_text(json.dumps({"fps": 2, "patterns": ["f_0000.png", "f_0001.png"]}))
+    before = tree(work / "fr")
+    for force in ([], ["--force"]):
+        one_line_error(run("render", "m.zarr", "--sequence", seq, "-o", "fr/f_%04d.png", *force),
+                       "must not be an input", "f_0000.png")
+    assert tree(work / "fr") == before
+    ok(run("render", "m.zarr", "--sequence", seq, "-o", "fr/g_%04d.png"))  # another pattern: fine
+    assert sorted(p.name for p in (work / "fr").glob("g_*.png")) == ["g_0000.png", "g_0001.png"]
+
+
+@pytest.mark.parametrize("channels", [2, 5])
+def test_a_dataset_of_channels_relume_cannot_show_is_refused(work, channels):
+    T = synthetic_transport(image_shape=(6, 8, channels), light_shape=LIGHTS, rank=3, seed=1)
+    with pytest.raises(InputError, match="1 \\(grey\\) or 3 \\(RGB\\) channels"):
+        save_dataset(work / "c.npz", T)
+    np.savez(work / "c.npz", T=T)
+    one_line_error(run("acquire", "--rig", "dataset:c.npz", "--max-samples", "6", "-o", "c.zarr"), "channels", "C = " + str(channels))
+    one_line_error(run("evaluate", "c.npz", "--samples", "6"), "channels")
+    assert not (work / "c.zarr").exists()

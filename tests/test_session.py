@@ -336,3 +336,94 @@ def test_dual_camera_brackets_calibrate_their_own_response(T, calibration_file, 
     big = truth > 0.05 * truth.max()
     # Measured median deviation 0.3 % (90th percentile 0.7 %): 0.5 DN noise at 100-250 DN; 2 % leaves seed margin.
     assert np.median(np.abs(s.rows[big] / truth[big] - 1)) < 0.02
+
+
+# ---- a session is never an output's victim (issue 30, items 1 and 3) -------------------------------
+
+def session_tree(path: Path) -> dict:
+    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(Path(path).rglob("*")) if p.is_file()}
+
+
+@pytest.fixture
+def one_batch(T, sim, calibration_file, tmp_path, monkeypatch):
+    """A session ``S`` (in the working folder) holding one complete batch (its columns and rows)."""
+    session = init_session(tmp_path / "S", image=(T.shape[1], T.shape[0]), lights=(T.shape[4], T.shape[3]),
+                           calibration=str(calibration_file), max_samples=40)
+    for _ in range(2):
+        step, folder = plan(session)
+        sim.capture(folder)
+        ingest(session, folder)
+    monkeypatch.chdir(tmp_path)
+    return session
+
+
+@pytest.mark.parametrize("out", ["S/data", "S/capture", "S/session.json", "S/calibration.npz", "S/model.zarr", "S/data/m.zarr"])
+@pytest.mark.parametrize("force", [False, True])
+def test_no_output_inside_the_session_it_reads(one_batch, out, force):
+    before = session_tree(one_batch.path)
+    for command in (["capture", "finish", "S", "-o", out, "--gamma", "paper"],
+                    ["acquire", "--rig", "session:S", "--gamma", "paper", "-o", out]):
+        r = CliRunner().invoke(app, command + (["--force"] if force else []))
+        assert r.exit_code == 2, r.output
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and "must not be an input" in lines[0] and "inside the input folder" in lines[0], lines
+        assert "--force" not in lines[0].split("must not be")[1]  # no advice to force what is never allowed
+    assert session_tree(one_batch.path) == before
+    st = CliRunner().invoke(app, ["capture", "status", "S", "--json"])
+    assert json.loads(st.stdout)["next"]["batch"] == 2
+
+
+def test_plan_never_replaces_a_users_batch_file_or_pattern(one_batch):
+    step, folder = plan(one_batch)
+    spec_file = folder / "batch.json"
+    plan(one_batch)  # the same plan again: nothing changes
+    mine = b'{"my": "own plan"}'
+    spec_file.write_bytes(mine)
+    r = CliRunner().invoke(app, ["capture", "plan", "S"])
+    assert r.exit_code == 2 and "batch.json" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.output
+    assert spec_file.read_bytes() == mine
+    spec_file.unlink()
+    pattern = sorted((folder / "patterns").iterdir())[0]
+    pattern.write_bytes(b"my photo")
+    r = CliRunner().invoke(app, ["capture", "plan", "S"])
+    assert r.exit_code == 2 and pattern.name in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.output
+    assert pattern.read_bytes() == b"my photo" and not spec_file.exists()
+
+
+@pytest.mark.parametrize("link", ["capture", "capture/batch-0002-columns", "capture/batch-0002-columns/patterns"])
+def test_plan_writes_nothing_through_a_link(one_batch, tmp_path, link):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "batch.json").write_text("mine\n")
+    (elsewhere / "keep.txt").write_text("mine\n")
+    target = one_batch.path / link
+    if target.exists():
+        shutil.rmtree(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.symlink_to(elsewhere, target_is_directory=True)
+    before = session_tree(elsewhere)
+    r = CliRunner().invoke(app, ["capture", "plan", "S"])
+    assert r.exit_code == 2 and "symlink" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.output
+    assert session_tree(elsewhere) == before
+
+
+def test_ingest_writes_no_data_file_through_a_link(one_batch, sim, tmp_path):
+    step, folder = plan(one_batch)
+    sim.capture(folder)
+    elsewhere = tmp_path / "elsewhere"
+    shutil.move(str(one_batch.data_dir), str(elsewhere))
+    one_batch.data_dir.symlink_to(elsewhere, target_is_directory=True)
+    before = session_tree(elsewhere)
+    with pytest.raises(InputError, match="symlink"):
+        ingest(Session(one_batch.path), folder)
+    assert session_tree(elsewhere) == before
+
+
+def test_capture_init_keeps_a_session_holding_captures(one_batch):
+    """A session with ingested batches (or a user's notes) is not replaced by init without --force."""
+    before = session_tree(one_batch.path)
+    cfg = json.loads((one_batch.path / "session.json").read_text())
+    W, H = cfg["image"][0], cfg["image"][1]
+    r = CliRunner().invoke(app, ["capture", "init", "S", "--image", f"{W}x{H}", "--lights", "4x4"])
+    assert r.exit_code == 2 and "which relume did not write" in r.stderr and "--force" in r.stderr, r.output
+    assert session_tree(one_batch.path) == before

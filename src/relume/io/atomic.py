@@ -310,8 +310,9 @@ def _folder_kind(p: Path) -> str | None:
         return None
     marker = p / FOLDER_MARKER
     with contextlib.suppress(OSError, UnicodeDecodeError):
-        if marker.is_file():
-            return marker.read_text().strip() or None
+        if marker.is_file():  # the kind, then what relume wrote (:func:`foreign_entry`)
+            lines = marker.read_text().splitlines()
+            return (lines[0].strip() if lines else "") or None
     with contextlib.suppress(OSError, ValueError, AttributeError):
         if json.loads((p / "session.json").read_text()).get("format") == "relume-capture-session":
             return "session"
@@ -319,6 +320,76 @@ def _folder_kind(p: Path) -> str | None:
         names = os.listdir(p)
         if names and "report.html" in names and all(_REPORT_FILES.match(n) for n in names):
             return "report"
+    return None
+
+
+def _tree_files(p: Path) -> list[str]:
+    """Every file and symlink under folder ``p``, as sorted POSIX paths relative to it (the marker excluded)."""
+    out = []
+    for root, dirs, files in os.walk(p):
+        base = Path(root).relative_to(p)
+        out += [(base / n).as_posix() for n in files + [d for d in dirs if os.path.islink(os.path.join(root, d))]]
+    return sorted(f for f in out if f != FOLDER_MARKER)
+
+
+def foreign_entry(path) -> str | None:
+    """The first entry of a relume folder output that relume did not write, or None.
+
+    A report, viewer or session folder lists what relume wrote in its marker file (one relative path
+    a line after the kind); anything else inside is foreign, a user's notes or photos as much as a
+    capture session's ingested batches. A Zarr store holds only Zarr nodes: ``zarr.json`` in every
+    folder, sub-nodes in groups, numbered chunks under an array's ``c/``. A folder that is not a relume
+    output has no foreign entry by this definition (it is refused as a whole).
+    """
+    p = Path(path)
+    if (p / "zarr.json").is_file():
+        return _zarr_foreign(p)
+    try:
+        listed = set((p / FOLDER_MARKER).read_text().splitlines()[1:])
+    except (OSError, UnicodeDecodeError):  # no marker: a report by its names; nothing else is relume's alone
+        listed = set()
+    for f in _tree_files(p):
+        if f not in listed and not (not listed and _REPORT_FILES.match(f)):
+            return f
+    return None
+
+
+_CHUNK_NAME = re.compile(r"^\d+$")
+
+
+def _zarr_foreign(root: Path) -> str | None:
+    """The first path under a Zarr store that is not part of a Zarr node (:func:`foreign_entry`)."""
+    stack = [root]
+    while stack:
+        d = stack.pop()
+        try:
+            node = json.loads((d / "zarr.json").read_text()).get("node_type")
+            entries = sorted(os.scandir(d), key=lambda e: e.name)
+        except (OSError, ValueError, AttributeError):
+            return (d / "zarr.json").relative_to(root).as_posix()
+        for e in entries:
+            rel = Path(e.path).relative_to(root).as_posix()
+            if e.name == "zarr.json" and e.is_file(follow_symlinks=False):
+                continue
+            if e.is_symlink():
+                return rel
+            if node == "array" and e.name == "c" and e.is_dir():
+                bad = _chunks_foreign(Path(e.path))
+                if bad is not None:
+                    return Path(bad).relative_to(root).as_posix()
+            elif node == "group" and e.is_dir() and (Path(e.path) / "zarr.json").is_file():
+                stack.append(Path(e.path))
+            else:
+                return rel
+    return None
+
+
+def _chunks_foreign(c: Path) -> str | None:
+    """The first entry under an array's chunk folder that is not a numbered chunk or chunk folder."""
+    for root, dirs, files in os.walk(c):
+        for n in sorted(dirs + files):
+            if not _CHUNK_NAME.match(n) or os.path.islink(os.path.join(root, n)):
+                return os.path.join(root, n)
     return None
 
 
@@ -374,7 +445,7 @@ def mark(path, kind: str) -> None:
                 meta.setdefault("attributes", {})[MARKER] = kind
                 atomic_write_bytes(p / "zarr.json", json.dumps(meta, indent=2).encode())
         else:
-            (p / FOLDER_MARKER).write_text(kind + "\n")
+            (p / FOLDER_MARKER).write_text(kind + "\n" + "".join(f + "\n" for f in _tree_files(p)))
         return
     head = _read_head(p, 64)
     if head.startswith(PNG_MAGIC) and _png_text(_read_head(p)).get(MARKER) != kind:
@@ -602,9 +673,12 @@ def _protected(p: Path) -> str | None:
     return None
 
 
-def _conflict(out: Path, inputs) -> str | None:
-    """The input ``out`` would destroy or alter (same path, a folder holding it, inside a Zarr input)."""
+def _conflict(out: Path, inputs, *, frames: bool = False) -> str | None:
+    """The input ``out`` would destroy or alter: the same path, a folder holding it, a path inside
+    an input folder (a store, a capture session, a report), or, for a frame pattern (``frames``), a
+    frame the pattern names."""
     r = _resolved(out)
+    frame = _frame_matcher(r) if frames else None
     for item in inputs:
         label, value = item if isinstance(item, tuple) else (None, item)
         if value is None or str(value) == "":
@@ -615,9 +689,26 @@ def _conflict(out: Path, inputs) -> str | None:
             return f"the same path as the input {name}"
         if ri.is_relative_to(r):
             return f"a folder holding the input {name}"
-        if r.is_relative_to(ri) and (ri / "zarr.json").is_file():
-            return f"inside the input store {name}"
+        if r.is_relative_to(ri) and ri.is_dir():
+            return f"inside the input folder {name}"
+        if frame is not None and ri.parent == r.parent and frame(ri.name):
+            return f"a pattern naming the input {name}"
     return None
+
+
+def _frame_matcher(pattern: Path):
+    """``name -> bool``: whether ``name`` is ``pattern % k`` for an integer ``k >= 0`` (:func:`frame_files`)."""
+    m = FRAME_FIELD.search(pattern.name)
+    if m is None:
+        return None
+    head, tail = pattern.name[:m.start()], pattern.name[m.end():]
+    rx = re.compile(re.escape(head) + r"(\d+)" + re.escape(tail) + r"\Z")
+
+    def matches(name: str) -> bool:
+        hit = rx.match(name)
+        return bool(hit) and pattern.name % int(hit.group(1)) == name
+
+    return matches
 
 
 def _describe(p: Path) -> str:
@@ -625,7 +716,9 @@ def _describe(p: Path) -> str:
         return f"a symlink to {os.readlink(p)!r}"
     kind = output_kind(p)
     if kind:
-        return KINDS.get(kind, f"a relume {kind}")
+        name = KINDS.get(kind, f"a relume {kind}")
+        foreign = foreign_entry(p) if p.is_dir() else None
+        return name if foreign is None else f"{name} holding {foreign!r}, which relume did not write"
     if p.is_dir():
         try:
             names = sorted(os.listdir(p))
@@ -643,6 +736,7 @@ def _replaceable(p: Path, kind: str) -> bool:
         with contextlib.suppress(OSError):
             if not os.listdir(p):
                 return True
+        return is_output(p, kind) and foreign_entry(p) is None
     return is_output(p, kind)
 
 
@@ -690,7 +784,7 @@ def check_output(path, kind: str, *, inputs=(), force: bool = False, what: str =
         except OSError as exc:
             raise InputError(f"{what} folder {str(parent)!r} must exist or be creatable, could not create it ({exc.strerror})") from None
     require(parent.is_dir(), f"{what} folder {str(parent)!r} must exist, no such folder")
-    why = _conflict(p, inputs)
+    why = _conflict(p, inputs, frames=kind == "frames")
     require(why is None, f"{what} {str(path)!r} must not be an input of this command, it is {why}")
     for item in inputs:
         value = item[1] if isinstance(item, tuple) else item
@@ -864,14 +958,11 @@ def frame_files(pattern) -> list[Path]:
     ``NAME == pattern % k`` for an integer ``k >= 0`` (so ``f_%04d.png`` owns ``f_0007.png`` and
     ``f_12345.png``, not ``f_7.png`` nor ``f_0007.png.bak``)."""
     p = Path(pattern)
-    m = FRAME_FIELD.search(p.name)
-    head, tail = p.name[:m.start()], p.name[m.end():]
-    rx = re.compile(re.escape(head) + r"(\d+)" + re.escape(tail) + r"\Z")
+    matches = _frame_matcher(p)
     out = []
     with contextlib.suppress(OSError):
         for name in os.listdir(_parent(p)):
-            hit = rx.match(name)
-            if hit and p.name % int(hit.group(1)) == name:
+            if matches(name):
                 out.append(_parent(p) / name)
     return sorted(out)
 

@@ -121,11 +121,17 @@ def _check_block(block: np.ndarray, name: str, origin: tuple[int, ...]) -> None:
         raise InputError(f"{name} must be non-negative (linear radiance), found {at(block < 0)}")
 
 
+#: The channel counts relume relights, writes (PNG, MP4, EXR) and views: grey and RGB.
+IMAGE_CHANNELS = (1, 3)
+
+
 def check_transport_shape(T, name: str = "T") -> None:
     """The shape and dtype part of :func:`check_transport_array` (reads no values)."""
     shape = tuple(T.shape)
     require(len(shape) in (4, 5), f"{name} must have shape (H, W, C, Ly, Lx) or (H, W, C, L), got {shape}")
     require(all(s >= 1 for s in shape), f"{name} must have no empty dimension, got shape {shape}")
+    require(shape[2] in IMAGE_CHANNELS, f"{name} must have 1 (grey) or 3 (RGB) channels, got C = {shape[2]} "
+                                        f"(shape {shape}): relume relights, writes and views grey or RGB images")
     require(np.issubdtype(np.dtype(T.dtype), np.floating), f"{name} must be floating point, got dtype {T.dtype}")
 
 

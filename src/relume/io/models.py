@@ -28,6 +28,7 @@ from .atomic import recover_before_read
 from ..errors import InputError, require
 from ..core.kernel import GAMMA_BOUNDS
 from ..core.nystrom import Model
+from .datasets import IMAGE_CHANNELS
 from .jsonable import jsonable
 from .checks import (check_chunks_complete, check_fits_in_memory, check_indices, check_int_list, check_json_depth,
                          check_values, is_int, is_number, max_chunk_bytes, open_zarr_group, read_zarr, zarr_array,
@@ -154,6 +155,8 @@ def check_model_attributes(attrs: dict, where: str) -> dict:
     scale = attrs["scale"]
     require(is_number(scale) and lo <= scale <= hi, f"{where}: scale must be a finite number in [{lo:g}, {hi:g}], got {scale!r}")
     check_int_list(attrs["image_shape"], f"{where}: image_shape", lengths=(3,))
+    require(attrs["image_shape"][2] in IMAGE_CHANNELS,
+            f"{where}: image_shape must have 1 (grey) or 3 (RGB) channels, got {attrs['image_shape'][2]}")
     check_int_list(attrs["light_shape"], f"{where}: light_shape", lengths=(1, 2))
     require(isinstance(attrs["symmetric"], bool), f"{where}: symmetric must be true or false, got {attrs['symmetric']!r}")
     require(is_int(attrs["rank"]) and attrs["rank"] >= 0, f"{where}: rank must be an integer >= 0, got {attrs['rank']!r}")

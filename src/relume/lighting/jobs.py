@@ -186,9 +186,11 @@ def relight_to_sequence(model_path, sequence_path, out, *, exposure: float = 0.0
     from ..io.images import FrameWriter, check_sequence_output, is_frame_pattern
 
     check_sequence_output(out)
-    check_output(out, "frames" if is_frame_pattern(out) else "video",
-                 inputs=(("MODEL", model_path), ("--sequence", sequence_path)), force=force)
     spec = load_sequence(sequence_path)
+    images = sorted({f for f in spec.frames if isinstance(f, str)})  # a patterns sequence's images are inputs too
+    check_output(out, "frames" if is_frame_pattern(out) else "video",
+                 inputs=[("MODEL", model_path), ("--sequence", sequence_path)]
+                 + [(f"the sequence's pattern {f!r}", f) for f in images], force=force)
     model = open_model(model_path, stream=stream)
     vectors = sequence_lightings(spec, model.light_shape, model.n_channels)  # checks every frame before writing
     Ch = max(v.shape[0] for v in vectors)

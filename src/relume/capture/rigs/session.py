@@ -326,20 +326,18 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
     cfg = {"format": SESSION_FORMAT, "version": SESSION_VERSION, "image": list(image), "lights": list(lights),
            "channels": int(channels), "batch": int(batch), "eps": float(eps), "seed": int(seed),
            "max_samples": max_samples, "projector": list(projector)}
-    from ...io.atomic import check_output, is_output, publish, release
+    from ...io.atomic import check_output, is_output, publish
 
+    if not force and _same_session(p, cfg):  # init is idempotent, also once batches are in
+        return Session(p)
     check_output(p, "session", inputs=(("--calibration", calibration),), force=force, what="session",
                  make_parents=True)
     if is_output(p, "session") and (p / "session.json").is_file():
         try:
-            old = Session(p).config
+            Session(p)
         except InputError:
             if not force:
                 raise
-            old = None
-        if old is not None and all(old.get(k) == v for k, v in cfg.items()):
-            release(p)
-            return Session(p)
         require(force, f"session {str(path)!r} already exists with other settings; choose another folder "
                        f"or pass --force to replace it")
     cal = load_calibration(calibration, channels=channels) if calibration else None
@@ -350,6 +348,19 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
             save_calibration(tmp / "calibration.npz", cal)
         atomic_write_json(tmp / "session.json", cfg)
     return Session(p)
+
+
+def _same_session(p: Path, cfg: dict) -> bool:
+    """Whether ``p`` is a readable session made with the settings ``cfg``."""
+    from ...io.atomic import is_output
+
+    if not (is_output(p, "session") and (p / "session.json").is_file()):
+        return False
+    try:
+        old = Session(p).config
+    except InputError:
+        return False
+    return all(old.get(k) == v for k, v in cfg.items())
 
 
 def status(session: Session) -> dict:

@@ -18,6 +18,7 @@ brought to the columns' scale by least squares per channel on their overlap ``A`
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -69,7 +70,6 @@ def plan(session: Session) -> tuple[Step, Path | None]:
         spec = {"batch": step.batch, "kind": "columns", "items": items,
                 "instructions": "for each light, show its pattern and save NAME.exr (HDR) or NAME/ with bracket "
                                 "PNGs and NAME/exposures.json {file: seconds}"}
-        _write_patterns(folder, items, (PW, PH))
     else:
         columns = np.concatenate([b["columns"] for b in session.batches()], axis=1).astype(np.float32)
         pixels = next_batch_pixels(columns, C, current, add_rows, seed=session.seed, iteration=step.batch,
@@ -78,36 +78,75 @@ def plan(session: Session) -> tuple[Step, Path | None]:
         spec = {"batch": step.batch, "kind": "rows", "items": items,
                 "instructions": "for each pixel, aim the lasers at its surface point and save the dual camera's "
                                 "image of the diffuser as NAME.exr or NAME/ brackets"}
-    folder.mkdir(parents=True, exist_ok=True)
     target = folder / BATCH_FILE
-    if not target.is_file() or _read_plan(target) != spec:  # relume's own plan file: rewritten if damaged
+    session_write_path(session, target)
+    planned = target.exists()
+    if planned:  # plan is idempotent: the same plan stays; any other file is not replaced
+        require(_read_plan(target) == spec,
+                f"batch file {str(target)!r} must be the plan relume capture plan writes for batch {step.batch} "
+                f"{step.kind}, it holds something else; move it out of the session, then run plan again")
+    if step.kind == "columns":
+        _write_patterns(session, folder, spec["items"], tuple(session.config["projector"]))
+    if not planned:
+        make_session_folder(session, folder)
         atomic_write_json(target, spec)
     return step, folder
 
 
 def _read_plan(path: Path):
-    """A batch.json that plan wrote, or None if it is damaged (then plan writes it again)."""
+    """A batch.json as JSON, or None if it is not readable JSON."""
     try:
         return read_json_file(path, f"batch file {str(path)!r}")
     except InputError:
         return None
 
 
-def _write_patterns(folder: Path, items: list[dict], projector: tuple[int, int]) -> None:
+def session_write_path(session: Session, path: Path) -> Path:
+    """Check that writing ``path`` stays inside the session: no part of it below the session folder
+    is a symlink (a link to another folder would make relume write there) or a non-folder.
+
+    Raises
+    ------
+    InputError
+        Naming the link or file in the way.
+    """
+    root = Path(session.path)
+    rel = Path(path).relative_to(root)
+    here = root
+    for part in rel.parts:
+        here = here / part
+        if here.is_symlink():
+            raise InputError(f"session path {str(here)!r} must be a folder or file inside the session, it is a "
+                             f"symlink to {os.readlink(here)!r}; relume writes no session file through a link")
+        if here != Path(path) and here.exists():
+            require(here.is_dir(), f"session path {str(here)!r} must be a folder, it is a file")
+    return Path(path)
+
+
+def make_session_folder(session: Session, folder: Path) -> None:
+    """``mkdir -p`` inside the session, refusing links on the way (:func:`session_write_path`)."""
+    session_write_path(session, folder)
+    folder.mkdir(parents=True, exist_ok=True)
+
+
+def _write_patterns(session: Session, folder: Path, items: list[dict], projector: tuple[int, int]) -> None:
     import cv2
 
     PW, PH = projector
-    pdir = folder / "patterns"
-    pdir.mkdir(parents=True, exist_ok=True)
     for it in items:
         f = folder / it["pattern"]
-        if f.is_file():
-            continue
         img = np.zeros((PH, PW), np.uint8)
         x, y = it["projector"]
         x0, y0 = int(round(x - DOT_SIDE / 2)), int(round(y - DOT_SIDE / 2))
         img[max(0, y0): max(0, y0 + DOT_SIDE), max(0, x0): max(0, x0 + DOT_SIDE)] = 255
         ok, buf = cv2.imencode(".png", img)
+        session_write_path(session, f)
+        if f.exists():  # written by an earlier plan of this batch: kept when it is the same pattern
+            require(f.is_file() and f.read_bytes() == buf.tobytes(),
+                    f"pattern {str(f)!r} must be the pattern relume capture plan writes for light {it['light']}, "
+                    "it holds something else; move it out of the session, then run plan again")
+            continue
+        make_session_folder(session, f.parent)
         atomic_write_bytes(f, buf.tobytes())
 
 
@@ -229,8 +268,10 @@ def ingest(session: Session, folder) -> dict:
         iteration = _iteration_record(session, pixels, rows)
         arrays["iteration"] = np.asarray(json.dumps(iteration))
     # Commit: the response first (if newly calibrated; harmless alone), then the one data file.
+    make_session_folder(session, session.data_dir)
+    session_write_path(session, target)
     if which in pending:
-        buf_path = session.data_dir / f"response-{which}.npy"
+        buf_path = session_write_path(session, session.data_dir / f"response-{which}.npy")
         import io
 
         b = io.BytesIO()
