@@ -652,7 +652,11 @@ def test_damaged_response_and_plan_files(session_copy):
 
     session_dir, folder = session_copy
     spec = (folder / "batch.json").read_text()
-    (folder / "batch.json").write_text("[" * 100_000)  # relume's own plan file, damaged: plan writes it again
+    (folder / "batch.json").write_text("[" * 100_000)  # relume writes plan files whole: a damaged one is not its own
+    with pytest.raises(InputError, match="batch.json' must be the plan relume capture plan writes"):
+        plan(Session(session_dir))
+    assert (folder / "batch.json").read_text() == "[" * 100_000
+    (folder / "batch.json").unlink()  # moved away by the user: plan writes it again
     plan(Session(session_dir))
     assert (folder / "batch.json").read_text() == spec
     r = session_dir / "data" / "response-dual.npy"  # the dual camera's curve, calibrated by an earlier ingest

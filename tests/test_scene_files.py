@@ -316,3 +316,16 @@ def test_rig_from_a_dictionary_cornell_box():
     assert not plane_in_view(scene, rig.renderer.spec.camera, rig.size, plane.origin, plane.axes, plane.size)
     assert plane.origin[2] > 3.9  # the open front: behind the camera, facing the box
     assert rig.columns([0]).sum() > 0 and rig.rows([6 * W + 8]).sum() > 0
+
+
+def test_a_bad_scene_file_is_one_line_in_a_fresh_process(tmp_path):
+    """The renderer's variant line is printed before the first render, not when Mitsuba loads: a
+    bad scene file in a new process (where Mitsuba loads first) is still one line."""
+    import subprocess
+    import sys
+
+    path = write_scene(tmp_path, extra='<shape type="teapotx"/>')
+    r = subprocess.run([sys.executable, "-m", "relume.cli", "scene", "render", str(path), "--size", "8x6", "--lights", "2x2",
+                        "--spp", "1", "-o", str(tmp_path / "gt.npz")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("relume: error:"), r.stderr
+    assert "teapotx" in r.stderr

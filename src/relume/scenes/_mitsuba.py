@@ -56,8 +56,21 @@ def mitsuba(*, quiet: bool = False):
                 reason = f"libLLVM at {os.environ.get('DRJIT_LIBLLVM_PATH')}"
             else:
                 reason = "no libLLVM 19"
-            print(f"relume: mitsuba {mi.__version__} variant {variant} ({reason})", file=sys.stderr)
+            _banner.append(f"relume: mitsuba {mi.__version__} variant {variant} ({reason})")
     return mi
+
+
+#: The line saying which variant renders, printed (once) by :func:`announce` before the first render.
+_banner: list[str] = []
+
+
+def announce() -> None:
+    """Print the renderer's variant line on stderr once, just before the first render.
+
+    Not on import: a scene file or option that turns out bad is then one error line, not two.
+    """
+    while _banner:
+        print(_banner.pop(), file=sys.stderr)
 
 
 def variant() -> str | None:

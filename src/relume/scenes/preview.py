@@ -173,7 +173,7 @@ def _coverage(scene, T, size) -> np.ndarray:
 def overview(renderer, size, *, spp: int = 16, seed: int = 0) -> np.ndarray:
     """The scene under a uniform sky from :func:`overview_transform`, with the light plane's outline,
     its dots and the rig's camera drawn in: ``(H, W, 3)`` uint8."""
-    from ._mitsuba import mitsuba
+    from ._mitsuba import announce, mitsuba
 
     mi = mitsuba()
     W, H = size
@@ -185,6 +185,7 @@ def overview(renderer, size, *, spp: int = 16, seed: int = 0) -> np.ndarray:
                             "pixel_format": "rgba"},
                    "sampler": {"type": "independent", "sample_count": int(spp)}}
     scene = mi.load_dict(d)
+    announce()
     rgba = np.nan_to_num(np.asarray(mi.render(scene, spp=int(spp), seed=int(seed)), dtype=np.float32))
     alpha = _coverage(scene, T, (W, H))  # the sky lights the scene; where no surface is seen, dark grey
     fg = rgba[..., :3][alpha[..., 0] > 0.5]

@@ -54,7 +54,7 @@ import numpy as np
 
 from ..errors import require
 from ._difftrans import register as register_difftrans
-from ._mitsuba import mitsuba
+from ._mitsuba import announce, mitsuba
 from .library import MARBLE_MEDIUM, SceneSpec, get_scene
 from .lightplane import HEIGHT, LightPlane
 
@@ -373,6 +373,7 @@ class SceneRenderer:
         """One camera image of a column scene, ``(H, W, 3)``, mixing estimators where the scene says."""
         mi = mitsuba()
         self._column_scene()  # the glass mix, if any, is set up with the column scene
+        announce()
         img = _finite_nonneg(np.asarray(mi.render(scene, spp=int(self.spp), seed=seed), dtype=np.float32)[..., :3])
         if self._glass is not None:  # pixels that see glass: the path tracer (SceneSpec.glass_view_integrator)
             integrator, m = self._glass
@@ -395,6 +396,7 @@ class SceneRenderer:
                           f"their noise enters every reconstructed column, so kernel Nyström pays only with cleaner rows: "
                           f"row_spp=64 in the rig spec gives 64 (each row costs more); relume's default stops buying "
                           f"rows that do not pay", stacklevel=2)
+        announce()
         img = mi.render(scene, spp=spp, seed=self._seed(int(pixel)))
         vals = np.asarray(img, dtype=np.float32)[..., :3] * np.float32(self.scale)
         row = np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))
