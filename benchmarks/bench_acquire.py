@@ -4,7 +4,7 @@ Usage::
 
     .venv/bin/python benchmarks/bench_acquire.py [DATASET ...] [--max-samples 150] [--kmeans]
 
-For each dataset (default: /work/shared/data/dev.npz and two synthetic ones), the loop of
+For each dataset (default: two synthetic ones), the loop of
 Figure 3 runs with the paper's rule (batches of 10 + 10, ε = 0.05) and is then continued to
 ``--max-samples`` with the rule switched off, and at every iteration the model is fitted with the
 paper's γ (eq 12-14) and with the held-out γ ("auto") at the stopping point; eq 15 is measured
@@ -33,22 +33,16 @@ from relume.capture.loop import acquire
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error
 from relume.capture.rigs import MatrixRig
-from relume.capture.rigs.registry import dataset_is_symmetric, _description
+from relume.capture.rigs.registry import open_rig
 from relume.io.datasets import load_dataset
 from relume.evaluation.synthetic import synthetic_transport
 
-DEV = "/work/shared/data/dev.npz"
-
-
 def datasets(paths):
     if not paths:
-        if Path(DEV).exists():
-            paths = [DEV]
         yield "synthetic(rank 8, gamma0 0.25)", synthetic_transport(seed=0), False
         yield "synthetic(rank 8, 4 shadows)", synthetic_transport(shadows=4, seed=1), False
     for p in paths:
-        ds = load_dataset(p)
-        yield p, np.asarray(ds.T), dataset_is_symmetric(_description(ds.description), ds.image_shape, ds.light_shape)
+        yield p, np.asarray(load_dataset(p).T), open_rig(f"dataset:{p}").symmetric
 
 
 def study(name, T, symmetric, *, max_samples, seed=0):

@@ -1,21 +1,17 @@
-"""Do the defaults meet issue 7's two requirements, and how fast is ``--gamma auto``?
+"""The held-out estimator's two requirements: ``--gamma auto`` against plain Nyström, and the estimate against the truth.
 
 For each sample count: mean eq 15 error of ``kernel-nystrom --gamma auto`` against plain
 ``nystrom`` (requirement: ratio <= 1.02), and each trial's held-out ``estimated_error`` over its true
 ``relative_error`` (requirement: within [2/3, 1.5]); also the paper's estimator for comparison and
-the time auto takes.
+the time auto takes. Prints one line per count and, last, the worst ratio and the share of trials
+whose estimate is inside [2/3, 1.5].
 
     python benchmarks/bench_estimators.py DATASET|synthetic [--sweep 50:150:10] [--trials 3] [--seed 0] [--paper]
-    python benchmarks/bench_estimators.py DATASET --timing REV [--samples 150]
 
     python benchmarks/bench_estimators.py DATASET --diagnose S:SEED:GAMMA
 
 ``--diagnose`` prints, for one sample set and γ, every cutoff's held-out error, true eq 15 error,
 blow-up bound and largest reconstructed value over the largest sample.
-
-``--timing REV`` times ``estimate_gamma_holdout`` against the one in git revision REV (loaded from
-``git show REV:src/relume/core/holdout.py``, or the flat layout's holdout.py before the package layout, into the same process, same samples, runs interleaved, best
-of three) and prints the ratio, the γ scorings each made and the error each reached.
 
 ``synthetic`` is ``relume.evaluation.synthetic.synthetic_transport`` at 36x48 px, 16x16 lights, rank 12, six
 shadows and 2 % noise (seed 3).
@@ -25,10 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
-import time
-import types
 
 import numpy as np
 
@@ -43,36 +35,6 @@ AUTO_OVER_NYSTROM = 1.02
 def synthetic_dataset() -> Dataset:
     T = synthetic_transport(image_shape=(36, 48, 3), light_shape=(16, 16), rank=12, shadows=6, noise=0.02, seed=3)
     return Dataset(T=T, path="synthetic")
-
-
-def holdout_module_at(rev: str):
-    """``relume.core.holdout`` as it was at git revision ``rev`` (relative imports resolve in today's package).
-
-    Revisions from before the package layout kept it flat beside the other modules (``src/relume/``),
-    importing its siblings by their flat names: those names are pointed at today's modules while it loads.
-    """
-    try:
-        src = subprocess.check_output(["git", "show", f"{rev}:src/relume/core/holdout.py"], text=True, stderr=subprocess.DEVNULL)
-        package, aliases = "relume.core", {}
-    except subprocess.CalledProcessError:
-        flat = "src/relume/" + "holdout.py"  # the flat layout's path (split so that relayout leaves it)
-        src = subprocess.check_output(["git", "show", f"{rev}:{flat}"], text=True)
-        import importlib
-
-        package = "relume"
-        aliases = {f"relume.{name}": importlib.import_module(f"relume.core.{name}")
-                   for name in ("kernel", "linalg", "metrics", "nystrom", "samples")}
-    mod = types.ModuleType(f"relume._holdout_{rev}")
-    mod.__package__ = package
-    sys.modules[mod.__name__] = mod  # dataclasses look their module up
-    added = [name for name in aliases if name not in sys.modules]
-    sys.modules.update({name: aliases[name] for name in added})
-    try:
-        exec(compile(src, f"holdout.py@{rev}", "exec"), mod.__dict__)
-    finally:
-        for name in added:
-            del sys.modules[name]
-    return mod
 
 
 def diagnose(ds, spec: str) -> None:
@@ -100,31 +62,6 @@ def diagnose(ds, spec: str) -> None:
               f"{H.blow_up_error(s, gamma, x.cutoff, scale):>8.4f} {float(model.matrix().max()) / scale:>10.2f}{mark}")
 
 
-def timing(ds, rev: str, S: int, seeds=(0, 1)) -> None:
-    from relume.core import holdout
-    from relume.core.linalg import Truncation
-    from relume.core.metrics import model_relative_error
-    from relume.core.method import fit
-    from relume.capture.rigs import MatrixRig
-    from relume.capture.sampling import uniform_random_samples
-
-    old = holdout_module_at(rev)
-    rig, truth = MatrixRig(ds.T), ds.matrix()
-    print(f"{'seed':>4} {'old s':>7} {'new s':>7} {'ratio':>6} {'old evals':>9} {'new evals':>9} {'old err':>8} {'new err':>8}")
-    for seed in seeds:
-        s = uniform_random_samples(rig, S, seed=seed)
-        best = {"old": np.inf, "new": np.inf}
-        est = {}
-        for _ in range(3):
-            for name, mod in (("old", old), ("new", holdout)):
-                t0 = time.perf_counter()
-                est[name] = mod.estimate_gamma_holdout(s, seed=seed)
-                best[name] = min(best[name], time.perf_counter() - t0)
-        err = {k: model_relative_error(fit(s, gamma=e.gamma, truncation=Truncation.parse(e.truncation)), truth) for k, e in est.items()}
-        print(f"{seed:>4} {best['old']:>7.2f} {best['new']:>7.2f} {best['old'] / best['new']:>6.2f} "
-              f"{est['old'].evaluations:>9} {est['new'].evaluations:>9} {err['old']:>8.4f} {err['new']:>8.4f}", flush=True)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dataset")
@@ -134,16 +71,11 @@ def main() -> None:
     ap.add_argument("--paper", action="store_true", help="Also run --gamma paper.")
     ap.add_argument("--symmetric", action="store_true", help="A symmetric dataset (marble): columns only.")
     ap.add_argument("--json", dest="json_out", help="Write the raw results here.")
-    ap.add_argument("--timing", metavar="REV", help="Time auto against holdout.py at git revision REV.")
-    ap.add_argument("--samples", type=int, default=150, help="S for --timing.")
     ap.add_argument("--diagnose", metavar="S:SEED:GAMMA", help="Per-cutoff held-out, true and blow-up errors.")
     args = ap.parse_args()
     ds = synthetic_dataset() if args.dataset == "synthetic" else load_dataset(args.dataset)
     if args.diagnose:
         diagnose(ds, args.diagnose)
-        return
-    if args.timing:
-        timing(ds, args.timing, args.samples)
         return
     counts = parse_sweep(args.sweep)
     auto = evaluate_sweep(ds, counts, methods=["kernel-nystrom", "nystrom"], trials=args.trials, seed=args.seed,

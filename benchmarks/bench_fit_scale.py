@@ -355,13 +355,14 @@ def bench_smooth(args) -> dict:
     from relume.evaluation.synthetic import synthetic_transport
 
     out = {"machine": machine(), "samples": args.samples, "grids": []}
-    for L in (int(x) for x in args.grids.split(",")):
+    # Each grid once, in order: laplacian_eigen keeps only the last decomposition, so a new grid's first
+    # call is a cold one (laplacian_eigen_first) without reaching into its cache.
+    for L in dict.fromkeys(int(x) for x in args.grids.split(",")):
         T = synthetic_transport(image_shape=(36, 48, 3), light_shape=(L, L), rank=8, shadows=2, seed=1)
         rng = np.random.default_rng(0)
         k = min(args.samples, L * L - 1)
         s = take_samples(MatrixRig(T), np.sort(rng.choice(36 * 48, k, replace=False)), np.sort(rng.choice(L * L, k, replace=False)))
         coords = light_coordinates((L, L))
-        SN._EIGEN_CACHE.clear()
         rec = {"lights": L * L}
         runs = [("select_smooth_grid_basis", lambda: SN.select_smooth(s, coords, SN.laplacian_basis(coords, (L, L))))]
         if L * L <= SN.MAX_SMOOTH_LIGHTS:

@@ -4,7 +4,10 @@ the rank-k blocks are to the direct product ``f(C) Q`` (issue 6).
 For each dataset and count S: kernel Nyström (``gamma="auto"``) on uniform random samples, its
 rank k against c = S, and ``||K_rank-k - K_direct|| / ||K_direct||`` over the whole matrix.
 
-    .venv/bin/python benchmarks/bench_rank_k.py /work/shared/data/dev.npz data/shadow.npz [--counts 50,150]
+    .venv/bin/python benchmarks/bench_rank_k.py data/shadow.npz data/interreflection.npz [--counts 50,150]
+
+(datasets rendered by ``relume scene render NAME -o data/NAME.npz``). Prints one line per dataset and
+count: S, the rank k kept, whether the model relights in the rank-k form, and the relative difference.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from dataclasses import replace
 import numpy as np
 
 from relume.core.method import kernel_nystrom
+from relume.core.nystrom import rank_k_factors
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import uniform_random_samples
 from relume.io.datasets import load_dataset
@@ -33,7 +37,8 @@ def main() -> None:
             direct = replace(model, rank=0)  # rank unknown: the engine uses f(C) Q
             K, D = model.matrix(), direct.matrix()
             diff = float(np.linalg.norm(K - D) / np.linalg.norm(D))
-            print(f"{path:>40} {S:>4} {model.rank:>4} {str(model._low_rank is not None):>11} {diff:>19.2e}")
+            rank_k_form = model.factors is not None or rank_k_factors(model.coefficients, model.rank) is not None
+            print(f"{path:>40} {S:>4} {model.rank:>4} {str(rank_k_form):>11} {diff:>19.2e}")
 
 
 if __name__ == "__main__":

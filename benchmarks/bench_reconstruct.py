@@ -75,12 +75,12 @@ def main() -> None:
 
     t_mc_cn = best_time(lambda: np.matmul(fC, Q, out=K), args.repeat)
     from relume.core.kernel import power_inplace
-    from relume.core.nystrom import run_blocks, BLOCK_ROWS
+    from relume.core.nystrom import run_blocks, BLOCK_ROWS, rank_k_factors
 
-    low = model._low_rank
+    low = model.factors if model.factors is not None else rank_k_factors(model.coefficients, model.rank)
     k = 0 if low is None else low[1].shape[0]
     if low is not None:  # the rank-k product and one exp/log pass, blockwise on all cores as the model runs them
-        Lk, Z = model._low_rank_left, low[1]
+        Lk, Z = model.kernel_columns @ low[0], low[1]  # the rank-k form's left factor, scale^γ f(C) V
         bounds = [(a, min(a + BLOCK_ROWS, m)) for a in range(0, m, BLOCK_ROWS)]
         t_rank_k = best_time(lambda: run_blocks(lambda a, b: np.matmul(Lk[a:b], Z, out=K[a:b]), bounds), args.repeat)
         np.abs(K, out=K)

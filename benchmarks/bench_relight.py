@@ -6,7 +6,7 @@ peak memory against the factors, the interactive point light, and the paper's sc
     .venv/bin/python benchmarks/bench_relight.py paper [--store /tmp/relume-paper.zarr] [--windows 4]
     .venv/bin/python benchmarks/bench_relight.py window [--store ...] [--window-blocks 2]
     .venv/bin/python benchmarks/bench_relight.py profile [--gamma 0.4]
-    .venv/bin/python benchmarks/bench_relight.py interp [--dataset /work/shared/data/dev.npz]
+    .venv/bin/python benchmarks/bench_relight.py interp --dataset data/interreflection.npz
 
 Each part prints one JSON record on stdout (progress on stderr). Models come from
 :func:`relume.evaluation.synthetic_models.lowrank_samples` (factors only, T is never formed).
@@ -54,6 +54,7 @@ def make_model(image_shape, light_shape, *, samples: int, gamma: float, rank: in
 def bench_patterns(args) -> dict:
     """q patterns at m = 256·192·3, n = 64·64, 150 + 150 samples, against the two plain products."""
     from relume import lighting as render
+    from relume.core.nystrom import rank_k_factors
 
     image, lights = (192, 256, 3), (64, 64)
     model = make_model(image, lights, samples=150, gamma=args.gamma, rank=args.rank)
@@ -97,7 +98,7 @@ def bench_patterns(args) -> dict:
     t_white, t_colour = wall["white"], wall["coloured"]
     t_mc_cn, t_mn_nq = wall["mc_cn"], wall["mn_nq"]
     return {
-        "part": "patterns", "model_rank": int(model.rank), "rank_k_form": model._low_rank is not None, "m": model.m, "n": model.n, "c": int(model.lights.size), "r": int(model.pixels.size), "q": args.q,
+        "part": "patterns", "model_rank": int(model.rank), "rank_k_form": model.factors is not None or rank_k_factors(model.coefficients, model.rank) is not None, "m": model.m, "n": model.n, "c": int(model.lights.size), "r": int(model.pixels.size), "q": args.q,
         "gamma": model.gamma, "threads": os.cpu_count(),
         "relight_white_s": t_white, "relight_coloured_s": t_colour,
         "product_mc_cn_s": t_mc_cn, "product_mn_nq_s": t_mn_nq, "reference_s": reference,
@@ -160,15 +161,17 @@ def bench_point(args) -> dict:
 # ---- bilinear interpolation against rendered lights ---------------------------------------------
 
 def bench_interp(args) -> dict:
-    """How well bilinear interpolation between grid lights predicts a rendered light (dev.npz).
+    """How well bilinear interpolation between grid lights predicts a rendered light (``--dataset``).
 
-    The even lights (ly, lx both even) of the 16x16 dev grid form a coarse grid of spacing 2; the
+    The even lights (ly, lx both even) of the dataset's light grid form a coarse grid of spacing 2; the
     light at (2i+1, 2j+1) is rendered exactly midway between four of them, where bilinear
     interpolation weighs each by 1/4; the light at (2i, 2j+1) midway between two (1/2 each).
     """
     from relume.core.metrics import ratio_error
     from relume.io.datasets import load_dataset
 
+    if not args.dataset:
+        raise SystemExit("bench_relight.py interp: --dataset PATH.npz is required")
     T = np.asarray(load_dataset(args.dataset).T, dtype=np.float64)  # (H, W, C, Ly, Lx)
     Ly, Lx = T.shape[3:]
     centre_num = centre_den = edge_num = edge_den = near_num = 0.0
@@ -358,7 +361,7 @@ def bench_window(args) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("part", choices=["patterns", "point", "paper", "interp", "profile", "window"])
-    p.add_argument("--dataset", default="/work/shared/data/dev.npz", help="Rendered dataset for the interp part.")
+    p.add_argument("--dataset", help="interp: a rendered dataset (relume scene render NAME -o data/NAME.npz).")
     p.add_argument("--gamma", type=float, default=0.4, help="Kernel exponent of the synthetic model (1/γ = 2.5: a general power).")
     p.add_argument("--q", type=int, default=16)
     p.add_argument("--rank", type=int, default=16, help="Rank of the synthetic transport (patterns: the model's rank k follows it).")
