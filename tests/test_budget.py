@@ -320,3 +320,23 @@ def test_cli_acquire_target_rule(small_path, small_T, tmp_path):
     assert res.exit_code == 2 and "target rule" in res.stderr and not (tmp_path / "bad.zarr").exists()
     res = runner.invoke(app, ["acquire", "--rig", f"dataset:{small_path}", "--target-error", "2", "-o", str(tmp_path / "bad.zarr")])
     assert res.exit_code == 2 and "target-error must be" in res.stderr
+
+
+def test_evaluate_budget_measures_what_acquire_captures_image_for_image(tmp_path):
+    """One row policy: ``evaluate --budget B --method default`` spends B images exactly as
+    ``acquire --max-images B`` does (the same loop), so it reports the same rows, columns, method
+    and estimate as the model acquire stores."""
+    T = synthetic_transport(image_shape=(12, 16, 3), light_shape=(16, 16), rank=5, seed=3)
+    save_dataset(tmp_path / "d.npz", T)
+    runner = CliRunner()
+    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{tmp_path / 'd.npz'}", "--max-images", "80", "--target-error", "1e-6",
+                              "-o", str(tmp_path / "m.zarr"), "--json"])
+    assert res.exit_code == 0, res.output
+    acq = json.loads(res.stdout)
+    assert acq["rows"] > 0  # rows were bought: the row policy is what is compared
+    res = runner.invoke(app, ["evaluate", str(tmp_path / "d.npz"), "--budget", str(acq["images"]), "--method", "default", "--json"])
+    assert res.exit_code == 0, res.output
+    trial = json.loads(res.stdout)["results"][0]["trials"][0]
+    assert (trial["rows"], trial["cols"], trial["method"]) == (acq["rows"], acq["cols"], acq["method"])
+    assert trial["estimated_error"] == pytest.approx(acq["estimated_error"], rel=1e-5)
+    assert trial["relative_error"] == pytest.approx(acq["relative_error"], rel=1e-5)

@@ -40,7 +40,7 @@ from ..io.atomic import marker_array, publish, recover_before_read
 from ..errors import InputError, require
 from ..io.checks import is_int
 from ..core.kernel import kernel_map
-from ..core.method import estimate_gamma, kernel_nystrom, parse_gamma
+from ..core.method import PROBE_MIN_LIGHTS, estimate_gamma, kernel_nystrom, parse_gamma
 from ..core.metrics import rank_at_energy
 from ..core.nystrom import Model
 from ..core.samples import Samples, sampled_rows
@@ -154,6 +154,9 @@ class Acquisition:
     history: tuple
     stopped: str
     model: Model | None = None
+    #: The last columns-only probe of whether rows pay (:meth:`relume.core.method.Probe.record`), or
+    #: None where the target rule ran none.
+    probe: dict | None = None
 
     @property
     def rows(self) -> int:
@@ -167,7 +170,7 @@ class Acquisition:
 
     @property
     def images(self) -> int:
-        """``r + c``: one HDR image per light, one dual-camera image per pixel (DESIGN.md)."""
+        """``r + c``: one HDR image per light, one dual-camera image per pixel (docs/architecture.md, "Data contracts")."""
         return self.rows + self.cols if not self.samples.symmetric else self.cols
 
 
@@ -614,18 +617,21 @@ STOPPED_TARGET = "target-error"
 STOPPED_MAX_IMAGES = "max-images"
 STOPPED_NO_IMPROVEMENT = "no-improvement"
 
-#: The target rule probes whether rows pay (:func:`relume.core.method.probe_rows`) from this many
-#: lights on, and again each time the lights have grown by this factor since the last probe: the
-#: probe costs two kernel Nyström fits, and its answer changes slowly with the budget.
-PROBE_MIN_LIGHTS = 16
+#: The target rule probes whether rows pay (:func:`relume.core.method.probe_rows`) from
+#: :data:`relume.core.method.PROBE_MIN_LIGHTS` lights on, and again each time the lights have grown
+#: by this factor since the last probe: the probe costs two kernel Nyström fits, and its answer
+#: changes slowly with the budget.
 PROBE_GROWTH = 1.25
 
 #: Methods the target rule can force (``relume acquire --method``); ``default`` chooses.
 TARGET_METHODS = ("default", "interpolation", "kernel-nystrom", "smooth-nystrom")
 
 
-def target_stop(history, *, target_error: float, max_images: int, images: int, at_rig_limit: bool) -> str | None:
+def target_stop(history, *, target_error: float, max_images: int, images: int, at_rig_limit: bool,
+                stall: bool = True) -> str | None:
     """Why the target rule stops after the last iteration of ``history``, or None to go on.
+
+    ``stall`` off: the estimate no longer improving is no reason to stop.
 
     Returns
     -------
@@ -640,7 +646,7 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
     if images >= max_images:
         return STOPPED_MAX_IMAGES
     finite = [e if np.isfinite(e) else np.inf for e in est]
-    if len(finite) > STALL_ITERATIONS and np.isfinite(min(finite[:-STALL_ITERATIONS])):
+    if stall and len(finite) > STALL_ITERATIONS and np.isfinite(min(finite[:-STALL_ITERATIONS])):
         if min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS]):
             return STOPPED_NO_IMPROVEMENT
     if at_rig_limit:
@@ -729,7 +735,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
                       symmetric: bool = False, light_positions: np.ndarray | None = None,
                       resume: AcquisitionState | None = None,
                       on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
-                      align_rows: bool = True) -> Acquisition:
+                      align_rows: bool = True, stop_on_estimate: bool = True) -> Acquisition:
     """Capture until the held-out estimate of eq 15 reaches ``target_error`` (the target rule).
 
     Every iteration adds ``batch`` images, then fits the model it would stop with
@@ -750,7 +756,9 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
 
     It stops (:func:`target_stop`) when the estimate reaches ``target_error``, at ``max_images``
     (the last batch trimmed to fit), when the estimate stops improving (less than 1 % over the
-    last three iterations), or when the rig has nothing left to sample.
+    last three iterations), or when the rig has nothing left to sample. With ``stop_on_estimate``
+    off only the last two stop it: ``relume evaluate --budget B`` runs this very loop to ``B``
+    images, so that it measures what ``relume acquire --max-images B`` captures.
 
     Parameters
     ----------
@@ -801,11 +809,11 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         c = 0 if s is None else len(s.lights)
         # Columns exhausted: done unless rows are being spent (rows that did not pay are not bought now).
         full = c >= max_cols and (symmetric or method == "interpolation" or not rows_pay or r >= max_rows)
-        return target_stop(history, target_error=target_error, max_images=max_images, images=images_of(s),
-                           at_rig_limit=full)
+        return target_stop(history, target_error=target_error if stop_on_estimate else -1.0, max_images=max_images,
+                           images=images_of(s), at_rig_limit=full, stall=stop_on_estimate)
 
     model = None
-    probed = 0  # the light count of the last probe
+    probed, last_probe = 0, None  # the light count of the last probe, and its record
     last_method = state.history[-1].method if state.history else None
     refuted = rows_refuted(state.samples, last_method, method=method)  # a resumed capture keeps the verdict
     rows_pay = method in ("kernel-nystrom", "smooth-nystrom") or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0
@@ -822,8 +830,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
                 and c >= PROBE_MIN_LIGHTS and c >= PROBE_GROWTH * probed):
             from ..core.method import probe_rows
 
-            rows_pay = probe_rows(current.columns, current.lights, (H, W, C), coordinates, gamma=gamma, seed=seed).rows_pay
-            probed = c
+            probe = probe_rows(current.columns, current.lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
+            rows_pay, probed, last_probe = probe.rows_pay, c, probe.record()
         if symmetric or not rows_pay:
             add_rows, add_cols = 0, size
         elif r < c and method == "default":
@@ -871,7 +879,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
     require(model is not None, f"the target rule needs at least {coordinates.shape[1] + 1} lights to interpolate from, "
                                f"got {len(final.lights)}; raise --max-images or use --eps")
-    return Acquisition(final, state.history, stopped, model)
+    return Acquisition(final, state.history, stopped, model, probe=last_probe)
 
 
 class _CaptureClock:

@@ -1,5 +1,5 @@
 """Validation as in the paper's section 5.1: simulated capture on a known matrix, eq 15 error,
-rank of f(A) at 95 % energy, sweeps over the sample count, and the evaluation record of DESIGN.md.
+rank of f(A) at 95 % energy, sweeps over the sample count, and the evaluation record (docs/architecture.md, "Data contracts").
 
 Every trial samples S pixels and S lights uniformly at random (seeded); every method of a sweep
 sees the same samples for the same seed, so their errors compare pair by pair.
@@ -21,12 +21,10 @@ from ..errors import check_int, check_seed, require
 from ..core.kernel import kernel_map, rank_factor
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.interpolation import interpolation_model
-from ..core.method import (ESTIMATE_COMPARISON_SPREAD, PROBE_MIN_LIGHTS, kernel_nystrom, parse_gamma, probe_rows,
-                           relume_default, smooth_gammas)
+from ..core.method import (kernel_nystrom, parse_gamma, relume_default, smooth_gammas)
 from ..core.metrics import model_relative_error, rank_at_energy, relative_error
-from ..core.samples import Samples
 from ..core.smooth_nystrom import smooth_nystrom
-from ..capture.loop import DEFAULT_TARGET_BATCH, fit_current, interpolation_ahead
+from ..capture.loop import acquire_to_target
 from ..capture.rigs import MatrixRig
 from ..capture.sampling import take_samples, uniform_random_samples
 from ..io.datasets import Dataset
@@ -208,7 +206,7 @@ def parse_methods(text: str, allowed=METHODS) -> list[str]:
 
 
 def summarise(dataset: Dataset, method: str, samples: int, trials: list[Trial]) -> dict:
-    """The evaluation record of DESIGN.md for one method at one sample count."""
+    """The evaluation record (docs/architecture.md, "Data contracts") for one method at one sample count."""
     return {
         "dataset": dataset_name(dataset),
         "method": method,
@@ -221,7 +219,7 @@ def summarise(dataset: Dataset, method: str, samples: int, trials: list[Trial]) 
 def evaluate_dataset(dataset: Dataset, samples: int, *, method: str = "kernel-nystrom", gamma="auto",
                      trials: int = 1, seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION,
                      symmetric: bool = False, progress=None) -> dict:
-    """The evaluation record of DESIGN.md for one method at one sample count.
+    """The evaluation record (docs/architecture.md, "Data contracts") for one method at one sample count.
 
     Returns
     -------
@@ -442,18 +440,13 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     - ``smooth-nystrom``: ``kernel-nystrom``'s samples, coefficients fit to the rows, pulled toward
       the interpolation weights and smooth over the light plane
       (:func:`relume.core.smooth_nystrom.smooth_nystrom`).
-    - ``default`` (relume's): the ``c`` columns first; then the columns alone decide whether rows
-      pay (:func:`relume.core.method.probe_rows`): if so, as ``relume acquire`` buys them, a first
-      batch of 20 rows (the first of ``kernel-nystrom``'s pixels) and
-      :func:`relume.core.method.relume_default`; if that keeps a row fit, the other rows and
-      the same choice again, which then captures what ``kernel-nystrom`` captures; if
-      interpolation's estimate is below the row fits' by more than twice
-      :data:`relume.core.method.ESTIMATE_COMPARISON_SPREAD` (20 rows against ``c`` columns: kernel
-      Nyström is behind its full-rows self), the measured rows did not pay (a rig's noisy rows,
-      which the columns cannot show) and the rest of the images are columns, interpolated. If
-      the probe says rows do not pay, ``r`` more columns (the sequence's next lights) and
-      interpolation (in kernel space where its estimate says so), what ``interpolation``
-      captures. It never sees the truth.
+    - ``default`` (relume's): the loop of ``relume acquire`` itself
+      (:func:`relume.capture.loop.acquire_to_target` with ``max_images=images``, run to ``images``
+      images whatever its estimates say): columns until the columns alone say rows pay
+      (:func:`relume.core.method.probe_rows`), then rows, refuted once the measured rows lose to
+      interpolation (:func:`relume.capture.loop.rows_refuted`), and the choice of
+      :func:`relume.core.method.relume_default`. So this measures, image for image, what a user's
+      ``relume acquire --max-images`` captures and fits. It never sees the truth.
     - ``symmetric`` (a symmetric rig, lights = pixels): every image is a column that doubles as a
       row by reciprocity, so every method captures the first ``images`` lights of the sequence;
       the Nyström methods reconstruct with the symmetric Nyström (S samples from S images),
@@ -520,45 +513,10 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         else:
             model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
         model.info["method"] = method
-    else:
-        lights = budget_lights(light_shape, c, seed=seed, light_positions=light_positions)
-        columns = columns_at(lights)
-
-        def more_columns(count):
-            """The first ``count`` lights of the sequence (it extends ``lights``) and their columns, ``(m, count)``."""
-            more = budget_lights(light_shape, count, seed=seed, light_positions=light_positions)
-            return more, np.concatenate([columns, columns_at(more[len(lights):])], axis=1)
-
-        rows_pay = False  # too few lights for a probe: columns serve both methods, so spend on them
-        if len(lights) >= PROBE_MIN_LIGHTS:
-            pr = probe_rows(columns, lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
-            probe, rows_pay = pr.record(), pr.rows_pay
-        if rows_pay:
-            pixels = budget_pixels((H, W, C), r, seed=seed)
-
-            def rows_at(p):
-                return np.asarray(rig.rows(p), dtype=np.float32).reshape(len(p) * C, -1)
-
-            # As `relume acquire` buys them: a first batch of rows, which can refute the probe (a rig's
-            # noisy rows, which the columns cannot show); the rest as rows if they did not, else as columns.
-            first = min(r, DEFAULT_TARGET_BATCH)
-            rows = rows_at(pixels[:first])
-            s = Samples(columns, rows, pixels[:first], lights, (H, W, C), light_shape, False)
-            model = relume_default(s, coordinates, gamma=gamma, seed=seed)
-            # 20 rows against c columns: kernel Nyström is behind its full-rows self, so the rows are
-            # refuted only when interpolation is ahead by twice the estimates' spread.
-            if first < r and interpolation_ahead(model, 2 * ESTIMATE_COMPARISON_SPREAD):
-                more, added = more_columns(images - first)
-                s = Samples(added, rows, pixels[:first], more, (H, W, C), light_shape, False)
-                model = fit_current(s, coordinates, method="default", gamma=gamma, seed=seed, refuted=True)
-            elif first < r:
-                s = Samples(columns, np.concatenate([rows, rows_at(pixels[first:])]), pixels, lights, (H, W, C),
-                            light_shape, False)
-                model = relume_default(s, coordinates, gamma=gamma, seed=seed)
-        else:
-            more, added = more_columns(images)
-            model = interpolation_model(added, more, (H, W, C), light_shape, coordinates, seed=seed, gamma="auto")
-            model.info["method"] = "interpolation"
+    else:  # relume's default: the very loop `relume acquire --max-images B` runs, to B images
+        acquisition = acquire_to_target(rig, max_images=images, method="default", seed=seed, gamma=gamma,
+                                        light_positions=light_positions, stop_on_estimate=False)
+        model, probe = acquisition.model, acquisition.probe
     seconds = time.perf_counter() - t0
     partial = None if score is None else dict(score(model))
     error = model_relative_error(model, truth) if partial is None else float(partial["relative_error"])
