@@ -1,4 +1,4 @@
-"""Sizes as a user writes them: ``WIDTHxHEIGHT`` (DESIGN.md, CLI conventions: width first).
+"""Sizes as a user writes them: ``WIDTHxHEIGHT`` (docs/architecture.md, "CLI conventions": width first).
 
 The one parser of ``"WxH"`` text, for image sizes, light grids and projector resolutions alike
 (``relume scene --size/--lights``, the ``scene:`` rig options, ``relume capture init``).

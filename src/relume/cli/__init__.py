@@ -1,4 +1,4 @@
-"""The ``relume`` command: thin commands over library functions (DESIGN.md, CLI conventions).
+"""The ``relume`` command: thin commands over library functions (docs/architecture.md, "CLI conventions").
 
 Data go to stdout (JSON with ``--json``), progress and logs to stderr. Every user error prints one
 line on stderr and exits with code 2 (:mod:`relume.cli.output`). Each area registers its commands

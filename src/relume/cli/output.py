@@ -17,7 +17,7 @@ from ..io.jsonable import jsonable
 
 #: Exit status of a command stopped by Ctrl-C (SIGINT): 128 + signal 2, as shells report it.
 EXIT_INTERRUPTED = 130
-#: Exit status of every user-caused error (DESIGN.md, CLI conventions), usage errors included.
+#: Exit status of every user-caused error (docs/architecture.md, "CLI conventions"), usage errors included.
 EXIT_USER_ERROR = 2
 
 

@@ -1,7 +1,7 @@
 """Generalized (eq 3-7) and symmetric (eq 2) Nyström reconstruction, with the light transport
 kernel (eq 8), and the :class:`Model` that relights without forming the ``m x n`` matrix.
 
-Vocabulary (DESIGN.md): the flat matrix ``T`` is ``(m, n)`` with ``m = H·W·C`` rows (row
+Vocabulary (docs/architecture.md): the flat matrix ``T`` is ``(m, n)`` with ``m = H·W·C`` rows (row
 ``(y·W + x)·C + ch``) and ``n`` lights. ``r`` pixels are sampled (each gives its C rows), ``c``
 lights. ``C`` is ``(m, c)``, ``R`` is ``(r·C, n)``, ``A`` is ``(r·C, c)``.
 

@@ -1,4 +1,4 @@
-"""Samples of a transport matrix: what a capture measured (DESIGN.md, "Data contracts").
+"""Samples of a transport matrix: what a capture measured (docs/architecture.md, "Data contracts").
 
 Vocabulary: the flat matrix ``T`` is ``(m, n)`` with ``m = H·W·C`` rows (row ``(y·W + x)·C + ch``)
 and ``n`` lights; ``r`` pixels are sampled (each gives its C rows) and ``c`` lights.

@@ -1,6 +1,6 @@
 """Outputs that never destroy what relume did not write and never appear half-written (issue 13).
 
-One mechanism for every file and folder a command writes (DESIGN.md, "CLI conventions"):
+One mechanism for every file and folder a command writes (docs/architecture.md, "CLI conventions"; docs/reliability.md):
 
 - :func:`check_output` runs *before* any work. It refuses a missing or unwritable output folder,
   ``.``, ``/``, the home folder, a parent of the working folder, an input of the same command

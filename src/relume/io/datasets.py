@@ -3,7 +3,7 @@
 A dataset is an array ``T`` of shape ``(H, W, C) + light_shape``, float32 linear radiance, with
 ``light_shape`` either ``(Ly, Lx)`` (a grid of lights on a plane) or ``(L,)`` (any list of lights),
 plus optional ``light_positions`` of shape ``light_shape + (3,)`` and a ``description`` string
-(see DESIGN.md, "Data contracts"). ``T.reshape(H*W*C, -1)`` is the paper's ``m x n`` matrix.
+(see docs/architecture.md, "Data contracts"). ``T.reshape(H*W*C, -1)`` is the paper's ``m x n`` matrix.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Models on disk: a versioned Zarr store, validated on load (DESIGN.md, "Data contracts").
+"""Models on disk: a versioned Zarr store, validated on load (docs/architecture.md, "Data contracts").
 
 Layout of ``MODEL.zarr`` (format ``relume-model``, version :data:`MODEL_FORMAT_VERSION`)::
 

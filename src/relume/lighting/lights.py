@@ -4,7 +4,7 @@ A *lighting* is a per-channel light vector ``L`` of shape ``(Ch, n)`` with ``Ch`
 vector for every image channel: a white light) or ``C`` (a coloured light); a batch of ``q``
 lightings is ``(q, Ch, n)``. :mod:`relume.lighting.products` relights a model with it.
 
-Light plane geometry (DESIGN.md): grid light ``(ly, lx)`` of a ``(Ly, Lx)`` grid sits at
+Light plane geometry (docs/architecture.md, "Data contracts"): grid light ``(ly, lx)`` of a ``(Ly, Lx)`` grid sits at
 ``X = (lx + 0.5) / Lx``, ``Y = (ly + 0.5) / Ly`` on the unit square. A point light at any ``(X, Y)``
 in ``[0, 1]²`` is the **bilinear interpolation** of the four nearest grid lights: with
 ``u = X·Lx - 0.5`` and ``v = Y·Ly - 0.5`` clamped to ``[0, Lx-1]`` and ``[0, Ly-1]`` (so a light

@@ -1,4 +1,4 @@
-"""The Rig protocol (DESIGN.md, "Data contracts") and :class:`OpenedRig`, what opening a rig by its spec gives."""
+"""The Rig protocol (docs/architecture.md, "Data contracts") and :class:`OpenedRig`, what opening a rig by its spec gives."""
 
 from __future__ import annotations
 

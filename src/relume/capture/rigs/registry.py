@@ -1,4 +1,4 @@
-"""Rigs by name: ``dataset:PATH``, ``scene:NAME[,key=value...]``, ``session:DIR`` (DESIGN.md, "Rigs are plugins").
+"""Rigs by name: ``dataset:PATH``, ``scene:NAME[,key=value...]``, ``session:DIR`` (docs/architecture.md, "Conventions": rigs are plugins).
 
 :func:`open_rig` parses a rig spec and returns an :class:`OpenedRig`: the rig, whether it is
 symmetric, its light positions and, where the rig knows it, the full matrix (for eq 15). Heavy
