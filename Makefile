@@ -13,7 +13,7 @@ CHROMIUM := /usr/bin/chromium
 # Tests and the demo use both cores; keep BLAS from oversubscribing them.
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: env demo test bench ground-truth clean
+.PHONY: env demo test docs bench ground-truth clean
 
 env: $(STAMP)
 
@@ -38,6 +38,11 @@ demo: env
 
 test: env
 	$(BIN)/python -m pytest tests
+
+# The documentation site with the API reference from the docstrings (mkdocs.yml), into build/docs/;
+# warnings (a broken link, a docstring griffe cannot parse) are errors.
+docs: env
+	$(BIN)/mkdocs build --strict -d build/docs
 
 bench: env
 	$(BIN)/python benchmarks/bench_reconstruct.py

@@ -155,6 +155,8 @@ def interpolation_error(samples, partial, light_positions, *, columns=None, ligh
     lights : array of int, shape (c',), optional
         Their lights.
 
+    Notes
+    -----
     Measured over the same entries as the model's (the capture's sampled rows and lights left out),
     so the two compare.
     """
