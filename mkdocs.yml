@@ -21,7 +21,7 @@ nav:
       - View: viewer.md
       - Validate: evaluate.md
   - Reference:
-      - Datasets on disk: datasets.md
+      - Datasets and models on disk: datasets.md
       - The engine: engine.md
       - The paper's equations in the code: paper.md
       - Reliability: reliability.md
