@@ -351,17 +351,34 @@ def test_a_killed_reconstructs_big_temporary_is_removed_by_the_next_run(work):
     stale = work / f".r.zarr.relume-tmp.{pid}.0a1b2c3d.zarr"
     (stale / "T" / "c").mkdir(parents=True)
     (stale / "T" / "c" / "0").write_bytes(os.urandom(1 << 20))
-    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(3600)"])
+    # A live writer holds the path's lock from its check to its commit: its temporary is kept.
+    holder = subprocess.Popen([sys.executable, "-c", "import fcntl, os, sys; fd = os.open('.r.zarr.relume-lock', "
+                               "os.O_RDWR | os.O_CREAT); fcntl.flock(fd, fcntl.LOCK_EX); print('locked', flush=True); sys.stdin.read()"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
-        busy = work / f".r.zarr.relume-tmp.{live.pid}.0a1b2c3e.zarr"  # a live writer's: kept
+        assert holder.stdout.readline().strip() == "locked"
+        busy = work / f".r.zarr.relume-tmp.{holder.pid}.0a1b2c3e.zarr"
         busy.mkdir()
-        ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
-        assert not stale.exists() and busy.exists()
+        one_line_error(run("reconstruct", "m.zarr", "-o", "r.zarr"), "one relume process at a time")
+        assert stale.exists() and busy.exists()
     finally:
-        live.kill()
-        live.wait()
+        holder.kill()
+        holder.wait()
+    # A pid now another process's (this test's own live one), without the lock: a dead writer's leftover.
+    reused = work / f".r.zarr.relume-tmp.{os.getppid()}.0a1b2c3f.zarr"
+    reused.mkdir()
     ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
-    assert not busy.exists() and leftovers(work) == []
+    assert not stale.exists() and not busy.exists() and not reused.exists() and leftovers(work) == []
+
+
+def test_an_old_output_left_aside_under_a_reused_pid_is_restored(work):
+    """Killed between its two renames, a writer left the old output aside under its pid; that pid now
+    belongs to another live process. A reader restores the old output, as for a dead pid."""
+    ok(run("reconstruct", "m.zarr", "-o", "r.zarr"))
+    want = load_dataset("r.zarr").matrix()
+    os.rename("r.zarr", f".r.zarr.relume-old.{os.getppid()}")
+    np.testing.assert_array_equal(load_dataset("r.zarr").matrix(), want)
+    assert leftovers(work) == []
 
 
 def test_an_old_output_left_aside_by_a_kill_is_restored_by_the_next_load_or_write(work):

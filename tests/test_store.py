@@ -12,7 +12,7 @@ from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import uniform_random_samples
 from relume.evaluation.synthetic import synthetic_transport
 
-shapes = st.tuples(st.integers(1, 4), st.integers(1, 5), st.integers(1, 3)).flatmap(
+shapes = st.tuples(st.integers(1, 4), st.integers(1, 5), st.sampled_from([1, 3])).flatmap(
     lambda img: st.one_of(st.tuples(st.integers(1, 4), st.integers(1, 4)), st.tuples(st.integers(1, 6)).map(tuple)).map(
         lambda ls: img + ls
     )
@@ -39,9 +39,9 @@ def test_dataset_round_trip(tmp_path_factory, shape, suffix, seed):
 def test_model_round_trip(tmp_path_factory, gamma, samples, seed, symmetric):
     if symmetric:
         X = np.random.default_rng(seed).uniform(0, 1, (20, 3))
-        T = np.repeat((X @ X.T)[:, None, :], 2, axis=1).reshape(4, 5, 2, 4, 5).astype(np.float32)
+        T = np.repeat((X @ X.T)[:, None, :], 3, axis=1).reshape(4, 5, 3, 4, 5).astype(np.float32)
     else:
-        T = synthetic_transport(image_shape=(5, 6, 2), light_shape=(4, 3), rank=3, seed=seed)
+        T = synthetic_transport(image_shape=(5, 6, 3), light_shape=(4, 3), rank=3, seed=seed)
     s = uniform_random_samples(MatrixRig(T), samples, seed=seed, symmetric=symmetric)
     model = fit(s, gamma=gamma, truncation=Truncation("relative", 1e-3))
     path = tmp_path_factory.mktemp("m") / "model.zarr"

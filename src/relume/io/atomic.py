@@ -595,18 +595,24 @@ def recover(path) -> None:
     aside when nothing is at the path, delete it when the new one is in, delete temporaries, and
     finish or undo a numbered sequence's commit (:func:`publish_frames`).
 
-    Safe to call at any time (it acts only on leftovers of dead processes, under the path's lock;
-    it does nothing while another process holds the lock).
+    Safe to call at any time: it acts only under the path's lock, and does nothing while another
+    process holds it. A writer holds the lock from its check to its commit, so once this process
+    holds it, every leftover of another pid is a dead writer's, also where the pid in its name now
+    belongs to another live process (:func:`_stale_leftovers`).
     """
     p = Path(path)
-    left = [x for x in _leftovers(p) if not _alive(x[2])]
-    if not left:
+    if not _stale_leftovers(p):
         return
     try:
         with _held(p, "output"):
-            _recover_locked(p, [x for x in _leftovers(p) if not _alive(x[2])])
+            _recover_locked(p, _stale_leftovers(p))
     except InputError:  # a live writer holds the path: it will finish (or be recovered later)
         return
+
+
+def _stale_leftovers(p: Path) -> list[tuple[Path, str, int]]:
+    """Leftovers of ``p`` that are not this process's own (to be judged under the path's lock)."""
+    return [x for x in _leftovers(p) if x[2] != os.getpid()]
 
 
 def recover_before_read(path) -> None:
@@ -793,7 +799,7 @@ def check_output(path, kind: str, *, inputs=(), force: bool = False, what: str =
     had = _key(p) in _LOCKS
     _claim(p, what, force)
     try:
-        _recover_locked(p, [x for x in _leftovers(p) if not _alive(x[2])])
+        _recover_locked(p, _stale_leftovers(p))
         if kind == "frames":
             _check_frames(p, force, what)
         else:

@@ -64,6 +64,8 @@ def save_model(path, model: Model, *, history: list | None = None, provenance: d
 
     from .atomic import publish
 
+    require(model.image_shape[2] in IMAGE_CHANNELS,
+            f"model must have 1 (grey) or 3 (RGB) channels to be stored, got {model.image_shape[2]}")
     with publish(path, "model", force=force) as tmp:
         group = zarr.open_group(str(tmp), mode="w")
         for name, dtype in _ARRAYS.items():
