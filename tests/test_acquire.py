@@ -282,7 +282,7 @@ def test_volume_choice_on_a_symmetric_rig():
 
 def test_volume_choice_beats_the_papers_on_the_rendered_scene(scene_dataset):
     """At 100 images each way, over the whole matrix (sampled entries exact; see
-    benchmarks/bench_sampling_volume.py): volume 0.041, the paper's choice 0.074 when measured on
+    docs/ideas.md): volume 0.041, the paper's choice 0.074 when measured on
     the former development data; 0.050 and 0.092 on the rendered test scene."""
     T = scene_dataset.T
     truth = T.reshape(-1, int(np.prod(T.shape[3:])))

@@ -112,7 +112,7 @@ def test_auto_gamma_on_power_law_data_is_close_to_the_truth():
 
 
 def test_default_truncation_is_as_good_as_a_relative_cutoff_on_rendered_data(scene_dataset):
-    # Measured (benchmarks/truncation.py, 4 seeds at S = 40, 100, 150): with the kernel the held-out
+    # Measured (docs/ideas.md, 4 seeds at S = 40, 100, 150): with the kernel the held-out
     # cutoff beats a fixed 1e-2 by 5 % on average; for plain Nyström, whose best fixed cutoff on this
     # scene is 1e-2 itself, it is 2.3 % worse, all of it at S = 40, where the held-out folds (36
     # samples) favour heavier truncation than the full 40 need. The Nyström bound says so. (Those

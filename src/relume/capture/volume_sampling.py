@@ -9,7 +9,7 @@ of the sampled pixels' rows. Column-pivoted QR (``scipy.linalg.qr(..., pivoting=
 residuals picks a batch of such candidates at once.
 
 Unlike the paper's choices (lights uniform on the plane, pixels by k-means on the columns), these
-use the values measured so far; ``benchmarks/bench_sampling_volume.py`` compares them.
+use the values measured so far; docs/ideas.md gives the comparison and the commit of its script.
 
 References
 ----------

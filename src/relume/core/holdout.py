@@ -145,7 +145,7 @@ BLOW_UP_LIGHTS = 1024
 #: for (in the plane its spread is about half its mean), so the full weight (λ = 1) trades the
 #: bias of unequal sampling for that noise; importance-weighted cross-validation flattens its
 #: weights in the same way (Sugiyama, Krauledat and Müller 2007, JMLR 8). Measured
-#: (docs/validation.md, ``benchmarks/bench_cell_weights.py``, ``bench_estimators.py``): on
+#: (docs/validation.md, docs/ideas.md, ``bench_estimators.py``): on
 #: interreflection (32x32 lights, 50:150:25, 2 trials) estimate / true 0.696-1.409 with λ = 1/2
 #: against 0.749-1.601 unweighted.
 CELL_WEIGHT_POWER = 0.5

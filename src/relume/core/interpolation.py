@@ -36,7 +36,7 @@ INTERPOLATION_RULE = "interpolation"
 #: sharp falls of an image's values along the light plane, so a spline through ``f(C)`` overshoots
 #: less than one through ``C``. γ = 1 is plain interpolation; below 1/8 the inverse map
 #: ``x^{1/γ}`` (an 8th power and more) turns the spline's small errors in dark entries into large
-#: ones. Measured: ``benchmarks/bench_budget_kernel_interp.py`` (γ = 1/4-1/8 gives 0.87-0.95x the
+#: ones. Measured: docs/ideas.md (γ = 1/4-1/8 gives 0.87-0.95x the
 #: error of γ = 1 on interreflection and dev.npz at 100-200 images; the held-out estimate keeps
 #: γ = 1 on the shadow scene, where smaller γ is worse).
 INTERPOLATION_GAMMAS = (1.0, 0.5, 0.25, 0.125)

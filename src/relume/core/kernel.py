@@ -185,7 +185,7 @@ def reconstruction_bound(scale: float, *, margin: float = RECONSTRUCTION_MARGIN)
     caustic focused where no sampled light puts it, and even an exactly rank-1 ``f(T) = u vᵀ`` has
     unsampled entries ``u_i v_j`` above every sampled ``u_i v_l``, ``u_p v_j``. So ``b = t_max``
     would clip true light; the margin leaves room for it, sized by measurement
-    (``benchmarks/bench_bound.py ratio``: the whole matrix's largest entry over ``t_max`` of
+    (docs/ideas.md: the whole matrix's largest entry over ``t_max`` of
     uniformly random samples, 20 seeds per S). On ``dev.npz`` it is at most 1.27 (S = 10 to 80);
     on the scenes rendered at 32x24 px, 16x16 lights, 16 spp, at S >= 20 it is at most 1.11
     (shadow), 1.90 (general), 3.77 (caustic) and 5.15 (interreflection, 3.19 at S = 40); at
@@ -194,7 +194,7 @@ def reconstruction_bound(scale: float, *, margin: float = RECONSTRUCTION_MARGIN)
     :data:`relume.core.holdout.PLAUSIBLE_FACTOR` (2), so the held-out blow-up score still sees values
     between 2 and 8 ``t_max``. With the held-out cutoff it clipped nothing in 18 fits of dev,
     caustic and general (S = 20, 40, 3 seeds); with ``relative:1e-6`` it cut the eq 15 error from
-    up to 3500 to at most 68 there (``bench_bound.py error``); a smaller margin would cut more, at
+    up to 3500 to at most 68 there (docs/ideas.md); a smaller margin would cut more, at
     the risk of clipping true light.
 
     The symmetric path (eq 2, subsurface transport) takes the same bound: its samples are columns

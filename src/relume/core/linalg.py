@@ -20,7 +20,7 @@ Rules
     samples (``value`` folds; :mod:`relume.core.holdout`). It needs the samples, so
     :func:`relume.core.method.fit` resolves it to a ``relative`` rule before any pseudoinverse.
 
-Measured (``benchmarks/truncation.py``, README): no fixed rule is best on both noise-free and
+Measured (docs/ideas.md): no fixed rule is best on both noise-free and
 rendered (noisy) data. A tiny relative cutoff is needed to recover exactly low-rank kernel-mapped
 data, and blows up (errors of 100-2700 %) with the kernel on the rendered data, where 1e-2 or an
 energy fraction of 0.9999 do well; the held-out choice adapts to each.
@@ -134,7 +134,7 @@ def energy_rank(squared: np.ndarray, fraction: float) -> int:
 #: whatever the rule (about 100 ulp at the sizes of A used here).
 FLOAT64_FLOOR = 1e-13
 
-#: The default rule, chosen by the measurement in ``benchmarks/truncation.py`` (README).
+#: The default rule, chosen by the measurement in docs/ideas.md.
 DEFAULT_TRUNCATION = Truncation("holdout", 10)
 
 #: Relative cutoffs the held-out rule chooses among: from float32-level (exactly low-rank data)

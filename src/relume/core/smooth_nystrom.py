@@ -33,8 +33,7 @@ sampled lights), each with its own noise; an unsampled pixel is reconstructed fr
 the columns, so the held-out pixels are predicted from theirs too, and the coefficients are fit on
 whichever measurement of ``A`` predicts them better.
 
-Measured at equal images (``benchmarks/bench_budget_smooth_rows.py``, docs/validation.md "Trying to
-win at equal images"): on the shadow scene (32x32 lights) 0.88x kernel Nyström's error at 300
+Measured at equal images (docs/ideas.md): on the shadow scene (32x32 lights) 0.88x kernel Nyström's error at 300
 images; where interpolation wins (smooth scenes) it chooses a large λ and falls back to
 interpolation from its columns, which costs it the images spent on rows. With captures rendered
 on the rig and a clean truth (``benchmarks/bench_clean_truth.py``) it is 0.69-0.94x the better of
@@ -64,7 +63,7 @@ from .samples import Samples, sampled_rows
 #: Noisy captures want smaller γ, as kernel-space interpolation's grid has
 #: (:data:`relume.core.interpolation.INTERPOLATION_GAMMAS`). With 64-spp captures on the rig
 #: (``benchmarks/bench_clean_truth.py``, both noise modes) caustic chose 1/8 in 16 of 16 trials and
-#: interreflection 1/8-1/4 in 9 of 16; on caustic at 300 images (``bench_smooth_choice.py``) eq 15
+#: interreflection 1/8-1/4 in 9 of 16; on caustic at 300 images (docs/ideas.md) eq 15
 #: against the clean truth was 0.314, against 0.364 with γ ≥ 1/2 only.
 SMOOTH_GAMMAS = (1.0, 0.75, 0.5, 0.25, 0.125)
 
@@ -81,7 +80,7 @@ SMOOTH_MUS = (0.0, 3e-3, 1e-2, 3e-2, 0.1)
 SMOOTH_FOLDS = 5
 
 #: The held-out rows are scored at most at this many of the lights a fold did not sample (a uniform
-#: draw, weighted back to all of them). At 300 images on 32x32 lights (``bench_smooth_choice.py``,
+#: draw, weighted back to all of them). At 300 images on 32x32 lights (docs/ideas.md,
 #: 64-spp captures with a seed per image) the choice was that of scoring every light on general,
 #: shadow and interreflection, with estimates within 0.3 %; on caustic μ differed (0.03 against
 #: 0.1: eq 15 0.314 against 0.347, estimate within 0.6 %). The fit took 0.61-0.63x the time on

@@ -309,7 +309,7 @@ def adaptive_stop(records: list[dict], *, epsilon: float = ADAPTIVE_EPSILON) -> 
 #: is relume's default (:func:`run_budget_trial`), which chooses from the samples alone.
 #: ``smooth-nystrom`` (:func:`relume.core.smooth_nystrom.smooth_nystrom`, at most 4096 lights) is
 #: opt-in: 0.87-0.91x kernel Nyström on the shadow scene, interpolation's fallback elsewhere, and its
-#: held-out estimate is optimistic on caustic (docs/validation.md, "Trying to win at equal images").
+#: held-out estimate is optimistic on caustic (docs/ideas.md).
 BUDGET_METHODS = ("interpolation", "kernel-interpolation", "kernel-nystrom", "nystrom", "default", "smooth-nystrom")
 
 #: Methods a budget evaluation runs when none is named.
@@ -321,7 +321,7 @@ def budget_split(images: int) -> tuple[int, int]:
 
     The columns get the odd image. The generalized Nyström allows ``r != c``; the equal split is
     the paper's, and on the rendered scenes no other share of rows did better at equal images
-    (``benchmarks/bench_budget_split.py``).
+    (docs/ideas.md).
     """
     images = int(images)
     r = images // 2
