@@ -128,6 +128,15 @@ def test_exposure_out_of_range(capsys, files, tmp_path, stops):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.parametrize("address", ["tcp://h:abc", "tcp://h:0", "tcp://h:70000"])
+def test_a_dask_port_that_is_not_a_port(capsys, files, tmp_path, address):
+    assert_one_error(run_main(capsys, "render", files / "m.zarr", "--light", "0.5,0.5", "--dask", address,
+                              "-o", tmp_path / "a.png"), "--dask", "[1, 65535]", address)
+    assert_one_error(run_main(capsys, "scene", "render", "shadow", "-o", tmp_path / "x.npz", "--size", "8x6",
+                              "--lights", "2x2", "--dask", address), "--dask", address)
+    assert os.listdir(tmp_path) == []
+
+
 def test_huge_sweep_and_trials_are_refused_before_anything_is_built(capsys, files):
     t = time.perf_counter()
     assert_one_error(run_main(capsys, "evaluate", files / "d.npz", "--sweep", "5:1000000000:1"), "at most 1000",

@@ -38,7 +38,94 @@ def parse_dask_spec(spec: str) -> tuple[str, int | str]:
         return "local", int(count)
     require(s.startswith(("tcp://", "tls://", "inproc://", "ucx://")) and ":" in s.split("://", 1)[1],
             f"--dask must be local, local:N or tcp://HOST:PORT, got {spec!r}")
+    host, port = _host_port(s)
+    require(host != "" and port.isdigit() and 1 <= int(port) <= 65535,
+            f"--dask tcp://HOST:PORT needs a host and a port in [1, 65535], got {spec!r}")
     return "remote", s
+
+
+def _host_port(address: str) -> tuple[str, str]:
+    """``"tcp://HOST:PORT"`` -> ``("HOST", "PORT")`` (an IPv6 host without its brackets)."""
+    host, _, port = address.split("://", 1)[1].rpartition(":")
+    return host.removeprefix("[").removesuffix("]"), port
+
+
+#: The most bytes a scheduler's first message (its comm handshake, about 60 bytes) may claim.
+MAX_HANDSHAKE_BYTES = 1 << 20
+
+
+def _recv_exactly(sock, count: int, deadline: float) -> bytes:
+    """``count`` bytes from ``sock`` before the ``time.monotonic()`` ``deadline``, else ``TimeoutError``/``EOFError``."""
+    import time
+
+    data = bytearray()
+    while len(data) < count:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        chunk = sock.recv(count - len(data))
+        if not chunk:
+            raise EOFError
+        data += chunk
+    return bytes(data)
+
+
+def _handshake_problem(message: bytes) -> str | None:
+    """Why ``message`` (a first message, its length prefix removed) is not a scheduler's handshake, or None.
+
+    distributed's TCP comm sends ``n_frames`` and each frame's length (little-endian uint64) then the
+    frames; a handshake is one msgpack map with ``python`` and ``pickle-protocol`` keys.
+    """
+    import struct
+
+    if len(message) < 16:
+        return "its first message is too short"
+    (n_frames,) = struct.unpack_from("<Q", message)
+    if not 1 <= n_frames <= (len(message) - 8) // 8:
+        return "its first message's frames are malformed"
+    lengths = struct.unpack_from(f"<{n_frames}Q", message, 8)
+    if 8 * (1 + n_frames) + sum(lengths) != len(message):
+        return "its first message's frames are malformed"
+    header = message[8 * (1 + n_frames):]
+    if not (b"python" in header and b"pickle-protocol" in header):
+        return "its first message is not a comm handshake"
+    return None
+
+
+def _probe_scheduler(address: str) -> None:
+    """Refuse a ``tcp://`` peer that is not a Dask scheduler, within :data:`CONNECT_TIMEOUT_S` seconds.
+
+    A scheduler sends its comm handshake as soon as it accepts a connection; distributed's client
+    waits for it without a timeout, and allocates what its first 8 bytes claim. So this reads that
+    message with a raw socket first (an HTTP server, a silent service, garbage: one error line).
+
+    Raises
+    ------
+    InputError
+        If nothing listens, or the peer sends nothing, too much or not a handshake in time.
+    """
+    import socket
+    import struct
+    import time
+
+    host, port = _host_port(address)
+    deadline = time.monotonic() + CONNECT_TIMEOUT_S
+    try:
+        sock = socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S)
+    except OSError as exc:
+        raise InputError(f"--dask scheduler {address!r} could not be reached within {CONNECT_TIMEOUT_S} s "
+                         f"({type(exc).__name__})") from None
+    with sock:
+        try:
+            (size,) = struct.unpack("<Q", _recv_exactly(sock, 8, deadline))
+            problem = (f"its first message claims {size} bytes (a handshake is under {MAX_HANDSHAKE_BYTES})"
+                       if size > MAX_HANDSHAKE_BYTES else _handshake_problem(_recv_exactly(sock, size, deadline)))
+        except TimeoutError:
+            problem = f"it sent no comm handshake within {CONNECT_TIMEOUT_S} s"
+        except (EOFError, OSError):
+            problem = "it closed the connection before its comm handshake"
+    require(problem is None, f"--dask scheduler {address!r} is not a Dask scheduler: {problem}")
 
 
 @contextlib.contextmanager
@@ -48,7 +135,8 @@ def dask_client(spec: str):
     Raises
     ------
     InputError
-        If the scheduler cannot be reached within :data:`CONNECT_TIMEOUT_S` seconds.
+        If the scheduler cannot be reached within :data:`CONNECT_TIMEOUT_S` seconds, or a ``tcp://``
+        peer is not a Dask scheduler (:func:`_probe_scheduler`).
     """
     distributed = attempt_import("distributed")
     kind, arg = parse_dask_spec(spec)
@@ -62,6 +150,8 @@ def dask_client(spec: str):
             client.close()
             cluster.close()
         return
+    if arg.startswith("tcp://"):
+        _probe_scheduler(arg)
     try:
         client = distributed.Client(arg, timeout=f"{CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError) as exc:
