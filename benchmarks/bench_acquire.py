@@ -157,7 +157,6 @@ def main(argv=None):
     for name, T, symmetric in studies:
         rec = study(name, T, symmetric, max_samples=args.max_samples)
         print(json.dumps(rec), flush=True)
-        best = min(rec["curve"], key=lambda p: p["relative_error_paper_gamma"])
         print(f"{name}: stops ({rec['stopped']}) at r={rec['rows']} c={rec['cols']} images={rec['images']} "
               f"e_r/min={rec['ratio']:.4f} error(paper gamma {rec['stop_gamma']:.3g})={rec['relative_error_paper_gamma']:.4f} "
               f"error(auto gamma {rec['auto_gamma']:.3g})={rec['relative_error_auto_gamma']:.4f}; "

@@ -109,7 +109,7 @@ def coverage(args) -> None:
     from relume.capture.rigs import MatrixRig
     from relume.capture.sampling import uniform_random_samples
     from relume.core.method import kernel_nystrom
-    from relume.core.metrics import model_relative_error, partial_error_terms, bootstrap_ratio_interval, ratio_error
+    from relume.core.metrics import model_relative_error, partial_error_terms, bootstrap_ratio_interval
     from relume.core.samples import sampled_rows
     from relume.io.datasets import load_dataset
 

@@ -88,7 +88,7 @@ def main() -> None:
     t_mn_nq = best_time(lambda: K @ L, args.repeat)
     # Both write into the same preallocated (m, n) buffer, so neither pays for fresh pages.
     t_matrix = best_time(lambda: model.matrix(out=K), args.repeat)
-    del K
+    K = None  # the (m, n) buffer is freed before the relight is timed
     t_relight = best_time(lambda: model.relight_flat(L), args.repeat)
 
     tracemalloc.start()

@@ -91,7 +91,7 @@ def bench_patterns(args) -> dict:
             t, c = time.perf_counter(), time.process_time()
             job()
             runs[name].append((time.perf_counter() - t, time.process_time() - c))
-    del K
+    K = None  # the (m, n) buffer is freed
     wall = {k: min(w for w, _ in v) for k, v in runs.items()}
     cpu = {k: min(c for _, c in v) for k, v in runs.items()}
     reference, reference_cpu = wall["mc_cn"] + wall["mn_nq"], cpu["mc_cn"] + cpu["mn_nq"]
@@ -127,11 +127,19 @@ def bench_profile(args) -> dict:
     with threadpool_limits(limits=1, user_api="blas"):
         for a in range(0, model.m, rows):
             b = min(a + rows, model.m)
-            t0 = time.perf_counter(); K = model.block(a, b); t1 = time.perf_counter()
-            K @ Lw; t2 = time.perf_counter()
-            K2 = fC[a:b] @ Q; t3 = time.perf_counter()
-            inverse_kernel_map(K2, model.gamma, 1.0, out=K2); t4 = time.perf_counter()
-            t["block_total"] += t1 - t0; t["light_sum"] += t2 - t1; t["product_fC_Q"] += t3 - t2; t["inverse_kernel_map"] += t4 - t3
+            t0 = time.perf_counter()
+            K = model.block(a, b)
+            t1 = time.perf_counter()
+            K @ Lw
+            t2 = time.perf_counter()
+            K2 = fC[a:b] @ Q
+            t3 = time.perf_counter()
+            inverse_kernel_map(K2, model.gamma, 1.0, out=K2)
+            t4 = time.perf_counter()
+            t["block_total"] += t1 - t0
+            t["light_sum"] += t2 - t1
+            t["product_fC_Q"] += t3 - t2
+            t["inverse_kernel_map"] += t4 - t3
     t["overwrite_measured_and_rest"] = t["block_total"] - t["product_fC_Q"] - t["inverse_kernel_map"]
     return {"part": "profile", "m": model.m, "n": model.n, "c": int(model.lights.size), "q": args.q, "gamma": model.gamma,
             "block_rows": rows, "seconds_single_thread": t}

@@ -22,7 +22,7 @@ from relume.core.samples import Samples
 from relume.errors import InputError
 from relume.evaluation.synthetic import synthetic_transport
 from relume.evaluation.trials import budget_split, evaluate_budgets, images_for_error, parse_budgets
-from relume.io.datasets import Dataset, load_dataset, save_dataset
+from relume.io.datasets import Dataset, save_dataset
 from relume.io.models import load_model, save_model
 
 
@@ -162,7 +162,9 @@ def test_choose_method_keeps_the_preferred_model_within_the_estimates_spread(sma
     lights = np.arange(0, 144, 7)
 
     def cands(interp, nys):
-        make = lambda: interpolation_model(T[:, lights], lights, small_T.shape[:3], (12, 12), coords, estimate=False)
+        def make():
+            return interpolation_model(T[:, lights], lights, small_T.shape[:3], (12, 12), coords, estimate=False)
+
         return {"interpolation": _with_estimate(make(), interp), "kernel-nystrom": _with_estimate(make(), nys)}
 
     m = ESTIMATE_COMPARISON_SPREAD

@@ -24,7 +24,7 @@ from relume.cli import app  # noqa: E402
 from relume.capture.rigs.mitsuba import MitsubaRig  # noqa: E402
 from relume.capture.rigs.registry import open_rig  # noqa: E402
 from relume.errors import InputError  # noqa: E402
-from relume.scenes.files import (SceneFileWarning, lit_fraction, parse_plane, plane_in_view,  # noqa: E402
+from relume.scenes.files import (SceneFileWarning, parse_plane, plane_in_view,  # noqa: E402
                                  scene_file_spec, split_options)
 
 W, H = 16, 12

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import recover_before_read
-from ..errors import InputError, require
+from ..errors import require
 from ..core.kernel import GAMMA_BOUNDS
 from ..core.nystrom import Model
 from .datasets import IMAGE_CHANNELS

@@ -12,7 +12,6 @@ default); ``--dask tcp://HOST:PORT`` connects to a running scheduler.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 from functools import lru_cache
 
@@ -20,7 +19,6 @@ import numpy as np
 
 from .._optional import attempt_import
 from ..cluster import CONNECT_TIMEOUT_S, LOCAL_HOST, dask_client, parse_dask_spec  # noqa: F401 (the package's API)
-from ..errors import InputError, require
 from ..core.nystrom import Model
 from .outofcore import (WINDOW_ROWS, StoredModel, image_row_windows, open_stored_model, reconstruct_window,
                         stored_from_model, window_bounds, zarr_dataset_output)

@@ -345,7 +345,6 @@ class SceneRenderer:
 
     def column(self, light: int) -> np.ndarray:
         """The image under light ``light`` alone at unit power, ``(H, W, 3)`` float32."""
-        mi = mitsuba()
         scene, params = self._column_scene()
         if self.directions is not None:
             params["sun.to_world"] = self._sun_transform(light)

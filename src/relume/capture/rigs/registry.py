@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 from typing import Callable
 
-import numpy as np
 
 from ...errors import InputError, require
 from .base import OpenedRig
