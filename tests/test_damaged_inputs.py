@@ -728,3 +728,92 @@ def test_bad_sequence_cli_prints_one_line(pristine_model, tmp_path, case):
     out = tmp_path / "a.mp4"
     assert_one_line_error(run("render", pristine_model, "--sequence", sequence(tmp_path, spec), "-o", out), words)
     assert not out.exists()
+
+
+# ---- images (illumination patterns) -----------------------------------------------------------------
+
+def png_chunk(kind: bytes, data: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def png_claiming(width: int, height: int) -> bytes:
+    """A PNG whose IHDR claims ``width x height`` RGB pixels, with one small IDAT: a valid file's frame."""
+    import struct
+    import zlib
+
+    from relume.io.images import PNG_MAGIC
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (PNG_MAGIC + png_chunk(b"IHDR", ihdr) + png_chunk(b"IDAT", zlib.compress(bytes(100)))
+            + png_chunk(b"IEND", b""))
+
+
+def exr_claiming(path: Path, width: int, height: int) -> Path:
+    """A small EXR written by relume, then its header's dataWindow edited to claim ``width x height``."""
+    import struct
+
+    from relume.io.images import write_exr
+
+    write_exr(path, np.ones((4, 5, 3), np.float32))
+    b = bytearray(path.read_bytes())
+    at = b.index(b"dataWindow\x00box2i\x00") + len(b"dataWindow\x00box2i\x00") + 4
+    struct.pack_into("<4i", b, at, 0, 0, width - 1, height - 1)
+    path.write_bytes(bytes(b))
+    return path
+
+
+def truncated_image(path: Path) -> Path:
+    from relume.io.images import write_image
+
+    write_image(path, np.random.default_rng(0).random((64, 80, 3), dtype=np.float32))
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    return path
+
+
+IMAGE_CASES = {
+    "PNG claims 100000x100000": (lambda p: (p.write_bytes(png_claiming(100_000, 100_000)), p)[1], "a.png",
+                                 "100000x100000"),
+    "PNG claims 30000x30000": (lambda p: (p.write_bytes(png_claiming(30_000, 30_000)), p)[1], "a.png", "30000x30000"),
+    "EXR claims 100000x100000": (lambda p: exr_claiming(p, 100_000, 100_000), "a.exr", "100000x100000"),
+    "PNG truncated": (truncated_image, "a.png", "truncated"),
+    "EXR truncated": (truncated_image, "a.exr", "truncated"),
+    "PNG without IEND": (lambda p: (p.write_bytes(png_claiming(4, 4)[:-12]), p)[1], "a.png", "truncated"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(IMAGE_CASES))
+def test_damaged_pattern_image_is_refused_before_decoding(tmp_path, case):
+    from relume.io.images import read_image
+
+    damage, name, words = IMAGE_CASES[case]
+    p = damage(tmp_path / name)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match=f"^image '{p}'") as e:
+        read_image(p)
+    assert words in str(e.value), str(e.value)
+    assert time.perf_counter() - t0 < 2.0  # no 37 GiB allocation (a hang guard)
+
+
+@pytest.mark.parametrize("case", sorted(IMAGE_CASES))
+def test_damaged_pattern_cli_prints_one_line_and_no_library_line(pristine_model, tmp_path, capfd, case):
+    damage, name, words = IMAGE_CASES[case]
+    p = damage(tmp_path / name)
+    capfd.readouterr()
+    out = tmp_path / "o.exr"
+    result = run("render", pristine_model, "--pattern", p, "-o", out)
+    assert_one_line_error(result, str(p), words)
+    assert result.stdout == "" and not out.exists()
+    c_out, c_err = capfd.readouterr()  # what the C libraries wrote to the process's fd 1 and 2
+    assert c_out == "" and c_err == "", (c_out, c_err)
+
+
+def test_a_sound_pattern_of_each_kind_still_reads(tmp_path):
+    from relume.io.images import read_image, write_image
+
+    image = np.random.default_rng(1).random((64, 80, 3), dtype=np.float32)
+    for name in ("a.png", "a.exr"):
+        write_image(tmp_path / name, image)
+        assert read_image(tmp_path / name).shape == (64, 80, 3)

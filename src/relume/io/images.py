@@ -29,11 +29,10 @@ import numpy as np
 from .._optional import attempt_import
 from ..errors import InputError, require
 from .atomic import FRAME_FIELD, VIDEO_MARKER, atomic_output, current_umask, publish, publish_frames  # noqa: F401 (re-exported)
+from .image_headers import MAX_IMAGE_PIXELS, PNG_MAGIC, check_exr_file, check_png_file  # noqa: F401 (re-exported)
 
 #: Suffixes the image writers understand.
 IMAGE_SUFFIXES = (".exr", ".png")
-#: The first 8 bytes of every PNG file.
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: Suffixes of video outputs.
 VIDEO_SUFFIXES = (".mp4",)
 #: The EXR header attribute that marks an image written by relume.
@@ -394,11 +393,13 @@ def read_exr(path: str | os.PathLike) -> np.ndarray:
     Raises
     ------
     InputError
-        If the file cannot be read as EXR, or it has a non-opaque alpha channel.
+        If the file cannot be read as EXR (checked first: :func:`~relume.io.image_headers.check_exr_file`),
+        or it has a non-opaque alpha channel.
     """
     OpenEXR = attempt_import("OpenEXR")
     p = Path(path)
     require(p.is_file(), f"image {str(path)!r} must exist, no such file")
+    check_exr_file(p)
     try:
         with OpenEXR.File(str(p), separate_channels=True) as f:
             chans = {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
@@ -422,14 +423,14 @@ def read_png(path: str | os.PathLike) -> np.ndarray:
     Raises
     ------
     InputError
-        If the file cannot be read as PNG, or it has a non-opaque alpha channel.
+        If the file cannot be read as PNG (checked first: :func:`~relume.io.image_headers.check_png_file`),
+        or it has a non-opaque alpha channel.
     """
     cv2 = attempt_import("cv2")
     p = Path(path)
     require(p.is_file(), f"image {str(path)!r} must exist, no such file")
-    with open(p, "rb") as fh:
-        magic = fh.read(8)
-    a = cv2.imread(str(p), cv2.IMREAD_UNCHANGED) if magic == PNG_MAGIC else None  # keeps 16 bits and alpha
+    check_png_file(p)
+    a = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)  # keeps 16 bits and alpha
     require(a is not None, f"image {str(path)!r} must be a PNG file, could not read it")
     if a.ndim == 3:  # OpenCV's BGR(A) order to RGB(A)
         a = a[:, :, [2, 1, 0, 3][: a.shape[2]]] if a.shape[2] in (3, 4) else a

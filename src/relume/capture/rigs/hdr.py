@@ -20,6 +20,7 @@ import numpy as np
 
 from ...errors import require
 from ...io.checks import is_number, read_json_file, safe_child
+from ...io.image_headers import check_png_file
 
 
 #: Pixel values of 8-bit brackets trusted as unsaturated/unclipped when checking that a bracket set
@@ -133,6 +134,7 @@ def read_brackets(cap: CapturedImage) -> list[np.ndarray]:
     out = []
     for f in cap.brackets:
         require(f.is_file(), f"bracket image {str(f)!r} must exist, no such file")
+        check_png_file(f)  # a truncated or huge-claiming PNG: one line, before libpng prints its own
         im = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
         require(im is not None, f"bracket image {str(f)!r} must be a readable 8-bit PNG, could not decode it")
         require(im.dtype == np.uint8 and im.ndim == 3 and im.shape[2] == 3,
