@@ -65,12 +65,12 @@ def bench_patterns(args) -> dict:
     rng = np.random.default_rng(1)
     Lc = rng.random((args.q, 3, model.n)).astype(np.float32)  # coloured: per-channel vectors
     Lw = Lc[:, :1].copy()  # white: one vector for all channels
-    render.relight(model, Lw[:1])  # computes the model's cached f(C) and rank-k form of Q once
+    render.relight_images(model, Lw[:1])  # computes the model's cached f(C) and rank-k form of Q once
     factors = model.nbytes  # what the blocks use: C, R, Q, and f(C) or the rank-k form (f(C) V, V, Z)
 
     tracemalloc.start()
     base = tracemalloc.get_traced_memory()[0]
-    render.relight(model, Lc)
+    render.relight_images(model, Lc)
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
 
@@ -84,7 +84,7 @@ def bench_patterns(args) -> dict:
     # Interleaved, so that the relight and the reference see the same load from other processes;
     # wall and CPU seconds (all threads of this process), best of `repeat` each.
     runs = {"white": [], "coloured": [], "mc_cn": [], "mn_nq": []}
-    jobs = {"white": lambda: render.relight(model, Lw), "coloured": lambda: render.relight(model, Lc),
+    jobs = {"white": lambda: render.relight_images(model, Lw), "coloured": lambda: render.relight_images(model, Lc),
             "mc_cn": lambda: np.matmul(fC, Q, out=K), "mn_nq": lambda: np.matmul(K, L2, out=out)}
     for _ in range(args.repeat):
         for name, job in jobs.items():
@@ -119,7 +119,7 @@ def bench_profile(args) -> dict:
 
     model = make_model((192, 256, 3), (64, 64), samples=150, gamma=args.gamma)
     Lw = np.ascontiguousarray(np.random.default_rng(1).random((model.n, args.q)).astype(np.float32))
-    render.relight(model, Lw[:, :1].T)  # warm the caches
+    render.relight_images(model, Lw[:, :1].T)  # warm the caches
     rows = render.block_rows_for(model.n, 3)
     Q = np.ascontiguousarray(model.coefficients[0])  # the engine's Q (its scale is folded into kernel_columns)
     fC = model.kernel_columns
@@ -153,10 +153,10 @@ def bench_point(args) -> dict:
 
     model = make_model((384, 512, 3), (64, 64), samples=150, gamma=args.gamma)
     light = render.PointLight(0.431, 0.617)
-    render.relight(model, light)  # warm the cached factors
-    t_point, runs = best_of(lambda: render.relight(model, light), args.repeat * 10)
+    render.relight_images(model, light)  # warm the cached factors
+    t_point, runs = best_of(lambda: render.relight_images(model, light), args.repeat * 10)
     on_grid = render.PointLight((10 + 0.5) / 64, (20 + 0.5) / 64)
-    t_grid, _ = best_of(lambda: render.relight(model, on_grid), args.repeat * 10)
+    t_grid, _ = best_of(lambda: render.relight_images(model, on_grid), args.repeat * 10)
     fC = model.kernel_columns
     Q4 = np.ascontiguousarray(model.coefficients[0][:, :4])
     t_ref, _ = best_of(lambda: fC @ Q4, args.repeat * 10)

@@ -12,7 +12,7 @@ from relume.core.linalg import Truncation
 from relume.core.metrics import model_relative_error
 from relume.core.method import fit
 from relume.lighting.outofcore import reconstruct_to_zarr, relight_stored, stored_from_model
-from relume.lighting import relight
+from relume.lighting import relight_images as relight
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import take_samples, uniform_random_samples
 from relume.evaluation.synthetic import synthetic_transport

@@ -185,8 +185,8 @@ def test_blockwise_products_equal_the_dense_reconstruction():
     assert rows.shape == (2, C, 6, 7)
     assert np.allclose(rows.reshape(2 * C, n), dense[sampled_rows(np.array([3, 50]), C)], rtol=1e-6, atol=1e-7)
     L = np.random.default_rng(0).uniform(0, 1, (n, 5)).astype(np.float32)
-    assert np.allclose(model.relight(L), dense @ L, rtol=1e-5, atol=1e-6)
-    assert np.allclose(model.relight(L[:, 0]), dense @ L[:, 0], rtol=1e-5, atol=1e-6)
+    assert np.allclose(model.relight_flat(L), dense @ L, rtol=1e-5, atol=1e-6)
+    assert np.allclose(model.relight_flat(L[:, 0]), dense @ L[:, 0], rtol=1e-5, atol=1e-6)
 
 
 def test_rank_k_blocks_equal_the_direct_product():
@@ -285,7 +285,7 @@ def test_bad_truncation_and_blocks():
     with pytest.raises(InputError, match="lights must be in"):
         model.columns_at([64])
     with pytest.raises(InputError, match="lights must have shape"):
-        model.relight(np.ones(63))
+        model.relight_flat(np.ones(63))
 
 
 def test_nystrom_matrix_dense_formula():

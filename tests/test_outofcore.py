@@ -27,7 +27,7 @@ def stored(make_stored_model):
 def test_streamed_relight_is_bit_identical_to_in_memory(stored, window_rows, block_rows):
     model, path = stored
     L = np.random.default_rng(0).random((3, 3, model.n)).astype(np.float32)
-    ref = render.relight(model, L, block_rows=block_rows)
+    ref = render.relight_images(model, L, block_rows=block_rows)
     got = outofcore.relight_stored(path, L, window_rows=window_rows, block_rows=block_rows)
     np.testing.assert_array_equal(got, ref)
 
@@ -35,7 +35,7 @@ def test_streamed_relight_is_bit_identical_to_in_memory(stored, window_rows, blo
 def test_streamed_point_light_and_defaults(stored):
     model, path = stored
     light = render.PointLight(0.61, 0.44, (0.2, 1.0, 0.5))
-    np.testing.assert_array_equal(outofcore.relight_stored(path, light, window_rows=150), render.relight(model, light))
+    np.testing.assert_array_equal(outofcore.relight_stored(path, light, window_rows=150), render.relight_images(model, light))
 
 
 def test_window_model_rows_are_the_models_rows(stored):
@@ -106,13 +106,13 @@ def test_streamed_relight_under_a_memory_limit_far_below_the_dense_matrix(tmp_pa
                           capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "DENSE-REFUSED" in proc.stdout  # the limit is real: m x n cannot even be allocated
-    np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), render.relight(model, L))
+    np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), render.relight_images(model, L))
 
 
 def test_streamed_light_tiles_are_bit_identical(stored):
     model, path = stored
     L = np.random.default_rng(5).random((1, 3, model.n)).astype(np.float32)
-    np.testing.assert_array_equal(outofcore.relight_stored(path, L, block_rows=30000), render.relight(model, L, block_rows=30000))
+    np.testing.assert_array_equal(outofcore.relight_stored(path, L, block_rows=30000), render.relight_images(model, L, block_rows=30000))
 
 
 def symmetric_transport(H=6, W=8, C=3, rank=3, seed=0):
@@ -132,6 +132,6 @@ def test_symmetric_model_streams_bit_identically(tmp_path):
     assert model.symmetric and model.coefficients.shape[0] == 3
     save_model(tmp_path / "s.zarr", model)
     L = np.random.default_rng(1).random((2, 3, model.n)).astype(np.float32)
-    ref = render.relight(model, L, block_rows=12)
+    ref = render.relight_images(model, L, block_rows=12)
     np.testing.assert_allclose(ref, render.transport_product(model.matrix(), L, model.image_shape), rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(outofcore.relight_stored(tmp_path / "s.zarr", L, block_rows=12, window_rows=36), ref)

@@ -29,7 +29,7 @@ def client():
 def test_dask_relight_from_the_store_equals_local(stored, client):
     model, path = stored
     L = np.random.default_rng(0).random((2, 3, model.n)).astype(np.float32)
-    ref = render.relight(model, L, block_rows=30)
+    ref = render.relight_images(model, L, block_rows=30)
     got = rdist.relight_dask(path, L, client, block_rows=30, window_rows=120)
     np.testing.assert_array_equal(got, ref)
 
@@ -37,7 +37,7 @@ def test_dask_relight_from_the_store_equals_local(stored, client):
 def test_dask_relight_of_an_in_memory_model_and_a_point_light(stored, client):
     model, _ = stored
     light = render.PointLight(0.25, 0.8)
-    np.testing.assert_array_equal(rdist.relight_dask(model, light, client, window_rows=99), render.relight(model, light))
+    np.testing.assert_array_equal(rdist.relight_dask(model, light, client, window_rows=99), render.relight_images(model, light))
 
 
 def test_dask_reconstruction_writes_the_same_dataset(stored, client, tmp_path):
@@ -80,7 +80,7 @@ def test_cli_render_on_a_local_cluster_equals_local(stored, tmp_path):
     out = tmp_path / "a.exr"
     r = CliRunner().invoke(app, ["render", str(path), "--light", "0.4,0.4", "--light", "0.9,0.1,0,1,0", "--dask", "local:2", "-o", str(out)])
     assert r.exit_code == 0, r.output
-    expect = render.relight(model, [render.PointLight(0.4, 0.4), render.PointLight(0.9, 0.1, (0.0, 1.0, 0.0))])
+    expect = render.relight_images(model, [render.PointLight(0.4, 0.4), render.PointLight(0.9, 0.1, (0.0, 1.0, 0.0))])
     np.testing.assert_array_equal(images.read_exr(out), expect)
 
 

@@ -100,12 +100,12 @@ def test_off_grid_light_matches_ground_truth_of_a_transport_smooth_in_position()
     samples = take_samples(rig, rng.choice(H * W, 6, replace=False), rng.choice(80, 6, replace=False))
     model = fit(samples, gamma=1.0, truncation=Truncation("relative", 1e-6))
     for x, y in [(0.137, 0.71), (0.5, 0.5), (0.83, 0.2), (0.3333, 0.9)]:
-        image = render.relight(model, render.PointLight(x, y))
+        image = render.relight_images(model, render.PointLight(x, y))
         truth = coef[0] + coef[1] * x + coef[2] * y + coef[3] * x * y
         # float32 factors and a rank-4 pseudoinverse: errors ~1e-5 relative.
         np.testing.assert_allclose(image, truth, rtol=2e-4, atol=2e-5)
     # Beyond the outermost centres the light takes the edge lights' weights (clamped position).
-    edge = render.relight(model, render.PointLight(1.0, 0.0))
+    edge = render.relight_images(model, render.PointLight(1.0, 0.0))
     xc, yc = 1 - 0.5 / LIGHTS[1], 0.5 / LIGHTS[0]
     np.testing.assert_allclose(edge, coef[0] + coef[1] * xc + coef[2] * yc + coef[3] * xc * yc, rtol=2e-4, atol=2e-5)
 
@@ -113,7 +113,7 @@ def test_off_grid_light_matches_ground_truth_of_a_transport_smooth_in_position()
 def test_relight_equals_the_dense_light_sum_per_channel(model, dense):
     rng = np.random.default_rng(1)
     L = rng.random((3, 3, model.n)).astype(np.float32)
-    got = render.relight(model, L, block_rows=27)
+    got = render.relight_images(model, L, block_rows=27)
     ref = render.transport_product(dense, L, model.image_shape)
     assert got.shape == (3,) + IMAGE
     np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-6)
@@ -121,8 +121,8 @@ def test_relight_equals_the_dense_light_sum_per_channel(model, dense):
 
 def test_coloured_light_scales_each_channel_by_its_own_vector(model, dense):
     light = render.PointLight(0.41, 0.27, (1.0, 0.5, 0.0))
-    got = render.relight(model, light)
-    white = render.relight(model, render.PointLight(0.41, 0.27))
+    got = render.relight_images(model, light)
+    white = render.relight_images(model, render.PointLight(0.41, 0.27))
     np.testing.assert_allclose(got[..., 0], white[..., 0], rtol=1e-6)
     np.testing.assert_allclose(got[..., 1], 0.5 * white[..., 1], rtol=1e-6)
     assert np.all(got[..., 2] == 0)
@@ -130,19 +130,19 @@ def test_coloured_light_scales_each_channel_by_its_own_vector(model, dense):
 
 def test_white_vector_agrees_with_model_relight(model):
     L = np.random.default_rng(2).random(model.n).astype(np.float32)
-    np.testing.assert_allclose(render.relight(model, L), model.relight(L).reshape(IMAGE), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(render.relight_images(model, L), model.relight_flat(L).reshape(IMAGE), rtol=1e-5, atol=1e-7)
 
 
 def test_point_light_reconstructs_only_its_four_columns(model):
     """The interactive path: one point light is a combination of the model's own columns."""
     idx, w = render.bilinear_light_weights(0.52, 0.33, LIGHTS)
     cols = model.columns_at(idx)  # (4, H, W, C)
-    np.testing.assert_allclose(render.relight(model, render.PointLight(0.52, 0.33)), np.tensordot(w, cols, 1), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(render.relight_images(model, render.PointLight(0.52, 0.33)), np.tensordot(w, cols, 1), rtol=1e-5, atol=1e-7)
 
 
 def test_index_lights(model, dense):
     L = render.index_lights_vector([render.IndexLight(5), render.IndexLight(17, (0.0, 1.0, 2.0))], model.n, 3)
-    got = render.relight(model, L)
+    got = render.relight_images(model, L)
     ref = dense[:, 5].reshape(IMAGE) + dense[:, 17].reshape(IMAGE) * np.array([0.0, 1.0, 2.0], np.float32)
     np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-7)
     with pytest.raises(InputError, match=r"\[0, 80\)"):
@@ -221,16 +221,16 @@ def test_pattern_of_the_wrong_kind_is_refused(bad, match):
 
 def test_batch_of_patterns_has_a_leading_axis(model):
     Ls = np.stack([render.pattern_vector(np.full((4, 5), v, np.float32), LIGHTS, 3) for v in (1.0, 2.0)])
-    out = render.relight(model, Ls)
+    out = render.relight_images(model, Ls)
     assert out.shape == (2,) + IMAGE
     np.testing.assert_allclose(out[1], 2 * out[0], rtol=1e-6)
 
 
 def test_light_vector_shape_is_checked(model):
     with pytest.raises(InputError, match="shape"):
-        render.relight(model, np.ones(model.n + 1))
+        render.relight_images(model, np.ones(model.n + 1))
     with pytest.raises(InputError, match="shape"):
-        render.relight(model, np.ones((2, model.n)))
+        render.relight_images(model, np.ones((2, model.n)))
 
 
 def test_keyframes_interpolate_linearly():
@@ -246,25 +246,31 @@ def test_light_tiles_sum_to_the_untiled_product(model, dense):
     """Blocks of 30000 rows tile the 80 lights in tiles of 34 (light_tile_size): same sums up to rounding."""
     assert render.light_tile_size(30000) < model.n
     L = np.random.default_rng(4).random((2, 3, model.n)).astype(np.float32)
-    tiled = render.relight(model, L, block_rows=30000)
+    tiled = render.relight_images(model, L, block_rows=30000)
     np.testing.assert_allclose(tiled, render.transport_product(dense, L, model.image_shape), rtol=1e-5, atol=1e-6)
     assert len(render.light_tiles(L, None, 34)) == 3
 
 
-def test_top_level_api():
+def test_top_level_api_relights_as_the_flat_product(model):
+    """The public API's image relighting equals the model's flat product under the same light vector."""
     import relume
 
-    assert relume.relight is render.relight and relume.PointLight is render.PointLight
+    assert all(hasattr(relume, name) for name in relume.__all__) and not hasattr(relume, "relight")
+    light = relume.PointLight(0.3, 0.6, (1.0, 0.5, 0.25))
+    image = relume.relight_images(model, [light])
+    L = render.point_lights_vector([light], model.light_shape, model.n_channels)  # (C, n)
+    flat = np.stack([model.relight_flat(L[ch])[ch::model.n_channels] for ch in range(model.n_channels)], axis=-1)
+    np.testing.assert_allclose(image, flat.reshape(model.image_shape), rtol=1e-5, atol=1e-7)
 
 
 def test_light_list_model_takes_index_lights_not_points():
     T = synthetic_transport(image_shape=(6, 8, 3), light_shape=(40,), rank=4, seed=1)
     model = fit(uniform_random_samples(MatrixRig(T), 10, seed=0), gamma=0.25, truncation=Truncation("relative", 1e-6))
-    img = render.relight(model, render.IndexLight(7, (1.0, 0.0, 1.0)))
+    img = render.relight_images(model, render.IndexLight(7, (1.0, 0.0, 1.0)))
     col = model.columns_at([7])[0]
     np.testing.assert_allclose(img[..., 0], col[..., 0], rtol=1e-6)
     assert np.all(img[..., 1] == 0)
     with pytest.raises(InputError, match="light-index"):
-        render.relight(model, render.PointLight(0.5, 0.5))
+        render.relight_images(model, render.PointLight(0.5, 0.5))
     with pytest.raises(InputError, match="grid of lights"):
         render.pattern_vector(np.ones((4, 4)), model.light_shape, 3)

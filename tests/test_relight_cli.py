@@ -46,7 +46,7 @@ def test_render_point_lights_to_exr_matches_the_api(files, tmp_path):
     r = run("render", files / "m.zarr", "--light", "0.3,0.6", "--light", "0.7,0.2,1,0,0", "-o", out)
     assert r.exit_code == 0, r.output
     model = load_model(files / "m.zarr")
-    expect = render.relight(model, [render.PointLight(0.3, 0.6), render.PointLight(0.7, 0.2, (1.0, 0.0, 0.0))])
+    expect = render.relight_images(model, [render.PointLight(0.3, 0.6), render.PointLight(0.7, 0.2, (1.0, 0.0, 0.0))])
     np.testing.assert_array_equal(images.read_exr(out), expect)
     assert r.stdout == ""  # progress and messages on stderr only
 
@@ -105,7 +105,7 @@ def test_compare_writes_the_figure_and_the_eq15_error(files, tmp_path):
     model = load_model(files / "m.zarr")
     T = load_dataset(files / "truth.npz").matrix()
     L = render.point_lights_vector([render.PointLight(0.37, 0.61)], LIGHTS, 3)
-    truth, relit = render.transport_product(T, L, IMAGE), render.relight(model, L)
+    truth, relit = render.transport_product(T, L, IMAGE), render.relight_images(model, L)
     from relume.core.metrics import relative_error
     from relume.core.samples import sampled_rows
 

@@ -11,8 +11,7 @@ Main entry points
 - :func:`relative_error` (eq 15), :func:`rank_at_energy` (section 5.1)
 - :func:`load_dataset`, :func:`save_dataset`, :class:`MatrixRig`
 - :func:`relight_images` (a model under point lights, patterns, batches: images;
-  :mod:`relume.lighting`), and ``Model.relight_flat`` (flat products ``T · L``). ``relight`` and
-  ``Model.relight`` are their former names, kept.
+  :mod:`relume.lighting`), and ``Model.relight_flat`` (flat products ``T · L``).
 """
 
 from .errors import InputError
@@ -29,9 +28,6 @@ from .core.samples import Samples
 from .capture.sampling import take_samples, uniform_random_samples
 from .io.datasets import Dataset, load_dataset, save_dataset
 
-#: The former name of :func:`relight_images`.
-relight = relight_images
-
 __version__ = "0.1.0"
 
 __all__ = [
@@ -39,5 +35,5 @@ __all__ = [
     "DEFAULT_TRUNCATION", "Truncation", "truncated_pinv", "estimate_gamma", "kernel_nystrom",
     "model_relative_error", "rank_at_energy", "relative_error", "Model", "fit", "nystrom_matrix",
     "symmetric_nystrom_matrix", "MatrixRig", "Rig", "Samples", "take_samples", "uniform_random_samples",
-    "Dataset", "load_dataset", "save_dataset", "relight", "relight_images", "PointLight", "IndexLight",
+    "Dataset", "load_dataset", "save_dataset", "relight_images", "PointLight", "IndexLight",
 ]

@@ -129,8 +129,6 @@ HOLDOUT_LIGHTS = subset_size(UNIT_SPREAD_LIGHTS)
 #: bounds the points scored for symmetric samples (``HOLDOUT_ROWS // C`` of them, drawn uniformly).
 HOLDOUT_ROWS = subset_size(UNIT_SPREAD_ROWS)
 
-#: The former name of :data:`HOLDOUT_ROWS`.
-HOLDOUT_MAX_ROWS = HOLDOUT_ROWS
 
 #: Rows and lights of the grid of unsampled entries whose energy :func:`blow_up_estimate` reads
 #: (every drawn row at every drawn light, drawn by :func:`draw_units`): 1024 of each, a million

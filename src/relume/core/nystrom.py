@@ -413,7 +413,7 @@ class Model(TransportShape):
         """``T · L`` for a light vector or a batch of them, block by block (eq 1): flat products.
 
         :func:`relume.lighting.products.relight_images` gives images (and takes point lights,
-        patterns, per-channel lightings); ``Model.relight`` is this method's former name.
+        patterns, per-channel lightings).
 
         Parameters
         ----------
@@ -441,9 +441,6 @@ class Model(TransportShape):
         self._for_blocks(work)
         return out[:, 0] if vector else out
 
-
-    #: The former name of :meth:`relight_flat` (public API).
-    relight = relight_flat
 
     def _for_blocks(self, work, bounds: list[tuple[int, int]] | None = None) -> None:
         """Run ``work(start, stop)`` over row blocks (``bounds``; of :data:`BLOCK_ROWS` by default) on all cores."""

@@ -19,8 +19,6 @@ from .products import (block_bounds, BLOCK_BYTES, block_product, block_rows_for,
                        MAX_UNTILED_LIGHTS, reconstruction_block_rows, relight_images, relight_pattern,
                        relight_points, relight_rows, TILED_BLOCK_ROWS, transport_product)
 
-#: The former name of :func:`relight_images`.
-relight = relight_images
 
 __all__ = [
     "Animation", "as_light_batch", "bilinear_light_weights", "block_bounds", "BLOCK_BYTES", "block_product",
@@ -29,6 +27,6 @@ __all__ = [
     "light_tiles", "lights_to_vector", "load_sequence", "MAX_EXPOSURE_STOPS", "MAX_KEYFRAME_LIGHTS",
     "MAX_LIGHT_POWER", "MAX_SEQUENCE_FPS", "MAX_SEQUENCE_FRAMES", "MAX_UNTILED_LIGHTS", "parse_index_light",
     "parse_point_light", "pattern_vector", "point_lights_vector", "PointLight", "reconstruction_block_rows",
-    "relight", "relight_images", "relight_pattern", "relight_points", "relight_rows", "resample_matrix",
+    "relight_images", "relight_pattern", "relight_points", "relight_rows", "resample_matrix",
     "resample_pattern", "TILED_BLOCK_ROWS", "transport_product",
 ]

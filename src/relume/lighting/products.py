@@ -166,8 +166,6 @@ def flat_to_images(flat: np.ndarray, image_shape, batch: bool) -> np.ndarray:
 def relight_images(model, lights, *, block_rows: int | None = None, workers: int | None = None) -> np.ndarray:
     """Images of the scene under new lighting: ``I[p, c] = Σ_j T[p, c, j] L_c[j]`` (eq 1).
 
-    The public ``relume.relight`` is this function (its former name).
-
     Parameters
     ----------
     model : Model
