@@ -5,7 +5,6 @@ the small-size check, and the precision of the subset estimates against the full
     .venv/bin/python benchmarks/bench_fit_scale.py paper   [--image 1752x1168] [--lights 1024x768] [--samples 150]
     .venv/bin/python benchmarks/bench_fit_scale.py sizes
     .venv/bin/python benchmarks/bench_fit_scale.py small   [--repeat 5]
-    .venv/bin/python benchmarks/bench_fit_scale.py threads [--repeat 5]
     .venv/bin/python benchmarks/bench_fit_scale.py precision [--dataset PATH.npz] [--seeds 8]
     .venv/bin/python benchmarks/bench_fit_scale.py rows    [--rig scene:shadow,lights=1024x768,size=64x48] [--samples 50]
     .venv/bin/python benchmarks/bench_fit_scale.py smooth  [--grids 16,32,64,96] [--samples 150]
@@ -107,7 +106,7 @@ def bench_sizes(args) -> dict:
 
 class StageClock:
     """Wall and CPU (process) seconds per stage of ``kernel_nystrom``'s default fit, by wrapping the
-    functions each stage calls (on the calling thread; the fold threads run inside them):
+    functions each stage calls:
 
     - ``plan``: :func:`relume.core.holdout.holdout_plan` (fold split, subsets, targets, once per fold count);
     - ``search``: the 10-fold held-out scorings of the γ search (:func:`~relume.core.holdout.holdout_scores`,
@@ -117,8 +116,8 @@ class StageClock:
     - ``rest``: everything else, chiefly the two blow-up checks (:func:`~relume.core.holdout.blow_up_estimate`)
       and eq 12's rank factor.
 
-    The blow-up checks run side by side on two threads, so they are also reported on their own
-    (``blow_up_checks``: each check's wall and thread CPU seconds, summed), inside ``rest``.
+    The blow-up checks are also reported on their own (``blow_up_checks``: each check's wall and
+    thread CPU seconds, summed), inside ``rest``.
     """
 
     def __init__(self):
@@ -199,16 +198,13 @@ def bench_small(args) -> dict:
     either time. The best of ``--repeat`` runs (least wall) is reported, with the load average
     during each run: on a shared machine only the least wall of several runs says much.
     """
-    from relume.core import holdout as H
 
     out = []
     for c in (50, 100, 150):
         s = synthetic((64, 48), (32, 32), c)
         runs = []
         for _ in range(args.repeat):
-            threads = H.fold_threads(H.HOLDOUT_FOLDS)  # 2 where the cores are idle, else 1 (by the load average)
             rec = StageClock().run(s)
-            rec["fold_threads"] = threads
             rec["reference"] = reference_fit(s, rec["gamma"], rec["truncation"])
             ref = rec["reference"]
             rec["wall_over_one_scoring"] = round(rec["wall_s"] / max(ref["scoring_wall_s"], 1e-9), 1)
@@ -222,7 +218,7 @@ def bench_small(args) -> dict:
         log(f"64x48 px, 32x32 lights, {c} + {c}: best wall {best['wall_s']:.2f} s, cpu {best['cpu_s']:.2f} s "
             f"(stages wall {best['stages_wall_s']}), fixed-γ fit {best['reference']['fixed_fit_wall_s']:.3f} s, "
             f"one scoring {best['reference']['scoring_wall_s']:.3f} s, "
-            f"load {best['load_average_1min']}, {best['fold_threads']} fold thread(s)")
+            f"load {best['load_average_1min']}")
     return {"part": "small", "image": "64x48", "lights": "32x32", "goal_s": 1.0,
             "runs": out, "machine": machine()}
 
@@ -314,33 +310,6 @@ def bench_rows(args) -> dict:
             "machine": machine()}
 
 
-def bench_threads(args) -> dict:
-    """The small fit at 150 + 150 on one fold thread and on two, alternately (``--repeat`` pairs):
-    whether :data:`relume.core.holdout.HOLDOUT_THREADS` = 2 pays on this machine. Each run's load
-    average is kept: only runs on idle cores say what two threads give."""
-    from relume.core import holdout as H
-
-    s = synthetic((64, 48), (32, 32), 150)
-    timed_fit(s)  # warm-up
-    walls = {1: [], 2: []}
-    loads = []
-    original = H.fold_threads
-    try:
-        for _ in range(args.repeat):
-            for threads in (1, 2):
-                H.fold_threads = lambda folds, t=threads: max(1, min(t, folds))
-                rec, _ = timed_fit(s)
-                walls[threads].append(rec["wall_s"])
-                loads.append(round(os.getloadavg()[0], 2))
-    finally:
-        H.fold_threads = original
-    out = {str(t): {"best_wall_s": min(w), "median_wall_s": float(np.median(w)), "walls_s": w} for t, w in walls.items()}
-    log(f"150 + 150 at 64x48 px, 32x32 lights: one thread best {out['1']['best_wall_s']:.2f} s (median "
-        f"{out['1']['median_wall_s']:.2f}), two threads best {out['2']['best_wall_s']:.2f} s (median "
-        f"{out['2']['median_wall_s']:.2f}); load average {min(loads)}-{max(loads)}")
-    return {"part": "threads", "threads": out, "load_average_1min": loads, "machine": machine()}
-
-
 def bench_smooth(args) -> dict:
     """What the smoothed row fit adds to relume's default, by light grid: the held-out choice
     (``select_smooth``) in the grid's DCT eigenbasis (what ``smooth_nystrom`` uses on a grid) and in
@@ -382,7 +351,7 @@ def bench_smooth(args) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows", "threads", "smooth"])
+    p.add_argument("part", choices=["paper", "sizes", "small", "precision", "rows", "smooth"])
     p.add_argument("--grids", default="16,32,64,96", help="comma list of L for LxL light grids (smooth)")
     p.add_argument("--rig", default="scene:shadow,lights=1024x768,size=64x48", help="rig spec (rows)")
     p.add_argument("--gammas", default="0.01,0.1,0.3,1,3,10", help="comma list of γ to score (rows)")
@@ -400,7 +369,7 @@ def main() -> None:
     if args.samples is None:
         args.samples = 50 if args.part == "rows" else 150
     record = {"paper": bench_paper, "sizes": bench_sizes, "small": bench_small, "precision": bench_precision,
-              "rows": bench_rows, "threads": bench_threads, "smooth": bench_smooth}[args.part](args)
+              "rows": bench_rows, "smooth": bench_smooth}[args.part](args)
     print(json.dumps(record, indent=1))
 
 

@@ -175,16 +175,6 @@ def test_held_out_scoring_of_noise_dominated_rows_is_quiet_and_scores_blow_ups_a
     assert min(H.best_score(H.holdout_scores(clean, g)).holdout_error for g in gammas) < 0.05
 
 
-def test_fold_threads_give_the_same_bits(scene_dataset, monkeypatch):
-    # The folds (and the two blow-up checks) may run on threads; their sums are added in fold order.
-    s = _scene_samples(scene_dataset, S=30)
-    one = H.estimate_gamma_holdout(s)
-    monkeypatch.setattr(H, "fold_threads", lambda folds: min(2, folds))
-    two = H.estimate_gamma_holdout(s)
-    assert (one.gamma, one.truncation, one.objective, one.evaluations) == (two.gamma, two.truncation, two.objective, two.evaluations)
-    assert H.holdout_scores(s, 0.4)[3].squared_error == H.holdout_scores(s, 0.4)[3].squared_error
-
-
 def test_grid_points_cut_short_change_nothing(scene_dataset, monkeypatch):
     # The γ search stops a grid point's scoring once its folds prove it above the grid's least error;
     # the choice, the estimate and the count of evaluations are those of scoring every fold.

@@ -166,17 +166,6 @@ AUTO_GAMMA_GRID = 7
 #: error curve (the error changes by well under 1 % across it).
 AUTO_GAMMA_XTOL = 0.05
 
-#: Threads the folds of a held-out scoring (and the two blow-up checks) may be spread over, where
-#: the cores are idle (:func:`fold_threads`). The folds are independent and numpy's and LAPACK's
-#: kernels release the GIL; each fold's sums are added in fold order afterwards, so the result is
-#: the same bits on any number of threads. One by default: on the 2 shared cores this was measured
-#: on, two threads were slower whatever the load (``bench_fit_scale.py small``'s fit at 150 + 150,
-#: load average 2.6-3.0: 1.31-1.99 s wall on one thread, 2.07-2.47 s on two, with 15-40 % more CPU
-#: time). On the same 2 cores idle (load average 0.9-1.1, ``bench_fit_scale.py threads --repeat
-#: 6``, the two alternately) two threads gave no gain either: best 0.73 s against 0.76 s, median
-#: 0.91 s against 0.83 s. Whether they pay on more cores is not measured.
-HOLDOUT_THREADS = 1
-
 #: Brent iterations after the grid (each one held-out scoring; parabolic steps reach AUTO_GAMMA_XTOL
 #: on a smooth curve in a few).
 AUTO_GAMMA_STEPS = 4
@@ -885,39 +874,6 @@ def holdout_plan(samples: Samples, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
     return HoldoutPlan(scale, False, {"R_lit": R_lit, "R_sub": R_sub, "C_unsampled": C_unsampled}, entries, subsets)
 
 
-def fold_threads(folds: int) -> int:
-    """Threads :func:`holdout_scores` scores ``folds`` folds on.
-
-    :data:`HOLDOUT_THREADS`, at most the cores and the folds, where the cores are not already busy
-    (1-minute load average below the core count); one thread otherwise: on a machine whose cores
-    other work keeps busy a second thread only contends (measured on 2 cores at load average 5:
-    1.7 s wall on one thread, 2.3 s on two, for the fit of ``bench_fit_scale.py small`` at 150 + 150).
-    The result is the same bits either way (``tests/test_fit_scale.py``).
-    """
-    import os
-
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on every platform
-        cores = os.cpu_count() or 1
-    try:
-        busy = os.getloadavg()[0] >= cores
-    except OSError:  # no load average on this platform
-        busy = False
-    return 1 if busy else max(1, min(HOLDOUT_THREADS, cores, folds))
-
-
-def _thread_map(fn, items: list) -> list:
-    """``[fn(x) for x in items]`` on :func:`fold_threads` threads, in order (call with BLAS held to one thread)."""
-    threads = fold_threads(len(items))
-    if threads < 2:
-        return [fn(x) for x in items]
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(threads) as pool:
-        return list(pool.map(fn, items))
-
-
 def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units, ceiling: float | None = None):
     """:func:`holdout_scores` from a plan; with ``ceiling``, ``(scores, bound)``: ``(None, bound)`` as
     soon as the folds scored prove every cutoff's held-out error above ``ceiling``
@@ -954,7 +910,7 @@ def _holdout_scores(plan: HoldoutPlan, gamma, *, cutoffs, units, ceiling: float 
                 return None, bound
         scores = acc.scores()
         return scores, best_score(scores).holdout_error
-    scored = _thread_map(lambda job: acc.score(*job), jobs)
+    scored = [acc.score(*job) for job in jobs]  # in fold order: the sums' order is fixed
     for (_, sides), result in zip(jobs, scored):  # in fold order, whatever the threads: the same sums
         acc.merge(sides, result)
     return acc.scores()
@@ -1354,10 +1310,8 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
 
     from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=1, user_api="blas"):  # the two checks side by side, each on one BLAS thread
-        keys = sorted(final)
-        blow = dict(zip(keys, _thread_map(lambda u: _blow_up(samples, float(np.exp(u)), final[u].cutoff, scale, seed=seed,
-                                                                exact=exact), keys)))
+    with threadpool_limits(limits=1, user_api="blas"):  # small products: one BLAS thread, the same bits everywhere
+        blow = {u: _blow_up(samples, float(np.exp(u)), final[u].cutoff, scale, seed=seed, exact=exact) for u in sorted(final)}
 
     def estimate(u: float) -> HoldoutScore:
         chosen = final[u]
