@@ -194,15 +194,16 @@ def test_rank_k_blocks_equal_the_direct_product():
     from dataclasses import replace
 
     from relume.core.kernel import inverse_kernel_map
+    from relume.core.nystrom import rank_k_factors
 
     T = power_law_transport(rank=4, seed=3)
     s = uniform_random_samples(MatrixRig(T), 40, seed=0)
     model = fit(s, gamma=0.25, truncation=Truncation("relative", 1e-4))
-    assert 4 <= model.rank < 40 and model._low_rank is not None
-    V, Z = model._low_rank
+    assert 4 <= model.rank < 40
+    V, Z = rank_k_factors(model.coefficients, model.rank)
     assert V.shape == (40, model.rank) and Z.shape == (model.rank, model.n)
     direct = replace(model, rank=0)  # rank unknown: the direct product f(C) Q
-    assert direct._low_rank is None
+    assert rank_k_factors(direct.coefficients, direct.rank) is None
     K, D = model.matrix(), direct.matrix()
     assert np.linalg.norm(K - D) / np.linalg.norm(D) < 1e-5
     unclamped = inverse_kernel_map(model.kernel_columns @ model.coefficients[0], model.gamma, 1.0)

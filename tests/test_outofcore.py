@@ -47,9 +47,10 @@ def test_window_model_rows_are_the_models_rows(stored):
     window = outofcore.window_model(source, a, b)
     np.testing.assert_array_equal(window.block(0, b - a), model.block(a, b))
     # The rank-k form of Q is made once, when the store is opened, and shared by every window.
-    assert model._low_rank is not None and source.factors is not None
-    assert window._low_rank is source.factors
-    np.testing.assert_array_equal(source.factors[1], model._low_rank[1])
+    from relume.core.nystrom import rank_k_factors
+
+    assert source.factors is not None and window.factors is source.factors
+    np.testing.assert_array_equal(source.factors[1], rank_k_factors(model.coefficients, model.rank)[1])
 
 
 def test_reconstruct_to_zarr_streams_whole_image_rows(stored, tmp_path):
