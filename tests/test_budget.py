@@ -91,23 +91,20 @@ def test_probe_prefers_interpolation_on_smooth_and_rows_on_unstructured_transpor
     assert p.rows_pay and p.nystrom_error < 1e-3 < p.interpolation_error
 
 
-def test_choose_method_takes_the_least_estimate(small_T):
-    T = _flat(small_T)
-    coords = light_coordinates((12, 12))
-    lights = np.arange(0, 144, 7)
-    pixels = np.arange(0, 192, 9)
-    C = small_T.shape[2]
+def test_the_default_takes_the_exact_row_fit_where_the_transport_is_low_rank():
+    """Known answer: an exactly rank-3 transport (linear, noise-free) is reconstructed exactly by a
+    row fit from 21 rows and 21 columns and not by interpolating 21 of 144 lights; the default must
+    take the row fit, and report its (near zero) estimate."""
+    T5 = synthetic_transport(image_shape=(12, 16, 3), light_shape=(12, 12), rank=3, shadows=0, seed=5, gamma0=1.0)
+    T = _flat(T5)
+    lights, pixels, C = np.arange(0, 144, 7), np.arange(0, 192, 9), 3
     rows = T[(pixels[:, None] * C + np.arange(C)).ravel()]
-    s = Samples(np.ascontiguousarray(T[:, lights]), np.ascontiguousarray(rows), pixels, lights, small_T.shape[:3], (12, 12))
-    model = relume_default(s, coords, gamma=1.0)
+    s = Samples(np.ascontiguousarray(T[:, lights]), np.ascontiguousarray(rows), pixels, lights, T5.shape[:3], (12, 12))
+    model = relume_default(s, light_coordinates((12, 12)), gamma=1.0)
     est = model.info["candidates"]
-    # The row fit is the smoothed one unless kernel Nyström's estimate is lower beyond its margin; a
-    # capture with rows keeps it unless interpolation's estimate is lower beyond the spread.
     assert set(est) == {"interpolation", "kernel-nystrom", "smooth-nystrom"}
-    row = "kernel-nystrom" if est["kernel-nystrom"] < est["smooth-nystrom"] / 1.5 else "smooth-nystrom"
-    beyond = est["interpolation"] < min(est["kernel-nystrom"], est["smooth-nystrom"]) * np.exp(-ESTIMATE_COMPARISON_SPREAD)
-    assert model.info["method"] == ("interpolation" if beyond else row)
-    assert model.info["estimated_error"] == pytest.approx(est[model.info["method"]])
+    assert model.info["method"] in ("kernel-nystrom", "smooth-nystrom") and model_relative_error(model, T) < 1e-3
+    assert model.info["estimated_error"] == pytest.approx(est[model.info["method"]]) and est["interpolation"] > 10 * est[model.info["method"]]
     with pytest.raises(InputError):
         choose_method({})
 
