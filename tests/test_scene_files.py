@@ -268,6 +268,31 @@ def test_bad_scene_files_give_one_line_naming_the_file(tmp_path, case):
     assert digest(tmp_path) == before  # nothing written, nothing changed
 
 
+BAD_PLANES = {
+    "size 1e-30": ("0,1.5,0;0,-1,0;0,0,-1;1e-30x1e-30", "WIDTHxHEIGHT must be two numbers in [1e-06, 1e+06]"),
+    "size 1e30": ("0,1.5,0;0,-1,0;0,0,-1;1e30x2", "WIDTHxHEIGHT must be two numbers in [1e-06, 1e+06]"),
+    "centre 1e300": ("1e300,1.5,0;0,-1,0;0,0,-1;2x2", "CENTER must be three numbers of at most 1e+06"),
+    "centre z 1e7": ("0,1.5,1e7;0,-1,0;0,0,-1;2x2", "CENTER must be three numbers of at most 1e+06"),
+    "facing away": ("0,1.5,0;0,1,0;0,0,-1;2x2", "lights none of what the camera sees"),
+    "under the floor": ("0,-0.5,0;0,1,0;0,0,-1;2x2", "lights none of what the camera sees"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PLANES))
+def test_a_plane_that_cannot_light_the_scene_is_one_line_before_rendering(scene_path, tmp_path, case):
+    plane, needle = BAD_PLANES[case]
+    runner = CliRunner()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no overflow in a cast on the way
+        res = runner.invoke(app, ["scene", "render", str(scene_path), "--size", "8x6", "--lights", "2x2", "--spp", "1",
+                                  "--plane", plane, "-o", str(tmp_path / "gt.npz")])
+    _one_line(res, needle)
+    res = runner.invoke(app, ["acquire", "--rig", f"scene:{scene_path},size=8x6,lights=2x2,plane={plane}",
+                              "-o", str(tmp_path / "m.zarr")])
+    _one_line(res, needle)
+    assert list(tmp_path.iterdir()) == []  # no dataset, no partial store, no model
+
+
 def test_render_acquire_relight_end_to_end(scene_path, tmp_path):
     runner = CliRunner()
     gt = tmp_path / "gt.npz"

@@ -73,6 +73,10 @@ LIT_FRACTION = 0.5
 DUAL_CLEARANCE = 0.5
 #: Relative offset of shadow-ray origins off surfaces (of the box's diagonal).
 RAY_EPSILON = 1e-4
+#: An explicit plane's side lengths lie in [PLANE_MIN_SIZE, PLANE_MAX_SIZE] scene units and its
+#: centre's coordinates within ±PLANE_MAX_COORD: beyond them a dot's area or position under- or
+#: overflows the renderer's float32 (a 1e-30 plane rendered all zeros, a centre at 1e300 overflowed).
+PLANE_MIN_SIZE, PLANE_MAX_SIZE, PLANE_MAX_COORD = 1e-6, 1e6, 1e6
 
 
 class SceneFileWarning(UserWarning):
@@ -448,13 +452,16 @@ def parse_plane(text: str) -> dict:
         return v
 
     center, normal, up = vec(parts[0], "CENTER"), vec(parts[1], "NORMAL"), vec(parts[2], "UP")
+    require(all(abs(x) <= PLANE_MAX_COORD for x in center),
+            f"plane CENTER must be three numbers of at most {PLANE_MAX_COORD:g} in size (scene units), got {parts[0]!r}")
     wh = parts[3].lower().split("x")
     try:
         w, h = (float(x) for x in wh)
     except ValueError:
         w = h = float("nan")
-    require(len(wh) == 2 and math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0,
-            f"plane WIDTHxHEIGHT must be two positive numbers (e.g. 2x1.5), got {parts[3]!r}")
+    require(len(wh) == 2 and all(PLANE_MIN_SIZE <= v <= PLANE_MAX_SIZE for v in (w, h)),
+            f"plane WIDTHxHEIGHT must be two numbers in [{PLANE_MIN_SIZE:g}, {PLANE_MAX_SIZE:g}] (scene units, "
+            f"e.g. 2x1.5), got {parts[3]!r}")
     return {"center": tuple(center), "axes": frame_of(normal, up), "extent": (w, h)}
 
 
@@ -670,6 +677,15 @@ def _content_scene(content, camera: Camera, size):
     return mi.load_dict(d)
 
 
+def _check_lights_the_view(scene, points, normals, kw: dict, eps: float) -> None:
+    """Refuse an explicit plane that lights none of what the camera sees (:func:`lit_fraction` over
+    up to 600 of its points): one facing away from the scene, or hidden behind a surface."""
+    sub = np.random.default_rng(0).choice(len(points), size=min(len(points), 600), replace=False)
+    lit = lit_fraction(scene, points[sub], normals[sub], kw["center"], kw["axes"], kw["extent"], eps) if len(sub) else 0.0
+    require(lit > 0, "plane lights none of what the camera sees (no seen surface faces it along an open line): "
+                     "it faces away from the scene or lies behind a surface; turn NORMAL towards the scene or move it")
+
+
 def _placer(content, camera: Camera, plane: str, label: str):
     """``(W, H) -> LightPlane keywords`` for ``plane`` (``auto`` or explicit), checked once per size."""
     explicit = None if plane == "auto" else parse_plane(plane)  # a bad plane is refused now
@@ -683,9 +699,10 @@ def _placer(content, camera: Camera, plane: str, label: str):
                 kw = auto_plane(scene, camera, size)
             else:
                 kw = dict(explicit)
-                P, _ = _seen(scene, camera, size)
+                P, N = _seen(scene, camera, size)
                 diag = float(np.linalg.norm(P.max(0) - P.min(0))) if len(P) else 1.0
                 eps = RAY_EPSILON * (diag or 1.0)
+                _check_lights_the_view(scene, P, N, kw, eps)
                 free = clearance(scene, kw["center"], kw["axes"], kw["extent"], eps)
                 require(free > 4 * eps, f"plane must have free space behind it (against NORMAL) for the dual camera, "
                                         f"got a surface {free:.3g} behind it: move it or turn NORMAL")
