@@ -181,7 +181,7 @@ def test_damaged_model_is_refused_by_every_model_loader(damaged, case):
 
 def test_pristine_model_loads_and_renders(pristine_model):
     """The control: the same fixture, undamaged, passes every check."""
-    from relume.lighting import relight
+    from relume.lighting import relight_images as relight
 
     model = load_model(pristine_model)
     assert json.loads(model_summary(pristine_model))["pixels"] == 20
@@ -627,6 +627,11 @@ CALIBRATION_CASES = {
     "gains NaN": (lambda a, f: np.savez(f, **{**a, "gains": a["gains"] * np.nan}), "gains must be finite and > 0"),
     "response 1-D": (lambda a, f: np.savez(f, **{**a, "response": np.ones(256)}), "response must be a positive (256, 1, C)"),
     "homography Inf": (lambda a, f: np.savez(f, **{**a, "homography": a["homography"] * np.inf}), "homography must be a finite 3x3"),
+    "homography all zero": (lambda a, f: np.savez(f, **{**a, "homography": np.zeros((3, 3))}), "homography must be invertible"),
+    "homography of rank 2": (lambda a, f: np.savez(f, **{**a, "homography": np.diag([1.0, 1.0, 0.0])}),
+                             "homography must be invertible"),
+    "homography sends the plane to infinity": (lambda a, f: np.savez(f, **{**a, "homography": np.array(
+        [[1.0, 0, 0], [0, 1, 0], [-2, 0, 1]])}), "must map the light plane's unit square to finite dual-camera pixels"),
     "dual_size 3 numbers": (lambda a, f: np.savez(f, **{**a, "dual_size": np.array([1, 2, 3])}), "dual_size must be 2 integers"),
 }
 
@@ -644,6 +649,16 @@ def test_damaged_calibration_is_refused(session_copy, case):
     with pytest.raises(InputError, match="^calibration '") as e:
         Session(session_dir).calibration()
     assert words in str(e.value)
+
+
+def test_capture_init_refuses_a_degenerate_homography(tmp_path):
+    from relume.capture.rigs.calibration import Calibration, save_calibration
+
+    cal = tmp_path / "cal.npz"
+    save_calibration(cal, Calibration(np.ones((2, 2, 3), np.float32), homography=np.zeros((3, 3)), dual_size=(16, 12)))
+    assert_one_line_error(run("capture", "init", tmp_path / "s", "--image", "16x12", "--lights", "10x10",
+                              "--calibration", cal), "cal.npz", "homography must be invertible")
+    assert not (tmp_path / "s").exists()
 
 
 def test_damaged_response_and_plan_files(session_copy):

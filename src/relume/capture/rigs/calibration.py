@@ -95,6 +95,8 @@ def load_calibration(path, *, channels: int | None = None) -> Calibration:
     require(bool(np.all(np.isfinite(g))) and float(g.min()) > 0, f"calibration {str(path)!r}: gains must be finite and > 0")
     H = a.get("homography")
     require(H is None or H.shape == (3, 3) and np.all(np.isfinite(H)), f"calibration {str(path)!r}: homography must be a finite 3x3 matrix")
+    if H is not None:
+        check_homography(H.astype(np.float64), f"calibration {str(path)!r}: homography")
     corr = a.get("correspondence")
     require(corr is None or (corr.ndim == 3 and corr.shape[2] == 2 and bool(np.all(np.isfinite(corr)))),
             f"calibration {str(path)!r}: correspondence must be finite, of shape (Ly, Lx, 2)")
@@ -108,6 +110,28 @@ def load_calibration(path, *, channels: int | None = None) -> Calibration:
     dual = tuple(int(v) for v in d)
     return Calibration(g, None if H is None else H.astype(np.float64), None if corr is None else corr.astype(np.float64),
                        dual, a.get("response"), a.get("dual_response"))
+
+
+def check_homography(H: np.ndarray, what: str) -> None:
+    """Refuse a finite 3x3 ``H`` that is singular, or that sends a point of the light plane's unit
+    square (where the lights lie, :func:`light_centres`) to infinity.
+
+    ``H``'s third output coordinate is affine in ``(u, v)``: it keeps one sign over the square
+    exactly when it has that sign, away from zero, at the four corners.
+
+    Raises
+    ------
+    InputError
+    """
+    scale = float(np.abs(H).max())
+    require(scale > 0 and abs(float(np.linalg.det(H / scale))) > 1e-12,
+            f"{what} must be invertible (a plane-to-dual-camera mapping), got a singular matrix "
+            f"{np.round(H, 6).tolist()}")
+    corners = np.array([[0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]], np.float64) @ H.T
+    w = corners[:, 2] / scale
+    require(bool(np.all(w > 1e-9) or np.all(w < -1e-9)),
+            f"{what} must map the light plane's unit square to finite dual-camera pixels, "
+            f"it sends part of it to infinity (third coordinate {np.round(corners[:, 2], 6).tolist()} at the corners)")
 
 
 def light_centres(light_shape: tuple[int, int]) -> np.ndarray:
