@@ -661,6 +661,29 @@ def test_capture_init_refuses_a_degenerate_homography(tmp_path):
     assert not (tmp_path / "s").exists()
 
 
+@pytest.mark.parametrize("image", [(8, 6), (40, 1)])
+def test_tiny_bracket_images_calibrate_and_merge(tmp_path, image):
+    """Camera brackets of 8x6 px (or one row of 40): the response is calibrated from them (OpenCV's
+    Debevec sampling grid of 100 points does not fit such images) and the batch is ingested."""
+    from relume.capture.rigs.calibration import save_calibration
+    from relume.capture.rigs.session import init_session
+    from relume.capture.rigs.session_steps import ingest, plan
+    from relume.capture.rigs.simulator import SimulatedCapture
+
+    W, H = image
+    T = synthetic_transport(image_shape=(H, W, 3), light_shape=(4, 4), rank=3, seed=5)
+    sim = SimulatedCapture(T, camera_factor=1, seed=0)
+    cal = sim.calibration()
+    save_calibration(tmp_path / "cal.npz", type(cal)(cal.gains, cal.homography, None, cal.dual_size))  # no response
+    session = init_session(tmp_path / "s", image=image, lights=(4, 4), calibration=str(tmp_path / "cal.npz"), batch=2)
+    _, folder = plan(session)
+    sim.capture(folder)
+    ingest(session, folder)
+    assert session.response("prime").shape == (256, 1, 3)  # calibrated from the tiny brackets, kept
+    lights, _ = session.taken()
+    assert lights.size == 2
+
+
 def test_damaged_response_and_plan_files(session_copy):
     from relume.capture.rigs.session import Session
     from relume.capture.rigs.session_steps import plan

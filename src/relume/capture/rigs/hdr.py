@@ -32,6 +32,10 @@ SATURATED = 255
 #: a longer manifest is a mistake (and each PNG is read).
 MAX_BRACKETS = 64
 
+#: Pixels the response calibration samples (OpenCV's default), on a grid over the image
+#: (fewer in an image too small for that grid: :func:`debevec_samples`).
+RESPONSE_SAMPLES = 100
+
 
 def calibrate_response(brackets: list[list[np.ndarray]], times: list[np.ndarray]) -> np.ndarray:
     """A camera response curve from bracket sets (OpenCV ``createCalibrateDebevec``).
@@ -50,7 +54,27 @@ def calibrate_response(brackets: list[list[np.ndarray]], times: list[np.ndarray]
     # Calibrate on the bracket set with the widest spread of values (most informative).
     best = int(np.argmax([np.ptp(np.stack(b)) for b in brackets]))
     imgs = [np.ascontiguousarray(im[..., ::-1]) for im in brackets[best]]
-    return cv2.createCalibrateDebevec(samples=100, random=False).process(imgs, np.asarray(times[best], np.float32))
+    h, w = imgs[0].shape[:2]
+    calibrate = cv2.createCalibrateDebevec(samples=debevec_samples(w, h), random=False)
+    return calibrate.process(imgs, np.asarray(times[best], np.float32))
+
+
+def debevec_samples(width: int, height: int, want: int = RESPONSE_SAMPLES) -> int:
+    """The number of samples nearest to ``want`` whose grid OpenCV's ``CalibrateDebevec`` fits in the image.
+
+    Without random sampling OpenCV lays ``x = int(sqrt(samples · w / h))`` columns and
+    ``samples // x`` rows of samples, and refuses a grid larger than the image (an 8x6 px image
+    cannot hold 100 samples: 11 columns). Images of ``want`` pixels or more of a usual aspect take ``want``.
+    """
+    def fits(s: int) -> bool:
+        x = int(np.sqrt(s * width / height))
+        return 0 < x <= width and 0 < s // x <= height
+
+    for d in range(width * height):  # s = width * height always fits (a sample on every pixel)
+        for s in (want - d, want + d):
+            if 1 <= s <= width * height and fits(s):
+                return s
+    return width * height
 
 
 def merge_brackets(images: list[np.ndarray], times: np.ndarray, response: np.ndarray) -> np.ndarray:
