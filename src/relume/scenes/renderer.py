@@ -347,9 +347,9 @@ class SceneRenderer:
         """The image under light ``light`` alone at unit power, ``(H, W, 3)`` float32."""
         scene, params = self._column_scene()
         if self.directions is not None:
-            params["sun.to_world"] = self._sun_transform(light)
+            params["sun.to_world"] = _opaque_transform(self._sun_transform(light))
         else:
-            params["dot.to_world"] = self._dot_transform(light)
+            params["dot.to_world"] = _opaque_transform(self._dot_transform(light))
         params.update()
         img = self._render_image(scene, self._seed(int(light)))
         return img + self.ambient_image() if self.spec.ambient is not None else img
@@ -451,6 +451,21 @@ def _first_hits(scene, u, v):
 
 def _black():
     return {"type": "rgb", "value": [0.0, 0.0, 0.0]}
+
+
+def _opaque_transform(transform):
+    """A scalar transform as an opaque Dr.Jit one, for a scene parameter that changes per render.
+
+    A scalar value assigned to a scene parameter is baked into the compiled kernel as a literal,
+    so every dot position would compile a kernel of its own (about 0.3 s for a small column, over a
+    second for marble, against 0.02 s to render it); an opaque value is data the same kernel reads.
+    """
+    import drjit as dr
+
+    mi = mitsuba()
+    out = mi.Transform4f(mi.Matrix4f(np.asarray(transform.matrix, dtype=np.float32)))
+    dr.make_opaque(out)
+    return out
 
 
 def _finite_nonneg(a: np.ndarray) -> np.ndarray:
