@@ -28,7 +28,8 @@ import time
 
 import numpy as np
 
-from relume.evaluation.trials import budget_limit, evaluate_budgets, images_for_error
+from relume.evaluation.rig_budget import evaluate_budgets
+from relume.evaluation.trials import budget_limit, images_for_error
 from relume.io.datasets import load_dataset
 
 

@@ -21,7 +21,8 @@ from relume.core.metrics import model_relative_error
 from relume.core.samples import Samples
 from relume.errors import InputError
 from relume.evaluation.synthetic import synthetic_transport
-from relume.evaluation.trials import budget_split, evaluate_budgets, images_for_error, parse_budgets
+from relume.evaluation.rig_budget import evaluate_budgets
+from relume.evaluation.trials import budget_split, images_for_error, parse_budgets
 from relume.io.datasets import Dataset, save_dataset
 from relume.io.models import load_model, save_model
 

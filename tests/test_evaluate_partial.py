@@ -17,7 +17,8 @@ from relume.cli import app
 from relume.errors import InputError
 from relume.capture.acquisition import check_truth_for_rig
 from relume.evaluation.rig_budget import CachingRig, evaluate_budgets_on_rig, evaluate_sweep_on_rig
-from relume.evaluation.trials import BUDGET_METHODS, evaluate_budgets, evaluate_sweep, light_coordinates_of
+from relume.evaluation.rig_budget import evaluate_budgets
+from relume.evaluation.trials import BUDGET_METHODS, evaluate_sweep, light_coordinates_of
 from relume.io.datasets import Dataset, PartialTruth, save_dataset, save_partial_truth
 
 BUDGETS = [20, 40]

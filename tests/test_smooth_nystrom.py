@@ -178,7 +178,7 @@ def test_a_smooth_model_survives_a_store_and_relume_render_relights_it(small_T, 
 
 
 def test_smooth_nystrom_is_an_equal_images_method(small_T):
-    from relume.evaluation.trials import evaluate_budgets
+    from relume.evaluation.rig_budget import evaluate_budgets
     from relume.io.datasets import Dataset
 
     result = evaluate_budgets(Dataset(small_T), [40], methods=["kernel-nystrom", "smooth-nystrom"], gamma=1.0)

@@ -472,7 +472,7 @@ def write_budget_report(result: dict, out_dir, *, force: bool = False, images: d
     Parameters
     ----------
     result : dict
-        :func:`relume.evaluation.trials.evaluate_budgets`'s or
+        :func:`relume.evaluation.rig_budget.evaluate_budgets`'s or
         :func:`relume.evaluation.rig_budget.evaluate_budgets_on_rig`'s records.
     images : dict of str -> ndarray of shape (H, W, C), optional, keyword-only
         :class:`relume.evaluation.rig_budget.RigEvaluation`'s images: adds ``light_images.png``

@@ -1,14 +1,14 @@
-"""Equal images on a rig: every budget method renders its columns and rows on demand, and is scored
-against a ground truth, usually a partial one (test lights and test pixels only, issue 17).
+"""Equal images, one driver for rigs and datasets: every budget method captures its columns and rows
+on demand and is scored against a ground truth.
 
-:func:`relume.evaluation.trials.evaluate_budgets` simulates captures on a full dataset; at the
-paper's 1024x768 lights there is none (a full truth is 786432 renders). Here the captures are real
-renders of the rig (``relume evaluate --rig scene:NAME,... --truth truth.npz --budget B``), and
-eq 15 is measured over the entries a partial truth holds, with its bootstrap interval
-(:func:`relume.core.metrics.model_partial_error`). The methods and budgets of one run ask for the
-same lights and pixels again (every method takes its lights from one Sobol sequence and its pixels
-from one seeded draw, :func:`relume.evaluation.trials.budget_lights`, ``budget_pixels``), so the
-rig is wrapped in a :class:`CachingRig` that renders each image once per run.
+:func:`evaluate_budgets_on_rig` renders on a rig (``relume evaluate --rig scene:NAME,... --truth
+truth.npz --budget B``); against a partial truth (test lights and test pixels only: at the paper's
+1024x768 lights a full truth is 786432 renders) eq 15 is measured over the entries it holds, with its
+bootstrap interval (:func:`relume.core.metrics.model_partial_error`). :func:`evaluate_budgets` is the
+same driver on a dataset: the dataset as a matrix rig, scored against all of itself. The methods and
+budgets of one run ask for the same lights and pixels again (every method takes its lights from one
+Sobol sequence and its pixels from one seeded draw, :func:`relume.evaluation.trials.budget_lights`,
+``budget_pixels``), so the rig is wrapped in a :class:`CachingRig` that renders each image once per run.
 
 References
 ----------
@@ -27,11 +27,10 @@ from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.method import parse_gamma
 from ..capture.rigs.base import check_light_indices, check_pixel_indices
 from ..io.datasets import Dataset, PartialTruth
-from .trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, MAX_TRIALS, budget_lights, budget_split,
+from .trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, MAX_TRIALS, budget_lights, budget_split, dataset_name,
                      light_coordinates_of, run_budget_trial)
 
-#: Budgets below this many images leave too few lights for the held-out estimates (as
-#: :func:`relume.evaluation.trials.evaluate_budgets`).
+#: Budgets below this many images leave too few lights for the held-out estimates.
 MIN_BUDGET = 8
 
 
@@ -226,7 +225,7 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     methods : sequence of str, keyword-only
         Among :data:`relume.evaluation.trials.BUDGET_METHODS`.
     trials, seed, gamma, truncation : keyword-only
-        As :func:`relume.evaluation.trials.evaluate_budgets` (trial k has seed ``seed + k``).
+        As for :func:`evaluate_budgets` (trial k has seed ``seed + k``).
     light_positions : ndarray of shape light_shape + (3,), optional, keyword-only
         The rig's light positions (interpolation's coordinates and the Sobol lights' grid).
     name, truth_path : str, keyword-only
@@ -242,7 +241,7 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
         ``result``: ``{"dataset" (the rig spec), "rig", "truth" (:func:`truth_summary`), "budget": True,
         "brute_force_images", "rendered" (:meth:`CachingRig.record`), "figure_light",
         "results": [record, ...]}``; one record per (budget, method), budgets outer, as
-        :func:`~relume.evaluation.trials.evaluate_budgets`'s (a trial's ``seconds`` without the
+        a dataset's (a trial's ``seconds`` without the
         renders it waited for, which ``rendered["seconds"]`` counts), and against a partial truth each
         trial carries ``relative_error_interval`` and ``partial_truth``, each record
         ``relative_error_interval`` (the union of its trials' intervals; one trial: its interval).
@@ -306,6 +305,36 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
               "brute_force_images": n, "rendered": cached.record(), "figure_light": light,
               "split": {str(B): list(budget_split(B)) for B in budgets}, "results": results}
     return RigEvaluation(result, images)
+
+
+def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHODS, gamma="auto", trials: int = 1,
+                     seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, progress=None,
+                     symmetric: bool = False) -> dict:
+    """Equal images on a dataset: the dataset as a rig (:class:`~relume.capture.rigs.MatrixRig`),
+    scored against itself (eq 15 over every entry), by :func:`evaluate_budgets_on_rig`.
+
+    One driver for datasets and rigs: the same budgets' checks, trials, seeds and records.
+    ``symmetric``: a symmetric dataset (``light_shape == (H, W)``), every image a column and a row.
+
+    Returns
+    -------
+    dict
+        ``{"dataset", "budget": True, "brute_force_images", "results": [record, ...]}`` with one
+        record ``{"dataset", "method", "images", "trials", "mean_relative_error",
+        "mean_estimated_error"}`` per (budget, method), budgets outer (ascending).
+        ``brute_force_images`` is ``n``: every column captured, error 0.
+    """
+    from ..capture.rigs import MatrixRig
+
+    H, W, _ = dataset.image_shape
+    if symmetric:
+        require(tuple(dataset.light_shape) == (H, W),
+                f"--symmetric needs light_shape == (H, W) = {(H, W)}, got {dataset.light_shape}")
+    name = dataset_name(dataset)
+    out = evaluate_budgets_on_rig(MatrixRig(dataset.T), dataset, budgets, methods=methods, gamma=gamma, trials=trials,
+                                  seed=seed, truncation=truncation, light_positions=dataset.light_positions, name=name,
+                                  truth_path=name, progress=progress, symmetric=symmetric).result
+    return {"dataset": name, "budget": True, "brute_force_images": out["brute_force_images"], "results": out["results"]}
 
 
 def evaluate_sweep_on_rig(rig, truth, counts, *, methods=("kernel-nystrom",), gamma="auto", trials: int = 1, seed: int = 0,

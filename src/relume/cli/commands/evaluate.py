@@ -41,8 +41,9 @@ def register(app: typer.Typer) -> None:
         """
         from ...io.atomic import check_output, claims, recover
         from ..output import fail, print_json
-        from ...evaluation.trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, evaluate_budgets, evaluate_sweep,
-                                          parse_budgets, parse_methods, parse_sweep)
+        from ...evaluation.rig_budget import evaluate_budgets
+        from ...evaluation.trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, evaluate_sweep, parse_budgets,
+                                          parse_methods, parse_sweep)
         from ...core.linalg import Truncation
         from ...io.datasets import load_dataset
 
