@@ -252,3 +252,43 @@ def test_ctrl_c_in_scene_render_inside_mitsuba(tmp_path):
     assert "Traceback" not in "\n".join(lines)
     # the resumable store of the finished batches stays (a rerun resumes there); nothing else
     assert sorted(os.listdir(tmp_path)) in ([], ["g.npz.partial.zarr"]) and _no_temporaries(tmp_path) == []
+
+
+def _interrupt_at_import(command: list[str], module: str):
+    """Run ``command`` with ``-X importtime`` and send SIGINT once the import of ``module`` has ended
+    (its ``import time:`` line), while the imports around it go on: (exit code, other stderr lines)."""
+    p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "PYTHONPROFILEIMPORTTIME": "1"},
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    lines, sent = [], False
+    try:
+        for line in p.stderr:
+            lines.append(line.rstrip("\n"))
+            if line.startswith("import time:") and line.split("|")[-1].strip() == module:
+                p.send_signal(signal.SIGINT)
+                sent = True
+                break
+        rest = p.communicate(timeout=120)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert sent, f"no import of {module} seen"
+    others = [l for l in lines + rest.splitlines() if not l.startswith("import time:")]
+    return p.returncode, others
+
+
+@pytest.mark.parametrize("form", ["-m", "script"])
+@pytest.mark.parametrize("module", ["numpy", "typer", "relume.cli"])
+def test_ctrl_c_while_the_command_is_still_importing(form, module):
+    """SIGINT during the imports (of relume's numpy, of the CLI's typer, the CLI package's end):
+    ``relume: interrupted`` and 130, or a clean end (the signal came after ``scene list`` was done)."""
+    if form == "-m":
+        command = [sys.executable, "-m", "relume.cli", "scene", "list"]
+    else:
+        script = Path(sys.executable).with_name("relume")
+        if not script.is_file():
+            pytest.skip("no relume console script beside this Python")
+        command = [str(script), "scene", "list"]
+    code, others = _interrupt_at_import(command, module)
+    assert "Traceback" not in "\n".join(others), others
+    assert (code, others) == (130, ["relume: interrupted"]) or code == 0, (code, others)

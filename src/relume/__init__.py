@@ -14,6 +14,7 @@ Main entry points
   :mod:`relume.lighting`), and ``Model.relight_flat`` (flat products ``T · L``).
 """
 
+from . import _startup  # noqa: F401 (first: Ctrl-C during the relume command's imports is one line, exit 130)
 from .errors import InputError
 from .core.kernel import GammaEstimate, estimate_gamma_paper, inverse_kernel_map, kernel_map, rank_factor
 from .core.linalg import DEFAULT_TRUNCATION, Truncation, truncated_pinv

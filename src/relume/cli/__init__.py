@@ -16,6 +16,7 @@ import sys
 
 import typer
 
+from .._startup import interrupted_while_importing
 from ..errors import InputError
 from .output import (EXIT_INTERRUPTED, EXIT_USER_ERROR, _State, fail, interrupted, is_interrupt,  # noqa: F401
                      one_line, print_json)
@@ -106,7 +107,7 @@ def main(argv: list[str] | None = None) -> None:
     Anything else is a bug in relume and keeps its traceback.
     """
     click = _click_exceptions()
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, interrupted_while_importing):
         signal.signal(signal.SIGINT, _on_sigint)
     _one_line_warnings()
     _State.sigint = _State.reported = False
