@@ -1,4 +1,4 @@
-"""The adaptive capture loop (Figure 3), its CLI, the model it writes, and the volume-maximising choice."""
+"""The adaptive capture loop (Figure 3), its CLI and the model it writes."""
 
 from __future__ import annotations
 
@@ -10,14 +10,13 @@ from typer.testing import CliRunner
 
 from relume.capture.loop import (
     acquire,
-    capture_batch,
     load_checkpoint,
     save_checkpoint,
     stopping_statistics,
 )
 from relume.cli import app
 from relume.errors import InputError
-from relume.core.kernel import kernel_map, rank_factor, sample_scale
+from relume.core.kernel import kernel_map, rank_factor
 from relume.core.method import estimate_gamma, kernel_nystrom
 from relume.core.metrics import model_relative_error
 from relume.io.models import load_model
@@ -214,6 +213,26 @@ def test_cli_checkpoint_resume(small_path, tmp_path):
     assert res.exit_code == 2 and "same rig and settings" in res.stderr
 
 
+def test_cli_resumes_a_checkpoint_that_records_the_papers_selection(small_path, tmp_path):
+    """Checkpoints written before the volume choice was removed record ``selection``: "paper" resumes,
+    "volume" is refused in one line naming the checkpoint."""
+    runner = CliRunner()
+    ck = tmp_path / "loop.npz"
+    args = ["acquire", "--rig", f"dataset:{small_path}", "--gamma", "1", "--eps", "0.05", "--checkpoint", str(ck), "--json"]
+    first = runner.invoke(app, args + ["-o", str(tmp_path / "a.zarr")])
+    assert first.exit_code == 0, first.output
+    state, settings = load_checkpoint(ck)
+    assert "selection" not in settings
+    save_checkpoint(ck, state, settings={**settings, "selection": "paper"})
+    second = runner.invoke(app, args + ["-o", str(tmp_path / "b.zarr")])
+    assert second.exit_code == 0 and "resuming from" in second.stderr, second.output
+    assert json.loads(first.stdout)["iterations"] == json.loads(second.stdout)["iterations"]
+    save_checkpoint(ck, state, settings={**settings, "selection": "volume"})
+    res = runner.invoke(app, args + ["-o", str(tmp_path / "c.zarr")])
+    assert res.exit_code == 2 and "volume-maximising sample choice" in res.stderr and str(ck) in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "c.zarr").exists()
+
+
 def test_registry_dataset_and_scene_spec(small_path):
     opened = open_rig(f"dataset:{small_path}")
     assert opened.rig.image_shape == (12, 16, 3) and not opened.symmetric
@@ -228,83 +247,3 @@ def test_rendered_dataset_stops_by_the_paper_rule(scene_dataset):
     assert 0 < error < 0.5
     stats = stopping_statistics(result.samples)
     assert stats.ratio == pytest.approx(result.history[-1].ratio)
-
-
-# ---- the volume-maximising choice (--selection volume, issue 7) ----------------------------
-
-def test_volume_loop_samples_each_light_and_pixel_once_and_is_deterministic(small_T):
-    rig = CountingRig(small_T)
-    result = acquire(rig, eps=1e-9, max_samples=40, gamma=1.0, fit_model=False, selection="volume")
-    assert [(it.rows, it.cols) for it in result.history] == [(10, 10), (20, 20), (30, 30), (40, 40)]
-    assert len(set(rig.asked["lights"])) == len(rig.asked["lights"]) == 40
-    assert len(set(rig.asked["pixels"])) == len(rig.asked["pixels"]) == 40
-    again = acquire(MatrixRig(small_T), eps=1e-9, max_samples=40, gamma=1.0, fit_model=False, selection="volume")
-    assert np.array_equal(result.samples.lights, again.samples.lights)
-    assert np.array_equal(result.samples.pixels, again.samples.pixels)
-    paper = acquire(MatrixRig(small_T), eps=1e-9, max_samples=40, gamma=1.0, fit_model=False)
-    assert np.array_equal(paper.samples.lights[:10], result.samples.lights[:10])  # the first batch is the paper's
-    assert not np.array_equal(paper.samples.lights, result.samples.lights)
-
-
-def test_volume_choice_is_the_pivoted_qr_of_the_kernel_mapped_rows(small_T):
-    """Batch 2's lights are those whose f(R) columns are farthest from the sampled ones' span."""
-    rig = MatrixRig(small_T)
-    first = capture_batch(rig, None, rows=10, cols=10, seed=0)
-    gamma = 0.5
-    second = capture_batch(rig, first, rows=10, cols=10, seed=0, iteration=2, selection="volume", gamma=gamma)
-    new = np.setdiff1d(second.lights, first.lights)
-    fR = kernel_map(first.rows, gamma, sample_scale(first.columns, first.rows), dtype=np.float64)
-    Q, _ = np.linalg.qr(fR[:, first.lights])
-    residual = fR - Q @ (Q.T @ fR)  # what the sampled lights' columns do not explain
-    norms = np.linalg.norm(residual, axis=0)
-    norms[first.lights] = -1
-    assert int(np.argmax(norms)) in new  # the largest residual is always picked first
-
-    def log_volume(lights):
-        return np.linalg.slogdet(residual[:, lights].T @ residual[:, lights])[1]
-
-    free = np.setdiff1d(np.arange(fR.shape[1]), first.lights)
-    rng = np.random.default_rng(0)
-    random_batches = [log_volume(rng.choice(free, size=10, replace=False)) for _ in range(50)]
-    assert log_volume(new) > max(random_batches)
-
-
-def test_volume_choice_on_a_symmetric_rig():
-    H, W, C = 6, 7, 3
-    T = symmetric_transport(H, W, C)
-    rig = CountingRig(T)
-    result = acquire(rig, eps=1e-9, batch_cols=5, max_samples=15, gamma=1.0, symmetric=True, selection="volume")
-    assert rig.asked["pixels"] == [] and len(set(rig.asked["lights"])) == 15
-    assert np.array_equal(result.samples.pixels, result.samples.lights)
-    M = T.reshape(H * W * C, H * W)
-    assert np.linalg.norm(result.model.matrix() - M) / np.linalg.norm(M) < 1e-4  # rank 3 per channel: exact
-
-
-def test_volume_choice_beats_the_papers_on_the_rendered_scene(scene_dataset):
-    """At 100 images each way, over the whole matrix (sampled entries exact; see
-    docs/ideas.md): volume 0.041, the paper's choice 0.074 when measured on
-    the former development data; 0.050 and 0.092 on the rendered test scene."""
-    T = scene_dataset.T
-    truth = T.reshape(-1, int(np.prod(T.shape[3:])))
-    errors = {}
-    for selection in ("paper", "volume"):
-        result = acquire(MatrixRig(T), eps=1e-9, max_samples=100, seed=0, selection=selection)
-        errors[selection] = np.linalg.norm(result.model.matrix() - truth) / np.linalg.norm(truth)
-    assert errors["volume"] < 0.8 * errors["paper"], errors
-
-
-def test_cli_selection_is_recorded_and_checked(tmp_path, small_T):
-    data = tmp_path / "small.npz"
-    save_dataset(data, small_T)
-    runner = CliRunner()
-    out = tmp_path / "m.zarr"
-    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{data}", "--gamma", "1", "--max-samples", "20",
-                              "--selection", "volume", "-o", str(out), "--json"])
-    assert res.exit_code == 0, res.output
-    assert json.loads(res.stdout)["cols"] == 20
-    assert load_model(out).info["provenance"]["selection"] == "volume"
-    res = runner.invoke(app, ["acquire", "--rig", f"dataset:{data}", "--selection", "best", "-o", str(tmp_path / "bad.zarr")])
-    assert res.exit_code == 2 and "selection must be one of paper, volume" in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad.zarr").exists()
-    with pytest.raises(InputError, match="selection"):
-        acquire(MatrixRig(small_T), selection="maxvol")

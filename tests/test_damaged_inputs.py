@@ -21,7 +21,7 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from relume.capture.loop import load_checkpoint, save_checkpoint
+from relume.capture.loop import load_checkpoint
 from relume.capture.acquisition import run_acquire
 from relume.cli import app
 from relume.errors import InputError
@@ -855,3 +855,27 @@ def test_a_sound_pattern_of_each_kind_still_reads(tmp_path):
     for name in ("a.png", "a.exr"):
         write_image(tmp_path / name, image)
         assert read_image(tmp_path / name).shape == (64, 80, 3)
+
+
+# ---- partial truths ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("version", [2, 99, "x", 1.5, None])
+@pytest.mark.parametrize("suffix", [".npz", ".zarr"])
+def test_partial_truth_of_another_version_is_refused(tmp_path, suffix, version):
+    from relume.io.datasets import PartialTruth, load_partial_truth, save_partial_truth
+
+    rng = np.random.default_rng(0)
+    pt = PartialTruth(rng.random((6, 8, 3, 4), dtype=np.float32), np.array([1, 5, 7, 9]),
+                      rng.random((2, 3, 4, 5), dtype=np.float32), np.array([3, 20]), (4, 5))
+    p = tmp_path / f"t{suffix}"
+    save_partial_truth(p, pt)
+    load_partial_truth(p)  # the control
+    if suffix == ".zarr":
+        edit_json(p / "zarr.json", lambda d: d["attributes"].pop("version") if version is None
+                  else d["attributes"].__setitem__("version", version))
+    else:
+        with np.load(p) as z:
+            arrays = {k: z[k] for k in z.files if k != "version"}
+        np.savez(p, **arrays, **({} if version is None else {"version": np.asarray(version)}))
+    with pytest.raises(InputError, match=f"^partial truth '{p}' must have format version 1, got"):
+        load_partial_truth(p)

@@ -70,8 +70,10 @@ _REAL_OPEN = builtins.open
 _REAL_TMP_NAME = atomic._tmp_name
 _REAL_COMMIT = atomic.commit
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
-#: The events "at every fsync/rename": those relume.io.atomic issues.
+#: The events "at every fsync/rename": those relume's atomic writes issue (relume.io.atomic and the
+#: fsync and internal-file helpers of relume.io.durable).
 _COMMIT_EVENTS = ("replace", "rename", "fsync")
+_COMMIT_MODULES = ("relume.io.atomic", "relume.io.durable")
 
 
 class _State:
@@ -90,7 +92,7 @@ S = _State()
 def _event(kind: str) -> None:
     if not S.on:
         return
-    mine = kind in _COMMIT_EVENTS and sys._getframe(2).f_globals.get("__name__") == "relume.io.atomic"
+    mine = kind in _COMMIT_EVENTS and sys._getframe(2).f_globals.get("__name__") in _COMMIT_MODULES
     if S.kill is not None:
         mode, n = S.kill
         if (mode == "any" and S.count == n) or (mode == "commit" and mine and S.commits == n):

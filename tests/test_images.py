@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from relume.io import images
+from relume.io import durable, images
 from relume.errors import InputError
 
 
@@ -95,7 +95,7 @@ def test_output_in_a_missing_folder_or_with_an_unknown_suffix_is_refused(tmp_pat
 def test_atomic_output_leaves_nothing_on_failure(tmp_path):
     target = tmp_path / "out.png"
     with pytest.raises(RuntimeError):
-        with images.atomic_output(target) as tmp:
+        with durable.atomic_output(target) as tmp:
             open(tmp, "wb").write(b"half")
             raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
@@ -103,7 +103,7 @@ def test_atomic_output_leaves_nothing_on_failure(tmp_path):
 
 def test_atomic_output_gives_the_usual_file_mode(tmp_path):
     images.write_png(tmp_path / "a.png", np.zeros((2, 2, 3)))
-    assert os.stat(tmp_path / "a.png").st_mode & 0o777 == 0o666 & ~images.current_umask()
+    assert os.stat(tmp_path / "a.png").st_mode & 0o777 == 0o666 & ~durable.current_umask()
 
 
 @pytest.mark.parametrize("size", [(36, 48), (35, 47)])  # odd sizes need 4:4:4

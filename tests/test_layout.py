@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "relume"
 
 #: The base modules: every part may import them (and they import only each other).
-BASE = {"errors", "_optional", "sizes", "cluster"}
+BASE = {"errors", "_optional", "_startup", "sizes", "cluster"}
 
 #: What each part of relume may import besides itself and the base modules: the pipeline's order,
 #: core <- io <- scenes <- capture; core, io <- lighting; capture, scenes <- evaluation; all <- cli.

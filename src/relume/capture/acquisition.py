@@ -13,12 +13,12 @@ from typing import Callable
 
 import numpy as np
 
-from ..io.atomic import releasing_claims
+from ..io.claims import releasing_claims
 from ..errors import check_seed, require
 from ..core.method import parse_gamma
 from .loop import (AcquisitionState, DEFAULT_BATCH, DEFAULT_EPS, DEFAULT_MAX_IMAGES, DEFAULT_TARGET_BATCH,
-                   DEFAULT_TARGET_ERROR, Iteration, SELECTION_PAPER, TARGET_METHODS, acquire, acquire_to_target,
-                   check_resume_settings, check_selection, load_checkpoint, rig_identity, save_checkpoint)
+                   DEFAULT_TARGET_ERROR, Iteration, TARGET_METHODS, acquire, acquire_to_target,
+                   check_resume_settings, load_checkpoint, rig_identity, save_checkpoint)
 
 #: The stopping rules of ``relume acquire``: the held-out estimate reaching a target (the default),
 #: or the paper's rank rule e_r / min(r, c) < ε (Figure 3; chosen by ``--eps`` or ``--max-samples``).
@@ -80,7 +80,7 @@ def progress_line(it: Iteration, eps: float | None) -> str:
 def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | None = None,
                 max_samples: int | None = None, seed: int | None = None, gamma="auto", stop_gamma="paper",
                 truth: str | None = None, symmetric: bool | None = None, checkpoint: str | None = None,
-                selection: str = SELECTION_PAPER, progress: Callable[[str], None] | None = None,
+                progress: Callable[[str], None] | None = None,
                 force: bool = False, target_error: float | None = None, max_images: int | None = None,
                 method: str = "default") -> dict:
     """Open a rig, run :func:`acquire`, write the model exactly at ``out`` and return the record.
@@ -109,8 +109,6 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         Override the rig's own symmetric flag.
     checkpoint : str, keyword-only, optional
         A ``.npz`` file saved after every iteration; if it exists the loop resumes from it.
-    selection : {"paper", "volume"}, keyword-only
-        How the next lights and pixels are chosen (:func:`capture_batch`).
     progress : callable str -> None, keyword-only, optional
     force : bool, keyword-only
         Replace ``out`` (and the checkpoint) even when not relume's; ``out`` and the checkpoint are
@@ -128,8 +126,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     from .rigs.registry import open_rig
 
     gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma)
-    check_selection(selection)
-    from ..io.atomic import check_output, is_output
+    from ..io.atomic import check_output
+    from ..io.markers import is_output
 
     scheme, _, where = str(rig_spec).partition(":")
     inputs = [("--rig " + str(rig_spec), where)] if scheme in ("dataset", "session") else []
@@ -170,7 +168,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     elif opened.truth is not None:
         truth_matrix = opened.truth
     settings = {"rig_image_shape": list(rig.image_shape), "rig_light_shape": list(rig.light_shape), "batch": int(batch),
-                "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym, "selection": selection}
+                "seed": int(seed), "stop_gamma": stop_gamma, "symmetric": sym}
     if rule == RULE_TARGET:  # a checkpoint resumes under the rule and method it was made with
         settings.update({"rule": rule, "method": method})
     if checkpoint is not None:
@@ -196,13 +194,13 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     else:
         result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
                          stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
-                         resume=resume, on_iteration=on_iteration, selection=selection)
+                         resume=resume, on_iteration=on_iteration)
     model = result.model
     chosen = str(model.info.get("method", "kernel-nystrom"))
     history = [it.record() for it in result.history]
     provenance = {"rig": rig_spec, "rig_description": opened.description, "seed": int(seed), "batch": int(batch),
                   "rule": rule, "stopped": result.stopped, "method": chosen, "gamma": gamma,
-                  "truncation": model.truncation, "selection": selection}
+                  "truncation": model.truncation}
     if rule == RULE_TARGET:
         provenance.update({"target_error": target_error, "max_images": max_images, "forced_method": method})
     else:

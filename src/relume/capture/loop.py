@@ -36,7 +36,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..io.atomic import marker_array, publish, recover_before_read
+from ..io.atomic import publish, recover_before_read
+from ..io.markers import marker_array
 from ..errors import InputError, require
 from ..io.checks import is_int
 from ..core.kernel import kernel_map
@@ -45,19 +46,11 @@ from ..core.metrics import rank_at_energy
 from ..core.nystrom import Model
 from ..core.samples import Samples, sampled_rows
 from .sampling import kmeans_pixels, next_lights, pixel_features
-from .volume_sampling import next_lights_by_volume, next_pixels_by_volume
 
 #: The paper's batch sizes and threshold (section 5: "we capture a batch of 10 rows and 10 columns
 #: in each adaptive capture step and experimentally set the threshold as ε = 0.05").
 DEFAULT_BATCH = 10
 DEFAULT_EPS = 0.05
-
-#: How the next lights and pixels are chosen: the paper's (lights spread uniformly over the plane,
-#: pixels by k-means on the columns) or volume-maximising on the kernel-mapped samples
-#: (:mod:`relume.capture.volume_sampling`: pivoted QR on f(R) for lights, on f(C) for pixels).
-SELECTION_PAPER = "paper"
-SELECTION_VOLUME = "volume"
-SELECTIONS = (SELECTION_PAPER, SELECTION_VOLUME)
 
 #: The stopping rule's kernel: the paper's own estimator (eq 12-14), whose f the rule's e_r is defined on.
 DEFAULT_STOP_GAMMA = "paper"
@@ -285,22 +278,12 @@ def merge_samples(old: Samples | None, new: Samples) -> Samples:
     return Samples(columns, rows, pixels, lights, old.image_shape, old.light_shape, False)
 
 
-def check_selection(selection: str) -> str:
-    """``selection`` if it names a sample choice (:data:`SELECTIONS`), else an InputError."""
-    require(selection in SELECTIONS, f"selection must be one of {', '.join(SELECTIONS)}, got {selection!r}")
-    return selection
-
-
 def next_batch_lights(light_shape, current: Samples | None, count: int, *, seed: int = 0,
-                      light_positions: np.ndarray | None = None, selection: str = SELECTION_PAPER,
-                      gamma: float = 1.0, align_rows: bool = True, symmetric: bool = False) -> np.ndarray:
+                      light_positions: np.ndarray | None = None) -> np.ndarray:
     """The lights of the next batch (Figure 3: "capture c' columns"), none already sampled.
 
     The paper's choice: uniformly on the light plane, continuing one scrambled Sobol sequence
-    (:func:`relume.capture.sampling.next_lights`; farthest-point sampling for a light list). With
-    ``selection="volume"`` once something is sampled: the lights whose columns of ``f(R)`` (for a
-    symmetric rig: whose rows of ``f(C)``) lie farthest from the span of those already sampled
-    (:mod:`relume.capture.volume_sampling`).
+    (:func:`relume.capture.sampling.next_lights`; farthest-point sampling for a light list).
 
     Parameters
     ----------
@@ -313,33 +296,21 @@ def next_batch_lights(light_shape, current: Samples | None, count: int, *, seed:
         The light sequence's scrambling.
     light_positions : ndarray of shape light_shape + (d,), optional
         For farthest-point selection in a light list.
-    selection, gamma, align_rows, symmetric : keyword-only
-        As for :func:`capture_batch`.
 
     Returns
     -------
     ndarray of shape (count,), int64
     """
-    check_selection(selection)
     taken = np.zeros(0, np.int64) if current is None else current.lights
-    if selection == SELECTION_VOLUME and current is not None:
-        guide = _volume_guide(current, align_rows=align_rows and not symmetric)
-        if symmetric:  # light j is pixel j: its row of f(C) is f(T[j, sampled])
-            fC = kernel_map(guide.columns, gamma, guide.scale, dtype=np.float64)
-            return next_pixels_by_volume(fC, current.n_channels, taken, count)
-        return next_lights_by_volume(kernel_map(guide.rows, gamma, guide.scale, dtype=np.float64), taken, count)
     return next_lights(tuple(light_shape), count, taken=taken, seed=seed, light_positions=light_positions)
 
 
 def next_batch_pixels(columns: np.ndarray, n_channels: int, current: Samples | None, count: int, *, seed: int = 0,
-                      iteration: int = 1, selection: str = SELECTION_PAPER, gamma: float = 1.0,
-                      align_rows: bool = True) -> np.ndarray:
+                      iteration: int = 1) -> np.ndarray:
     """The pixels of the next batch (Figure 3: "capture r' rows"), chosen once its columns are in.
 
     The paper's choice: k-means on the pixels' values under every light sampled so far, seeded
-    with ``seed + iteration`` (:func:`relume.capture.sampling.kmeans_pixels`). With
-    ``selection="volume"`` once something is sampled: the pixels whose rows of ``f(C)`` lie farthest
-    from the span of the sampled pixels' rows.
+    with ``seed + iteration`` (:func:`relume.capture.sampling.kmeans_pixels`).
 
     Parameters
     ----------
@@ -350,29 +321,19 @@ def next_batch_pixels(columns: np.ndarray, n_channels: int, current: Samples | N
         What was sampled before the batch.
     count : int
         ``r'``.
-    seed, iteration, selection, gamma, align_rows : keyword-only
+    seed, iteration : keyword-only
         As for :func:`capture_batch`.
 
     Returns
     -------
     ndarray of shape (count,), int64
     """
-    check_selection(selection)
     taken = np.zeros(0, np.int64) if current is None else current.pixels
-    if selection == SELECTION_VOLUME and current is not None:
-        scale = _volume_guide(current, align_rows=align_rows).scale
-        return next_pixels_by_volume(kernel_map(columns, gamma, scale, dtype=np.float64), n_channels, taken, count)
     return kmeans_pixels(pixel_features(columns, n_channels), count, taken=taken, seed=seed + iteration)
 
 
-def _volume_guide(current: Samples, *, align_rows: bool) -> Samples:
-    """The samples the volume choice reads: rows scaled to the columns (:func:`aligned`) where asked."""
-    return aligned(current) if align_rows else current
-
-
 def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: int = 0, iteration: int = 1,
-                  symmetric: bool = False, light_positions: np.ndarray | None = None,
-                  selection: str = SELECTION_PAPER, gamma: float = 1.0, align_rows: bool = True) -> Samples:
+                  symmetric: bool = False, light_positions: np.ndarray | None = None) -> Samples:
     """Capture one batch: ``cols`` new lights (:func:`next_batch_lights`), then ``rows`` new pixels
     chosen from all columns (:func:`next_batch_pixels`).
 
@@ -389,27 +350,15 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
     symmetric : bool, keyword-only
     light_positions : ndarray of shape light_shape + (d,), optional
         For farthest-point selection in a light list.
-    selection : {"paper", "volume"}, keyword-only
-        ``"volume"``: once something is sampled, the lights whose columns of ``f(R)`` (for a
-        symmetric rig: whose rows of ``f(C)``) and the pixels whose rows of ``f(C)`` lie farthest
-        from the span of those already sampled, i.e. the greedy choice that most enlarges the volume
-        of ``f(A)`` (Goreinov et al. 1997; :mod:`relume.capture.volume_sampling`). The first batch, with no
-        values to go on, is the paper's choice.
-    gamma : float, keyword-only
-        The kernel ``f`` of the volume choice (the loop passes the last stopping rule's γ).
-    align_rows : bool, keyword-only
-        Scale the rows to the columns (:func:`aligned`) before the volume choice.
 
     Returns
     -------
     Samples
         ``current`` extended by the batch.
     """
-    check_selection(selection)
     H, W, C = rig.image_shape
     light_shape = tuple(rig.light_shape)
-    lights = next_batch_lights(light_shape, current, cols, seed=seed, light_positions=light_positions,
-                               selection=selection, gamma=gamma, align_rows=align_rows, symmetric=symmetric)
+    lights = next_batch_lights(light_shape, current, cols, seed=seed, light_positions=light_positions)
     images = np.asarray(rig.columns(lights), dtype=np.float32)
     require(images.shape == (len(lights), H, W, C),
             f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
@@ -418,8 +367,7 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
         batch = Samples(new_columns, None, lights.copy(), lights, (H, W, C), light_shape, True)
         return merge_samples(current, batch)
     columns = new_columns if current is None else np.concatenate([current.columns, new_columns], axis=1)
-    pixels = next_batch_pixels(columns, C, current, rows, seed=seed, iteration=iteration, selection=selection,
-                               gamma=gamma, align_rows=align_rows)
+    pixels = next_batch_pixels(columns, C, current, rows, seed=seed, iteration=iteration)
     n = int(np.prod(light_shape))
     measured = np.asarray(rig.rows(pixels), dtype=np.float32)
     require(measured.shape == (len(pixels), C) + light_shape,
@@ -506,7 +454,7 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
             symmetric: bool = False, light_positions: np.ndarray | None = None,
             resume: AcquisitionState | None = None,
             on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
-            fit_model: bool = True, align_rows: bool = True, selection: str = SELECTION_PAPER) -> Acquisition:
+            fit_model: bool = True, align_rows: bool = True) -> Acquisition:
     """Run the adaptive capture of Figure 3 on a rig, then reconstruct the matrix.
 
     Parameters
@@ -539,9 +487,6 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
     align_rows : bool, keyword-only
         Scale the rows per channel to the columns on ``A`` (:func:`row_scale`) before the stopping
         rule and the fit, as the paper does for its device; a no-op for a rig over one matrix.
-    selection : {"paper", "volume"}, keyword-only
-        How the next lights and pixels are chosen (:func:`capture_batch`); ``"volume"`` uses the
-        previous iteration's stopping-rule γ as its kernel.
 
     Returns
     -------
@@ -558,7 +503,6 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
     require(np.isfinite(eps) and eps > 0, f"eps must be a finite number > 0, got {eps}")
     require(max_samples is None or int(max_samples) >= 1, f"max-samples must be >= 1, got {max_samples}")
     parse_gamma(stop_gamma), parse_gamma(gamma)
-    check_selection(selection)
     H, W, C = rig.image_shape
     if symmetric:
         require(tuple(rig.light_shape) == (H, W),
@@ -583,10 +527,8 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
                                               max_cols=max_cols, symmetric=symmetric)
         iteration = len(state.history) + 1
         capture_time = _CaptureClock(rig)
-        guide_gamma = state.history[-1].gamma if state.history else 1.0
         samples = capture_batch(capture_time, current, rows=add_rows, cols=add_cols, seed=seed, iteration=iteration,
-                                symmetric=symmetric, light_positions=light_positions, selection=selection,
-                                gamma=guide_gamma, align_rows=align_rows)
+                                symmetric=symmetric, light_positions=light_positions)
         record = iteration_record(samples, iteration, stop_gamma=stop_gamma, seed=seed, align_rows=align_rows,
                                   started=t0, capture_seconds=capture_time.seconds)
         state = AcquisitionState(samples, state.history + (record,))
@@ -1068,8 +1010,16 @@ def check_resume_settings(saved: dict, settings: dict, checkpoint) -> None:
     """Raise :class:`InputError` unless a checkpoint's settings are this run's.
 
     The rig's identity is compared without the dataset's path (a dataset moved or copied is the
-    same dataset); the message names what differs.
+    same dataset); the message names what differs. A checkpoint made before the sample choice
+    was removed records ``selection``: ``"paper"`` is this run's choice, ``"volume"`` is refused.
     """
+    where = f"checkpoint {str(checkpoint)!r}"
+    if saved.get("selection") == "volume":
+        raise InputError(f"{where} was made with the volume-maximising sample choice (--selection volume), which "
+                         "relume no longer has; use another --checkpoint file")
+    if saved.get("selection") == "paper":
+        saved = {k: v for k, v in saved.items() if k != "selection"}
+
     def comparable(d: dict) -> dict:
         d = json.loads(json.dumps(d, default=str))
         rig = d.get("rig")
@@ -1080,7 +1030,6 @@ def check_resume_settings(saved: dict, settings: dict, checkpoint) -> None:
     a, b = comparable(saved), comparable(settings)
     if a == b:
         return
-    where = f"checkpoint {str(checkpoint)!r}"
     old, new = saved.get("rig"), settings.get("rig")
     if isinstance(new, dict) and comparable({"rig": old}) != comparable({"rig": new}):
         if new.get("kind") == "dataset" and isinstance(old, dict) and old.get("kind") == "dataset":

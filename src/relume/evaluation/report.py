@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import require
 from ..io.jsonable import jsonable
-from ..io.atomic import releasing_claims
+from ..io.claims import releasing_claims
 from .trials import ADAPTIVE_EPSILON, adaptive_stop, evaluate_sweep, light_coordinates_of
 from ..core.kernel import GAMMA_BOUNDS, estimate_gamma_paper, kernel_map, paper_objective, slope_histogram
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation

@@ -16,7 +16,7 @@ import numpy as np
 
 from .atomic import recover_before_read
 from ..errors import InputError, require
-from .checks import (array_nbytes, check_chunks_complete, chunk_grid, check_fits_in_memory, check_values, max_chunk_bytes,
+from .checks import (array_nbytes, check_chunks_complete, chunk_grid, check_fits_in_memory, check_values, is_int, max_chunk_bytes,
                          npz_member_header, open_zarr_group, read_npz_member, read_zarr, zarr_array, ZARR_WRITE_CONFIG)
 
 #: Rows of the flat matrix checked at a time when validating a large (Zarr) dataset.
@@ -300,7 +300,8 @@ def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.
     force : bool, keyword-only
         Replace whatever is at ``path`` (see :func:`relume.io.atomic.check_output` for what is never replaced).
     """
-    from .atomic import marker_array, publish
+    from .atomic import publish
+    from .markers import marker_array
 
     p = Path(path)
     T = np.asarray(T, dtype=np.float32)
@@ -445,7 +446,8 @@ def save_partial_truth(path: str | os.PathLike, pt: PartialTruth, *, force: bool
     ``light_positions``, ``description``, ``format = "relume-partial-truth"``, ``version``, and the
     dataset marker (:mod:`relume.io.atomic`), so a partial truth replaces or is replaced by a dataset.
     """
-    from .atomic import marker_array, publish
+    from .atomic import publish
+    from .markers import marker_array
 
     pt = check_partial_truth(pt, f"partial truth {str(path)!r}")
     p = Path(path)
@@ -472,6 +474,12 @@ def save_partial_truth(path: str | os.PathLike, pt: PartialTruth, *, force: bool
 _PARTIAL_MEMBERS = ("test_columns", "test_lights", "test_rows", "test_pixels", "light_shape")
 
 
+def _check_partial_version(version, where: str) -> None:
+    """Refuse a partial truth whose ``version`` is not :data:`PARTIAL_VERSION` (another layout, or edited)."""
+    require(is_int(version) and version == PARTIAL_VERSION,
+            f"{where} must have format version {PARTIAL_VERSION}, got {version!r}")
+
+
 def load_partial_truth(path: str | os.PathLike) -> PartialTruth:
     """Load and validate a partial truth written by :func:`save_partial_truth` (every load check of
     :mod:`relume.io.checks`: headers and sizes before data, every chunk stored, values finite and
@@ -490,6 +498,7 @@ def load_partial_truth(path: str | os.PathLike) -> PartialTruth:
         group = open_zarr_group(p, where)
         require(group.attrs.get("format") == PARTIAL_FORMAT,
                 f"{where} must be a partial truth (attribute format = {PARTIAL_FORMAT!r}), got {group.attrs.get('format')!r}")
+        _check_partial_version(group.attrs.get("version"), where)
         arrays = {}
         for name in _PARTIAL_MEMBERS + (("light_positions",) if "light_positions" in group else ()):
             a = zarr_array(group, name, where)
@@ -501,6 +510,7 @@ def load_partial_truth(path: str | os.PathLike) -> PartialTruth:
             with np.load(p, allow_pickle=False) as z:
                 fmt = str(read_npz_member(z, "format", where)) if "format" in z.files else None
                 require(fmt == PARTIAL_FORMAT, f"{where} must be a partial truth (member format = {PARTIAL_FORMAT!r}), got {fmt!r}")
+                _check_partial_version(read_npz_member(z, "version", where).item() if "version" in z.files else None, where)
                 missing = [k for k in _PARTIAL_MEMBERS if k not in z.files]
                 require(not missing, f"{where} must hold {', '.join(_PARTIAL_MEMBERS)}, missing {', '.join(missing)}")
                 arrays = {k: read_npz_member(z, k, where) for k in z.files

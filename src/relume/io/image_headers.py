@@ -18,7 +18,7 @@ import struct
 from pathlib import Path
 
 from ..errors import require
-from .atomic import PNG_MAGIC
+from .markers import PNG_MAGIC
 from .checks import check_fits_in_memory
 
 #: The most pixels relume decodes from one image: 2^28 (16384 x 16384), far beyond a projector's or

@@ -28,7 +28,8 @@ import numpy as np
 
 from .._optional import attempt_import
 from ..errors import InputError, require
-from .atomic import FRAME_FIELD, VIDEO_MARKER, atomic_output, current_umask, publish, publish_frames  # noqa: F401 (re-exported)
+from .atomic import FRAME_FIELD, publish, publish_frames  # noqa: F401 (re-exported)
+from .markers import VIDEO_MARKER
 from .image_headers import MAX_IMAGE_PIXELS, PNG_MAGIC, check_exr_file, check_png_file  # noqa: F401 (re-exported)
 
 #: Suffixes the image writers understand.

@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import require
-from ..io.atomic import releasing_claims
+from ..io.claims import releasing_claims
 from .lights import index_lights_vector, load_sequence, pattern_vector, point_lights_vector
 from .products import clipped_line, relight_images, transport_product
 

@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..io.atomic import releasing_claims
+from ..io.claims import releasing_claims
 from ..errors import require
 from ..core.kernel import RECONSTRUCTION_MARGIN
 from ..core.nystrom import Model, image_row_windows  # noqa: F401 (re-exported)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..cluster import parse_dask_spec
 from ..errors import require
-from ..io.atomic import releasing_claims
+from ..io.claims import releasing_claims
 from ..io.checks import ZARR_WRITE_CONFIG
 from .renderer import SceneRenderer
 
@@ -152,7 +152,8 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
     -------
     RenderReport
     """
-    from ..io.atomic import check_output, release
+    from ..io.atomic import check_output
+    from ..io.claims import release
 
     out = Path(out)
     require(batch_rows >= 1, f"batch must be >= 1, got {batch_rows}")
@@ -335,7 +336,8 @@ def render_partial_truth(out: str | os.PathLike, job: RenderJob, *, test_lights:
     RenderReport
         ``columns`` is K + P (renders), ``rendered`` the same.
     """
-    from ..io.atomic import check_output, release
+    from ..io.atomic import check_output
+    from ..io.claims import release
     from ..io.datasets import PartialTruth, save_partial_truth
 
     require(isinstance(batch, (int, np.integer)) and batch >= 1, f"batch must be >= 1, got {batch}")

@@ -93,7 +93,8 @@ def export_web(model_path, out_dir, *, truth=None, force: bool = False) -> Path:
         A missing or damaged model, a truth of another shape, an output that may not be replaced.
         Nothing is left half-written.
     """
-    from ..io.atomic import check_output, publish, release
+    from ..io.atomic import check_output, publish
+    from ..io.claims import release
 
     out = Path(out_dir)
     inputs = [("model", model_path)] + ([("--truth", truth)] if truth is not None else [])

@@ -22,7 +22,7 @@ import numpy as np
 
 from ...errors import InputError, require
 from ...io.checks import read_npz_member
-from ...io.atomic import atomic_save_npz
+from ...io.durable import atomic_save_npz
 
 
 @dataclass(frozen=True)

@@ -56,7 +56,9 @@ import numpy as np
 
 from ...errors import InputError, require
 from ...io.checks import check_indices, check_int_list, is_int, is_number, read_json_file, read_npz_member
-from ...io.atomic import atomic_write_json, recover_before_read, releasing_claims
+from ...io.atomic import recover_before_read
+from ...io.claims import releasing_claims
+from ...io.durable import atomic_write_json
 from ...core.samples import Samples
 from ..loop import aligned, sample_limits, stop_reason
 from .calibration import Calibration, load_calibration, save_calibration
@@ -326,7 +328,8 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
     cfg = {"format": SESSION_FORMAT, "version": SESSION_VERSION, "image": list(image), "lights": list(lights),
            "channels": int(channels), "batch": int(batch), "eps": float(eps), "seed": int(seed),
            "max_samples": max_samples, "projector": list(projector)}
-    from ...io.atomic import check_output, is_output, publish
+    from ...io.atomic import check_output, publish
+    from ...io.markers import is_output
 
     if not force and _same_session(p, cfg):  # init is idempotent, also once batches are in
         return Session(p)
@@ -352,7 +355,7 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
 
 def _same_session(p: Path, cfg: dict) -> bool:
     """Whether ``p`` is a readable session made with the settings ``cfg``."""
-    from ...io.atomic import is_output
+    from ...io.markers import is_output
 
     if not (is_output(p, "session") and (p / "session.json").is_file()):
         return False

@@ -26,8 +26,9 @@ import numpy as np
 
 from ...errors import InputError, require
 from ...io.checks import check_indices, is_int, read_json_file
-from ...io.atomic import atomic_save_npz, atomic_write_bytes, atomic_write_json, releasing_claims
-from ..loop import DEFAULT_STOP_GAMMA, SELECTION_PAPER, iteration_record, next_batch_lights, next_batch_pixels, next_batch_sizes
+from ...io.claims import releasing_claims
+from ...io.durable import atomic_save_npz, atomic_write_bytes, atomic_write_json
+from ..loop import DEFAULT_STOP_GAMMA, iteration_record, next_batch_lights, next_batch_pixels, next_batch_sizes
 from .calibration import dual_positions, footprint_radius, light_gains, sample_at
 from .hdr import CapturedImage, calibrate_response, check_hdr, find_capture, merge_brackets, read_brackets
 from .session import BATCH_FILE, Session, Step
@@ -59,7 +60,7 @@ def plan(session: Session) -> tuple[Step, Path | None]:
     H, W, C = session.image_shape
     Ly, Lx = session.light_shape
     if step.kind == "columns":
-        lights = next_batch_lights(session.light_shape, current, add_cols, seed=session.seed, selection=SELECTION_PAPER)
+        lights = next_batch_lights(session.light_shape, current, add_cols, seed=session.seed)
         PW, PH = session.config["projector"]
         items = []
         for j in lights:
@@ -72,8 +73,7 @@ def plan(session: Session) -> tuple[Step, Path | None]:
                                 "PNGs and NAME/exposures.json {file: seconds}"}
     else:
         columns = np.concatenate([b["columns"] for b in session.batches()], axis=1).astype(np.float32)
-        pixels = next_batch_pixels(columns, C, current, add_rows, seed=session.seed, iteration=step.batch,
-                                   selection=SELECTION_PAPER)
+        pixels = next_batch_pixels(columns, C, current, add_rows, seed=session.seed, iteration=step.batch)
         items = [{"pixel": int(p), "name": f"pixel-{int(p):06d}", "xy": [int(p) % W, int(p) // W]} for p in pixels]
         spec = {"batch": step.batch, "kind": "rows", "items": items,
                 "instructions": "for each pixel, aim the lasers at its surface point and save the dual camera's "

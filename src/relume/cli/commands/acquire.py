@@ -28,21 +28,20 @@ def register(app: typer.Typer) -> None:
         truth: Optional[str] = typer.Option(None, "--truth", help="Ground-truth dataset for the eq 15 error, or a partial truth (scene render --test-lights): eq 15 with an interval."),
         symmetric: Optional[bool] = typer.Option(None, "--symmetric/--no-symmetric", help="Sample columns only (default: the rig says)."),
         checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Save the loop after every iteration here (.npz); resume from it if it exists."),
-        selection: str = typer.Option("paper", "--selection", help="Next lights and pixels: paper (uniform lights, k-means pixels) or volume (pivoted QR on f(R), f(C))."),
         as_json: bool = typer.Option(False, "--json", help="Print the acquisition record as JSON on stdout."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Capture until the held-out error estimate reaches --target-error (or stops improving, or
         --max-images), choosing interpolation, kernel Nyström or the smoothed row fit; --eps runs the paper's rule (Figure 3)."""
         from ...capture.acquisition import run_acquire
-        from ...io.atomic import claims
+        from ...io.claims import claims
         from ..output import fail, print_json
 
         try:
             with claims():
                 record = run_acquire(rig, out, batch=batch, eps=eps, max_samples=max_samples, seed=seed, gamma=gamma,
                                      stop_gamma=stop_gamma, truth=truth, symmetric=symmetric, checkpoint=checkpoint,
-                                     selection=selection, progress=lambda line: typer.echo(line, err=True), force=force,
+                                     progress=lambda line: typer.echo(line, err=True), force=force,
                                      target_error=target_error, max_images=max_images, method=method)
         except InputError as exc:
             fail(str(exc))

@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Create a capture session."""
-        from ...io.atomic import claims
+        from ...io.claims import claims
         from ...capture.rigs.session import init_session
         from ...sizes import parse_size
 
@@ -117,7 +117,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Reconstruct the model from every complete batch."""
-        from ...io.atomic import claims
+        from ...io.claims import claims
         from ..output import print_json
         from ...core.method import parse_gamma
         from ...capture.rigs.session import Session

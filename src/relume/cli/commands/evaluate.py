@@ -39,7 +39,8 @@ def register(app: typer.Typer) -> None:
         --truth they capture on the rig (columns and rows rendered on demand, each once per run)
         and against a partial truth every record carries "relative_error_interval".
         """
-        from ...io.atomic import check_output, claims, recover
+        from ...io.atomic import check_output, recover
+        from ...io.claims import claims
         from ..output import fail, print_json
         from ...evaluation.rig_budget import evaluate_budgets
         from ...evaluation.trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, evaluate_sweep, parse_budgets,

@@ -38,7 +38,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Relight a model: point lights, list lights, a pattern, or an animation."""
-        from ...io.atomic import claims
+        from ...io.claims import claims
         from ...lighting.jobs import relight_to_image, relight_to_sequence
         from ...io.images import check_exposure, check_tonemap
 
@@ -80,7 +80,7 @@ def register(app: typer.Typer) -> None:
     ):
         """Ground truth, relit image and difference x10 side by side, with the eq 15 error (Figure 12)."""
         from ..output import fail, print_json
-        from ...io.atomic import claims
+        from ...io.claims import claims
         from ...lighting.jobs import compare_to_truth
 
         try:
@@ -113,7 +113,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Write the model's whole light transport T as a Zarr dataset, block by block."""
-        from ...io.atomic import claims
+        from ...io.claims import claims
         from ...lighting.jobs import reconstruct as run
 
         try:

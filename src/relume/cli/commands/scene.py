@@ -58,7 +58,8 @@ def register(app: typer.Typer) -> None:
     ):
         """Render the scene under all lights at once and under the centre light, side by side; for a
         scene file also an overview with the light plane's outline and dots (and the camera) drawn in."""
-        from ...io.atomic import check_output, claims
+        from ...io.atomic import check_output
+        from ...io.claims import claims
         from ..output import fail
         from ...scenes import SceneRenderer
         from ...sizes import parse_size
@@ -106,7 +107,8 @@ def register(app: typer.Typer) -> None:
         indices beside them (a partial truth for acquire --truth, compare and evaluation)."""
         from pathlib import Path
 
-        from ...io.atomic import check_output, claims
+        from ...io.atomic import check_output
+        from ...io.claims import claims
         from ..output import fail
         from ...sizes import parse_size
         from ...scenes.ground_truth import RenderJob, progress_bar, render_ground_truth

@@ -58,7 +58,7 @@ def register(app: typer.Typer) -> None:
     ):
         """Write the viewer of a model as a static folder any static file server can host."""
         from ..output import fail
-        from ...io.atomic import claims
+        from ...io.claims import claims
         from ...viewer.export import export_web
 
         try:
