@@ -66,6 +66,13 @@ def assert_one_error(result, *match):
 
 # ---- usage errors: the typer/click hook ---------------------------------------------------------
 
+@pytest.mark.parametrize("group", [[], ["capture"], ["scene"]])
+def test_a_group_without_its_command_is_one_line_naming_where_help_is(capsys, group):
+    code, out, lines = run_main(capsys, *group)
+    assert out == ""  # no help dumped on stdout
+    assert_one_error((code, out, lines), "Missing command", f"see '{' '.join(['relume', *group])} --help'")
+
+
 @pytest.mark.parametrize("args,match", [
     (["evaluate", "{d}/d.npz", "--samples", "abc"], "Invalid value for '--samples'"),
     (["evaluate", "{d}/d.npz", "--samples", "5", "--bogus"], "No such option: --bogus"),
@@ -84,10 +91,10 @@ def test_usage_errors_are_one_line(capsys, files, args, match):
     assert "--help" in line  # where to look
 
 
-def test_no_command_prints_the_help_on_stdout(capsys):
-    for args in ([], ["scene"], ["capture"]):
+def test_help_is_still_printed_when_asked(capsys):
+    for args in (["--help"], ["scene", "--help"], ["capture", "--help"]):
         code, out, lines = run_main(capsys, *args)
-        assert code == 2 and "Usage" in out and lines == []
+        assert code == 0 and "Usage" in out and lines == []
 
 
 def test_the_relume_script_itself_uses_the_hook(files):

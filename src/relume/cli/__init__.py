@@ -21,7 +21,7 @@ from ..errors import InputError
 from .output import (EXIT_INTERRUPTED, EXIT_USER_ERROR, _State, fail, interrupted, is_interrupt,  # noqa: F401
                      one_line, print_json)
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=False, no_args_is_help=False, pretty_exceptions_enable=False,
                   help="Capture light transport from a few hundred images and relight it (kernel Nyström).")
 
 
@@ -102,7 +102,8 @@ def main(argv: list[str] | None = None) -> None:
     - an ``OSError`` (permission, read-only folder, disk full, ``/proc``): one line naming the path, 2;
     - Ctrl-C anywhere, also when a library wraps the KeyboardInterrupt: ``relume: interrupted``, 130
       (outputs are published only when complete, so an interrupted command leaves none half-written);
-    - ``relume`` or a group without a command prints its help on stdout (exit 2, as click does).
+    - ``relume`` or a group without a command is a usage error like the others (``Missing command``,
+      naming where ``--help`` is), 2.
 
     Anything else is a bug in relume and keeps its traceback.
     """
@@ -113,8 +114,6 @@ def main(argv: list[str] | None = None) -> None:
     _State.sigint = _State.reported = False
     try:
         code = app(args=argv, prog_name="relume", standalone_mode=False)
-    except click.NoArgsIsHelpError:  # typer has printed the help already
-        code = EXIT_USER_ERROR
     except click.UsageError as exc:
         typer.echo(_usage_line(exc), err=True)
         code = EXIT_USER_ERROR

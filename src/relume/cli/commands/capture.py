@@ -11,7 +11,7 @@ from . import FORCE_HELP
 
 
 def register(app: typer.Typer) -> None:
-    capture_app = typer.Typer(no_args_is_help=True, help="Capture sessions for a physical projector-camera rig (section 4).")
+    capture_app = typer.Typer(no_args_is_help=False, help="Capture sessions for a physical projector-camera rig (section 4).")
     app.add_typer(capture_app, name="capture")
 
     def _fail(exc: InputError) -> None:

@@ -33,7 +33,7 @@ def _scene_and_size(name: str, size: Optional[str], plane: Optional[str], keep_e
 
 
 def register(app: typer.Typer) -> None:
-    scene_app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+    scene_app = typer.Typer(add_completion=False, no_args_is_help=False, pretty_exceptions_enable=False,
                             help="Built-in Mitsuba scenes of the virtual rig: list, preview, render ground truth.")
 
     @scene_app.command("list")
