@@ -11,7 +11,7 @@ May import: what :mod:`relume.capture` may, and its ``loop`` (a capture session 
 Figure 3); not ``relume.capture.acquisition``, which sits above the rigs.
 """
 
-from .base import Rig, check_light_indices, check_pixel_indices
+from .base import DualPatternRig, PatternRig, Rig, check_light_indices, check_patterns, check_pixel_indices
 from .matrix import MatrixRig
 
-__all__ = ["Rig", "MatrixRig", "check_light_indices", "check_pixel_indices"]
+__all__ = ["Rig", "PatternRig", "DualPatternRig", "MatrixRig", "check_light_indices", "check_pixel_indices", "check_patterns"]

@@ -1,4 +1,5 @@
-"""The Rig protocol (docs/architecture.md, "Data contracts") and :class:`OpenedRig`, what opening a rig by its spec gives."""
+"""The Rig protocol (docs/architecture.md, "Data contracts"), the optional pattern capabilities
+(:class:`PatternRig`, :class:`DualPatternRig`) and :class:`OpenedRig`, what opening a rig by its spec gives."""
 
 from __future__ import annotations
 
@@ -33,6 +34,79 @@ class Rig(Protocol):
     def columns(self, lights) -> np.ndarray: ...
 
     def rows(self, pixels) -> np.ndarray: ...
+
+
+@runtime_checkable
+class PatternRig(Protocol):
+    """A rig that also images the scene under any non-negative light pattern (optional; issue 29).
+
+    Methods
+    -------
+    patterns(X) -> ndarray of shape (k, H, W, C), float32
+        ``X`` of shape ``(k,) + light_shape``, non-negative and finite: the image ``T x`` under each
+        pattern, light ``j`` on at power ``X[i, j]`` (the sum of the columns weighted by ``X[i]``).
+        A rig measures one pattern with one image (one render, one photograph).
+
+    Notes
+    -----
+    The light patterns of optical computing (O'Toole and Kutulakos 2010), compressive sensing
+    (Peers et al. 2009) and multiplexing (Schechner, Nayar and Belhumeur 2003). A rig refuses a
+    negative value (:func:`check_patterns`): a signed pattern costs two images, ``x⁺`` and ``x⁻``,
+    and that bookkeeping belongs to the method that asks for it, not to the rig.
+    """
+
+    image_shape: tuple[int, int, int]
+    light_shape: tuple[int, ...]
+
+    def patterns(self, X) -> np.ndarray: ...
+
+
+@runtime_checkable
+class DualPatternRig(PatternRig, Protocol):
+    """A pattern rig with the dual setup: the light plane's response to any non-negative pixel pattern.
+
+    Methods
+    -------
+    pixel_patterns(Y) -> ndarray of shape (k, C) + light_shape, float32
+        ``Y`` of shape ``(k, H, W)``, non-negative and finite: ``yᵀ T`` per channel, the sum of the
+        rows weighted by ``Y[i]`` (the dual camera's image with the dual projector showing ``Y[i]``).
+
+    Notes
+    -----
+    A rig without the dual setup has no ``pixel_patterns``, or one that raises
+    :class:`~relume.errors.InputError` (the virtual rig under a list of directions).
+    """
+
+    def pixel_patterns(self, Y) -> np.ndarray: ...
+
+
+def check_patterns(X, shape: tuple[int, ...], name: str = "patterns") -> np.ndarray:
+    """Return ``X`` as a float32 array of shape ``(k,) + shape``, or raise :class:`InputError`.
+
+    The rule of :class:`PatternRig`: finite and non-negative, one pattern per leading index.
+
+    Parameters
+    ----------
+    X : array of shape (k,) + shape
+    shape : tuple
+        ``light_shape`` (light patterns) or ``(H, W)`` (pixel patterns).
+    """
+    shape = tuple(int(s) for s in shape)
+    try:
+        a = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be an array of numbers of shape (k,) + {shape}, got {type(X).__name__} ({exc})") from None
+    if a.ndim != len(shape) + 1 or tuple(a.shape[1:]) != shape:
+        raise InputError(f"{name} must have shape (k,) + {shape}, got {a.shape}")
+    bad = ~np.isfinite(a) | (np.abs(np.nan_to_num(a)) > np.finfo(np.float32).max)  # finite, and in float32
+    if bad.any():
+        raise InputError(f"{name} must be finite numbers within float32's range, got {a[bad].ravel()[0]} "
+                         f"in pattern {int(np.argwhere(bad)[0, 0])}")
+    if a.size and a.min() < 0:
+        i = int(np.argwhere(a < 0)[0, 0])
+        raise InputError(f"{name} must be non-negative (a signed pattern is two images, x+ and x-, that the method "
+                         f"asks for separately), got {a.min():.6g} in pattern {i}")
+    return a.astype(np.float32)
 
 
 def check_light_indices(lights, n_lights: int, name: str = "lights") -> np.ndarray:
