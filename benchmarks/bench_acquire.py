@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from relume.capture.loop import acquire
+from relume.capture.paper_loop import acquire
 from relume.core.method import kernel_nystrom
 from relume.core.metrics import model_relative_error
 from relume.capture.rigs import MatrixRig

@@ -138,7 +138,7 @@ def coverage(args) -> None:
 
 
 def paper(args) -> None:
-    from relume.capture.loop import acquire
+    from relume.capture.paper_loop import acquire
     from relume.core.method import kernel_nystrom
     from relume.core.metrics import model_partial_error
     from relume.evaluation.demo import TimedRig, interpolation_error

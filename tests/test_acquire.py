@@ -8,12 +8,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from relume.capture.loop import (
-    acquire,
-    load_checkpoint,
-    save_checkpoint,
-    stopping_statistics,
-)
+from relume.capture.checkpoint import load_checkpoint, save_checkpoint
+from relume.capture.paper_loop import acquire, stopping_statistics
 from relume.cli import app
 from relume.errors import InputError
 from relume.core.kernel import kernel_map, rank_factor

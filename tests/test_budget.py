@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from relume.capture.loop import Iteration, acquire_to_target, load_checkpoint, save_checkpoint, target_stop
+from relume.capture.checkpoint import Iteration, load_checkpoint, save_checkpoint
+from relume.capture.target_loop import acquire_to_target, target_stop
 from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,

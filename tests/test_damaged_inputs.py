@@ -21,7 +21,7 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from relume.capture.loop import load_checkpoint
+from relume.capture.checkpoint import load_checkpoint
 from relume.capture.acquisition import run_acquire
 from relume.cli import app
 from relume.errors import InputError

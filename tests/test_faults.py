@@ -375,7 +375,7 @@ def fp_session(p: Path):
 
 
 def fp_checkpoint(p: Path):
-    from relume.capture.loop import load_checkpoint
+    from relume.capture.checkpoint import load_checkpoint
 
     load_checkpoint(p)
     return "a whole checkpoint"

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from relume.capture.loop import acquire
+from relume.capture.paper_loop import acquire
 from relume.cli import app
 from relume.errors import InputError
 from relume.io.images import read_exr, write_exr
@@ -26,7 +26,7 @@ from relume.capture.rigs.calibration import light_gains, save_calibration
 from relume.capture.rigs.hdr import area_downsample
 from relume.capture.rigs.session import Session, init_session, status
 from relume.capture.rigs.session_steps import finish, ingest, plan
-from relume.capture.loop import rows_to_columns_scale as align_rows_to_columns
+from relume.capture.sample_sets import rows_to_columns_scale as align_rows_to_columns
 from relume.capture.rigs.simulator import SimulatedCapture
 from relume.capture.rigs.registry import open_rig
 from relume.evaluation.synthetic import synthetic_transport

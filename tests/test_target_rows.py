@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from relume.capture.loop import acquire_to_target, load_checkpoint, rows_refuted, save_checkpoint
+from relume.capture.checkpoint import load_checkpoint, save_checkpoint
+from relume.capture.target_loop import acquire_to_target, rows_refuted
 from relume.capture.rigs import MatrixRig
 
 

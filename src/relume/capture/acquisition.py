@@ -1,9 +1,11 @@
 """An acquisition from a rig spec to a model on disk: what ``relume acquire`` runs.
 
 It opens a rig by its spec (:func:`relume.capture.rigs.registry.open_rig`), runs the loop of
-Figure 3 (:func:`relume.capture.loop.acquire`) with checkpoints, and writes the model. It sits
-above both the loop and the rig registry (a capture session's rig drives the same loop), so the
-imports run one way: ``loop <- rigs <- acquisition``.
+Figure 3 (:func:`relume.capture.paper_loop.acquire`) or the target rule
+(:func:`relume.capture.target_loop.acquire_to_target`) with checkpoints
+(:mod:`relume.capture.checkpoint`), and writes the model. It sits above both the loops and the rig
+registry (a capture session's rig drives the same loop), so the imports run one way:
+``paper_loop, target_loop <- rigs <- acquisition``.
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ import numpy as np
 from ..io.claims import releasing_claims
 from ..errors import check_seed, require
 from ..core.method import parse_gamma
-from .loop import (AcquisitionState, DEFAULT_BATCH, DEFAULT_EPS, DEFAULT_MAX_IMAGES, DEFAULT_TARGET_BATCH,
-                   DEFAULT_TARGET_ERROR, Iteration, TARGET_METHODS, acquire, acquire_to_target,
-                   check_resume_settings, load_checkpoint, rig_identity, save_checkpoint)
+from .checkpoint import (AcquisitionState, Iteration, check_resume_settings, load_checkpoint, rig_identity,
+                         save_checkpoint)
+from .paper_loop import DEFAULT_BATCH, DEFAULT_EPS, acquire
+from .target_loop import DEFAULT_MAX_IMAGES, DEFAULT_TARGET_BATCH, DEFAULT_TARGET_ERROR, TARGET_METHODS, acquire_to_target
 
 #: The stopping rules of ``relume acquire``: the held-out estimate reaching a target (the default),
 #: or the paper's rank rule e_r / min(r, c) < ε (Figure 3; chosen by ``--eps`` or ``--max-samples``).
@@ -96,7 +99,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         session's) or the paper's defaults (10, 0.05) and seed 0. Under the target rule ``batch``
         is the images per iteration (default 20).
     target_error, max_images, method : keyword-only, optional
-        The target rule (:func:`relume.capture.loop.acquire_to_target`), the default unless ``eps``
+        The target rule (:func:`relume.capture.target_loop.acquire_to_target`), the default unless ``eps``
         or ``max_samples`` is given or the rig's settings hold an ε (a capture session's): stop when
         the held-out estimate reaches ``target_error`` (default 0.05), at ``max_images`` (default
         400) or when it stops improving; ``method`` ``default`` chooses between interpolation and

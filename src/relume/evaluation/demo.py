@@ -127,7 +127,7 @@ def validation_set(s: DemoSettings):
 
 def capture(s: DemoSettings, progress=_log):
     """Run Figure 3's loop on the virtual rig; returns the aligned samples, the loop's result and the timed rig."""
-    from ..capture.loop import acquire
+    from ..capture.paper_loop import acquire
     from ..capture.rigs.mitsuba import MitsubaRig
 
     rig = TimedRig(MitsubaRig(s.scene, size=tuple(s.size), lights=tuple(s.lights), spp=s.spp, seed=s.seed))

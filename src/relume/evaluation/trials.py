@@ -24,7 +24,7 @@ from ..core.interpolation import interpolation_model
 from ..core.method import (kernel_nystrom, parse_gamma, relume_default, smooth_gammas)
 from ..core.metrics import model_relative_error, rank_at_energy, relative_error
 from ..core.smooth_nystrom import smooth_nystrom
-from ..capture.loop import acquire_to_target
+from ..capture.target_loop import acquire_to_target
 from ..capture.rigs import MatrixRig
 from ..capture.sampling import take_samples, uniform_random_samples
 from ..io.datasets import Dataset
@@ -441,10 +441,10 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       the interpolation weights and smooth over the light plane
       (:func:`relume.core.smooth_nystrom.smooth_nystrom`).
     - ``default`` (relume's): the loop of ``relume acquire`` itself
-      (:func:`relume.capture.loop.acquire_to_target` with ``max_images=images``, run to ``images``
+      (:func:`relume.capture.target_loop.acquire_to_target` with ``max_images=images``, run to ``images``
       images whatever its estimates say): columns until the columns alone say rows pay
       (:func:`relume.core.method.probe_rows`), then rows, refuted once the measured rows lose to
-      interpolation (:func:`relume.capture.loop.rows_refuted`), and the choice of
+      interpolation (:func:`relume.capture.target_loop.rows_refuted`), and the choice of
       :func:`relume.core.method.relume_default`. So this measures, image for image, what a user's
       ``relume acquire --max-images`` captures and fits. It never sees the truth.
     - ``symmetric`` (a symmetric rig, lights = pixels): every image is a column that doubles as a

@@ -60,7 +60,8 @@ from ...io.atomic import recover_before_read
 from ...io.claims import releasing_claims
 from ...io.durable import atomic_write_json
 from ...core.samples import Samples
-from ..loop import aligned, sample_limits, stop_reason
+from ..paper_loop import sample_limits, stop_reason
+from ..sample_sets import aligned
 from .calibration import Calibration, load_calibration, save_calibration
 
 
@@ -204,12 +205,12 @@ class Session:
                 np.concatenate(pixels).astype(np.int64) if pixels else empty)
 
     def limits(self) -> tuple[int, int]:
-        """The most pixels and lights the loop may sample (:func:`relume.capture.loop.sample_limits`)."""
+        """The most pixels and lights the loop may sample (:func:`relume.capture.paper_loop.sample_limits`)."""
         return sample_limits(self, self.max_samples, symmetric=False)
 
     def next_step(self) -> Step:
         """The loop's next step: the rows of a batch whose columns are in, a new batch, or done
-        (:func:`relume.capture.loop.stop_reason` on the last iteration, as ``relume acquire``)."""
+        (:func:`relume.capture.paper_loop.stop_reason` on the last iteration, as ``relume acquire``)."""
         bs = self.batches()
         if bs and "rows" not in bs[-1]:
             return Step(len(bs), "rows")
@@ -249,7 +250,7 @@ class Session:
                        np.concatenate(pixels).astype(np.int64), lights, self.image_shape, self.light_shape, False).validate()
 
     def samples(self) -> Samples | None:
-        """The complete batches, rows aligned to the columns (:func:`relume.capture.loop.aligned`).
+        """The complete batches, rows aligned to the columns (:func:`relume.capture.sample_sets.aligned`).
 
         Returns
         -------

@@ -1,6 +1,6 @@
 """The steps of a capture session: plan the next batch, ingest what was captured, finish the model.
 
-They drive the loop of Figure 3 exactly as ``relume acquire`` does (:mod:`relume.capture.loop`:
+They drive the loop of Figure 3 exactly as ``relume acquire`` does (:mod:`relume.capture.paper_loop`:
 the same light and pixel choice, stopping statistics and stopping rule, with the session's seed,
 batch and ε), one step per command of the person or script operating the rig::
 
@@ -12,7 +12,7 @@ batch and ε), one step per command of the person or script operating the rig::
 **Columns** are divided by their light's colour and intensity (:mod:`relume.capture.rigs.calibration`);
 **rows** are read from the dual camera's image of the diffuser at each light's position, and
 brought to the columns' scale by least squares per channel on their overlap ``A``
-(:func:`relume.capture.loop.aligned`).
+(:func:`relume.capture.sample_sets.aligned`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from ...errors import InputError, require
 from ...io.checks import check_indices, is_int, read_json_file
 from ...io.claims import releasing_claims
 from ...io.durable import atomic_save_npz, atomic_write_bytes, atomic_write_json
-from ..loop import DEFAULT_STOP_GAMMA, iteration_record, next_batch_lights, next_batch_pixels, next_batch_sizes
+from ..paper_loop import DEFAULT_STOP_GAMMA, iteration_record, next_batch_lights, next_batch_pixels, next_batch_sizes
 from .calibration import dual_positions, footprint_radius, light_gains, sample_at
 from .hdr import CapturedImage, calibrate_response, check_hdr, find_capture, merge_brackets, read_brackets
 from .session import BATCH_FILE, Session, Step
@@ -41,11 +41,11 @@ DOT_SIDE = 5
 def plan(session: Session) -> tuple[Step, Path | None]:
     """Write the capture folder of the next step (idempotent) and return it.
 
-    The steps are those of ``relume acquire``'s loop (:mod:`relume.capture.loop`), with the
+    The steps are those of ``relume acquire``'s loop (:mod:`relume.capture.paper_loop`), with the
     session's seed, batch and ε, the paper's sample choice and stopping kernel. Columns step: the
-    batch's lights (:func:`relume.capture.loop.next_batch_lights`: uniformly on the plane), each with
+    batch's lights (:func:`relume.capture.paper_loop.next_batch_lights`: uniformly on the plane), each with
     its plane and projector coordinates and a projector pattern (a white dot on black). Rows step:
-    the batch's pixels (:func:`relume.capture.loop.next_batch_pixels`: k-means on all ingested
+    the batch's pixels (:func:`relume.capture.paper_loop.next_batch_pixels`: k-means on all ingested
     columns), each with its ``(x, y)`` for the lasers.
     """
     step = session.next_step()
@@ -282,7 +282,7 @@ def ingest(session: Session, folder) -> dict:
 
 
 def _iteration_record(session: Session, new_pixels: np.ndarray, new_rows: np.ndarray) -> dict:
-    """The loop's record once this rows batch is in: :func:`relume.capture.loop.iteration_record`, as
+    """The loop's record once this rows batch is in: :func:`relume.capture.paper_loop.iteration_record`, as
     ``relume acquire`` makes it (rows aligned, the paper's stopping kernel, the session's seed)."""
     t0 = time.perf_counter()
     samples = session.measured(new_pixels, new_rows)

@@ -1,0 +1,312 @@
+"""The target rule of ``relume acquire`` (issue 16): capture until the held-out estimate of eq 15
+reaches the error the user asked for, and its row policy (when rows are bought, when they are refuted).
+
+Every iteration adds a batch of images, fits the model it would stop with (:func:`fit_current`)
+and records its held-out estimate; :func:`target_stop` says when to stop. Where the images go is
+the row policy: columns while the columns-only probe (:func:`relume.core.method.probe_rows`) says
+rows do not pay, rows once it says they do, and no more rows once the measured ones lose to
+interpolation (:func:`rows_refuted`). ``relume evaluate --budget`` runs this very loop, so that it
+measures what ``relume acquire`` captures. The steps (lights, pixels, limits) are the paper's loop's
+(:mod:`relume.capture.paper_loop`).
+
+References
+----------
+Wang, Dong, Tong, Lin, Guo, "Kernel Nyström method for light transport", ACM TOG 28(3):29, 2009,
+doi:10.1145/1531326.1531335, Figure 3 and equation 15.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+
+from ..errors import require
+from ..core.method import PROBE_MIN_LIGHTS, kernel_nystrom, parse_gamma
+from ..core.nystrom import Model
+from ..core.samples import Samples
+from .checkpoint import AcquisitionState, Iteration, check_resume
+from .paper_loop import STOPPED_MAX_SAMPLES, Acquisition, CaptureClock, next_batch_lights, next_batch_pixels, sample_limits
+from .sample_sets import aligned, merge_samples
+
+#: The target rule's defaults (``relume acquire`` without ``--eps``): stop once the held-out estimate
+#: of eq 15 reaches 5 %, and at most 400 images (a budget cap where it never does).
+DEFAULT_TARGET_ERROR = 0.05
+DEFAULT_MAX_IMAGES = 400
+#: Images per iteration of the target rule: 20, the paper's batch (10 rows and 10 columns).
+DEFAULT_TARGET_BATCH = 20
+#: "Stops improving": the best estimate of the last this-many iterations is not below
+#: :data:`IMPROVEMENT` times the best before them. Three batches of 20 images are 60 images that
+#: bought less than 1 %: the estimate has reached the noise floor of the data (frozen Monte Carlo
+#: noise, or the interpolation's limit) and more images would not pay.
+STALL_ITERATIONS = 3
+IMPROVEMENT = 0.99
+
+STOPPED_TARGET = "target-error"
+STOPPED_MAX_IMAGES = "max-images"
+STOPPED_NO_IMPROVEMENT = "no-improvement"
+
+#: The target rule probes whether rows pay (:func:`relume.core.method.probe_rows`) from
+#: :data:`relume.core.method.PROBE_MIN_LIGHTS` lights on, and again each time the lights have grown
+#: by this factor since the last probe: the probe costs two kernel Nyström fits, and its answer
+#: changes slowly with the budget.
+PROBE_GROWTH = 1.25
+
+#: Methods the target rule can force (``relume acquire --method``); ``default`` chooses.
+TARGET_METHODS = ("default", "interpolation", "kernel-nystrom", "smooth-nystrom")
+
+
+def target_stop(history, *, target_error: float, max_images: int, images: int, at_rig_limit: bool,
+                stall: bool = True) -> str | None:
+    """Why the target rule stops after the last iteration of ``history``, or None to go on.
+
+    ``stall`` off: the estimate no longer improving is no reason to stop.
+
+    Returns
+    -------
+    {"target-error", "max-images", "no-improvement", "max-samples"} or None
+        In that order: the last estimate is at most ``target_error``; ``images`` reached
+        ``max_images``; the best estimate of the last :data:`STALL_ITERATIONS` iterations is not
+        below :data:`IMPROVEMENT` times the best before them; the rig has nothing left to sample.
+    """
+    est = [float("nan") if it.estimated_error is None else float(it.estimated_error) for it in history]
+    if est and np.isfinite(est[-1]) and est[-1] <= target_error:
+        return STOPPED_TARGET
+    if images >= max_images:
+        return STOPPED_MAX_IMAGES
+    finite = [e if np.isfinite(e) else np.inf for e in est]
+    if stall and len(finite) > STALL_ITERATIONS and np.isfinite(min(finite[:-STALL_ITERATIONS])):
+        if min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS]):
+            return STOPPED_NO_IMPROVEMENT
+    if at_rig_limit:
+        return STOPPED_MAX_SAMPLES
+    return None
+
+
+def _columns_only(current: Samples | None, new_columns: np.ndarray, lights: np.ndarray, image_shape, light_shape,
+                  symmetric: bool) -> Samples:
+    """``current`` extended by columns only (no new rows)."""
+    n = int(np.prod(light_shape))
+    if current is None:
+        rows = None if symmetric else np.zeros((0, n), np.float32)
+        pixels = lights.copy() if symmetric else np.zeros(0, np.int64)
+        return Samples(new_columns, rows, pixels, lights, tuple(image_shape), tuple(light_shape), symmetric)
+    batch = Samples(new_columns, None if symmetric else np.zeros((0, n), np.float32),
+                    lights.copy() if symmetric else np.zeros(0, np.int64), lights, tuple(image_shape),
+                    tuple(light_shape), symmetric)
+    return merge_samples(current, batch)
+
+
+def rows_refuted(samples: Samples | None, chosen: str | None, *, method: str) -> bool:
+    """Whether the measured rows lost: a ``default`` capture holds rows and its model is interpolation.
+
+    relume's default buys rows only after the columns-only probe (:func:`relume.core.method.probe_rows`)
+    said they pay. If, with the rows the rig actually returned, relume's choice
+    (:func:`relume.core.method.relume_default`, which keeps kernel Nyström unless interpolation's
+    estimate is clearly lower) is interpolation, the rows did not pay, and the next batches go to
+    columns. ``chosen`` is the last model's ``info["method"]``.
+    """
+    return (method == "default" and samples is not None and not samples.symmetric and len(samples.pixels) > 0
+            and chosen == "interpolation")
+
+
+def interpolation_ahead(model: Model, margin: float) -> bool:
+    """Whether a :func:`relume.core.method.relume_default` model's interpolation candidate has an
+    estimate below every row fit's by more than ``margin`` (a log ratio), from ``info["candidates"]``
+    (:func:`relume.core.method.interpolation_beats_rows`)."""
+    from ..core.method import ROW_METHODS, interpolation_beats_rows
+
+    cand = {k: (np.inf if v is None else v) for k, v in (model.info.get("candidates") or {}).items()}
+    if "interpolation" not in cand or not any(m in cand for m in ROW_METHODS):
+        return False
+    return interpolation_beats_rows(cand, margin=margin)
+
+
+def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma="auto", seed: int = 0,
+                refuted: bool = False) -> Model | None:
+    """The model the target rule would stop with now, and its held-out estimate (``info``), or None.
+
+    ``interpolation`` (or no rows yet): the columns interpolated
+    (:func:`relume.core.interpolation.interpolation_model`); ``kernel-nystrom``: the paper's method;
+    ``smooth-nystrom``: the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`);
+    ``default``: :func:`relume.core.method.relume_default`, interpolation or a row fit by their estimates,
+    or, once the measured rows are ``refuted`` (:func:`rows_refuted`), interpolation in kernel space
+    (the rows kept as measured): rows that lost are not fitted again. None while too few lights are
+    sampled to interpolate from.
+    """
+    from ..core.interpolation import interpolation_model
+    from ..core.method import relume_default
+
+    has_rows = samples.symmetric or len(samples.pixels) > 0
+    if len(samples.lights) < coordinates.shape[1] + 1 and not (has_rows and method != "interpolation" and not refuted):
+        return None
+    if method == "kernel-nystrom" and has_rows:
+        model = kernel_nystrom(samples, gamma=gamma, seed=seed)
+        model.info["method"] = "kernel-nystrom"
+        return model
+    if method == "smooth-nystrom" and has_rows:
+        from ..core.method import smooth_gammas
+        from ..core.smooth_nystrom import smooth_nystrom
+
+        return smooth_nystrom(samples, coordinates, seed=seed, gammas=smooth_gammas(gamma))
+    if method == "interpolation" or not has_rows or (refuted and not samples.symmetric):
+        rows = None if samples.symmetric or not len(samples.pixels) else samples.rows
+        pixels = None if rows is None else samples.pixels
+        model = interpolation_model(samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
+                                    rows=rows, pixels=pixels, seed=seed, gamma="auto" if method == "default" else "plain")
+        model.info["method"] = "interpolation"
+        return model
+    return relume_default(samples, coordinates, gamma=gamma, seed=seed)
+
+
+def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_images: int = DEFAULT_MAX_IMAGES,
+                      batch: int = DEFAULT_TARGET_BATCH, method: str = "default", seed: int = 0, gamma="auto",
+                      symmetric: bool = False, light_positions: np.ndarray | None = None,
+                      resume: AcquisitionState | None = None,
+                      on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
+                      align_rows: bool = True, stop_on_estimate: bool = True) -> Acquisition:
+    """Capture until the held-out estimate of eq 15 reaches ``target_error`` (the target rule).
+
+    Every iteration adds ``batch`` images, then fits the model it would stop with
+    (:func:`fit_current`) and records its held-out estimate. Where the images go:
+
+    - ``default``: columns (lights of the Sobol sequence) while the columns alone say rows do not
+      pay (:func:`relume.core.method.probe_rows`, run once 16 lights are in); once they say rows
+      pay, rows (pixels by k-means) until ``r = c``, then half rows and half columns (the
+      paper's split). Every iteration's model is interpolation or a row fit (the smoothed one, or
+      kernel Nyström), chosen by their held-out estimates (:func:`relume.core.method.relume_default`). The probe sees only
+      the columns, so it cannot see how noisy the rig's rows are (a reciprocal render at a high
+      light resolution has about one path per entry): once the measured rows are in and the
+      choice still goes to interpolation, no more rows are bought (:func:`rows_refuted`), in
+      this run or a resumed one.
+    - ``interpolation``: columns only. ``kernel-nystrom``, ``smooth-nystrom``: half rows, half
+      columns, from the start.
+    - A symmetric rig: columns only (its rows are its columns); default chooses as above.
+
+    It stops (:func:`target_stop`) when the estimate reaches ``target_error``, at ``max_images``
+    (the last batch trimmed to fit), when the estimate stops improving (less than 1 % over the
+    last three iterations), or when the rig has nothing left to sample. With ``stop_on_estimate``
+    off only the last two stop it: ``relume evaluate --budget B`` runs this very loop to ``B``
+    images, so that it measures what ``relume acquire --max-images B`` captures.
+
+    Parameters
+    ----------
+    rig : Rig
+    target_error : float in (0, 1), keyword-only
+    max_images : int, keyword-only
+    batch : int, keyword-only
+        Images per iteration (at least 2).
+    method : {"default", "interpolation", "kernel-nystrom", "smooth-nystrom"}, keyword-only
+    seed, gamma, symmetric, light_positions, resume, on_iteration, align_rows : keyword-only
+        As for :func:`relume.capture.paper_loop.acquire`.
+
+    Returns
+    -------
+    Acquisition
+        ``stopped`` one of ``"target-error"``, ``"max-images"``, ``"no-improvement"``,
+        ``"max-samples"``; ``model.info["method"]`` the method chosen.
+    """
+    from ..core.interpolation import light_coordinates
+
+    require(np.isfinite(target_error) and 0 < target_error < 1, f"target-error must be a number in (0, 1), got {target_error}")
+    require(int(max_images) >= 2, f"max-images must be >= 2, got {max_images}")
+    require(int(batch) >= 2, f"batch of images must be >= 2, got {batch}")
+    require(method in TARGET_METHODS, f"method must be one of {', '.join(TARGET_METHODS)}, got {method!r}")
+    parse_gamma(gamma)
+    H, W, C = rig.image_shape
+    light_shape = tuple(rig.light_shape)
+    n = int(np.prod(light_shape))
+    if symmetric:
+        require(light_shape == (H, W), f"a symmetric rig must have light_shape == (H, W) = {(H, W)}, got {light_shape}")
+    max_rows, max_cols = sample_limits(rig, None, symmetric=symmetric)
+    require(max_cols >= 3, f"rig must have at least 4 lights for the target rule (interpolation needs 3), got {n}; use --eps")
+    coordinates = light_coordinates(light_shape, light_positions)
+    state = resume or AcquisitionState()
+    if state.samples is not None:
+        check_resume(state, rig, symmetric=symmetric)
+    max_images = int(max_images)
+
+    def images_of(s: Samples | None) -> int:
+        if s is None:
+            return 0
+        return len(s.lights) if s.symmetric else len(s.lights) + len(s.pixels)
+
+    def stop_of(s: Samples | None, history) -> str | None:
+        if not history:
+            return None
+        r = 0 if s is None or s.symmetric else len(s.pixels)
+        c = 0 if s is None else len(s.lights)
+        # Columns exhausted: done unless rows are being spent (rows that did not pay are not bought now).
+        full = c >= max_cols and (symmetric or method == "interpolation" or not rows_pay or r >= max_rows)
+        return target_stop(history, target_error=target_error if stop_on_estimate else -1.0, max_images=max_images,
+                           images=images_of(s), at_rig_limit=full, stall=stop_on_estimate)
+
+    model = None
+    probed, last_probe = 0, None  # the light count of the last probe, and its record
+    last_method = state.history[-1].method if state.history else None
+    refuted = rows_refuted(state.samples, last_method, method=method)  # a resumed capture keeps the verdict
+    rows_pay = method in ("kernel-nystrom", "smooth-nystrom") or (state.samples is not None and not symmetric and len(state.samples.pixels) > 0
+                                              and not refuted)
+    stopped = stop_of(state.samples, state.history)
+    while stopped is None:
+        t0 = time.perf_counter()
+        current = state.samples
+        r = 0 if current is None or symmetric else len(current.pixels)
+        c = 0 if current is None else len(current.lights)
+        room = max_images - images_of(current)
+        size = min(int(batch), room)
+        if (method == "default" and not rows_pay and not refuted and not symmetric and current is not None
+                and c >= PROBE_MIN_LIGHTS and c >= PROBE_GROWTH * probed):
+            from ..core.method import probe_rows
+
+            probe = probe_rows(current.columns, current.lights, (H, W, C), coordinates, gamma=gamma, seed=seed)
+            rows_pay, probed, last_probe = probe.rows_pay, c, probe.record()
+        if symmetric or not rows_pay:
+            add_rows, add_cols = 0, size
+        elif r < c and method == "default":
+            add_rows, add_cols = size, 0
+        else:
+            add_rows, add_cols = size // 2, size - size // 2
+        add_cols = min(add_cols, max_cols - c)
+        add_rows = min(add_rows, max_rows - r)
+        if add_rows == 0 and add_cols == 0:  # one kind is exhausted: spend the batch on the other
+            add_cols = min(size, max_cols - c)
+            add_rows = 0 if symmetric or not rows_pay else min(size - add_cols, max_rows - r)
+        iteration = len(state.history) + 1
+        clock = CaptureClock(rig)
+        samples = current
+        if add_cols:
+            lights = next_batch_lights(light_shape, current, add_cols, seed=seed, light_positions=light_positions)
+            images = np.asarray(clock.columns(lights), dtype=np.float32)
+            require(images.shape == (len(lights), H, W, C),
+                    f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
+            samples = _columns_only(current, np.ascontiguousarray(images.reshape(len(lights), H * W * C).T), lights,
+                                    (H, W, C), light_shape, symmetric)
+        if add_rows:
+            pixels = next_batch_pixels(samples.columns, C, samples if len(samples.pixels) else None, add_rows, seed=seed,
+                                       iteration=iteration)
+            measured = np.asarray(clock.rows(pixels), dtype=np.float32)
+            require(measured.shape == (len(pixels), C) + light_shape,
+                    f"rig rows must have shape (k, C) + light_shape = {(len(pixels), C) + light_shape}, got {measured.shape}")
+            samples = Samples(samples.columns, np.concatenate([samples.rows, measured.reshape(len(pixels) * C, n)]),
+                              np.concatenate([samples.pixels, pixels]), samples.lights, (H, W, C), light_shape, False)
+        final = aligned(samples) if align_rows and not symmetric and len(samples.pixels) else samples
+        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
+        est = None if model is None else float(model.info.get("estimated_error", float("nan")))
+        record = Iteration(iteration, 0 if symmetric else len(samples.pixels), len(samples.lights),
+                           float("nan") if model is None else float(model.gamma), float("nan"), float("nan"), 0,
+                           time.perf_counter() - t0, clock.seconds, estimated_error=est,
+                           method=None if model is None else str(model.info.get("method", method)))
+        state = AcquisitionState(samples, state.history + (record,))
+        if rows_refuted(samples, record.method, method=method):
+            refuted, rows_pay = True, False
+        if on_iteration is not None:
+            on_iteration(record, state)
+        stopped = stop_of(samples, state.history)
+    final = aligned(state.samples) if align_rows and not symmetric and len(state.samples.pixels) else state.samples
+    if model is None:  # resumed at a stop, or never fitted
+        model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
+    require(model is not None, f"the target rule needs at least {coordinates.shape[1] + 1} lights to interpolate from, "
+                               f"got {len(final.lights)}; raise --max-images or use --eps")
+    return Acquisition(final, state.history, stopped, model, probe=last_probe)
