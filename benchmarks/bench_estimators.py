@@ -38,7 +38,8 @@ def synthetic_dataset() -> Dataset:
 
 
 def diagnose(ds, spec: str) -> None:
-    from relume.core import holdout as H
+    from relume.core.blow_up import blow_up_error
+    from relume.core.holdout_scoring import HOLDOUT_FOLDS, best_score, holdout_scores
     from relume.core.linalg import Truncation
     from relume.core.metrics import model_relative_error
     from relume.core.method import fit
@@ -50,8 +51,8 @@ def diagnose(ds, spec: str) -> None:
     truth = ds.matrix()
     s = uniform_random_samples(MatrixRig(ds.T), S, seed=seed)
     scale = s.scale
-    scores = H.holdout_scores(s, gamma, folds=H.HOLDOUT_FOLDS, seed=seed, scale=scale)
-    chosen = H.best_score(scores)
+    scores = holdout_scores(s, gamma, folds=HOLDOUT_FOLDS, seed=seed, scale=scale)
+    chosen = best_score(scores)
     least = min(scores, key=lambda x: x.holdout_error)
     print(f"S={S} seed={seed} gamma={gamma}: truth max / largest sample {float(np.max(truth)) / scale:.3f}")
     print(f"{'cutoff':>8} {'held-out':>9} {'true':>8} {'blow-up':>8} {'max/sample':>10}")
@@ -59,7 +60,7 @@ def diagnose(ds, spec: str) -> None:
         model = fit(s, gamma=gamma, truncation=Truncation("relative", x.cutoff))
         mark = (" <- rule" if x is chosen else "") + (" <- least" if x is least else "")
         print(f"{x.cutoff:>8g} {x.holdout_error:>9.4f} {model_relative_error(model, truth):>8.4f} "
-              f"{H.blow_up_error(s, gamma, x.cutoff, scale):>8.4f} {float(model.matrix().max()) / scale:>10.2f}{mark}")
+              f"{blow_up_error(s, gamma, x.cutoff, scale):>8.4f} {float(model.matrix().max()) / scale:>10.2f}{mark}")
 
 
 def main() -> None:

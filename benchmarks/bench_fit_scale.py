@@ -106,14 +106,15 @@ def bench_sizes(args) -> dict:
 
 class StageClock:
     """Wall and CPU (process) seconds per stage of ``kernel_nystrom``'s default fit, by wrapping the
-    functions each stage calls:
+    public functions the held-out estimator (:mod:`relume.core.holdout`) and the method call for
+    each stage, where they call them:
 
-    - ``plan``: :func:`relume.core.holdout.holdout_plan` (fold split, subsets, targets, once per fold count);
-    - ``search``: the 10-fold held-out scorings of the γ search (:func:`~relume.core.holdout.holdout_scores`,
+    - ``plan``: :func:`relume.core.holdout_scoring.holdout_plan` (fold split, subsets, targets, once per fold count);
+    - ``search``: the 10-fold held-out scorings of the γ search (:func:`~relume.core.holdout_scoring.score_plan`,
       the grid's cut short where they cannot be its best);
     - ``extrapolation``: the scoring with the second fold count;
     - ``fit``: the final fit at the chosen γ and cutoff (:func:`relume.core.method.fit`);
-    - ``rest``: everything else, chiefly the two blow-up checks (:func:`~relume.core.holdout.blow_up_estimate`)
+    - ``rest``: everything else, chiefly the two blow-up checks (:func:`~relume.core.blow_up.blow_up_error`)
       and eq 12's rank factor.
 
     The blow-up checks are also reported on their own (``blow_up_checks``: each check's wall and
@@ -149,21 +150,22 @@ class StageClock:
     def run(self, s) -> dict:
         from relume.core import holdout as H
         from relume.core import method as M
+        from relume.core.holdout_scoring import HOLDOUT_FOLDS
 
-        saved = H.holdout_plan, H._holdout_scores, M.fit, H._blow_up
+        saved = H.holdout_plan, H.score_plan, M.fit, H.blow_up_error
 
-        def scoring(plan, *a, **k):  # every held-out scoring, whole or cut short, goes through _holdout_scores
-            return "search" if len(plan.folds) >= H.HOLDOUT_FOLDS else "extrapolation"
+        def scoring(plan, *a, **k):  # every held-out scoring of the estimator, whole or cut short, is a score_plan
+            return "search" if len(plan.folds) >= HOLDOUT_FOLDS else "extrapolation"
         H.holdout_plan = self.wrap(H.holdout_plan, "plan")
-        H._holdout_scores = self.wrap(H._holdout_scores, scoring)
+        H.score_plan = self.wrap(H.score_plan, scoring)
         M.fit = self.wrap(M.fit, "fit")
-        H._blow_up = self.wrap_check(H._blow_up)
+        H.blow_up_error = self.wrap_check(H.blow_up_error)
         try:
             t, c = time.perf_counter(), time.process_time()
             model = M.kernel_nystrom(s)
             wall, cpu = time.perf_counter() - t, time.process_time() - c
         finally:
-            H.holdout_plan, H._holdout_scores, M.fit, H._blow_up = saved
+            H.holdout_plan, H.score_plan, M.fit, H.blow_up_error = saved
         self.wall["rest"] = wall - sum(self.wall.values())
         self.cpu["rest"] = cpu - sum(self.cpu.values())
         return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "gamma": round(model.gamma, 4), "truncation": model.truncation,
@@ -176,7 +178,7 @@ class StageClock:
 def reference_fit(s, gamma: float, truncation: str) -> dict:
     """References measured in the same run as the default fit: the fit at a fixed γ and cutoff (no
     estimator), and one held-out scoring at that γ (10 folds, every cutoff: the unit of the search)."""
-    from relume.core import holdout as H
+    from relume.core.holdout_scoring import holdout_scores
     from relume.core.linalg import Truncation
     from relume.core.method import fit
 
@@ -184,7 +186,7 @@ def reference_fit(s, gamma: float, truncation: str) -> dict:
     fit(s, gamma=gamma, truncation=Truncation.parse(truncation))
     out = {"fixed_fit_wall_s": round(time.perf_counter() - t, 3), "fixed_fit_cpu_s": round(time.process_time() - c, 3)}
     t, c = time.perf_counter(), time.process_time()
-    H.holdout_scores(s, gamma)
+    holdout_scores(s, gamma)
     out.update(scoring_wall_s=round(time.perf_counter() - t, 3), scoring_cpu_s=round(time.process_time() - c, 3))
     return out
 
@@ -233,7 +235,7 @@ def bench_precision(args) -> dict:
     """
     from relume.capture.rigs import MatrixRig
     from relume.capture.sampling import uniform_random_samples
-    from relume.core import holdout as H
+    from relume.core.holdout_scoring import best_score, holdout_scores
     from relume.evaluation.synthetic import synthetic_transport
 
     sets = []
@@ -250,10 +252,10 @@ def bench_precision(args) -> dict:
             z, kappa, same, excess = {0: [], 1: []}, {0: [], 1: []}, 0, []
             for seed in range(args.seeds):
                 s = uniform_random_samples(MatrixRig(T), S, seed=seed)
-                full_scores = H.holdout_scores(s, gamma, seed=seed, rows=None, lights=None)
-                sub_scores = H.holdout_scores(s, gamma, seed=seed, rows=args.rows, lights=args.lights)
-                full = H.best_score(full_scores)
-                chosen = H.best_score(sub_scores).cutoff
+                full_scores = holdout_scores(s, gamma, seed=seed, rows=None, lights=None)
+                sub_scores = holdout_scores(s, gamma, seed=seed, rows=args.rows, lights=args.lights)
+                full = best_score(full_scores)
+                chosen = best_score(sub_scores).cutoff
                 same += chosen == full.cutoff
                 # the full computation's error at the subset's choice, over its best: what a different choice costs
                 excess.append(next(x.holdout_error for x in full_scores if x.cutoff == chosen) / full.holdout_error - 1)
@@ -285,7 +287,8 @@ def bench_rows(args) -> dict:
     """
     from relume.capture.rigs.registry import open_rig
     from relume.capture.sampling import uniform_random_samples
-    from relume.core import holdout as H
+    from relume.core.holdout import estimate_gamma_holdout
+    from relume.core.holdout_scoring import best_score, holdout_scores
 
     opened = open_rig(args.rig)
     t = time.perf_counter()
@@ -295,11 +298,11 @@ def bench_rows(args) -> dict:
     A_rows = s.rows[:, s.lights].astype(np.float64)
     by_gamma = {}
     for g in (float(x) for x in args.gammas.split(",")):
-        best = H.best_score(H.holdout_scores(s, g))
+        best = best_score(holdout_scores(s, g))
         by_gamma[str(g)] = {"holdout_error": best.holdout_error if np.isfinite(best.holdout_error) else None,
                             "cutoff": best.cutoff}
         log(f"gamma {g:g}: held-out error {best.holdout_error:.4g} at cutoff {best.cutoff:g}")
-    est = H.estimate_gamma_holdout(s)
+    est = estimate_gamma_holdout(s)
     return {"part": "rows", "rig": args.rig, "samples": args.samples, "render_s": round(rendered, 1),
             "row_zero_share": round(float(np.mean(s.rows == 0)), 4),
             "A_rows_sum_over_A_columns_sum": round(float(A_rows.sum() / A_cols.sum()), 4),

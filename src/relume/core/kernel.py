@@ -191,7 +191,7 @@ def reconstruction_bound(scale: float, *, margin: float = RECONSTRUCTION_MARGIN)
     (shadow), 1.90 (general), 3.77 (caustic) and 5.15 (interreflection, 3.19 at S = 40); at
     S = 10 (10 of 256 lights) it reaches 8.5 on the caustic scene. ``RECONSTRUCTION_MARGIN = 8``
     lies above every figure at the sample counts the method is used with (S >= 20), and above
-    :data:`relume.core.holdout.PLAUSIBLE_FACTOR` (2), so the held-out blow-up score still sees values
+    :data:`relume.core.blow_up.PLAUSIBLE_FACTOR` (2), so the held-out blow-up score still sees values
     between 2 and 8 ``t_max``. With the held-out cutoff it clipped nothing in 18 fits of dev,
     caustic and general (S = 20, 40, 3 seeds); with ``relative:1e-6`` it cut the eq 15 error from
     up to 3500 to at most 68 there (docs/ideas.md); a smaller margin would cut more, at

@@ -103,7 +103,7 @@ class Samples(TransportShape):
     def row_energy(self) -> np.ndarray:
         """Each row's squared norm over the sampled lights, ``Σ_j C_ij²``, ``(m,)`` float64.
 
-        What the held-out estimator draws unsampled rows by (:func:`relume.core.holdout.draw_units`):
+        What the held-out estimator draws unsampled rows by (:func:`relume.core.subsampling.draw_units`):
         a row's share of the squared truth and of the squared error is, to first order, its share
         of this. One pass over C, a block of :data:`ENERGY_BLOCK_ROWS` rows at a time; computed once.
         """
