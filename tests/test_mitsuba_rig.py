@@ -142,6 +142,21 @@ def test_marble_is_symmetric_within_noise(marble):
     assert np.isfinite(rigs[0].renderer.surface_points()).all()
 
 
+def test_marble_patterns_are_weighted_sums_of_its_columns(marble):
+    """Marble's light patterns (the spots' plane as one textured emitter inside the slab) match the
+    weighted sums of its columns within the noise; its pixel patterns are its light patterns."""
+    rigs, Ts = marble
+    h, w = 6, 8
+    X = np.zeros((1, h, w), np.float32)
+    X[0, :, : w // 2] = 1.0  # the left half of the spots
+    sums = [np.tensordot(T, X[0], axes=([3, 4], [0, 1])) for T in Ts]  # (H, W, C)
+    pats = [rig.patterns(X)[0] for rig in rigs]
+    bound = 2 * np.hypot(relative_noise(*sums), relative_noise(*pats))
+    err = np.linalg.norm(pats[0] - sums[0]) / np.linalg.norm(sums[0])
+    assert err <= bound, (err, bound)
+    assert np.allclose(rigs[0].pixel_patterns(X)[0], np.moveaxis(pats[0], -1, 0), rtol=0, atol=SAME_SEED_RTOL * pats[0].max())
+
+
 def test_caustic_glass_coverage():
     """The mix's weights: a fraction per pixel, 1 inside the glass, 0 on the floor and wall."""
     m = MitsubaRig("caustic", size=(W, H), lights=(LX, LY), spp=4).renderer.glass_coverage()

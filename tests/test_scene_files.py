@@ -191,6 +191,24 @@ def test_keep_emitters_adds_a_constant_ambient_term(scene_path, rig):
     assert np.allclose(kept.rows([p])[0] - rig.rows([p])[0], ambient[6, 8][:, None, None], rtol=1e-3, atol=1e-5)
 
 
+def test_patterns_on_a_scene_files_plane_with_its_emitters_kept(scene_path):
+    """The file's plane (its own frame) as one textured emitter: one lit texel renders that dot's
+    column (the emitter samples its texture by value: the same paths, one seed), the kept emitters'
+    term once per unit of the pattern's power; one lit pixel of a pixel pattern is that pixel's row."""
+    kept = MitsubaRig.from_file(scene_path, size=(W, H), lights=LIGHTS, spp=8, seed=0, keep_emitters=True)
+    X = np.zeros((1, LIGHTS[1], LIGHTS[0]), np.float32)
+    X[0, 1, 2] = 2.0
+    col = kept.columns([1 * LIGHTS[0] + 2])[0]  # the dot's image plus the ambient term
+    ambient = kept.renderer.ambient_image()
+    got = kept.patterns(X)[0]
+    assert np.allclose(got, 2 * col, rtol=1e-3, atol=1e-6)  # tolerances of the keep_emitters test
+    assert not np.allclose(got, 2 * col - ambient, rtol=1e-3, atol=1e-6)  # the term counted once would show
+    Y = np.zeros((1, H, W), np.float32)
+    Y[0, 6, 8] = 1.0
+    assert np.allclose(kept.pixel_patterns(Y)[0], kept.rows([6 * W + 8])[0], rtol=1e-3, atol=1e-5)
+    assert np.allclose(kept.pixel_patterns(3 * Y)[0], 3 * kept.rows([6 * W + 8])[0], rtol=1e-3, atol=1e-5)
+
+
 def test_warnings_for_media_and_delta_lights_kept(tmp_path):
     medium = """<shape type="cube"><transform name="to_world"><translate y="0.3"/><scale value="0.2"/></transform>
         <bsdf type="null"/><medium type="homogeneous" name="interior"><float name="sigma_t" value="2"/></medium></shape>

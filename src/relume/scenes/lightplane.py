@@ -15,7 +15,10 @@ Geometry (scene units, y up; every grid scene shares it):
 
 Because the dots tile the plane, the light plane seen from above is also an exact measuring grid
 for rows by reciprocity (:mod:`relume.scenes.renderer`): the dual camera's pixel ``(ly, lx)`` is
-cell ``(ly, lx)``.
+cell ``(ly, lx)``; and a **light pattern** (every dot on at its own power ``x[ly, lx]``) is the
+whole plane as one emitter whose radiance is a texture of ``Ly x Lx`` texels, texel ``(ly, lx)``
+covering exactly cell ``(ly, lx)`` at radiance ``x[ly, lx] / (π s²)`` (:meth:`LightPlane.texels`):
+the sum of the dots' emissions weighted by ``x``, so its image is ``T x``.
 
 A plane anywhere (scene files, :mod:`relume.scenes.files`) has a frame: its ``center``, and
 ``axes = (e_x, e_y, n)``, a right-handed orthonormal triple: ``lx`` grows along ``e_x``, ``ly``
@@ -143,3 +146,21 @@ class LightPlane:
         """Centre of flat light ``light = ly·Lx + lx``, ``(3,)``."""
         ly, lx = divmod(int(light), self.lx)
         return self.positions()[ly, lx]
+
+    def texels(self, weights) -> np.ndarray:
+        """The whole plane's radiance texture under a light pattern: each cell's dot at its weight's power.
+
+        Parameters
+        ----------
+        weights : array of shape (Ly, Lx)
+            Power of each dot (non-negative; checked by the caller).
+
+        Returns
+        -------
+        ndarray of shape (Ly, Lx, 3), float32
+            Texel ``(ly, lx)`` (row ``ly`` along the plane's ``e_y``, i.e. the emitter rectangle's
+            ``v``; column ``lx`` along ``e_x``, its ``u``) is ``weights[ly, lx] / (π s²)`` in each RGB
+            channel: cell ``(ly, lx)`` emits ``weights[ly, lx]`` watts, as dot ``(ly, lx)`` at that power.
+        """
+        w = np.asarray(weights, dtype=np.float64).reshape(self.light_shape)
+        return np.repeat((w * self.radiance)[..., None], 3, axis=-1).astype(np.float32)

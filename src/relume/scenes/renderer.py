@@ -37,15 +37,36 @@ For ``marble``, rows are columns: ``T[p, j]`` is the light of the spot under ``j
 pixel ``p``'s footprint, a function of the offset between the two in a homogeneous slab much larger
 than the view (its ``R_d(x_p, x_j)``, section 5.3), the same for ``(p, j)`` and ``(j, p)``.
 
+Patterns (issue 29)
+-------------------
+A **light pattern** ``x`` (every dot on at its own power) is one render of the pattern scene: the
+column scene with the dot replaced by the whole plane, one ``area`` emitter whose radiance is a
+``bitmap`` texture of ``Ly x Lx`` texels (nearest filter), texel ``(ly, lx)`` exactly over cell
+``(ly, lx)`` at ``x[ly, lx] / (π s²)`` (:meth:`~relume.scenes.lightplane.LightPlane.texels`). The dots tile
+the plane, so this emitter is the weighted sum of the dots and the image is ``T x`` up to Monte Carlo
+noise. Mitsuba's area emitter samples its points in proportion to the texture (as the projector
+does), so the paths go where the pattern is bright: a pattern of one dot is sampled as that dot's
+column, and with one seed ``2x`` traces the paths of ``x`` at twice the weight (exactly twice the
+image). The pattern goes in as texture data (``mi.traverse``), so one compiled kernel serves every pattern, as
+the opaque dot transform does for columns: a pattern costs what a column costs.
+
+A **pixel pattern** ``y`` (the dual setup's projector showing ``y``) is one render of the dual scene
+with the laser's ``H x W`` texture set to ``y`` instead of one pixel: the diffuser reads ``yᵀ T``, at the
+same row scale. The projector samples its texture in proportion to its values, so the paths go
+where ``y`` is bright. Marble's pixel patterns are its light patterns (``T`` is symmetric).
+
 Noise
 -----
 Every column (and every row) is rendered with the same sampler seed by default: the Monte Carlo
 error is frozen, the same pattern for every light, so it adds no rank. ``independent_noise=True``
-gives light ``j`` the seed ``seed + 1 + j`` (row ``p``: ``seed + 1 + p``), like a real camera.
+gives light ``j`` the seed ``seed + 1 + j`` (row ``p``: ``seed + 1 + p``), like a real camera, and
+a pattern a seed drawn from its values (:func:`pattern_seed`): another pattern, other noise; the same
+pattern again, the same image (as the same column again).
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -78,6 +99,14 @@ MAX_SPP = 2**20
 #: `shadow`), and on `shadow` at 1024x768 lights kernel Nyström from such rows lost to
 #: interpolation at 1 and 16 paths and tied it at 64 (docs/virtual-rig.md).
 FEW_ROW_PATHS = 16
+
+
+def pattern_seed(seed: int, weights: np.ndarray) -> int:
+    """The sampler seed of a pattern's render under independent noise: ``seed`` moved by a hash of
+    the pattern's float32 values (SHA-1), so a pattern's noise depends on the pattern, not on the order
+    in which patterns are asked for."""
+    h = int.from_bytes(hashlib.sha1(np.ascontiguousarray(weights, dtype=np.float32).tobytes()).digest()[:4], "little")
+    return int(seed + 1 + h) % 2**31
 
 
 def pixel_area(fov_x: float, width: int) -> float:
@@ -137,6 +166,7 @@ class SceneRenderer:
     _dual: object = field(default=None, init=False, repr=False)
     _glass: object = field(default=None, init=False, repr=False)
     _ambient: object = field(default=None, init=False, repr=False)
+    _pat: object = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         self.spec: SceneSpec = self.scene if isinstance(self.scene, SceneSpec) else get_scene(self.scene)
@@ -252,8 +282,9 @@ class SceneRenderer:
         up = [0.0, 0.0, 1.0] if abs(d[1]) > 0.99 else [0.0, 1.0, 0.0]
         return mi.ScalarTransform4f().look_at(origin=[0.0, 0.0, 0.0], target=d.tolist(), up=up)
 
-    def column_scene_dict(self, *, all_lights: bool = False) -> dict:
-        """The column scene: shapes, camera, and one dot (or the whole plane lit, for previews)."""
+    def column_scene_dict(self, *, all_lights: bool = False, pattern: bool = False) -> dict:
+        """The column scene: shapes, camera, and one dot (or the whole plane lit, for previews; or the
+        whole plane under a radiance texture, for light patterns: the dot becomes ``plane``)."""
         mi = mitsuba()
         W, H = self.size
         d = {"type": "scene", "integrator": dict(self.spec.column_integrator)}
@@ -261,20 +292,26 @@ class SceneRenderer:
         d["sensor"] = self._sensor(self._transform(self.spec.camera), self.spec.camera.fov, W, H)
         if self.directions is not None:
             require(not all_lights, "a list of directions has no all-lights preview")
+            require(not pattern, "light patterns need the light plane's grid, not a list of directions")
             d["sun"] = {"type": "directional", "to_world": self._sun_transform(0), "irradiance": {"type": "rgb", "value": [1.0] * 3}}
             return d
-        if all_lights:  # the sum of all columns: the whole plane at the dots' radiance
+        if all_lights or pattern:  # the sum of all columns: the whole plane at the dots' radiance
             wx, wz = self.plane.size
             tf = mi.ScalarTransform4f().translate([0.0, self.plane.height, 0.0]).rotate([1, 0, 0], 90).scale([wx / 2, wz / 2, 1.0])
             if self.plane.axes is not None:
                 tf = mi.ScalarTransform4f(self.plane.to_world(wx / 2, wz / 2))
         else:
             tf = self._dot_transform(0)
-        d["dot"] = {"type": "rectangle", "to_world": tf, "bsdf": {"type": "diffuse", "reflectance": _black()},
-                    "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [self.plane.radiance] * 3}}}
+        radiance = {"type": "rgb", "value": [self.plane.radiance] * 3}
+        if pattern:  # a texel per cell, set per pattern (a Bitmap here: TensorXf data makes load_dict print)
+            radiance = {"type": "bitmap", "bitmap": mi.Bitmap(self.plane.texels(np.zeros(self.plane.light_shape))),
+                        "filter_type": "nearest", "raw": True, "wrap_mode": "clamp"}
+        key = "plane" if pattern else "dot"
+        d[key] = {"type": "rectangle", "to_world": tf, "bsdf": {"type": "diffuse", "reflectance": _black()},
+                  "emitter": {"type": "area", "radiance": radiance}}
         if self.spec.symmetric:  # the spot lies inside the medium: transparent, and the medium on both sides
             ref = {"type": "ref", "id": MARBLE_MEDIUM}
-            d["dot"].update(bsdf={"type": "null"}, interior=ref, exterior=ref)
+            d[key].update(bsdf={"type": "null"}, interior=ref, exterior=ref)
         return d
 
     def dual_scene_dict(self) -> dict:
@@ -334,14 +371,18 @@ class SceneRenderer:
             self._dual = (scene, mi.traverse(scene))
         return self._dual
 
-    def _set_laser(self, params, pixel: int) -> None:
+    def _set_laser_texture(self, params, weights) -> None:
+        """The laser's ``H x W`` texture: ``weights`` (one pixel for a row, a pattern), the same in R, G, B."""
         mi = mitsuba()
-        H, W, _ = self.image_shape
-        tex = np.zeros((H, W, 3), np.float32)
-        y, x = divmod(int(pixel), W)
-        tex[y, x] = 1.0
-        params["laser.irradiance.data"] = mi.TensorXf(tex)
+        params["laser.irradiance.data"] = mi.TensorXf(np.repeat(np.asarray(weights, np.float32)[..., None], 3, axis=-1))
         params.update()
+
+    def _pattern_scene(self):
+        if self._pat is None:
+            mi = mitsuba()
+            scene = mi.load_dict(self.column_scene_dict(pattern=True))
+            self._pat = (scene, mi.traverse(scene))
+        return self._pat
 
     def column(self, light: int) -> np.ndarray:
         """The image under light ``light`` alone at unit power, ``(H, W, 3)`` float32."""
@@ -380,25 +421,81 @@ class SceneRenderer:
             img = (1 - m) * img + m * _finite_nonneg(through[..., :3])
         return img
 
+    def pattern(self, weights) -> np.ndarray:
+        """The image under light pattern ``weights`` (dot ``j`` at power ``weights[j]``), ``(H, W, 3)`` float32.
+
+        One render of the pattern scene (module notes, "Patterns"): ``T x`` for ``x = weights.ravel()``.
+
+        Parameters
+        ----------
+        weights : array of shape light_shape
+            Non-negative (checked by the rig, :func:`relume.capture.rigs.base.check_patterns`).
+        """
+        require(self.directions is None, "light patterns need the light plane's grid, not a list of directions")
+        w = np.asarray(weights, dtype=np.float32).reshape(self.light_shape)
+        if not w.any():  # no light: nothing to render
+            return np.zeros(self.image_shape, np.float32)
+        mi = mitsuba()
+        scene, params = self._pattern_scene()
+        params["plane.emitter.radiance.data"] = mi.TensorXf(self.plane.texels(w))
+        params.update()
+        seed = pattern_seed(self.seed, w) if self.independent_noise else int(self.seed)
+        img = self._render_image(scene, seed)
+        # the kept emitters' constant term is in every column: once per unit of the pattern's total power
+        return img + np.float32(w.sum(dtype=np.float64)) * self.ambient_image() if self.spec.ambient is not None else img
+
+    def pixel_pattern(self, weights) -> np.ndarray:
+        """The light plane's response to pixel pattern ``weights``: ``yᵀ T``, ``(3,) + light_shape`` float32.
+
+        One render of the dual scene with the laser showing ``weights`` (module notes, "Patterns").
+
+        Parameters
+        ----------
+        weights : array of shape (H, W)
+            Non-negative (checked by the rig).
+        """
+        H, W, _ = self.image_shape
+        y = np.asarray(weights, dtype=np.float32).reshape(H, W)
+        if self.spec.symmetric:  # yᵀ T = (T y)ᵀ: the light pattern on the spots
+            return np.ascontiguousarray(np.moveaxis(self.pattern(y), -1, 0))
+        require(self.directions is None, "pixel patterns by reciprocity need the light plane's grid, not a list of directions")
+        if not y.any():
+            return np.zeros((3,) + tuple(self.light_shape), np.float32)
+        seed = pattern_seed(self.seed, y) if self.independent_noise else int(self.seed)
+        out = self._dual_render(y, self._dual_spp(), seed)
+        if self.spec.ambient is not None:  # each pixel's ambient value, weighted, for every light
+            out += (y[..., None].astype(np.float64) * self.ambient_image()).sum(axis=(0, 1)).astype(np.float32)[:, None, None]
+        return out
+
+    def _dual_spp(self) -> int:
+        return int(self.row_spp) if self.row_spp is not None else dual_spp(self.spp, self.image_shape, self.light_shape)
+
+    def _dual_render(self, laser, spp: int, seed: int) -> np.ndarray:
+        """The diffuser under the laser's texture ``laser`` ``(H, W)``, at the row scale: ``(3,) + light_shape``."""
+        mi = mitsuba()
+        scene, params = self._dual_scene()
+        self._set_laser_texture(params, laser)
+        announce()
+        img = mi.render(scene, spp=spp, seed=seed)
+        vals = np.asarray(img, dtype=np.float32)[..., :3] * np.float32(self.scale)
+        return np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))
+
     def row(self, pixel: int) -> np.ndarray:
         """Pixel ``pixel``'s response to every light, ``(3,) + light_shape`` float32."""
         if self.spec.symmetric:  # T[p, :] = T[:, p] by reciprocity
             return np.ascontiguousarray(np.moveaxis(self.column(pixel), -1, 0))
         require(self.directions is None, "rows by reciprocity need the light plane's grid, not a list of directions")
-        mi = mitsuba()
-        scene, params = self._dual_scene()
-        self._set_laser(params, pixel)
-        spp = int(self.row_spp) if self.row_spp is not None else dual_spp(self.spp, self.image_shape, self.light_shape)
+        H, W, _ = self.image_shape
+        laser = np.zeros((H, W), np.float32)
+        laser[divmod(int(pixel), W)] = 1.0
+        spp = self._dual_spp()
         if self.row_spp is None and spp < FEW_ROW_PATHS:
             lights = "x".join(str(int(v)) for v in reversed(self.light_shape))  # W x H, as the rig spec writes it
             warnings.warn(f"rows get {spp} light path(s) per entry at {lights} lights (as many paths as a column); "
                           f"their noise enters every reconstructed column, so kernel Nyström pays only with cleaner rows: "
                           f"row_spp=64 in the rig spec gives 64 (each row costs more); relume's default stops buying "
                           f"rows that do not pay", stacklevel=2)
-        announce()
-        img = mi.render(scene, spp=spp, seed=self._seed(int(pixel)))
-        vals = np.asarray(img, dtype=np.float32)[..., :3] * np.float32(self.scale)
-        row = np.ascontiguousarray(np.moveaxis(_finite_nonneg(vals), -1, 0))
+        row = self._dual_render(laser, spp, self._seed(int(pixel)))
         if self.spec.ambient is not None:  # the kept emitters' constant term: pixel p's ambient value for every light
             y, x = divmod(int(pixel), self.image_shape[1])
             row += self.ambient_image()[y, x][:, None, None]

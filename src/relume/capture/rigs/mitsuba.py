@@ -7,6 +7,11 @@ Columns are images under single unit-power dots of the light plane (one loaded s
 moved with ``mi.traverse``); rows are rendered by reciprocity with the paper's dual setup (a laser
 at the camera's pinhole lighting one pixel's footprint, a dual camera over the diffuser). See
 :mod:`relume.scenes.renderer` for the geometry, the estimators and the derivation of the row scale.
+
+It is a :class:`~relume.capture.rigs.base.DualPatternRig`: ``patterns(X)`` renders the image under
+each light pattern in one render (the whole plane as one emitter with a texel per dot), and
+``pixel_patterns(Y)`` the diffuser's response to each pixel pattern in one render (the laser
+showing the pattern).
 """
 
 from __future__ import annotations
@@ -15,8 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...errors import require
 from ...scenes.renderer import SceneRenderer
-from .base import check_light_indices, check_pixel_indices
+from .base import check_light_indices, check_patterns, check_pixel_indices
 
 
 @dataclass
@@ -48,7 +54,10 @@ class MitsubaRig:
     Notes
     -----
     ``columns(lights)`` is ``(k, H, W, 3)`` and ``rows(pixels)`` is ``(k, 3) + light_shape``, both
-    float32 linear radiance for unit-power lights. The first call loads the scene (and compiles
+    float32 linear radiance for unit-power lights; ``patterns(X)`` and ``pixel_patterns(Y)`` are
+    their weighted sums, one render each, with the same ``spp`` (a pattern's image) and paths (a pixel
+    pattern's, as a row) and the same seeds rule (a pattern's seed drawn from its values under
+    ``independent_noise``). The first call loads the scene (and compiles
     Mitsuba's kernels under ``llvm_ad_rgb``); construction does no work.
     """
 
@@ -151,3 +160,44 @@ class MitsubaRig:
         if idx.size == 0:
             return np.zeros((0, self.image_shape[2]) + tuple(self.light_shape), np.float32)
         return np.stack([self.renderer.row(int(p)) for p in idx])
+
+    def patterns(self, X) -> np.ndarray:
+        """Images under light patterns, one render each: ``T x`` (module notes of :mod:`relume.scenes.renderer`).
+
+        Parameters
+        ----------
+        X : array of shape (k,) + light_shape
+            Each pattern's power per light, non-negative and finite (InputError otherwise: a signed
+            pattern is two images, ``x⁺`` and ``x⁻``). Marble: the spots' powers, ``(k, H, W)``.
+
+        Returns
+        -------
+        ndarray of shape (k, H, W, 3), float32
+            ``patterns(X)[i] = Σ_j X[i, j] columns([j])[0]`` up to Monte Carlo noise.
+        """
+        require(self.directions is None, "light patterns need the light plane's grid, not a list of directions")
+        P = check_patterns(X, self.light_shape, "patterns")
+        H, W, C = self.image_shape
+        if len(P) == 0:
+            return np.zeros((0, H, W, C), np.float32)
+        return np.stack([self.renderer.pattern(p) for p in P])
+
+    def pixel_patterns(self, Y) -> np.ndarray:
+        """The light plane's response to pixel patterns by reciprocity, one render each: ``yᵀ T`` per channel.
+
+        Parameters
+        ----------
+        Y : array of shape (k, H, W)
+            Each pattern's weight per pixel, non-negative and finite.
+
+        Returns
+        -------
+        ndarray of shape (k, 3) + light_shape, float32
+            ``pixel_patterns(Y)[i] = Σ_p Y[i, p] rows([p])[0]`` up to Monte Carlo noise.
+        """
+        require(self.directions is None, "pixel patterns by reciprocity need the light plane's grid, not a list of directions")
+        H, W, C = self.image_shape
+        P = check_patterns(Y, (H, W), "pixel patterns")
+        if len(P) == 0:
+            return np.zeros((0, C) + tuple(self.light_shape), np.float32)
+        return np.stack([self.renderer.pixel_pattern(p) for p in P])
