@@ -66,12 +66,32 @@ def light_coordinates(light_shape: tuple[int, ...], light_positions: np.ndarray 
         P = np.stack([g.ravel() for g in grids[::-1]], axis=1)
     else:
         P = np.asarray(light_positions, dtype=np.float64).reshape(n, -1)
-    P = P - P.mean(axis=0)
     if n < 2:
-        return P[:, :1]
-    _, s, Vt = np.linalg.svd(P, full_matrices=False)
+        return (P - P.mean(axis=0))[:, :1]
+    mean, basis = light_frame(P)
+    return (P - mean) @ basis
+
+
+def light_frame(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The frame :func:`light_coordinates` puts lights in: their mean and the directions they span.
+
+    Parameters
+    ----------
+    positions : ndarray of shape (n, p), n >= 2
+
+    Returns
+    -------
+    mean : ndarray of shape (p,)
+    basis : ndarray of shape (p, d)
+        Orthonormal; the coordinates of any point ``x`` (a light, or a query between lights) are
+        ``(x - mean) @ basis``. Directions of less spread than :data:`FLAT_DIRECTION_TOLERANCE`
+        of the largest are dropped.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    mean = P.mean(axis=0)
+    _, s, Vt = np.linalg.svd(P - mean, full_matrices=False)
     keep = s > FLAT_DIRECTION_TOLERANCE * max(s[0], 1e-300)
-    return P @ Vt[keep].T
+    return mean, Vt[keep].T
 
 
 def _check_sampled(sampled: np.ndarray, coordinates: np.ndarray) -> None:

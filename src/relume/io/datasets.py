@@ -2,8 +2,9 @@
 
 A dataset is an array ``T`` of shape ``(H, W, C) + light_shape``, float32 linear radiance, with
 ``light_shape`` either ``(Ly, Lx)`` (a grid of lights on a plane) or ``(L,)`` (any list of lights),
-plus optional ``light_positions`` of shape ``light_shape + (3,)`` and a ``description`` string
-(see docs/architecture.md, "Data contracts"). ``T.reshape(H*W*C, -1)`` is the paper's ``m x n`` matrix.
+plus optional ``light_positions`` of shape ``light_shape + (3,)``, an optional ``mask`` of shape
+``(H, W)`` (bool: the pixels that see the object, e.g. a photometric-stereo capture's ``mask.png``)
+and a ``description`` string (see docs/architecture.md, "Data contracts"). ``T.reshape(H*W*C, -1)`` is the paper's ``m x n`` matrix.
 """
 
 from __future__ import annotations
@@ -34,15 +35,18 @@ class Dataset:
     light_positions : ndarray of shape light_shape + (3,), or None
         Positions on the light plane, or unit directions for a light list.
     description : str
-        Free text (JSON from the virtual rig).
+        Free text (JSON from the virtual rig and from ``relume import``).
     path : str
         Where it was loaded from ("" for one built in memory).
+    mask : ndarray of shape (H, W), bool, or None
+        The pixels that see the object (an imported capture's mask); None: every pixel.
     """
 
     T: object
     light_positions: np.ndarray | None = None
     description: str = ""
     path: str = ""
+    mask: np.ndarray | None = None
 
     @property
     def image_shape(self) -> tuple[int, int, int]:
@@ -229,6 +233,35 @@ def _check_light_positions(pos: np.ndarray | None, light_shape: tuple[int, ...],
     return pos
 
 
+def check_mask(mask: np.ndarray | None, image_size: tuple[int, int], where: str = "dataset") -> np.ndarray | None:
+    """Validate a dataset's ``mask``: shape ``(H, W)``, boolean, at least one pixel set.
+
+    Parameters
+    ----------
+    mask : ndarray of shape (H, W), bool, or None
+    image_size : (H, W)
+    where : str
+        Names the dataset in the error.
+
+    Returns
+    -------
+    ndarray of shape (H, W), bool, or None
+
+    Raises
+    ------
+    InputError
+        If the shape or dtype differs, or no pixel is set.
+    """
+    if mask is None:
+        return None
+    mask = np.asarray(mask)
+    want = tuple(int(s) for s in image_size)
+    require(tuple(mask.shape) == want, f"{where}: mask must have shape (H, W) = {want}, got {tuple(mask.shape)}")
+    require(mask.dtype == np.bool_, f"{where}: mask must be boolean (True: a pixel that sees the object), got dtype {mask.dtype}")
+    require(bool(mask.any()), f"{where}: mask must keep at least one pixel, got none set")
+    return mask
+
+
 def _load_npz(p: Path) -> Dataset:
     where = f"dataset {str(p)!r}"
     try:
@@ -239,14 +272,16 @@ def _load_npz(p: Path) -> Dataset:
             T = read_npz_member(z, "T", where)
             pos = read_npz_member(z, "light_positions", where) if "light_positions" in z.files else None
             desc = read_npz_member(z, "description", where) if "description" in z.files else ""
+            mask = read_npz_member(z, "mask", where) if "mask" in z.files else None
     except InputError:
         raise
     except Exception as exc:  # zipfile.BadZipFile, ValueError (pickled object), OSError, EOFError
         raise InputError(f"{where} must be a .npz file or a Zarr store holding T, could not read it ({exc})") from exc
     pos = _check_light_positions(pos, tuple(T.shape[3:]), where)
+    mask = check_mask(mask, tuple(T.shape[:2]), where)
     if T.dtype != np.float32:
         T = T.astype(np.float32)
-    return Dataset(T=T, light_positions=pos, description=_description(desc, where), path=str(p))
+    return Dataset(T=T, light_positions=pos, description=_description(desc, where), path=str(p), mask=mask)
 
 
 @dataclass(frozen=True)
@@ -281,12 +316,19 @@ def _load_zarr(p: Path) -> Dataset:
         check_chunks_complete(a, where)
         pos = read_zarr(a, where)
     pos = _check_light_positions(pos, tuple(T.shape[3:]), where)
+    mask = None
+    if "mask" in group:
+        a = zarr_array(group, "mask", where)
+        require(tuple(a.shape) == tuple(T.shape[:2]), f"{where}: mask must have shape (H, W) = {tuple(T.shape[:2])}, got {tuple(a.shape)}")
+        check_chunks_complete(a, where)
+        mask = read_zarr(a, where)
+    mask = check_mask(mask, tuple(T.shape[:2]), where)
     desc = _description(group.attrs.get("description", ""), where)
-    return Dataset(T=T, light_positions=pos, description=desc, path=str(p))
+    return Dataset(T=T, light_positions=pos, description=desc, path=str(p), mask=mask)
 
 
 def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.ndarray | None = None, description: str = "",
-                 force: bool = False) -> None:
+                 force: bool = False, mask: np.ndarray | None = None) -> None:
     """Write a dataset as ``.npz`` or Zarr (by suffix) through :func:`relume.io.atomic.publish`.
 
     Parameters
@@ -299,6 +341,8 @@ def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.
     description : str, optional
     force : bool, keyword-only
         Replace whatever is at ``path`` (see :func:`relume.io.atomic.check_output` for what is never replaced).
+    mask : ndarray of shape (H, W), bool, keyword-only, optional
+        The pixels that see the object (:func:`check_mask`).
     """
     from .atomic import publish
     from .markers import marker_array
@@ -306,6 +350,7 @@ def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.
     p = Path(path)
     T = np.asarray(T, dtype=np.float32)
     check_transport_array(T)
+    mask = check_mask(mask, T.shape[:2], f"dataset {str(path)!r}")
     with publish(p, "dataset", force=force) as tmp:
         if p.suffix == ".zarr":
             import zarr
@@ -314,11 +359,15 @@ def save_dataset(path: str | os.PathLike, T: np.ndarray, *, light_positions: np.
             group.create_array("T", data=T, chunks=_zarr_chunks(T.shape), config=ZARR_WRITE_CONFIG)
             if light_positions is not None:
                 group.create_array("light_positions", data=np.asarray(light_positions, dtype=np.float64), config=ZARR_WRITE_CONFIG)
+            if mask is not None:
+                group.create_array("mask", data=mask, config=ZARR_WRITE_CONFIG)
             group.attrs.update({"description": description, "relume_output": "dataset"})
             return
         arrays = {"T": T, "description": np.asarray(description), "relume_output": marker_array("dataset")}
         if light_positions is not None:
             arrays["light_positions"] = np.asarray(light_positions, dtype=np.float64)
+        if mask is not None:
+            arrays["mask"] = mask
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
 

@@ -9,6 +9,7 @@ Layout of ``MODEL.zarr`` (format ``relume-model``, version :data:`MODEL_FORMAT_V
     coefficients  (G, c, n)   float32   Q = f(A)^+ f(R)
     pixels        (r,)        int64
     lights        (c,)        int64
+    light_directions (n, 3)   float64   optional: unit directions of the lights (a dome, ``relume fit``)
 
 Written through :func:`relume.io.atomic.publish` (a temporary folder beside the target, renamed into
 place), so a failed or killed write leaves the old store or nothing at the path, and a folder relume
@@ -45,7 +46,7 @@ _ARRAYS = {"columns": np.float32, "rows": np.float32, "coefficients": np.float32
 
 
 def save_model(path, model: Model, *, history: list | None = None, provenance: dict | None = None,
-               force: bool = False) -> None:
+               force: bool = False, light_directions: np.ndarray | None = None) -> None:
     """Write a model as a Zarr store exactly at ``path``, through :func:`relume.io.atomic.publish`.
 
     Parameters
@@ -59,6 +60,9 @@ def save_model(path, model: Model, *, history: list | None = None, provenance: d
         Where the samples came from (rig, seed, software version...).
     force : bool, keyword-only
         Replace whatever is at ``path`` (see :func:`relume.io.atomic.check_output` for what is never replaced).
+    light_directions : ndarray of shape (n, 3), keyword-only, optional
+        Unit directions of the model's lights (a list of lights, ``light_shape (n,)``): what
+        ``relume render --direction`` relights at (:mod:`relume.core.directions`).
     """
     import zarr
 
@@ -66,12 +70,16 @@ def save_model(path, model: Model, *, history: list | None = None, provenance: d
 
     require(model.image_shape[2] in IMAGE_CHANNELS,
             f"model must have 1 (grey) or 3 (RGB) channels to be stored, got {model.image_shape[2]}")
+    if light_directions is not None:
+        light_directions = check_light_directions(light_directions, model.light_shape, "model")
     with publish(path, "model", force=force) as tmp:
         group = zarr.open_group(str(tmp), mode="w")
         for name, dtype in _ARRAYS.items():
             data = np.ascontiguousarray(getattr(model, name), dtype=dtype)
             chunks = (min(MODEL_CHUNK_ROWS, max(1, data.shape[0])),) + data.shape[1:] if data.ndim >= 1 else None
             group.create_array(name, data=data, chunks=chunks, config=ZARR_WRITE_CONFIG)
+        if light_directions is not None:
+            group.create_array("light_directions", data=light_directions, config=ZARR_WRITE_CONFIG)
         group.attrs.update(jsonable({
             "format": MODEL_FORMAT,
             "version": MODEL_FORMAT_VERSION,
@@ -174,6 +182,40 @@ def check_model_attributes(attrs: dict, where: str) -> dict:
     return attrs
 
 
+def check_light_directions(directions, light_shape, where: str) -> np.ndarray:
+    """A model's ``light_directions``: shape ``(n, 3)`` for a list of ``n`` lights, finite, unit
+    within :data:`relume.core.directions.UNIT_TOLERANCE`; returned as float64.
+
+    Raises
+    ------
+    InputError
+        Naming ``where`` and the rule.
+    """
+    from ..core.directions import check_unit_directions
+
+    d = np.asarray(directions)
+    want = (math.prod(light_shape), 3)
+    require(len(light_shape) == 1 and tuple(d.shape) == want,
+            f"{where}: light_directions must have shape (n, 3) = {want} for a list of lights, got {tuple(d.shape)} "
+            f"(light_shape {list(light_shape)})")
+    require(d.dtype.kind == "f", f"{where}: light_directions must be floating point, got dtype {d.dtype}")
+    return check_unit_directions(d, f"{where}: light_directions")
+
+
+def read_light_directions(path) -> np.ndarray | None:
+    """The unit directions of a stored model's lights ``(n, 3)``, or None if it has none (validated).
+
+    Raises
+    ------
+    InputError
+        If the store is not a valid model (:func:`read_model_store`) or its directions are bad.
+    """
+    store = read_model_store(path)
+    if "light_directions" not in store.group:
+        return None
+    return _read_directions(store.group, store.light_shape, f"model {str(path)!r}")
+
+
 def read_model_store(path) -> StoreContents:
     """Open a model store and validate everything but the values of ``columns`` and ``rows``.
 
@@ -224,7 +266,17 @@ def read_model_store(path) -> StoreContents:
         require(np.array_equal(pixels, lights), f"{where}: a symmetric model's pixels must equal its lights (the lit points)")
     coefficients = read_zarr(arrays["coefficients"], where)
     check_values(coefficients, f"{where}: coefficients", non_negative=False)
+    if "light_directions" in group:  # optional (relume fit of a dome's capture): (n, 3) unit vectors
+        _read_directions(group, light_shape, where)
     return StoreContents(group, attrs, pixels, lights, coefficients)
+
+
+def _read_directions(group, light_shape, where: str) -> np.ndarray:
+    a = zarr_array(group, "light_directions", where, kinds="f", ndim=2)
+    require(tuple(a.shape) == (math.prod(light_shape), 3),
+            f"{where}: light_directions must have shape (n, 3) = {(math.prod(light_shape), 3)}, got {tuple(a.shape)}")
+    check_chunks_complete(a, where)
+    return check_light_directions(read_zarr(a, where), light_shape, where)
 
 
 def open_model_store(path):

@@ -49,14 +49,17 @@ class Lighting:
     indices : tuple of IndexLight
     pattern : str
         An image file, or "".
+    directions : tuple of DirectionLight
+        Lights at directions (:mod:`relume.lighting.direction_lights`), for a model with light directions.
     """
 
     lights: tuple = ()
     indices: tuple = ()
     pattern: str = ""
+    directions: tuple = ()
 
     def is_empty(self) -> bool:
-        return not (self.lights or self.indices or self.pattern)
+        return not (self.lights or self.indices or self.pattern or self.directions)
 
 
 def lighting_vector(lighting: Lighting, light_shape, n_channels: int) -> np.ndarray:
@@ -140,7 +143,10 @@ def relight_to_image(model_path, lighting: Lighting, out, *, exposure: float | N
     check_output(out, "image", inputs=(("MODEL", model_path), ("--pattern", lighting.pattern or None)), force=force)
     require(exposure is None or np.isfinite(exposure), f"--exposure must be a finite number of stops, got {exposure}")
     model = open_model(model_path, stream=stream)
-    L = lighting_vector(lighting, model.light_shape, model.n_channels)
+    if lighting.directions:
+        model, L = with_direction_lights(model_path, model, lighting, dask=dask, stream=stream)
+    else:
+        L = lighting_vector(lighting, model.light_shape, model.n_channels)
     with _client(dask) as client:
         image = relight_any(model, L, client=client, path=model_path, progress=progress)
     progress(clipped_line(model))
@@ -148,6 +154,45 @@ def relight_to_image(model_path, lighting: Lighting, out, *, exposure: float | N
         exposure = auto_exposure(image)
     write_image(out, image, exposure=exposure, tonemap=tonemap, force=force)
     return image
+
+
+def with_direction_lights(model_path, model, lighting: Lighting, *, dask: str | None = None, stream: bool = False):
+    """The model extended to ``lighting``'s directions and the whole light vector (its list lights too).
+
+    The model's light directions are read from its store (:func:`relume.io.models.read_light_directions`);
+    a model fitted by a method that knows its coefficients at a direction exactly
+    (:data:`relume.core.complete_fit.COMPLETE_METHODS`, named in its provenance) uses them.
+
+    Raises
+    ------
+    InputError
+        If the model has no light directions, is streamed or run on Dask, or is given point lights
+        or a pattern (which need a light plane).
+    """
+    from ..core.complete_fit import COMPLETE_METHODS
+    from ..core.nystrom import Model
+    from ..io.models import read_light_directions, read_model_store
+    from .direction_lights import direction_lighting
+
+    require(not (lighting.lights or lighting.pattern),
+            "--direction lights a model of light directions, which has no light plane: use it alone or with --light-index")
+    require(dask is None and not stream and isinstance(model, Model),
+            "--direction relights a model in memory: leave out --dask and --stream")
+    directions = read_light_directions(model_path)
+    require(directions is not None, f"model {str(model_path)!r} must have light directions for --direction "
+                                    "(fit it with relume fit from a dataset of relume import), it has none: use --light-index")
+    fit = read_model_store(model_path).attrs.get("provenance", {}).get("fit", {})
+    method = COMPLETE_METHODS.get(fit.get("method")) if isinstance(fit, dict) else None
+    exact = None
+    if method is not None and method.coefficients_at is not None:
+        exact = lambda dirs, queries: method.coefficients_at(dirs, queries, fit.get("choice"))  # noqa: E731
+    extended, L = direction_lighting(model, directions, lighting.directions, coefficients_at=exact)
+    if lighting.indices:
+        base = index_lights_vector(lighting.indices, model.n, model.n_channels)
+        Ch = max(base.shape[0], L.shape[0])
+        L = np.broadcast_to(L, (Ch, L.shape[1])).copy()
+        L[:, : model.n] += np.broadcast_to(base, (Ch, model.n))
+    return extended, L
 
 
 def sequence_lightings(spec, light_shape, n_channels: int) -> list[np.ndarray]:

@@ -10,12 +10,17 @@ from ...errors import InputError
 from . import FORCE_HELP
 
 
-def _lighting(light, light_index, pattern):
+def _lighting(light, light_index, pattern, direction=None):
     from ...lighting.jobs import Lighting
     from ...lighting.lights import parse_index_light, parse_point_light
 
+    directions = ()
+    if direction:
+        from ...lighting.direction_lights import parse_direction_light
+
+        directions = tuple(parse_direction_light(s) for s in direction)
     return Lighting(tuple(parse_point_light(s) for s in light or ()), tuple(parse_index_light(s) for s in light_index or ()),
-                    pattern or "")
+                    pattern or "", directions)
 
 
 def _progress(message: str) -> None:
@@ -29,6 +34,7 @@ def register(app: typer.Typer) -> None:
         out: str = typer.Option(..., "-o", "--out", help="Output: .exr (linear), .png (sRGB); with --sequence .mp4 or frame_%04d.png/.exr."),
         light: Optional[List[str]] = typer.Option(None, "--light", help="X,Y[,R,G,B]: a point light on the plane, X,Y in [0,1] (repeatable)."),
         light_index: Optional[List[str]] = typer.Option(None, "--light-index", help="J[,R,G,B]: light J of the model's list (repeatable)."),
+        direction: Optional[List[str]] = typer.Option(None, "--direction", help="X,Y,Z (unit vector) or AZ,EL (degrees)[,R,G,B]: a light at a direction, for a model of light directions (relume fit of an import; repeatable)."),
         pattern: Optional[str] = typer.Option(None, "--pattern", help="An illumination pattern image (.png sRGB or .exr), 1.0 = unit power."),
         sequence: Optional[str] = typer.Option(None, "--sequence", help="A JSON animation: keyframes of lights or a list of patterns."),
         exposure: str = typer.Option("auto", "--exposure", help="Stops of exposure for PNG and MP4 output, or auto: the image's 99th percentile at 1.0 (with --sequence, auto is 0)."),
@@ -47,17 +53,17 @@ def register(app: typer.Typer) -> None:
                 stops = None if exposure == "auto" else check_exposure(exposure)
                 check_tonemap(tonemap)
                 if sequence:
-                    if light or light_index or pattern:
-                        raise InputError("--sequence must be used alone, without --light, --light-index or --pattern")
+                    if light or light_index or pattern or direction:
+                        raise InputError("--sequence must be used alone, without --light, --light-index, --direction or --pattern")
                     if tonemap != "srgb":
                         raise InputError(f"--tonemap {tonemap} applies to single images; --sequence output is srgb")
                     frames = relight_to_sequence(model, sequence, out, exposure=stops or 0.0, dask=dask, stream=stream, progress=_progress,
                                              force=force)
                     typer.echo(f"wrote {frames} frames to {out}", err=True)
                     return
-                lighting = _lighting(light, light_index, pattern)
+                lighting = _lighting(light, light_index, pattern, direction)
                 if lighting.is_empty():
-                    raise InputError("render needs lighting: --light X,Y, --light-index J, --pattern IMAGE or --sequence FILE")
+                    raise InputError("render needs lighting: --light X,Y, --light-index J, --direction X,Y,Z, --pattern IMAGE or --sequence FILE")
                 relight_to_image(model, lighting, out, exposure=stops, tonemap=tonemap, dask=dask, stream=stream,
                                  progress=_progress, force=force)
                 typer.echo(f"wrote {out}", err=True)

@@ -1,0 +1,288 @@
+"""A relightable model from a complete capture: every light's image known (a dome, handheld RTI,
+photometric stereo), for relighting at lights that were not captured (``relume fit``).
+
+With every column of ``T`` measured there is nothing to sample: what is left is how to predict
+the image under a light between the captured ones. Each way of doing it is a *method* of
+:data:`COMPLETE_METHODS`, registered with :func:`register_complete_method`, that gives
+
+- ``predict(capture, keep, held)``: the images under lights ``held`` from those under ``keep``
+  alone, ``(m, len(held))``; the held-out estimate is made from it, on the same folds for every method;
+- ``build(capture, choice)``: the model from every light, a :class:`~relume.core.nystrom.Model`
+  (``T ≈ f⁻¹(f(C) Q)``, so ``relume render``, the viewer and every relighting tool read it); and
+- optionally ``choices``: settings the method chooses among by the same held-out folds (the
+  kernel-space interpolation's γ), the best passed to ``build``.
+
+The default (:func:`fit_complete` with ``method="default"``) fits every registered method that
+applies and keeps the one of least held-out error (eq 15's measure over the held-out lights,
+pooled over :data:`COMPLETE_FOLDS` folds, within the mask when the capture has one), reporting every
+method's. Methods registered here: ``interpolation`` (the thin-plate spline over the light
+directions: :mod:`relume.core.interpolation`) and ``kernel-interpolation`` (the same in the kernel
+space ``f(x) = (x / scale)^γ`` of eq 8, γ among :data:`relume.core.interpolation.INTERPOLATION_GAMMAS`
+below 1).
+
+References
+----------
+Wang et al. 2009, eq 8 (the kernel map) and eq 15 (the error measure).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import require
+from .interpolation import INTERPOLATION_GAMMAS, interpolate_lights, interpolation_model, kernel_interpolate
+from .nystrom import Model
+
+#: Folds of the held-out estimate: each fold's lights predicted from all the others. 20 folds
+#: leave 95 % of the lights to predict from (of 48 lights, 2-3 held out at a time: nearly
+#: leave-one-out, which is what a new direction between all captured ones is) at 20 predictions'
+#: cost; with fewer lights than folds, every light is its own fold (leave-one-out).
+COMPLETE_FOLDS = 20
+
+
+@dataclass(frozen=True)
+class CompleteCapture:
+    """Every light's image of a scene, and where the lights are.
+
+    Attributes
+    ----------
+    columns : ndarray of shape (m, n), float32
+        The flat matrix ``T.reshape(H*W*C, n)``.
+    image_shape : (H, W, C)
+    light_shape : (n,) or (Ly, Lx)
+    coordinates : ndarray of shape (n, d)
+        The lights' coordinates (:func:`relume.core.interpolation.light_coordinates`: unit
+        directions for a dome, in the frame they span).
+    mask : ndarray of shape (H, W), bool, or None
+        The pixels the held-out error is measured on (None: all).
+    """
+
+    columns: np.ndarray
+    image_shape: tuple
+    light_shape: tuple
+    coordinates: np.ndarray
+    mask: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        return int(self.columns.shape[1])
+
+    @property
+    def scale(self) -> float:
+        """The largest value (the kernel's normalisation, eq 8)."""
+        top = float(np.max(self.columns)) if self.columns.size else 0.0
+        return top if top > 0 else 1.0
+
+    def scored_rows(self) -> np.ndarray | None:
+        """Flat rows inside the mask, ``(k,)`` int64, or None for every row."""
+        if self.mask is None:
+            return None
+        C = int(self.image_shape[2])
+        pixels = np.flatnonzero(np.asarray(self.mask).ravel())
+        return (pixels[:, None] * C + np.arange(C)).ravel()
+
+
+@dataclass(frozen=True)
+class CompleteMethod:
+    """A way to relight a complete capture at new lights (module docstring).
+
+    Attributes
+    ----------
+    name : str
+    predict : callable ``(capture, keep, held, choice) -> ndarray (m, len(held))``
+    build : callable ``(capture, choice) -> Model``
+    choices : tuple
+        Settings chosen by the held-out folds (``(None,)``: none).
+    applies : callable ``(capture) -> bool``
+        Whether the method can fit this capture (enough lights, the right kind of lights).
+    in_default : bool
+        Whether the default's choice includes it.
+    summary : str
+    coefficients_at : callable ``(light_directions (n, 3), queries (k, 3), choice) -> ndarray (c, k)``, optional
+        The built model's coefficients at new directions when the method knows them exactly (a
+        least-squares basis: its design matrix); None: the model's coefficients are interpolated
+        over the directions (:func:`relume.core.directions.extend_to_directions`).
+    """
+
+    name: str
+    predict: Callable
+    build: Callable
+    choices: tuple = (None,)
+    applies: Callable = field(default=lambda capture: True)
+    in_default: bool = True
+    summary: str = ""
+    coefficients_at: Callable | None = None
+
+
+#: The registered methods, by name, in registration order (the default's tie goes to the first).
+COMPLETE_METHODS: dict[str, CompleteMethod] = {}
+
+
+def register_complete_method(method: CompleteMethod) -> CompleteMethod:
+    """Add (or replace) a method of :data:`COMPLETE_METHODS`; return it.
+
+    Raises
+    ------
+    InputError
+        If the name is empty or ``"default"``.
+    """
+    require(bool(method.name) and method.name != "default", f"a complete-capture method needs a name other than 'default', got {method.name!r}")
+    COMPLETE_METHODS[method.name] = method
+    return method
+
+
+def complete_method_names() -> tuple[str, ...]:
+    """``("default",)`` and every registered method's name (what ``relume fit --method`` takes)."""
+    return ("default",) + tuple(COMPLETE_METHODS)
+
+
+def holdout_folds(n: int, *, folds: int = COMPLETE_FOLDS, seed: int = 0) -> list[np.ndarray]:
+    """The held-out folds of ``n`` lights: a seeded permutation cut in ``min(folds, n)`` parts.
+
+    Returns
+    -------
+    list of ndarray of int64, sorted within each fold
+    """
+    rng = np.random.default_rng(seed)
+    return [np.sort(f) for f in np.array_split(rng.permutation(n), max(2, min(int(folds), n)))]
+
+
+def holdout_error(capture: CompleteCapture, method: CompleteMethod, choice=None, *, folds: list[np.ndarray]) -> float:
+    """Eq 15's relative error of a method's predictions of held-out lights, pooled over the folds.
+
+    ``sqrt(Σ (pred - truth)² / Σ truth²)`` over every held-out light's image, within the
+    capture's mask. NaN when the method could predict no fold.
+
+    Returns
+    -------
+    float
+    """
+    rows = capture.scored_rows()
+    se = st = 0.0
+    scored = 0
+    n = capture.n
+    for held in folds:
+        keep = np.setdiff1d(np.arange(n), held)
+        try:
+            pred = method.predict(capture, keep, held, choice)
+        except np.linalg.LinAlgError:  # too few lights left in a fold for this method
+            continue
+        truth = capture.columns[:, held]
+        if rows is not None:
+            pred, truth = np.asarray(pred)[rows], truth[rows]
+        diff = np.asarray(pred, dtype=np.float64) - truth
+        se += float(np.sum(diff * diff))
+        st += float(np.sum(np.asarray(truth, dtype=np.float64) ** 2))
+        scored += 1
+    if scored == 0:
+        return float("nan")
+    return float(np.sqrt(se / st)) if st > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class CompleteFit:
+    """What :func:`fit_complete` made.
+
+    Attributes
+    ----------
+    model : Model
+        With ``info["method"]``, ``info["estimated_error"]`` and ``info["candidates"]``.
+    method : str
+    estimated_error : float
+        The chosen method's held-out error.
+    candidates : dict of str -> float or None
+        Every method tried and its held-out error (None: it could not be scored).
+    choice : object
+        The chosen method's setting (the kernel-space interpolation's γ), or None.
+    """
+
+    model: Model
+    method: str
+    estimated_error: float
+    candidates: dict
+    choice: object = None
+
+    def record(self) -> dict:
+        return {"method": self.method, "estimated_error": self.estimated_error, "candidates": dict(self.candidates),
+                "choice": self.choice}
+
+
+def fit_complete(capture: CompleteCapture, *, method: str = "default", seed: int = 0,
+                 folds: int = COMPLETE_FOLDS) -> CompleteFit:
+    """The model of a complete capture by ``method``, or by the least held-out error (``"default"``).
+
+    Parameters
+    ----------
+    capture : CompleteCapture
+    method : str, keyword-only
+        ``"default"`` or a name of :data:`COMPLETE_METHODS`.
+    seed : int, keyword-only
+        Seeds the folds (:func:`holdout_folds`), the same for every method.
+    folds : int, keyword-only
+
+    Returns
+    -------
+    CompleteFit
+
+    Raises
+    ------
+    InputError
+        If the method is unknown or does not apply to this capture, or none applies.
+    """
+    names = complete_method_names()
+    require(method in names, f"--method must be one of {', '.join(names)}, got {method!r}")
+    require(capture.n >= 2, f"a complete capture needs at least 2 lights, got {capture.n}")
+    if method == "default":
+        tried = [m for m in COMPLETE_METHODS.values() if m.in_default and m.applies(capture)]
+        require(bool(tried), "no complete-capture method applies to this capture")
+    else:
+        m = COMPLETE_METHODS[method]
+        require(m.applies(capture), f"--method {method} does not apply to this capture ({m.summary})")
+        tried = [m]
+    split = holdout_folds(capture.n, folds=folds, seed=seed)
+    scores, best_choice = {}, {}
+    for m in tried:
+        per_choice = {c: holdout_error(capture, m, c, folds=split) for c in m.choices}
+        finite = {c: v for c, v in per_choice.items() if np.isfinite(v)}
+        best_choice[m.name] = min(finite, key=finite.get) if finite else m.choices[0]
+        scores[m.name] = finite[best_choice[m.name]] if finite else float("nan")
+    finite = {k: v for k, v in scores.items() if np.isfinite(v)}
+    name = min(finite, key=finite.get) if finite else tried[0].name
+    choice = best_choice[name]
+    model = COMPLETE_METHODS[name].build(capture, choice)
+    candidates = {k: (None if not np.isfinite(v) else float(v)) for k, v in scores.items()}
+    model.info.update({"method": name, "estimated_error": candidates[name], "candidates": candidates})
+    return CompleteFit(model, name, candidates[name] if candidates[name] is not None else float("nan"), candidates, choice)
+
+
+# ---- the methods registered here -------------------------------------------------------------
+
+def _enough_lights(capture: CompleteCapture) -> bool:
+    """The thin-plate spline with its degree-1 term needs d + 2 lights (d + 1 left in a fold)."""
+    return capture.n >= capture.coordinates.shape[1] + 2
+
+
+def _interpolation_predict(capture: CompleteCapture, keep, held, choice):
+    return interpolate_lights(capture.columns[:, keep], keep, held, capture.coordinates)
+
+
+def _kernel_predict(capture: CompleteCapture, keep, held, gamma):
+    return kernel_interpolate(capture.columns[:, keep], keep, held, capture.coordinates, gamma=float(gamma), scale=capture.scale)
+
+
+def _interpolation_build(capture: CompleteCapture, gamma=None) -> Model:
+    return interpolation_model(capture.columns, np.arange(capture.n), capture.image_shape, capture.light_shape,
+                               capture.coordinates, estimate=False, gamma=1.0 if gamma is None else float(gamma))
+
+
+register_complete_method(CompleteMethod(
+    "interpolation", _interpolation_predict, _interpolation_build, applies=_enough_lights,
+    summary="a thin-plate spline through every light's image over the light directions; needs d + 2 lights"))
+
+register_complete_method(CompleteMethod(
+    "kernel-interpolation", _kernel_predict, _interpolation_build, choices=tuple(g for g in INTERPOLATION_GAMMAS if g != 1.0),
+    applies=_enough_lights,
+    summary="the thin-plate spline in the kernel space (x / scale)^gamma (eq 8), gamma by held-out error; needs d + 2 lights"))

@@ -1,0 +1,97 @@
+"""Lights at a direction (``relume render --direction``), for models of a dome's or a handheld
+capture's light directions.
+
+``--direction X,Y,Z`` is a unit vector toward the light (``x`` right, ``y`` up, ``z`` toward the
+camera: the frame of ``relume import``), ``--direction AZ,EL`` azimuth and elevation in degrees
+(:func:`relume.core.directions.direction_from_angles`); either may add ``,R,G,B``. The image under
+a direction is the model's column there (:func:`relume.core.directions.extend_to_directions`):
+at a captured direction, that light's image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import require
+from .lights import _check_color, _channel_color, _parse_numbers
+
+
+@dataclass(frozen=True)
+class DirectionLight:
+    """A light at a direction.
+
+    Attributes
+    ----------
+    direction : tuple of 3 float
+        Unit vector toward the light.
+    color : tuple of float
+        One value or C values (1.0: unit power).
+    """
+
+    direction: tuple
+    color: tuple = (1.0,)
+
+
+def parse_direction_light(text: str) -> DirectionLight:
+    """Parse ``X,Y,Z``, ``AZ,EL`` (degrees), ``X,Y,Z,R,G,B`` or ``AZ,EL,R,G,B`` (the ``--direction`` option).
+
+    Raises
+    ------
+    InputError
+        Unless there are 2, 3, 5 or 6 finite numbers, a vector of length 1 within
+        :data:`relume.core.directions.UNIT_TOLERANCE`, an elevation in [-90, 90] and a
+        non-negative colour.
+    """
+    from ..core.directions import UNIT_TOLERANCE, direction_from_angles
+
+    v = _parse_numbers(text, "--direction X,Y,Z or AZ,EL[,R,G,B]")
+    require(len(v) in (2, 3, 5, 6), f"--direction must be X,Y,Z or AZ,EL (degrees), optionally followed by R,G,B, got {len(v)} numbers in {text!r}")
+    angles = len(v) in (2, 5)
+    head, color = (v[:2], v[2:]) if angles else (v[:3], v[3:])
+    color = tuple(color) if color else (1.0,)
+    _check_color(color, "--direction", text)
+    if angles:
+        require(-90 <= head[1] <= 90, f"--direction AZ,EL must have an elevation in [-90, 90] degrees, got {head[1]:g} in {text!r}")
+        d = direction_from_angles(head[0], head[1])
+    else:
+        d = np.asarray(head, dtype=np.float64)
+        norm = float(np.linalg.norm(d))
+        require(abs(norm - 1) <= UNIT_TOLERANCE,
+                f"--direction X,Y,Z must be a unit vector (length 1 within {UNIT_TOLERANCE:g}), got length {norm:.6g} in {text!r}")
+    return DirectionLight(tuple(float(x) for x in d), color)
+
+
+def direction_lighting(model, light_directions: np.ndarray, lights, *, coefficients_at=None):
+    """The model extended to the lights' directions, and the light vector that switches them on.
+
+    Parameters
+    ----------
+    model : Model
+        Of ``n`` lights, a list.
+    light_directions : ndarray of shape (n, 3)
+    lights : sequence of DirectionLight
+    coefficients_at : callable ``(light_directions, queries) -> (c, k)``, keyword-only, optional
+        The model's exact coefficients at new directions (its method's), else interpolated.
+
+    Returns
+    -------
+    (Model, ndarray of shape (Ch, n + k), float32)
+        The extended model (:func:`relume.core.directions.extend_to_directions`) and the light
+        vector: 0 at the model's own lights, each direction light's colour at its own.
+    """
+    from ..core.directions import extend_to_directions
+
+    lights = list(lights)
+    require(bool(lights), "direction lighting needs at least one --direction")
+    queries = np.array([l.direction for l in lights], dtype=np.float64)
+    coefficients = coefficients_at(light_directions, queries) if coefficients_at is not None else None
+    extended = extend_to_directions(model, light_directions, queries, coefficients=coefficients)
+    white = all(len(l.color) == 1 for l in lights)
+    Ch = 1 if white else model.n_channels
+    L = np.zeros((Ch, extended.n), dtype=np.float64)
+    for k, light in enumerate(lights):
+        color = np.asarray(light.color, dtype=np.float64) if white else _channel_color(light.color, model.n_channels, "--direction")
+        L[:, model.n + k] = color
+    return extended, L.astype(np.float32)
