@@ -19,6 +19,7 @@ _EXTRA_OF = {
     "distributed": "dask",
     "matplotlib": "report",
     "pywt": "report",
+    "skimage": "report",
 }
 
 

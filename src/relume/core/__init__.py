@@ -8,7 +8,8 @@ held-out estimator of the error, γ and the cutoff (``holdout``) and its parts: 
 of unsampled rows and lights it scores (``subsampling``), one fold's predictions at every cutoff
 (``fold_prediction``), the folds and their scores (``holdout_scoring``) and the blow-up check
 (``blow_up``); interpolation over the light plane as a model with its own held-out estimate
-(``interpolation``), and the method end to end: ``fit``, ``kernel_nystrom`` and relume's default
+(``interpolation``), the fits RTI users know (PTM, HSH and RBF over light directions) as models,
+with their leave-one-light-out weights (``rti_fits``), and the method end to end: ``fit``, ``kernel_nystrom`` and relume's default
 ``relume_default`` (``method``). Inside, the imports run ``kernel, linalg <- samples <- metrics,
 nystrom, subsampling, fold_prediction <- holdout_scoring, blow_up <- holdout, interpolation <- method``.
 

@@ -27,6 +27,7 @@ from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.method import parse_gamma
 from ..capture.rigs.base import check_light_indices, check_pixel_indices
 from ..io.datasets import Dataset, PartialTruth
+from .light_holdout import COLUMN_METHODS, check_column_methods, has_rows, image_scores, is_direction_list
 from .trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, MAX_TRIALS, budget_lights, budget_split, dataset_name,
                      light_coordinates_of, run_budget_trial)
 
@@ -208,7 +209,7 @@ class RigEvaluation:
 def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHODS, gamma="auto", trials: int = 1,
                             seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, light_positions=None,
                             name: str = "<rig>", truth_path: str = "<memory>", progress=None,
-                            symmetric: bool = False) -> dict:
+                            symmetric: bool = False, rows: bool = True, image_metrics: bool = False) -> dict:
     """Equal images on a rig: every method and budget captures by rendering, scored against ``truth``.
 
     Parameters
@@ -234,6 +235,13 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     symmetric : bool, keyword-only
         A symmetric rig (lights = pixels, ``scene:marble``): every image is a column and, by
         reciprocity, a row (:func:`relume.evaluation.trials.run_budget_trial`'s ``symmetric``).
+    rows : bool, keyword-only
+        Whether the rig captures rows; without (an imported dome), only the methods that use
+        lights alone run (:data:`relume.evaluation.light_holdout.COLUMN_METHODS`).
+    image_metrics : bool, keyword-only
+        Against a full truth, also score the unsampled lights' images in PSNR and SSIM on 8-bit
+        sRGB (:func:`relume.evaluation.light_holdout.image_scores`): trials carry ``psnr`` and
+        ``ssim``, records ``mean_psnr`` and ``mean_ssim``.
 
     Returns
     -------
@@ -265,6 +273,10 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     for m in methods:
         require(m in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {m!r}")
     require(len(set(methods)) == len(methods), f"method must not repeat a method, got {methods}")
+    if not rows:
+        others = [m for m in methods if m not in COLUMN_METHODS]
+        require(not others, f"method must use lights alone on a rig without rows ({', '.join(COLUMN_METHODS)}), "
+                            f"got {', '.join(others)}")
     gamma, partial, cached, coords, matrix = _prepare_rig_evaluation(rig, truth, gamma, light_shape, light_positions)
     light = figure_light(truth, light_shape, budgets, seed=seed, light_positions=light_positions)
     images: dict = {}
@@ -280,12 +292,15 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
                         images[m] = model.columns_at([light])[0]
                     if partial:
                         return model_partial_error(model, truth)
-                    return {"relative_error": model_relative_error(model, matrix)}
+                    out = {"relative_error": model_relative_error(model, matrix)}
+                    if image_metrics:
+                        out.update(held_out_image_scores(model, matrix))
+                    return out
 
                 before = cached.rendering_seconds
                 t = run_budget_trial(cached, matrix, B, method=m, gamma=gamma, seed=seed + k, truncation=truncation,
                                      coordinates=coords, light_positions=light_positions, score=score,
-                                     symmetric=symmetric)
+                                     symmetric=symmetric, rows=rows)
                 # the trial's seconds are its fit: the renders it waited for are the run's ("rendered")
                 t = replace(t, seconds=max(t.seconds - (cached.rendering_seconds - before), 0.0),
                             partial=t.partial if partial else None)  # a full truth: eq 15, no interval
@@ -295,6 +310,9 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
             rec = {"dataset": name, "method": m, "images": B, "trials": [t.record() for t in done],
                    "mean_relative_error": float(np.mean([t.relative_error for t in done])),
                    "mean_estimated_error": float(np.mean([t.estimated_error for t in done]))}
+            if image_metrics and not partial:
+                rec["mean_psnr"] = float(np.mean([t.image_scores["psnr"] for t in done]))
+                rec["mean_ssim"] = float(np.mean([t.image_scores["ssim"] for t in done]))
             if partial:
                 rec["relative_error_interval"] = [float(min(t.partial["relative_error_interval"][0] for t in done)),
                                                   float(max(t.partial["relative_error_interval"][1] for t in done))]
@@ -307,6 +325,15 @@ def evaluate_budgets_on_rig(rig, truth, budgets, *, methods=BUDGET_DEFAULT_METHO
     return RigEvaluation(result, images)
 
 
+def held_out_image_scores(model, matrix: np.ndarray) -> dict:
+    """PSNR and SSIM (8-bit sRGB, :func:`relume.evaluation.light_holdout.image_scores`) of a
+    model's images under every light it did not sample, against the full truth ``(m, n)``."""
+    H, W, C = model.image_shape
+    held = np.setdiff1d(np.arange(model.n), model.lights)
+    truth = np.ascontiguousarray(np.asarray(matrix)[:, held].T).reshape((held.size, H, W, C))
+    return image_scores(truth, model.columns_at(held))
+
+
 def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHODS, gamma="auto", trials: int = 1,
                      seed: int = 0, truncation: Truncation = DEFAULT_TRUNCATION, progress=None,
                      symmetric: bool = False) -> dict:
@@ -315,6 +342,9 @@ def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHOD
 
     One driver for datasets and rigs: the same budgets' checks, trials, seeds and records.
     ``symmetric``: a symmetric dataset (``light_shape == (H, W)``), every image a column and a row.
+    A dataset without a dual setup (description ``"rows": false``, :func:`relume.evaluation.light_holdout.has_rows`)
+    runs only the methods that use lights alone; one whose lights are unit directions (an
+    imported capture) is also scored in PSNR and SSIM on 8-bit sRGB (``image_metrics``).
 
     Returns
     -------
@@ -331,9 +361,11 @@ def evaluate_budgets(dataset: Dataset, budgets, *, methods=BUDGET_DEFAULT_METHOD
         require(tuple(dataset.light_shape) == (H, W),
                 f"--symmetric needs light_shape == (H, W) = {(H, W)}, got {dataset.light_shape}")
     name = dataset_name(dataset)
+    check_column_methods(dataset, methods)
     out = evaluate_budgets_on_rig(MatrixRig(dataset.T), dataset, budgets, methods=methods, gamma=gamma, trials=trials,
                                   seed=seed, truncation=truncation, light_positions=dataset.light_positions, name=name,
-                                  truth_path=name, progress=progress, symmetric=symmetric).result
+                                  truth_path=name, progress=progress, symmetric=symmetric, rows=has_rows(dataset),
+                                  image_metrics=is_direction_list(dataset)).result
     return {"dataset": name, "budget": True, "brute_force_images": out["brute_force_images"], "results": out["results"]}
 
 

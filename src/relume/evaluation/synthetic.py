@@ -67,3 +67,56 @@ def synthetic_transport(*, image_shape=(24, 32, 3), light_shape=(16, 16), rank: 
         T = T * (1.0 + noise * rng.standard_normal((H, W, C, 1)))
         T = np.clip(T, 0.0, None)
     return T.reshape((H, W, C) + tuple(light_shape)).astype(np.float32)
+
+
+def hemisphere_directions(count: int, *, min_elevation: float = 15.0) -> np.ndarray:
+    """``count`` unit light directions spread over the upper hemisphere (a dome), ``(count, 3)``.
+
+    A golden-angle spiral: elevations from near the zenith down to ``min_elevation`` degrees,
+    equal area per light, as the rings of an RTI dome.
+    """
+    require(count >= 1, f"count must be >= 1, got {count}")
+    i = np.arange(count) + 0.5
+    z_min = np.sin(np.radians(min_elevation))
+    z = 1.0 - (1.0 - z_min) * i / count
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def shiny_sphere(directions, *, size: int = 32, albedo=(0.6, 0.5, 0.4), specular: float = 0.3,
+                 shininess: float = 40.0) -> np.ndarray:
+    """A sphere under directional lights seen from above: Lambertian plus a Blinn-Phong lobe.
+
+    Each pixel of the ``size x size`` image sees the sphere's point with normal ``n`` (the
+    orthographic view along -z; background 0): ``ρ max(n·l, 0) + k_s max(n·h, 0)^s`` where lit,
+    ``h`` the half vector of ``l`` and the view ``(0, 0, 1)``. The kind of object an RTI dome
+    captures, with a highlight that moves with the light.
+
+    Parameters
+    ----------
+    directions : ndarray of shape (L, 3)
+        Unit light directions (``z`` towards the camera).
+    size : int, keyword-only
+    albedo : (3,) floats, keyword-only
+    specular, shininess : float, keyword-only
+
+    Returns
+    -------
+    ndarray of shape (size, size, 3, L), float32, values in [0, 1] for the defaults
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    require(d.ndim == 2 and d.shape[1] == 3, f"directions must have shape (L, 3), got {d.shape}")
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    y, x = np.mgrid[0:size, 0:size]
+    u = (x + 0.5) / size * 2 - 1
+    v = 1 - (y + 0.5) / size * 2
+    r2 = u * u + v * v
+    inside = r2 < 1
+    n = np.stack([u, v, np.sqrt(np.clip(1 - r2, 0, None))], -1)
+    h = d + np.array([0.0, 0.0, 1.0])
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    nl = np.clip(n @ d.T, 0, None)  # (size, size, L)
+    spec = specular * np.clip(n @ h.T, 0, None) ** shininess * (nl > 0)
+    T = (np.asarray(albedo, dtype=np.float64)[None, None, :, None] * nl[:, :, None, :] + spec[:, :, None, :])
+    return (T * inside[:, :, None, None]).astype(np.float32)

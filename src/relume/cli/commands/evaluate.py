@@ -18,8 +18,9 @@ def register(app: typer.Typer) -> None:
         dataset: Optional[str] = typer.Argument(None, help="A dataset file (.npz or Zarr store); or give --rig and --truth instead."),
         samples: Optional[int] = typer.Option(None, "--samples", help="S: pixels and lights sampled at random per trial (one count)."),
         sweep: Optional[str] = typer.Option(None, "--sweep", help="START:STOP:STEP sample counts, STOP inclusive (e.g. 20:300:20)."),
-        budget: Optional[str] = typer.Option(None, "--budget", help="Equal images: IMAGES[,IMAGES...] or a sweep START:STOP:STEP; every method gets that many images."),
-        method: Optional[str] = typer.Option(None, "--method", help="Comma list of kernel-nystrom, nystrom, interpolation (with --budget also kernel-interpolation, default, smooth-nystrom) [default: kernel-nystrom; with --budget interpolation,kernel-nystrom,default]."),
+        budget: Optional[str] = typer.Option(None, "--budget", help="Equal images: IMAGES[,IMAGES...], a sweep START:STOP:STEP, or thirds (a third and two thirds of the lights); every method gets that many images."),
+        leave_one_out: bool = typer.Option(False, "--leave-one-out", help="Each light of a light-direction capture predicted from all the others (methods that use lights alone): eq 15, PSNR and SSIM on 8-bit sRGB."),
+        method: Optional[str] = typer.Option(None, "--method", help="Comma list of kernel-nystrom, nystrom, interpolation (with --budget also kernel-interpolation, default, smooth-nystrom, and the RTI fits ptm, hsh2, hsh3, rbf; with --leave-one-out interpolation, kernel-interpolation, default, ptm, hsh2, hsh3, rbf) [default: kernel-nystrom; with --budget interpolation,kernel-nystrom,default, on a capture without rows interpolation,kernel-interpolation,default,ptm,hsh2,hsh3,rbf; with --leave-one-out interpolation,default,ptm,hsh2,hsh3,rbf]."),
         gamma: str = typer.Option("auto", "--gamma", help="auto (held-out estimate), paper (eq 12-14) or a number."),
         trials: int = typer.Option(1, "--trials", help="Trials per count, each with its own seed (seed, seed+1, ...)."),
         seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
@@ -43,6 +44,8 @@ def register(app: typer.Typer) -> None:
         from ...io.claims import claims
         from ..output import fail, print_json
         from ...evaluation.rig_budget import evaluate_budgets
+        from ...evaluation.light_holdout import (COLUMN_METHODS, LOO_DEFAULT_METHODS, check_column_methods,
+                                                 evaluate_leave_one_out, has_rows, third_budgets)
         from ...evaluation.trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, evaluate_sweep, parse_budgets,
                                           parse_methods, parse_sweep)
         from ...core.linalg import Truncation
@@ -58,10 +61,15 @@ def register(app: typer.Typer) -> None:
 
         try:
             with claims():
-                given = [name for name, v in (("--samples", samples), ("--sweep", sweep), ("--budget", budget)) if v is not None]
+                given = [name for name, v in (("--samples", samples), ("--sweep", sweep), ("--budget", budget),
+                                              ("--leave-one-out", True if leave_one_out else None)) if v is not None]
                 if len(given) != 1:
-                    raise InputError("give exactly one of --samples S, --sweep START:STOP:STEP or --budget IMAGES[,IMAGES...], "
-                                     f"got {', '.join(given) or 'none'}")
+                    raise InputError("give exactly one of --samples S, --sweep START:STOP:STEP, --budget IMAGES[,IMAGES...] "
+                                     f"or --leave-one-out, got {', '.join(given) or 'none'}")
+                if leave_one_out and rig is not None:
+                    raise InputError("--leave-one-out is for a DATASET (every light captured), got --rig")
+                if leave_one_out and report is not None:
+                    raise InputError("--report is for --budget, --samples or --sweep, got --leave-one-out")
                 if (dataset is None) == (rig is None):
                     raise InputError("give a DATASET or --rig SPEC (with --truth PATH), "
                                      f"got {'both' if dataset is not None else 'neither'}")
@@ -69,8 +77,14 @@ def register(app: typer.Typer) -> None:
                     raise InputError(f"--truth is for --rig (a DATASET is its own truth), got --truth {truth!r} with DATASET {dataset!r}")
                 if rig is not None and symmetric:
                     raise InputError("--symmetric is for a DATASET (a rig says whether it is symmetric), got --symmetric with --rig")
-                if budget is not None:
-                    counts = parse_budgets(budget)
+                thirds = budget is not None and budget.strip() == "thirds"
+                if thirds and rig is not None:
+                    raise InputError("--budget thirds is for a DATASET (its lights are counted), got --rig")
+                if leave_one_out:
+                    counts = []
+                    methods = parse_methods(method, COLUMN_METHODS) if method is not None else list(LOO_DEFAULT_METHODS)
+                elif budget is not None:
+                    counts = [] if thirds else parse_budgets(budget)
                     methods = parse_methods(method, BUDGET_METHODS) if method is not None else list(BUDGET_DEFAULT_METHODS)
                 else:
                     counts = [samples] if samples is not None else parse_sweep(sweep)
@@ -90,6 +104,22 @@ def register(app: typer.Typer) -> None:
                     check_output(report, "report", inputs=(("DATASET", dataset),), force=force, what="--report", make_parents=True)
                 recover(dataset)  # an old store a killed writer left aside is put back first
                 ds = load_dataset(dataset)
+                if leave_one_out:
+                    def loo_progress(r):
+                        typer.echo(f"leave-one-out {r['method']}: error {r['relative_error']:.4f} PSNR {r['psnr']:.2f} dB "
+                                   f"SSIM {r['ssim']:.4f} ({r['seconds']:.2f} s)", err=True)
+
+                    result = evaluate_leave_one_out(ds, methods, seed=seed, progress=loo_progress)
+                    _print_leave_one_out(result, as_json)
+                    return
+                if budget is not None and not has_rows(ds):
+                    if method is None:
+                        methods = list(COLUMN_METHODS)
+                    check_column_methods(ds, methods)
+                    typer.echo(f"{dataset}: no dual setup (description \"rows\": false): only methods that use lights "
+                               f"alone compete ({', '.join(COLUMN_METHODS)})", err=True)
+                if thirds:
+                    counts = third_budgets(ds)
                 if budget is not None:
                     result = evaluate_budgets(ds, counts, methods=methods, gamma=gamma, trials=trials, seed=seed,
                                               truncation=rule, progress=budget_progress, symmetric=symmetric)
@@ -118,11 +148,14 @@ def register(app: typer.Typer) -> None:
             return
         if budget is not None:
             typer.echo(f"{result['dataset']}: equal images (brute force: {result['brute_force_images']} images, error 0)")
-            typer.echo(f"{'images':>7} {'method':>15} {'error':>9} {'estimate':>9} {'chosen (per trial)':>20}")
+            scored = any("mean_psnr" in r for r in result["results"])
+            typer.echo(f"{'images':>7} {'method':>20} {'error':>9} {'estimate':>9}"
+                       + (f" {'PSNR dB':>8} {'SSIM':>7}" if scored else "") + f" {'chosen (per trial)':>20}")
             for record in result["results"]:
                 chosen = ",".join(t["method"] for t in record["trials"])
-                typer.echo(f"{record['images']:>7} {record['method']:>15} {record['mean_relative_error']:>9.4f} "
-                           f"{record['mean_estimated_error']:>9.4f} {chosen:>20}")
+                images = (f" {record['mean_psnr']:>8.2f} {record['mean_ssim']:>7.4f}" if scored else "")
+                typer.echo(f"{record['images']:>7} {record['method']:>20} {record['mean_relative_error']:>9.4f} "
+                           f"{record['mean_estimated_error']:>9.4f}{images} {chosen:>20}")
             if report is not None:
                 typer.echo(f"report: {report}/report.html, {report}/results.json")
             return
@@ -135,6 +168,21 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"mean relative error {record['mean_relative_error']:.4f}")
         if report is not None:
             typer.echo(f"report: {report}/report.html, {report}/results.json")
+
+
+def _print_leave_one_out(result: dict, as_json: bool) -> None:
+    from ..output import print_json
+
+    if as_json:
+        print_json(result)
+        return
+    rows = "" if result["rows"] else ", no dual setup: methods that use lights alone"
+    typer.echo(f"{result['dataset']}: leave-one-light-out over {result['lights']} lights{rows}")
+    typer.echo(f"{'method':>22} {'error':>9} {'PSNR dB':>8} {'SSIM':>7} {'gamma':>6} {'seconds':>8}")
+    for r in result["results"]:
+        how = " (closed form)" if r.get("closed_form") else ""
+        typer.echo(f"{r['method'] + how:>22} {r['relative_error']:>9.4f} {r['psnr']:>8.2f} {r['ssim']:>7.4f} "
+                   f"{r['gamma']:>6.3g} {r['seconds']:>8.2f}")
 
 
 def _evaluate_rig(spec: str, truth, counts, *, methods, gamma, trials, seed, truncation, report, force, budget, progress):
