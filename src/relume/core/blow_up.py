@@ -22,10 +22,10 @@ from .metrics import ratio_error
 from .samples import Samples
 from .subsampling import draw_units, ratio_standard_error
 
-#: Reconstructed values above this multiple of the largest measured value count as blow-ups (docs/validation.md#the-estimators-constants).
+#: Reconstructed values above this multiple of the largest sample count as blow-ups (docs/validation.md#the-estimators-constants).
 PLAUSIBLE_FACTOR = 2.0
 
-#: Rows and lights of the grid of unsampled entries whose energy :func:`blow_up_estimate` reads (docs/validation.md#the-estimators-constants).
+#: Rows and lights of the grid whose energy :func:`blow_up_estimate` reads (docs/validation.md#the-estimators-constants).
 BLOW_UP_ROWS = 1024
 BLOW_UP_LIGHTS = 1024
 

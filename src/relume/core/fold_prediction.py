@@ -112,7 +112,7 @@ def _embedded(factor: np.ndarray, index: np.ndarray | None, size: int) -> np.nda
     return out
 
 
-#: Singular values from the Gram matrix when the smallest cutoff lies this far above its round-off (docs/validation.md#the-estimators-constants).
+#: Σ, V from the Gram matrix where the least cutoff lies this far above round-off (docs/validation.md#the-estimators-constants).
 GRAM_MARGIN = 4.0
 
 

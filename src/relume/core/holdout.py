@@ -34,10 +34,10 @@ from .kernel import GammaEstimate, kernel_map, rank_factor
 from .linalg import HOLDOUT_CUTOFFS, Truncation
 from .samples import Samples
 
-#: The second fold count of the extrapolation, 80 % of the samples (:func:`extrapolated_error`, docs/validation.md#the-estimators-constants).
+#: The extrapolation's second fold count: predictions from 80 % of the samples (docs/validation.md#the-estimators-constants).
 EXTRAPOLATION_FOLDS = 5
 
-#: Bounds on the power-law exponent ``a`` of ``error ∝ S^-a`` fitted through two fold counts (docs/validation.md#the-estimators-constants).
+#: Bounds on the exponent ``a`` of ``error ∝ S^-a`` through two fold counts (docs/validation.md#the-estimators-constants).
 EXTRAPOLATION_EXPONENT_BOUNDS = (0.0, 1.0)
 
 #: The interval searched by the held-out γ estimator (docs/validation.md#the-estimators-constants).

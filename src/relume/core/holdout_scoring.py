@@ -42,16 +42,16 @@ from .metrics import ratio_error
 from .samples import Samples
 from .subsampling import HOLDOUT_LIGHTS, HOLDOUT_ROWS, draw_subset, draw_units, ratio_standard_error
 
-#: Default folds: ten hold out a tenth of the samples, so predictions use 90 % of them (docs/validation.md#the-estimators-constants).
+#: Default folds: each holds out a tenth of the samples (docs/validation.md#the-estimators-constants).
 HOLDOUT_FOLDS = 10
 
-#: Held-out errors within this fraction of the least count as equal when choosing the cutoff (docs/validation.md#the-estimators-constants).
+#: Held-out errors within this fraction of the least count as equal (docs/validation.md#the-estimators-constants).
 CUTOFF_TOLERANCE = 0.02
 
-#: Exponent ``λ`` of the flattened cell weights ``w^λ`` (:func:`cell_weights`, docs/validation.md#the-estimators-constants).
+#: Exponent ``λ`` of the flattened cell weights ``w^λ`` (docs/validation.md#the-estimators-constants).
 CELL_WEIGHT_POWER = 0.5
 
-#: Points placed in cells (:func:`cell_weights`): all of them up to this many, else a random subset (docs/validation.md#the-estimators-constants).
+#: Points :func:`cell_weights` places in cells: all up to this many, else a subset (docs/validation.md#the-estimators-constants).
 CELL_WEIGHT_POINTS = 1 << 16
 
 #: Streams of the random subsets (with the seed): their own, so the fold split is the same

@@ -22,7 +22,7 @@ import numpy as np
 #: Target relative standard error of a held-out error scored on a subset: 3 % (docs/validation.md#the-estimators-constants).
 SUBSET_PRECISION = 0.03
 
-#: Coefficients of variation ``κ`` of the lights and of the rows drawn, measured, rounded up (docs/validation.md#the-estimators-constants).
+#: Coefficients of variation ``κ`` of the lights and rows drawn, rounded up (docs/validation.md#the-estimators-constants).
 UNIT_SPREAD_LIGHTS = 6.0
 UNIT_SPREAD_ROWS = 4.0
 
@@ -111,7 +111,7 @@ def draw_subset(candidates: np.ndarray, size: int | None, rng: np.random.Generat
     return np.sort(rng.choice(candidates, int(size), replace=False))
 
 
-#: Share of each draw spread evenly over the candidates (defensive importance sampling, docs/validation.md#the-estimators-constants).
+#: Share of each draw spread evenly over the candidates (docs/validation.md#the-estimators-constants).
 DEFENSIVE_SHARE = 0.1
 
 
