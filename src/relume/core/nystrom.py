@@ -107,7 +107,8 @@ class Model(TransportShape):
     Attributes
     ----------
     columns : ndarray of shape (m, c), float32
-        Measured ``C``.
+        Measured ``C``. In a model made under light patterns (:attr:`from_patterns`: no sampled
+        lights), the images or factors its coefficients combine, which no entry overwrites.
     rows : ndarray of shape (r·C, n), float32
         Measured ``R`` (by symmetry from C for a symmetric model).
     coefficients : ndarray of shape (G, c, n), float32
@@ -157,6 +158,13 @@ class Model(TransportShape):
     def bound(self) -> float:
         """The largest reconstructed value, ``margin · scale`` (inf for an unbounded model)."""
         return float("inf") if self.margin == float("inf") else reconstruction_bound(self.scale, margin=self.margin)
+
+    @property
+    def from_patterns(self) -> bool:
+        """A model made from images under light patterns (:mod:`relume.core.hadamard`,
+        :mod:`relume.core.arnoldi`, :mod:`relume.capture.compressive`): no sampled light or pixel,
+        ``columns`` of any width ``c``, the reconstruction ``f⁻¹(f(columns) · Q)`` everywhere."""
+        return self.lights.size == 0 and self.columns.shape[1] > 0
 
     @property
     def clipped_entries(self) -> int:
@@ -349,6 +357,8 @@ class Model(TransportShape):
         if hi > lo:
             measured = self.rows[position[lo:hi]]
             K[flat[lo:hi] - start] = measured if lights is None else measured[:, lights]
+        if self.lights.size == 0:  # a pattern model (:attr:`from_patterns`): no measured column
+            return
         if lights is None:
             h, c = stop - start, self.lights.size
             flat = self._measured_flat

@@ -17,6 +17,7 @@ Wang et al. 2009, section 5.1 (the validation) and equation 15 (the error).
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field, replace
 
@@ -25,7 +26,7 @@ import numpy as np
 from ..errors import check_int, check_seed, require
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.method import parse_gamma
-from ..capture.rigs.base import check_light_indices, check_pixel_indices
+from ..capture.rigs.base import check_light_indices, check_patterns, check_pixel_indices
 from ..io.datasets import Dataset, PartialTruth
 from .light_holdout import COLUMN_METHODS, check_column_methods, has_rows, image_scores, is_direction_list
 from .trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, MAX_TRIALS, budget_lights, budget_split, dataset_name,
@@ -46,8 +47,9 @@ class CachingRig:
 
     Attributes
     ----------
-    asked_columns, asked_rows : int
-        Images requested (one per index per call, repeats included).
+    asked_columns, asked_rows, asked_patterns : int
+        Images requested (one per index or pattern per call, repeats included); light and pixel
+        patterns (:meth:`patterns`, :meth:`pixel_patterns`) are cached by their bytes.
     rendering_seconds : float
         Wall time spent in the wrapped rig.
 
@@ -62,8 +64,11 @@ class CachingRig:
     asked_columns: int = 0
     asked_rows: int = 0
     rendering_seconds: float = 0.0
+    asked_patterns: int = 0
     _columns: dict = field(default_factory=dict, repr=False)
     _rows: dict = field(default_factory=dict, repr=False)
+    _patterns: dict = field(default_factory=dict, repr=False)
+    _pixel_patterns: dict = field(default_factory=dict, repr=False)
 
     @property
     def image_shape(self) -> tuple[int, int, int]:
@@ -108,6 +113,46 @@ class CachingRig:
         out = self._fetch(idx, self._rows, self.rig.rows)
         return np.zeros((0, C) + self.light_shape, np.float32) if out is None else out
 
+    def patterns(self, X) -> np.ndarray:
+        """Images under light patterns, ``(k, H, W, C)`` float32 (each distinct pattern rendered once).
+
+        Raises
+        ------
+        InputError
+            If the wrapped rig cannot show patterns (no ``patterns``).
+        """
+        require(callable(getattr(self.rig, "patterns", None)), f"rig {type(self.rig).__name__} cannot show light patterns")
+        X = check_patterns(X, self.light_shape)
+        self.asked_patterns += int(X.shape[0])
+        out = self._fetch_patterns(X, self._patterns, self.rig.patterns)
+        return np.zeros((0,) + self.image_shape, np.float32) if out is None else out
+
+    def pixel_patterns(self, Y) -> np.ndarray:
+        """The light plane under pixel patterns, ``(k, C) + light_shape`` float32 (the dual setup; each rendered once).
+
+        Raises
+        ------
+        InputError
+            If the wrapped rig has no dual setup (no ``pixel_patterns``).
+        """
+        require(callable(getattr(self.rig, "pixel_patterns", None)), f"rig {type(self.rig).__name__} has no dual setup (pixel patterns)")
+        H, W, C = self.image_shape
+        Y = check_patterns(Y, (H, W), name="pixel patterns")
+        self.asked_patterns += int(Y.shape[0])
+        out = self._fetch_patterns(Y, self._pixel_patterns, self.rig.pixel_patterns)
+        return np.zeros((0, C) + self.light_shape, np.float32) if out is None else out
+
+    def _fetch_patterns(self, X: np.ndarray, cache: dict, render) -> np.ndarray | None:
+        keys = [hashlib.sha1(x.tobytes()).hexdigest() for x in X]
+        missing = [i for i, key in enumerate(keys) if key not in cache and key not in keys[:i]]
+        if missing:
+            t0 = time.perf_counter()
+            images = np.asarray(render(X[missing]), dtype=np.float32)
+            self.rendering_seconds += time.perf_counter() - t0
+            for i, image in zip(missing, images):
+                cache[keys[i]] = image
+        return np.stack([cache[key] for key in keys]) if keys else None
+
     def images(self) -> tuple[dict, dict]:
         """Every image held: ``({light: (H, W, C)}, {pixel: (C,) + light_shape})``, float32 (new dicts, the same arrays)."""
         return dict(self._columns), dict(self._rows)
@@ -130,10 +175,11 @@ class CachingRig:
                 (self._columns if what == "column" else self._rows)[int(i)] = image
 
     def record(self) -> dict:
-        """``{"columns", "rows", "images", "asked", "seconds"}``: distinct images rendered, requests, time."""
-        return {"columns": self.rendered_columns, "rows": self.rendered_rows,
-                "images": self.rendered_columns + self.rendered_rows,
-                "asked": self.asked_columns + self.asked_rows, "seconds": float(self.rendering_seconds)}
+        """``{"columns", "rows", "patterns", "images", "asked", "seconds"}``: distinct images rendered, requests, time."""
+        patterns = len(self._patterns) + len(self._pixel_patterns)
+        return {"columns": self.rendered_columns, "rows": self.rendered_rows, "patterns": patterns,
+                "images": self.rendered_columns + self.rendered_rows + patterns,
+                "asked": self.asked_columns + self.asked_rows + self.asked_patterns, "seconds": float(self.rendering_seconds)}
 
 
 def truth_summary(truth, path: str) -> dict:

@@ -7,12 +7,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...io.datasets import Dataset, load_dataset
-from .base import check_light_indices, check_pixel_indices
+from .base import check_light_indices, check_patterns, check_pixel_indices
+
+#: Bytes of ``T`` read and multiplied at once by :meth:`MatrixRig.patterns` and
+#: :meth:`MatrixRig.pixel_patterns`: a slab of whole image rows of about 32 MiB (float64 while in
+#: the product), so a Zarr-backed ``T`` larger than memory is never read whole.
+PRODUCT_SLAB_BYTES = 32 << 20
 
 
 @dataclass(frozen=True)
 class MatrixRig:
-    """Sample rows and columns of a known transport array.
+    """Sample rows and columns of a known transport array, and image it under patterns.
+
+    A :class:`~relume.capture.rigs.base.DualPatternRig`: :meth:`patterns` and
+    :meth:`pixel_patterns` are the exact products ``T x`` and ``yᵀ T``.
 
     Parameters
     ----------
@@ -84,3 +92,55 @@ class MatrixRig:
         else:  # zarr: read pixel by pixel (orthogonal reads of few rows)
             out = np.stack([self._read((int(y), int(x))) for y, x in zip(ys, xs)]) if idx.size else np.zeros((0, C) + self.light_shape)
         return np.ascontiguousarray(out, dtype=np.float32).reshape((idx.size, C) + self.light_shape)
+
+    def _slabs(self):
+        """Ranges of image rows ``[y0, y1)`` of about :data:`PRODUCT_SLAB_BYTES` of ``T`` in float64."""
+        H, W, C = self.image_shape
+        step = max(1, min(H, PRODUCT_SLAB_BYTES // max(1, 8 * W * C * self.n_lights)))
+        return [(y, min(y + step, H)) for y in range(0, H, step)]
+
+    def _slab(self, y0: int, y1: int) -> np.ndarray:
+        """``T[y0:y1]`` as float64 ``((y1 - y0)·W·C, n)``."""
+        part = self.T[y0:y1] if isinstance(self.T, np.ndarray) else self._read(slice(y0, y1))
+        return np.asarray(part, dtype=np.float64).reshape(-1, self.n_lights)
+
+    def patterns(self, X) -> np.ndarray:
+        """Images under light patterns: ``T x`` for each pattern (the columns weighted by ``x``).
+
+        Parameters
+        ----------
+        X : array of shape (k,) + light_shape
+            Non-negative, finite (:func:`~relume.capture.rigs.base.check_patterns`).
+
+        Returns
+        -------
+        ndarray of shape (k, H, W, C), float32
+            Products made in float64, a slab of image rows at a time.
+        """
+        X = check_patterns(X, self.light_shape).reshape(-1, self.n_lights).astype(np.float64)
+        H, W, C = self.image_shape
+        out = np.empty((X.shape[0], H, W * C), dtype=np.float32)
+        for y0, y1 in self._slabs():
+            out[:, y0:y1] = (self._slab(y0, y1) @ X.T).T.reshape(X.shape[0], y1 - y0, W * C)
+        return out.reshape((X.shape[0], H, W, C))
+
+    def pixel_patterns(self, Y) -> np.ndarray:
+        """The light plane under pixel patterns (the dual setup): ``yᵀ T`` per channel.
+
+        Parameters
+        ----------
+        Y : array of shape (k, H, W)
+            Non-negative, finite.
+
+        Returns
+        -------
+        ndarray of shape (k, C) + light_shape, float32
+            ``out[i, c] = Σ_{y,x} Y[i, y, x] T[y, x, c]``, made in float64 a slab of image rows at a time.
+        """
+        H, W, C = self.image_shape
+        Y = check_patterns(Y, (H, W), name="pixel patterns").astype(np.float64)
+        k, n = Y.shape[0], self.n_lights
+        out = np.zeros((k, C * n))
+        for y0, y1 in self._slabs():
+            out += Y[:, y0:y1].reshape(k, -1) @ self._slab(y0, y1).reshape(-1, C * n)
+        return out.astype(np.float32).reshape((k, C) + self.light_shape)

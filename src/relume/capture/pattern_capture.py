@@ -1,0 +1,78 @@
+"""Capture under light patterns on any pattern rig: the methods ``arnoldi``, ``compressive`` and
+``hadamard`` at a number of images, each giving a :class:`~relume.core.nystrom.Model`.
+
+- ``hadamard``: multiplexed illumination, the first ``images`` sequency-ordered Walsh patterns
+  (:mod:`relume.core.hadamard`; exact at a full set, a low-pass estimate below it).
+- ``arnoldi``: optical Arnoldi (:mod:`relume.core.arnoldi`): Golub–Kahan with the dual setup
+  (``pixel_patterns``), Lanczos on light patterns alone for a symmetric transport; signed
+  patterns cost one image each plus a shared offset image, counted.
+- ``compressive``: Bernoulli patterns and per-row OMP in a Haar basis (:mod:`relume.capture.compressive`).
+
+The model's ``info["images"]`` is the images the capture took (at most ``images``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import require
+from ..core.arnoldi import arnoldi_model
+from ..core.hadamard import capture_hadamard
+from .compressive import capture_compressive
+
+#: The pattern methods, by the names of ``relume evaluate --budget --method`` and ``relume acquire --method``.
+PATTERN_METHODS = ("arnoldi", "compressive", "hadamard")
+
+
+def capture_patterns(rig, method: str, images: int, *, symmetric: bool = False, seed: int = 0, signed: str = "offset"):
+    """Capture ``images`` images under ``method``'s patterns on ``rig`` and reconstruct.
+
+    Parameters
+    ----------
+    rig : PatternRig (:class:`relume.capture.rigs.base.PatternRig`)
+        ``patterns``; ``pixel_patterns`` for ``arnoldi`` on a transport that is not symmetric.
+    method : one of :data:`PATTERN_METHODS`
+    images : int
+        The most images to take.
+    symmetric : bool, keyword-only
+        A symmetric transport (lights = pixels): ``arnoldi`` runs Lanczos on light patterns.
+    seed : int, keyword-only
+        ``compressive``'s patterns and held-out split.
+    signed : {"offset", "split"}, keyword-only
+        ``arnoldi``'s signed patterns (:class:`relume.core.pattern_models.SignedProducts`).
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    InputError
+        An unknown method, a rig that cannot show patterns, or ``arnoldi`` on a non-symmetric
+        transport without the dual setup.
+    """
+    require(method in PATTERN_METHODS, f"method must be one of {PATTERN_METHODS}, got {method!r}")
+    require(callable(getattr(rig, "patterns", None)), f"method {method} needs a rig that shows light patterns; "
+            f"{type(rig).__name__} has no patterns")
+    image_shape = tuple(int(s) for s in rig.image_shape)
+    light_shape = tuple(int(s) for s in rig.light_shape)
+    H, W, C = image_shape
+    m = H * W * C
+    if method == "hadamard":
+        return capture_hadamard(rig.patterns, image_shape, light_shape, images)
+    if method == "compressive":
+        return capture_compressive(rig.patterns, image_shape, light_shape, images, seed=seed)
+
+    def forward(X):
+        return np.asarray(rig.patterns(X.reshape((-1,) + light_shape)), dtype=np.float64).reshape(len(X), m)
+
+    adjoint = None
+    if not symmetric:
+        require(callable(getattr(rig, "pixel_patterns", None)),
+                f"method arnoldi needs the dual setup (pixel patterns) for a transport that is not symmetric; "
+                f"{type(rig).__name__} has none")
+
+        def adjoint(Y):
+            return np.asarray(rig.pixel_patterns(Y.reshape(-1, H, W)), dtype=np.float64).reshape(len(Y), C, -1)
+
+    return arnoldi_model(forward, image_shape, light_shape, images, adjoint=adjoint, symmetric=symmetric, signed=signed)

@@ -1,0 +1,138 @@
+"""What the methods that capture under light patterns share: signed products at their optical cost,
+and the pattern model (a :class:`~relume.core.nystrom.Model` with no sampled light or pixel).
+
+A rig measures ``T x`` for a non-negative pattern ``x`` with one image
+(:class:`relume.capture.rigs.base.PatternRig`). A signed vector costs what it costs optically
+(O'Toole and Kutulakos 2010, section 4): two images ``x⁺`` and ``x⁻`` (``"split"``), or one image of
+``x - min(x)`` plus a shared offset image, the all-on pattern ``T 1``, taken once (``"offset"``).
+:class:`SignedProducts` makes that bookkeeping, and its ``images`` is what the capture took.
+
+A pattern model is ``T ≈ columns · Q`` (γ = 1): ``columns`` ``(m, c)`` are images under
+patterns (or factors made from them) and ``Q`` ``(c, n)`` combines them, so every tool that
+relights a Nyström model relights it; no entry is overwritten as measured (none was measured on
+its own), and values are clamped to ``[0, T 1]``'s largest entry: for a non-negative ``T`` no
+entry exceeds its row's sum, the image under every light at once.
+
+References
+----------
+O'Toole, Kutulakos, "Optical computing for fast light transport analysis", ACM TOG 29(6):164, 2010.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import require
+from .nystrom import Model
+
+#: How a signed vector is measured (:class:`SignedProducts`): ``"offset"``, one image of
+#: ``x - min(x)`` plus the shared all-on image; ``"split"``, two images ``x⁺`` and ``x⁻``.
+SIGNED_MODES = ("offset", "split")
+
+#: The reconstruction bound of a pattern model as a multiple of the all-on image's largest value:
+#: 1, since ``T_ij <= Σ_j T_ij = (T 1)_i`` for a non-negative matrix (noise aside).
+ALL_ON_MARGIN = 1.0
+
+
+@dataclass
+class SignedProducts:
+    """Products with signed vectors from a rig that takes only non-negative patterns, counting images.
+
+    Parameters
+    ----------
+    measure : callable (ndarray of shape (k, d)) -> ndarray of shape (k, p)
+        Images (flat) under ``k`` non-negative patterns; one image each.
+    d : int
+        The pattern's length.
+    signed : {"offset", "split"}
+
+    Attributes
+    ----------
+    images : int
+        Images taken so far (the offset image counted once, when first needed).
+    offset : ndarray of shape (p,), float64, or None
+        The measurement under the all-on pattern, once taken (by a constant pattern or as the offset).
+    """
+
+    measure: Callable[[np.ndarray], np.ndarray]
+    d: int
+    signed: str = "offset"
+    images: int = 0
+    offset: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        require(self.signed in SIGNED_MODES, f"signed must be one of {SIGNED_MODES}, got {self.signed!r}")
+
+    def _take(self, x: np.ndarray) -> np.ndarray:
+        self.images += 1
+        return np.asarray(self.measure(np.asarray(x, dtype=np.float64)[None]), dtype=np.float64)[0]
+
+    def cost(self, x: np.ndarray) -> int:
+        """Images that :meth:`__call__` would take for ``x``."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.min() >= 0:
+            return 1
+        if self.signed == "split":
+            return 1 + int(x.max() > 0)
+        return int(x.max() > x.min()) + int(self.offset is None)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """``T x`` for a signed ``x`` ``(d,)``: ``(p,)`` float64."""
+        x = np.asarray(x, dtype=np.float64).reshape(self.d)
+        lo, hi = float(x.min()), float(x.max())
+        if lo >= 0:
+            y = self._take(x)
+            if self.offset is None and hi > 0 and hi == lo:  # a constant pattern is the all-on image, scaled
+                self.offset = y / hi
+            return y
+        if self.signed == "split":
+            y = -self._take(np.maximum(-x, 0.0))
+            return y + self._take(np.maximum(x, 0.0)) if hi > 0 else y
+        if self.offset is None:
+            self.offset = self._take(np.ones(self.d))
+        if hi == lo:  # constant and negative
+            return lo * self.offset
+        return self._take(x - lo) + lo * self.offset
+
+
+def pattern_model(columns: np.ndarray, coefficients: np.ndarray, image_shape, light_shape, *, all_on: np.ndarray,
+                  method: str, info: dict | None = None) -> Model:
+    """A model ``T ≈ columns · Q`` made from images under light patterns (γ = 1, nothing sampled).
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+    coefficients : ndarray of shape (c, n)
+    image_shape : (H, W, C)
+    light_shape : (Ly, Lx) or (L,)
+    all_on : ndarray of shape (m,)
+        The image under every light at once: its largest value bounds every entry (:data:`ALL_ON_MARGIN`).
+    method : str
+        ``info["method"]`` and the model's ``truncation`` field.
+    info : dict, optional
+        More of what the method found (``images``, its settings).
+
+    Returns
+    -------
+    Model
+        ``pixels`` and ``lights`` empty, ``rows`` ``(0, n)``, ``coefficients`` ``(1, c, n)``,
+        ``rank`` 0 (no rank-k form), clamped to ``[0, max(all_on)]``.
+    """
+    H, W, C = (int(s) for s in image_shape)
+    n = int(np.prod(light_shape))
+    columns = np.ascontiguousarray(columns, dtype=np.float32)
+    coefficients = np.ascontiguousarray(coefficients, dtype=np.float32)
+    require(columns.ndim == 2 and columns.shape[0] == H * W * C and columns.shape[1] >= 1,
+            f"columns must have shape (m, c) with m={H * W * C}, c >= 1, got {columns.shape}")
+    require(coefficients.shape == (columns.shape[1], n),
+            f"coefficients must have shape (c, n) = ({columns.shape[1]}, {n}), got {coefficients.shape}")
+    top = float(np.max(all_on)) if np.size(all_on) else 0.0
+    require(top > 0, f"the all-on image must hold a positive value (the scene is lit), got maximum {top}")
+    return Model(columns=columns, rows=np.zeros((0, n), dtype=np.float32), coefficients=coefficients[None],
+                 pixels=np.zeros(0, dtype=np.int64), lights=np.zeros(0, dtype=np.int64), gamma=1.0, scale=top,
+                 image_shape=(H, W, C), light_shape=tuple(int(s) for s in light_shape), symmetric=False, rank=0,
+                 truncation=str(method), info={"clipped_entries": 0, "method": str(method), **(info or {})},
+                 margin=ALL_ON_MARGIN)
