@@ -23,12 +23,14 @@ from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.interpolation import interpolation_model
 from ..core.method import (kernel_nystrom, parse_gamma, relume_default, smooth_gammas)
 from ..core.metrics import model_relative_error, rank_at_energy, relative_error
+from ..core.rti_fits import RTI_METHODS, rti_model
 from ..core.smooth_nystrom import smooth_nystrom
 from ..capture.target_loop import acquire_to_target
 from ..capture.pattern_capture import PATTERN_METHODS, capture_patterns
 from ..capture.rigs import MatrixRig
 from ..capture.sampling import take_samples, uniform_random_samples
 from ..io.datasets import Dataset
+from .light_holdout import light_directions
 
 #: Methods a trial can evaluate. ``interpolation`` is the baseline of Figure 11e
 #: (:func:`relume.evaluation.baselines.interpolate_lights`): it uses the sampled lights' images only.
@@ -311,8 +313,10 @@ def adaptive_stop(records: list[dict], *, epsilon: float = ADAPTIVE_EPSILON) -> 
 #: ``smooth-nystrom`` (:func:`relume.core.smooth_nystrom.smooth_nystrom`, at most 4096 lights) is
 #: opt-in: 0.87-0.91x kernel Nyström on the shadow scene, interpolation's fallback elsewhere, and its
 #: held-out estimate is optimistic on caustic (docs/ideas.md).
+#: ``ptm``, ``hsh2``, ``hsh3`` and ``rbf`` are the fits RTI users know (:mod:`relume.core.rti_fits`),
+#: every image a column, on a list of light directions.
 #: ``arnoldi``, ``compressive`` and ``hadamard`` capture under light patterns (:mod:`relume.capture.pattern_capture`).
-BUDGET_METHODS = ("interpolation", "kernel-interpolation", "kernel-nystrom", "nystrom", "default", "smooth-nystrom") + PATTERN_METHODS
+BUDGET_METHODS = ("interpolation", "kernel-interpolation", "kernel-nystrom", "nystrom", "default", "smooth-nystrom") + RTI_METHODS + PATTERN_METHODS
 
 #: Methods a budget evaluation runs when none is named.
 BUDGET_DEFAULT_METHODS = ("interpolation", "kernel-nystrom", "default")
@@ -406,6 +410,9 @@ class BudgetTrial:
     partial : dict or None
         Scored against a partial truth (``score`` of :func:`run_budget_trial`): eq 15 over its
         entries with the bootstrap interval (:func:`relume.core.metrics.partial_relative_error`).
+    image_scores : dict or None
+        PSNR and SSIM of the unsampled lights' images on 8-bit sRGB
+        (:func:`relume.evaluation.light_holdout.image_scores`), where ``score`` gave them.
     """
 
     seed: int
@@ -419,10 +426,13 @@ class BudgetTrial:
     seconds: float
     probe: dict | None = None
     partial: dict | None = None
+    image_scores: dict | None = None
 
     def record(self) -> dict:
         extra = ({"relative_error_interval": self.partial["relative_error_interval"], "partial_truth": self.partial}
                  if self.partial is not None else {})
+        if self.image_scores is not None:
+            extra.update(psnr=self.image_scores["psnr"], ssim=self.image_scores["ssim"])
         return {"seed": self.seed, "images": self.images, "rows": self.rows, "cols": self.cols, "method": self.method,
                 "relative_error": self.relative_error, "estimated_error": self.estimated_error, "gamma": self.gamma,
                 "seconds": self.seconds, "probe": self.probe, **extra}
@@ -430,7 +440,7 @@ class BudgetTrial:
 
 def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma="auto", seed: int = 0,
                      truncation: Truncation = DEFAULT_TRUNCATION, coordinates: np.ndarray,
-                     light_positions=None, score=None, symmetric: bool = False) -> BudgetTrial:
+                     light_positions=None, score=None, symmetric: bool = False, rows: bool = True) -> BudgetTrial:
     """Spend ``images`` images the way ``method`` does, reconstruct, measure eq 15.
 
     - ``interpolation``: every image a column, at the first ``images`` lights of the Sobol sequence
@@ -449,6 +459,11 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       interpolation (:func:`relume.capture.target_loop.rows_refuted`), and the choice of
       :func:`relume.core.method.relume_default`. So this measures, image for image, what a user's
       ``relume acquire --max-images`` captures and fits. It never sees the truth.
+    - ``ptm``, ``hsh2``, ``hsh3``, ``rbf``: every image a column at the first ``images`` lights of the
+      sequence, the RTI fit over their directions (:func:`relume.core.rti_fits.rti_model`; a list of
+      unit light directions only).
+    - ``rows`` off (a capture without a dual setup): ``default`` is relume's default on columns alone,
+      interpolation in kernel space with the γ its held-out estimate prefers.
     - ``arnoldi``, ``compressive``, ``hadamard``: every image under a light pattern (``arnoldi``
       also under pixel patterns, the dual setup; Lanczos on light patterns alone if ``symmetric``),
       :func:`relume.capture.pattern_capture.capture_patterns`; the trial's ``images`` is what the
@@ -472,13 +487,19 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     score : callable (Model) -> dict, keyword-only, optional
         Scores the reconstruction instead of eq 15 against ``truth`` (then unused, may be None):
         a dict with ``relative_error`` and ``relative_error_interval``, kept as the trial's
-        ``partial`` (:func:`relume.evaluation.rig_budget.evaluate_budgets_on_rig`).
+        ``partial`` (:func:`relume.evaluation.rig_budget.evaluate_budgets_on_rig`), and optionally
+        ``psnr`` and ``ssim``, kept as its ``image_scores``.
+    rows : bool, keyword-only
+        Whether the rig can capture rows; without, only the methods that use lights alone run.
 
     Returns
     -------
     BudgetTrial
     """
     require(method in BUDGET_METHODS, f"method must be one of {BUDGET_METHODS}, got {method!r}")
+    require(rows or method not in ("kernel-nystrom", "nystrom", "smooth-nystrom"),
+            f"method {method!r} captures rows, and this rig has none (no dual setup)")
+    require(not (symmetric and method in RTI_METHODS), f"method {method!r} is for a list of light directions, not a symmetric rig")
     H, W, C = rig.image_shape
     light_shape = tuple(rig.light_shape)
     images = int(images)
@@ -521,6 +542,13 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         else:
             model = kernel_nystrom(s, gamma=1.0 if method == "nystrom" else gamma, truncation=truncation, seed=seed)
         model.info["method"] = method
+    elif method in RTI_METHODS:
+        lights = budget_lights(light_shape, images, seed=seed, light_positions=light_positions)
+        model = rti_model(method, columns_at(lights), lights, (H, W, C),
+                          light_directions(light_shape, light_positions, what=f"method {method!r}"))
+    elif not rows:  # relume's default on columns alone: what relume_default fits to a capture without rows
+        model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions), "auto")
+        model.info["method"] = "interpolation" if model.gamma == 1.0 else "kernel-interpolation"
     else:  # relume's default: the very loop `relume acquire --max-images B` runs, to B images
         acquisition = acquire_to_target(rig, max_images=images, method="default", seed=seed, gamma=gamma,
                                         light_positions=light_positions, stop_on_estimate=False)
@@ -532,7 +560,9 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     return BudgetTrial(seed=seed, images=images, rows=len(model.pixels), cols=len(model.lights),
                        method=str(model.info.get("method", method)), relative_error=error,
                        estimated_error=float(model.info.get("estimated_error", float("nan"))),
-                       gamma=float(model.gamma), seconds=seconds, probe=probe, partial=partial)
+                       gamma=float(model.gamma), seconds=seconds, probe=probe, partial=partial,
+                       image_scores=None if partial is None or "psnr" not in partial else
+                       {"psnr": float(partial["psnr"]), "ssim": float(partial["ssim"])})
 
 
 def images_for_error(records: list[dict], target: float) -> int | None:
