@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from relume.core import blow_up as B, holdout as H, holdout_scoring as HS
+from relume.core import blow_up as B, holdout as H, holdout_scoring as HS, subsampling as SS
 from relume.core.kernel import sample_scale
 from relume.core.linalg import Truncation
 from relume.core.method import fit
@@ -74,24 +74,24 @@ def test_same_seed_same_estimate():
 def test_cell_weights_of_an_even_sampling_are_equal():
     # Samples at the centres of the four 3x3 quadrants of a 6x6 grid: each stands for its quadrant.
     sampled = np.ravel_multi_index(([1, 1, 4, 4], [1, 4, 1, 4]), (6, 6))
-    w = HS.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=1.0)
+    w = SS.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=1.0)
     np.testing.assert_array_equal(w, [9, 9, 9, 9])
 
 
 def test_cell_weights_favour_isolated_samples_and_are_flattened():
     sampled = np.ravel_multi_index(([0, 0, 1, 5], [0, 1, 0, 5]), (6, 6))  # three in a corner, one alone
-    full = HS.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=1.0)
+    full = SS.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=1.0)
     assert full.sum() == 36  # the cells partition the grid
     assert full[3] > full[:3].max()
-    np.testing.assert_allclose(HS.cell_weights(sampled, (6, 6), np.random.default_rng(0)), full**HS.CELL_WEIGHT_POWER)
-    np.testing.assert_array_equal(HS.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=0.0), [1, 1, 1, 1])
+    np.testing.assert_allclose(SS.cell_weights(sampled, (6, 6), np.random.default_rng(0)), full**SS.CELL_WEIGHT_POWER)
+    np.testing.assert_array_equal(SS.cell_weights(sampled, (6, 6), np.random.default_rng(0), power=0.0), [1, 1, 1, 1])
 
 
 def test_cell_weights_from_a_subset_estimate_the_full_cells():
     rng = np.random.default_rng(2)
     sampled = np.sort(rng.choice(64 * 48, 40, replace=False))
-    full = HS.cell_weights(sampled, (64, 48), rng, power=1.0)
-    sub = HS.cell_weights(sampled, (64, 48), rng, power=1.0, limit=1500)
+    full = SS.cell_weights(sampled, (64, 48), rng, power=1.0)
+    sub = SS.cell_weights(sampled, (64, 48), rng, power=1.0, limit=1500)
     assert sub.sum() == pytest.approx(full.sum())
     assert np.corrcoef(full, sub)[0, 1] > 0.9
 

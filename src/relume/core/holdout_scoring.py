@@ -15,9 +15,9 @@ has, and is optimistic.
 The held-out pixels and lights are the sampled ones, and eq 15 sums over the unsampled ones, so
 each held-out pixel (light) is weighted by the share of the image (light plane) it stands for: the
 size of its nearest-neighbour cell among the sampled pixels (lights), flattened to its square root
-(:func:`cell_weights`). Without it, a draw that happened to sample several lights on the edge of
-the light plane, where the transport is extrapolated and hardest to predict, scores them at their
-count in the draw instead of their share of the plane, and overstates the error.
+(:func:`~relume.core.subsampling.cell_weights`). Without it, a draw that happened to sample several
+lights on the edge of the light plane, where the transport is extrapolated and hardest to predict,
+scores them at their count in the draw instead of their share of the plane, and overstates the error.
 
 The entries scored are random subsets of the unsampled ones (:mod:`relume.core.subsampling`); the
 split, the subsets and the targets are made once (:func:`holdout_plan`) and scored at any γ
@@ -25,8 +25,7 @@ split, the subsets and the targets are made once (:func:`holdout_plan`) and scor
 
 References
 ----------
-Wang et al. 2009, equation 15 (the error estimated). Sugiyama, Krauledat and Müller 2007, JMLR 8
-(importance-weighted cross-validation, whose weights the cell weights flatten in the same way).
+Wang et al. 2009, equation 15 (the error estimated).
 """
 
 from __future__ import annotations
@@ -40,19 +39,13 @@ from .kernel import kernel_map
 from .linalg import HOLDOUT_CUTOFFS
 from .metrics import ratio_error
 from .samples import Samples
-from .subsampling import HOLDOUT_LIGHTS, HOLDOUT_ROWS, draw_subset, draw_units, ratio_standard_error
+from .subsampling import HOLDOUT_LIGHTS, HOLDOUT_ROWS, cell_weights, draw_subset, draw_units, ratio_standard_error
 
 #: Default folds: each holds out a tenth of the samples (docs/validation.md#the-estimators-constants).
 HOLDOUT_FOLDS = 10
 
 #: Held-out errors within this fraction of the least count as equal (docs/validation.md#the-estimators-constants).
 CUTOFF_TOLERANCE = 0.02
-
-#: Exponent ``λ`` of the flattened cell weights ``w^λ`` (docs/validation.md#the-estimators-constants).
-CELL_WEIGHT_POWER = 0.5
-
-#: Points :func:`cell_weights` places in cells: all up to this many, else a subset (docs/validation.md#the-estimators-constants).
-CELL_WEIGHT_POINTS = 1 << 16
 
 #: Streams of the random subsets (with the seed): their own, so the fold split is the same
 #: whatever subsets are drawn, and a subset computation scores the folds of the full one. (Stream
@@ -70,9 +63,9 @@ class HoldoutScore:
         The relative pseudoinverse cutoff.
     squared_error, squared_truth : tuple of float
         Sums over the predicted entries of each side, weighted by the held-out pixel's or light's
-        cell weight (:func:`cell_weights`): held-out pixels' rows (at the lights the reduced
-        capture did not sample), then held-out lights' columns (at the unsampled pixels).
-        One side only for symmetric samples.
+        cell weight (:func:`~relume.core.subsampling.cell_weights`): held-out pixels' rows (at the
+        lights the reduced capture did not sample), then held-out lights' columns (at the unsampled
+        pixels). One side only for symmetric samples.
     entries : int
     extrapolated : float or None
         The error extrapolated to the full capture (:func:`~relume.core.holdout.extrapolated_error`), if computed.
@@ -135,52 +128,6 @@ class HoldoutScore:
     def relative_error(self) -> float:
         """The estimate of eq 15: extrapolated to the full capture where computed, else :attr:`holdout_error`."""
         return self.holdout_error if self.extrapolated is None else self.extrapolated
-
-
-def grid_coordinates(index: np.ndarray, shape) -> np.ndarray:
-    """The grid coordinates of flat indices into an array of ``shape``, shape ``(len(index), len(shape))``."""
-    return np.stack(np.unravel_index(np.asarray(index), tuple(shape)), axis=1).astype(np.float64)
-
-
-def cell_weights(sampled: np.ndarray, shape, rng: np.random.Generator, *, power: float = CELL_WEIGHT_POWER,
-                 limit: int = CELL_WEIGHT_POINTS) -> np.ndarray:
-    """How much of a grid each sampled point stands for: its nearest-neighbour cell's size, flattened.
-
-    Parameters
-    ----------
-    sampled : ndarray of int, shape (k,)
-        Flat indices of the sampled points (pixels into ``(H, W)``, lights into ``light_shape``).
-    shape : tuple of int
-        The grid: ``(H, W)`` for pixels, the light shape for lights. Distances are in grid steps
-        (pixels and light dots are square).
-    rng : numpy.random.Generator
-        Draws the subset of points placed when the grid has more than ``limit``.
-    power : float, keyword-only
-        ``λ``: the weight is ``size^λ`` (0: every point weighs 1).
-
-    Returns
-    -------
-    ndarray of shape (k,)
-        ``(1 + u_j)^λ`` where ``u_j`` is the number of unsampled grid points nearer to point ``j``
-        than to any other sampled point (ties go to one of them), scaled up from the subset when
-        one is used.
-    """
-    from scipy.spatial import cKDTree
-
-    sampled = np.asarray(sampled)
-    sizes = np.ones(sampled.size)
-    if power == 0 or sampled.size == 0:
-        return sizes
-    free = np.ones(int(np.prod(shape)), bool)
-    free[sampled] = False
-    others = np.flatnonzero(free)
-    total = others.size
-    if total > limit:
-        others = rng.choice(others, limit, replace=False)
-    if others.size:
-        _, nearest = cKDTree(grid_coordinates(sampled, shape)).query(grid_coordinates(others, shape))
-        sizes += np.bincount(nearest, minlength=sampled.size) * (total / others.size)
-    return sizes**power
 
 
 def _split(count: int, k: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -402,9 +349,33 @@ def holdout_plan(samples: Samples, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
 
 
 def score_plan(plan: HoldoutPlan, gamma, *, cutoffs, units, ceiling: float | None = None):
-    """:func:`holdout_scores` from a plan; with ``ceiling``, ``(scores, bound)``: ``(None, bound)`` as
-    soon as the folds scored prove every cutoff's held-out error above ``ceiling``
-    (:func:`holdout_error_bound`), else ``(scores, best error)`` after every fold."""
+    """Score a :func:`holdout_plan` at one γ: what :func:`holdout_scores` returns, from its plan.
+
+    Parameters
+    ----------
+    plan : HoldoutPlan
+    gamma : float
+    cutoffs : sequence of float, keyword-only
+        Relative pseudoinverse cutoffs to score.
+    units : bool, keyword-only
+        Also record each held-out pixel's and light's sums (:attr:`HoldoutScore.units`).
+    ceiling : float, keyword-only, optional
+        Stop as soon as the folds scored prove every cutoff's held-out error above it
+        (:func:`holdout_error_bound`): how the γ search drops grid points that cannot be its best.
+
+    Returns
+    -------
+    list of HoldoutScore
+        Without ``ceiling``: one per cutoff (``extrapolated`` unset).
+    tuple
+        With ``ceiling``: ``(None, bound)`` once the bound exceeds it, else ``(scores, least held-out
+        error)`` after every fold.
+
+    Notes
+    -----
+    The folds' products are small: callers limit BLAS to one thread (as :func:`holdout_scores`
+    does), so threads do not contend and the sums are the same bits on every machine.
+    """
     f = lambda x: kernel_map(x, gamma, plan.scale, dtype=np.float64)  # noqa: E731
     if plan.symmetric:
         acc = _Accumulator(cutoffs, gamma, plan.scale, sides=1, units=units, subsets=plan.subsets)

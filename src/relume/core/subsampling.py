@@ -1,18 +1,23 @@
-"""Random subsets of the unsampled rows and lights that the held-out estimator scores, their sizes
-and the standard errors they leave.
+"""Which units stand for the unsampled entries in the held-out estimator, and how much each weighs:
+random subsets of the unsampled rows and lights, their sizes and the standard errors they leave,
+and the cell weights of the held-out pixels and lights.
 
 The held-out scoring (:mod:`relume.core.holdout_scoring`) and the blow-up check
 (:mod:`relume.core.blow_up`) never read eq 15's whole ``m x n`` block: they score random subsets
 of the unsampled lights and rows (:data:`HOLDOUT_LIGHTS`, :data:`HOLDOUT_ROWS`, drawn by
 :func:`draw_units` in proportion to their energy in the samples), whose sizes are set by the
 precision they need (:data:`SUBSET_PRECISION`, :func:`subset_size`) and whose standard errors each
-score states (:func:`ratio_standard_error`).
+score states (:func:`ratio_standard_error`). The held-out pixels and lights themselves are sampled
+ones; each is weighted by the share of the image or light plane it stands for, its
+nearest-neighbour cell among the sampled ones (:func:`cell_weights`).
 
 References
 ----------
 Cochran, "Sampling Techniques", 3rd ed., 1977: the standard error of a ratio of sums (section 6.4)
 and the Hansen-Hurwitz estimator of a total (section 9A.2). Hesterberg, "Weighted average
-importance sampling and defensive mixture distributions", Technometrics 37(2), 1995.
+importance sampling and defensive mixture distributions", Technometrics 37(2), 1995. Sugiyama,
+Krauledat and Müller 2007, JMLR 8 (importance-weighted cross-validation, whose weights the cell
+weights flatten in the same way).
 """
 
 from __future__ import annotations
@@ -25,6 +30,12 @@ SUBSET_PRECISION = 0.03
 #: Coefficients of variation ``κ`` of the lights and rows drawn, rounded up (docs/validation.md#the-estimators-constants).
 UNIT_SPREAD_LIGHTS = 6.0
 UNIT_SPREAD_ROWS = 4.0
+
+#: Exponent ``λ`` of the flattened cell weights ``w^λ`` (docs/validation.md#the-estimators-constants).
+CELL_WEIGHT_POWER = 0.5
+
+#: Points :func:`cell_weights` places in cells: all up to this many, else a subset (docs/validation.md#the-estimators-constants).
+CELL_WEIGHT_POINTS = 1 << 16
 
 
 def subset_size(spread: float, precision: float = SUBSET_PRECISION) -> int:
@@ -155,3 +166,49 @@ def draw_units(candidates: np.ndarray, energy: np.ndarray, size: int | None,
         p = DEFENSIVE_SHARE * p + (1.0 - DEFENSIVE_SHARE) * (e / total)
     pick = np.sort(rng.choice(M, int(size), replace=True, p=p / p.sum()))
     return candidates[pick], 1.0 / (size * p[pick]), True
+
+
+def grid_coordinates(index: np.ndarray, shape) -> np.ndarray:
+    """The grid coordinates of flat indices into an array of ``shape``, shape ``(len(index), len(shape))``."""
+    return np.stack(np.unravel_index(np.asarray(index), tuple(shape)), axis=1).astype(np.float64)
+
+
+def cell_weights(sampled: np.ndarray, shape, rng: np.random.Generator, *, power: float = CELL_WEIGHT_POWER,
+                 limit: int = CELL_WEIGHT_POINTS) -> np.ndarray:
+    """How much of a grid each sampled point stands for: its nearest-neighbour cell's size, flattened.
+
+    Parameters
+    ----------
+    sampled : ndarray of int, shape (k,)
+        Flat indices of the sampled points (pixels into ``(H, W)``, lights into ``light_shape``).
+    shape : tuple of int
+        The grid: ``(H, W)`` for pixels, the light shape for lights. Distances are in grid steps
+        (pixels and light dots are square).
+    rng : numpy.random.Generator
+        Draws the subset of points placed when the grid has more than ``limit``.
+    power : float, keyword-only
+        ``λ``: the weight is ``size^λ`` (0: every point weighs 1).
+
+    Returns
+    -------
+    ndarray of shape (k,)
+        ``(1 + u_j)^λ`` where ``u_j`` is the number of unsampled grid points nearer to point ``j``
+        than to any other sampled point (ties go to one of them), scaled up from the subset when
+        one is used.
+    """
+    from scipy.spatial import cKDTree
+
+    sampled = np.asarray(sampled)
+    sizes = np.ones(sampled.size)
+    if power == 0 or sampled.size == 0:
+        return sizes
+    free = np.ones(int(np.prod(shape)), bool)
+    free[sampled] = False
+    others = np.flatnonzero(free)
+    total = others.size
+    if total > limit:
+        others = rng.choice(others, limit, replace=False)
+    if others.size:
+        _, nearest = cKDTree(grid_coordinates(sampled, shape)).query(grid_coordinates(others, shape))
+        sizes += np.bincount(nearest, minlength=sampled.size) * (total / others.size)
+    return sizes**power
