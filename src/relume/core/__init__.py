@@ -5,7 +5,7 @@ pseudoinverses and energy ranks (``linalg``), the :class:`~relume.core.samples.S
 (``samples``), the generalized and symmetric Nyström fit and the :class:`~relume.core.nystrom.Model`
 with its blockwise products (``nystrom``), eq 15 and the rank of section 5.1 (``metrics``), the
 held-out estimator of the error, γ and the cutoff (``holdout``) and its parts: the random subsets
-of unsampled rows and lights it scores (``subsampling``), one fold's predictions at every cutoff
+of unsampled rows and lights it scores and the weights of the units (``subsampling``), one fold's predictions at every cutoff
 (``fold_prediction``), the folds and their scores (``holdout_scoring``) and the blow-up check
 (``blow_up``); interpolation over the light plane as a model with its own held-out estimate
 (``interpolation``), the fits RTI users know (PTM, HSH and RBF over light directions) as models,
