@@ -326,9 +326,20 @@ def write_npz_claiming(p: Path, shape) -> Path:
     return p
 
 
+def npy_bytes(a: np.ndarray) -> bytes:
+    """``a`` as the bytes of a ``.npy`` file (what a user gets from ``np.save``)."""
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
 NPZ_CASES = {
     "truncated": (lambda p: p.write_bytes(p.read_bytes()[:3000]), "could not read it"),
     "garbage": (lambda p: p.write_bytes(b"PK\x03\x04" + b"\0" * 500), "could not read it"),
+    "a text file": (lambda p: p.write_text("T = [1, 2, 3]\n"), "could not read it: not a zip archive"),
+    "a single .npy array": (lambda p: p.write_bytes(npy_bytes(T_SMALL)), "got a single .npy array"),
     "header claims 2.8 TiB": (lambda p: write_npz_claiming(p, (10**6, 1000, 3, 16, 16)), "claims shape (1000000, 1000, 3, 16, 16) (2.8 TiB) but holds only"),
     "T missing": (lambda p: np.savez(p, X=T_SMALL), "must hold an array named 'T'"),
     "T pickled objects": (lambda p: np.savez(p, T=np.array([object()], dtype=object)), "pickled objects are refused"),

@@ -234,6 +234,31 @@ def npz_member_header(npz, key: str, what: str) -> tuple[tuple[int, ...], np.dty
     return tuple(int(s) for s in shape), dtype
 
 
+#: The first bytes of a .npy file (one array, not an archive of them).
+NPY_MAGIC = b"\x93NUMPY"
+
+
+def open_npz(path, what: str):
+    """``np.load(path, allow_pickle=False)`` for a ``.npz`` archive, or an InputError naming ``what``
+    when the file is not a zip archive (a text file, a single ``.npy`` array), before numpy reads it
+    and reports it as pickled data or as an array without a context manager.
+
+    Returns
+    -------
+    numpy.lib.npyio.NpzFile
+        Use as a context manager.
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(NPY_MAGIC))
+    except OSError as exc:
+        raise InputError(f"{what} must be a readable file, could not open it ({exc.strerror or exc})") from None
+    require(head != NPY_MAGIC, f"{what} must be a .npz file of named arrays (np.savez), got a single .npy array")
+    require(zipfile.is_zipfile(path), f"{what} must be a .npz file, could not read it: not a zip archive "
+                                      f"(truncated, or another format)")
+    return np.load(path, allow_pickle=False)
+
+
 def read_npz_member(npz, key: str, what: str) -> np.ndarray:
     """An ``.npz`` member, its claimed size checked against memory before it is read.
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import InputError, require
-from ...io.checks import read_npz_member
+from ...io.checks import open_npz, read_npz_member
 from ...io.durable import atomic_save_npz
 
 
@@ -79,7 +79,7 @@ def load_calibration(path, *, channels: int | None = None) -> Calibration:
     where = f"calibration {str(path)!r}"
     known = ("gains", "homography", "correspondence", "dual_size", "response", "dual_response")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open_npz(path, where) as z:
             a = {k: read_npz_member(z, k, where) for k in z.files if k in known}
     except InputError:
         raise

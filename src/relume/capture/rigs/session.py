@@ -49,6 +49,7 @@ Debevec and Malik 1997 (HDR from exposure brackets).
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -262,6 +263,7 @@ class Session:
 
 def _read_npz(path: Path, keys) -> dict:
     where = f"session data {str(path)!r}"
+    require(not path.is_file() or zipfile.is_zipfile(path), f"{where} is damaged: not a zip archive (truncated?)")
     try:
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in keys if k not in z.files]
