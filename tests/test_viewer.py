@@ -270,8 +270,11 @@ def test_view_prints_its_url_serves_and_stops_on_ctrl_c(stored):
     import urllib.request
 
     _, folder = stored
+    # SIGINT at its default in the child, as in a terminal: a test runner started in the background
+    # (a CI job, `cmd &`) has it ignored, and the child would inherit that and never see the Ctrl-C.
     proc = subprocess.Popen([sys.executable, "-m", "relume.cli", "view", str(folder / "m.zarr"), "--port", "0", "--no-browser"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         with selectors.DefaultSelector() as sel:  # the URL line, however long the start takes
             sel.register(proc.stdout, selectors.EVENT_READ)
