@@ -206,3 +206,57 @@ def test_cli_rti_methods_need_directions(tmp_path):
     save_dataset(path, synthetic_transport(image_shape=(6, 8, 3), light_shape=(5, 5), rank=2, seed=0))
     r = CliRunner().invoke(app, ["evaluate", str(path), "--budget", "12", "--method", "ptm"])
     assert r.exit_code == 2 and "light directions" in r.stderr
+
+
+@pytest.mark.parametrize("method", ["ptm", "hsh3", "hsh2"])
+def test_export_web_writes_relights_format(tmp_path, method):
+    """info.json and plane_j.jpg as relight/OpenLIME read them: dequantised planes combined with the
+    basis give the sRGB-space fit, within JPEG's and 8-bit quantisation's error."""
+    from PIL import Image
+
+    from relume.io.images import srgb_encode
+
+    path = _capture(tmp_path, L=30, size=16)
+    out = tmp_path / "web"
+    r = CliRunner().invoke(app, ["export-web", str(path), "--format", method, "-o", str(out), "--quality", "100"])
+    assert r.exit_code == 0, r.output
+    info = json.loads((out / "info.json").read_text())
+    k = BASIS_TERMS[method]
+    assert info["type"] == method[:3] and info["colorspace"] == "rgb" and info["nplanes"] == 3 * k
+    assert (info["width"], info["height"]) == (16, 16) and len(info["lights"]) == 90
+    scale, bias = np.array(info["materials"][0]["scale"]), np.array(info["materials"][0]["bias"])
+    q = np.stack([np.asarray(Image.open(out / f"plane_{j}.jpg"), dtype=np.float64) / 255 for j in range(k)])  # (k, H, W, 3)
+    v = (q - bias.reshape(k, 1, 1, 3)) * scale.reshape(k, 1, 1, 3)
+    d = hemisphere_directions(30)
+    T = shiny_sphere(d, size=16)
+    fit = fit_rti(method, srgb_encode(T).reshape(-1, 30), d, (16, 16, 3))
+    probe = np.array([[0.3, -0.2, np.sqrt(1 - 0.13)]])
+    web = np.tensordot(basis(method, probe)[0], v, axes=(0, 0))  # what the viewer draws, sRGB
+    # measured: 8-bit quantisation of the planes alone 0.003 at most; with JPEG (quality 100, 4:4:4) 0.012 (PTM)
+    assert np.max(np.abs(web - fit.coefficients().transpose(1, 2, 3, 0) @ basis(method, probe)[0])) < 0.025
+    assert np.mean(np.abs(web - fit.images_at(probe)[0])) < 0.003
+
+
+def test_export_web_format_needs_directions(tmp_path):
+    from relume.evaluation.synthetic import synthetic_transport
+
+    path = tmp_path / "grid.npz"
+    save_dataset(path, synthetic_transport(image_shape=(6, 8, 3), light_shape=(5, 5), rank=2, seed=0))
+    r = CliRunner().invoke(app, ["export-web", str(path), "--format", "ptm", "-o", str(tmp_path / "w")])
+    assert r.exit_code == 2 and "light directions" in r.stderr and not (tmp_path / "w").exists()
+
+
+@pytest.mark.parametrize("method", RTI_METHODS)
+def test_rti_models_store_and_pack_for_the_viewer(tmp_path, method):
+    """relume's viewer opens an RTI model: stored, loaded and packed like any model, relighting the same."""
+    from relume.io.models import load_model, save_model
+    from relume.viewer.pack import pack_model
+
+    d = hemisphere_directions(20)
+    X = shiny_sphere(d, size=8).reshape(-1, 20)
+    model = rti_model(method, X[:, ::2], np.arange(0, 20, 2), (8, 8, 3), d)
+    save_model(tmp_path / "m.zarr", model)
+    back = load_model(tmp_path / "m.zarr")
+    assert np.allclose(back.columns_at([1, 3]), model.columns_at([1, 3]), rtol=1e-5, atol=1e-7)
+    packed = pack_model(back, light_positions=d)
+    assert packed.manifest["n"] == 20 and len(packed.manifest["light_positions"]) == 20

@@ -51,18 +51,29 @@ def register(app: typer.Typer) -> None:
 
     @app.command("export-web")
     def export_web_command(
-        model: str = typer.Argument(..., help="A model store (MODEL.zarr)."),
+        model: str = typer.Argument(..., help="A model store (MODEL.zarr); with --format, a light-direction dataset (relume import)."),
         out: str = typer.Option(..., "-o", "--out", help="The folder to write (index.html, scripts, the model's factors)."),
         truth: Optional[str] = typer.Option(None, "--truth", help="The ground-truth dataset of the same scene (adds its images)."),
+        format: Optional[str] = typer.Option(None, "--format", help="ptm, hsh2 or hsh3: fit the dataset's images and write relight/OpenLIME's web format (info.json, plane_N.jpg) instead of relume's viewer."),
+        quality: int = typer.Option(95, "--quality", help="With --format: the planes' JPEG quality (1-100)."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
-        """Write the viewer of a model as a static folder any static file server can host."""
+        """Write the viewer of a model as a static folder any static file server can host; or, with
+        --format, an RTI fit of a capture for relight and OpenLIME."""
         from ..output import fail
         from ...io.claims import claims
         from ...viewer.export import export_web
 
         try:
             with claims():
+                if format is not None:
+                    from ...viewer.rti_web import export_rti_web
+
+                    if truth is not None:
+                        raise InputError(f"--truth is for relume's viewer, not --format {format}, got --truth {truth!r}")
+                    info = export_rti_web(model, out, method=format, quality=quality, force=force)
+                    typer.echo(f"wrote {info} (relight/OpenLIME web format, {format})", err=True)
+                    return
                 index = export_web(model, out, truth=truth, force=force)
         except InputError as exc:
             fail(str(exc))
