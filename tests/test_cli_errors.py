@@ -118,6 +118,15 @@ def test_seeds_are_checked_everywhere(capsys, files, tmp_path):
     assert sorted(os.listdir(tmp_path)) == []  # nothing written
 
 
+@pytest.mark.parametrize("option", ["--gamma", "--stop-gamma"])
+@pytest.mark.parametrize("value", ["0", "abc", "1e9"])
+def test_a_bad_gamma_names_its_option(capsys, files, tmp_path, option, value):
+    line = assert_one_error(run_main(capsys, "acquire", "--rig", f"dataset:{files / 'd.npz'}", option, value,
+                                     "-o", tmp_path / "m.zarr"), f"got '{value}'")
+    assert line.startswith(f"relume: error: {option.removeprefix('--')} must be"), line
+    assert os.listdir(tmp_path) == []
+
+
 @pytest.mark.parametrize("option", ["--light=0.5,0.5,1e40,1,1", "--light-index=3,1,1e40,1", "--light=0.5,0.5,-1,1,1"])
 def test_light_colours_out_of_range(capsys, files, tmp_path, option):
     with warnings.catch_warnings():

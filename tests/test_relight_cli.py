@@ -199,3 +199,17 @@ def test_compare_reads_a_zarr_truth_by_rows(files, tmp_path):
     from relume.lighting.jobs import dataset_light_sum
 
     np.testing.assert_allclose(dataset_light_sum(z.T, L, rows_per_read=5), a.truth, rtol=1e-6)
+
+
+def test_a_very_dim_scene_compares_without_an_exposure_error(tmp_path):
+    """A truth whose values are all below 2^-64 (a scene in other units): compare's automatic
+    exposure is clamped to the stops --exposure allows, instead of an error about --exposure."""
+    T = synthetic_transport(image_shape=IMAGE, light_shape=LIGHTS, rank=5, seed=2) * np.float32(1e-25)
+    save_dataset(tmp_path / "t.npz", T)
+    save_model(tmp_path / "m.zarr", fit(uniform_random_samples(MatrixRig(T), 16, seed=1), gamma=1.0))
+    r = run("compare", tmp_path / "m.zarr", "--truth", tmp_path / "t.npz", "--light", "0.37,0.61", "-o", tmp_path / "c.png")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "c.png").is_file() and "exposure" not in r.stderr
+    from relume.lighting.jobs import auto_exposure
+
+    assert auto_exposure(T) == 64.0

@@ -128,7 +128,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     from ..io.models import save_model
     from .rigs.registry import open_rig
 
-    gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma)
+    gamma, stop_gamma = parse_gamma(gamma), parse_gamma(stop_gamma, "stop-gamma")
     from ..io.atomic import check_output
     from ..io.markers import is_output
 

@@ -357,7 +357,7 @@ def acquire(rig, *, batch_rows: int = DEFAULT_BATCH, batch_cols: int = DEFAULT_B
     require(symmetric or int(batch_rows) >= 1, f"batch of pixels (rows) must be >= 1, got {batch_rows}")
     require(np.isfinite(eps) and eps > 0, f"eps must be a finite number > 0, got {eps}")
     require(max_samples is None or int(max_samples) >= 1, f"max-samples must be >= 1, got {max_samples}")
-    parse_gamma(stop_gamma), parse_gamma(gamma)
+    parse_gamma(stop_gamma, "stop-gamma"), parse_gamma(gamma)
     H, W, C = rig.image_shape
     if symmetric:
         require(tuple(rig.light_shape) == (H, W),

@@ -29,22 +29,23 @@ from .samples import Samples
 GAMMA_CHOICES = ("auto", "paper")
 
 
-def parse_gamma(value) -> str | float:
+def parse_gamma(value, name: str = "gamma") -> str | float:
     """``"auto"``, ``"paper"`` or a float in :data:`relume.core.kernel.GAMMA_BOUNDS`, from a CLI or API value.
 
     A fixed γ outside the estimators' interval [1e-3, 1e3] is refused here, since a model store
     with such a γ is refused on load (:data:`relume.io.models.MODEL_GAMMA_RANGE`): ``f`` is
-    numerically degenerate there in float32.
+    numerically degenerate there in float32. ``name`` is the option the value came from
+    (``"gamma"``, ``"stop-gamma"``), as the error names it.
     """
     if isinstance(value, str) and value in GAMMA_CHOICES:
         return value
     try:
-        g = check_gamma(float(value))
+        g = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"gamma must be 'auto', 'paper' or a number > 0, got {value!r}") from None
+        raise InputError(f"{name} must be 'auto', 'paper' or a number > 0, got {value!r}") from None
+    require(np.isfinite(g) and g > 0, f"{name} must be 'auto', 'paper' or a number > 0, got {value!r}")
     lo, hi = GAMMA_BOUNDS
-    if not lo <= g <= hi:
-        raise InputError(f"gamma must be 'auto', 'paper' or a number in [{lo:g}, {hi:g}], got {value!r}")
+    require(lo <= g <= hi, f"{name} must be 'auto', 'paper' or a number in [{lo:g}, {hi:g}], got {value!r}")
     return g
 
 

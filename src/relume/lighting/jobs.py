@@ -315,9 +315,16 @@ def compare_lighting(model, T, L: np.ndarray) -> Comparison:
 
 
 def auto_exposure(image: np.ndarray) -> float:
-    """Stops that bring the image's 99th percentile to 1.0 (0 for a black image)."""
+    """Stops that bring the image's 99th percentile to 1.0 (0 for a black image), within the
+    ``[-64, 64]`` stops an explicit ``--exposure`` may take (:data:`relume.io.images.MAX_EXPOSURE_STOPS`):
+    an image whose level is below 2^-64 (or above 2^64) is shown as bright as that allows, instead of
+    an error about an ``--exposure`` the user never gave."""
+    from ..io.images import MAX_EXPOSURE_STOPS
+
     level = float(np.percentile(image, AUTO_EXPOSURE_PERCENTILE))
-    return float(-np.log2(level)) if level > 0 else 0.0
+    if not level > 0:
+        return 0.0
+    return float(np.clip(-np.log2(level), -MAX_EXPOSURE_STOPS, MAX_EXPOSURE_STOPS))
 
 
 def comparison_figure(comparison: Comparison, out, *, exposure: float | None = None, title: str = "",
