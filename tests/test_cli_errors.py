@@ -118,6 +118,12 @@ def test_seeds_are_checked_everywhere(capsys, files, tmp_path):
     assert sorted(os.listdir(tmp_path)) == []  # nothing written
 
 
+@pytest.mark.parametrize("image,lights,match", [("8x6", "1x1", "at least 2 lights"), ("1x1", "4x4", "at least 2 pixels")])
+def test_a_session_that_could_never_continue_is_refused(capsys, tmp_path, image, lights, match):
+    assert_one_error(run_main(capsys, "capture", "init", tmp_path / "s", "--image", image, "--lights", lights), match)
+    assert os.listdir(tmp_path) == []
+
+
 @pytest.mark.parametrize("option", ["--gamma", "--stop-gamma"])
 @pytest.mark.parametrize("value", ["0", "abc", "1e9"])
 def test_a_bad_gamma_names_its_option(capsys, files, tmp_path, option, value):

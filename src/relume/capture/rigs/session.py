@@ -325,6 +325,11 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
     """
     p = Path(path)
     require(batch >= 1, f"batch must be >= 1, got {batch}")
+    # the loop leaves at least one light and one pixel unsampled (relume.capture.paper_loop.acquire)
+    require(int(np.prod(lights)) >= 2, f"lights must be a grid of at least 2 lights (one stays unsampled), "
+                                       f"got {'x'.join(str(int(v)) for v in lights)}")
+    require(int(np.prod(image)) >= 2, f"image must have at least 2 pixels (one stays unsampled), "
+                                      f"got {'x'.join(str(int(v)) for v in image)}")
     require(np.isfinite(eps) and eps > 0, f"eps must be a finite number > 0, got {eps}")
     require(max_samples is None or max_samples >= 1, f"max-samples must be >= 1, got {max_samples}")
     require(is_int(seed) and 0 <= seed < 2**32, f"seed must be an integer in [0, 2^32), got {seed!r}")
