@@ -270,10 +270,15 @@ def test_ctrl_c_in_scene_render_inside_mitsuba(tmp_path):
                               "--spp", 16], tmp_path, "relume: mitsuba", 1.5)
     assert code == 130, lines
     others = [l for l in lines if not l.startswith("relume: mitsuba")]  # the variant's log line
-    assert len(others) == 1 and others[0].startswith("relume: interrupted; the finished batches are kept in"), lines
-    assert "Traceback" not in "\n".join(lines)
-    # the resumable store of the finished batches stays (a rerun resumes there); nothing else
-    assert sorted(os.listdir(tmp_path)) in ([], ["g.npz.partial.zarr"]) and _no_temporaries(tmp_path) == []
+    assert len(others) == 1 and "Traceback" not in "\n".join(lines), lines
+    # the resumable store of the finished batches stays (a rerun resumes there), and the line says
+    # where; when no batch had finished there is none, and the line says so; nothing else is left
+    if sorted(os.listdir(tmp_path)) == ["g.npz.partial.zarr"]:
+        assert others[0] == "relume: interrupted; the finished batches are kept in g.npz.partial.zarr: " \
+                            "run the same command again to resume", lines
+    else:
+        assert os.listdir(tmp_path) == [] and others == ["relume: interrupted; no batch had finished; nothing was kept"], lines
+    assert _no_temporaries(tmp_path) == []
 
 
 def _interrupt_at_import(command: list[str], module: str):

@@ -146,7 +146,10 @@ def register(app: typer.Typer) -> None:
             from ..output import interrupted, is_interrupt
 
             if is_interrupt(exc):
-                interrupted(f"the finished batches are kept in {out}.partial.zarr: run the same command again to resume")
+                partial = Path(out).with_name(Path(out).name + ".partial.zarr")
+                if partial.exists():  # removed again when no batch had finished
+                    interrupted(f"the finished batches are kept in {partial}: run the same command again to resume")
+                interrupted("no batch had finished; nothing was kept")
             raise
         stop()
         if report.cached:
