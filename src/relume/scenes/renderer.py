@@ -433,11 +433,15 @@ class SceneRenderer:
         """
         require(self.directions is None, "light patterns need the light plane's grid, not a list of directions")
         w = np.asarray(weights, dtype=np.float32).reshape(self.light_shape)
-        if not w.any():  # no light: nothing to render
+        texels = self.plane.texels(w)
+        require(bool(np.all(np.isfinite(texels))), f"a light pattern's powers must be at most "
+                f"{np.finfo(np.float32).max / self.plane.radiance:.3g} (their radiance {self.plane.radiance:.3g} "
+                f"per unit power must fit in float32), got {float(w.max()):.3g}")
+        if not texels.any():  # no light (or below float32's range): nothing to render
             return np.zeros(self.image_shape, np.float32)
         mi = mitsuba()
         scene, params = self._pattern_scene()
-        params["plane.emitter.radiance.data"] = mi.TensorXf(self.plane.texels(w))
+        params["plane.emitter.radiance.data"] = mi.TensorXf(texels)
         params.update()
         seed = pattern_seed(self.seed, w) if self.independent_noise else int(self.seed)
         img = self._render_image(scene, seed)
