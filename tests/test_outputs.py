@@ -529,6 +529,32 @@ def test_a_render_that_fails_before_its_first_batch_leaves_no_partial_store(work
     assert report.rendered == 8 and not (work / "g.zarr.partial.zarr").exists() and leftovers(work) == []
 
 
+def test_a_full_disk_during_a_render_names_the_partial_store(work):
+    """The batches of scene render go into the partial store, outside publish: a disk that refuses
+    them is one InputError naming that store (and that a rerun resumes), not a bare ENOSPC."""
+    import errno
+
+    from relume.errors import InputError
+    from relume.scenes.ground_truth import RenderJob, render_ground_truth
+
+    job = RenderJob("shadow", (8, 6), (4, 3), 2, 0)
+
+    def full_at(after: int):
+        def progress(done, total):
+            if done >= after:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return progress
+
+    with pytest.raises(InputError, match="^the partial store .*g.zarr.partial.zarr' of output .*must be writable, "
+                                         "the write failed \\(No space left on device\\)$"):
+        render_ground_truth(work / "g.zarr", job, progress=full_at(0))
+    assert not (work / "g.zarr.partial.zarr").exists()
+    with pytest.raises(InputError, match="the finished batches are kept there: free space and run the same command again"):
+        render_ground_truth(work / "g.zarr", job, progress=full_at(4))
+    assert atomic.output_kind(work / "g.zarr.partial.zarr") == "partial"
+    assert render_ground_truth(work / "g.zarr", job).rendered == 8
+
+
 # ---- round 2 (issue 30): inputs inside outputs, foreign files inside relume's folders, channels -----
 
 def test_a_users_file_inside_a_viewer_folder_or_model_store_keeps_it(work):

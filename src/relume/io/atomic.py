@@ -341,6 +341,11 @@ def commit(src, path, kind: str) -> None:
 _DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO, errno.EFBIG)
 
 
+def is_disk_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is the disk refusing a write (full, over quota, read-only, no permission, I/O)."""
+    return isinstance(exc, OSError) and exc.errno in _DISK_ERRORS
+
+
 @contextlib.contextmanager
 def _temporary_of(target: Path, tmp: Path, what: str):
     """Around a publication into ``tmp``: on any failure ``tmp`` is removed (a refused write is one

@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from ..cluster import parse_dask_spec
-from ..errors import require
+from ..errors import InputError, require
 from ..io.claims import releasing_claims
 from ..io.checks import ZARR_WRITE_CONFIG
 from .renderer import SceneRenderer
@@ -196,11 +196,16 @@ def render_ground_truth(out: str | os.PathLike, job: RenderJob, *, batch_rows: i
         if progress is not None:
             progress(count, n)
         _render_batches(job, renderer, batches, write, lights_of, dask)
-    except BaseException:
-        if not done.any() and rendered == 0:  # nothing to resume from: no partial store left behind
-            from ..io.atomic import discard
+    except BaseException as exc:
+        from ..io.atomic import discard, is_disk_error
 
+        kept = done.any() or rendered > 0
+        if not kept:  # nothing to resume from: no partial store left behind
             discard(partial)
+        if is_disk_error(exc):  # the batches are written into the partial store, outside publish
+            raise InputError(f"the partial store {str(partial)!r} of output {str(out)!r} must be writable, the write "
+                             f"failed ({exc.strerror})" + ("; the finished batches are kept there: free space and "
+                                                           "run the same command again to resume" if kept else "")) from None
         raise
     _finish(g, partial, out, renderer, job)
     release(partial)
