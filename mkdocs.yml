@@ -20,6 +20,7 @@ nav:
       - Relight: relighting.md
       - View: viewer.md
       - Validate: evaluate.md
+      - Import RTI and photometric-stereo captures: import.md
   - Reference:
       - Datasets and models on disk: datasets.md
       - The engine: engine.md

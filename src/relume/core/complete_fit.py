@@ -33,7 +33,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import require
-from .interpolation import INTERPOLATION_GAMMAS, interpolate_lights, interpolation_model, kernel_interpolate
+from .interpolation import INTERPOLATION_GAMMAS, interpolate_lights, interpolation_model
 from .nystrom import Model
 
 #: Folds of the held-out estimate: each fold's lights predicted from all the others. 20 folds
@@ -65,6 +65,14 @@ class CompleteCapture:
     light_shape: tuple
     coordinates: np.ndarray
     mask: np.ndarray | None = None
+    _mapped: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def mapped(self, gamma: float) -> np.ndarray:
+        """``f(columns) = (columns / scale)^γ`` ``(m, n)`` float32 (eq 8), made once per γ and kept."""
+        if gamma not in self._mapped:
+            self._mapped.clear()  # one γ at a time: the folds of a γ run together
+            self._mapped[gamma] = np.power(self.columns / np.float32(self.scale), np.float32(gamma), dtype=np.float32)
+        return self._mapped[gamma]
 
     @property
     def n(self) -> int:
@@ -270,7 +278,10 @@ def _interpolation_predict(capture: CompleteCapture, keep, held, choice):
 
 
 def _kernel_predict(capture: CompleteCapture, keep, held, gamma):
-    return kernel_interpolate(capture.columns[:, keep], keep, held, capture.coordinates, gamma=float(gamma), scale=capture.scale)
+    """:func:`relume.core.interpolation.kernel_interpolate` with the map made once per γ for every fold."""
+    g = float(gamma)
+    pred = interpolate_lights(capture.mapped(g)[:, keep], keep, held, capture.coordinates)
+    return capture.scale * np.power(pred, np.float32(1.0 / g), dtype=np.float32)
 
 
 def _interpolation_build(capture: CompleteCapture, gamma=None) -> Model:
