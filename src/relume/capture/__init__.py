@@ -5,7 +5,9 @@ sampling for validation (``sampling``), the union of sample sets and the rows' a
 columns (``sample_sets``), what a loop has measured and its checkpoint file (``checkpoint``), the
 loop of Figure 3 with its stopping rule (``paper_loop``), the target rule with its row policy
 (``target_loop``), the rigs they run on (:mod:`relume.capture.rigs`: a dataset, the Mitsuba
-virtual rig, a physical capture session and its simulator, the registry of rig specs), and an
+virtual rig, a physical capture session and its simulator, the registry of rig specs), capture under
+light patterns on a pattern rig (``pattern_capture``; compressive sensing, ``compressive``, with
+pywavelets), and an
 acquisition from a rig spec to a model on disk (``acquisition``, what ``relume acquire`` runs).
 Inside, the imports run
 ``sampling, sample_sets, checkpoint <- paper_loop <- target_loop <- rigs <- acquisition``.

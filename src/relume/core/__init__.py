@@ -9,7 +9,8 @@ of unsampled rows and lights it scores and the weights of the units (``subsampli
 (``fold_prediction``), the folds and their scores (``holdout_scoring``) and the blow-up check
 (``blow_up``); interpolation over the light plane as a model with its own held-out estimate
 (``interpolation``), the fits RTI users know (PTM, HSH and RBF over light directions) as models,
-with their leave-one-light-out weights (``rti_fits``), and the method end to end: ``fit``, ``kernel_nystrom`` and relume's default
+with their leave-one-light-out weights (``rti_fits``), models from images under light patterns
+(``pattern_models``: Hadamard multiplexing, ``hadamard``; optical Arnoldi, ``arnoldi``), and the method end to end: ``fit``, ``kernel_nystrom`` and relume's default
 ``relume_default`` (``method``). Inside, the imports run ``kernel, linalg <- samples <- metrics,
 nystrom, subsampling, fold_prediction <- holdout_scoring, blow_up <- holdout, interpolation <- method``.
 
