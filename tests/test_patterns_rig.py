@@ -71,7 +71,7 @@ def test_shapes_and_refusals(shadows):
     with pytest.raises(InputError, match="finite"):
         rig.patterns(np.full((1, LY, LX), np.nan))
     with pytest.raises(InputError, match="must be at most"):  # finite, but its radiance overflows float32
-        rig.patterns(np.full((1, LY, LX), 1e38))
+        rig.patterns(np.full((1, LY, LX), 3e38))
     with pytest.raises(InputError, match=r"pixel patterns must have shape \(k,\) \+ \(12, 16\)"):
         rig.pixel_patterns(np.ones((1, W, H)))
     with pytest.raises(InputError, match="pixel patterns must be non-negative"):

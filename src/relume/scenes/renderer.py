@@ -433,10 +433,10 @@ class SceneRenderer:
         """
         require(self.directions is None, "light patterns need the light plane's grid, not a list of directions")
         w = np.asarray(weights, dtype=np.float32).reshape(self.light_shape)
+        most = float(np.finfo(np.float32).max) / float(self.plane.radiance)  # the texels are float32
+        require(float(w.max(initial=0.0)) <= most, f"a light pattern's powers must be at most {most:.3g} (their "
+                f"radiance, {float(self.plane.radiance):.3g} per unit power, must fit in float32), got {float(w.max()):.3g}")
         texels = self.plane.texels(w)
-        require(bool(np.all(np.isfinite(texels))), f"a light pattern's powers must be at most "
-                f"{np.finfo(np.float32).max / self.plane.radiance:.3g} (their radiance {self.plane.radiance:.3g} "
-                f"per unit power must fit in float32), got {float(w.max()):.3g}")
         if not texels.any():  # no light (or below float32's range): nothing to render
             return np.zeros(self.image_shape, np.float32)
         mi = mitsuba()
