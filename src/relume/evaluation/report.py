@@ -348,16 +348,50 @@ def write_report(dataset, result: dict, out_dir, *, gamma="auto", seed: int = 0,
 
 # ---- equal images (relume evaluate --budget) ----------------------------------------------------
 
+#: Where an equal-images record (or its trials) may carry the held-out estimate's interval, in the
+#: order looked for: the noise-aware estimator's interval from the folds (issue 28), under either name.
+ESTIMATE_INTERVAL_KEYS = ("estimated_error_interval", "estimate_interval")
+
+
+def estimate_interval(record: dict) -> tuple[float, float] | None:
+    """The held-out estimate's interval of an equal-images record: the record's own, else the union
+    of its trials' intervals (every trial must carry one), else None.
+
+    Read defensively: records written before the estimator had an interval carry none, and a
+    non-finite or malformed interval counts as none.
+    """
+    def read(d):
+        for key in ESTIMATE_INTERVAL_KEYS:
+            v = d.get(key)
+            if v is not None:
+                try:
+                    lo, hi = (float(x) for x in v)
+                except (TypeError, ValueError):
+                    return None
+                return (lo, hi) if np.isfinite(lo) and np.isfinite(hi) and lo <= hi else None
+        return None
+
+    own = read(record)
+    if own is not None:
+        return own
+    per = [read(t) for t in record.get("trials") or []]
+    if not per or any(iv is None for iv in per):
+        return None
+    return min(iv[0] for iv in per), max(iv[1] for iv in per)
+
+
 def figure8_images(result: dict) -> bytes:
     """Figure 8 with images on the axis: eq 15 error against the image budget per method (mean,
-    min-max over trials), and brute force (every column, ``n`` images, error 0) as a reference line.
+    min-max over trials), the held-out estimate beside it (dashed, the same colour; its interval
+    shaded where the records carry one, :func:`estimate_interval`), and brute force (every column,
+    ``n`` images, error 0) as a reference line.
 
     Against a partial truth (records carry ``relative_error_interval``) the spread is the 95 %
     bootstrap interval over the test lights and pixels instead (the union over trials), drawn as
     error bars.
     """
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5, 3.4))
+    fig, ax = plt.subplots(figsize=(5.6, 3.8))
     by: dict[str, list[dict]] = {}
     for r in result["results"]:
         by.setdefault(r["method"], []).append(r)
@@ -370,10 +404,24 @@ def figure8_images(result: dict) -> bytes:
         if intervals:
             lo = np.array([r["relative_error_interval"][0] for r in recs])
             hi = np.array([r["relative_error_interval"][1] for r in recs])
-            ax.errorbar(B, mean, yerr=[np.maximum(mean - lo, 0), np.maximum(hi - mean, 0)], fmt="o-", ms=3, capsize=3, label=m)
+            line = ax.errorbar(B, mean, yerr=[np.maximum(mean - lo, 0), np.maximum(hi - mean, 0)], fmt="o-", ms=3, capsize=3,
+                               label=f"{m}: true error")[0]
         else:
-            ax.plot(B, mean, "o-", label=m, ms=3)
-            ax.fill_between(B, [v.min() for v in vals], [v.max() for v in vals], alpha=0.2)
+            line, = ax.plot(B, mean, "o-", label=f"{m}: true error", ms=3)
+            ax.fill_between(B, [v.min() for v in vals], [v.max() for v in vals], alpha=0.2, color=line.get_color())
+        est = np.array([r.get("mean_estimated_error", np.nan) for r in recs], dtype=np.float64)
+        est = np.where(np.isfinite(est) & (est > 0), est, np.nan)  # the log axis cannot show 0 or nan
+        if np.isfinite(est).any():
+            ax.plot(B, est, "s--", ms=3, color=line.get_color(), alpha=0.8, label=f"{m}: held-out estimate")
+            ivs = [estimate_interval(r) for r in recs]
+            if all(iv is not None for iv in ivs):
+                ax.fill_between(B, [max(iv[0], 1e-12) for iv in ivs], [iv[1] for iv in ivs], color=line.get_color(),
+                                alpha=0.12, hatch="//", label=f"{m}: estimate's interval")
+    from .trials import ERROR_TARGETS
+
+    for k, t in enumerate(ERROR_TARGETS):  # the errors a user asks for (relume evaluate prints the images for each)
+        ax.axhline(t, color="grey", ls=":", lw=0.8,
+                   label=f"{', '.join(f'{x * 100:g} %' for x in ERROR_TARGETS)} error" if k == 0 else None)
     n = result.get("brute_force_images")
     if n:
         ax.axvline(n, color="black", ls="--", label=f"brute force: {n} images, error 0")
@@ -383,12 +431,13 @@ def figure8_images(result: dict) -> bytes:
     ax.set_xlabel("images (rows + columns)")
     ax.set_ylabel("relative error (eq 15)")
     ax.set_yscale("log")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     truth = result.get("truth") or {}
     if intervals and truth.get("partial"):
-        ax.set_title(f"Figure 8: error against images (95 % intervals, {truth['test_lights']} test lights)", fontsize=9)
+        ax.set_title(f"Figure 8: error against images (95 % intervals, {truth['test_lights']} test lights)\n"
+                     "and the held-out estimate", fontsize=9)
     else:
-        ax.set_title("Figure 8: error against images (mean, min-max)")
+        ax.set_title("Figure 8: error against images (mean, min-max)\nand the held-out estimate", fontsize=9)
     return figure_png(fig)
 
 
@@ -449,13 +498,25 @@ def budget_html(result: dict, figures: dict[str, bytes]) -> str:
         notes.append(f"<p>Rendered on the rig {html.escape(str(result.get('rig', '')))}: {rendered['columns']} columns "
                      f"and {rendered['rows']} rows ({rendered['images']} images, {rendered['seconds']:.1f} s), shared by "
                      f"every method and budget ({rendered['asked']} images asked for).</p>")
+    from .trials import images_to_reach
+
+    need = images_to_reach(result["results"])
+    targets = next(iter(need.values()))["images"].keys() if need else ()
+    need_rows = "".join(
+        f"<tr><td>{html.escape(m)}</td>"
+        + "".join(f"<td>{b if b is not None else 'not reached within the budgets'}</td>" for b in n["images"].values())
+        + f"<td>{n['lowest_error']:.4f} at {n['lowest_at']}</td></tr>" for m, n in need.items())
+    need_table = ("<h2>Images needed</h2><p>The fewest images among the budgets run at which each method's mean eq 15 "
+                  "error reaches the error asked for.</p><table><tr><th>method</th>"
+                  + "".join(f"<th>{t * 100:g} % error</th>" for t in targets)
+                  + "<th>lowest error, at images</th></tr>" + need_rows + "</table>")
     head = "<th>method</th><th>images</th><th>mean error (eq 15)</th>" + ("<th>95 % interval</th>" if intervals else "")
     what = "at equal images" if result.get("budget") else "at random samples (section 5.1), against images"
     body = [f"<h1>relume {what}: {html.escape(result['dataset'])}</h1>",
             f"<p>Brute force: {result.get('brute_force_images')} images, error 0.</p>", *notes,
             f"<table><tr>{head}<th>mean held-out estimate</th>"
-            "<th>reconstruction used</th><th>trials</th></tr>", "".join(rows), "</table>",
-            img("fig8", "Figure 8: error against images")]
+            "<th>reconstruction used</th><th>trials</th></tr>", "".join(rows), "</table>", need_table,
+            img("fig8", "Figure 8: error against images, and the held-out estimate beside it")]
     if "light_images" in figures:
         body += [img("light_images", "truth and reconstructions at a light no method sampled (largest budget, first trial)"),
                  img("light_differences", f"differences x {DIFFERENCE_GAIN:g}")]

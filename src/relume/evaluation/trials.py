@@ -571,3 +571,37 @@ def images_for_error(records: list[dict], target: float) -> int | None:
         if rec["mean_relative_error"] <= target:
             return int(rec["images"])
     return None
+
+
+#: The errors ``relume evaluate --budget`` answers the user's question for ("how many images for
+#: 10 % eq 15 error, and for 5 %?"): the target rule's default (5 %) and twice it.
+ERROR_TARGETS = (0.10, 0.05)
+
+
+def images_to_reach(records: list[dict], targets=ERROR_TARGETS) -> dict[str, dict]:
+    """Per method, the fewest budgets run whose mean eq 15 error reaches each target
+    (:func:`images_for_error`), and its lowest mean error with the budget that gave it.
+
+    Parameters
+    ----------
+    records : list of dict
+        Equal-images records (``method``, ``images``, ``mean_relative_error``), any methods mixed.
+    targets : sequence of float
+        Errors to reach, e.g. ``(0.10, 0.05)``.
+
+    Returns
+    -------
+    dict of str -> dict
+        In the records' order of methods: ``{"images": {target: int or None}, "lowest_error": float,
+        "lowest_at": int}``; ``None`` where no budget run reached the target ("not reached within
+        the budgets": more images may or may not reach it).
+    """
+    by: dict[str, list[dict]] = {}
+    for r in records:
+        by.setdefault(r["method"], []).append(r)
+    out = {}
+    for m, recs in by.items():
+        best = min(recs, key=lambda r: (r["mean_relative_error"], r["images"]))
+        out[m] = {"images": {float(t): images_for_error(recs, float(t)) for t in targets},
+                  "lowest_error": float(best["mean_relative_error"]), "lowest_at": int(best["images"])}
+    return out

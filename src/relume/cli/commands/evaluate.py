@@ -156,6 +156,7 @@ def register(app: typer.Typer) -> None:
                 images = (f" {record['mean_psnr']:>8.2f} {record['mean_ssim']:>7.4f}" if scored else "")
                 typer.echo(f"{record['images']:>7} {record['method']:>20} {record['mean_relative_error']:>9.4f} "
                            f"{record['mean_estimated_error']:>9.4f}{images} {chosen:>20}")
+            _print_targets(result)
             if report is not None:
                 typer.echo(f"report: {report}/report.html, {report}/results.json")
             return
@@ -168,6 +169,22 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"mean relative error {record['mean_relative_error']:.4f}")
         if report is not None:
             typer.echo(f"report: {report}/report.html, {report}/results.json")
+
+
+def _print_targets(result: dict) -> None:
+    """The user's question under the budget table: per method, the images needed to reach each of
+    :data:`relume.evaluation.trials.ERROR_TARGETS` (mean eq 15 error), or that no budget run did."""
+    from ...evaluation.trials import images_to_reach
+
+    need = images_to_reach(result["results"])
+    budgets = sorted({int(r["images"]) for r in result["results"]})
+    typer.echo(f"images needed for eq 15 error (mean over trials), among the budgets run ({', '.join(map(str, budgets))}):")
+    for m, n in need.items():
+        parts = [f"{t * 100:g} %: {b} images" if b is not None else f"{t * 100:g} %: not reached within the budgets"
+                 for t, b in n["images"].items()]
+        if any(b is None for b in n["images"].values()):
+            parts.append(f"lowest {n['lowest_error']:.4f} at {n['lowest_at']} images")
+        typer.echo(f"{m:>20}  " + "; ".join(parts))
 
 
 def _print_leave_one_out(result: dict, as_json: bool) -> None:
@@ -251,5 +268,7 @@ def _print_rig(result: dict, report, as_json: bool) -> None:
         ivs = f"[{iv[0]:.4f}, {iv[1]:.4f}]" if iv else "-"
         typer.echo(f"{record['images']:>7} {record['method']:>20} {record['mean_relative_error']:>9.4f} {ivs:>19} "
                    f"{record['mean_estimated_error']:>9.4f} {chosen:>20}")
+    if result.get("budget"):
+        _print_targets(result)
     if report is not None:
         typer.echo(f"report: {report}/report.html, {report}/results.json")
