@@ -326,7 +326,8 @@ def fitted(png_capture, tmp_path_factory):
 def test_fit_chooses_the_method_of_least_held_out_error_and_reports_each(fitted):
     _, record = fitted
     cands = record["candidates"]
-    assert set(cands) == {"interpolation", "kernel-interpolation"}
+    assert set(cands) == {"interpolation", "kernel-interpolation", "ptm", "hsh2", "hsh3", "rbf"}
+    assert all(v is not None and 0 < v < 1 for v in cands.values()), cands
     assert record["method"] == min(cands, key=cands.get)
     assert record["estimated_error"] == cands[record["method"]]
     assert record["directions"] and record["lights"] == len(DIRS)
@@ -359,6 +360,48 @@ def test_render_between_captured_directions_is_close_to_the_truth(fitted, tmp_pa
     # well under the 0.5 that lighting the sphere from the nearest captured light gives.
     nearest = int(np.argmax(DIRS @ new))
     assert err < 2 * record["estimated_error"] < np.linalg.norm(TRUTH[..., nearest] - truth) / np.linalg.norm(truth)
+
+
+def test_a_classic_fit_stored_relights_at_a_direction_as_the_fit_does(fitted, tmp_path):
+    from relume.core.rti_fits import fit_rti
+
+    d, _ = fitted
+    r = run("fit", d / "d.zarr", "-o", tmp_path / "h.zarr", "--method", "hsh3", "--json")
+    assert r.exit_code == 0, r.output
+    record = json.loads(r.stdout)
+    assert record["method"] == "hsh3" and set(record["candidates"]) == {"hsh3"}
+    ds = load_dataset(d / "d.zarr")
+    fit = fit_rti("hsh3", ds.matrix(), ds.light_positions, ds.image_shape)
+    captured = np.asarray(ds.light_positions[7], dtype=np.float64)
+    new = direction_from_angles(100.0, 55.0)
+    for k, q in enumerate((captured, new)):
+        out = tmp_path / f"{k}.exr"
+        r = run("render", tmp_path / "h.zarr", "--direction", ",".join(repr(float(v)) for v in q), "-o", out)
+        assert r.exit_code == 0, r.output
+        want = fit.images_at(q[None])[0]
+        np.testing.assert_allclose(read_exr(out), want, rtol=1e-4, atol=1e-6)
+    # at a captured direction it is HSH's least-squares value there, not the captured image
+    assert not np.allclose(read_exr(tmp_path / "0.exr"), ds.T[..., 7], atol=1e-3)
+
+
+def test_the_default_takes_a_classic_fit_where_it_predicts_better():
+    from relume.core.complete_fit import CompleteCapture, fit_complete
+    from relume.core.interpolation import light_coordinates
+    from relume.core.rti_fits import ptm_basis
+
+    # images exactly biquadratic in (lu, lv): PTM reproduces every held-out light, the spline does not
+    rng = np.random.default_rng(3)
+    A = rng.uniform(0.0, 1.0, (6, 40 * 3))
+    A[0] += 3.0  # positive everywhere on the hemisphere
+    columns = (ptm_basis(DIRS) @ A).T.astype(np.float32)
+    capture = CompleteCapture(columns, (5, 8, 3), (len(DIRS),), light_coordinates((len(DIRS),), DIRS),
+                              directions=DIRS)
+    fit = fit_complete(capture)
+    assert fit.method == "ptm", fit.candidates
+    assert fit.candidates["ptm"] < 1e-5 < fit.candidates["interpolation"]
+    # without directions (a light plane's coordinates) the RTI fits do not compete
+    plane = CompleteCapture(columns, (5, 8, 3), (len(DIRS),), light_coordinates((len(DIRS),), DIRS))
+    assert set(fit_complete(plane).candidates) == {"interpolation", "kernel-interpolation"}
 
 
 def test_direction_errors_are_one_line(fitted, tmp_path):

@@ -75,7 +75,7 @@ def fit_dataset(dataset, out, *, method: str = "default", seed: int = 0, force: 
     ds = load_dataset(dataset)
     directions = dataset_directions(ds)
     capture = CompleteCapture(ds.matrix(), ds.image_shape, ds.light_shape,
-                              light_coordinates(ds.light_shape, ds.light_positions), ds.mask)
+                              light_coordinates(ds.light_shape, ds.light_positions), ds.mask, directions=directions)
     progress(f"fitting {capture.n} lights, {ds.image_shape[1]}x{ds.image_shape[0]} px, method {method}")
     fit = fit_complete(capture, method=method, seed=seed)
     for name, err in fit.candidates.items():

@@ -16,13 +16,19 @@ The default (:func:`fit_complete` with ``method="default"``) fits every register
 applies and keeps the one of least held-out error (eq 15's measure over the held-out lights,
 pooled over :data:`COMPLETE_FOLDS` folds, within the mask when the capture has one), reporting every
 method's. Methods registered here: ``interpolation`` (the thin-plate spline over the light
-directions: :mod:`relume.core.interpolation`) and ``kernel-interpolation`` (the same in the kernel
+directions: :mod:`relume.core.interpolation`), ``kernel-interpolation`` (the same in the kernel
 space ``f(x) = (x / scale)^γ`` of eq 8, γ among :data:`relume.core.interpolation.INTERPOLATION_GAMMAS`
-below 1).
+below 1), and, for captures whose lights are directions, the fits RTI users know
+(:mod:`relume.core.rti_fits`): ``ptm``, ``hsh2``, ``hsh3`` and ``rbf``, whose models relight at a
+new direction by their own basis (``coefficients_at``), so that a stored model renders at any
+direction exactly as the fit does. Where a classic fit predicts the held-out lights better than
+relume's interpolation, the default takes it.
 
 References
 ----------
 Wang et al. 2009, eq 8 (the kernel map) and eq 15 (the error measure).
+Malzbender et al. 2001 (PTM); Gautron et al. 2004 (HSH); Ponchio et al. 2019 (RBF over light
+directions): see :mod:`relume.core.rti_fits`.
 """
 
 from __future__ import annotations
@@ -32,9 +38,10 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import require
+from ..errors import InputError, require
 from .interpolation import INTERPOLATION_GAMMAS, interpolate_lights, interpolation_model
 from .nystrom import Model
+from .rti_fits import RTI_METHODS, min_lights, predict, rti_model, rti_weights
 
 #: Folds of the held-out estimate: each fold's lights predicted from all the others. 20 folds
 #: leave 95 % of the lights to predict from (of 48 lights, 2-3 held out at a time: nearly
@@ -58,6 +65,11 @@ class CompleteCapture:
         directions for a dome, in the frame they span).
     mask : ndarray of shape (H, W), bool, or None
         The pixels the held-out error is measured on (None: all).
+    directions : ndarray of shape (n, 3), float64, or None
+        The lights' unit directions as captured (``x`` right, ``y`` up, ``z`` toward the camera:
+        a dataset of ``relume import``), which the RTI bases are written in (PTM's ``lu, lv``,
+        HSH's hemisphere); None when the lights are not directions (a light plane), and the RTI
+        fits do not apply. ``coordinates`` are the same lights centred and rotated into their frame.
     """
 
     columns: np.ndarray
@@ -65,6 +77,7 @@ class CompleteCapture:
     light_shape: tuple
     coordinates: np.ndarray
     mask: np.ndarray | None = None
+    directions: np.ndarray | None = None
     _mapped: dict = field(default_factory=dict, compare=False, repr=False)
 
     def mapped(self, gamma: float) -> np.ndarray:
@@ -297,3 +310,57 @@ register_complete_method(CompleteMethod(
     "kernel-interpolation", _kernel_predict, _interpolation_build, choices=tuple(g for g in INTERPOLATION_GAMMAS if g != 1.0),
     applies=_enough_lights,
     summary="the thin-plate spline in the kernel space (x / scale)^gamma (eq 8), gamma by held-out error; needs d + 2 lights"))
+
+
+# ---- the RTI fits (relume.core.rti_fits) over the captured directions ------------------------
+
+def _rti_applies(method: str) -> Callable:
+    """A capture of light directions with a light to spare over the fit's terms (one held out in a fold)."""
+    def applies(capture: CompleteCapture) -> bool:
+        return capture.directions is not None and capture.n >= min_lights(method) + 1
+    return applies
+
+
+def _rti_predict(method: str) -> Callable:
+    """The held-out lights from the others: ``C[:, keep] W``, ``W = rti_weights(keep → held)``,
+    clamped at 0 (:func:`relume.core.rti_fits.predict`). A fold whose kept lights do not fix every
+    term of the basis cannot be predicted (``LinAlgError``, skipped by :func:`holdout_error`)."""
+    def run(capture: CompleteCapture, keep, held, choice):
+        d = capture.directions
+        try:
+            weights = rti_weights(method, d[keep], d[held])
+        except InputError as exc:  # a degenerate design in this fold
+            raise np.linalg.LinAlgError(str(exc)) from exc
+        return predict(capture.columns[:, keep], weights)
+    return run
+
+
+def _rti_build(method: str) -> Callable:
+    def build(capture: CompleteCapture, choice=None) -> Model:
+        return rti_model(method, capture.columns, np.arange(capture.n), capture.image_shape, capture.directions,
+                         estimate=False)
+    return build
+
+
+def _rti_coefficients_at(method: str) -> Callable:
+    """The model's coefficients at new directions: the fit's own weights from every captured light."""
+    def at(light_directions, queries, choice=None) -> np.ndarray:
+        return rti_weights(method, light_directions, queries)
+    return at
+
+
+_RTI_SUMMARIES = {
+    "ptm": "the polynomial texture map (biquadratic in lu, lv, 6 terms; Malzbender et al. 2001)",
+    "hsh2": "hemispherical harmonics of order 2 (4 terms; Gautron et al. 2004)",
+    "hsh3": "hemispherical harmonics of order 3 (9 terms; Gautron et al. 2004)",
+    "rbf": "Gaussian RBF interpolation over the light directions (Ponchio et al. 2019)",
+}
+
+for _name in RTI_METHODS:
+    _need = min_lights(_name) + 1
+    register_complete_method(CompleteMethod(
+        _name, _rti_predict(_name), _rti_build(_name), applies=_rti_applies(_name),
+        summary=f"{_RTI_SUMMARIES[_name]}, per pixel and channel; needs a capture of light directions "
+                f"(relume import) and at least {_need} lights",
+        coefficients_at=_rti_coefficients_at(_name)))
+del _name, _need

@@ -13,7 +13,7 @@ def register(app: typer.Typer) -> None:
     def fit_command(
         dataset: str = typer.Argument(..., help="A dataset holding every light's image (relume import's, or any)."),
         out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
-        method: str = typer.Option("default", "--method", help="default (the least held-out error), interpolation or kernel-interpolation."),
+        method: str = typer.Option("default", "--method", help="default (the least held-out error among them all), interpolation, kernel-interpolation, or (for a capture of light directions, relume import's) the RTI fits ptm, hsh2, hsh3, rbf."),
         seed: int = typer.Option(0, "--seed", help="Seeds the held-out folds."),
         as_json: bool = typer.Option(False, "--json", help="Print the fit's record as JSON on stdout."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
