@@ -260,3 +260,31 @@ def test_rti_models_store_and_pack_for_the_viewer(tmp_path, method):
     assert np.allclose(back.columns_at([1, 3]), model.columns_at([1, 3]), rtol=1e-5, atol=1e-7)
     packed = pack_model(back, light_positions=d)
     assert packed.manifest["n"] == 20 and len(packed.manifest["light_positions"]) == 20
+
+
+def test_the_default_takes_a_classic_fit_where_it_predicts_better(tmp_path):
+    """Images exactly biquadratic in (lu, lv): PTM predicts every unseen light, the spline does not,
+    so relume's default on a capture of lights alone (relume fit's choice) is PTM, by leave-one-out
+    and at equal images."""
+    from relume.core.rti_fits import ptm_basis
+
+    d = hemisphere_directions(30)
+    A = np.random.default_rng(2).uniform(0.0, 1.0, (6, 6 * 6 * 3))
+    A[0] += 3.0  # positive on the whole hemisphere
+    T = np.ascontiguousarray((ptm_basis(d) @ A).T.astype(np.float32)).reshape(6, 6, 3, 30)
+    path = tmp_path / "ptm.npz"
+    save_dataset(path, T, light_positions=d, description=json.dumps({"lights": "directions", "rows": False}))
+    r = CliRunner().invoke(app, ["evaluate", str(path), "--leave-one-out", "--method", "ptm,interpolation,default", "--json"])
+    assert r.exit_code == 0, r.output
+    loo = {x["method"]: x for x in json.loads(r.stdout)["results"]}
+    assert loo["default"]["chosen"] == "ptm"
+    assert loo["default"]["relative_error"] == pytest.approx(loo["ptm"]["relative_error"], rel=1e-3, abs=1e-6)
+    assert loo["ptm"]["relative_error"] < 1e-4 < loo["interpolation"]["relative_error"]
+    r = CliRunner().invoke(app, ["evaluate", str(path), "--budget", "thirds", "--method", "ptm,interpolation,default", "--json"])
+    assert r.exit_code == 0, r.output
+    budget = {(x["method"], x["images"]): x for x in json.loads(r.stdout)["results"]}
+    for images in (10, 20):
+        default = budget[("default", images)]
+        assert default["trials"][0]["method"] == "ptm"
+        assert default["mean_relative_error"] == pytest.approx(budget[("ptm", images)]["mean_relative_error"], rel=1e-3, abs=1e-6)
+        assert default["mean_relative_error"] < budget[("interpolation", images)]["mean_relative_error"]

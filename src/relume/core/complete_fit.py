@@ -126,6 +126,11 @@ class CompleteMethod:
         The built model's coefficients at new directions when the method knows them exactly (a
         least-squares basis: its design matrix); None: the model's coefficients are interpolated
         over the directions (:func:`relume.core.directions.extend_to_directions`).
+    build_lights : callable, optional
+        ``(columns (m, c), lights (c,), image_shape, light_shape, coordinates (n, d), directions (n, 3) or None,
+        choice) -> Model``: the model over a longer list of ``n`` lights of which ``lights`` were
+        captured (the unsampled ones predicted), for equal-images evaluations
+        (:func:`model_over_lights`); None: the method cannot.
     """
 
     name: str
@@ -136,6 +141,7 @@ class CompleteMethod:
     in_default: bool = True
     summary: str = ""
     coefficients_at: Callable | None = None
+    build_lights: Callable | None = None
 
 
 #: The registered methods, by name, in registration order (the default's tie goes to the first).
@@ -231,6 +237,57 @@ class CompleteFit:
                 "choice": self.choice}
 
 
+def choose_complete(capture: CompleteCapture, *, method: str = "default", seed: int = 0,
+                    folds: int = COMPLETE_FOLDS, among=None) -> tuple[str, object, dict]:
+    """The method (and its setting) of least held-out error, and every candidate's error.
+
+    Every registered method that applies (``"default"``), or ``method`` alone, scored by
+    :func:`holdout_error` on the same :func:`holdout_folds`; a method with ``choices`` keeps its
+    best. The tie goes to the first registered.
+
+    Returns
+    -------
+    (str, object, dict of str -> float or None)
+        The chosen method's name, its setting (None if it has none), and each method's held-out
+        error (None: it could predict no fold).
+
+    Parameters
+    ----------
+    capture : CompleteCapture
+    method, seed, folds : keyword-only
+        As :func:`fit_complete`.
+    among : sequence of CompleteMethod, keyword-only, optional
+        The default's candidates (default: every registered method in the default).
+
+    Raises
+    ------
+    InputError
+        If the method is unknown or does not apply to this capture, or none applies.
+    """
+    names = complete_method_names()
+    require(method in names, f"--method must be one of {', '.join(names)}, got {method!r}")
+    require(capture.n >= 2, f"a complete capture needs at least 2 lights, got {capture.n}")
+    if method == "default":
+        pool = COMPLETE_METHODS.values() if among is None else among
+        tried = [m for m in pool if m.in_default and m.applies(capture)]
+        require(bool(tried), "no complete-capture method applies to this capture")
+    else:
+        m = COMPLETE_METHODS[method]
+        require(m.applies(capture), f"--method {method} does not apply to this capture ({m.summary})")
+        tried = [m]
+    split = holdout_folds(capture.n, folds=folds, seed=seed)
+    scores, best_choice = {}, {}
+    for m in tried:
+        per_choice = {c: holdout_error(capture, m, c, folds=split) for c in m.choices}
+        finite = {c: v for c, v in per_choice.items() if np.isfinite(v)}
+        best_choice[m.name] = min(finite, key=finite.get) if finite else m.choices[0]
+        scores[m.name] = finite[best_choice[m.name]] if finite else float("nan")
+    finite = {k: v for k, v in scores.items() if np.isfinite(v)}
+    name = min(finite, key=finite.get) if finite else tried[0].name
+    candidates = {k: (None if not np.isfinite(v) else float(v)) for k, v in scores.items()}
+    return name, best_choice[name], candidates
+
+
 def fit_complete(capture: CompleteCapture, *, method: str = "default", seed: int = 0,
                  folds: int = COMPLETE_FOLDS) -> CompleteFit:
     """The model of a complete capture by ``method``, or by the least held-out error (``"default"``).
@@ -251,32 +308,50 @@ def fit_complete(capture: CompleteCapture, *, method: str = "default", seed: int
     Raises
     ------
     InputError
-        If the method is unknown or does not apply to this capture, or none applies.
+        As :func:`choose_complete`.
     """
-    names = complete_method_names()
-    require(method in names, f"--method must be one of {', '.join(names)}, got {method!r}")
-    require(capture.n >= 2, f"a complete capture needs at least 2 lights, got {capture.n}")
-    if method == "default":
-        tried = [m for m in COMPLETE_METHODS.values() if m.in_default and m.applies(capture)]
-        require(bool(tried), "no complete-capture method applies to this capture")
-    else:
-        m = COMPLETE_METHODS[method]
-        require(m.applies(capture), f"--method {method} does not apply to this capture ({m.summary})")
-        tried = [m]
-    split = holdout_folds(capture.n, folds=folds, seed=seed)
-    scores, best_choice = {}, {}
-    for m in tried:
-        per_choice = {c: holdout_error(capture, m, c, folds=split) for c in m.choices}
-        finite = {c: v for c, v in per_choice.items() if np.isfinite(v)}
-        best_choice[m.name] = min(finite, key=finite.get) if finite else m.choices[0]
-        scores[m.name] = finite[best_choice[m.name]] if finite else float("nan")
-    finite = {k: v for k, v in scores.items() if np.isfinite(v)}
-    name = min(finite, key=finite.get) if finite else tried[0].name
-    choice = best_choice[name]
+    name, choice, candidates = choose_complete(capture, method=method, seed=seed, folds=folds)
     model = COMPLETE_METHODS[name].build(capture, choice)
-    candidates = {k: (None if not np.isfinite(v) else float(v)) for k, v in scores.items()}
     model.info.update({"method": name, "estimated_error": candidates[name], "candidates": candidates})
     return CompleteFit(model, name, candidates[name] if candidates[name] is not None else float("nan"), candidates, choice)
+
+
+def model_over_lights(columns: np.ndarray, lights, image_shape, light_shape, coordinates: np.ndarray,
+                      directions: np.ndarray | None = None, *, seed: int = 0, folds: int = COMPLETE_FOLDS) -> Model:
+    """What ``relume fit`` would make of the captured lights, as a model over every light.
+
+    The default's choice (:func:`choose_complete`) among the methods that apply to the captured
+    lights alone (each predicted from the others of them), then that method's model over all ``n``
+    lights (its ``build_lights``), so the unsampled lights are its predictions: relume's default
+    on a capture of lights alone at equal images.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+        The captured lights' images, flat.
+    lights : ndarray of shape (c,), int
+        Their indices among the ``n`` lights.
+    image_shape : (H, W, C)
+    light_shape : (n,) or (Ly, Lx)
+    coordinates : ndarray of shape (n, d)
+        Every light's (:func:`relume.core.interpolation.light_coordinates`).
+    directions : ndarray of shape (n, 3), optional
+        Every light's unit direction, when the lights are directions (the RTI fits then compete).
+
+    Returns
+    -------
+    Model
+        ``info["method"]``, ``info["estimated_error"]`` (the chosen method's held-out error) and
+        ``info["candidates"]``.
+    """
+    lights = np.asarray(lights, dtype=np.int64)
+    sub = CompleteCapture(np.ascontiguousarray(columns, dtype=np.float32), tuple(image_shape), (lights.size,),
+                          np.asarray(coordinates)[lights], directions=None if directions is None else np.asarray(directions)[lights])
+    usable = [m for m in COMPLETE_METHODS.values() if m.build_lights is not None]
+    name, choice, candidates = choose_complete(sub, seed=seed, folds=folds, among=usable)
+    model = COMPLETE_METHODS[name].build_lights(sub.columns, lights, tuple(image_shape), tuple(light_shape), coordinates, directions, choice)
+    model.info.update({"method": name, "estimated_error": candidates[name], "candidates": candidates, "choice": choice})
+    return model
 
 
 # ---- the methods registered here -------------------------------------------------------------
@@ -302,13 +377,19 @@ def _interpolation_build(capture: CompleteCapture, gamma=None) -> Model:
                                capture.coordinates, estimate=False, gamma=1.0 if gamma is None else float(gamma))
 
 
+def _interpolation_build_lights(columns, lights, image_shape, light_shape, coordinates, directions, gamma=None) -> Model:
+    return interpolation_model(columns, lights, image_shape, light_shape, coordinates, estimate=False,
+                               gamma=1.0 if gamma is None else float(gamma))
+
+
 register_complete_method(CompleteMethod(
     "interpolation", _interpolation_predict, _interpolation_build, applies=_enough_lights,
+    build_lights=_interpolation_build_lights,
     summary="a thin-plate spline through every light's image over the light directions; needs d + 2 lights"))
 
 register_complete_method(CompleteMethod(
     "kernel-interpolation", _kernel_predict, _interpolation_build, choices=tuple(g for g in INTERPOLATION_GAMMAS if g != 1.0),
-    applies=_enough_lights,
+    applies=_enough_lights, build_lights=_interpolation_build_lights,
     summary="the thin-plate spline in the kernel space (x / scale)^gamma (eq 8), gamma by held-out error; needs d + 2 lights"))
 
 
@@ -342,6 +423,13 @@ def _rti_build(method: str) -> Callable:
     return build
 
 
+def _rti_build_lights(method: str) -> Callable:
+    def build(columns, lights, image_shape, light_shape, coordinates, directions, choice=None) -> Model:
+        require(directions is not None, f"{method} needs the lights' directions")
+        return rti_model(method, columns, lights, image_shape, directions, estimate=False)
+    return build
+
+
 def _rti_coefficients_at(method: str) -> Callable:
     """The model's coefficients at new directions: the fit's own weights from every captured light."""
     def at(light_directions, queries, choice=None) -> np.ndarray:
@@ -362,5 +450,5 @@ for _name in RTI_METHODS:
         _name, _rti_predict(_name), _rti_build(_name), applies=_rti_applies(_name),
         summary=f"{_RTI_SUMMARIES[_name]}, per pixel and channel; needs a capture of light directions "
                 f"(relume import) and at least {_need} lights",
-        coefficients_at=_rti_coefficients_at(_name)))
+        coefficients_at=_rti_coefficients_at(_name), build_lights=_rti_build_lights(_name)))
 del _name, _need

@@ -35,9 +35,9 @@ from ..io.datasets import Dataset
 from ..io.images import srgb_encode
 
 #: Methods that use the captured lights' images alone (no rows): they are what competes on a
-#: capture without a dual setup. ``default`` is relume's default on such a capture: interpolation
-#: in kernel space with the γ its held-out estimate prefers (:func:`relume.core.method.relume_default`
-#: with no rows).
+#: capture without a dual setup. ``default`` is relume's default on such a capture: what ``relume
+#: fit`` chooses (:func:`relume.core.complete_fit.choose_complete`: the least held-out error among
+#: the interpolations and the RTI fits, on the light directions).
 COLUMN_METHODS = ("interpolation", "kernel-interpolation", "default") + RTI_METHODS
 
 #: The methods a leave-one-out evaluation runs when none is named.
@@ -183,14 +183,27 @@ def leave_one_out_predictions(method: str, T: np.ndarray, directions: np.ndarray
     Returns
     -------
     (ndarray of shape (m, L), float32, dict)
-        The predictions and what the method chose (``gamma``, ``closed_form``). ``kernel-interpolation``
-        and ``default`` choose γ once from all the lights (their ten-fold held-out estimate, which
-        sees the light predicted: a slight advantage the others do not have).
+        The predictions and what the method chose (``gamma``, ``closed_form``; ``default`` also
+        ``chosen``, the method). ``kernel-interpolation`` chooses γ once from all the lights (its
+        ten-fold held-out estimate), ``default`` its method and γ once from all the lights as
+        ``relume fit`` does (:func:`relume.core.complete_fit.choose_complete`, 20 folds); both
+        estimates see the light predicted, a slight advantage the others do not have.
     """
     from ..core.interpolation import light_coordinates
 
     require(method in COLUMN_METHODS, f"method must be one of {COLUMN_METHODS} for leave-one-out, got {method!r}")
     L = directions.shape[0]
+    if method == "default":
+        from ..core.complete_fit import CompleteCapture, choose_complete
+
+        capture = CompleteCapture(np.ascontiguousarray(T, dtype=np.float32), (int(T.shape[0]), 1, 1), (L,),
+                                  light_coordinates((L,), directions), directions=directions)
+        chosen, choice, _ = choose_complete(capture, seed=seed)
+        if chosen == "kernel-interpolation":
+            P, chose = _kernel_loo(T, light_coordinates((L,), directions), float(choice))
+        else:
+            P, chose = leave_one_out_predictions(chosen, T, directions, seed=seed)
+        return P, {**chose, "chosen": chosen}
     if method in RTI_METHODS:
         return predict(T, leave_one_out_weights(method, directions)), {"gamma": 1.0, "closed_form": method != "rbf"}
     coords = light_coordinates((L,), directions)
@@ -200,8 +213,15 @@ def leave_one_out_predictions(method: str, T: np.ndarray, directions: np.ndarray
         return predict(T, M), {"gamma": 1.0, "closed_form": False}
     scale = float(np.max(T)) or 1.0
     gamma, _ = interpolation_gamma(T, np.arange(L), coords, seed=seed, scale=scale)
+    return _kernel_loo(T, coords, float(gamma), M)
+
+
+def _kernel_loo(T: np.ndarray, coords: np.ndarray, gamma: float, M: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+    """Leave-one-out interpolation in the kernel space ``(x / scale)^γ`` (eq 8), ``(m, L)`` float32."""
+    M = _interpolation_loo(coords) if M is None else M
     if gamma == 1.0:
         return predict(T, M), {"gamma": 1.0, "closed_form": False}
+    scale = float(np.max(T)) or 1.0
     mapped = (np.asarray(T, dtype=np.float64) / scale) ** gamma
     P = scale * np.maximum(mapped @ M, 0.0) ** (1.0 / gamma)
     return P.astype(np.float32), {"gamma": float(gamma), "closed_form": False}

@@ -17,9 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import check_int, check_seed, require
+from ..errors import InputError, check_int, check_seed, require
 from ..core.kernel import kernel_map, rank_factor
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
+from ..core.complete_fit import model_over_lights
 from ..core.interpolation import interpolation_model
 from ..core.method import (kernel_nystrom, parse_gamma, relume_default, smooth_gammas)
 from ..core.metrics import model_relative_error, rank_at_energy, relative_error
@@ -462,8 +463,11 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
     - ``ptm``, ``hsh2``, ``hsh3``, ``rbf``: every image a column at the first ``images`` lights of the
       sequence, the RTI fit over their directions (:func:`relume.core.rti_fits.rti_model`; a list of
       unit light directions only).
-    - ``rows`` off (a capture without a dual setup): ``default`` is relume's default on columns alone,
-      interpolation in kernel space with the γ its held-out estimate prefers.
+    - ``rows`` off (a capture without a dual setup): ``default`` is relume's default on columns alone:
+      on a list of light directions, what ``relume fit`` makes of the captured lights
+      (:func:`relume.core.complete_fit.model_over_lights`: the least held-out error among the
+      interpolations and the RTI fits); otherwise interpolation in kernel space with the γ its
+      held-out estimate prefers.
     - ``arnoldi``, ``compressive``, ``hadamard``: every image under a light pattern (``arnoldi``
       also under pixel patterns, the dual setup; Lanczos on light patterns alone if ``symmetric``),
       :func:`relume.capture.pattern_capture.capture_patterns`; the trial's ``images`` is what the
@@ -546,6 +550,10 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         lights = budget_lights(light_shape, images, seed=seed, light_positions=light_positions)
         model = rti_model(method, columns_at(lights), lights, (H, W, C),
                           light_directions(light_shape, light_positions, what=f"method {method!r}"))
+    elif not rows and _directions_or_none(light_shape, light_positions) is not None:  # relume fit's choice
+        lights = budget_lights(light_shape, images, seed=seed, light_positions=light_positions)
+        model = model_over_lights(columns_at(lights), lights, (H, W, C), light_shape, coordinates,
+                                  _directions_or_none(light_shape, light_positions), seed=seed)
     elif not rows:  # relume's default on columns alone: what relume_default fits to a capture without rows
         model = interpolate(budget_lights(light_shape, images, seed=seed, light_positions=light_positions), "auto")
         model.info["method"] = "interpolation" if model.gamma == 1.0 else "kernel-interpolation"
@@ -563,6 +571,14 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
                        gamma=float(model.gamma), seconds=seconds, probe=probe, partial=partial,
                        image_scores=None if partial is None or "psnr" not in partial else
                        {"psnr": float(partial["psnr"]), "ssim": float(partial["ssim"])})
+
+
+def _directions_or_none(light_shape, light_positions) -> np.ndarray | None:
+    """The unit light directions of a light list (:func:`light_directions`), or None when the lights are not directions."""
+    try:
+        return light_directions(light_shape, light_positions)
+    except InputError:
+        return None
 
 
 def images_for_error(records: list[dict], target: float) -> int | None:

@@ -197,7 +197,7 @@ def _print_leave_one_out(result: dict, as_json: bool) -> None:
     typer.echo(f"{result['dataset']}: leave-one-light-out over {result['lights']} lights{rows}")
     typer.echo(f"{'method':>22} {'error':>9} {'PSNR dB':>8} {'SSIM':>7} {'gamma':>6} {'seconds':>8}")
     for r in result["results"]:
-        how = " (closed form)" if r.get("closed_form") else ""
+        how = f" ({r['chosen']})" if r.get("chosen") else " (closed form)" if r.get("closed_form") else ""
         typer.echo(f"{r['method'] + how:>22} {r['relative_error']:>9.4f} {r['psnr']:>8.2f} {r['ssim']:>7.4f} "
                    f"{r['gamma']:>6.3g} {r['seconds']:>8.2f}")
 
