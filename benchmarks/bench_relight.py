@@ -245,15 +245,32 @@ def write_paper_store(path: Path, *, gamma: float, samples: int = 150, rank: int
     log(f"paper store: done in {time.perf_counter() - t:.1f} s at {path}")
 
 
-def _timed_chunk(cols, meta, L, block_rows, block_info=None):
-    """Run the library's window task and return ``[[wall_s, cpu_s]]`` for it."""
-    from relume.lighting.distributed import _relight_chunk
+def time_windows(source, L, client, *, block_rows: int, window_rows: int, windows: int) -> dict:
+    """Relight the first ``windows`` windows of rows with relume's own Dask path, timed.
 
-    t, c = time.perf_counter(), time.process_time()
-    rows = _relight_chunk(cols, meta, L, block_rows, block_info=block_info)
-    out = np.array([[time.perf_counter() - t, time.process_time() - c]])
-    assert np.all(np.isfinite(rows))
-    return out
+    :func:`relume.lighting.distributed.relight_dask_flat` (what ``relight_dask`` runs), its rows cut
+    to the first ``windows`` windows, so Dask runs only their tasks. Each window's task is timed by
+    Dask's task stream (wall seconds computing it), the workers' CPU by their process times before
+    and after; the rows are checked finite.
+    """
+    import distributed
+    from dask.utils import key_split
+
+    from relume.lighting.distributed import relight_dask_flat
+
+    flat, counts = relight_dask_flat(source, L, client, block_rows=block_rows, window_rows=window_rows,
+                                     rows=slice(0, windows * window_rows))
+    (task_layer,) = counts.dask.dependencies[counts.name]  # the windows' tasks: each clipped count is read from one
+    cpu_before = client.run(time.process_time)
+    with distributed.get_task_stream(client) as stream:
+        t = time.perf_counter()
+        values, _ = client.compute([flat, counts[:windows]], sync=True)
+        wall = time.perf_counter() - t
+    cpu = {w: c - cpu_before[w] for w, c in client.run(time.process_time).items()}
+    assert np.all(np.isfinite(values))
+    tasks = [d for d in stream.data if key_split(d["key"]) == key_split(task_layer)]
+    task_wall = [sum(s["stop"] - s["start"] for s in d["startstops"] if s["action"] == "compute") for d in tasks]
+    return {"wall_s": wall, "task_wall_s": task_wall, "worker_cpu_s": cpu}
 
 
 def _worker_peak_rss_mib() -> float:
@@ -283,8 +300,7 @@ def bench_paper(args) -> dict:
     """Time a fixed slice of row windows of one full-resolution pattern on a LocalCluster; extrapolate."""
     import distributed
 
-    from relume.lighting.distributed import _columns_array, _shippable
-    from relume.lighting.outofcore import open_stored_model, window_bounds
+    from relume.lighting.outofcore import open_stored_model
     from relume.lighting import as_light_batch
     from relume.lighting import block_rows_for
 
@@ -299,28 +315,22 @@ def bench_paper(args) -> dict:
     cluster = distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1, dashboard_address=None, processes=True)
     client = distributed.Client(cluster)
     try:
-        # The library's own task (relume.lighting.distributed._relight_chunk) on each window, wrapped to
-        # report its wall and CPU seconds instead of its rows (checked finite on the worker).
-        windows = window_bounds(source.m, block_rows, window_rows=window_rows)
-        C = _columns_array(source, [b - a for a, b in windows])[: args.windows * window_rows]
-        meta, Lf = client.scatter([_shippable(source), L], broadcast=True, hash=False)
-        times = C.map_blocks(_timed_chunk, meta, Lf, block_rows, dtype=np.float64, chunks=((1,) * args.windows, (2,)))
-        t = time.perf_counter()
-        per_task = np.asarray(client.compute(times).result())
-        wall = time.perf_counter() - t
+        timed = time_windows(source, L, client, block_rows=block_rows, window_rows=window_rows, windows=args.windows)
         rss = client.run(_worker_peak_rss_mib)
         ref = client.run(_worker_reference_gflops)  # both workers at once, as during the slice
     finally:
         client.close()
         cluster.close()
-    task_wall, task_cpu = per_task[:, 0], per_task[:, 1]
-    mean_task, mean_cpu = float(task_wall.mean()), float(task_cpu.mean())
+    wall = timed["wall_s"]
+    task_wall = np.asarray(timed["task_wall_s"])
+    mean_task, mean_cpu = float(task_wall.mean()), float(sum(timed["worker_cpu_s"].values()) / task_wall.size)
     flop_per_window = 2.0 * window_rows * source.lights.size * source.n + 2.0 * window_rows * source.n
     return {
         "part": "paper", "image": "1752x1168x3", "lights": "1024x768", "m": source.m, "n": source.n,
         "c": int(source.lights.size), "r": int(source.pixels.size), "gamma": source.gamma,
         "workers": args.workers, "block_rows": block_rows, "window_rows": window_rows, "windows_timed": args.windows,
-        "windows_total": windows_total, "wall_s": wall, "task_wall_s": task_wall.tolist(), "task_cpu_s": task_cpu.tolist(),
+        "windows_total": windows_total, "wall_s": wall, "task_wall_s": task_wall.tolist(),
+        "worker_cpu_s": list(timed["worker_cpu_s"].values()),
         "mean_task_wall_s": mean_task, "mean_task_cpu_s": mean_cpu,
         "gflops_per_worker_wall": flop_per_window / mean_task / 1e9, "gflops_per_worker_cpu": flop_per_window / mean_cpu / 1e9,
         "reference_tile_gflops_per_worker_cpu": list(ref.values()),
