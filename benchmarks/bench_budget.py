@@ -16,6 +16,10 @@ needs for 10 % and 5 % (among the budgets run). Budgets above a dataset's lights
 ``--symmetric`` evaluates symmetric datasets (every image a column and, by reciprocity, a row).
 ``--from-json OUT [OUT ...]`` prints the same tables from the records of earlier runs (``--json``)
 instead of running, pooling their trials (the spread over several datasets' runs).
+``--rig SPEC --truth PATH`` (repeatable, in pairs) renders every image on a rig instead
+(:func:`relume.evaluation.rig_budget.evaluate_budgets_on_rig`, as ``relume evaluate --rig``), e.g.
+``--rig scene:shadow,lights=32x32,size=48x36,spp=16,independent_noise=1 --truth shadow.npz``: a seed
+per image (camera-like noise) for columns, rows and patterns alike, scored against the truth.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import time
 
 import numpy as np
 
-from relume.evaluation.rig_budget import evaluate_budgets
+from relume.evaluation.rig_budget import evaluate_budgets, evaluate_budgets_on_rig
 from relume.evaluation.trials import budget_limit, images_for_error
 from relume.io.datasets import load_dataset
 
@@ -42,7 +46,11 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default="interpolation,kernel-nystrom,default")
     ap.add_argument("--json", default=None, help="Also write every record here.")
     ap.add_argument("--symmetric", action="store_true", help="Symmetric datasets (light_shape == image size).")
+    ap.add_argument("--rig", action="append", default=[], help="Render on this rig (relume evaluate --rig); pairs with --truth.")
+    ap.add_argument("--truth", action="append", default=[], help="The truth of the --rig of the same position.")
     a = ap.parse_args(argv)
+    if len(a.rig) != len(a.truth):
+        ap.error(f"--rig and --truth must come in pairs, got {len(a.rig)} --rig and {len(a.truth)} --truth")
     print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs (timings indicative only)")
     methods = a.methods.split(",")
     everything = {}
@@ -64,6 +72,8 @@ def main(argv=None) -> int:
             out = evaluate_budgets(ds, budgets, methods=methods, trials=a.trials, **({"symmetric": True} if a.symmetric else {}))
             yield path, out, (f"image {ds.image_shape}, lights {ds.light_shape}, brute force {out['brute_force_images']} "
                               f"images ({time.perf_counter() - t0:.0f} s)")
+        for spec, truth_path in zip(a.rig, a.truth):
+            yield spec, *_run_rig(spec, truth_path, a, methods)
 
     for path, out, what in runs():
         everything[path] = out
@@ -134,6 +144,26 @@ def main(argv=None) -> int:
         with open(a.json, "w") as fh:
             json.dump(everything, fh)
     return 0
+
+
+def _run_rig(spec: str, truth_path: str, a, methods) -> tuple[dict, str]:
+    """One rig's records (:func:`evaluate_budgets_on_rig`) and the line that says what ran."""
+    from relume.capture.acquisition import check_truth_for_rig
+    from relume.capture.rigs.registry import open_rig
+    from relume.io.datasets import load_truth
+
+    opened = open_rig(spec)
+    truth = load_truth(truth_path)
+    check_truth_for_rig(truth, opened.rig, where=f"--truth {truth_path!r}", rig_description=opened.description)
+    n = int(np.prod(opened.rig.light_shape))
+    budgets = [b for b in (int(x) for x in a.budgets.split(",")) if b <= n - 1]
+    t0 = time.perf_counter()
+    ev = evaluate_budgets_on_rig(opened.rig, truth, budgets, methods=methods, trials=a.trials,
+                                 light_positions=opened.light_positions, name=spec, truth_path=truth_path,
+                                 symmetric=opened.symmetric or a.symmetric)
+    rd = ev.result["rendered"]
+    return ev.result, (f"rendered on the rig against {truth_path}: {rd['columns']} columns, {rd['rows']} rows, "
+                       f"{rd['patterns']} patterns in {rd['seconds']:.0f} s ({time.perf_counter() - t0:.0f} s in all)")
 
 
 if __name__ == "__main__":
