@@ -21,6 +21,7 @@ from ..core.method import parse_gamma
 from .checkpoint import (AcquisitionState, Iteration, check_resume_settings, load_checkpoint, rig_identity,
                          save_checkpoint)
 from .paper_loop import DEFAULT_BATCH, DEFAULT_EPS, acquire
+from .pattern_capture import PATTERN_METHODS
 from .target_loop import DEFAULT_MAX_IMAGES, DEFAULT_TARGET_BATCH, DEFAULT_TARGET_ERROR, TARGET_METHODS, acquire_to_target
 
 #: The stopping rules of ``relume acquire``: the held-out estimate reaching a target (the default),
@@ -103,7 +104,9 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         or ``max_samples`` is given or the rig's settings hold an ε (a capture session's): stop when
         the held-out estimate reaches ``target_error`` (default 0.05), at ``max_images`` (default
         400) or when it stops improving; ``method`` ``default`` chooses between interpolation and
-        kernel Nyström, ``interpolation`` or ``kernel-nystrom`` forces one.
+        kernel Nyström, ``interpolation`` or ``kernel-nystrom`` forces one. A pattern method
+        (``arnoldi``, ``compressive``, ``hadamard``, :data:`relume.capture.pattern_capture.PATTERN_METHODS`)
+        takes ``max_images`` images under its patterns in one pass instead (:func:`run_pattern_acquire`).
     truth : str, keyword-only, optional
         A ground-truth dataset for eq 15 (else the rig's own matrix, if it knows it), or a partial
         truth (test lights and pixels only, :func:`relume.io.datasets.load_partial_truth`): eq 15
@@ -145,8 +148,15 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
             "--target-error, --max-images and --method are the target rule's, --eps and --max-samples the paper's: "
             f"give one rule's options, got eps={eps}, max_samples={max_samples}, target_error={target_error}, "
             f"max_images={max_images}, method={method}")
+    if rule == RULE_TARGET and method in PATTERN_METHODS:
+        require(target_error is None and batch is None and checkpoint is None,
+                f"method {method} takes --max-images images under its patterns in one pass: --target-error, --batch "
+                f"and --checkpoint are the loop's, got target_error={target_error}, batch={batch}, checkpoint={checkpoint}")
+        return run_pattern_acquire(opened, out, method=method, max_images=DEFAULT_MAX_IMAGES if max_images is None else max_images,
+                                   seed=check_seed(opened.settings.get("seed", 0) if seed is None else seed, "--seed"),
+                                   truth=truth, symmetric=symmetric, progress=progress, force=force)
     if rule == RULE_TARGET:
-        require(method in TARGET_METHODS, f"method must be one of {', '.join(TARGET_METHODS)}, got {method!r}")
+        require(method in TARGET_METHODS, f"method must be one of {', '.join(TARGET_METHODS + PATTERN_METHODS)}, got {method!r}")
         target_error = DEFAULT_TARGET_ERROR if target_error is None else float(target_error)
         max_images = DEFAULT_MAX_IMAGES if max_images is None else int(max_images)
         require(np.isfinite(target_error) and 0 < target_error < 1, f"target-error must be a number in (0, 1), got {target_error}")
@@ -226,6 +236,78 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     return {"rig": rig_spec, "iterations": history, "rule": rule, "stopped": result.stopped, "method": chosen,
             "estimated_error": None if estimated is None else float(estimated), "rows": result.rows,
             "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
+            "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries,
+            **({"relative_error_interval": partial_error["relative_error_interval"], "partial_truth": partial_error}
+               if partial_error is not None else {})}
+
+
+def _truth_of(opened, truth):
+    """``(full matrix callable or None, partial truth or None)`` for eq 15 after an acquisition."""
+    if truth is not None:
+        from ..io.datasets import PartialTruth, load_truth
+
+        ds = load_truth(truth)
+        check_truth_for_rig(ds, opened.rig, where=f"truth {str(truth)!r}", rig_description=opened.description)
+        return (None, ds) if isinstance(ds, PartialTruth) else (ds.matrix, None)
+    return opened.truth, None
+
+
+def run_pattern_acquire(opened, out, *, method: str, max_images: int, seed: int = 0, truth: str | None = None,
+                        symmetric: bool | None = None, progress: Callable[[str], None] | None = None,
+                        force: bool = False) -> dict:
+    """``relume acquire --method arnoldi|compressive|hadamard``: ``max_images`` images under the
+    method's patterns (:func:`relume.capture.pattern_capture.capture_patterns_estimated`, with its
+    held-out estimate), written as a pattern model (:func:`relume.io.models.save_model`).
+
+    Parameters
+    ----------
+    opened : OpenedRig
+        The rig (``patterns``; ``pixel_patterns`` for ``arnoldi`` unless symmetric), checked
+        outputs already (:func:`run_acquire`).
+    out, truth, progress, force
+        As :func:`run_acquire`.
+    method : one of :data:`relume.capture.pattern_capture.PATTERN_METHODS`
+    max_images : int
+        The images to take (>= 2).
+    seed : int, keyword-only
+        The compressive patterns' draw and the held-out split.
+    symmetric : bool or None, keyword-only
+        Override the rig's own flag (``arnoldi`` runs Lanczos on light patterns when symmetric).
+
+    Returns
+    -------
+    dict
+        :func:`run_acquire`'s record: ``rule`` ``"patterns"``, ``stopped`` ``"max-images"``,
+        ``rows`` and ``cols`` 0, ``images`` what the capture took, no iterations.
+    """
+    from ..core.metrics import model_partial_error, model_relative_error
+    from ..io.models import save_model
+    from .pattern_capture import capture_patterns_estimated
+
+    require(int(max_images) >= 2, f"max-images must be >= 2, got {max_images}")
+    rig = opened.rig
+    sym = opened.symmetric if symmetric is None else bool(symmetric)
+    truth_matrix, partial = _truth_of(opened, truth)
+    if progress is not None:
+        progress(f"capturing {max_images} images under {method} patterns")
+    model = capture_patterns_estimated(rig, method, int(max_images), symmetric=sym, seed=seed)
+    images = int(model.info.get("images", max_images))
+    estimated = model.info.get("estimated_error")
+    provenance = {"rig": opened.spec, "rig_description": opened.description, "seed": int(seed), "rule": "patterns",
+                  "stopped": "max-images", "method": method, "max_images": int(max_images), "images": images,
+                  "symmetric": sym, "truncation": model.truncation}
+    if progress is not None:
+        progress(f"took {images} images; writing {out}")
+    save_model(out, model, history=[], provenance=provenance, force=force)
+    error, partial_error = None, None
+    if partial is not None:
+        partial_error = model_partial_error(model, partial)
+        error = partial_error["relative_error"]
+    elif truth_matrix is not None:
+        error = model_relative_error(model, truth_matrix())
+    return {"rig": opened.spec, "iterations": [], "rule": "patterns", "stopped": "max-images", "method": method,
+            "estimated_error": None if estimated is None or not np.isfinite(estimated) else float(estimated),
+            "rows": 0, "cols": 0, "images": images, "gamma": float(model.gamma), "model": str(out),
             "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries,
             **({"relative_error_interval": partial_error["relative_error_interval"], "partial_truth": partial_error}
                if partial_error is not None else {})}

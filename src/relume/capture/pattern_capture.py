@@ -9,6 +9,8 @@
 - ``compressive``: Bernoulli patterns and per-row OMP in a Haar basis (:mod:`relume.capture.compressive`).
 
 The model's ``info["images"]`` is the images the capture took (at most ``images``).
+:func:`capture_patterns_estimated` adds the held-out estimate of eq 15 (``info["estimated_error"]``),
+what ``relume acquire --method`` stores.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from ..errors import require
 from ..core.arnoldi import arnoldi_model
 from ..core.hadamard import capture_hadamard
+from ..core.pattern_models import probe_count, probe_error, probe_patterns
 from .compressive import capture_compressive
 
 #: The pattern methods, by the names of ``relume evaluate --budget --method`` and ``relume acquire --method``.
@@ -76,3 +79,41 @@ def capture_patterns(rig, method: str, images: int, *, symmetric: bool = False, 
             return np.asarray(rig.pixel_patterns(Y.reshape(-1, H, W)), dtype=np.float64).reshape(len(Y), C, -1)
 
     return arnoldi_model(forward, image_shape, light_shape, images, adjoint=adjoint, symmetric=symmetric, signed=signed)
+
+
+def capture_patterns_estimated(rig, method: str, images: int, *, symmetric: bool = False, seed: int = 0,
+                               signed: str = "offset"):
+    """:func:`capture_patterns` with a held-out estimate of eq 15, all within ``images`` images.
+
+    - ``compressive``: cross-validation on its own patterns (Ward 2009): a fifth of the binary
+      patterns is held out, the fit on the others predicts them (the score that chooses the
+      sparsity, :func:`relume.capture.compressive.choose_sparsity`, on a sample of rows), and the
+      model is refit on every pattern; the estimate is the chosen sparsity's held-out error. No
+      image is spent on it.
+    - ``hadamard``, ``arnoldi``: their patterns are not random, so a held-out one says nothing of the
+      rest (a left-out Walsh pattern is orthogonal to the kept ones); :func:`relume.core.pattern_models.probe_count`
+      images of the budget go to random probe patterns instead, the method captures with the rest,
+      and :func:`relume.core.pattern_models.probe_error` scores it on the probes.
+
+    Returns
+    -------
+    Model
+        ``info["estimated_error"]`` (NaN if nothing could score it), ``info["estimate"]`` (how),
+        ``info["images"]`` every image taken (the probes included), ``info["probes"]``.
+    """
+    require(method in PATTERN_METHODS, f"method must be one of {PATTERN_METHODS}, got {method!r}")
+    if method == "compressive":
+        model = capture_patterns(rig, method, images, symmetric=symmetric, seed=seed, signed=signed)
+        scores = model.info.get("sparsity_scores") or {}
+        est = float(min(scores.values())) if scores else float("nan")
+        model.info.update(estimated_error=est, estimate="held-out patterns (a fifth, on a sample of rows)", probes=0)
+        return model
+    h = probe_count(images)
+    require(images - h >= 2, f"images must leave at least 2 images beside the {h} probe images of the estimate, got {images}")
+    light_shape = tuple(int(s) for s in rig.light_shape)
+    model = capture_patterns(rig, method, images - h, symmetric=symmetric, seed=seed, signed=signed)
+    probes = probe_patterns(light_shape, h, seed=seed)
+    est = probe_error(model, probes, np.asarray(rig.patterns(probes), dtype=np.float64))
+    model.info.update(estimated_error=est, estimate=f"{h} random probe patterns", probes=h,
+                      images=int(model.info.get("images", images - h)) + h)
+    return model

@@ -13,9 +13,16 @@ relights a Nyström model relights it; no entry is overwritten as measured (none
 its own), and values are clamped to ``[0, T 1]``'s largest entry: for a non-negative ``T`` no
 entry exceeds its row's sum, the image under every light at once.
 
+A pattern model has no held-out light or pixel to score it by. :func:`probe_error` estimates eq 15
+by cross-validation on measurements (Ward 2009): images under a few random ±1 probe patterns
+``s`` that the fit did not use; since ``E[s sᵀ] = I``, ``E‖(T̂ - T) s‖² = ‖T̂ - T‖²_F`` and
+``E‖T s‖² = ‖T‖²_F``, so their ratio estimates eq 15 without the truth (each ±1 probe is one
+binary image ``b = (1 + s) / 2`` and the all-on image, ``T s = 2 T b - T 1``).
+
 References
 ----------
 O'Toole, Kutulakos, "Optical computing for fast light transport analysis", ACM TOG 29(6):164, 2010.
+Ward, "Compressed sensing with cross validation", IEEE Trans. Inf. Theory 55(12):5773-5782, 2009.
 """
 
 from __future__ import annotations
@@ -136,3 +143,51 @@ def pattern_model(columns: np.ndarray, coefficients: np.ndarray, image_shape, li
                  image_shape=(H, W, C), light_shape=tuple(int(s) for s in light_shape), symmetric=False, rank=0,
                  truncation=str(method), info={"clipped_entries": 0, "method": str(method), **(info or {})},
                  margin=ALL_ON_MARGIN)
+
+
+#: Share of a pattern capture's images spent on probes for the held-out estimate (:func:`probe_error`),
+#: and the fewest probes: Ward 2009's estimate with ``h`` probes is within a factor ``1 ± ε`` of the
+#: true error with probability ``1 - 2 exp(-h ε² / 4)`` (per pixel channel; pooled over the image it
+#: is tighter), so a few probes suffice for the 1.5x the default compares by.
+PROBE_SHARE = 0.05
+MIN_PROBES = 3
+
+
+def probe_count(images: int) -> int:
+    """Probe images out of a budget of ``images``: ``max(MIN_PROBES, round(PROBE_SHARE · images))``."""
+    return max(MIN_PROBES, int(round(PROBE_SHARE * int(images))))
+
+
+def probe_patterns(light_shape, count: int, *, seed: int = 0) -> np.ndarray:
+    """``count`` random binary probe patterns ``(count,) + light_shape``, float64 (each light on with
+    probability 1/2; ``2 b - 1`` is a Rademacher ±1 vector), seeded apart from every method's patterns."""
+    rng = np.random.default_rng([int(seed), 2930])
+    return (rng.random((int(count),) + tuple(int(s) for s in light_shape)) < 0.5).astype(np.float64)
+
+
+def probe_error(model: Model, probes: np.ndarray, images: np.ndarray) -> float:
+    """Eq 15 estimated from images under probe patterns the model did not use (module docstring).
+
+    Parameters
+    ----------
+    model : Model
+        A pattern model whose reconstruction of the all-on image is exact (Hadamard's first pattern,
+        Arnoldi's first Krylov vector, compressive sensing's offset): ``T̂ 1`` stands for ``T 1``.
+    probes : ndarray of shape (h,) + light_shape
+        Binary patterns (:func:`probe_patterns`).
+    images : ndarray of shape (h, m) or (h, H, W, C)
+        The rig's images under them.
+
+    Returns
+    -------
+    float
+        ``sqrt(Σ_k ‖T̂ b_k - y_k‖² / Σ_k ‖y_k - T̂ 1 / 2‖²)`` = ``‖(T̂ - T) s‖ / ‖T s‖`` pooled over the probes.
+    """
+    h = int(probes.shape[0])
+    B = np.asarray(probes, dtype=np.float64).reshape(h, model.n)
+    Y = np.asarray(images, dtype=np.float64).reshape(h, model.m)
+    require(h >= 1, f"probes must hold at least one pattern, got {h}")
+    pred = np.asarray(model.relight_flat(np.concatenate([B, np.ones((1, model.n))]).T), dtype=np.float64)  # (m, h + 1)
+    num = float(np.sum((pred[:, :h].T - Y) ** 2))
+    den = float(np.sum((Y - pred[:, h][None] / 2) ** 2))
+    return float(np.sqrt(num / den)) if den > 0 else float("nan")

@@ -11,6 +11,13 @@ Layout of ``MODEL.zarr`` (format ``relume-model``, version :data:`MODEL_FORMAT_V
     lights        (c,)        int64
     light_directions (n, 3)   float64   optional: unit directions of the lights (a dome, ``relume fit``)
 
+A model made under light patterns (:attr:`relume.core.nystrom.Model.from_patterns`: Hadamard,
+optical Arnoldi, compressive sensing) has the attribute ``patterns: true`` and ``margin`` (its
+bound as a multiple of ``scale``, the all-on image's largest value): no sampled pixel or light
+(``pixels`` and ``lights`` empty, ``rows (0, n)``, one group), ``columns (m, c)`` the images or
+factors that ``coefficients (1, c, n)`` combine, signed for Arnoldi's and the compressive fit's,
+so they are checked finite only and ``scale`` is not their largest value.
+
 Written through :func:`relume.io.atomic.publish` (a temporary folder beside the target, renamed into
 place), so a failed or killed write leaves the old store or nothing at the path, and a folder relume
 did not write is never replaced without ``force``.
@@ -94,6 +101,7 @@ def save_model(path, model: Model, *, history: list | None = None, provenance: d
             "history": history if history is not None else model.info.get("history", []),
             "provenance": provenance if provenance is not None else model.info.get("provenance", {}),
             "estimated_error": model.info.get("estimated_error"),
+            **({"patterns": True, "margin": float(model.margin)} if model.from_patterns else {}),
         }))
 
 
@@ -179,7 +187,18 @@ def check_model_attributes(attrs: dict, where: str) -> dict:
     check_json_depth(attrs["provenance"], f"{where}: provenance")
     err = attrs.get("estimated_error")
     require(err is None or (is_number(err) and err >= 0), f"{where}: estimated_error must be null or a finite number >= 0, got {err!r}")
+    patterns = attrs.get("patterns", False)
+    require(isinstance(patterns, bool), f"{where}: patterns must be true or false, got {patterns!r}")
+    if patterns:
+        margin = attrs.get("margin")
+        require(is_number(margin) and margin > 0, f"{where}: a pattern model's margin must be a finite number > 0, got {margin!r}")
+        require(attrs["symmetric"] is False, f"{where}: a pattern model must not be symmetric, got symmetric true")
     return attrs
+
+
+def is_pattern_store(attrs: dict) -> bool:
+    """Whether a (checked) store's attributes are a pattern model's (``patterns: true``, module docstring)."""
+    return attrs.get("patterns", False) is True
 
 
 def check_light_directions(directions, light_shape, where: str) -> np.ndarray:
@@ -245,6 +264,11 @@ def read_model_store(path) -> StoreContents:
     light_shape = tuple(int(s) for s in attrs["light_shape"])
     n = math.prod(light_shape)
     r, c = int(arrays["pixels"].shape[0]), int(arrays["lights"].shape[0])
+    patterns = is_pattern_store(attrs)
+    if patterns:  # nothing sampled: columns are the images or factors the coefficients combine
+        require(r == 0 and c == 0, f"{where}: a pattern model must hold no sampled pixel or light, got r={r}, c={c}")
+        require(arrays["columns"].ndim == 2, f"{where}: columns must be 2-D, got shape {tuple(arrays['columns'].shape)}")
+        c = int(arrays["columns"].shape[1])
     symmetric = attrs["symmetric"]
     G = C if symmetric else 1
     want = {"columns": (H * W * C, c), "rows": (r * C, n), "coefficients": (G, c, n)}
@@ -292,11 +316,14 @@ def open_model_store(path):
     return read_model_store(path).group
 
 
-def check_sampled_values(block: np.ndarray, what: str, scale: float, *, offset: int = 0) -> float:
+def check_sampled_values(block: np.ndarray, what: str, scale: float, *, offset: int = 0, signed: bool = False) -> float:
     """Raise :class:`InputError` unless a block of ``columns`` or ``rows`` is finite, non-negative
     and at most the model's ``scale`` (the largest sampled value, within :data:`SCALE_TOLERANCE`);
-    return the block's largest value (0 when empty)."""
-    _, top = check_values(block, what, non_negative=True, offset=offset)
+    return the block's largest value (0 when empty). ``signed``: a pattern model's block (module
+    docstring), checked finite only."""
+    _, top = check_values(block, what, non_negative=not signed, offset=offset)
+    if signed:
+        return top
     require(top <= scale * (1 + SCALE_TOLERANCE),
             f"{what} must be at most the model's scale {scale:g} (the largest sampled value), found {top:g}")
     return top
@@ -349,10 +376,15 @@ def load_model(path) -> Model:
                          "and their kernel-mapped copy")
     scale = float(attrs["scale"])
     arrays, top = {}, 0.0
+    patterns = is_pattern_store(attrs)
     for name, a in big.items():
+        if patterns:  # signed images or factors, bounded by the all-on image's largest value instead
+            arrays[name], _ = read_chunked(a, where, check=lambda b, o, name=name: check_sampled_values(
+                b, f"{where}: {name}", scale, offset=o, signed=True))
+            continue
         arrays[name], tops = read_chunked(a, where, check=lambda b, o, name=name: check_sampled_values(b, f"{where}: {name}", scale, offset=o))
         top = max([top] + tops)
-    require(abs(top - scale) <= SCALE_TOLERANCE * scale,
+    require(patterns or abs(top - scale) <= SCALE_TOLERANCE * scale,
             f"{where}: scale must be the largest sampled value {top:g}, got {scale:g}")
     return Model(
         columns=arrays["columns"], rows=arrays["rows"], coefficients=store.coefficients,
@@ -365,7 +397,9 @@ def load_model(path) -> Model:
         rank=int(attrs["rank"]),
         truncation=str(attrs["truncation"]),
         info={"history": attrs.get("history", []), "provenance": attrs.get("provenance", {}),
-              "estimated_error": attrs.get("estimated_error")},
+              "estimated_error": attrs.get("estimated_error"),
+              **({"method": str(attrs["truncation"]), "clipped_entries": 0} if patterns else {})},
+        **({"margin": float(attrs["margin"])} if patterns else {}),
     )
 
 

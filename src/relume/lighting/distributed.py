@@ -55,11 +55,11 @@ def _on_worker(meta: StoredModel) -> StoredModel:
 
 def _columns_array(source: StoredModel, chunk_rows: list[int]):
     da = attempt_import("dask.array")
-    chunks = (tuple(chunk_rows), (source.lights.size,))
+    chunks = (tuple(chunk_rows), (source.column_count,))
     if source.path:
         from .outofcore import CheckedColumns  # decoding errors as InputError on the workers
 
-        return da.from_array(CheckedColumns(source.path, (source.m, source.lights.size)), chunks=chunks, name=False,
+        return da.from_array(CheckedColumns(source.path, (source.m, source.column_count)), chunks=chunks, name=False,
                              meta=np.empty((0, 0), np.float32))
     return da.from_array(np.asarray(source.columns), chunks=chunks)
 

@@ -59,6 +59,9 @@ class StoredModel(TransportShape):
         here so that every window model (and every Dask task) shares it.
     margin : float
         As :attr:`relume.core.nystrom.Model.margin`.
+    patterns : bool
+        A model made under light patterns (:attr:`relume.core.nystrom.Model.from_patterns`): no
+        sampled light, ``columns`` of :attr:`column_count` signed images or factors.
     info : dict
         Shared with every window model: ``info["clipped_entries"]`` sums the entries the bound
         clipped over all windows (:attr:`relume.core.nystrom.Model.info`).
@@ -80,6 +83,12 @@ class StoredModel(TransportShape):
     factors: tuple | None = None
     info: dict = field(default_factory=dict, compare=False, repr=False)
     margin: float = RECONSTRUCTION_MARGIN
+    patterns: bool = False
+
+    @property
+    def column_count(self) -> int:
+        """``c``, the width of ``columns`` (the sampled lights, or a pattern model's images or factors)."""
+        return int(self.coefficients.shape[1])
 
     @property
     def clipped_entries(self) -> int:
@@ -103,16 +112,18 @@ def open_stored_model(path) -> StoredModel:
     InputError
         If the store is missing, foreign, of another version, or malformed.
     """
-    from ..io.models import read_model_store
+    from ..io.models import is_pattern_store, read_model_store
 
     store = read_model_store(path)
     group, a = store.group, store.attrs
+    patterns = is_pattern_store(a)
     return StoredModel(
         columns=group["columns"], rows=group["rows"],
         coefficients=store.coefficients, pixels=store.pixels,
         lights=store.lights, gamma=float(a["gamma"]), scale=float(a["scale"]),
         image_shape=tuple(int(s) for s in a["image_shape"]), light_shape=tuple(int(s) for s in a["light_shape"]),
         symmetric=bool(a["symmetric"]), rank=int(a.get("rank", 0)), truncation=str(a.get("truncation", "")), path=str(path),
+        patterns=patterns, **({"margin": float(a["margin"])} if patterns else {}),
     ).with_factors()
 
 
@@ -121,7 +132,7 @@ def stored_from_model(model: Model) -> StoredModel:
     return StoredModel(model.columns, model.rows, model.coefficients, model.pixels, model.lights, model.gamma,
                        model.scale, tuple(model.image_shape), tuple(model.light_shape), model.symmetric, model.rank,
                        model.truncation, factors=model._low_rank, info=model.info,
-                       margin=model.margin)
+                       margin=model.margin, patterns=model.from_patterns)
 
 
 def _read_rows(array, index: np.ndarray, source: "StoredModel | None" = None) -> np.ndarray:
@@ -147,7 +158,7 @@ def _checked_read(array, selection, source: "StoredModel | None", offset) -> np.
     where = f"model {source.path!r}" if source is not None and source.path else "model"
     block = np.ascontiguousarray(read_zarr(array, where, selection), dtype=np.float32)
     if source is not None:
-        check_sampled_values(block, f"{where}: {array.basename}", source.scale, offset=offset)
+        check_sampled_values(block, f"{where}: {array.basename}", source.scale, offset=offset, signed=source.patterns)
     return block
 
 
@@ -211,12 +222,13 @@ def window_model(source: StoredModel, start: int, stop: int, *, columns: np.ndar
         if source.path:  # read from the store elsewhere (a Dask worker): its values are checked here
             from ..io.models import check_sampled_values
 
-            check_sampled_values(cols, f"model {source.path!r}: columns", source.scale, offset=start)
+            check_sampled_values(cols, f"model {source.path!r}: columns", source.scale, offset=start, signed=source.patterns)
     elif isinstance(source.columns, np.ndarray):
         cols = np.asarray(source.columns[start:stop], dtype=np.float32)
     else:
         cols = _checked_read(source.columns, slice(start, stop), source, start)
-    require(cols.shape == (stop - start, source.lights.size), f"window columns must have shape {(stop - start, source.lights.size)}, got {cols.shape}")
+    c = source.column_count
+    require(cols.shape == (stop - start, c), f"window columns must have shape {(stop - start, c)}, got {cols.shape}")
     return Model(
         columns=np.ascontiguousarray(cols), rows=rows, coefficients=source.coefficients,
         pixels=(source.pixels[inside] - p0).astype(np.int64), lights=source.lights, gamma=source.gamma, scale=source.scale,

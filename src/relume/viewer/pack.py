@@ -97,13 +97,21 @@ def measured_rows(model) -> np.ndarray:
     r = model.pixels.size
     R = np.array(model.rows, dtype=np.float32).reshape(r, C, model.n)
     flat = (model.pixels[:, None] * C + np.arange(C)[None, :]).ravel()
-    R.reshape(r * C, model.n)[:, model.lights] = model.columns[flat]
+    R.reshape(r * C, model.n)[:, model.lights] = measured_columns(model)[flat]
     return R
+
+
+def measured_columns(model) -> np.ndarray:
+    """``(m, c)`` float32: the columns of the ``c`` sampled lights; none for a model made under light
+    patterns (:attr:`Model.from_patterns <relume.core.nystrom.Model.from_patterns>`), whose
+    ``columns`` are only the left factor's (``left.bin``)."""
+    columns = np.asarray(model.columns, dtype=np.float32)
+    return columns[:, :0] if model.from_patterns else columns
 
 
 def column_scales(model) -> np.ndarray:
     """``(c,)`` float32: each measured column's largest value (1 for a black column)."""
-    top = np.asarray(model.columns, dtype=np.float32).max(axis=0)
+    top = measured_columns(model).max(axis=0, initial=0.0)
     return np.where(top > 0, top, np.float32(1)).astype(np.float32)
 
 
@@ -117,7 +125,7 @@ def half_columns_error(model, columns16: np.ndarray | None = None) -> float:
         ``max_q ‖c₁₆ - c‖ / ‖c‖`` over the measured columns ``c`` (each the image of a sampled
         light at a grid position; black columns have none).
     """
-    Cn = np.asarray(model.columns, dtype=np.float32) / column_scales(model)
+    Cn = measured_columns(model) / column_scales(model)
     h = (Cn.astype(np.float16) if columns16 is None else columns16).astype(np.float64)
     Cn = Cn.astype(np.float64)
     den = np.linalg.norm(Cn, axis=0)
@@ -156,7 +164,7 @@ def pack_model(model, *, half: bool | None = None, light_positions=None, truth_s
     left_t = np.ascontiguousarray(left.reshape(H, W, C, k).transpose(3, 0, 1, 2))
     right_t = np.ascontiguousarray(right.transpose(2, 1, 0))  # (n, k, G)
     scales = column_scales(model)
-    colsn = np.asarray(model.columns, dtype=np.float32) / scales
+    colsn = measured_columns(model) / scales
     c = int(model.lights.size)
     cols16 = colsn.astype(np.float16)
     half_error = half_columns_error(model, cols16)
