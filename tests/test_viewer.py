@@ -328,3 +328,67 @@ def test_an_interpolation_model_without_rows():
     assert p.manifest["pixels_sampled"] == 0 and p.arrays["rows.bin"].nbytes == 0
     L = point_lights_vector([PointLight(0.31, 0.57), PointLight(0.05, 0.05, (1, 0.5, 0.2))], model.light_shape, 3)
     assert rel(relight_packed(p, L), flat_relit(model, L)) < 1e-5
+
+
+# ---- a model of light directions: the hemisphere widget ------------------------------------------
+
+@pytest.fixture(scope="module")
+def direction_model(tmp_path_factory):
+    """``relume fit`` models (HSH order 3 and the default) of a small shiny sphere under 30 directions."""
+    import json as _json
+
+    from typer.testing import CliRunner
+
+    from relume.cli import app
+    from relume.evaluation.synthetic import hemisphere_directions, shiny_sphere
+
+    folder = tmp_path_factory.mktemp("hemisphere")
+    d = hemisphere_directions(30)
+    save_dataset(folder / "dome.npz", shiny_sphere(d, size=10), light_positions=d,
+                 description=_json.dumps({"lights": "directions", "rows": False}))
+    for method in ("hsh3", "default"):
+        r = CliRunner().invoke(app, ["fit", str(folder / "dome.npz"), "-o", str(folder / f"{method}.zarr"), "--method", method])
+        assert r.exit_code == 0, r.output
+    return folder
+
+
+@pytest.mark.parametrize("method", ["hsh3", "default"])
+def test_a_direction_model_packs_a_hemisphere_that_relights_as_render_direction(direction_model, method, tmp_path):
+    from relume.io.images import read_exr
+    from relume.lighting.direction_lights import DirectionLight
+    from relume.lighting.jobs import Lighting, relight_to_image
+    from relume.lighting.lights import bilinear_light_weights
+    from relume.viewer.hemisphere import HEMISPHERE_GRID, disk_direction, grid_directions
+
+    path = direction_model / f"{method}.zarr"
+    packed = load_packed(path)
+    man = packed.manifest
+    G, first = man["hemisphere"]["grid"], man["hemisphere"]["first"]
+    assert (G, first) == (HEMISPHERE_GRID, 30) and man["n"] == 30 + G * G == len(man["light_positions"])
+    nodes = grid_directions(G)
+    np.testing.assert_allclose(nodes[(G // 2) * G + G // 2], [0, 0, 1], atol=1e-12)  # the zenith is a node
+
+    def render(lights):
+        out = tmp_path / f"{len(list(tmp_path.iterdir()))}.exr"
+        relight_to_image(path, Lighting(directions=tuple(lights)), out)
+        return read_exr(out)
+
+    for u, v in ((0.5, 0.5), (0.71, 0.33)):  # the zenith, then a point between grid directions
+        idx, w = bilinear_light_weights(u, v, (G, G))
+        L = np.zeros(man["n"], np.float32)
+        np.add.at(L, first + idx, w.astype(np.float32))
+        want = render(DirectionLight(tuple(nodes[j]), (float(wj),)) for j, wj in zip(idx, w) if wj > 0)
+        assert rel(relight_packed(packed, L), want) < 1e-4
+    # between grid directions, close to the exact direction (the grid is finer than the lights)
+    exact = render([DirectionLight(tuple(disk_direction(0.71, 0.33)[0]))])
+    assert rel(relight_packed(packed, L), exact) < 0.05
+    # a captured direction sits where the widget shows it
+    from relume.io.datasets import load_dataset
+
+    d0 = load_dataset(direction_model / "dome.npz").light_positions[0]
+    np.testing.assert_allclose(disk_direction(*man["light_positions"][0])[0], d0, atol=1e-5)
+
+
+def test_a_direction_model_with_a_truth_keeps_the_list_widget(direction_model):
+    packed = load_packed(direction_model / "default.zarr", truth=direction_model / "dome.npz")
+    assert "hemisphere" not in packed.manifest and packed.manifest["n"] == 30

@@ -367,3 +367,67 @@ def test_symmetric_model_per_channel_coefficients(pages, site, tmp_path):
     want = rendered(site, "sym.zarr", tmp_path, lights=tuple(point(l["x"], l["y"], l.get("color", [1.0])) for l in lights))
     assert rel(linear(page, site["sym"].image_shape), want) < TOLERANCE
     assert errors == []
+
+
+@pytest.fixture(scope="module")
+def hemisphere_page(browser, tmp_path_factory):
+    """The export of a ``relume fit`` model (HSH order 3) of a shiny sphere under 30 directions, open in the browser."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from relume.cli import app
+    from relume.evaluation.synthetic import hemisphere_directions, shiny_sphere
+    from relume.io.datasets import save_dataset
+    from relume.viewer import export_web
+
+    folder = tmp_path_factory.mktemp("hemisphere-browser")
+    d = hemisphere_directions(30)
+    save_dataset(folder / "dome.npz", shiny_sphere(d, size=12), light_positions=d,
+                 description=json.dumps({"lights": "directions", "rows": False}))
+    r = CliRunner().invoke(app, ["fit", str(folder / "dome.npz"), "-o", str(folder / "m.zarr"), "--method", "hsh3"])
+    assert r.exit_code == 0, r.output
+    export_web(folder / "m.zarr", folder / "web")
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_Quiet, directory=str(folder / "web")))
+    page, errors = open_page(browser, _serve(server))
+    yield folder, page, errors
+    page.close()
+    server.shutdown()
+    server.server_close()
+
+
+def test_hemisphere_widget_of_a_direction_model(hemisphere_page, tmp_path):
+    """A model of light directions: the widget is the hemisphere seen from the camera; a light
+    dragged over it is relit as relume render --direction at the grid directions around it."""
+    from relume.io.images import read_exr
+    from relume.lighting.direction_lights import DirectionLight
+    from relume.lighting.jobs import Lighting, relight_to_image
+    from relume.lighting.lights import bilinear_light_weights
+    from relume.viewer.hemisphere import grid_directions
+
+    folder, page, errors = hemisphere_page
+    man = page.evaluate("window.relume.state.man")
+    G = man["hemisphere"]["grid"]
+    shape = tuple(man["image_shape"])
+
+    def render(lights):
+        out = tmp_path / f"{len(list(tmp_path.iterdir()))}.exr"
+        relight_to_image(folder / "m.zarr", Lighting(directions=tuple(lights)), out)
+        return read_exr(out)
+
+    page.evaluate("window.relume.debug.setLights([{x: 0.5, y: 0.5}])")  # the zenith
+    assert "direction 0.0000,0.0000,1.0000" in page.locator("#light-pos").text_content()
+    assert rel(linear(page, shape), render([DirectionLight((0.0, 0.0, 1.0))])) < TOLERANCE
+    box = page.locator("#plane").bounding_box()
+    page.mouse.move(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
+    page.mouse.down()
+    page.mouse.move(box["x"] + 0.72 * box["width"], box["y"] + 0.3 * box["height"], steps=6)
+    page.mouse.up()
+    page.evaluate("window.relume.debug.idle()")
+    light = page.evaluate("window.relume.debug.lightsState()")[0]
+    assert abs(light["x"] - 0.72) < 0.01 and abs(light["y"] - 0.3) < 0.01
+    idx, w = bilinear_light_weights(light["x"], light["y"], (G, G))
+    nodes = grid_directions(G)
+    want = render([DirectionLight(tuple(nodes[j]), (float(wj),)) for j, wj in zip(idx, w) if wj > 0])
+    assert rel(linear(page, shape), want) < TOLERANCE
+    assert errors == []

@@ -95,3 +95,27 @@ def direction_lighting(model, light_directions: np.ndarray, lights, *, coefficie
         color = np.asarray(light.color, dtype=np.float64) if white else _channel_color(light.color, model.n_channels, "--direction")
         L[:, model.n + k] = color
     return extended, L.astype(np.float32)
+
+
+def stored_coefficients_at(model_path):
+    """The exact coefficients at new directions of a stored model's method, or None.
+
+    A model fitted by ``relume fit`` with a method that knows its coefficients at a direction
+    exactly (a least-squares basis: PTM, HSH; RBF; ``coefficients_at`` of
+    :data:`relume.core.complete_fit.COMPLETE_METHODS`) names it in its provenance; others (the
+    interpolations, models of other commands) have their coefficients interpolated over the
+    directions (:func:`relume.core.directions.extend_to_directions`).
+
+    Returns
+    -------
+    callable ``(light_directions (n, 3), queries (k, 3)) -> ndarray (c, k)``, or None
+    """
+    from ..core.complete_fit import COMPLETE_METHODS
+    from ..io.models import read_model_store
+
+    fit = read_model_store(model_path).attrs.get("provenance", {}).get("fit", {})
+    method = COMPLETE_METHODS.get(fit.get("method")) if isinstance(fit, dict) else None
+    if method is None or method.coefficients_at is None:
+        return None
+    choice = fit.get("choice")
+    return lambda dirs, queries: method.coefficients_at(dirs, queries, choice)

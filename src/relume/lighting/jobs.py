@@ -169,10 +169,9 @@ def with_direction_lights(model_path, model, lighting: Lighting, *, dask: str | 
         If the model has no light directions, is streamed or run on Dask, or is given point lights
         or a pattern (which need a light plane).
     """
-    from ..core.complete_fit import COMPLETE_METHODS
     from ..core.nystrom import Model
-    from ..io.models import read_light_directions, read_model_store
-    from .direction_lights import direction_lighting
+    from ..io.models import read_light_directions
+    from .direction_lights import direction_lighting, stored_coefficients_at
 
     require(not (lighting.lights or lighting.pattern),
             "--direction lights a model of light directions, which has no light plane: use it alone or with --light-index")
@@ -181,12 +180,8 @@ def with_direction_lights(model_path, model, lighting: Lighting, *, dask: str | 
     directions = read_light_directions(model_path)
     require(directions is not None, f"model {str(model_path)!r} must have light directions for --direction "
                                     "(fit it with relume fit from a dataset of relume import), it has none: use --light-index")
-    fit = read_model_store(model_path).attrs.get("provenance", {}).get("fit", {})
-    method = COMPLETE_METHODS.get(fit.get("method")) if isinstance(fit, dict) else None
-    exact = None
-    if method is not None and method.coefficients_at is not None:
-        exact = lambda dirs, queries: method.coefficients_at(dirs, queries, fit.get("choice"))  # noqa: E731
-    extended, L = direction_lighting(model, directions, lighting.directions, coefficients_at=exact)
+    extended, L = direction_lighting(model, directions, lighting.directions,
+                                     coefficients_at=stored_coefficients_at(model_path))
     if lighting.indices:
         base = index_lights_vector(lighting.indices, model.n, model.n_channels)
         Ch = max(base.shape[0], L.shape[0])

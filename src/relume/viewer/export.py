@@ -31,6 +31,11 @@ def static_dir() -> Path:
 def load_packed(model_path, *, truth=None):
     """Load and validate a model store (and a truth dataset) and pack it (:func:`relume.viewer.pack.pack_model`).
 
+    A model of light directions (``relume fit``'s) is packed with its columns at a grid of
+    directions over the hemisphere (:func:`relume.viewer.hemisphere.add_hemisphere`), for the
+    page's hemisphere widget; with a truth, which holds the captured lights' images only, its
+    widget stays the list of captured lights.
+
     Raises
     ------
     InputError
@@ -46,7 +51,18 @@ def load_packed(model_path, *, truth=None):
 
         dataset = load_dataset(truth)
     positions = dataset.light_positions if dataset is not None else None
+    hemisphere = None
+    if dataset is None and not model.symmetric and len(model.light_shape) == 1:
+        from ..io.models import read_light_directions
+        from ..lighting.direction_lights import stored_coefficients_at
+        from .hemisphere import add_hemisphere
+
+        directions = read_light_directions(model_path)
+        if directions is not None:  # a model of light directions: the widget is the hemisphere
+            model, hemisphere = add_hemisphere(model, directions, coefficients_at=stored_coefficients_at(model_path))
     packed = pack_model(model, light_positions=positions)
+    if hemisphere is not None:
+        packed.manifest.update(hemisphere)
     if dataset is not None:
         add_truth(packed, dataset, model)
     packed.manifest["title"] = Path(str(model_path)).name

@@ -55,6 +55,24 @@ export function pointLightsAcc(lights, lightShape, C, acc = new Map()) {
   return acc;
 }
 
+export function hemisphereLightsAcc(lights, grid, first, C, acc = new Map()) {
+  // relume.viewer.hemisphere: a light at widget point (x, y) is bilinear between the four nearest of
+  // the grid x grid directions packed after the model's own lights (lights first.. first + grid²).
+  for (const l of lights) {
+    const col = channelColor(l.color, C);
+    for (const [j, w] of bilinearWeights(l.x, l.y, [grid, grid])) addWeight(acc, first + j, col.map((c) => c * w), C);
+  }
+  return acc;
+}
+
+export function diskDirection(x, y) {
+  // relume.viewer.hemisphere.disk_direction: widget point -> unit direction (z toward the camera)
+  let dx = 2 * x - 1, dy = 1 - 2 * y;
+  const r = Math.hypot(dx, dy);
+  if (r > 1) { dx /= r; dy /= r; }
+  return [dx, dy, Math.sqrt(Math.max(0, 1 - dx * dx - dy * dy))];
+}
+
 export function indexLightsAcc(lights, C, acc = new Map()) {
   // index_lights_vector: a light of the model's list at its colour.
   for (const l of lights) addWeight(acc, l.index, channelColor(l.color, C), C);

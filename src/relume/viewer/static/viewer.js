@@ -1,7 +1,7 @@
 // relume viewer: a kernel Nyström model relit on the GPU (WebGL2), exactly as `relume render`.
 // Nothing is fetched from the internet; the model's factors come from ./model/ (manifest.json, *.bin).
 import { VERTEX, ACCUMULATE, RESOLVE, DISPLAY, GROUP } from "./shaders.js";
-import { pointLightsAcc, indexLightsAcc, patternAcc, toFloat32, parseSequence, srgbDecode } from "./lights.js";
+import { pointLightsAcc, indexLightsAcc, hemisphereLightsAcc, diskDirection, patternAcc, toFloat32, parseSequence, srgbDecode } from "./lights.js";
 
 const MODEL_URL = "model/";
 // Lights per accumulation pass: the right-factor texture's width. A full 32x32-light plane is 16 passes.
@@ -194,6 +194,8 @@ function currentLighting() {
   let acc = new Map();
   if (man.light_shape.length === 2) {
     pointLightsAcc(state.lights.filter((l) => l.on), man.light_shape, C, acc);
+  } else if (man.hemisphere) {
+    hemisphereLightsAcc(state.lights.filter((l) => l.on), man.hemisphere.grid, man.hemisphere.first, C, acc);
   } else {
     indexLightsAcc(state.lights.filter((l) => l.on).map((l) => ({ index: l.index, color: l.color })), C, acc);
   }
@@ -488,8 +490,15 @@ function widgetGeometry() {
   return { cv, w: cv.width, h: cv.height };
 }
 
+// Lights that move freely in the widget: on a light plane, or over the hemisphere of a model of
+// light directions (relume.viewer.hemisphere); a plain light list snaps to its lights.
+function movable() {
+  return state.man.light_shape.length === 2 || !!state.man.hemisphere;
+}
+
 function lightPositions() {
   const man = state.man;
+  if (man.hemisphere) return man.light_positions.slice(0, man.hemisphere.first);  // the captured directions
   if (man.light_shape.length === 2) {
     const [Ly, Lx] = man.light_shape, out = [];
     for (let ly = 0; ly < Ly; ly++) for (let lx = 0; lx < Lx; lx++) out.push([(lx + 0.5) / Lx, (ly + 0.5) / Ly]);
@@ -510,13 +519,17 @@ function drawWidget() {
       ctx.fillRect(lx * w / Lx, ly * h / Ly, Math.ceil(w / Lx), Math.ceil(h / Ly));
     }
   }
+  if (man.hemisphere) {
+    ctx.strokeStyle = "#444450"; ctx.lineWidth = 1;
+    ctx.beginPath(); ctx.arc(w / 2, h / 2, w / 2 - 0.5, 0, 2 * Math.PI); ctx.stroke();  // the horizon
+  }
   const sampled = new Set(man.lights);
   lightPositions().forEach(([x, y], j) => {
     ctx.fillStyle = sampled.has(j) ? "#f0a030" : "#5a5a66";
     ctx.fillRect(x * w - 1.5, y * h - 1.5, 3, 3);
   });
   state.lights.forEach((l, i) => {
-    const [x, y] = man.light_shape.length === 2 ? [l.x, l.y] : lightPositions()[l.index];
+    const [x, y] = movable() ? [l.x, l.y] : lightPositions()[l.index];
     const c = l.color.map((v) => Math.round(255 * Math.min(1, v / Math.max(...l.color, 1e-9))));
     ctx.beginPath(); ctx.arc(x * w, y * h, i === state.selected ? 8 : 6, 0, 2 * Math.PI);
     ctx.fillStyle = l.on ? `rgb(${c.join(",")})` : "transparent"; ctx.fill();
@@ -540,7 +553,7 @@ function nearestLight(x, y) {
 function moveSelected(x, y) {
   const l = state.lights[state.selected];
   if (!l) return;
-  if (state.man.light_shape.length === 2) { l.x = x; l.y = y; } else l.index = nearestLight(x, y);
+  if (movable()) { l.x = x; l.y = y; } else l.index = nearestLight(x, y);
   syncLightControls();
   startRelight();
 }
@@ -578,7 +591,7 @@ function setupWidget() {
     // pick the nearest light marker if close, else move the selected one here
     let pick = -1, bd = (12 / cv.width) ** 2;
     state.lights.forEach((l, i) => {
-      const [a, b] = man.light_shape.length === 2 ? [l.x, l.y] : lightPositions()[l.index];
+      const [a, b] = movable() ? [l.x, l.y] : lightPositions()[l.index];
       const d = (a - x) ** 2 + (b - y) ** 2; if (d < bd) { bd = d; pick = i; }
     });
     if (pick >= 0) { state.selected = pick; syncLightControls(); drawWidget(); } else moveSelected(x, y);
@@ -599,14 +612,22 @@ function syncLightControls() {
   state.lights.forEach((m, i) => {
     const o = document.createElement("option");
     o.value = i;
-    o.textContent = state.man.light_shape.length === 2 ? `light ${i + 1} (${m.x.toFixed(3)}, ${m.y.toFixed(3)})` : `light ${i + 1} (#${m.index})`;
+    o.textContent = movable() ? `light ${i + 1} (${m.x.toFixed(3)}, ${m.y.toFixed(3)})` : `light ${i + 1} (#${m.index})`;
     sel.appendChild(o);
   });
   sel.value = state.selected;
   if (l) {
     $("light-on").checked = l.on;
-    $("light-pos").textContent = state.man.light_shape.length === 2 ? `X,Y = ${l.x.toFixed(4)},${l.y.toFixed(4)}` : `light index ${l.index}`;
+    $("light-pos").textContent = state.man.hemisphere ? directionText(l)
+      : state.man.light_shape.length === 2 ? `X,Y = ${l.x.toFixed(4)},${l.y.toFixed(4)}` : `light index ${l.index}`;
   }
+}
+
+function directionText(l) {
+  // the --direction X,Y,Z of relume render, and its azimuth and elevation in degrees
+  const [x, y, z] = diskDirection(l.x, l.y);
+  const az = Math.atan2(y, x) * 180 / Math.PI, el = Math.asin(Math.min(1, z)) * 180 / Math.PI;
+  return `direction ${x.toFixed(4)},${y.toFixed(4)},${z.toFixed(4)} (az ${az.toFixed(1)}°, el ${el.toFixed(1)}°)`;
 }
 
 function lightColorFromControls() {
@@ -617,7 +638,7 @@ function lightColorFromControls() {
 function setupControls() {
   const man = state.man;
   $("add-light").onclick = () => {
-    const l = man.light_shape.length === 2 ? { x: 0.5, y: 0.5, color: lightColorFromControls(), on: true }
+    const l = movable() ? { x: 0.5, y: 0.5, color: lightColorFromControls(), on: true }
       : { index: 0, color: lightColorFromControls(), on: true };
     state.lights.push(l); state.selected = state.lights.length - 1; syncLightControls(); startRelight();
   };
@@ -830,14 +851,17 @@ async function main() {
   state.man = man; state.data = data;
   document.title = `relume view: ${man.title || "model"}`;
   $("title").textContent = man.title || "model";
-  $("shape").textContent = `${man.image_shape[1]}x${man.image_shape[0]} px, ${man.light_shape.join("x")} lights, ` +
+  const lightsText = man.hemisphere ? `${man.hemisphere.first} light directions (and a ${man.hemisphere.grid}x${man.hemisphere.grid} hemisphere grid)`
+    : `${man.light_shape.join("x")} lights`;
+  $("shape").textContent = `${man.image_shape[1]}x${man.image_shape[0]} px, ${lightsText}, ` +
     `γ=${man.gamma.toPrecision(3)}, ${man.lights.length} sampled lights, ${man.pixels_sampled} sampled pixels, k=${man.k} (${man.form})`;
   state.g = setupGL(man, data);
   state.g.gl.finish();
   const t2 = performance.now();
   $("loading").hidden = true;
   setupWidget(); setupControls(); setupImageEvents();
-  state.lights = man.light_shape.length === 2 ? [{ x: 0.5, y: 0.5, color: [1.0], on: true }] : [{ index: 0, color: [1.0], on: true }];
+  state.lights = movable() ? [{ x: 0.5, y: 0.5, color: [1.0], on: true }] : [{ index: 0, color: [1.0], on: true }];
+  if (man.hemisphere) $("plane").closest("fieldset").querySelector("legend").textContent = "Light direction (hemisphere, seen from the camera)";
   syncLightControls();
   fitView();
   startRelight();
