@@ -18,9 +18,14 @@ from relume.errors import InputError
 from relume.capture.acquisition import check_truth_for_rig
 from relume.evaluation.rig_budget import CachingRig, evaluate_budgets_on_rig, evaluate_sweep_on_rig
 from relume.evaluation.rig_budget import evaluate_budgets
+from relume.capture.pattern_capture import PATTERN_METHODS
+from relume.core.rti_fits import RTI_METHODS
 from relume.evaluation.trials import BUDGET_METHODS, evaluate_sweep, light_coordinates_of
 from relume.io.datasets import Dataset, PartialTruth, save_dataset, save_partial_truth
 
+#: The budget methods that capture single lights' columns and pixels' rows (the RTI fits need a list
+#: of light directions, tests/test_rti_fits.py; the pattern methods capture patterns, tests/test_pattern_methods.py).
+SAMPLE_METHODS = tuple(m for m in BUDGET_METHODS if m not in RTI_METHODS + PATTERN_METHODS)
 BUDGETS = [20, 40]
 
 
@@ -62,8 +67,8 @@ def runs(scene_dataset):
     (the simulated captures of evaluate_budgets) and against a partial truth cut from it."""
     pt = cut_partial(scene_dataset, 96, 24)
     rig = RecordingRig(scene_dataset.T)
-    partial = evaluate_budgets_on_rig(rig, pt, BUDGETS, methods=BUDGET_METHODS, light_positions=scene_dataset.light_positions)
-    full = evaluate_budgets(scene_dataset, BUDGETS, methods=BUDGET_METHODS)
+    partial = evaluate_budgets_on_rig(rig, pt, BUDGETS, methods=SAMPLE_METHODS, light_positions=scene_dataset.light_positions)
+    full = evaluate_budgets(scene_dataset, BUDGETS, methods=SAMPLE_METHODS)
     return {"partial": partial, "full": full, "rig": rig, "pt": pt}
 
 
