@@ -419,6 +419,9 @@ def test_direction_errors_are_one_line(fitted, tmp_path):
     assert_one_line_error(run("render", tmp_path / "g.zarr", "--direction", "0,0,1", "-o", tmp_path / "a.png"),
                           "light directions")
     assert_one_line_error(run("fit", d / "d.zarr", "-o", tmp_path / "x.zarr", "--method", "ptm-x"), "--method")
+    # the RTI fits need the lights' directions, which a light grid does not have
+    assert_one_line_error(run("fit", tmp_path / "grid.npz", "-o", tmp_path / "p.zarr", "--method", "hsh3"),
+                          "--method hsh3", "light directions")
 
 
 def test_stored_light_directions_are_validated_on_load(fitted, tmp_path):

@@ -63,7 +63,7 @@ def fit_dataset(dataset, out, *, method: str = "default", seed: int = 0, force: 
         ``{"dataset", "model", "method", "estimated_error", "candidates", "choice", "lights",
         "directions", "image_shape"}``.
     """
-    from ..core.complete_fit import CompleteCapture, complete_method_names, fit_complete
+    from ..core.complete_fit import CompleteCapture, check_applies, complete_method_names, fit_complete
     from ..core.interpolation import light_coordinates
     from ..io.atomic import check_output
     from ..io.datasets import load_dataset
@@ -76,6 +76,7 @@ def fit_dataset(dataset, out, *, method: str = "default", seed: int = 0, force: 
     directions = dataset_directions(ds)
     capture = CompleteCapture(ds.matrix(), ds.image_shape, ds.light_shape,
                               light_coordinates(ds.light_shape, ds.light_positions), ds.mask, directions=directions)
+    check_applies(capture, method)
     progress(f"fitting {capture.n} lights, {ds.image_shape[1]}x{ds.image_shape[0]} px, method {method}")
     fit = fit_complete(capture, method=method, seed=seed)
     for name, err in fit.candidates.items():

@@ -237,6 +237,18 @@ class CompleteFit:
                 "choice": self.choice}
 
 
+def check_applies(capture: CompleteCapture, method: str) -> None:
+    """InputError unless ``method`` (a name of :data:`COMPLETE_METHODS`, or ``"default"``) can fit this capture."""
+    names = complete_method_names()
+    require(method in names, f"--method must be one of {', '.join(names)}, got {method!r}")
+    if method == "default":
+        return
+    m = COMPLETE_METHODS[method]
+    has = "with" if capture.directions is not None else "without"
+    require(m.applies(capture), f"--method {method} does not apply to this capture ({m.summary}), "
+                                f"got {capture.n} lights {has} light directions")
+
+
 def choose_complete(capture: CompleteCapture, *, method: str = "default", seed: int = 0,
                     folds: int = COMPLETE_FOLDS, among=None) -> tuple[str, object, dict]:
     """The method (and its setting) of least held-out error, and every candidate's error.
@@ -272,9 +284,8 @@ def choose_complete(capture: CompleteCapture, *, method: str = "default", seed: 
         tried = [m for m in pool if m.in_default and m.applies(capture)]
         require(bool(tried), "no complete-capture method applies to this capture")
     else:
-        m = COMPLETE_METHODS[method]
-        require(m.applies(capture), f"--method {method} does not apply to this capture ({m.summary})")
-        tried = [m]
+        check_applies(capture, method)
+        tried = [COMPLETE_METHODS[method]]
     split = holdout_folds(capture.n, folds=folds, seed=seed)
     scores, best_choice = {}, {}
     for m in tried:
