@@ -7,6 +7,7 @@ Usage::
         [--methods interpolation,kernel-interpolation,kernel-nystrom,default,smooth-nystrom]
         [--row-spp N] [--truth-spp 4096] [--test-lights 48] [--size 48x36] [--lights 32x32] [--json OUT]
         [--noise-lights 8] [--noise-only]
+    python benchmarks/bench_clean_truth.py --from-json OUT.json   # the estimate's summary of a saved run
 
 The tables of ``bench_budget.py`` simulate captures on one rendered dataset and score them on its
 own unsampled entries: the captures and the truth are the same render, so they share its Monte
@@ -155,6 +156,43 @@ def trial_samples(rig, opened, images: int, *, seed: int, rows: int | None = Non
     return samples, light_coordinates_of(shape, opened.light_positions)
 
 
+def estimate_summary(results: list[dict]) -> dict:
+    """Per method, over every trial of ``results`` (``evaluate_budgets_on_rig``'s records): how often
+    the estimate is within 1.5x of the clean-truth error, how often its interval covers it (trials
+    that record one), how often the held-out estimate against the measured entries was within 1.5x,
+    and the range of estimate / error."""
+    out: dict = {}
+    for r in results:
+        for t in r["trials"]:
+            m = r["method"]
+            e, est = t["relative_error"], t.get("estimated_error")
+            if est is None or not np.isfinite(est) or e <= 0:
+                continue
+            o = out.setdefault(m, {"trials": 0, "within": 0, "covered": 0, "intervals": 0, "holdout_within": 0,
+                                   "ratios": [], "noise": []})
+            o["trials"] += 1
+            o["within"] += int(1 / 1.5 <= est / e <= 1.5)
+            o["ratios"].append(est / e)
+            h = t.get("holdout_error", est)
+            o["holdout_within"] += int(h is not None and 1 / 1.5 <= h / e <= 1.5)
+            iv = t.get("estimated_error_interval")
+            if iv and iv[0] is not None and iv[1] is not None:
+                o["intervals"] += 1
+                o["covered"] += int(iv[0] <= e <= iv[1])
+            if t.get("estimated_noise") is not None:
+                o["noise"].append(t["estimated_noise"])
+    return out
+
+
+def print_estimate_summary(results: list[dict], label: str = "") -> None:
+    for m, o in estimate_summary(results).items():
+        cov = f"interval (90 %) covers it in {o['covered']} of {o['intervals']}" if o["intervals"] else "no interval"
+        noise = f"; estimated noise {min(o['noise']):.3f}-{max(o['noise']):.3f}" if o["noise"] else ""
+        print(f"{label}{m}: estimate within 1.5x of the clean error in {o['within']} of {o['trials']} trials "
+              f"(est/err {min(o['ratios']):.2f}-{max(o['ratios']):.2f}; the held-out estimate against the measured "
+              f"entries: {o['holdout_within']}), {cov}{noise}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", default="shadow,interreflection,general,caustic,marble")
@@ -173,7 +211,17 @@ def main(argv=None) -> int:
     ap.add_argument("--noise-lights", type=int, default=8,
                     help="Test lights rendered on the rig to measure one capture's noise (default 8).")
     ap.add_argument("--noise-only", action="store_true", help="Measure the captures' noise, and evaluate nothing.")
+    ap.add_argument("--from-json", default=None, help="Print the estimate's summary of a saved --json run, and nothing else.")
     a = ap.parse_args(argv)
+    if a.from_json:
+        with open(a.from_json) as fh:
+            saved = json.load(fh)
+        every = []
+        for scene, res in saved.items():
+            print_estimate_summary(res.get("results", []), f"{scene}: ")
+            every += res.get("results", [])
+        print_estimate_summary(every, "all scenes: ")
+        return 0
     print(f"machine: {os.cpu_count()} cores, no GPU (timings indicative only); captures at {a.spp} spp, "
           f"{'independent' if a.independent_noise else 'frozen (one seed for every image)'} noise; "
           f"truths at {a.truth_spp} spp, seed {TRUTH_SEED}, {a.test_lights} test lights; rows at "
@@ -219,6 +267,7 @@ def main(argv=None) -> int:
                 ratio = f"{e / better:7.2f}" if better else f"{'':>7}"
                 print(f"{B:>6} {m:<22} {e:7.3f} [{lo:6.3f}, {hi:6.3f}] {est:8.3f} {est / e:7.2f} {ratio}"
                       + (f"  ({chosen})" if m == "default" else ""))
+        print_estimate_summary(recs)
         out[scene] = dict(ev.result, capture_noise=noise)
         if a.json:  # after every scene, so an interrupted run keeps the scenes it finished
             with open(a.json, "w") as fh:

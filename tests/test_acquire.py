@@ -22,7 +22,7 @@ from relume.io.datasets import save_dataset
 from relume.evaluation.synthetic import synthetic_transport
 
 JSON_KEYS = {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error", "bound",
-             "clipped_entries", "rule", "method", "estimated_error"}
+             "clipped_entries", "rule", "method", "estimated_error", "estimated_noise", "estimated_error_interval", "noise_floor"}
 
 
 @pytest.fixture(scope="module")

@@ -258,6 +258,6 @@ def test_the_estimate_reports_its_rows_and_columns_parts_and_noisy_rows_weigh_on
     noisy = smooth_nystrom(take_samples(NoisyRowsRig(small_T, 3.0), pixels, lights), coords, seed=0)
     for m in (clean, noisy):
         parts = sorted([m.info["estimated_error_rows"], m.info["estimated_error_columns"]])
-        assert parts[0] <= m.info["estimated_error"] <= parts[1]  # the pooled error: between its two parts
+        assert parts[0] <= m.info["holdout_error"] <= parts[1]  # the pooled held-out error: between its two parts
     assert noisy.info["estimated_error_rows"] > 3 * noisy.info["estimated_error_columns"]
     assert noisy.info["estimated_error_rows"] > 10 * clean.info["estimated_error_rows"]

@@ -49,8 +49,9 @@ def test_clean_rows_are_bought_and_kept(rough_T):
 def test_noisy_rows_are_bought_once_then_columns(rough_T, tmp_path):
     rig = NoisyRowsRig(rough_T, noise=2.0)
     seen = []
+    # to 100 images whatever the estimate (a target far below the rows' noise would stop at the noise floor)
     a = acquire_to_target(rig, target_error=1e-6, max_images=100, batch=20, gamma=1.0,
-                          on_iteration=lambda it, st: seen.append(st))
+                          on_iteration=lambda it, st: seen.append(st), stop_on_estimate=False)
     # The probe on 20 columns said rows pay; the 20 measured rows lost to interpolation; the other 60 images are columns.
     assert [(h.rows, h.cols) for h in a.history] == [(0, 20), (20, 20), (20, 40), (20, 60), (20, 80)]
     assert a.model.info["method"] == "interpolation"
@@ -58,7 +59,8 @@ def test_noisy_rows_are_bought_once_then_columns(rough_T, tmp_path):
     # A resumed capture keeps the verdict: no more rows after the checkpoint of the refuting iteration.
     save_checkpoint(tmp_path / "ck.npz", seen[1])
     back, _ = load_checkpoint(tmp_path / "ck.npz")
-    resumed = acquire_to_target(rig, target_error=1e-6, max_images=100, batch=20, gamma=1.0, resume=back)
+    resumed = acquire_to_target(rig, target_error=1e-6, max_images=100, batch=20, gamma=1.0, resume=back,
+                                stop_on_estimate=False)
     assert resumed.rows == 20 and resumed.cols == 80
 
 

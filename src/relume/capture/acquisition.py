@@ -22,7 +22,8 @@ from .checkpoint import (AcquisitionState, Iteration, check_resume_settings, loa
                          save_checkpoint)
 from .paper_loop import DEFAULT_BATCH, DEFAULT_EPS, acquire
 from .pattern_capture import PATTERN_METHODS
-from .target_loop import DEFAULT_MAX_IMAGES, DEFAULT_TARGET_BATCH, DEFAULT_TARGET_ERROR, TARGET_METHODS, acquire_to_target
+from .target_loop import (DEFAULT_MAX_IMAGES, DEFAULT_TARGET_BATCH, DEFAULT_TARGET_ERROR, STOPPED_NOISE_FLOOR,
+                          TARGET_METHODS, acquire_to_target, noise_floor)
 
 #: The stopping rules of ``relume acquire``: the held-out estimate reaching a target (the default),
 #: or the paper's rank rule e_r / min(r, c) < ε (Figure 3; chosen by ``--eps`` or ``--max-samples``).
@@ -218,8 +219,15 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         provenance.update({"target_error": target_error, "max_images": max_images, "forced_method": method})
     else:
         provenance.update({"eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma})
+    floor = None
+    if rule == RULE_TARGET and result.stopped == STOPPED_NOISE_FLOOR:
+        floor = noise_floor(result.history, max_images)
     if progress is not None:
         progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
+        if floor is not None:
+            progress(f"noise floor: the target {target_error:g} is below what the captures' noise "
+                     f"({model.info.get('estimated_noise', float('nan')):.3g} per image) allows within {max_images} images; "
+                     f"estimated floor {floor:.3g}")
     save_model(out, model, history=history, provenance=provenance, force=force)
     error = None
     partial_error = None
@@ -235,6 +243,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     estimated = model.info.get("estimated_error")
     return {"rig": rig_spec, "iterations": history, "rule": rule, "stopped": result.stopped, "method": chosen,
             "estimated_error": None if estimated is None else float(estimated), "rows": result.rows,
+            "estimated_noise": model.info.get("estimated_noise"), "estimated_error_interval": model.info.get("estimated_error_interval"),
+            "noise_floor": floor,
             "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
             "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries,
             **({"relative_error_interval": partial_error["relative_error_interval"], "partial_truth": partial_error}

@@ -54,6 +54,10 @@ class Iteration:
         Wall time of this iteration: capture, pixel selection and kernel estimation.
     capture_seconds : float
         The part spent in the rig's ``columns`` and ``rows``.
+    estimated_error, method : float and str, or None
+        The target rule's: the model's estimate of eq 15 against the clean transport and its method.
+    estimated_noise : float or None
+        The target rule's: the captures' relative noise (:mod:`relume.core.noise_estimate`).
     """
 
     iteration: int
@@ -67,6 +71,7 @@ class Iteration:
     capture_seconds: float
     estimated_error: float | None = None
     method: str | None = None
+    estimated_noise: float | None = None
 
     def record(self) -> dict:
         """The iteration as a JSON-ready dict (the ``iterations`` entries of ``acquire --json``).
@@ -74,7 +79,7 @@ class Iteration:
         ``estimated_error`` and ``method`` (the target rule's, :func:`relume.capture.target_loop.acquire_to_target`) only where set.
         """
         out = asdict(self)
-        for key in ("estimated_error", "method"):
+        for key in ("estimated_error", "method", "estimated_noise"):
             if out[key] is None:
                 del out[key]
         return out
@@ -147,11 +152,12 @@ def _iteration_from_record(record, k: int, where: str) -> Iteration:
     optional = {}
     if isinstance(record, dict):  # the target rule's fields (acquire_to_target)
         record = dict(record)
-        if "estimated_error" in record:
-            v = record.pop("estimated_error")
-            require(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)),
-                    f"{where}: history entry {k + 1}: estimated_error must be a number, got {v!r}")
-            optional["estimated_error"] = v
+        for key in ("estimated_error", "estimated_noise"):
+            if key in record:
+                v = record.pop(key)
+                require(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)),
+                        f"{where}: history entry {k + 1}: {key} must be a number, got {v!r}")
+                optional[key] = v
         if "method" in record:
             v = record.pop("method")
             require(isinstance(v, str) and len(v) <= 40, f"{where}: history entry {k + 1}: method must be a short string, got {str(v)[:40]!r}")

@@ -46,6 +46,11 @@ IMPROVEMENT = 0.99
 STOPPED_TARGET = "target-error"
 STOPPED_MAX_IMAGES = "max-images"
 STOPPED_NO_IMPROVEMENT = "no-improvement"
+#: The target is below one capture's measured noise and the estimate's trend says it is not
+#: reached within the images allowed: below what the noise allows (:func:`noise_floor` says where).
+STOPPED_NOISE_FLOOR = "noise-floor"
+#: Iterations the trend of :func:`projected_images` is fitted to (the last ones).
+TREND_ITERATIONS = 4
 
 #: The target rule probes whether rows pay (:func:`relume.core.method.probe_rows`) from
 #: :data:`relume.core.method.PROBE_MIN_LIGHTS` lights on, and again each time the lights have grown
@@ -65,10 +70,13 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
 
     Returns
     -------
-    {"target-error", "max-images", "no-improvement", "max-samples"} or None
+    {"target-error", "max-images", "noise-floor", "no-improvement", "max-samples"} or None
         In that order: the last estimate is at most ``target_error``; ``images`` reached
-        ``max_images``; the best estimate of the last :data:`STALL_ITERATIONS` iterations is not
-        below :data:`IMPROVEMENT` times the best before them; the rig has nothing left to sample.
+        ``max_images``; ``"noise-floor"``: the target is below one capture's measured noise
+        (``estimated_noise``) and the trend of the estimates (:func:`projected_images`) does not
+        reach it within ``max_images``, or they stall; ``"no-improvement"``: the best estimate of
+        the last :data:`STALL_ITERATIONS` iterations is not below :data:`IMPROVEMENT` times the
+        best before them; the rig has nothing left to sample.
     """
     est = [float("nan") if it.estimated_error is None else float(it.estimated_error) for it in history]
     if est and np.isfinite(est[-1]) and est[-1] <= target_error:
@@ -76,12 +84,61 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
     if images >= max_images:
         return STOPPED_MAX_IMAGES
     finite = [e if np.isfinite(e) else np.inf for e in est]
+    noise = getattr(history[-1], "estimated_noise", None)
+    noisy = stall and noise is not None and np.isfinite(noise) and noise > target_error
+    if noisy and len(history) >= TREND_ITERATIONS and projected_images(history, target_error)[0] > max_images:
+        return STOPPED_NOISE_FLOOR
     if stall and len(finite) > STALL_ITERATIONS and np.isfinite(min(finite[:-STALL_ITERATIONS])):
         if min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS]):
-            return STOPPED_NO_IMPROVEMENT
+            return STOPPED_NOISE_FLOOR if noisy else STOPPED_NO_IMPROVEMENT
     if at_rig_limit:
         return STOPPED_MAX_SAMPLES
     return None
+
+
+def _images(it) -> int:
+    return int(it.rows) + int(it.cols)
+
+
+def projected_images(history, target_error: float) -> tuple[float, float]:
+    """Where the estimates' trend reaches ``target_error``: a power law ``e ∝ S^-a`` through the last
+    :data:`TREND_ITERATIONS` iterations' estimates against their images ``S`` (least squares in logs;
+    the estimator's own model of a capture's growth, :func:`relume.core.holdout.extrapolated_error`).
+
+    Returns
+    -------
+    (float, float)
+        The images at which the trend reaches the target (inf where it does not fall), and the
+        exponent ``a``; ``(nan, nan)`` with fewer than 2 finite estimates.
+    """
+    pts = [(_images(it), float(it.estimated_error)) for it in history[-TREND_ITERATIONS:]
+           if it.estimated_error is not None and np.isfinite(it.estimated_error) and it.estimated_error > 0 and _images(it) > 0]
+    if len(pts) < 2 or len({p for p, _ in pts}) < 2:
+        return float("nan"), float("nan")
+    x, y = np.log([p for p, _ in pts]), np.log([e for _, e in pts])
+    a = -float(np.polyfit(x, y, 1)[0])
+    if a <= 0:
+        return float("inf"), a
+    S, e = pts[-1]
+    return float(S * (e / target_error) ** (1.0 / a)), a
+
+
+def noise_floor(history, max_images: int | None = None) -> float | None:
+    """The error the captures' noise leaves within ``max_images``: the estimates' trend
+    (:func:`projected_images`) read there, never above the least estimate of eq 15 against the
+    clean transport in ``history``; that least estimate without ``max_images`` or a trend.
+    None if no estimate is finite."""
+    est = [float(it.estimated_error) for it in history if it.estimated_error is not None and np.isfinite(it.estimated_error)]
+    if not est:
+        return None
+    least = min(est)
+    if max_images is None:
+        return least
+    _, a = projected_images(history, least)
+    last = history[-1]
+    if not np.isfinite(a) or a <= 0 or last.estimated_error is None or not np.isfinite(last.estimated_error):
+        return least
+    return float(min(least, last.estimated_error * (max_images / _images(last)) ** (-a)))
 
 
 def _columns_only(current: Samples | None, new_columns: np.ndarray, lights: np.ndarray, image_shape, light_shape,
@@ -186,7 +243,11 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
 
     It stops (:func:`target_stop`) when the estimate reaches ``target_error``, at ``max_images``
     (the last batch trimmed to fit), when the estimate stops improving (less than 1 % over the
-    last three iterations), or when the rig has nothing left to sample. With ``stop_on_estimate``
+    last three iterations: ``"noise-floor"`` where the captures' noise is measured, the target
+    below what it allows, :func:`noise_floor`), or when the rig has nothing left to sample. The
+    estimate is against the clean transport (:mod:`relume.core.noise_estimate`: the noise measured
+    on the block ``A``, which the rows and the columns both measure, removed from the held-out
+    scores), so the rule stops on the error of the transport, not of the noisy images. With ``stop_on_estimate``
     off only the last two stop it: ``relume evaluate --budget B`` runs this very loop to ``B``
     images, so that it measures what ``relume acquire --max-images B`` captures.
 
@@ -204,7 +265,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     Returns
     -------
     Acquisition
-        ``stopped`` one of ``"target-error"``, ``"max-images"``, ``"no-improvement"``,
+        ``stopped`` one of ``"target-error"``, ``"max-images"``, ``"noise-floor"``, ``"no-improvement"``,
         ``"max-samples"``; ``model.info["method"]`` the method chosen.
     """
     from ..core.interpolation import light_coordinates
@@ -294,10 +355,11 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         final = aligned(samples) if align_rows and not symmetric and len(samples.pixels) else samples
         model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
         est = None if model is None else float(model.info.get("estimated_error", float("nan")))
+        noise = None if model is None or model.info.get("estimated_noise") is None else float(model.info["estimated_noise"])
         record = Iteration(iteration, 0 if symmetric else len(samples.pixels), len(samples.lights),
                            float("nan") if model is None else float(model.gamma), float("nan"), float("nan"), 0,
                            time.perf_counter() - t0, clock.seconds, estimated_error=est,
-                           method=None if model is None else str(model.info.get("method", method)))
+                           method=None if model is None else str(model.info.get("method", method)), estimated_noise=noise)
         state = AcquisitionState(samples, state.history + (record,))
         if rows_refuted(samples, record.method, method=method):
             refuted, rows_pay = True, False

@@ -226,4 +226,14 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
     fA = kernel_map(samples.columns[samples.row_index], gamma, scale, dtype=np.float64)
     evaluations = len(cache) + sum(1 for u in cut_short if (u, folds) not in cache)
     return GammaEstimate(gamma, chosen.relative_error, rank_factor(fA), float("nan"), evaluations, "holdout",
-                         truncation=str(Truncation("relative", chosen.cutoff)))
+                         truncation=str(Truncation("relative", chosen.cutoff)), relative_se=relative_fold_se(chosen),
+                         side_errors=chosen.side_errors)
+
+
+def relative_fold_se(score: HoldoutScore) -> float:
+    """``se / e`` of a score's held-out error from its folds (:attr:`HoldoutScore.fold_standard_error`):
+    the relative spread carried to the extrapolated estimate, which scales the held-out error."""
+    h = score.holdout_error
+    if not np.isfinite(h) or h <= 0:
+        return float("nan")
+    return float(score.fold_standard_error / h)

@@ -77,6 +77,9 @@ class HoldoutScore:
         Per side, the standard error of its relative error that scoring a random subset of the
         unsampled lights (rows side) or rows (columns side) leaves (:func:`~relume.core.subsampling.ratio_standard_error`):
         0 where every one was scored.
+    fold_sums : (ndarray of shape (K, sides), ndarray of shape (K, sides)), or None
+        Per fold, each side's sums of squared error and of squared truth: what the folds' spread
+        (:attr:`fold_standard_error`) is computed from.
     """
 
     cutoff: float
@@ -86,6 +89,17 @@ class HoldoutScore:
     extrapolated: float | None = None
     units: tuple | None = None
     standard_errors: tuple | None = None
+    fold_sums: tuple | None = None
+
+    @property
+    def fold_standard_error(self) -> float:
+        """The standard error of :attr:`holdout_error` from its folds' spread (the delete-one-fold
+        jackknife, :func:`~relume.core.noise_estimate.fold_standard_error`); inf where not recorded."""
+        from .noise_estimate import fold_standard_error
+
+        if self.fold_sums is None:
+            return float("inf")
+        return fold_standard_error(*self.fold_sums)
 
     @property
     def side_errors(self) -> tuple[float, ...]:
@@ -156,6 +170,8 @@ class _Accumulator:
         self.sub_t = [np.zeros(n) for n, _ in self.subsets]
         # Per cutoff and side, the per-unit sums of each fold (lists of (u, 2) arrays).
         self.units = [[[] for _ in range(sides)] for _ in cutoffs] if units else None
+        self.fold_e: list[np.ndarray] = []  # per fold, (sides, cutoffs) squared errors
+        self.fold_t: list[np.ndarray] = []  # per fold, (sides,) squared truths
 
     def score(self, fA: np.ndarray, sides) -> list:
         """One fold's scores: per side, :func:`~relume.core.fold_prediction.score_ranks` of its predictions from ``f(A')`` ``(p, q)`` (one SVD for every cutoff)."""
@@ -174,6 +190,9 @@ class _Accumulator:
 
     def merge(self, sides, scored) -> None:
         """Add one fold's scores (:meth:`score`) to the sums, in fold order."""
+        fe, ft = np.zeros_like(self.se), np.zeros_like(self.st)
+        self.fold_e.append(fe)
+        self.fold_t.append(ft)
         for i, (side, result) in enumerate(zip(sides, scored)):
             if result is None:
                 continue
@@ -182,6 +201,8 @@ class _Accumulator:
             self.st[i] += target.squared_truth
             self.entries += target.truth.size
             self.se[i] += error
+            fe[i] += error
+            ft[i] += target.squared_truth
             if drawn is not None:
                 count = target.drawn[1]
                 self.sub_t[i][:count] += target.drawn_truth
@@ -196,8 +217,11 @@ class _Accumulator:
             tuple(np.concatenate(side) if side else np.zeros((0, 2)) for side in per_cutoff) for per_cutoff in self.units]
         errors = [tuple(_side_standard_error(self.se[side, i], self.st[side], self.sub_e[side][:, i], self.sub_t[side], population)
                         for side, (_, population) in enumerate(self.subsets)) for i in range(len(self.cutoffs))]
+        folds_t = np.array(self.fold_t).reshape(-1, len(self.st))
+        folds_e = np.array(self.fold_e).reshape(-1, len(self.st), len(self.cutoffs))
         return [HoldoutScore(float(c), tuple(float(x) for x in self.se[:, i]), st, self.entries, units=units[i],
-                             standard_errors=errors[i]) for i, c in enumerate(self.cutoffs)]
+                             standard_errors=errors[i], fold_sums=(folds_e[:, :, i], folds_t))
+                for i, c in enumerate(self.cutoffs)]
 
 
 def _side_standard_error(E: float, T: float, a: np.ndarray, b: np.ndarray, population: int) -> float:

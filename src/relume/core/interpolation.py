@@ -199,11 +199,29 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
         estimate for a capture of ``1 - 1/folds`` the lights, so slightly pessimistic. NaN when too
         few lights are sampled for any fold to be predicted (fewer than ``d + 2``).
     """
+    sums = interpolation_holdout_sums(columns, sampled, coordinates, folds=folds, seed=seed, gamma=gamma, scale=scale)
+    if sums.shape[0] == 0:  # no fold left enough lights to interpolate from: nothing to estimate with
+        return float("nan")
+    se, st = float(sums[:, 0].sum()), float(sums[:, 1].sum())
+    return float(np.sqrt(se / st)) if st > 0 else 0.0
+
+
+def interpolation_holdout_sums(columns: np.ndarray, sampled: np.ndarray, coordinates: np.ndarray, *,
+                               folds: int = INTERPOLATION_FOLDS, seed: int = 0, gamma: float = 1.0,
+                               scale: float | None = None) -> np.ndarray:
+    """Per fold, the squared error and squared truth of :func:`interpolation_holdout_error` (same parameters).
+
+    Returns
+    -------
+    ndarray of shape (K', 2)
+        One row per fold scored (those that left at least ``d + 1`` lights to interpolate from):
+        what the pooled error and its folds' spread
+        (:func:`relume.core.noise_estimate.fold_standard_error`) are computed from.
+    """
     sampled = np.asarray(sampled, dtype=np.int64)
     c = sampled.size
     rng = np.random.default_rng(seed)
-    se = st = 0.0
-    scored = 0
+    out = []
     gamma = float(gamma)
     if scale is None:
         scale = float(np.max(columns)) if columns.size else 1.0
@@ -213,16 +231,12 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
         keep = np.setdiff1d(np.arange(c), held)
         if keep.size < coordinates.shape[1] + 1:
             continue
-        scored += 1
         pred = interpolate_lights(mapped[:, keep], sampled[keep], sampled[held], coordinates)
         if gamma != 1.0:
             pred = scale * np.asarray(pred, dtype=np.float64) ** (1.0 / gamma)
         truth = np.asarray(columns[:, held], dtype=np.float64)
-        se += float(np.sum((pred - truth) ** 2))
-        st += float(np.sum(truth**2))
-    if scored == 0:  # no fold left enough lights to interpolate from: nothing to estimate with
-        return float("nan")
-    return float(np.sqrt(se / st)) if st > 0 else 0.0
+        out.append((float(np.sum((pred - truth) ** 2)), float(np.sum(truth**2))))
+    return np.array(out, dtype=np.float64).reshape(-1, 2)
 
 
 def interpolation_gamma(columns: np.ndarray, sampled: np.ndarray, coordinates: np.ndarray, *, seed: int = 0,
@@ -268,6 +282,23 @@ def kernel_interpolate(columns: np.ndarray, sampled: np.ndarray, targets: np.nda
         return interpolate_lights(columns, sampled, targets, coordinates)
     mapped = (np.asarray(columns, dtype=np.float64) / scale) ** gamma
     return scale * np.asarray(interpolate_lights(mapped, sampled, targets, coordinates), dtype=np.float64) ** (1.0 / gamma)
+
+
+def interpolation_noise(columns: np.ndarray, rows: np.ndarray | None, pixels: np.ndarray, lights: np.ndarray, n_channels: int,
+                        coordinates: np.ndarray, *, seed: int = 0):
+    """The captures' noise (:func:`relume.core.noise_estimate.capture_noise`), ``A``'s columns predicted by
+    interpolating each fold of sampled lights from the others over the light plane (``coordinates`` ``(n, d)``).
+
+    Returns
+    -------
+    relume.core.noise_estimate.CaptureNoise
+    """
+    from .noise_estimate import capture_noise
+
+    coordinates = np.asarray(coordinates, dtype=np.float64)
+    return capture_noise(columns, rows, pixels, lights, n_channels,
+                         lambda cols, sampled, targets: interpolate_lights(cols, sampled, targets, coordinates),
+                         seed=seed, min_kept=coordinates.shape[1] + 1)
 
 
 def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, light_shape, coordinates: np.ndarray, *,
@@ -316,12 +347,18 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
     if gamma == "auto":
         gamma, scores = interpolation_gamma(columns, lights, coordinates, seed=seed, scale=scale)
         info["gamma_scores"] = {str(g): (None if not np.isfinite(v) else v) for g, v in scores.items()}
-        if estimate:
-            info["estimated_error"] = scores[gamma]
-    elif estimate:
-        info["estimated_error"] = interpolation_holdout_error(columns, lights, coordinates, seed=seed, gamma=float(gamma),
-                                                              scale=scale)
     pixels = np.zeros(0, dtype=np.int64) if pixels is None else np.asarray(pixels, dtype=np.int64)
+    if estimate:
+        from .noise_estimate import fold_standard_error, with_noise_estimate
+
+        sums = interpolation_holdout_sums(columns, lights, coordinates, seed=seed, gamma=float(gamma), scale=scale)
+        se, st = float(sums[:, 0].sum()), float(sums[:, 1].sum())
+        holdout = float("nan") if sums.shape[0] == 0 else (float(np.sqrt(se / st)) if st > 0 else 0.0)
+        rse = fold_standard_error(sums[:, :1], sums[:, 1:2]) / holdout if np.isfinite(holdout) and holdout > 0 else float("nan")
+        # the held-out columns carry the columns' own noise: A measured again by the rows, where the capture has them
+        noise = interpolation_noise(columns, rows if pixels.size else None, pixels, lights, int(image_shape[2]), coordinates,
+                                    seed=seed)
+        with_noise_estimate(info, holdout, rse, noise.for_columns, noise.mean)
     require(rows.shape == (pixels.size * int(image_shape[2]), n),
             f"rows must have shape (r*C, n) = ({pixels.size * int(image_shape[2])}, {n}), got {rows.shape}")
     return Model(

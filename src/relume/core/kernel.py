@@ -72,6 +72,11 @@ class GammaEstimate:
         ``"paper"``, ``"holdout"`` or ``"fixed"``.
     truncation : str
         The pseudoinverse rule chosen with γ (the held-out estimator chooses both), else "".
+    relative_se : float
+        The held-out objective's standard error over its value, from the folds' spread (NaN where none).
+    side_errors : tuple of float
+        The held-out error's sides at ``gamma`` (held-out pixels' rows, then held-out lights'
+        columns; :attr:`relume.core.holdout_scoring.HoldoutScore.side_errors`), () where none.
     """
 
     gamma: float
@@ -81,6 +86,8 @@ class GammaEstimate:
     evaluations: int
     method: str
     truncation: str = ""
+    relative_se: float = float("nan")
+    side_errors: tuple = ()
 
 
 def check_gamma(gamma: float) -> float:

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, require
-from .holdout import estimate_gamma_holdout, select_truncation
+from .holdout import estimate_gamma_holdout, relative_fold_se, select_truncation
+from .noise_estimate import BlockNoise, CaptureNoise, with_noise_estimate
 from .kernel import GAMMA_BOUNDS, GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor
 from .linalg import DEFAULT_TRUNCATION, Truncation
 from .nystrom import Model, nystrom_fit
@@ -50,7 +51,7 @@ def parse_gamma(value, name: str = "gamma") -> str | float:
 
 
 def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAULT_TRUNCATION, seed: int = 0,
-        validate: bool = True) -> Model:
+        validate: bool = True, coordinates: np.ndarray | None = None) -> Model:
     """Reconstruct from samples with a given kernel exponent (generalized or symmetric Nyström).
 
     Parameters
@@ -61,9 +62,13 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
     truncation : Truncation, keyword-only
         The pseudoinverse rule (eq 7). The default ``holdout`` rule is resolved here to the relative
         cutoff that best predicts held-out samples (:func:`relume.core.holdout.select_truncation`); its
-        held-out error is kept in ``model.info["estimated_error"]``.
+        held-out error is kept in ``model.info["estimated_error"]``, against the clean transport
+        (the captures' noise removed, :func:`capture_noise`), with ``estimated_noise``,
+        ``holdout_error`` and ``estimated_error_interval`` (:mod:`relume.core.noise_estimate`).
     seed : int, keyword-only
         Seeds the held-out folds.
+    coordinates : ndarray of shape (n, d), keyword-only, optional
+        The lights' coordinates, for :func:`capture_noise`.
 
     Returns
     -------
@@ -82,10 +87,35 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
     if truncation.rule == "holdout":
         chosen = select_truncation(samples, gamma, folds=int(truncation.value), seed=seed)
         truncation = Truncation("relative", chosen.cutoff)
-        info["estimated_error"] = chosen.relative_error
+        noise = capture_noise(samples, coordinates, seed=seed)
+        with_noise_estimate(info, chosen.relative_error, relative_fold_se(chosen), _sides_noise(noise, chosen.side_errors),
+                            noise.mean)
     model = nystrom_fit(samples, gamma=gamma, truncation=truncation, validate=False)
     model.info.update(info)
     return model
+
+
+def capture_noise(samples: Samples, coordinates: np.ndarray | None = None, *, seed: int = 0) -> CaptureNoise:
+    """The captures' noise from their two measurements of ``A`` (:func:`relume.core.noise_estimate.capture_noise`):
+    none for a symmetric capture or one without rows (``A`` measured once). ``coordinates``: the
+    lights' (default: their grid's, :func:`relume.core.interpolation.light_coordinates`)."""
+    none = BlockNoise(0.0, 0.0, 0)
+    if samples.symmetric or samples.rows is None or not len(samples.pixels):
+        return CaptureNoise(none, none, none, False)
+    from .interpolation import interpolation_noise, light_coordinates
+
+    if coordinates is None:
+        coordinates = light_coordinates(tuple(samples.light_shape))
+    return interpolation_noise(samples.columns, samples.rows, samples.pixels, samples.lights, samples.n_channels, coordinates,
+                               seed=seed)
+
+
+def _sides_noise(noise: CaptureNoise, side_errors) -> BlockNoise:
+    """The noise in kernel Nyström's held-out estimate: its rows side's targets are rows, its columns
+    side's columns, weighed equally (:attr:`relume.core.holdout_scoring.HoldoutScore.holdout_error`)."""
+    if len(side_errors) != 2:  # a symmetric capture (one side) or none: A measured once
+        return BlockNoise(0.0, 0.0, 0)
+    return noise.for_sides(side_errors, (1.0, 1.0))
 
 
 def estimate_gamma(samples: Samples, gamma="auto", *, seed: int = 0) -> GammaEstimate:
@@ -114,7 +144,8 @@ def estimate_gamma(samples: Samples, gamma="auto", *, seed: int = 0) -> GammaEst
     return GammaEstimate(float(gamma), float("nan"), rank_factor(fA), float("nan"), 0, "fixed")
 
 
-def kernel_nystrom(samples: Samples, *, gamma="auto", truncation: Truncation = DEFAULT_TRUNCATION, seed: int = 0) -> Model:
+def kernel_nystrom(samples: Samples, *, gamma="auto", truncation: Truncation = DEFAULT_TRUNCATION, seed: int = 0,
+                   coordinates: np.ndarray | None = None) -> Model:
     """Estimate the kernel, map the samples, reconstruct with Nyström, invert (eq 8).
 
     Parameters
@@ -126,20 +157,26 @@ def kernel_nystrom(samples: Samples, *, gamma="auto", truncation: Truncation = D
     truncation : Truncation, keyword-only
         The pseudoinverse rule. With ``gamma="auto"`` and the default ``holdout`` rule, γ and the
         cutoff are chosen together.
+    coordinates : ndarray of shape (n, d), keyword-only, optional
+        The lights' coordinates, for the noise estimate (:func:`capture_noise`).
 
     Returns
     -------
     Model
         With ``info["gamma_estimate"]`` the :class:`~relume.core.kernel.GammaEstimate` and
-        ``info["estimated_error"]`` the held-out estimate of eq 15 where one was made.
+        ``info["estimated_error"]`` the held-out estimate of eq 15 against the clean transport where
+        one was made (:mod:`relume.core.noise_estimate`: with ``estimated_noise``, ``holdout_error``
+        and ``estimated_error_interval``).
     """
     samples.validate()
     estimate = estimate_gamma(samples, gamma, seed=seed)
     if estimate.truncation and truncation.rule == "holdout":
         model = fit(samples, gamma=estimate.gamma, truncation=Truncation.parse(estimate.truncation), validate=False)
-        model.info["estimated_error"] = estimate.objective
+        noise = capture_noise(samples, coordinates, seed=seed)
+        with_noise_estimate(model.info, estimate.objective, estimate.relative_se, _sides_noise(noise, estimate.side_errors),
+                            noise.mean)
     else:
-        model = fit(samples, gamma=estimate.gamma, truncation=truncation, seed=seed, validate=False)
+        model = fit(samples, gamma=estimate.gamma, truncation=truncation, seed=seed, validate=False, coordinates=coordinates)
     model.info["gamma_estimate"] = estimate
     return model
 
@@ -311,7 +348,7 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
         pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto")}
     if not (samples.symmetric or len(samples.pixels)):
         return choose_method(candidates)[1]
-    candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed)
+    candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed, coordinates=coordinates)
     if smooth_applies(samples, coordinates):
         candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed, gammas=smooth_gammas(gamma))
     estimates = {name: _model_estimate(m) for name, m in candidates.items()}

@@ -53,8 +53,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import require
-from .interpolation import interpolation_weights
+from .interpolation import interpolation_noise, interpolation_weights
 from .kernel import inverse_kernel_map, kernel_map, reconstruction_bound
+from .noise_estimate import BlockNoise, fold_standard_error, with_noise_estimate
 from .nystrom import Model
 from .samples import Samples, sampled_rows
 
@@ -390,6 +391,9 @@ class SmoothChoice:
     #: the held-out lights' columns at unsampled pixels (against the columns as measured).
     rows_error: float = float("nan")
     columns_error: float = float("nan")
+    #: The held-out error's standard error over its value, from the folds' spread (the jackknife,
+    #: :func:`relume.core.noise_estimate.fold_standard_error`).
+    relative_se: float = float("nan")
 
 
 def column_block(samples: Samples) -> np.ndarray:
@@ -474,6 +478,7 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
     total_rows = sum(w * float(np.sum(tr**2)) for *_, w, _W, tr, _tc in plans)
     total_columns = sum(float(np.sum(tc**2)) for *_, tc in plans)
     total = total_rows + total_columns
+    fold_truth = np.array([w * float(np.sum(tr**2)) + float(np.sum(tc**2)) for *_, w, _W, tr, tc in plans])
     best = None
     for g in gammas:
         fR = _power(R, g, scale)
@@ -483,7 +488,8 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
             fA = fR[:, samples.lights] if design == "rows" else fAc
             err_rows = np.zeros((len(lambdas), len(mus)))
             err_columns = np.zeros_like(err_rows)
-            for hk, hh, kept_l, held_l, unseen, weight, Wk, rows_truth, cols_truth in plans:
+            per_fold = np.zeros((len(plans),) + err_rows.shape)
+            for f, (hk, hh, kept_l, held_l, unseen, weight, Wk, rows_truth, cols_truth) in enumerate(plans):
                 sol = CoefficientSolver(fA[hk][:, kept_l], fR[hk], Wk, laplacian_eig)
                 left_rows = fAc[hh][:, kept_l] @ sol.V  # as an unsampled pixel: from its columns' entries
                 left_cols = fC[:, kept_l] @ sol.V
@@ -492,16 +498,20 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
                     for j, mu in enumerate(mus):
                         XU = sol.transformed(lam, mu) @ U_scored  # Q' at the scored lights, in V's basis
                         pred = inverse_kernel_map(left_rows @ XU[:, :unseen.size], g, scale, bound=bound)
-                        err_rows[i, j] += weight * float(np.sum((pred - rows_truth) ** 2))
+                        e_rows = weight * float(np.sum((pred - rows_truth) ** 2))
                         pred = inverse_kernel_map(left_cols @ XU[:, unseen.size:], g, scale, bound=bound)
-                        err_columns[i, j] += float(np.sum((pred - cols_truth) ** 2))
+                        e_cols = float(np.sum((pred - cols_truth) ** 2))
+                        err_rows[i, j] += e_rows
+                        err_columns[i, j] += e_cols
+                        per_fold[f, i, j] = e_rows + e_cols
             err = err_rows + err_columns
             i, j = np.unravel_index(int(np.argmin(err)), err.shape)
             e = float(np.sqrt(err[i, j] / total)) if total > 0 else 0.0
             if best is None or e < best.holdout_error:
                 best = SmoothChoice(float(g), float(lambdas[i]), float(mus[j]), e, design,
                                     float(np.sqrt(err_rows[i, j] / total_rows)) if total_rows > 0 else 0.0,
-                                    float(np.sqrt(err_columns[i, j] / total_columns)) if total_columns > 0 else 0.0)
+                                    float(np.sqrt(err_columns[i, j] / total_columns)) if total_columns > 0 else 0.0,
+                                    fold_standard_error(per_fold[:, i, j][:, None], fold_truth[:, None]) / e if e > 0 else float("nan"))
     return best
 
 
@@ -532,6 +542,7 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
         (:class:`SmoothChoice`: where rows are noisier than columns, the rows' part is the larger).
     """
     samples.validate()
+    symmetric = samples.symmetric  # A measured once: no noise estimate
     if samples.symmetric:  # every sampled light's column is, by reciprocity, its point's row
         samples = replace(samples, rows=samples.measured_rows(), symmetric=False)
     require(samples.rows is not None, "samples must have rows (or be symmetric) for smooth_nystrom")
@@ -545,6 +556,12 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
     fR = _power(samples.rows, choice.gamma, scale)
     fA = fR[:, samples.lights] if choice.design == "rows" else _power(column_block(samples), choice.gamma, scale)
     Q = CoefficientSolver(fA, fR, W, lap_eig).coefficients(choice.lam, choice.mu)
+    noise = interpolation_noise(samples.columns, samples.rows, samples.pixels, samples.lights, samples.n_channels, coordinates,
+                                seed=seed) if not symmetric else None
+    e, er, ec = choice.holdout_error, choice.rows_error, choice.columns_error
+    # the pooled sum's sides weigh as their energies: e² = (w_r e_r² + w_c e_c²) / (w_r + w_c)
+    weights = (1.0, 1.0) if abs(er - ec) <= 1e-12 * max(er, ec, 1e-300) else (abs(e * e - ec * ec), abs(er * er - e * e))
+    side_noise = BlockNoise(0.0, 0.0, 0) if noise is None else noise.for_sides((er, ec), weights)
     return Model(
         columns=np.ascontiguousarray(samples.columns, dtype=np.float32),
         rows=np.ascontiguousarray(samples.rows, dtype=np.float32),
@@ -558,7 +575,8 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
         symmetric=False,
         rank=0,
         truncation="smooth",
-        info={"clipped_entries": 0, "method": "smooth-nystrom", "estimated_error": choice.holdout_error,
-              "lambda": choice.lam, "mu": choice.mu, "design": choice.design,
-              "estimated_error_rows": choice.rows_error, "estimated_error_columns": choice.columns_error},
+        info=with_noise_estimate(
+            {"clipped_entries": 0, "method": "smooth-nystrom", "lambda": choice.lam, "mu": choice.mu, "design": choice.design,
+             "estimated_error_rows": choice.rows_error, "estimated_error_columns": choice.columns_error},
+            choice.holdout_error, choice.relative_se, side_noise, None if noise is None else noise.mean),
     )

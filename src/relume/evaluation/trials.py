@@ -414,6 +414,10 @@ class BudgetTrial:
     image_scores : dict or None
         PSNR and SSIM of the unsampled lights' images on 8-bit sRGB
         (:func:`relume.evaluation.light_holdout.image_scores`), where ``score`` gave them.
+    estimate : dict or None
+        The noise-aware estimate's other parts, where the model has them
+        (:func:`relume.core.noise_estimate.noise_aware_estimate`): ``estimated_noise``,
+        ``holdout_error`` (against the measured entries), ``estimated_error_interval``.
     """
 
     seed: int
@@ -428,12 +432,15 @@ class BudgetTrial:
     probe: dict | None = None
     partial: dict | None = None
     image_scores: dict | None = None
+    estimate: dict | None = None
 
     def record(self) -> dict:
         extra = ({"relative_error_interval": self.partial["relative_error_interval"], "partial_truth": self.partial}
                  if self.partial is not None else {})
         if self.image_scores is not None:
             extra.update(psnr=self.image_scores["psnr"], ssim=self.image_scores["ssim"])
+        if self.estimate is not None:
+            extra.update(self.estimate)
         return {"seed": self.seed, "images": self.images, "rows": self.rows, "cols": self.cols, "method": self.method,
                 "relative_error": self.relative_error, "estimated_error": self.estimated_error, "gamma": self.gamma,
                 "seconds": self.seconds, "probe": self.probe, **extra}
@@ -570,7 +577,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
                        estimated_error=float(model.info.get("estimated_error", float("nan"))),
                        gamma=float(model.gamma), seconds=seconds, probe=probe, partial=partial,
                        image_scores=None if partial is None or "psnr" not in partial else
-                       {"psnr": float(partial["psnr"]), "ssim": float(partial["ssim"])})
+                       {"psnr": float(partial["psnr"]), "ssim": float(partial["ssim"])},
+                       estimate={k: model.info[k] for k in ESTIMATE_KEYS if k in model.info} or None)
 
 
 def _directions_or_none(light_shape, light_positions) -> np.ndarray | None:
@@ -579,6 +587,10 @@ def _directions_or_none(light_shape, light_positions) -> np.ndarray | None:
         return light_directions(light_shape, light_positions)
     except InputError:
         return None
+
+
+#: The parts of a noise-aware estimate a budget trial records (:attr:`BudgetTrial.estimate`).
+ESTIMATE_KEYS = ("estimated_noise", "holdout_error", "estimated_error_interval")
 
 
 def images_for_error(records: list[dict], target: float) -> int | None:

@@ -1,0 +1,146 @@
+"""The noise-aware held-out estimate (issue 28): the captures' noise measured on the block A, which
+rows and columns both measure, removed from the held-out scores of eq 15; and the target rule that
+stops on the clean error, or says "noise floor"."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from relume.capture.rigs import MatrixRig
+from relume.capture.sampling import take_samples
+from relume.capture.target_loop import STOPPED_NOISE_FLOOR, STOPPED_TARGET, acquire_to_target, noise_floor
+from relume.core.interpolation import light_coordinates
+from relume.core.method import kernel_nystrom, relume_default
+from relume.core.metrics import model_relative_error
+from relume.core.noise_estimate import (BlockNoise, block_noise, fold_standard_error, noise_aware_estimate,
+                                        noise_free_error, split_block_noise)
+
+H, W, C, L = 12, 16, 3, 12
+
+
+@pytest.fixture(scope="module")
+def smooth_T():
+    """A smooth transport of rank about 4 over a 12x12 light plane: (12, 16, 3, 12, 12)."""
+    rng = np.random.default_rng(3)
+    u = np.linspace(0, 1, L)
+    basis = [np.outer(np.cos(np.pi * a * u), np.cos(np.pi * b * u)).ravel() + 1.2 for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))]
+    A = rng.random((H * W * C, 4))
+    return (A @ np.array(basis)).astype(np.float32).reshape(H, W, C, L, L)
+
+
+class NoisyRig:
+    """A matrix rig whose every image carries fresh additive Gaussian noise of std ``sigma`` (a camera's)."""
+
+    def __init__(self, T, sigma: float, seed: int = 0):
+        self.rig = MatrixRig(T)
+        self.sigma = float(sigma)
+        self.rng = np.random.default_rng(seed)
+        self.image_shape, self.light_shape = self.rig.image_shape, self.rig.light_shape
+        self.n_lights, self.n_pixels = self.rig.n_lights, self.rig.n_pixels
+
+    def _noisy(self, x):
+        return np.maximum(x + self.sigma * self.rng.standard_normal(x.shape), 0).astype(np.float32)
+
+    def columns(self, lights):
+        return self._noisy(self.rig.columns(lights))
+
+    def rows(self, pixels):
+        return self._noisy(self.rig.rows(pixels))
+
+
+def relative_noise(T, sigma):
+    return sigma / float(np.sqrt(np.mean(np.asarray(T, np.float64) ** 2)))
+
+
+def test_block_noise_measures_one_measurement_noise_from_two():
+    rng = np.random.default_rng(0)
+    A = rng.random((60, 40)) + 1.0
+    sigma = 0.3
+    got = block_noise(A + sigma * rng.standard_normal(A.shape), A + sigma * rng.standard_normal(A.shape))
+    want = sigma**2 * A.size / np.sum(A**2)
+    assert abs(got.relative - want) < 0.1 * want and 0 < got.standard_error < 0.1 * want
+    assert block_noise(A, A).relative == 0.0  # one measurement twice: no noise seen
+
+
+def test_split_block_noise_tells_the_noisier_measurement():
+    rng = np.random.default_rng(1)
+    A = rng.random((80, 50)) + 1.0
+    Ac, Ar = A + 0.1 * rng.standard_normal(A.shape), A + 0.4 * rng.standard_normal(A.shape)
+    P = A + 0.05 * rng.standard_normal(A.shape)  # a prediction that saw neither measurement
+    cols, rows = split_block_noise(block_noise(Ac, Ar), float(np.sum((P - Ac) ** 2)), float(np.sum((P - Ar) ** 2)))
+    energy = np.sum(A**2)
+    assert cols.relative == pytest.approx(0.01 * A.size / energy, rel=0.25)
+    assert rows.relative == pytest.approx(0.16 * A.size / energy, rel=0.1)
+
+
+def test_noise_free_error_inverts_the_noise_of_the_targets():
+    err, rho = 0.1, 0.04
+    measured = np.sqrt((err**2 + rho) / (1 + rho))  # E|t̂ - t - ν|² / E|t + ν|²
+    assert noise_free_error(measured, rho) == pytest.approx(err, rel=1e-9)
+    assert noise_free_error(0.3, 0.0) == 0.3  # no noise measured: the held-out estimate unchanged
+    assert noise_free_error(0.1, 0.5) == 0.0  # below what independent noise allows: clipped, not negative
+
+
+def test_fold_standard_error_is_the_folds_spread():
+    T = np.ones((10, 1))
+    assert fold_standard_error(np.full((10, 1), 0.04), T) == pytest.approx(0.0, abs=1e-12)
+    E = np.random.default_rng(2).uniform(0.01, 0.07, (10, 1))
+    se = fold_standard_error(E, T)
+    h = np.sqrt(E.mean())
+    # the delta method's standard error of sqrt(mean): sd(E) / sqrt(K) / (2 h)
+    assert se == pytest.approx(E.std(ddof=1) / np.sqrt(10) / (2 * h), rel=0.15)
+    est = noise_aware_estimate(h, se / h, BlockNoise(0.0, 0.0, 0))
+    assert est.interval[0] < h < est.interval[1] and est.error == h
+
+
+def test_kernel_nystrom_estimates_the_clean_error_and_the_noise(smooth_T):
+    sigma = 0.15
+    rho = relative_noise(smooth_T, sigma)
+    rng = np.random.default_rng(4)
+    pixels, lights = np.sort(rng.choice(H * W, 30, replace=False)), np.sort(rng.choice(L * L, 30, replace=False))
+    model = kernel_nystrom(take_samples(NoisyRig(smooth_T, sigma), pixels, lights), gamma=1.0, seed=0)
+    clean = model_relative_error(model, smooth_T.reshape(H * W * C, L * L))
+    info = model.info
+    assert info["estimated_noise"] == pytest.approx(rho, rel=0.15)
+    assert info["holdout_error"] > 1.5 * clean  # the held-out estimate counts the noise as error
+    assert clean / 1.5 <= info["estimated_error"] <= 1.5 * clean
+    lo, hi = info["estimated_error_interval"]
+    assert lo <= info["estimated_error"] <= hi
+
+
+def test_a_dataset_whose_rows_and_columns_share_their_noise_keeps_the_held_out_estimate(smooth_T):
+    noisy = NoisyRig(smooth_T, 0.15).columns(np.arange(L * L))  # one noisy render: rows and columns alike
+    rig = MatrixRig(np.ascontiguousarray(noisy.transpose(1, 2, 3, 0).reshape(H, W, C, L, L)))
+    rng = np.random.default_rng(4)
+    s = take_samples(rig, np.sort(rng.choice(H * W, 30, replace=False)), np.sort(rng.choice(L * L, 30, replace=False)))
+    model = relume_default(s, light_coordinates((L, L)), gamma=1.0, seed=0)
+    assert model.info["estimated_noise"] == 0.0
+    assert model.info["estimated_error"] == model.info["holdout_error"]
+
+
+def test_the_target_rule_stops_on_the_clean_error(smooth_T):
+    sigma, target = 0.3, 0.04  # one capture's noise about 0.1: above the target
+    truth = smooth_T.reshape(H * W * C, L * L)
+    a = acquire_to_target(NoisyRig(smooth_T, sigma, seed=1), target_error=target, max_images=200, batch=20,
+                          method="kernel-nystrom", gamma=1.0)
+    clean = model_relative_error(a.model, truth)
+    assert a.stopped == STOPPED_TARGET and a.images < 200
+    assert a.history[-1].estimated_error <= target and clean <= 1.25 * target
+    # the held-out estimate against the noisy entries would not have stopped: it is above the noise
+    assert a.model.info["holdout_error"] > 2 * target
+    assert a.history[-1].estimated_noise == pytest.approx(relative_noise(smooth_T, sigma), rel=0.2)
+
+
+def test_a_target_below_the_noise_floor_says_so(smooth_T):
+    a = acquire_to_target(NoisyRig(smooth_T, 0.5, seed=2), target_error=0.001, max_images=200, batch=20,
+                          method="kernel-nystrom", gamma=1.0)
+    assert a.stopped == STOPPED_NOISE_FLOOR and a.images < 200  # stopped early: 200 images would not reach it
+    assert a.history[-1].estimated_noise > 0.001
+    floor = noise_floor(a.history, 200)
+    assert 0.001 < floor <= min(it.estimated_error for it in a.history)
+    # what 200 images give is above the target too, and near the floor said
+    b = acquire_to_target(NoisyRig(smooth_T, 0.5, seed=2), target_error=0.001, max_images=200, batch=20,
+                          method="kernel-nystrom", gamma=1.0, stop_on_estimate=False)
+    clean = model_relative_error(b.model, smooth_T.reshape(H * W * C, L * L))
+    assert clean > 0.001 and floor / 1.5 <= clean <= 1.5 * floor
