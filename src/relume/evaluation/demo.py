@@ -51,6 +51,7 @@ METHOD_NAMES = {"interpolation": "interpolation", "kernel-interpolation": "kerne
                 "kernel-nystrom": "kernel Nystrom", "smooth-nystrom": "smoothed row fit"}
 #: Why the target rule stopped, in words (:func:`relume.capture.target_loop.target_stop`).
 STOP_REASONS = {"target-error": "the estimate reached the target", "no-improvement": "the estimate stopped improving",
+                "noise-floor": "the target is below what the captures' noise allows",
                 "max-images": "the image cap", "max-samples": "nothing left to sample"}
 #: The picture's difference panels are magnified this much (the error of a good relit image is a few
 #: per cent of its values: unmagnified it would look black).
@@ -412,8 +413,12 @@ def run_demo(out: str = "demo", settings: DemoSettings = DEFAULT, *, force: bool
                provenance={"rig": f"scene:{s.scene},lights={Lx}x{Ly},size={W}x{H},spp={s.spp}", "demo": asdict(s),
                            "rule": "target", "method": method, "stopped": result.stopped,
                            "target_error": s.target_error, "max_images": s.max_images}, force=force)
+    from ..capture.target_loop import STOPPED_NOISE_FLOOR, noise_floor
+
     estimated = model.info.get("estimated_error")
     est_interval = model.info.get("estimated_error_interval")  # the noise-aware estimator's, where it gives one
+    noise = model.info.get("estimated_noise")
+    floor = noise_floor(result.history, s.max_images) if result.stopped == STOPPED_NOISE_FLOOR else None
     relume = relume_error(model, samples, partial, seed=s.seed)
     positions = rig.rig.renderer.plane.positions()
     images = rig.count["columns"] + rig.count["rows"]
@@ -436,6 +441,7 @@ def run_demo(out: str = "demo", settings: DemoSettings = DEFAULT, *, force: bool
         "iterations": len(result.history), "gamma": float(model.gamma),
         "estimated_error": None if estimated is None else float(estimated),
         "estimated_error_interval": None if est_interval is None else [float(x) for x in est_interval],
+        "estimated_noise": None if noise is None else float(noise), "noise_floor": None if floor is None else float(floor),
         "seconds": {"columns": rig.seconds["columns"], "rows": rig.seconds["rows"],
                     "fits": max(acquire_seconds - rig.seconds["columns"] - rig.seconds["rows"], 0.0),
                     "relight_one_light": relight_seconds, "validation_set": test_seconds},
@@ -460,6 +466,8 @@ def print_summary(summary: dict) -> None:
     bf = summary["brute_force"]
     name = METHOD_NAMES.get(summary["method"], summary["method"])
     why = STOP_REASONS.get(summary["stopped"], summary["stopped"])
+    if summary.get("noise_floor") is not None:
+        why += f" (floor {summary['noise_floor']:.4f})"
     print(f"{summary['scene']}: {W}x{H} px, {Lx}x{Ly} = {Lx * Ly} lights, {summary['spp']} spp; relume's default rule "
           f"(target {summary['target_error'] * 100:g} % eq 15 error, at most {summary['max_images']} images)")
     print(f"images used: {summary['images']} ({summary['rows']} rows + {summary['columns']} columns, "
@@ -470,6 +478,8 @@ def print_summary(summary: dict) -> None:
     est, eiv = summary["estimated_error"], summary.get("estimated_error_interval")
     est_text = "none" if est is None else f"{est:.4f}" + (f" (interval {eiv[0]:.4f}-{eiv[1]:.4f})" if eiv else "")
     lo, hi = rl["relative_error_interval"]
+    if summary.get("estimated_noise") is not None:
+        est_text += f", the captures' noise {summary['estimated_noise']:.4f}"
     print(f"relume, {summary['images']} images: estimated error {est_text} (held-out, from the captured images); "
           f"true error {rl['relative_error']:.4f} (95 % interval {lo:.4f}-{hi:.4f}, eq 15 against {rl['test_lights']} test lights)")
     ilo, ihi = ip["relative_error_interval"]
