@@ -238,10 +238,11 @@ def npz_member_header(npz, key: str, what: str) -> tuple[tuple[int, ...], np.dty
 NPY_MAGIC = b"\x93NUMPY"
 
 
-def open_npz(path, what: str):
+def open_npz(path, what: str, expected: str = "a .npz file"):
     """``np.load(path, allow_pickle=False)`` for a ``.npz`` archive, or an InputError naming ``what``
     when the file is not a zip archive (a text file, a single ``.npy`` array), before numpy reads it
-    and reports it as pickled data or as an array without a context manager.
+    and reports it as pickled data or as an array without a context manager. ``expected`` says what
+    the input may be (``"a .npz file or a Zarr store"`` where a store is accepted too).
 
     Returns
     -------
@@ -253,8 +254,8 @@ def open_npz(path, what: str):
             head = f.read(len(NPY_MAGIC))
     except OSError as exc:
         raise InputError(f"{what} must be a readable file, could not open it ({exc.strerror or exc})") from None
-    require(head != NPY_MAGIC, f"{what} must be a .npz file of named arrays (np.savez), got a single .npy array")
-    require(zipfile.is_zipfile(path), f"{what} must be a .npz file, could not read it: not a zip archive "
+    require(head != NPY_MAGIC, f"{what} must be {expected}, got a single .npy array (np.savez writes named arrays)")
+    require(zipfile.is_zipfile(path), f"{what} must be {expected}, could not read it: not a zip archive "
                                       f"(truncated, or another format)")
     return np.load(path, allow_pickle=False)
 

@@ -265,7 +265,7 @@ def check_mask(mask: np.ndarray | None, image_size: tuple[int, int], where: str 
 def _load_npz(p: Path) -> Dataset:
     where = f"dataset {str(p)!r}"
     try:
-        with open_npz(p, where) as z:
+        with open_npz(p, where, "a .npz file or a Zarr store") as z:
             require("T" in z.files, f"{where} must hold an array named 'T', found {sorted(z.files)}")
             shape, dtype = npz_member_header(z, "T", where)
             check_transport_shape(_Claim(shape, dtype), f"{where}: T")  # before T is read
@@ -556,7 +556,7 @@ def load_partial_truth(path: str | os.PathLike) -> PartialTruth:
         desc = _description(group.attrs.get("description", ""), where)
     else:
         try:
-            with open_npz(p, where) as z:
+            with open_npz(p, where, "a .npz file or a Zarr store") as z:
                 fmt = str(read_npz_member(z, "format", where)) if "format" in z.files else None
                 require(fmt == PARTIAL_FORMAT, f"{where} must be a partial truth (member format = {PARTIAL_FORMAT!r}), got {fmt!r}")
                 _check_partial_version(read_npz_member(z, "version", where).item() if "version" in z.files else None, where)
