@@ -396,11 +396,14 @@ def figure8_images(result: dict) -> bytes:
     for r in result["results"]:
         by.setdefault(r["method"], []).append(r)
     intervals = all("relative_error_interval" in r for r in result["results"])
+    bands = []  # the estimates' intervals, drawn once the axis' bottom is known (an interval from 0 has no log)
+    shown = []  # every value drawn as a point: the axis' bottom sits below the least
     for m, recs in by.items():
         recs = sorted(recs, key=lambda r: r["images"])
         B = np.array([r["images"] for r in recs])
         vals = [np.array([t["relative_error"] for t in r["trials"]]) for r in recs]
         mean = np.array([v.mean() for v in vals])
+        shown += [float(x) for x in mean]
         if intervals:
             lo = np.array([r["relative_error_interval"][0] for r in recs])
             hi = np.array([r["relative_error_interval"][1] for r in recs])
@@ -413,10 +416,16 @@ def figure8_images(result: dict) -> bytes:
         est = np.where(np.isfinite(est) & (est > 0), est, np.nan)  # the log axis cannot show 0 or nan
         if np.isfinite(est).any():
             ax.plot(B, est, "s--", ms=3, color=line.get_color(), alpha=0.8, label=f"{m}: held-out estimate")
+            shown += [float(x) for x in est if np.isfinite(x)]
             ivs = [estimate_interval(r) for r in recs]
             if all(iv is not None for iv in ivs):
-                ax.fill_between(B, [max(iv[0], 1e-12) for iv in ivs], [iv[1] for iv in ivs], color=line.get_color(),
-                                alpha=0.12, hatch="//", label=f"{m}: estimate's interval")
+                bands.append((m, B, ivs, line.get_color()))
+    positive = [x for x in shown if x > 0 and np.isfinite(x)]
+    bottom = 0.5 * min(positive) if positive else None
+    for m, B, ivs, colour in bands:
+        low = [max(iv[0], bottom) if bottom is not None else iv[0] for iv in ivs]
+        ax.fill_between(B, low, [max(iv[1], lo) for iv, lo in zip(ivs, low)], color=colour, alpha=0.12, hatch="//",
+                        label=f"{m}: estimate's interval")
     from .trials import ERROR_TARGETS
 
     for k, t in enumerate(ERROR_TARGETS):  # the errors a user asks for (relume evaluate prints the images for each)
@@ -431,6 +440,8 @@ def figure8_images(result: dict) -> bytes:
     ax.set_xlabel("images (rows + columns)")
     ax.set_ylabel("relative error (eq 15)")
     ax.set_yscale("log")
+    if bottom is not None:
+        ax.set_ylim(bottom=bottom)
     ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     truth = result.get("truth") or {}
     if intervals and truth.get("partial"):
