@@ -144,3 +144,44 @@ def test_a_target_below_the_noise_floor_says_so(smooth_T):
                           method="kernel-nystrom", gamma=1.0, stop_on_estimate=False)
     clean = model_relative_error(b.model, smooth_T.reshape(H * W * C, L * L))
     assert clean > 0.001 and floor / 1.5 <= clean <= 1.5 * floor
+
+
+# ---- the default's choice by paired folds (issue 28, item 2)
+
+def test_paired_difference_cancels_what_every_fold_shares():
+    from relume.core.method import paired_difference
+
+    rng = np.random.default_rng(7)
+    hard = rng.uniform(0.5, 5.0, 8)  # folds differ a lot in difficulty, the same for both candidates
+    T = np.full(8, 100.0)
+    a, b = hard * 1.10, hard * 1.0
+    d, se = paired_difference(a, b, T)
+    assert d > 0 and d > 5 * se  # a steady 10 % gap is told apart through the folds' spread
+    d2, se2 = paired_difference(b, b, T)
+    assert d2 == 0.0 and se2 == 0.0
+
+
+def test_choose_paired_takes_the_least_error_or_among_ties_the_most_certain():
+    from relume.core.method import choose_paired
+
+    T = np.full(6, 1.0)
+    steady = np.full(6, 0.04)
+    erratic = np.array([0.01, 0.07, 0.02, 0.06, 0.03, 0.05])  # the same mean: cannot be told apart
+    worse = np.full(6, 0.09)
+    name, detail = choose_paired({"erratic": erratic, "steady": steady, "worse": worse}, T)
+    assert name == "steady" and detail["worse"]["difference"] > detail["worse"]["standard_error"]
+    name, _ = choose_paired({"erratic": erratic * 0.5, "steady": steady}, T)  # clearly better, if erratic
+    assert name == "erratic"
+
+
+def test_the_default_takes_kernel_nystrom_on_an_exactly_low_rank_transport():
+    from relume.core.method import relume_default
+
+    rng = np.random.default_rng(0)
+    T = (rng.random((H * W * C, 3)) @ rng.random((3, L * L))).astype(np.float32).reshape(H, W, C, L, L)
+    r = np.random.default_rng(1)
+    s = take_samples(MatrixRig(T), np.sort(r.choice(H * W, 20, replace=False)), np.sort(r.choice(L * L, 20, replace=False)))
+    model = relume_default(s, light_coordinates((L, L)), gamma=1.0, seed=0)
+    paired = model.info["paired"]
+    assert model.info["method"] == "kernel-nystrom"
+    assert paired["kernel-nystrom"]["error"] < 1e-3 < paired["interpolation"]["error"]

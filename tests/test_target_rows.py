@@ -47,7 +47,7 @@ def test_clean_rows_are_bought_and_kept(rough_T):
 
 
 def test_noisy_rows_are_bought_once_then_columns(rough_T, tmp_path):
-    rig = NoisyRowsRig(rough_T, noise=2.0)
+    rig = NoisyRowsRig(rough_T, noise=8.0)  # so noisy that the smoothed fit loses to interpolation too (2.0 it survives, 0.33 against 0.48)
     seen = []
     # to 100 images whatever the estimate (a target far below the rows' noise would stop at the noise floor)
     a = acquire_to_target(rig, target_error=1e-6, max_images=100, batch=20, gamma=1.0,
@@ -83,6 +83,6 @@ def test_budget_default_spends_refuted_rows_on_columns(rough_T):
     coords = light_coordinates((12, 12))
     clean = run_budget_trial(MatrixRig(rough_T), truth, 100, method="default", gamma=1.0, coordinates=coords)
     assert (clean.rows, clean.cols, clean.method) == (50, 50, "kernel-nystrom") and clean.relative_error < 1e-3
-    noisy = run_budget_trial(NoisyRowsRig(rough_T, noise=2.0), truth, 100, method="default", gamma=1.0, coordinates=coords)
+    noisy = run_budget_trial(NoisyRowsRig(rough_T, noise=8.0), truth, 100, method="default", gamma=1.0, coordinates=coords)
     # 20 rows bought and refuted; the other 30 images went to columns: 20 + 80 = 100 images.
     assert (noisy.rows, noisy.cols, noisy.method) == (20, 80, "interpolation")

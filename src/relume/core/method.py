@@ -303,7 +303,12 @@ def smooth_applies(samples: Samples, coordinates: np.ndarray | None = None) -> b
     return samples.n <= smooth_light_limit(coordinates, samples.light_shape) and r >= 2 and len(samples.lights) >= 2
 
 
-def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0) -> Model:
+#: The fewest sampled pixels and lights for :func:`relume_default`'s paired comparison (two per fold).
+PAIRED_MIN_SAMPLES = 8
+
+
+def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", seed: int = 0,
+                   paired_choice: bool = True) -> Model:
     """relume's default reconstruction: interpolation or a row fit, whichever the samples predict better.
 
     All are fitted to the same samples. The two row fits use the rows and columns: the smoothed row
@@ -322,6 +327,13 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     two estimates here come from different held-out schemes on different captures (interpolation
     from half the images), and a gap within their spread cannot overturn that comparison. A
     symmetric capture (every image a row and a column, no probe) takes the smaller estimate.
+
+    With ``paired_choice`` (the default) and rows of at least :data:`PAIRED_MIN_SAMPLES` pixels
+    and lights, a paired comparison checks that choice: every candidate refit on the same reduced
+    captures and scored on the same held-out entries (:func:`paired_fold_errors`). The rules'
+    choice stands unless its paired difference from the least error exceeds :data:`PAIRED_Z`
+    standard errors; then the least error, or a candidate the comparison cannot tell from it and
+    whose error is more certain, is taken (:func:`choose_paired`). ``info["paired"]`` records it.
 
     Parameters
     ----------
@@ -352,11 +364,17 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     if smooth_applies(samples, coordinates):
         candidates["smooth-nystrom"] = smooth_nystrom(samples, coordinates, seed=seed, gammas=smooth_gammas(gamma))
     estimates = {name: _model_estimate(m) for name, m in candidates.items()}
+    paired = None
     ahead = interpolation_beats_rows(estimates, margin=0.0 if samples.symmetric else ESTIMATE_COMPARISON_SPREAD)
     name = "interpolation" if ahead else choose_row_method(estimates)
+    if paired_choice and not samples.symmetric and min(len(samples.pixels), len(samples.lights)) >= PAIRED_MIN_SAMPLES:
+        E, T = paired_fold_errors(samples, coordinates, candidates, seed=seed)
+        name, paired = choose_paired(E, T, prefer=name)
     model = candidates[name]
     model.info["method"] = name
     model.info["candidates"] = {k: (None if not np.isfinite(v) else v) for k, v in estimates.items()}
+    if paired is not None:
+        model.info["paired"] = paired
     return model
 
 
@@ -474,3 +492,147 @@ def probe_rows(columns: np.ndarray, lights: np.ndarray, image_shape, coordinates
         images = k
     errors = np.sqrt(sums[:, 0] / np.maximum(sums[:, 1], 1e-300))
     return Probe(float(errors[0]), float(errors[1]), int(images), bool(errors[1] < errors[0]))
+
+
+# ---- the default's choice by paired folds: every candidate refit on the same reduced captures, scored on the same entries
+
+#: Folds of :func:`paired_fold_errors`: each holds out a quarter of the sampled pixels and lights.
+PAIRED_FOLDS = 4
+
+#: Standard errors a paired difference must exceed before one candidate is believed better than
+#: another (:func:`choose_paired`): one, the usual bar of cross-validation's "one standard error" rule
+#: (Hastie, Tibshirani and Friedman 2009, section 7.10).
+PAIRED_Z = 1.0
+
+#: Most unsampled flat rows :func:`paired_fold_errors` scores (drawn uniformly).
+PAIRED_ROWS = 4096
+
+
+def paired_difference(squared_a: np.ndarray, squared_b: np.ndarray, squared_truth: np.ndarray) -> tuple[float, float]:
+    """The difference of two candidates' held-out errors on the same folds, and its standard error.
+
+    Parameters
+    ----------
+    squared_a, squared_b : ndarray of shape (K,)
+        Per fold, each candidate's sum of squared errors on the fold's held-out entries (the same entries).
+    squared_truth : ndarray of shape (K,)
+        Per fold, their sum of squared truth.
+
+    Returns
+    -------
+    (float, float)
+        ``e_a - e_b`` with ``e = sqrt(Σ_k E_k / Σ_k T_k)`` (eq 15's ratio), and the delete-one-fold
+        jackknife's standard error of the difference (the folds are paired, so what every candidate
+        finds hard in a fold cancels); inf with fewer than 2 folds.
+    """
+    Ea, Eb, T = (np.asarray(x, dtype=np.float64) for x in (squared_a, squared_b, squared_truth))
+    K = T.size
+    tot = float(T.sum())
+    if tot <= 0:
+        return 0.0, float("inf")
+    d = float(np.sqrt(Ea.sum() / tot) - np.sqrt(Eb.sum() / tot))
+    if K < 2 or np.any(tot - T <= 0):
+        return d, float("inf")
+    rest = tot - T
+    loo = np.sqrt((Ea.sum() - Ea) / rest) - np.sqrt((Eb.sum() - Eb) / rest)
+    return d, float(np.sqrt((K - 1) / K * np.sum((loo - loo.mean()) ** 2)))
+
+
+def choose_paired(squared_errors: dict, squared_truth: np.ndarray, *, z: float = PAIRED_Z,
+                  prefer: str | None = None) -> tuple[str, dict]:
+    """The candidate a paired comparison supports: the least error, or among those it cannot tell from it, ``prefer`` or the most certain.
+
+    Parameters
+    ----------
+    squared_errors : dict of str -> ndarray of shape (K,)
+        Per candidate, per fold, the sum of squared errors (:func:`paired_fold_errors`).
+    squared_truth : ndarray of shape (K,)
+    z : float, keyword-only
+        :data:`PAIRED_Z`.
+    prefer : str, keyword-only, optional
+        The choice without the comparison (the rules of :func:`relume_default`), kept while the
+        comparison cannot tell it from the least error.
+
+    Returns
+    -------
+    (str, dict)
+        The name, and per candidate ``{"error", "difference", "standard_error", "relative_se"}``:
+        its paired error, its difference from the least one with that difference's standard
+        error, and its own error's relative standard error (:func:`relume.core.noise_estimate.fold_standard_error`).
+        Candidates whose difference from the least is within ``z`` standard errors cannot be told
+        from it. Of those, ``prefer`` is kept where it is one: the comparison overturns a choice
+        only on evidence. Else the one whose error has the least relative standard error is taken:
+        where the folds cannot rank the fits, the one whose error varies least from fold to fold is
+        the one least likely to be far off on the entries no fold scored.
+    """
+    from .noise_estimate import fold_standard_error
+
+    T = np.asarray(squared_truth, dtype=np.float64)
+    tot = max(float(T.sum()), 1e-300)
+    errors = {k: float(np.sqrt(np.sum(v) / tot)) for k, v in squared_errors.items()}
+    best = min(errors, key=errors.get)
+    out = {}
+    for k, v in squared_errors.items():
+        d, se = paired_difference(v, squared_errors[best], T)
+        rse = fold_standard_error(np.asarray(v)[:, None], T[:, None]) / errors[k] if errors[k] > 0 else 0.0
+        out[k] = {"error": errors[k], "difference": d, "standard_error": se, "relative_se": float(rse)}
+    tied = [k for k in out if out[k]["difference"] <= z * out[k]["standard_error"]]
+    name = prefer if prefer in tied else min(tied, key=lambda k: (out[k]["relative_se"], errors[k]))
+    return name, out
+
+
+def _refit(name: str, model: Model, reduced: Samples, coordinates: np.ndarray) -> Model:
+    """``model``'s method with its chosen settings (γ, cutoff, λ, μ, design) on a reduced capture."""
+    from .interpolation import interpolation_model
+    from .smooth_nystrom import smooth_nystrom
+
+    if name == "interpolation":
+        return interpolation_model(reduced.columns, reduced.lights, reduced.image_shape, reduced.light_shape, coordinates,
+                                   estimate=False, gamma=float(model.gamma))
+    if name == "smooth-nystrom":
+        info = model.info
+        return smooth_nystrom(reduced, coordinates, gammas=(float(model.gamma),), lambdas=(float(info["lambda"]),),
+                              mus=(float(info["mu"]),), designs=(str(info.get("design", "rows")),))
+    return nystrom_fit(reduced, gamma=float(model.gamma), truncation=Truncation.parse(model.truncation), validate=False)
+
+
+def paired_fold_errors(samples: Samples, coordinates: np.ndarray, candidates: dict, *, folds: int = PAIRED_FOLDS,
+                       seed: int = 0, rows: int = PAIRED_ROWS) -> tuple[dict, np.ndarray]:
+    """Every candidate refit on the same reduced captures and scored on the same held-out entries (eq 15's block).
+
+    Holding out pixel fold ``i`` and light fold ``i`` (paired, as :mod:`relume.core.holdout_scoring`
+    does) leaves a smaller capture of the same aspect; each candidate is refit on it with the
+    settings it chose on the full capture (:func:`_refit`) and predicts the held-out lights'
+    columns at the unsampled pixels (a uniform subset of at most ``rows`` flat rows): entries of
+    eq 15's block for that capture, the same for every candidate, measured by the columns, whose
+    noise is the same for every candidate and so drops out of their differences.
+
+    Returns
+    -------
+    (dict of str -> ndarray of shape (K,), ndarray of shape (K,))
+        Per candidate, per fold, the sum of squared errors; per fold, the sum of squared truth.
+    """
+    from .samples import sampled_rows
+
+    rng = np.random.default_rng([seed, 6])
+    r, c, Cn = len(samples.pixels), len(samples.lights), samples.n_channels
+    K = max(2, min(int(folds), r, c))
+    unsampled = np.ones(samples.m, dtype=bool)
+    unsampled[samples.row_index] = False
+    free = np.flatnonzero(unsampled)
+    if free.size > rows:
+        free = np.sort(rng.choice(free, rows, replace=False))
+    E = {k: np.zeros(K) for k in candidates}
+    T = np.zeros(K)
+    for f, (held_p, held_l) in enumerate(zip(np.array_split(rng.permutation(r), K), np.array_split(rng.permutation(c), K))):
+        keep_p, keep_l = np.setdiff1d(np.arange(r), held_p), np.setdiff1d(np.arange(c), held_l)
+        reduced = Samples(np.ascontiguousarray(samples.columns[:, keep_l]),
+                          np.ascontiguousarray(samples.rows[sampled_rows(keep_p, Cn)]),
+                          samples.pixels[keep_p], samples.lights[keep_l], samples.image_shape, samples.light_shape, False)
+        truth = np.asarray(samples.columns[free][:, held_l], dtype=np.float64)
+        T[f] = float(np.sum(truth**2))
+        for name, model in candidates.items():
+            pred = np.asarray(_refit(name, model, reduced, coordinates).block(0, samples.m, samples.lights[held_l])[free],
+                              dtype=np.float64)
+            E[name][f] = float(np.sum((pred - truth) ** 2))
+    return E, T
