@@ -5,7 +5,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from relume import InputError, Samples, Truncation, fit, kernel_nystrom, nystrom_matrix, symmetric_nystrom_matrix
+from relume import InputError, Samples, Truncation, fit, kernel_nystrom
+from relume.core.nystrom import nystrom_matrix, symmetric_nystrom_matrix
 from relume.core.metrics import model_relative_error, rank_at_energy, relative_error
 from relume.capture.rigs import MatrixRig
 from relume.capture.sampling import take_samples, uniform_random_samples
