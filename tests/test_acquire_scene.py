@@ -25,7 +25,8 @@ def test_acquire_on_a_scene_with_its_ground_truth(tmp_path):
     assert res.exit_code == 0, res.output
     record = json.loads(res.stdout)
     assert set(record) == {"rig", "iterations", "stopped", "rows", "cols", "images", "gamma", "model", "relative_error",
-                           "bound", "clipped_entries", "rule", "method", "estimated_error"}
+                           "bound", "clipped_entries", "rule", "method", "estimated_error", "estimated_error_interval",
+                           "estimated_noise", "noise_floor"}
     assert record["rig"] == SPEC and record["cols"] <= 6 and record["images"] == record["rows"] + record["cols"]
     assert record["stopped"] in ("threshold", "max-samples")
     assert 0 < record["relative_error"] < 1 and out.is_dir()
