@@ -19,9 +19,9 @@ import sys
 
 import numpy as np
 
-from relume.capture.rigs import MatrixRig
 from relume.capture.target_loop import acquire_to_target
 from relume.core.metrics import model_relative_error
+from relume.evaluation.synthetic import NoisyRig
 
 H, W, C, L = 12, 16, 3, 12
 
@@ -31,25 +31,6 @@ def smooth_transport() -> np.ndarray:
     u = np.linspace(0, 1, L)
     basis = [np.outer(np.cos(np.pi * a * u), np.cos(np.pi * b * u)).ravel() + 1.2 for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))]
     return (rng.random((H * W * C, 4)) @ np.array(basis)).astype(np.float32).reshape(H, W, C, L, L)
-
-
-class NoisyRig:
-    """A matrix rig whose every image carries fresh additive Gaussian noise of std ``sigma``."""
-
-    def __init__(self, T, sigma: float, seed: int = 0):
-        self.rig = MatrixRig(T)
-        self.sigma, self.rng = float(sigma), np.random.default_rng(seed)
-        self.image_shape, self.light_shape = self.rig.image_shape, self.rig.light_shape
-        self.n_lights, self.n_pixels = self.rig.n_lights, self.rig.n_pixels
-
-    def _noisy(self, x):
-        return np.maximum(x + self.sigma * self.rng.standard_normal(x.shape), 0).astype(np.float32)
-
-    def columns(self, lights):
-        return self._noisy(self.rig.columns(lights))
-
-    def rows(self, pixels):
-        return self._noisy(self.rig.rows(pixels))
 
 
 def main(argv=None) -> int:

@@ -13,6 +13,7 @@ from relume.capture.target_loop import STOPPED_NOISE_FLOOR, STOPPED_TARGET, acqu
 from relume.core.interpolation import light_coordinates
 from relume.core.method import kernel_nystrom, relume_default
 from relume.core.metrics import model_relative_error
+from relume.evaluation.synthetic import NoisyRig
 from relume.core.noise_estimate import (BlockNoise, block_noise, fold_standard_error, noise_aware_estimate,
                                         noise_free_error, split_block_noise)
 
@@ -27,26 +28,6 @@ def smooth_T():
     basis = [np.outer(np.cos(np.pi * a * u), np.cos(np.pi * b * u)).ravel() + 1.2 for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))]
     A = rng.random((H * W * C, 4))
     return (A @ np.array(basis)).astype(np.float32).reshape(H, W, C, L, L)
-
-
-class NoisyRig:
-    """A matrix rig whose every image carries fresh additive Gaussian noise of std ``sigma`` (a camera's)."""
-
-    def __init__(self, T, sigma: float, seed: int = 0):
-        self.rig = MatrixRig(T)
-        self.sigma = float(sigma)
-        self.rng = np.random.default_rng(seed)
-        self.image_shape, self.light_shape = self.rig.image_shape, self.rig.light_shape
-        self.n_lights, self.n_pixels = self.rig.n_lights, self.rig.n_pixels
-
-    def _noisy(self, x):
-        return np.maximum(x + self.sigma * self.rng.standard_normal(x.shape), 0).astype(np.float32)
-
-    def columns(self, lights):
-        return self._noisy(self.rig.columns(lights))
-
-    def rows(self, pixels):
-        return self._noisy(self.rig.rows(pixels))
 
 
 def relative_noise(T, sigma):

@@ -354,7 +354,7 @@ def _temporary_of(target: Path, tmp: Path, what: str):
         yield
     except OSError as exc:
         _remove(tmp)
-        if exc.errno in _DISK_ERRORS:
+        if is_disk_error(exc):
             raise InputError(f"{what} {str(target)!r} must be writable, the write failed ({exc.strerror})") from None
         raise
     except BaseException:
