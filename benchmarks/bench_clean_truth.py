@@ -7,7 +7,7 @@ Usage::
         [--methods interpolation,kernel-interpolation,kernel-nystrom,default,smooth-nystrom]
         [--row-spp N] [--truth-spp 4096] [--test-lights 48] [--size 48x36] [--lights 32x32] [--json OUT]
         [--noise-lights 8] [--noise-only]
-    python benchmarks/bench_clean_truth.py --from-json OUT.json   # the estimate's summary of a saved run
+    python benchmarks/bench_clean_truth.py --from-json OUT.json [--per-trial]   # the estimate's summary of a saved run
 
 The tables of ``bench_budget.py`` simulate captures on one rendered dataset and score them on its
 own unsampled entries: the captures and the truth are the same render, so they share its Monte
@@ -19,7 +19,9 @@ a partial truth of ``--test-lights`` columns rendered at ``--truth-spp`` with an
 (``relume scene render NAME --test-lights K --spp 4096 --seed 7``; rendered here into
 ``data/clean/`` when missing). The truth's own noise is printed by ``bench_noise_floor.py`` on it.
 The symmetric scene (``marble``: its lights are its pixels) is run at 24x18 px, every image a
-column and a row (``evaluate --rig --budget`` on a symmetric rig).
+column and a row (``evaluate --rig --budget`` on a symmetric rig). The pattern methods
+(``--methods ...,hadamard,arnoldi,compressive``) render every image under a light pattern on the
+rig (``rig.patterns``; Arnoldi also pixel patterns); their images are not kept in the cache.
 
 Rendered images are kept in ``data/clean/cache-*.npz`` (one per scene and capture setting), so a
 second run with other methods or budgets renders nothing it rendered before. For every scene and
@@ -197,6 +199,38 @@ def print_estimate_summary(results: list[dict], label: str = "") -> None:
               f"entries: {o['holdout_within']}), {cov}{noise}")
 
 
+def trial_rows(results: list[dict]) -> list[dict]:
+    """Per trial of ``results`` (``evaluate_budgets_on_rig``'s records) with an estimate: the method
+    (and, for ``default``, what it chose), images, seed, the clean error and its 95 % interval over
+    the test lights, the estimate, ``ratio`` (estimate / clean error), its 90 % interval and
+    ``covers`` (the interval holds the clean error; None without an interval)."""
+    out = []
+    for r in results:
+        for t in r["trials"]:
+            e, est = t["relative_error"], t.get("estimated_error")
+            if est is None or not np.isfinite(est) or e <= 0:
+                continue
+            iv = t.get("estimated_error_interval") or [None, None]
+            has = iv[0] is not None and iv[1] is not None
+            out.append({"method": r["method"], "chosen": t.get("method", r["method"]), "images": r["images"],
+                        "seed": t.get("seed"), "error": e, "error_interval": t.get("relative_error_interval"),
+                        "estimate": est, "ratio": est / e, "interval": iv if has else None,
+                        "covers": bool(iv[0] <= e <= iv[1]) if has else None, "noise": t.get("estimated_noise")})
+    return out
+
+
+def print_trials(results: list[dict], label: str = "") -> None:
+    """One line per trial (:func:`trial_rows`)."""
+    f = lambda x: "   -  " if x is None else f"{x:6.3f}"  # noqa: E731
+    for t in trial_rows(results):
+        tv = t["error_interval"] or [None, None]
+        iv = t["interval"] or [None, None]
+        cov = "-" if t["covers"] is None else ("yes" if t["covers"] else "NO")
+        print(f"{label}{t['method']:<15} {t['chosen']:<21} {t['images']:>4} {t['seed']!s:>3}  clean {t['error']:.3f} "
+              f"[{f(tv[0])}, {f(tv[1])}]  est {t['estimate']:.3f} [{f(iv[0])}, {f(iv[1])}]  "
+              f"est/err {t['ratio']:.2f}  covers {cov:<3}  noise {f(t['noise'])}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", default="shadow,interreflection,general,caustic,marble")
@@ -216,12 +250,15 @@ def main(argv=None) -> int:
                     help="Test lights rendered on the rig to measure one capture's noise (default 8).")
     ap.add_argument("--noise-only", action="store_true", help="Measure the captures' noise, and evaluate nothing.")
     ap.add_argument("--from-json", default=None, help="Print the estimate's summary of a saved --json run, and nothing else.")
+    ap.add_argument("--per-trial", action="store_true", help="With --from-json: also one line per trial (estimate / clean error, covered).")
     a = ap.parse_args(argv)
     if a.from_json:
         with open(a.from_json) as fh:
             saved = json.load(fh)
         every = []
         for scene, res in saved.items():
+            if a.per_trial:
+                print_trials(res.get("results", []), f"{scene:<16}")
             print_estimate_summary(res.get("results", []), f"{scene}: ")
             every += res.get("results", [])
         print_estimate_summary(every, "all scenes: ")
@@ -256,8 +293,10 @@ def main(argv=None) -> int:
                                      symmetric=symmetric)
         save_cache(cache_path, cached)
         rendered = cached.rendered_columns + cached.rendered_rows - before
+        patterns = cached.record()["patterns"]  # the pattern methods' images (not kept in the cache file)
         print(f"\n{spec} against {truth.path}: {time.perf_counter() - t0:.0f} s, {rendered} images rendered "
-              f"({cached.rendering_seconds:.0f} s), {before} from the cache")
+              + (f"and {patterns} patterns " if patterns else "")
+              + f"({cached.rendering_seconds:.0f} s), {before} from the cache")
         print(f"{'images':>6} {'method':<22} {'eq 15':>7} {'95 % interval':>17} {'estimate':>8} {'est/err':>7} {'/better':>7}")
         recs = ev.result["results"]
         for B in budgets:

@@ -15,15 +15,18 @@ docs/validation.md ("The field's other methods at equal images"), under two nois
 - ``--rig SPEC --truth PATH --measure-noise K``: only the noise of ``K`` columns and ``K`` half-on
   random binary patterns rendered on the rig, against the truth's (``T x``): relative (over the
   image's own norm) and absolute (a pattern's over a column's), the numbers the docs' account uses.
+- ``--rig SPEC --time-renders K``: only the seconds per image of ``K`` columns, rows, half-on
+  light patterns and pixel patterns on the rig (a pattern is one render, whatever its lights).
 - ``--from-json OUT.json ...``: the tables from earlier runs' records (this script's or
-  ``bench_budget.py --json``'s).
+  ``bench_budget.py --json``'s); runs of the same scene (e.g. ``--seed 0`` and ``--seed 1``) are
+  pooled, their trials together.
 
     .venv/bin/python benchmarks/bench_pattern_methods.py --rig scene:shadow,lights=32x32,size=32x24,spp=16,independent_noise=1 \\
         --truth shadow256.npz --budgets 40,100,200,400
     .venv/bin/python benchmarks/bench_pattern_methods.py --dataset shadow256.npz --sigma-rel 0.5 --budgets 40,100,200,400
 
-Each table row: one budget, the mean eq 15 error of every method (``--trials``, one by default),
-the best in bold, relume's default over the best of all of them (with the rows and columns it
+Each table row: one budget, the mean eq 15 error of every method (``--trials``, one by default;
+with more, the range of the trials' errors beside it), the best in bold, relume's default over the best of all of them (with the rows and columns it
 bought), and the best column/row method's error over the best pattern method's (below 1: the
 column/row methods win).
 """
@@ -87,12 +90,42 @@ def measure_noise(rig, T: np.ndarray, k: int, seed: int = 0) -> dict:
             "lights_on_per_pattern": float(X.reshape(k, -1).sum(axis=1).mean())}
 
 
+def time_renders(rig, k: int, seed: int = 0) -> dict:
+    """Seconds per image of ``k`` columns, rows, half-on light patterns and pixel patterns on ``rig``
+    (one image of each first, untimed: the scenes' loading and compiling)."""
+    rng = np.random.default_rng(seed)
+    (H, W, _), n = rig.image_shape, int(np.prod(rig.light_shape))
+    X = (rng.random((k + 1,) + tuple(rig.light_shape)) < 0.5).astype(np.float32)
+    Y = (rng.random((k + 1, H, W)) < 0.5).astype(np.float32)
+    kinds = {"column": (rig.columns, rng.choice(n, k + 1, replace=False)), "row": (rig.rows, rng.choice(H * W, k + 1, replace=False)),
+             "light pattern": (rig.patterns, X), "pixel pattern": (rig.pixel_patterns, Y)}
+    out = {}
+    for kind, (render, what) in kinds.items():
+        render(what[:1])
+        t0 = time.perf_counter()
+        render(what[1:])
+        out[kind] = (time.perf_counter() - t0) / k
+    return out
+
+
 def scene_label(name: str) -> str:
     """``shadow`` from ``scene:shadow,lights=...`` or ``/tmp/shadow.npz + additive noise ...``."""
     import os.path
 
     head = name.split(",")[0].split(" + ")[0]
     return head.split(":", 1)[1] if head.startswith("scene:") else os.path.splitext(os.path.basename(head))[0]
+
+
+def pool(results: list[dict]) -> dict:
+    """One record set from several runs of one scene: each (method, budget)'s trials together, their mean."""
+    by: dict = {}
+    for out in results:
+        for r in out["results"]:
+            got = by.setdefault((r["method"], r["images"]), {**r, "trials": []})
+            got["trials"] = got["trials"] + list(r["trials"])
+    for r in by.values():
+        r["mean_relative_error"] = float(np.mean([t["relative_error"] for t in r["trials"]]))
+    return {**results[0], "results": list(by.values())}
 
 
 def table(result: dict, methods=METHODS, *, scene: str | None = None, header: bool = True) -> str:
@@ -107,7 +140,7 @@ def table(result: dict, methods=METHODS, *, scene: str | None = None, header: bo
     for B in budgets:
         errs = {m: by[m, B]["mean_relative_error"] for m in methods if (m, B) in by}
         best = min(errs.values())
-        cells = [f"**{errs[m]:.3f}**" if errs[m] == best else f"{errs[m]:.3f}" for m in methods if m in errs]
+        cells = [(f"**{errs[m]:.3f}**" if errs[m] == best else f"{errs[m]:.3f}") + spread(by[m, B]) for m in methods if m in errs]
         chosen = ",".join(f"{t['rows']}r+{t['cols']}c" for t in by["default", B]["trials"]) if ("default", B) in by else ""
         ratio = f"{errs['default'] / best:.2f}x ({chosen})" if "default" in errs else "-"
         cr = [v for m, v in errs.items() if m not in PATTERN_METHODS]
@@ -115,6 +148,12 @@ def table(result: dict, methods=METHODS, *, scene: str | None = None, header: bo
         versus = f"{min(cr) / min(pt):.2f}" if cr and pt else "-"
         lines.append((f"| {scene} " if scene is not None else "") + f"| {B} | " + " | ".join(cells) + f" | {ratio} | {versus} |")
     return "\n".join(lines)
+
+
+def spread(record: dict) -> str:
+    """`` (lo-hi)``, the range of a record's trials' errors, when it has more than one trial."""
+    e = [t["relative_error"] for t in record["trials"]]
+    return f" ({min(e):.3f}-{max(e):.3f})" if len(e) > 1 else ""
 
 
 def main(argv=None) -> int:
@@ -129,21 +168,24 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=1)
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--symmetric", action="store_true")
-    ap.add_argument("--seed", type=int, default=0, help="--dataset: the noise's seed.")
+    ap.add_argument("--seed", type=int, default=0, help="The first trial's seed (trial k: seed + k); --dataset: also the noise's.")
     ap.add_argument("--json", default=None, help="Also write the records here.")
     ap.add_argument("--from-json", nargs="+", default=None)
     ap.add_argument("--measure-noise", type=int, default=0, help="--rig: only measure K columns' and patterns' noise.")
+    ap.add_argument("--time-renders", type=int, default=0,
+                    help="--rig: only time K columns, rows, light patterns and pixel patterns (seconds per image).")
     a = ap.parse_args(argv)
     methods = a.methods.split(",")
     print(f"machine: {os.cpu_count()} cores, no GPU, shared with other jobs (timings indicative only)")
-    if a.from_json:  # one table, a scene per block of rows (the methods of the first record set)
-        k = 0
+    if a.from_json:  # one table, a scene per block of rows; runs of one scene pooled (their trials together)
+        pooled: dict = {}
         for f in a.from_json:
             with open(f) as fh:
                 for name, out in json.load(fh).items():
                     print(f"{name} (from {f})", file=sys.stderr)
-                    print(table(out, methods, scene=scene_label(name), header=k == 0))
-                    k += 1
+                    pooled.setdefault(scene_label(name), []).append(out)
+        for k, (scene, outs) in enumerate(pooled.items()):
+            print(table(pool(outs), methods, scene=scene, header=k == 0))
         return 0
     from relume.evaluation.rig_budget import evaluate_budgets_on_rig
     from relume.io.datasets import load_dataset, load_truth
@@ -154,9 +196,14 @@ def main(argv=None) -> int:
         from relume.capture.acquisition import check_truth_for_rig
         from relume.capture.rigs.registry import open_rig
 
-        if a.truth is None:
-            ap.error("--rig needs --truth")
+        if a.truth is None and not a.time_renders:
+            ap.error("--rig needs --truth (but for --time-renders)")
         opened = open_rig(a.rig)
+        if a.time_renders:
+            got = time_renders(opened.rig, a.time_renders)
+            print(f"{a.rig}: seconds per image (the mean of {a.time_renders} each): "
+                  + ", ".join(f"{kind} {sec:.3f}" for kind, sec in got.items()))
+            return 0
         truth = load_truth(a.truth)
         check_truth_for_rig(truth, opened.rig, where=f"--truth {a.truth!r}", rig_description=opened.description)
         n = int(np.prod(opened.rig.light_shape))
@@ -186,8 +233,12 @@ def main(argv=None) -> int:
     else:
         ap.error("give --rig SPEC --truth PATH, --dataset PATH or --from-json")
     budgets = [b for b in budgets if b <= n - 1]
-    ev = evaluate_budgets_on_rig(rig, truth, budgets, methods=methods, trials=a.trials, light_positions=positions,
-                                 name=name, truth_path=truth_path, symmetric=sym)
+    def progress(B, m, k, trials, t):  # one line per trial, to time a run as it goes
+        print(f"  {B} images, {m}, trial {k}/{trials}: error {t.relative_error:.3f} ({time.perf_counter() - t0:.0f} s)",
+              file=sys.stderr, flush=True)
+
+    ev = evaluate_budgets_on_rig(rig, truth, budgets, methods=methods, trials=a.trials, seed=a.seed, light_positions=positions,
+                                 name=name, truth_path=truth_path, symmetric=sym, progress=progress)
     out = ev.result
     print(f"\n{name}: {n} lights, {time.perf_counter() - t0:.0f} s\n{table(out, methods)}")
     if a.json:

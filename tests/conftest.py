@@ -30,6 +30,7 @@ import os
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 def pytest_configure(config):
@@ -95,6 +96,18 @@ def rendered_dataset_path(config, params: dict = SCENE_JOB) -> Path:
                 path.unlink()
         render_ground_truth(path, job, batch_rows=4)
     return path
+
+
+@pytest.fixture(scope="module")
+def smooth_T():
+    """A smooth transport of rank about 4 over a 12x12 light plane: (12, 16, 3, 12, 12), float32
+    (the noise-estimate tests' rig: ``NoisyRig(smooth_T, ...)``)."""
+    H, W, C, L = 12, 16, 3, 12
+    rng = np.random.default_rng(3)
+    u = np.linspace(0, 1, L)
+    basis = [np.outer(np.cos(np.pi * a * u), np.cos(np.pi * b * u)).ravel() + 1.2 for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))]
+    A = rng.random((H * W * C, 4))
+    return (A @ np.array(basis)).astype(np.float32).reshape(H, W, C, L, L)
 
 
 @pytest.fixture(scope="session")

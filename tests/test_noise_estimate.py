@@ -20,16 +20,6 @@ from relume.core.noise_estimate import (BlockNoise, block_noise, fold_standard_e
 H, W, C, L = 12, 16, 3, 12
 
 
-@pytest.fixture(scope="module")
-def smooth_T():
-    """A smooth transport of rank about 4 over a 12x12 light plane: (12, 16, 3, 12, 12)."""
-    rng = np.random.default_rng(3)
-    u = np.linspace(0, 1, L)
-    basis = [np.outer(np.cos(np.pi * a * u), np.cos(np.pi * b * u)).ravel() + 1.2 for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))]
-    A = rng.random((H * W * C, 4))
-    return (A @ np.array(basis)).astype(np.float32).reshape(H, W, C, L, L)
-
-
 def relative_noise(T, sigma):
     return sigma / float(np.sqrt(np.mean(np.asarray(T, np.float64) ** 2)))
 

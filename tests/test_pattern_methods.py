@@ -164,7 +164,7 @@ def test_lanczos_on_a_symmetric_transport_uses_light_patterns_only():
 def test_compressive_recovers_a_wavelet_sparse_transport():
     """Every row is 4-sparse in the Haar basis (its mean and 3 details): recovered from 32 of 64 patterns."""
     rng = np.random.default_rng(9)
-    atoms = wavelet_atoms((8, 8))
+    atoms = wavelet_atoms((8, 8)).toarray()  # held sparse
     assert np.allclose(atoms @ atoms.T, np.eye(64))  # orthonormal on a power-of-two grid
     A = np.zeros((8 * 8 * 3, 64))
     A[:, 0] = 8.0  # the mean: every entry 1
@@ -175,6 +175,34 @@ def test_compressive_recovers_a_wavelet_sparse_transport():
     assert model.images == 32 and model.info["sparsity"] >= 4
     assert model_relative_error(model, _flat(T)) < EXACT
     assert model_relative_error(capture_compressive(MatrixRig(T).patterns, (8, 8, 3), (8, 8), 32, sparsity=2), _flat(T)) > 1e-3
+
+
+def test_compressive_pursues_on_the_dictionary_as_on_its_gram_matrix(monkeypatch):
+    """Above GRAM_MAX_ATOMS (many lights) the pursuit runs on the dictionary itself: the same model."""
+    from relume.capture import compressive
+
+    rng = np.random.default_rng(5)
+    T = rng.uniform(0.0, 1.0, (6, 5, 3, 8, 8)).astype(np.float32) * (rng.random((6, 5, 3, 8, 8)) < 0.2)
+    gram = capture_compressive(MatrixRig(T).patterns, (6, 5, 3), (8, 8), 24, seed=1)
+    monkeypatch.setattr(compressive, "GRAM_MAX_ATOMS", 0)
+    plain = capture_compressive(MatrixRig(T).patterns, (6, 5, 3), (8, 8), 24, seed=1)
+    assert plain.info["sparsity"] == gram.info["sparsity"]
+    assert np.allclose(plain.columns_at(np.arange(64)), gram.columns_at(np.arange(64)), atol=1e-5)
+
+
+def test_wavelet_atoms_synthesise_as_pywavelets_on_grids_of_any_side():
+    """Coefficients times the (sparse) atoms is pywavelets' reconstruction cut to the grid, powers of two or not."""
+    import pywt
+
+    rng = np.random.default_rng(4)
+    for shape in [(6, 10), (1, 12), (16, 8)]:
+        axes = (0, 1) if shape[0] > 1 else (1,)
+        arr, slices = pywt.coeffs_to_array(pywt.wavedecn(np.zeros(shape), "haar", mode="periodization", axes=axes), axes=axes)
+        c = rng.standard_normal(arr.shape)
+        rec = pywt.waverecn(pywt.array_to_coeffs(c, slices, output_format="wavedecn"), "haar", mode="periodization", axes=axes)
+        atoms = wavelet_atoms(shape)
+        assert atoms.shape == (c.size, int(np.prod(shape))) and atoms.nnz < atoms.shape[0] * atoms.shape[1] / 2
+        assert np.allclose(c.ravel() @ atoms, rec[: shape[0], : shape[1]].ravel())
 
 
 # ---- equal images and the command line ------------------------------------------------------------
@@ -233,3 +261,22 @@ def test_the_budget_report_draws_the_pattern_methods_beside_the_others(tmp_path)
     without = {**result, "results": [r for r in result["results"] if r["method"] not in ("hadamard", "arnoldi", "compressive")]}
     assert figure8_images(result) == (tmp_path / "rep" / "fig8.png").read_bytes()  # the same records draw the same figure,
     assert figure8_images(without) != figure8_images(result)  # and without the pattern curves another one
+
+
+def test_signed_products_show_every_pattern_at_the_full_range():
+    """A pattern whose largest value is below 1 is shown scaled to 1 and its image scaled back: the
+    product is the same, and the rig is never asked for less light than it can give."""
+    from relume.core.pattern_models import SignedProducts
+
+    rng = np.random.default_rng(0)
+    T = rng.random((5, 16))
+    asked = []
+
+    def measure(X):
+        asked.append(X.max(axis=1))
+        return X @ T.T
+
+    sp = SignedProducts(measure, 16)
+    x = rng.standard_normal(16) * 0.05  # a Krylov-like vector: signed, small entries
+    assert np.allclose(sp(x), T @ x)
+    assert np.allclose(np.concatenate(asked), 1.0) and sp.images == 2  # x - min(x) and the all-on offset

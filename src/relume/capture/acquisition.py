@@ -204,7 +204,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     if rule == RULE_TARGET:
         result = acquire_to_target(rig, target_error=target_error, max_images=max_images, batch=batch, method=method,
                                    seed=seed, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
-                                   resume=resume, on_iteration=on_iteration)
+                                   resume=resume, on_iteration=on_iteration, progress=progress)
     else:
         result = acquire(rig, batch_rows=batch, batch_cols=batch, eps=eps, max_samples=max_samples, seed=seed,
                          stop_gamma=stop_gamma, gamma=gamma, symmetric=sym, light_positions=opened.light_positions,
@@ -217,6 +217,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
                   "truncation": model.truncation}
     if rule == RULE_TARGET:
         provenance.update({"target_error": target_error, "max_images": max_images, "forced_method": method})
+        if "multiplexing" in model.info:
+            provenance["multiplexing"] = model.info["multiplexing"]
     else:
         provenance.update({"eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma})
     floor = None
@@ -248,7 +250,8 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
             "cols": result.cols, "images": result.images, "gamma": float(model.gamma), "model": str(out),
             "relative_error": error, "bound": model.bound, "clipped_entries": model.clipped_entries,
             **({"relative_error_interval": partial_error["relative_error_interval"], "partial_truth": partial_error}
-               if partial_error is not None else {})}
+               if partial_error is not None else {}),
+            **({"multiplexing": model.info["multiplexing"]} if "multiplexing" in model.info else {})}
 
 
 def _truth_of(opened, truth):

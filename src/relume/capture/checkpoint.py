@@ -94,10 +94,14 @@ class AcquisitionState:
     samples : Samples or None
         None before the first batch.
     history : tuple of Iteration
+    pattern_check : dict or None
+        The default's multiplexing check on a pattern rig, where it ran
+        (:meth:`relume.core.multiplexing.MultiplexingCheck.record`): its ``images`` count toward the budget.
     """
 
     samples: Samples | None = None
     history: tuple = ()
+    pattern_check: dict | None = None
 
 
 def check_resume(state: AcquisitionState, rig, *, symmetric: bool) -> None:
@@ -132,6 +136,8 @@ def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = No
         "image_shape": list(s.image_shape), "light_shape": list(s.light_shape), "symmetric": bool(s.symmetric),
         "history": [it.record() for it in state.history], "settings": settings or {},
     }
+    if state.pattern_check is not None:
+        meta["pattern_check"] = state.pattern_check
     arrays = {"columns": s.columns, "pixels": s.pixels, "lights": s.lights, "meta": np.asarray(json.dumps(meta)),
               "relume_output": marker_array("checkpoint")}
     if not s.symmetric:
@@ -236,7 +242,15 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     last = history[-1]
     require(last.cols == len(lights) and (symmetric or last.rows == len(pixels)),
             f"{where}: its last iteration must count its samples (r={len(pixels)}, c={len(lights)}), got r={last.rows}, c={last.cols}")
-    return AcquisitionState(samples, history), meta.get("settings", {})
+    check = meta.get("pattern_check")
+    if check is not None:
+        from ..core.multiplexing import MultiplexingCheck
+
+        try:
+            check = MultiplexingCheck.from_record(check).record()
+        except (TypeError, KeyError, ValueError, AttributeError):
+            raise InputError(f"{where}: pattern_check must be a multiplexing check's record, got {str(check)[:80]}") from None
+    return AcquisitionState(samples, history, check), meta.get("settings", {})
 
 
 def rig_identity(rig_spec: str, opened) -> dict:

@@ -61,6 +61,13 @@ SPARSITY_SHARES = (1 / 32, 1 / 16, 1 / 8, 1 / 4)
 #: 9.3 s at 50, 24 s at 100), so 5184 rows are half a minute.
 SPARSITY_MAX = 32
 
+#: The most atoms for which the pursuit works on the dictionary's Gram matrix (``p x p``, one copy
+#: per row in scikit-learn's ``orthogonal_mp_gram``); beyond, on the ``k x p`` dictionary itself
+#: (``orthogonal_mp``, one copy of it per row), the same pursuit. At 128x96 lights (``p`` = 12416)
+#: with 400 measurements and 32 atoms a row took 4.0 s on the Gram matrix and 0.82 s on the
+#: dictionary (2 shared cores at a load of 13); at 1024 lights both about 40 ms.
+GRAM_MAX_ATOMS = 4096
+
 #: Rows solved per call of the pursuit (bounds the Gram-products' temporaries, ``n x rows`` float64).
 ROW_BATCH = 4096
 
@@ -71,33 +78,56 @@ def light_shape_2d(light_shape) -> tuple[int, int]:
     return light_shape if len(light_shape) == 2 else (1, light_shape[0])
 
 
+#: Largest batch of unit coefficients reconstructed at once by :func:`wavelet_atoms`, in entries
+#: (``batch x n`` float64: 64 MB).
+ATOM_BATCH_ENTRIES = 1 << 23
+
+
 @lru_cache(maxsize=8)
-def wavelet_atoms(light_shape: tuple[int, ...], wavelet: str = WAVELET) -> np.ndarray:
+def wavelet_atoms(light_shape: tuple[int, ...], wavelet: str = WAVELET):
     """The synthesis atoms ``Ψ`` ``(p, n)``: row ``i`` is ``waverec2`` of the ``i``-th unit coefficient.
 
     With periodic extension (``mode="periodization"``) and sides that are powers of two the
     transform is orthonormal (``p = n``, ``Ψ Ψᵀ = I``); other sides give a few more coefficients
-    than lights (a frame whose atoms are cut to the grid).
+    than lights (a frame whose atoms are cut to the grid). Held sparse: a Haar atom of level ``j``
+    covers ``4^j`` lights, so ``Ψ`` holds about ``n (3 log₂(side) + 1)`` non-zeros instead of ``n²``
+    entries (at 256x192 lights, 1.2 million against 2.4 billion); the atoms are reconstructed in
+    batches (:data:`ATOM_BATCH_ENTRIES`).
 
     Returns
     -------
-    ndarray of shape (p, n), float64 (read-only, cached)
+    scipy.sparse.csr_array of shape (p, n), float64 (cached: do not modify)
     """
+    from scipy import sparse
+
     pywt = attempt_import("pywt")
     shape = light_shape_2d(light_shape)
-    axes = (0, 1) if shape[0] > 1 else (1,)
-    coeffs = pywt.wavedecn(np.zeros(shape), wavelet, mode="periodization", axes=axes)
-    arr, slices = pywt.coeffs_to_array(coeffs, axes=axes)
-    atoms = np.empty((arr.size, int(np.prod(shape))))
-    unit = np.zeros(arr.size)
-    for i in range(arr.size):
-        unit[i] = 1.0
-        rec = pywt.waverecn(pywt.array_to_coeffs(unit.reshape(arr.shape), slices, output_format="wavedecn"), wavelet,
-                            mode="periodization", axes=axes)
-        atoms[i] = rec[: shape[0], : shape[1]].ravel()
-        unit[i] = 0.0
-    atoms.setflags(write=False)
-    return atoms
+    n = int(np.prod(shape))
+    axes = (1, 2) if shape[0] > 1 else (2,)  # a batch axis first
+
+    def layout(b):  # the coefficient array's shape and slices for a batch of b planes
+        arr, slices = pywt.coeffs_to_array(pywt.wavedecn(np.zeros((b,) + shape), wavelet, mode="periodization", axes=axes),
+                                           axes=axes)
+        return arr.shape, slices
+
+    (_, *coefficient_shape), _ = layout(1)
+    p = int(np.prod(coefficient_shape))
+    batch = max(1, ATOM_BATCH_ENTRIES // max(n, p))
+    layouts = {}
+    rows, cols, vals = [], [], []
+    for a in range(0, p, batch):
+        b = min(batch, p - a)
+        arr_shape, slices = layouts.setdefault(b, layout(b))
+        unit = np.zeros((b, p))
+        unit[np.arange(b), a + np.arange(b)] = 1.0
+        rec = pywt.waverecn(pywt.array_to_coeffs(unit.reshape(arr_shape), slices, output_format="wavedecn"),
+                            wavelet, mode="periodization", axes=axes)
+        rec = rec[:, : shape[0], : shape[1]].reshape(b, n)
+        i, j = np.nonzero(rec)
+        rows.append(i + a)
+        cols.append(j)
+        vals.append(rec[i, j])
+    return sparse.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(p, n))
 
 
 def compressive_patterns(light_shape, k: int, *, seed: int = 0) -> np.ndarray:
@@ -111,16 +141,19 @@ def compressive_patterns(light_shape, k: int, *, seed: int = 0) -> np.ndarray:
 
 
 def _pursue(D: np.ndarray, Y: np.ndarray, s: int) -> np.ndarray:
-    """OMP of every column of ``Y`` ``(k, q)`` over the unit-norm atoms ``D`` ``(k, p)``: coefficients ``(p, q)``."""
-    from sklearn.linear_model import orthogonal_mp_gram
+    """OMP of every column of ``Y`` ``(k, q)`` over the unit-norm atoms ``D`` ``(k, p)``: coefficients ``(p, q)``
+    (on the Gram matrix up to :data:`GRAM_MAX_ATOMS` atoms, on ``D`` itself beyond)."""
+    from sklearn.linear_model import orthogonal_mp, orthogonal_mp_gram
 
-    G = D.T @ D
+    gram = D.shape[1] <= GRAM_MAX_ATOMS
+    G = D.T @ D if gram else None
     out = []
     with warnings.catch_warnings():  # a dark row ends the pursuit at once, with a warning per row
         warnings.simplefilter("ignore", RuntimeWarning)
         for a in range(0, Y.shape[1], ROW_BATCH):
-            Xy = D.T @ Y[:, a:a + ROW_BATCH]
-            out.append(np.asarray(orthogonal_mp_gram(G, Xy, n_nonzero_coefs=int(s))).reshape(D.shape[1], -1))
+            Yb = Y[:, a:a + ROW_BATCH]
+            coef = orthogonal_mp_gram(G, D.T @ Yb, n_nonzero_coefs=int(s)) if gram else orthogonal_mp(D, Yb, n_nonzero_coefs=int(s))
+            out.append(np.asarray(coef).reshape(D.shape[1], -1))
     return np.concatenate(out, axis=1)
 
 
@@ -128,16 +161,20 @@ def _path_errors(D: np.ndarray, Y: np.ndarray, held: np.ndarray, fit: np.ndarray
     """Squared held-out errors ``(s,)``: each row's pursuit on the ``fit`` measurements, 1 to ``s`` atoms,
     predicting the ``held`` ones (one row at a time: scikit-learn's path of several targets at once
     is cut to the first target's length when a pursuit ends early)."""
-    from sklearn.linear_model import orthogonal_mp_gram
+    from sklearn.linear_model import orthogonal_mp, orthogonal_mp_gram
 
     Df, Dh = D[fit], D[held]
-    G = Df.T @ Df
-    Xy = Df.T @ Y[fit]
+    gram = D.shape[1] <= GRAM_MAX_ATOMS  # as _pursue
+    G = Df.T @ Df if gram else None
+    Xy = Df.T @ Y[fit] if gram else None
     err = np.zeros(s)
     for t in range(Y.shape[1]):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            coef, n_iter = orthogonal_mp_gram(G, Xy[:, t], n_nonzero_coefs=int(s), return_path=True, return_n_iter=True)
+            if gram:
+                coef, n_iter = orthogonal_mp_gram(G, Xy[:, t], n_nonzero_coefs=int(s), return_path=True, return_n_iter=True)
+            else:
+                coef, n_iter = orthogonal_mp(Df, Y[fit, t], n_nonzero_coefs=int(s), return_path=True, return_n_iter=True)
         coef = np.asarray(coef).reshape(D.shape[1], -1)[:, :max(int(n_iter), 1)]
         if int(n_iter) == 0:
             coef = np.zeros((D.shape[1], 1))
@@ -150,7 +187,7 @@ def _dictionary(patterns: np.ndarray, atoms: np.ndarray) -> tuple[np.ndarray, np
     """``(D, norms)``: the ±1 sensing matrix (the all-on row kept) times ``Ψᵀ``, columns scaled to unit norm."""
     S = np.asarray(patterns, dtype=np.float64).copy()
     S[1:] = 2.0 * S[1:] - S[0]
-    D = S @ atoms.T
+    D = np.asarray((atoms @ S.T).T)
     norms = np.linalg.norm(D, axis=0)
     norms[norms == 0] = 1.0
     return D / norms, norms
@@ -170,7 +207,8 @@ def choose_sparsity(images: np.ndarray, patterns: np.ndarray, atoms: np.ndarray,
     ----------
     images : ndarray of shape (m, k)
     patterns : ndarray of shape (k, n)
-    atoms : ndarray of shape (p, n)
+    atoms : sparse array of shape (p, n)
+        :func:`wavelet_atoms`.
 
     Returns
     -------
@@ -233,7 +271,7 @@ def compressive_model(images: np.ndarray, patterns: np.ndarray, image_shape, lig
     used = np.flatnonzero(np.any(coef != 0, axis=1))
     if used.size == 0:  # nothing lit anywhere: one zero atom keeps the model's shape
         used = np.zeros(1, dtype=np.int64)
-    return pattern_model(coef[used].T, atoms[used], image_shape, light_shape, all_on=images[:, 0], method="compressive",
+    return pattern_model(coef[used].T, atoms[used].toarray(), image_shape, light_shape, all_on=images[:, 0], method="compressive",
                          info={"images": int(k), "sparsity": int(sparsity), "wavelet": wavelet,
                                "sparsity_scores": {str(s): v for s, v in scores.items()}})
 

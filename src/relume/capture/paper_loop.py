@@ -79,6 +79,9 @@ class Acquisition:
     #: The last columns-only probe of whether rows pay (:meth:`relume.core.method.Probe.record`), or
     #: None where the target rule ran none.
     probe: dict | None = None
+    #: Images taken beyond the samples (the default's multiplexing check on a pattern rig, or the
+    #: pattern capture it chose: :mod:`relume.capture.pattern_default`).
+    extra_images: int = 0
 
     @property
     def rows(self) -> int:
@@ -93,7 +96,7 @@ class Acquisition:
     @property
     def images(self) -> int:
         """``r + c``: one HDR image per light, one dual-camera image per pixel (docs/architecture.md, "Data contracts")."""
-        return self.rows + self.cols if not self.samples.symmetric else self.cols
+        return (self.rows + self.cols if not self.samples.symmetric else self.cols) + int(self.extra_images)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ import numpy as np
 from ..errors import require
 from ..core.arnoldi import arnoldi_model
 from ..core.hadamard import capture_hadamard
-from ..core.pattern_models import probe_count, probe_error, probe_patterns
+from ..core.hadamard import decoded_energy
+from ..core.pattern_models import probe_count, probe_patterns, signed_probe_estimate
 from .compressive import capture_compressive
 
 #: The pattern methods, by the names of ``relume evaluate --budget --method`` and ``relume acquire --method``.
@@ -81,6 +82,56 @@ def capture_patterns(rig, method: str, images: int, *, symmetric: bool = False, 
     return arnoldi_model(forward, image_shape, light_shape, images, adjoint=adjoint, symmetric=symmetric, signed=signed)
 
 
+def pattern_probe_estimate(model, probes: np.ndarray, probe_images: np.ndarray, *, all_on: np.ndarray,
+                           noise_variance: float = 0.0, noise_energy: float = 0.0) -> tuple[float, tuple[float, float] | None]:
+    """Eq 15 of a pattern model from binary probes, as ±1 probes against a measured all-on image.
+
+    Each probe's ``T s = 2 T b - T 1`` comes from the images alone, without trusting ``T̂ 1`` (which
+    the clamp to ``[0, max T 1]`` moves where a low-pass decode rings below 0):
+    :func:`relume.core.pattern_models.signed_probe_estimate`, ``‖T‖²`` from the model's own energy
+    plus what the probes say it misses. That split holds where the model's error is orthogonal to it:
+    a projection (Hadamard's low-pass ``T P``) and optical Arnoldi's ``T - (I - U Uᵀ) T (I - V Vᵀ)``.
+
+    Parameters
+    ----------
+    model : Model
+        A pattern model (:func:`relume.core.pattern_models.pattern_model`: ``columns · coefficients[0]``).
+    probes : ndarray of shape (h,) + light_shape
+    probe_images : ndarray of shape (h, m)
+    all_on : ndarray of shape (m,)
+        The all-on image as measured.
+    noise_variance : float, keyword-only
+        Each image entry's noise variance, where measured (0: the estimate is against the noisy probes).
+    noise_energy : float, keyword-only
+        The model's decoded noise energy ``‖N‖²_F`` where known (Hadamard: ``m σ² ‖D‖²_F``).
+
+    Returns
+    -------
+    estimate, interval
+        As :func:`relume.core.pattern_models.signed_probe_estimate`.
+    """
+    h = int(probes.shape[0])
+    signs = 2.0 * np.asarray(probes, dtype=np.float64).reshape(h, -1) - 1.0
+    M = np.asarray(model.columns, dtype=np.float64)
+    D = np.asarray(model.coefficients[0], dtype=np.float64)
+    energy = decoded_energy(M, D)[0]
+    predicted = np.asarray(model.relight_flat(signs.T), dtype=np.float64).T
+    measured = 2.0 * np.asarray(probe_images, dtype=np.float64).reshape(h, -1) - np.asarray(all_on, dtype=np.float64)[None]
+    return signed_probe_estimate(predicted, measured, noise_variance=5.0 * noise_variance,
+                                 projected_energy=energy - 2.0 * noise_energy, projection=(M @ (D @ signs.T)).T)
+
+
+def hadamard_probe_estimate(model, probes: np.ndarray, probe_images: np.ndarray, *,
+                            noise_variance: float = 0.0) -> tuple[float, tuple[float, float] | None]:
+    """:func:`pattern_probe_estimate` of a Hadamard model: its first column is the all-on image, and its
+    decoded noise energy ``m σ² ‖D‖²_F`` is known (:func:`relume.core.hadamard.decoded_energy`)."""
+    M = np.asarray(model.columns, dtype=np.float64)
+    D = np.asarray(model.coefficients[0], dtype=np.float64)
+    noise_energy = float(M.shape[0]) * float(noise_variance) * float(np.sum(D * D))  # m σ² ‖D‖²_F
+    return pattern_probe_estimate(model, probes, probe_images, all_on=M[:, 0], noise_variance=noise_variance,
+                                  noise_energy=noise_energy)
+
+
 def capture_patterns_estimated(rig, method: str, images: int, *, symmetric: bool = False, seed: int = 0,
                                signed: str = "offset"):
     """:func:`capture_patterns` with a held-out estimate of eq 15, all within ``images`` images.
@@ -93,7 +144,7 @@ def capture_patterns_estimated(rig, method: str, images: int, *, symmetric: bool
     - ``hadamard``, ``arnoldi``: their patterns are not random, so a held-out one says nothing of the
       rest (a left-out Walsh pattern is orthogonal to the kept ones); :func:`relume.core.pattern_models.probe_count`
       images of the budget go to random probe patterns instead, the method captures with the rest,
-      and :func:`relume.core.pattern_models.probe_error` scores it on the probes.
+      and the probes score it (:func:`pattern_probe_estimate`).
 
     Returns
     -------
@@ -112,6 +163,11 @@ def capture_patterns_estimated(rig, method: str, images: int, *, symmetric: bool
     light_shape = tuple(int(s) for s in rig.light_shape)
     model = capture_patterns(rig, method, images - h, symmetric=symmetric, seed=seed, signed=signed)
     probes = probe_patterns(light_shape, h, seed=seed)
-    est = probe_error(model, probes, np.asarray(rig.patterns(probes), dtype=np.float64))
+    probe_images = np.asarray(rig.patterns(probes), dtype=np.float64).reshape(h, -1)
+    if method == "hadamard":
+        est = hadamard_probe_estimate(model, probes, probe_images)[0]
+    else:  # arnoldi: its first pattern is the constant one, its first column that image over √n
+        all_on = np.asarray(model.columns[:, 0], dtype=np.float64) * np.sqrt(float(model.n))
+        est = pattern_probe_estimate(model, probes, probe_images, all_on=all_on)[0]
     return model.with_info(estimated_error=est, estimate=f"{h} random probe patterns", probes=h,
                            images=(images - h if model.images is None else model.images) + h)

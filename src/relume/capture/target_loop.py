@@ -27,6 +27,7 @@ from ..core.method import PROBE_MIN_LIGHTS, kernel_nystrom, parse_gamma
 from ..core.nystrom import Model
 from ..core.samples import Samples
 from .checkpoint import AcquisitionState, Iteration, check_resume
+from .pattern_default import arnoldi_to_target, hadamard_to_target, has_dual, needs_check, run_check
 from .paper_loop import STOPPED_MAX_SAMPLES, Acquisition, CaptureClock, next_batch_lights, next_batch_pixels, sample_limits
 from .sample_sets import aligned, merge_samples
 
@@ -57,6 +58,11 @@ TREND_ITERATIONS = 4
 #: by this factor since the last probe: the probe costs two kernel Nyström fits, and its answer
 #: changes slowly with the budget.
 PROBE_GROWTH = 1.25
+
+#: The fewest ``max_images`` at which the default checks multiplexing on a pattern rig
+#: (:mod:`relume.capture.pattern_default`): the check's four pattern images leave 16 for columns and
+#: rows, and a Hadamard capture its probes and a dozen Walsh patterns.
+MIN_CHECK_IMAGES = 20
 
 #: Methods the target rule can force (``relume acquire --method``); ``default`` chooses.
 TARGET_METHODS = ("default", "interpolation", "kernel-nystrom", "smooth-nystrom")
@@ -98,6 +104,14 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
 
 def _images(it) -> int:
     return int(it.rows) + int(it.cols)
+
+
+def estimates_stalled(estimates) -> bool:
+    """"Stops improving", on a list of estimates (one per iteration): the best of the last
+    :data:`STALL_ITERATIONS` is not below :data:`IMPROVEMENT` times the best before them."""
+    finite = [float(e) for e in estimates if e is not None and np.isfinite(e)]
+    return (len(finite) > STALL_ITERATIONS
+            and min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS]))
 
 
 def projected_images(history, target_error: float) -> tuple[float, float]:
@@ -218,7 +232,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
                       symmetric: bool = False, light_positions: np.ndarray | None = None,
                       resume: AcquisitionState | None = None,
                       on_iteration: Callable[[Iteration, AcquisitionState], None] | None = None,
-                      align_rows: bool = True, stop_on_estimate: bool = True) -> Acquisition:
+                      align_rows: bool = True, stop_on_estimate: bool = True,
+                      progress: Callable[[str], None] | None = None) -> Acquisition:
     """Capture until the held-out estimate of eq 15 reaches ``target_error`` (the target rule).
 
     Every iteration adds ``batch`` images, then fits the model it would stop with
@@ -236,6 +251,13 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     - ``interpolation``: columns only. ``kernel-nystrom``, ``smooth-nystrom``: half rows, half
       columns, from the start.
     - A symmetric rig: columns only (its rows are its columns); default chooses as above.
+    - ``default`` on a rig that shows light patterns and does not declare its noise
+      (:func:`relume.capture.pattern_default.needs_check`): before the first batch, the multiplexing
+      check (two columns, the first of the capture, and four pattern images, counted); where it
+      says multiplexing gains, the capture goes on under light patterns (not resumable): optical
+      Arnoldi where the rig has the dual setup (:func:`relume.capture.pattern_default.arnoldi_to_target`),
+      else Hadamard patterns (:func:`relume.capture.pattern_default.hadamard_to_target`), scored on
+      probes every batch until the target; else as above.
 
     It stops (:func:`target_stop`) when the estimate reaches ``target_error``, at ``max_images``
     (the last batch trimmed to fit), when the estimate stops improving (less than 1 % over the
@@ -257,6 +279,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     method : {"default", "interpolation", "kernel-nystrom", "smooth-nystrom"}, keyword-only
     seed, gamma, symmetric, light_positions, resume, on_iteration, align_rows : keyword-only
         As for :func:`relume.capture.paper_loop.acquire`.
+    progress : callable (str) -> None, optional, keyword-only
+        A line per step of a pattern capture the default chose (``on_iteration`` reports the others).
 
     Returns
     -------
@@ -285,9 +309,10 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     max_images = int(max_images)
 
     def images_of(s: Samples | None) -> int:
+        extra = 0 if state.pattern_check is None else int(state.pattern_check["images"])
         if s is None:
-            return 0
-        return len(s.lights) if s.symmetric else len(s.lights) + len(s.pixels)
+            return extra
+        return extra + (len(s.lights) if s.symmetric else len(s.lights) + len(s.pixels))
 
     def stop_of(s: Samples | None, history) -> str | None:
         if not history:
@@ -299,6 +324,24 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         return target_stop(history, target_error=target_error if stop_on_estimate else -1.0, max_images=max_images,
                            images=images_of(s), at_rig_limit=full, stall=stop_on_estimate)
 
+    if (method == "default" and state.samples is None and max_images >= MIN_CHECK_IMAGES
+            and needs_check(rig, symmetric=symmetric)):
+        lights = next_batch_lights(light_shape, None, 2, seed=seed, light_positions=light_positions)
+        checked = run_check(rig, lights, seed=seed)
+        two = _columns_only(None, checked.columns, checked.lights, (H, W, C), light_shape, symmetric)
+        if progress is not None:
+            c = checked.check
+            progress(f"multiplexing check: noise {c.bright_noise:.3g} under half the lights, {c.dim_noise:.3g} under "
+                     f"one or two; gain {c.gain:.3g}: " + ("capturing under Hadamard patterns" if c.multiplex
+                                                           else "capturing columns and rows"))
+        if checked.check.multiplex:
+            # optical Arnoldi, the best pattern method measured, where the rig has its dual setup; else Hadamard
+            to_target = arnoldi_to_target if has_dual(rig) else hadamard_to_target
+            pattern_model, history, stopped = to_target(rig, checked, max_images=max_images, target_error=target_error,
+                                                        batch=batch, seed=seed, stop_on_estimate=stop_on_estimate,
+                                                        progress=progress, stall=estimates_stalled)
+            return Acquisition(two, history, stopped, pattern_model, extra_images=int(pattern_model.images) - 2)
+        state = AcquisitionState(two, (), checked.check.record())
     model = None
     probed, last_probe = 0, None  # the light count of the last probe, and its record
     last_method = state.history[-1].method if state.history else None
@@ -356,7 +399,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
                            float("nan") if model is None else float(model.gamma), float("nan"), float("nan"), 0,
                            time.perf_counter() - t0, clock.seconds, estimated_error=est,
                            method=None if model is None else (model.method or method), estimated_noise=noise)
-        state = AcquisitionState(samples, state.history + (record,))
+        state = AcquisitionState(samples, state.history + (record,), state.pattern_check)
         if rows_refuted(samples, record.method, method=method):
             refuted, rows_pay = True, False
         if on_iteration is not None:
@@ -367,4 +410,7 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
     require(model is not None, f"the target rule needs at least {coordinates.shape[1] + 1} lights to interpolate from, "
                                f"got {len(final.lights)}; raise --max-images or use --eps")
-    return Acquisition(final, state.history, stopped, model, probe=last_probe)
+    extra = 0
+    if state.pattern_check is not None:
+        model, extra = model.with_info(multiplexing=state.pattern_check), int(state.pattern_check["images"])
+    return Acquisition(final, state.history, stopped, model, probe=last_probe, extra_images=extra)

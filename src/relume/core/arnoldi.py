@@ -34,6 +34,8 @@ matrix", SIAM J. Numer. Anal. B 2(2), 1965; Lanczos 1950.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from ..errors import require
@@ -61,7 +63,7 @@ def _orthogonalise(w: np.ndarray, basis: list[np.ndarray]) -> tuple[np.ndarray, 
 
 
 def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=None, symmetric: bool = False,
-                  signed: str = "offset"):
+                  signed: str = "offset", every: int | None = None, stop: Callable | None = None):
     """Capture with the Krylov iteration through ``forward`` (and ``adjoint``) until ``images`` images are taken.
 
     Parameters
@@ -79,6 +81,10 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
         ``light_shape == (H, W)`` and each channel's ``T_c`` symmetric: Lanczos on light patterns.
     signed : {"offset", "split"}, keyword-only
         How a signed pattern is measured (:class:`~relume.core.pattern_models.SignedProducts`).
+    every, stop : keyword-only, optional
+        Every ``every`` images (after a whole step), the model so far is made and passed to
+        ``stop(model) -> bool``; True ends the iteration there (a target reached). The model returned
+        is then that one: the same as a capture with a budget of the images taken.
 
     Returns
     -------
@@ -95,7 +101,6 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
     H, W, C = (int(s) for s in image_shape)
     light_shape = tuple(int(s) for s in light_shape)
     n, P_ = int(np.prod(light_shape)), H * W
-    m = P_ * C
     if symmetric:
         require(n == P_, f"a symmetric transport's lights must be its pixels ({P_}), got {n} lights")
     else:
@@ -110,6 +115,21 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
     V, TV = [], []  # light patterns (n,) orthonormal, and their images (m,)
     U, UT = [], []  # pixel patterns (H·W,) orthonormal, and their light-plane images (C, n)
     v = np.full(n, 1.0 / np.sqrt(n))
+    due = [int(every) if every else None]
+    stopped_at = []  # the model that ``stop`` accepted
+
+    def checkpoint() -> bool:
+        """After a whole step: every ``every`` images, ``stop`` on the model so far."""
+        if stop is None or due[0] is None or taken() < due[0]:
+            return False
+        while due[0] <= taken():
+            due[0] += int(every)
+        model = _assemble(V, TV, U, UT, symmetric, (H, W, C), light_shape, taken(), signed)
+        if stop(model):
+            stopped_at.append(model)
+            return True
+        return False
+
     while True:
         # a light pattern
         if taken() + fwd.cost(v) > budget:
@@ -118,6 +138,8 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
         TV.append(fwd(v))
         g = TV[-1].reshape(P_, C).sum(axis=1)  # G v: the channels' sum (pixel space)
         if symmetric:
+            if checkpoint():
+                break
             v, kept = _orthogonalise(g, V)
             if kept < BREAKDOWN:
                 break
@@ -132,11 +154,23 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
             break
         U.append(u)
         UT.append(dual(u).reshape(C, n))
+        if checkpoint():
+            break
         v, kept = _orthogonalise(UT[-1].sum(axis=0), V)  # Gᵀ u
         if kept < BREAKDOWN:
             break
         v = v / np.linalg.norm(v)
     require(bool(V), f"arnoldi images must allow one light pattern, got {budget}")
+    if stopped_at:
+        return stopped_at[0]
+    return _assemble(V, TV, U, UT, symmetric, (H, W, C), light_shape, taken(), signed)
+
+
+def _assemble(V, TV, U, UT, symmetric: bool, image_shape, light_shape, images: int, signed: str):
+    """The pattern model ``T̂_c = T_c V Vᵀ + U Uᵀ T_c (I - V Vᵀ)`` from the steps so far (module docstring)."""
+    H, W, C = image_shape
+    n, P_ = int(np.prod(light_shape)), H * W
+    m = P_ * C
     Vm = np.stack(V, axis=1)  # (n, kv)
     TVm = np.stack(TV, axis=1)  # (m, kv)
     kv = Vm.shape[1]
@@ -156,5 +190,5 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
         Q[kv + c * ku: kv + (c + 1) * ku] = UTc[c] - (UTc[c] @ Vm) @ Vm.T
     all_on = TVm[:, 0] * np.sqrt(n)  # the first pattern is 1 / √n
     return pattern_model(columns, Q, (H, W, C), light_shape, all_on=all_on, method="arnoldi",
-                         info={"images": int(taken()), "light_patterns": int(kv), "pixel_patterns": int(0 if symmetric else ku),
+                         info={"images": int(images), "light_patterns": int(kv), "pixel_patterns": int(0 if symmetric else ku),
                                "symmetric": bool(symmetric), "signed": signed})

@@ -146,6 +146,24 @@ def hadamard_decoder(hp: HadamardPatterns) -> np.ndarray:
     return D
 
 
+def decoded_energy(images: np.ndarray, decoder: np.ndarray, noise_variance: float = 0.0) -> tuple[float, float]:
+    """``(‖M D‖²_F, m σ² ‖D‖²_F)``: a linear decode's energy and its noise's expected energy.
+
+    Computed through ``k x k`` Gram matrices (``‖M D‖² = tr(MᵀM · D Dᵀ)``), never the ``(m, n)`` product.
+
+    Parameters
+    ----------
+    images : ndarray of shape (m, k)
+    decoder : ndarray of shape (k, n)
+    noise_variance : float
+        ``σ²``, each image entry's noise variance.
+    """
+    M = np.asarray(images, dtype=np.float64)
+    D = np.asarray(decoder, dtype=np.float64)
+    energy = float(np.sum((M.T @ M) * (D @ D.T)))
+    return energy, float(M.shape[0]) * float(noise_variance) * float(np.sum(D * D))
+
+
 def hadamard_model(images: np.ndarray, hp: HadamardPatterns, image_shape, light_shape):
     """The multiplexed estimate as a :class:`~relume.core.nystrom.Model`: ``T̂ = M D``.
 

@@ -81,17 +81,19 @@ def fraction_kept(samples: Samples, folds: int) -> float:
 
 
 def with_extrapolation(samples: Samples, gamma: float, chosen: HoldoutScore, *, folds: int, seed: int,
-                       scale: float, exact: bool = False) -> HoldoutScore:
+                       scale: float, exact: bool = False, design: str = "rows") -> HoldoutScore:
     """``chosen`` (scored with ``folds``) with its error extrapolated to the full capture.
 
     Scores the same cutoff with :data:`EXTRAPOLATION_FOLDS` folds (fewer, so a smaller capture)
     and applies :func:`extrapolated_error`. Returns ``chosen`` unchanged when the two fold counts
-    coincide (tiny captures).
+    coincide (tiny captures). ``design``: the measurement of ``A`` both are scored on
+    (:func:`~relume.core.holdout_scoring.holdout_plan`).
     """
     far_folds = min(EXTRAPOLATION_FOLDS, folds - 1)
     if far_folds < 2 or fold_count(samples, far_folds) >= fold_count(samples, folds):
         return chosen
-    far = holdout_scores(samples, gamma, cutoffs=(chosen.cutoff,), folds=far_folds, seed=seed, scale=scale, **_sizes(exact))[0]
+    far = holdout_scores(samples, gamma, cutoffs=(chosen.cutoff,), folds=far_folds, seed=seed, scale=scale, design=design,
+                         **_sizes(exact))[0]
     value = extrapolated_error(chosen, far, fraction_kept(samples, folds), fraction_kept(samples, far_folds))
     return replace(chosen, extrapolated=value)
 
@@ -126,6 +128,58 @@ def select_truncation(samples: Samples, gamma: float, *, folds: int = HOLDOUT_FO
         chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale, exact=exact)
         chosen = replace(chosen, extrapolated=_combined(chosen.relative_error, _blow_up(samples, gamma, chosen.cutoff, scale, seed=seed, exact=exact)))
     return chosen
+
+
+def measures_A_twice(samples: Samples) -> bool:
+    """Whether the columns and the rows measured the block ``A`` apart (a rig's capture: each with its
+    own noise), so that the columns' measurement, the one the reconstruction reads, differs from the rows'."""
+    if samples.symmetric or samples.rows is None or not len(samples.pixels):
+        return False
+    return not np.array_equal(samples.columns[samples.row_index], np.asarray(samples.rows)[:, samples.lights])
+
+
+def reconstruction_score(samples: Samples, gamma: float, cutoff: float, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
+                         exact: bool = False) -> HoldoutScore:
+    """The held-out estimate of eq 15 at a chosen γ and cutoff, its folds predicting as the reconstruction does.
+
+    The γ search scores each fold's reduced capture on ``A`` as the rows measured it
+    (:func:`estimate_gamma_holdout`). The reconstruction reads ``f(A)`` from the columns
+    (:func:`relume.core.nystrom.nystrom_fit`), and an unsampled pixel's entries at the sampled lights
+    are its entries in the columns; on a rig the rows are the noisier measurement (a row is one
+    pixel's response to every light), so predicting the held-out pixels from their rows' entries
+    carries noise into the predictions that no unsampled pixel's has, and the estimate is pessimistic
+    (docs/validation.md, "The noise-aware estimate", measures it). Here
+    the folds read ``A`` from the columns (``design="columns"`` of
+    :func:`~relume.core.holdout_scoring.holdout_plan`): cross-validation scores the procedure as it is
+    applied (Hastie, Tibshirani and Friedman 2009, *The Elements of Statistical Learning*, 7.10.2).
+    Extrapolated from a second fold count and with the blow-up check's error added, as
+    :func:`select_truncation`'s estimate is.
+
+    Parameters
+    ----------
+    samples : Samples
+    gamma, cutoff : float
+        The chosen kernel exponent and relative pseudoinverse cutoff.
+    folds, seed : int, keyword-only
+    exact : bool, keyword-only
+        Score every unsampled row and light.
+
+    Returns
+    -------
+    HoldoutScore
+        ``relative_error`` the estimate; the rows-design score of :func:`select_truncation` where ``A``
+        was measured once (:func:`measures_A_twice` false: the two designs are the same fit).
+    """
+    scale = samples.scale
+    design = "columns" if measures_A_twice(samples) else "rows"
+    chosen = holdout_scores(samples, gamma, cutoffs=(float(cutoff),), folds=folds, seed=seed, scale=scale, design=design,
+                            **_sizes(exact))[0]
+    chosen = with_extrapolation(samples, gamma, chosen, folds=folds, seed=seed, scale=scale, exact=exact, design=design)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):  # as estimate_gamma_holdout's blow-up check: the same bits everywhere
+        blow = _blow_up(samples, gamma, chosen.cutoff, scale, seed=seed, exact=exact)
+    return replace(chosen, extrapolated=_combined(chosen.relative_error, blow))
 
 
 def minimise_log_gamma(objective, lo: float, hi: float, *, grid_points: int = AUTO_GAMMA_GRID,
@@ -225,13 +279,21 @@ def estimate_gamma_holdout(samples: Samples, *, folds: int = HOLDOUT_FOLDS, boun
 
 
 def relative_fold_se(score: HoldoutScore) -> float:
-    """``se / e`` of a score's held-out error from its folds (:attr:`HoldoutScore.fold_standard_error`,
-    corrected for the folds' overlap: :func:`relume.core.noise_estimate.overlap_corrected_se`):
-    the relative spread carried to the extrapolated estimate, which scales the held-out error."""
+    """``se / e`` of a score's held-out error: the relative spread carried to the extrapolated
+    estimate, which scales the held-out error.
+
+    Two independent sources, their variances added: the folds' (:attr:`HoldoutScore.fold_standard_error`,
+    corrected for the folds' overlap: :func:`relume.core.noise_estimate.overlap_corrected_se`) and
+    the random subsets of unsampled rows and lights scored (:attr:`HoldoutScore.standard_error`, 0
+    where every one was scored). The subsets are drawn once and scored in every fold, so the
+    folds' spread cannot show their draw's error; the draw is independent of the fold split, so the
+    two errors' variances add.
+    """
     from .noise_estimate import overlap_corrected_se
 
     h = score.holdout_error
     if not np.isfinite(h) or h <= 0:
         return float("nan")
     folds = 0 if score.fold_sums is None else int(np.shape(score.fold_sums[0])[0])
-    return float(overlap_corrected_se(score.fold_standard_error, folds) / h)
+    fold_se = overlap_corrected_se(score.fold_standard_error, folds)
+    return float(np.hypot(fold_se, score.standard_error) / h)

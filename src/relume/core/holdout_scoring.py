@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import require
 from .fold_prediction import FoldSide, fold_target, prediction_factors, reduced_svd, retained_ranks, score_ranks
 from .kernel import kernel_map
 from .linalg import HOLDOUT_CUTOFFS
@@ -43,6 +44,12 @@ from .subsampling import HOLDOUT_LIGHTS, HOLDOUT_ROWS, cell_weights, draw_subset
 
 #: Default folds: each holds out a tenth of the samples (docs/validation.md#the-estimators-constants).
 HOLDOUT_FOLDS = 10
+
+#: Which measurement of the block ``A`` (sampled pixels x sampled lights) a fold's reduced fit and
+#: its held-out pixels read (:func:`holdout_plan`): the rows' (``R[:, lights]``, what the γ search
+#: scores) or the columns' (``C[sampled rows]``, what the reconstruction reads). A rig measures ``A``
+#: twice, each with its own noise; a dataset's simulated captures once (the two are equal).
+HOLDOUT_DESIGNS = ("rows", "columns")
 
 #: Held-out errors within this fraction of the least count as equal (docs/validation.md#the-estimators-constants).
 CUTOFF_TOLERANCE = 0.02
@@ -237,7 +244,8 @@ def _side_standard_error(E: float, T: float, a: np.ndarray, b: np.ndarray, popul
 
 def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, folds: int = HOLDOUT_FOLDS,
                    seed: int = 0, scale: float | None = None, units: bool = False,
-                   rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS, plan: "HoldoutPlan | None" = None) -> list[HoldoutScore]:
+                   rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS, plan: "HoldoutPlan | None" = None,
+                   design: str = "rows") -> list[HoldoutScore]:
     """Predict held-out sampled rows and columns from the rest, for each relative cutoff.
 
     Parameters
@@ -263,6 +271,9 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
         :func:`holdout_plan` of these samples with these ``folds``, ``seed``, ``scale``, ``rows``
         and ``lights`` (which it then overrides): a search over γ makes it once and scores every
         γ with it.
+    design : {"rows", "columns"}, keyword-only
+        Which measurement of the block ``A`` each fold's reduced ``f(A')`` and its held-out pixels'
+        entries at the kept lights are read from (:data:`HOLDOUT_DESIGNS`); ignored with ``plan``.
 
     Returns
     -------
@@ -272,7 +283,7 @@ def holdout_scores(samples: Samples, gamma: float, *, cutoffs=HOLDOUT_CUTOFFS, f
 
     with threadpool_limits(limits=1, user_api="blas"):  # small products: threads only contend (and bits stay fixed)
         if plan is None:
-            plan = holdout_plan(samples, folds=folds, seed=seed, scale=scale, rows=rows, lights=lights)
+            plan = holdout_plan(samples, folds=folds, seed=seed, scale=scale, rows=rows, lights=lights, design=design)
         return score_plan(plan, gamma, cutoffs=cutoffs, units=units)
 
 
@@ -302,8 +313,16 @@ class HoldoutPlan:
 
 
 def holdout_plan(samples: Samples, *, folds: int = HOLDOUT_FOLDS, seed: int = 0, scale: float | None = None,
-                 rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS) -> HoldoutPlan:
-    """The γ-independent part of :func:`holdout_scores` (same parameters): fold split, subsets, targets."""
+                 rows: int | None = HOLDOUT_ROWS, lights: int | None = HOLDOUT_LIGHTS, design: str = "rows") -> HoldoutPlan:
+    """The γ-independent part of :func:`holdout_scores` (same parameters): fold split, subsets, targets.
+
+    ``design="columns"`` reads each fold's reduced ``f(A')`` and its held-out pixels' entries at the
+    kept lights from ``A`` as the columns measured it, ``C[sampled rows]``, as
+    :func:`relume.core.nystrom.nystrom_fit` and an unsampled pixel's reconstruction read them;
+    ``"rows"`` (the γ search's) from ``R[:, lights]``. The right factors (the rows at the lights
+    predicted) and the targets are the same either way. Symmetric samples measure ``A`` once.
+    """
+    require(design in HOLDOUT_DESIGNS, f"design must be one of {HOLDOUT_DESIGNS}, got {design!r}")
     rng = np.random.default_rng(seed)  # the fold split only
     row_rng = np.random.default_rng([seed, _ROWS_STREAM])
     light_rng = np.random.default_rng([seed, _LIGHTS_STREAM])
@@ -369,7 +388,10 @@ def holdout_plan(samples: Samples, *, folds: int = HOLDOUT_FOLDS, seed: int = 0,
             # held-out lights' columns at the unsampled pixels
             "columns_side": fold_target(C_unsampled[:, held_l], row_weight, light_w[held_l], 0, (0, unsampled_rows.size), scale),
         })
-    return HoldoutPlan(scale, False, {"R_lit": R_lit, "R_sub": R_sub, "C_unsampled": C_unsampled}, entries, subsets)
+    sources = {"R_lit": R_lit, "R_sub": R_sub, "C_unsampled": C_unsampled}
+    if design == "columns":
+        sources["A_columns"] = samples.columns[samples.row_index]  # (rC, c): A as the columns measured it
+    return HoldoutPlan(scale, False, sources, entries, subsets)
 
 
 def score_plan(plan: HoldoutPlan, gamma, *, cutoffs, units, ceiling: float | None = None):
@@ -407,15 +429,16 @@ def score_plan(plan: HoldoutPlan, gamma, *, cutoffs, units, ceiling: float | Non
     else:
         acc = _Accumulator(cutoffs, gamma, plan.scale, sides=2, units=units, subsets=plan.subsets)
         fA = f(plan.sources["R_lit"])
+        fA_fit = f(plan.sources["A_columns"]) if "A_columns" in plan.sources else fA  # the design's A
         fR_sub = f(plan.sources["R_sub"])
         fC_unsampled = f(plan.sources["C_unsampled"])
         jobs = []
         for e in plan.folds:
             keep_rows, held_rows, keep_l, held_l = e["keep_rows"], e["held_rows"], e["keep_l"], e["held_l"]
             fA_held_l = fA[:, held_l]
-            jobs.append((fA[keep_rows][:, keep_l], [
+            jobs.append((fA_fit[keep_rows][:, keep_l], [
                 # held-out pixels' rows at the unseen lights
-                FoldSide(fA[held_rows][:, keep_l], None, (fR_sub, fA_held_l), keep_rows, e["rows_side"]),
+                FoldSide(fA_fit[held_rows][:, keep_l], None, (fR_sub, fA_held_l), keep_rows, e["rows_side"]),
                 # held-out lights' columns at the unsampled pixels
                 FoldSide(fC_unsampled, keep_l, (fA_held_l,), keep_rows, e["columns_side"]),
             ]))

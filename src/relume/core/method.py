@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, require
-from .holdout import estimate_gamma_holdout, relative_fold_se, select_truncation
+from .holdout import estimate_gamma_holdout, measures_A_twice, reconstruction_score, relative_fold_se, select_truncation
 from .noise_estimate import BlockNoise, CaptureNoise, with_noise_estimate
 from .kernel import GAMMA_BOUNDS, GammaEstimate, check_gamma, estimate_gamma_paper, kernel_map, rank_factor
 from .linalg import DEFAULT_TRUNCATION, Truncation
@@ -85,11 +85,11 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
     gamma = check_gamma(gamma)
     info = {}
     if truncation.rule == "holdout":
-        chosen = select_truncation(samples, gamma, folds=int(truncation.value), seed=seed)
+        folds = int(truncation.value)
+        chosen = select_truncation(samples, gamma, folds=folds, seed=seed)
         truncation = Truncation("relative", chosen.cutoff)
         noise = capture_noise(samples, coordinates, seed=seed)
-        with_noise_estimate(info, chosen.relative_error, relative_fold_se(chosen), _sides_noise(noise, chosen.side_errors),
-                            noise.mean)
+        info = _estimate_record(samples, gamma, chosen.cutoff, chosen, noise, seed=seed, folds=folds)
     model = nystrom_fit(samples, gamma=gamma, truncation=truncation, validate=False)
     return model.with_info(**info) if info else model
 
@@ -115,6 +115,32 @@ def _sides_noise(noise: CaptureNoise, side_errors) -> BlockNoise:
     if len(side_errors) != 2:  # a symmetric capture (one side) or none: A measured once
         return BlockNoise(0.0, 0.0, 0)
     return noise.for_sides(side_errors, (1.0, 1.0))
+
+
+def _estimate_record(samples: Samples, gamma: float, cutoff: float, searched, noise: CaptureNoise, *, seed: int,
+                     folds: int | None = None) -> dict:
+    """The noise-aware estimate a kernel Nyström model records (:func:`relume.core.noise_estimate.with_noise_estimate`).
+
+    ``searched`` is the held-out score the choice of γ and cutoff made (a
+    :class:`~relume.core.holdout_scoring.HoldoutScore` or :class:`~relume.core.kernel.GammaEstimate`:
+    ``relative_error`` or ``objective``, ``side_errors``, its relative standard error). Where the
+    capture measured ``A`` twice (:func:`relume.core.holdout.measures_A_twice`) the estimate is
+    rescored as the reconstruction predicts (:func:`relume.core.holdout.reconstruction_score`) and
+    the searched one kept as ``comparison_error``: what :func:`relume_default` compares, its margins
+    measured on it."""
+    if isinstance(searched, GammaEstimate):
+        value, rse, sides = searched.objective, searched.relative_se, searched.side_errors
+    else:
+        value, rse, sides = searched.relative_error, relative_fold_se(searched), searched.side_errors
+    record = with_noise_estimate({}, value, rse, _sides_noise(noise, sides), noise.mean)
+    if measures_A_twice(samples):
+        kw = {} if folds is None else {"folds": folds}
+        score = reconstruction_score(samples, gamma, cutoff, seed=seed, **kw)
+        compared = record["estimated_error"]
+        record = with_noise_estimate({}, score.relative_error, relative_fold_se(score), _sides_noise(noise, score.side_errors),
+                                     noise.mean)
+        record["comparison_error"] = compared
+    return record
 
 
 def estimate_gamma(samples: Samples, gamma="auto", *, seed: int = 0) -> GammaEstimate:
@@ -172,8 +198,8 @@ def kernel_nystrom(samples: Samples, *, gamma="auto", truncation: Truncation = D
     if estimate.truncation and truncation.rule == "holdout":
         model = fit(samples, gamma=estimate.gamma, truncation=Truncation.parse(estimate.truncation), validate=False)
         noise = capture_noise(samples, coordinates, seed=seed)
-        model = model.with_info(**with_noise_estimate({}, estimate.objective, estimate.relative_se,
-                                                      _sides_noise(noise, estimate.side_errors), noise.mean))
+        cutoff = float(Truncation.parse(estimate.truncation).value)
+        model = model.with_info(**_estimate_record(samples, estimate.gamma, cutoff, estimate, noise, seed=seed))
     else:
         model = fit(samples, gamma=estimate.gamma, truncation=truncation, seed=seed, validate=False, coordinates=coordinates)
     return model.with_info(gamma_estimate=estimate)

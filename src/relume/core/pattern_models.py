@@ -74,8 +74,17 @@ class SignedProducts:
         require(self.signed in SIGNED_MODES, f"signed must be one of {SIGNED_MODES}, got {self.signed!r}")
 
     def _take(self, x: np.ndarray) -> np.ndarray:
+        """One image of the non-negative ``x``, shown at the full range: ``max(x) · T (x / max(x))``.
+
+        A projector's or a light stage's power per light is bounded (at 1, a rig's unit), and a
+        pattern that uses a fifth of that range collects a fifth of the light against the same camera
+        noise: Krylov vectors are such patterns (entries about ``1 / √n`` about their minimum).
+        """
         self.images += 1
-        return np.asarray(self.measure(np.asarray(x, dtype=np.float64)[None]), dtype=np.float64)[0]
+        x = np.asarray(x, dtype=np.float64)
+        top = float(x.max()) if x.size else 0.0
+        scale = top if top > 0 else 1.0
+        return scale * np.asarray(self.measure((x / scale)[None]), dtype=np.float64)[0]
 
     def cost(self, x: np.ndarray) -> int:
         """Images that :meth:`__call__` would take for ``x``."""
@@ -190,3 +199,73 @@ def probe_error(model: Model, probes: np.ndarray, images: np.ndarray) -> float:
     num = float(np.sum((pred[:, :h].T - Y) ** 2))
     den = float(np.sum((Y - pred[:, h][None] / 2) ** 2))
     return float(np.sqrt(num / den)) if den > 0 else float("nan")
+
+
+#: The two-sided level of :func:`signed_probe_estimate`'s interval: 90 %, as the held-out estimate's.
+PROBE_INTERVAL_LEVEL = 0.90
+
+
+def signed_probe_estimate(predicted: np.ndarray, measured: np.ndarray, *, noise_variance: float = 0.0,
+                          projected_energy: float | None = None,
+                          projection: np.ndarray | None = None) -> tuple[float, tuple[float, float] | None]:
+    """Eq 15 from ±1 probes, against the clean transport, with a jackknife interval over the probes.
+
+    Each probe ``s_k = 2 b_k - 1`` is measured as ``z_k = 2 y_k - y_1`` (its binary image and the
+    all-on image). With ``E = T̂ - T`` and noise of variance ``σ_z²`` per entry of ``z``,
+    ``E‖T̂ s - z‖² = ‖E‖²_F + m σ_z²`` and ``E‖z‖² = ‖T‖²_F + m σ_z²`` (Ward 2009, the noise
+    removed): no entry of ``T̂`` need be exact, unlike :func:`probe_error`'s ``T̂ 1 = T 1`` (a model
+    clamped to ``[0, max T 1]`` moves ``T̂ 1``).
+
+    Parameters
+    ----------
+    predicted : ndarray of shape (h, m)
+        ``T̂ s_k``, the model's images under the probes' signs.
+    measured : ndarray of shape (h, m)
+        ``z_k``.
+    noise_variance : float, keyword-only
+        ``σ_z²`` (``5 σ²`` for images of noise variance ``σ²`` each: ``2² σ² + σ²``).
+    projected_energy, projection : keyword-only, optional
+        For a model whose linear part is a projection plus noise, ``T̂_lin = T P + N``: ``‖T P‖²``
+        (``‖T̂_lin‖² - ‖N‖²``) and ``T̂_lin s_k`` ``(h, m)``. Given, ``‖T‖²`` is
+        ``‖T P‖² + ‖T (I - P)‖²``, the second from the probes (``‖T̂_lin s - z‖² - m σ_z² - ‖N‖²``
+        in expectation ``‖T (I - P)‖²``; ``‖N‖²`` folded into ``projected_energy`` by the caller as
+        ``‖T̂_lin‖² - 2 ‖N‖²``): the measured images' energy instead of the probes' ``‖z‖²``,
+        whose spread over random signs is large where the columns are alike (those of a
+        non-negative ``T`` are).
+
+    Returns
+    -------
+    estimate : float
+        ``sqrt(mean_k (‖T̂ s_k - z_k‖² - m σ_z²) / ‖T‖²)``, the numerator clipped at 0.
+    interval : (float, float) or None
+        ``estimate ± t_{0.95, h-1} · se_jackknife`` (Efron and Stein 1981), clipped at 0; None
+        with fewer than 2 probes.
+    """
+    P = np.asarray(predicted, dtype=np.float64)
+    Z = np.asarray(measured, dtype=np.float64)
+    require(P.ndim == 2 and P.shape == Z.shape and P.shape[0] >= 1,
+            f"predicted and measured probe images must have the same shape (h, m), h >= 1, got {P.shape} and {Z.shape}")
+    require(np.isfinite(noise_variance) and noise_variance >= 0, f"noise variance must be a number >= 0, got {noise_variance}")
+    h, m = P.shape
+    noise = float(noise_variance) * m
+    err = np.sum((P - Z) ** 2, axis=1) - noise  # (h,): ‖E‖² each, in expectation
+    if projection is not None and projected_energy is not None:
+        L = np.asarray(projection, dtype=np.float64)
+        require(L.shape == Z.shape, f"projection must have shape {Z.shape}, got {L.shape}")
+        total = float(projected_energy) + (np.sum((L - Z) ** 2, axis=1) - noise)  # (h,): ‖T‖² each
+    else:
+        total = np.sum(Z ** 2, axis=1) - noise
+
+    def ratio(keep) -> float:
+        d = float(total[keep].mean())
+        return float(np.sqrt(max(float(err[keep].mean()), 0.0) / d)) if d > 0 else float("nan")
+
+    est = ratio(np.ones(h, dtype=bool))
+    if h < 2 or not np.isfinite(est):
+        return est, None
+    from scipy.stats import t as student_t
+
+    leave = np.array([ratio(np.arange(h) != k) for k in range(h)])
+    se = float(np.sqrt((h - 1) / h * np.sum((leave - leave.mean()) ** 2)))
+    half = float(student_t.ppf(0.5 + PROBE_INTERVAL_LEVEL / 2, h - 1)) * se
+    return est, (max(est - half, 0.0), est + half)

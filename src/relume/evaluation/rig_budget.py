@@ -75,6 +75,21 @@ class CachingRig:
         return tuple(self.rig.image_shape)
 
     @property
+    def pattern_noise(self) -> str | None:
+        """The wrapped rig's declared noise (:func:`relume.capture.pattern_default.declared_noise`)."""
+        return getattr(self.rig, "pattern_noise", None)
+
+    @property
+    def shows_patterns(self) -> bool:
+        """Whether the wrapped rig images light patterns (this one's :meth:`patterns` asks it)."""
+        return callable(getattr(self.rig, "patterns", None))
+
+    @property
+    def shows_pixel_patterns(self) -> bool:
+        """Whether the wrapped rig has the dual setup (this one's :meth:`pixel_patterns` asks it)."""
+        return callable(getattr(self.rig, "pixel_patterns", None))
+
+    @property
     def light_shape(self) -> tuple[int, ...]:
         return tuple(self.rig.light_shape)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import require
+from ..capture.rigs.matrix import NoisyRig  # noqa: F401  (its home is the rigs; kept importable here)
 
 
 def synthetic_transport(*, image_shape=(24, 32, 3), light_shape=(16, 16), rank: int = 8, gamma0: float = 0.25,
@@ -122,47 +123,3 @@ def shiny_sphere(directions, *, size: int = 32, albedo=(0.6, 0.5, 0.4), specular
     return (T * inside[:, :, None, None]).astype(np.float32)
 
 
-class NoisyRig:
-    """A rig over a known transport whose every image carries fresh additive Gaussian noise, as a
-    camera's: columns, rows and light and pixel patterns alike, clipped at 0, a new draw on every call.
-
-    Parameters
-    ----------
-    T : ndarray of shape (H, W, C) + light_shape
-    sigma : float
-        The noise's standard deviation, in T's units.
-    seed : int
-        Seeds the noise's sequence of draws.
-    """
-
-    def __init__(self, T, sigma: float, seed: int = 0):
-        from ..capture.rigs import MatrixRig
-
-        require(np.isfinite(sigma) and sigma >= 0, f"sigma must be a finite number >= 0, got {sigma}")
-        self.rig = MatrixRig(T)
-        self.sigma, self.rng = float(sigma), np.random.default_rng(seed)
-        self.image_shape, self.light_shape = self.rig.image_shape, self.rig.light_shape
-        self.n_lights, self.n_pixels = self.rig.n_lights, self.rig.n_pixels
-
-    def _noisy(self, x: np.ndarray) -> np.ndarray:
-        return np.maximum(x + self.sigma * self.rng.standard_normal(x.shape), 0).astype(np.float32)
-
-    def columns(self, lights) -> np.ndarray:
-        """Images under single lights, each with its own noise: ``(k, H, W, C)``."""
-        return self._noisy(self.rig.columns(lights))
-
-    def rows(self, pixels) -> np.ndarray:
-        """Pixels' responses to every light, each with its own noise: ``(k, C) + light_shape``."""
-        return self._noisy(self.rig.rows(pixels))
-
-    def patterns(self, X) -> np.ndarray:
-        """Images under light patterns, ``T x``, each with its own noise of the same ``sigma``: ``(k, H, W, C)``.
-
-        The noise does not grow with the light a pattern turns on (a camera at a fixed exposure, its
-        read noise): the regime where multiplexing gains (Schechner, Nayar and Belhumeur 2003).
-        """
-        return self._noisy(self.rig.patterns(X))
-
-    def pixel_patterns(self, Y) -> np.ndarray:
-        """The light plane under pixel patterns (the dual setup), ``yᵀ T``, each with its own noise: ``(k, C) + light_shape``."""
-        return self._noisy(self.rig.pixel_patterns(Y))

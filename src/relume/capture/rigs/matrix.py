@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...errors import require
 from ...io.datasets import Dataset, load_dataset
 from .base import check_light_indices, check_patterns, check_pixel_indices
 
@@ -28,6 +29,10 @@ class MatrixRig:
     """
 
     T: object
+
+    #: The products are exact (the stored transport's own noise is frozen in it): nothing for
+    #: multiplexing to reduce (:mod:`relume.capture.pattern_default`).
+    pattern_noise = "none"
 
     @classmethod
     def from_path(cls, path) -> "MatrixRig":
@@ -144,3 +149,53 @@ class MatrixRig:
         for y0, y1 in self._slabs():
             out += Y[:, y0:y1].reshape(k, -1) @ self._slab(y0, y1).reshape(-1, C * n)
         return out.astype(np.float32).reshape((k, C) + self.light_shape)
+
+
+class NoisyRig:
+    """A rig over a known transport whose every image carries fresh additive Gaussian noise, as a
+    camera's: columns, rows and light and pixel patterns alike, clipped at 0, a new draw on every call.
+
+    Parameters
+    ----------
+    T : ndarray of shape (H, W, C) + light_shape
+    sigma : float
+        The noise's standard deviation, in T's units.
+    seed : int
+        Seeds the noise's sequence of draws.
+
+    Notes
+    -----
+    Its noise is not declared (no ``pattern_noise``): relume's default measures it
+    (:mod:`relume.capture.pattern_default`), as on a physical camera. ``dataset:PATH,noise=S``
+    opens one (:func:`relume.capture.rigs.registry.open_rig`).
+    """
+
+    def __init__(self, T, sigma: float, seed: int = 0):
+        require(np.isfinite(sigma) and sigma >= 0, f"sigma must be a finite number >= 0, got {sigma}")
+        self.rig = MatrixRig(T)
+        self.sigma, self.rng = float(sigma), np.random.default_rng(seed)
+        self.image_shape, self.light_shape = self.rig.image_shape, self.rig.light_shape
+        self.n_lights, self.n_pixels = self.rig.n_lights, self.rig.n_pixels
+
+    def _noisy(self, x: np.ndarray) -> np.ndarray:
+        return np.maximum(x + self.sigma * self.rng.standard_normal(x.shape), 0).astype(np.float32)
+
+    def columns(self, lights) -> np.ndarray:
+        """Images under single lights, each with its own noise: ``(k, H, W, C)``."""
+        return self._noisy(self.rig.columns(lights))
+
+    def rows(self, pixels) -> np.ndarray:
+        """Pixels' responses to every light, each with its own noise: ``(k, C) + light_shape``."""
+        return self._noisy(self.rig.rows(pixels))
+
+    def patterns(self, X) -> np.ndarray:
+        """Images under light patterns, ``T x``, each with its own noise of the same ``sigma``: ``(k, H, W, C)``.
+
+        The noise does not grow with the light a pattern turns on (a camera at a fixed exposure, its
+        read noise): the regime where multiplexing gains (Schechner, Nayar and Belhumeur 2003).
+        """
+        return self._noisy(self.rig.patterns(X))
+
+    def pixel_patterns(self, Y) -> np.ndarray:
+        """The light plane under pixel patterns (the dual setup), ``yᵀ T``, each with its own noise: ``(k, C) + light_shape``."""
+        return self._noisy(self.rig.pixel_patterns(Y))

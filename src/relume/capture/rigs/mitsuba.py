@@ -61,6 +61,11 @@ class MitsubaRig:
     Mitsuba's kernels under ``llvm_ad_rgb``); construction does no work.
     """
 
+    #: A render's Monte Carlo noise is a share of what the image holds (docs/validation.md measures a
+    #: half-on pattern's at 675x a column's): multiplexing cannot gain, and relume's default does not
+    #: spend images checking (:mod:`relume.capture.pattern_default`).
+    pattern_noise = "proportional"
+
     scene: object
     size: tuple[int, int] | None = None
     lights: tuple[int, int] = (32, 32)

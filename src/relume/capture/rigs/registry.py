@@ -9,8 +9,10 @@ backends (Mitsuba) are imported only when their scheme is opened. New schemes re
 from __future__ import annotations
 
 import json
+import re
 from typing import Callable
 
+import numpy as np
 
 from ...errors import InputError, require
 from .base import OpenedRig
@@ -36,7 +38,8 @@ def open_rig(spec: str) -> OpenedRig:
     Parameters
     ----------
     spec : str
-        ``dataset:PATH`` (a ``.npz`` or Zarr dataset), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N,independent_noise=1]``
+        ``dataset:PATH[,noise=S[,noise_seed=N]]`` (a ``.npz`` or Zarr dataset; ``noise``: each image with fresh
+        additive noise of ``S x RMS(T)``, a camera's at a fixed exposure), ``scene:NAME[,lights=LXxLY,size=WxH,spp=N,seed=N,row_spp=N,independent_noise=1]``
         (the virtual Mitsuba rig, ``independent_noise=1``: a seed per image, camera-like noise; NAME a built-in scene or a Mitsuba scene file ``PATH.xml``, which also
         takes ``plane=auto|CENTER;NORMAL;UP;WxH`` and ``keep_emitters=1``, docs/virtual-rig.md) or ``session:DIR`` (a capture session of a physical rig).
 
@@ -88,14 +91,39 @@ def dataset_is_symmetric(description: dict, image_shape, light_shape) -> bool:
     return "symmetric" in str(description.get("lights", "")).lower()
 
 
-def _open_dataset(path: str, spec: str) -> OpenedRig:
-    from ...io.datasets import load_dataset
-    from .matrix import MatrixRig
+#: Options of ``dataset:PATH``: ``noise=S``, every image with fresh additive Gaussian noise of
+#: ``S x RMS(T)`` (a camera at a fixed exposure, :class:`~relume.capture.rigs.matrix.NoisyRig`),
+#: and ``noise_seed=N``, its draws' seed.
+DATASET_OPTIONS = ("noise", "noise_seed")
 
+
+def _open_dataset(text: str, spec: str) -> OpenedRig:
+    """``dataset:PATH[,noise=S[,noise_seed=N]]``: options only where the text ends in them (a path may hold commas)."""
+    from ...io.datasets import load_dataset
+    from .matrix import MatrixRig, NoisyRig
+
+    path, options = text, {}
+    match = re.search(r",(?:%s)=" % "|".join(DATASET_OPTIONS), text)
+    if match is not None:
+        path, options = text[:match.start()], parse_options("x" + text[match.start():], spec, DATASET_OPTIONS)[1]
+    require("noise" in options or "noise_seed" not in options, f"rig {spec!r}: noise_seed must be used with noise=S")
     ds = load_dataset(path)
     desc = _description(ds.description)
+    rig = MatrixRig(ds.T)
+    if "noise" in options:
+        try:
+            share = float(options["noise"])
+        except ValueError:
+            share = float("nan")
+        require(np.isfinite(share) and share >= 0, f"rig {spec!r}: noise must be a number >= 0 (a multiple of RMS(T)), "
+                                                   f"got {options['noise']!r}")
+        seed = options.get("noise_seed", "0")
+        require(seed.isdigit(), f"rig {spec!r}: noise_seed must be a non-negative integer, got {seed!r}")
+        T = np.asarray(ds.T, dtype=np.float32)
+        rig = NoisyRig(T, share * float(np.sqrt(np.mean(np.square(T, dtype=np.float64)))), seed=int(seed))
+        desc = {**desc, "noise": {"additive_rms_share": share, "seed": int(seed)}}
     return OpenedRig(
-        rig=MatrixRig(ds.T), spec=spec,
+        rig=rig, spec=spec,
         symmetric=dataset_is_symmetric(desc, ds.image_shape, ds.light_shape),
         light_positions=ds.light_positions, truth=ds.matrix, description=desc,
     )
