@@ -10,8 +10,13 @@ import numpy as np
 import pytest
 
 from relume.capture.checkpoint import load_checkpoint, save_checkpoint
-from relume.capture.target_loop import acquire_to_target, rows_refuted
+from relume.capture.target_loop import acquire_to_target, aligned, fit_current, rows_refuted
+from relume.core.interpolation import light_coordinates
 from relume.capture.rigs import MatrixRig
+
+
+def relative_error(estimate, truth) -> float:
+    return float(np.linalg.norm(np.asarray(estimate) - truth) / np.linalg.norm(truth))
 
 
 class NoisyRowsRig:
@@ -54,7 +59,14 @@ def test_noisy_rows_are_bought_once_then_columns(rough_T, tmp_path):
                           on_iteration=lambda it, st: seen.append(st), stop_on_estimate=False)
     # The probe on 20 columns said rows pay; the 20 measured rows lost to interpolation; the other 60 images are columns.
     assert [(h.rows, h.cols) for h in a.history] == [(0, 20), (20, 20), (20, 40), (20, 60), (20, 80)]
-    assert a.model.method == "interpolation"
+    assert [h.method for h in a.history[1:]] == ["interpolation"] * 4
+    # The refuted rows are not thrown away: the final model is chosen among every candidate on the final
+    # samples (a row fit, with 80 columns), and it is no worse against the truth than interpolation.
+    coordinates = light_coordinates(rough_T.shape[3:])
+    interpolated = fit_current(aligned(a.samples), coordinates, method="default", gamma=1.0, refuted=True)
+    assert interpolated.method == "interpolation" and a.model.method in ("smooth-nystrom", "kernel-nystrom")
+    truth = rough_T.reshape(-1, 144)
+    assert relative_error(a.model.matrix(), truth) <= relative_error(interpolated.matrix(), truth)
     assert rows_refuted(seen[1].samples, seen[1].history[-1].method, method="default")
     # A resumed capture keeps the verdict: no more rows after the checkpoint of the refuting iteration.
     save_checkpoint(tmp_path / "ck.npz", seen[1])
@@ -76,7 +88,6 @@ def test_rows_refuted_only_for_the_default_with_measured_rows(rough_T):
 
 
 def test_budget_default_spends_refuted_rows_on_columns(rough_T):
-    from relume.core.interpolation import light_coordinates
     from relume.evaluation.trials import run_budget_trial
 
     truth = rough_T.reshape(12 * 16 * 3, -1)
@@ -84,5 +95,6 @@ def test_budget_default_spends_refuted_rows_on_columns(rough_T):
     clean = run_budget_trial(MatrixRig(rough_T), truth, 100, method="default", gamma=1.0, coordinates=coords)
     assert (clean.rows, clean.cols, clean.method) == (50, 50, "kernel-nystrom") and clean.relative_error < 1e-3
     noisy = run_budget_trial(NoisyRowsRig(rough_T, noise=8.0), truth, 100, method="default", gamma=1.0, coordinates=coords)
-    # 20 rows bought and refuted; the other 30 images went to columns: 20 + 80 = 100 images.
-    assert (noisy.rows, noisy.cols, noisy.method) == (20, 80, "interpolation")
+    # 20 rows bought and refuted; the other 30 images went to columns: 20 + 80 = 100 images (and the final
+    # model chosen among every candidate on them).
+    assert (noisy.rows, noisy.cols) == (20, 80) and noisy.method in ("interpolation", "smooth-nystrom", "kernel-nystrom")

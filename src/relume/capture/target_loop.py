@@ -406,7 +406,13 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
             on_iteration(record, state)
         stopped = stop_of(samples, state.history)
     final = aligned(state.samples) if align_rows and not symmetric and len(state.samples.pixels) else state.samples
-    if model is None:  # resumed at a stop, or never fitted
+    if refuted and not symmetric:
+        # Rows refuted earlier stopped more rows from being bought, not the fits of those already in:
+        # with the columns added since, a row fit may now predict better (caustic and general scenes).
+        from ..core.method import relume_default
+
+        model = relume_default(final, coordinates, gamma=gamma, seed=seed)
+    elif model is None:  # resumed at a stop, or never fitted
         model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
     require(model is not None, f"the target rule needs at least {coordinates.shape[1] + 1} lights to interpolate from, "
                                f"got {len(final.lights)}; raise --max-images or use --eps")
