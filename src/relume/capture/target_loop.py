@@ -5,7 +5,8 @@ Every iteration adds a batch of images, fits the model it would stop with (:func
 and records its held-out estimate; :func:`target_stop` says when to stop. Where the images go is
 the row policy: columns while the columns-only probe (:func:`relume.core.method.probe_rows`) says
 rows do not pay, rows once it says they do, and no more rows once the measured ones lose to
-interpolation (:func:`rows_refuted`). ``relume evaluate --budget`` runs this very loop, so that it
+interpolation (:func:`rows_refuted`); the capture still ends on the best fit of everything it
+holds, rows included. ``relume evaluate --budget`` runs this very loop, so that it
 measures what ``relume acquire`` captures. The steps (lights, pixels, limits) are the paper's loop's
 (:mod:`relume.capture.paper_loop`).
 
@@ -203,7 +204,8 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
     ``smooth-nystrom``: the smoothed row fit (:func:`relume.core.smooth_nystrom.smooth_nystrom`);
     ``default``: :func:`relume.core.method.relume_default`, interpolation or a row fit by their estimates,
     or, once the measured rows are ``refuted`` (:func:`rows_refuted`), interpolation in kernel space
-    (the rows kept as measured): rows that lost are not fitted again. None while too few lights are
+    (the rows kept as measured): rows that lost are not fitted again while the capture goes on
+    (:func:`acquire_to_target` fits them once more at its end). None while too few lights are
     sampled to interpolate from.
     """
     from ..core.interpolation import interpolation_model
@@ -247,7 +249,9 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
       the columns, so it cannot see how noisy the rig's rows are (a reciprocal render at a high
       light resolution has about one path per entry): once the measured rows are in and the
       choice still goes to interpolation, no more rows are bought (:func:`rows_refuted`), in
-      this run or a resumed one.
+      this run or a resumed one, and the iterations after fit interpolation alone; the model the
+      capture ends with is :func:`relume.core.method.relume_default`'s choice among every
+      candidate on all it holds (with the columns added since, the refuted rows' fit can win).
     - ``interpolation``: columns only. ``kernel-nystrom``, ``smooth-nystrom``: half rows, half
       columns, from the start.
     - A symmetric rig: columns only (its rows are its columns); default chooses as above.

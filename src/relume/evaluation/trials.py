@@ -465,7 +465,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
       images whatever its estimates say): columns until the columns alone say rows pay
       (:func:`relume.core.method.probe_rows`), then rows, refuted once the measured rows lose to
       interpolation (:func:`relume.capture.target_loop.rows_refuted`), and the choice of
-      :func:`relume.core.method.relume_default`. So this measures, image for image, what a user's
+      :func:`relume.core.method.relume_default` (at the end among every candidate, refuted rows
+      included). So this measures, image for image, what a user's
       ``relume acquire --max-images`` captures and fits. It never sees the truth.
     - ``ptm``, ``hsh2``, ``hsh3``, ``rbf``: every image a column at the first ``images`` lights of the
       sequence, the RTI fit over their directions (:func:`relume.core.rti_fits.rti_model`; a list of
