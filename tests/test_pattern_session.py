@@ -1,7 +1,8 @@
 """Capture sessions under light patterns (issue 29): the plan lists the patterns and their projector
 images, a simulated operator captures them (8-bit brackets of the scene under every light of a
 pattern at once, through the lights' colour and intensity), the session ingests them as images and
-fits the pattern model."""
+fits the pattern model. Optical Arnoldi's session plans one pattern a step, light patterns imaged by
+the prime camera and pixel patterns (the dual setup) by the dual camera."""
 
 from __future__ import annotations
 
@@ -170,7 +171,9 @@ def test_a_plan_that_was_edited_is_refused(sim, calibration_file, tmp_path):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--patterns", "arnoldi", "--images", "20"], "patterns must be one of"),
+    (["--patterns", "arnoldi", "--images", "20"], "patterns arnoldi needs the dual setup"),
+    (["--patterns", "arnoldi", "--images", "4"], "images must leave at least 2 Arnoldi images"),
+    (["--patterns", "multiplexed", "--images", "20"], "patterns must be one of"),
     (["--patterns", "hadamard", "--images", "100"], "images must leave 2 to 64"),
     (["--patterns", "compressive", "--images", "4"], "images must be >= 8"),
     (["--patterns", "hadamard"], "patterns and images go together"),
@@ -204,3 +207,64 @@ def test_cli_pattern_session_flow(T, flat, sim, calibration_file, tmp_path):
     res = run(app, ["render", str(tmp_path / "m.zarr"), "--light", "0.3,0.6", "-o", str(tmp_path / "lit.exr")])
     assert res.exit_code == 0, res.output
     assert Session(d).patterns == {"method": "hadamard", "images": 30}
+
+
+def run_arnoldi_session(session, sim, *, until=None):
+    """Plan, capture and ingest an Arnoldi session's steps (all, or the first ``until``); the kinds in order."""
+    kinds = []
+    while until is None or len(kinds) < until:
+        step, folder = plan(session)
+        if folder is None:
+            break
+        assert plan(session) == (step, folder)  # planning twice gives the same step
+        sim.capture(folder)
+        assert ingest(session, folder)["ingested"] and not ingest(session, folder)["ingested"]
+        kinds.append(step.kind)
+    return kinds
+
+
+def test_an_arnoldi_session_plans_each_pattern_from_the_images_before_it(T, flat, calibration_file, tmp_path):
+    # 24 images: 21 of the iteration (light patterns, pixel patterns and their two all-on offsets)
+    # and 3 probes; one step each but the probes' (one step of 3).
+    sim = SimulatedCapture(T, seed=0)
+    session = pattern_session(tmp_path, calibration_file, "arnoldi", 24)
+    kinds = run_arnoldi_session(session, sim)
+    assert kinds[0] == "light-patterns" and "pixel-patterns" in kinds and len(kinds) == 22
+    st = status(session)
+    assert st["images"] == 24 and st["next"]["kind"] == "done" and plan(session)[1] is None
+    first = np.load(session.capture_dir(1, "light-patterns") / "patterns" / "patterns.npy")
+    assert np.all(first == 1)  # the iteration starts from the all-on pattern
+    png = cv2.imread(str(session.capture_dir(3, "light-patterns") / "patterns" / "pattern-0000.png"), cv2.IMREAD_GRAYSCALE)
+    shown = pattern_values_from_image(png, (8, 8))
+    assert 0 < len(np.unique(shown)) and shown.max() == 1.0 and len(np.unique(shown)) > 2  # a graded pattern at full range
+    result = finish(session, tmp_path / "m.zarr")
+    err = model_relative_error(load_model(tmp_path / "m.zarr"), flat)
+    exact = model_relative_error(capture_patterns_estimated(MatrixRig(T), "arnoldi", 24), flat)
+    # On exact products 24 images recover the rank-4 transport (0.002); the session adds the
+    # brackets' noise, the 8-bit patterns and the gains' calibration (0.030 here, as Hadamard's full set).
+    assert exact < err < exact + 0.1, (exact, err)
+    assert result["images"] == 24 and err / 3 < result["estimated_error"] < 3 * err
+    # The dual camera's units (3.7 the columns') found from the products measured from both sides.
+    np.testing.assert_allclose(result["dual_scales"], sim.dual_scale, rtol=0.05)
+
+
+def test_an_arnoldi_session_refuses_steps_out_of_order_and_data_of_another_plan(T, calibration_file, tmp_path):
+    session = pattern_session(tmp_path, calibration_file, "arnoldi", 24)
+    # The all-on light pattern, the pixel pattern of its image (non-negative), then a signed light
+    # pattern (over the all-on image as its offset), then the pixel side's all-on offset.
+    assert run_arnoldi_session(session, SimulatedCapture(T, seed=1), until=3) == ["light-patterns", "pixel-patterns", "light-patterns"]
+    step, folder = plan(session)
+    assert (step.batch, step.kind) == (4, "pixel-patterns")
+    assert np.all(np.load(folder / "patterns" / "patterns.npy") == 1)
+    res = CliRunner().invoke(app, ["capture", "status", str(session.path)])
+    assert res.exit_code == 0 and "arnoldi: 3 of 24 images captured" in res.output and "next: batch 4 pixel-patterns" in res.output
+    with pytest.raises(InputError, match="not complete: it still has to capture pixel-patterns"):
+        finish(session, tmp_path / "m.zarr")
+    other = pattern_session(tmp_path, calibration_file, "arnoldi", 24, name="other")
+    with pytest.raises(InputError, match="expects step 1 light-patterns"):
+        ingest(other, folder)  # a step of another session's plan
+    # Another scene (the lights mirrored): other images, so another signed light pattern at step 3.
+    run_arnoldi_session(other, SimulatedCapture(np.ascontiguousarray(T[..., ::-1]), seed=2), until=3)
+    session.data_file(3, "light-patterns").write_bytes(other.data_file(3, "light-patterns").read_bytes())
+    with pytest.raises(InputError, match="step 3 of this Arnoldi session holds light-patterns other than"):
+        session.next_step()

@@ -82,7 +82,7 @@ class Step:
     """Where a session stands: the next thing to capture, or done."""
 
     batch: int
-    kind: str  # "columns", "rows" or "done"
+    kind: str  # "columns", "rows", "patterns", "light-patterns", "pixel-patterns" or "done"
     reason: str = ""
 
 
@@ -235,6 +235,35 @@ class Session:
         check_values(M, where, non_negative=True)
         return np.asarray(M, dtype=np.float32)
 
+    def arnoldi_records(self) -> list:
+        """The ingested steps of an Arnoldi session in order
+        (:class:`~relume.capture.rigs.session_arnoldi.Record`), each file checked."""
+        from .session_arnoldi import LIGHT_PATTERNS, PIXEL_PATTERNS, check_record
+
+        out = []
+        while True:
+            k = len(out) + 1
+            found = [f for f in (self.data_file(k, LIGHT_PATTERNS), self.data_file(k, PIXEL_PATTERNS)) if f.is_file()]
+            if not found:
+                return out
+            require(len(found) == 1, f"session {str(self.path)!r} holds two data files for step {k}; "
+                                     f"one of {[f.name for f in found]} is not the session's")
+            where = f"session data {str(found[0])!r}"
+            out.append(check_record(_read_npz(found[0], ("kind", "patterns", "images")), where,
+                                    self.image_shape, self.light_shape))
+
+    def arnoldi_next(self):
+        """An Arnoldi session's replay (:func:`~relume.capture.rigs.session_arnoldi.next_arnoldi_step`):
+        ``(records, needed or None)``."""
+        from .calibration import light_gains
+        from .session_arnoldi import next_arnoldi_step
+
+        records = self.arnoldi_records()
+        gains = light_gains(self.calibration(), self.light_shape).reshape(-1, self.image_shape[2])
+        need, _ = next_arnoldi_step(records, int(self.patterns["images"]), gains, self.image_shape, self.light_shape,
+                                    seed=self.seed)
+        return records, need
+
     def history(self) -> list[dict]:
         return [b["iteration"] for b in self.batches() if "iteration" in b]
 
@@ -255,6 +284,9 @@ class Session:
         """The loop's next step: the rows of a batch whose columns are in, a new batch, or done
         (:func:`relume.capture.paper_loop.stop_reason` on the last iteration, as ``relume acquire``).
         A pattern session has one step, its patterns, then is done."""
+        if self.patterns is not None and self.patterns["method"] == "arnoldi":
+            records, need = self.arnoldi_next()
+            return Step(len(records), "done", "patterns ingested") if need is None else Step(len(records) + 1, need.kind)
         if self.patterns is not None:
             done = self.data_file(1, "patterns").is_file()
             return Step(1, "done", "patterns ingested") if done else Step(1, "patterns")
@@ -368,9 +400,10 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
         The light grid on the diffuser.
     calibration : str, optional
         A calibration ``.npz`` (:func:`save_calibration`), copied into the session.
-    patterns : {"hadamard", "compressive"}, optional
+    patterns : {"hadamard", "compressive", "arnoldi"}, optional
         A session under light patterns (:mod:`relume.capture.rigs.session_patterns`): one step of
-        ``images`` patterns instead of the loop's columns and rows.
+        ``images`` patterns instead of the loop's columns and rows; ``arnoldi``: one step per
+        pattern, each chosen from the images before it (:mod:`relume.capture.rigs.session_arnoldi`).
     images : int, optional
         With ``patterns``: every image the session takes.
     """
@@ -409,6 +442,10 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
         require(force, f"session {str(path)!r} already exists with other settings; choose another folder "
                        f"or pass --force to replace it")
     cal = load_calibration(calibration, channels=channels) if calibration else None
+    if patterns == "arnoldi":
+        require(cal is not None and tuple(cal.dual_size) != (0, 0),
+                "patterns arnoldi needs the dual setup (pixel patterns imaged by the dual camera): --calibration must "
+                "give the dual camera's size and homography or correspondence")
     with publish(p, "session", force=force, what="session") as tmp:
         tmp.mkdir()
         (tmp / "data").mkdir()
@@ -438,7 +475,9 @@ def status(session: Session) -> dict:
     out = {"session": str(session.path), "eps": session.eps, "iterations": session.history(),
            "rows": int(pixels.size), "cols": int(lights.size), "images": int(pixels.size + lights.size),
            "next": {"batch": step.batch, "kind": step.kind, "stopped": step.reason or None}}
-    if session.patterns is not None:
+    if session.patterns is not None and session.patterns["method"] == "arnoldi":
+        out.update(patterns=dict(session.patterns), images=sum(len(r.patterns) for r in session.arnoldi_records()))
+    elif session.patterns is not None:
         done = session.data_file(1, "patterns").is_file()
         out.update(patterns=dict(session.patterns), images=int(session.patterns["images"]) if done else 0)
     return out

@@ -41,9 +41,13 @@ from ...errors import InputError, require
 from ..pattern_capture import capture_patterns_estimated
 from .base import check_patterns
 
-#: The pattern methods a session can plan: those whose patterns do not depend on the images before
-#: them (optical Arnoldi chooses each pattern from the last image, one capture step per pattern).
+#: The pattern methods a session can plan in one step: those whose patterns do not depend on the
+#: images before them.
 SESSION_PATTERN_METHODS = ("hadamard", "compressive")
+
+#: Every pattern method a session runs: optical Arnoldi chooses each pattern from the last image, so
+#: its session is one step per pattern (:mod:`relume.capture.rigs.session_arnoldi`).
+SESSION_METHODS = SESSION_PATTERN_METHODS + ("arnoldi",)
 
 #: The step's kind, in ``batch.json`` and the data file's name.
 PATTERNS_KIND = "patterns"
@@ -77,19 +81,22 @@ def check_session_patterns(method, images, light_shape) -> tuple[str, int]:
     """``(method, images)`` of a pattern session, or :class:`InputError`.
 
     Hadamard leaves :func:`relume.core.pattern_models.probe_count` images for its probes, and needs
-    at least 2 patterns and at most a full set beside them; compressive sensing at least 8 images
+    at least 2 patterns and at most a full set beside them; optical Arnoldi leaves them too, and needs
+    at least 2 images beside them (a light and a pixel pattern); compressive sensing at least 8 images
     (its held-out fifth needs a few patterns).
     """
     from ...core.hadamard import full_pattern_count
     from ...core.pattern_models import probe_count
     from ...io.checks import is_int
 
-    require(method in SESSION_PATTERN_METHODS,
-            f"patterns must be one of {SESSION_PATTERN_METHODS} (arnoldi chooses each pattern from the image before it, "
-            f"which a planned session cannot), got {method!r}")
+    require(method in SESSION_METHODS, f"patterns must be one of {SESSION_METHODS}, got {method!r}")
     require(is_int(images), f"images must be an integer, got {images!r}")
     images = int(images)
-    if method == "hadamard":
+    if method == "arnoldi":
+        h = probe_count(images)
+        require(images - h >= 2, f"images must leave at least 2 Arnoldi images (a light and a pixel pattern) beside "
+                                 f"the {h} probe images of the estimate, got {images}")
+    elif method == "hadamard":
         h = probe_count(images)
         full = full_pattern_count(light_shape)
         require(2 <= images - h <= full, f"images must leave 2 to {full} (a full set) Hadamard patterns beside the "
@@ -121,6 +128,8 @@ def planned_patterns(method: str, light_shape, images: int, *, seed: int = 0) ->
 
     light_shape = tuple(int(s) for s in light_shape)
     method, images = check_session_patterns(method, images, light_shape)
+    require(method in SESSION_PATTERN_METHODS, f"{method} chooses each pattern from the image before it: it has "
+                                               "no plan made in advance (relume.capture.rigs.session_arnoldi)")
     if method == "hadamard":
         h = probe_count(images)
         X = np.concatenate([hadamard_patterns(light_shape, images - h).patterns.reshape((-1,) + light_shape),

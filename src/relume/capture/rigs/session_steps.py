@@ -48,8 +48,13 @@ def plan(session: Session) -> tuple[Step, Path | None]:
     its plane and projector coordinates and a projector pattern (a white dot on black). Rows step:
     the batch's pixels (:func:`relume.capture.paper_loop.next_batch_pixels`: k-means on all ingested
     columns), each with its ``(x, y)`` for the lasers. A pattern session: its one step of light
-    patterns (:func:`relume.capture.rigs.session_patterns.plan_patterns`).
+    patterns (:mod:`relume.capture.rigs.session_patterns`); an Arnoldi session: its next pattern
+    (:func:`relume.capture.rigs.session_arnoldi.plan_arnoldi`).
     """
+    if session.patterns is not None and session.patterns["method"] == "arnoldi":
+        from .session_arnoldi import plan_arnoldi
+
+        return plan_arnoldi(session)
     if session.patterns is not None:
         return _plan_patterns(session)
     step = session.next_step()
@@ -230,8 +235,12 @@ def ingest(session: Session, folder) -> dict:
     spec_path = folder / BATCH_FILE
     require(spec_path.is_file(), f"batch folder {str(folder)!r} must hold {BATCH_FILE} (written by relume capture plan)")
     spec = read_json_file(spec_path, f"batch file {str(spec_path)!r}")
-    if session.patterns is not None:  # one step of light patterns (relume.capture.rigs.session_patterns)
+    if session.patterns is not None:  # light patterns (relume.capture.rigs.session_patterns, session_arnoldi)
         require(isinstance(spec, dict), f"batch file {str(spec_path)!r} must be a JSON object, got {type(spec).__name__}")
+        if session.patterns["method"] == "arnoldi":
+            from .session_arnoldi import ingest_arnoldi
+
+            return ingest_arnoldi(session, folder, spec)
         return _ingest_patterns(session, folder, spec)
     batch, kind, items = check_batch_header(spec, str(spec_path))
     target = session.data_file(batch, kind)
@@ -311,6 +320,10 @@ def finish(session: Session, out, *, gamma="auto", force: bool = False) -> dict:
     from ...core.method import kernel_nystrom
     from ...io.models import save_model
 
+    if session.patterns is not None and session.patterns["method"] == "arnoldi":
+        from .session_arnoldi import finish_arnoldi
+
+        return finish_arnoldi(session, out, force=force)
     if session.patterns is not None:  # decoded by its pattern method (relume.capture.rigs.session_patterns)
         return _finish_patterns(session, out, force=force)
     check_output(out, "model", inputs=(("session", session.path),), force=force)

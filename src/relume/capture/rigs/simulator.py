@@ -129,16 +129,14 @@ class SimulatedCapture:
     # -- the operator
     def capture(self, folder) -> int:
         """Capture what ``folder/batch.json`` asks for; return the number of images written."""
-        from ...io.images import write_exr
-
-        import cv2
-
         folder = Path(folder)
         spec = json.loads((folder / "batch.json").read_text())
         H, W, C, Ly, Lx = self.T.shape
         f = self.camera_factor
-        if spec["kind"] == "patterns":
+        if spec["kind"] in ("patterns", "light-patterns"):
             return self._capture_patterns(folder, spec)
+        if spec["kind"] == "pixel-patterns":
+            return self._capture_pixel_patterns(folder, spec)
         for it in spec["items"]:
             if spec["kind"] == "columns":
                 ly, lx = divmod(int(it["light"]), Lx)
@@ -148,18 +146,40 @@ class SimulatedCapture:
                 self._write_brackets(folder / it["name"], imgs, times)
             else:
                 y, x = divmod(int(it["pixel"]), W)
-                row = np.moveaxis(self.T[y, x], 0, -1) * self.dual_scale  # (Ly, Lx, C)
-                S = np.array([[1.0 / Lx, 0, 0.5 / Lx], [0, 1.0 / Ly, 0.5 / Ly], [0, 0, 1]])
-                M = self.homography @ S
-                dual = cv2.warpPerspective(np.ascontiguousarray(row, np.float32), M, self.dual_size, flags=cv2.INTER_NEAREST,
-                                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-                dual = dual.reshape(self.dual_size[1], self.dual_size[0], C)
-                if not self.dual_brackets:
-                    write_exr(folder / f"{it['name']}.exr", dual)
-                    continue
-                # One exposure series for every row (as a fixed camera setting would be).
-                imgs, times = self._brackets(dual, 0.9 / (self.t_max * self.dual_scale))
-                self._write_brackets(folder / it["name"], imgs, times)
+                self._write_dual(folder / it["name"], np.moveaxis(self.T[y, x], 0, -1))
+        return len(spec["items"])
+
+    def _write_dual(self, path: Path, plane: np.ndarray, brightest: float | None = None) -> None:
+        """The dual camera's image of the diffuser glowing with ``plane`` ``(Ly, Lx, C)`` (in the
+        transport's units, times :attr:`dual_scale`): warped by the homography, as EXR or brackets."""
+        import cv2
+
+        from ...io.images import write_exr
+
+        Ly, Lx, C = plane.shape
+        S = np.array([[1.0 / Lx, 0, 0.5 / Lx], [0, 1.0 / Ly, 0.5 / Ly], [0, 0, 1]])
+        dual = cv2.warpPerspective(np.ascontiguousarray(plane * self.dual_scale, np.float32), self.homography @ S,
+                                   self.dual_size, flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        dual = dual.reshape(self.dual_size[1], self.dual_size[0], C)
+        if not self.dual_brackets:
+            write_exr(path.with_name(path.name + ".exr"), dual)
+            return
+        # One exposure series for every row (as a fixed camera setting would be); a brighter image its own.
+        top = self.t_max if brightest is None else brightest
+        imgs, times = self._brackets(dual, 0.9 / (top * self.dual_scale))
+        self._write_brackets(path, imgs, times)
+
+    def _capture_pixel_patterns(self, folder: Path, spec: dict) -> int:
+        """A pixel-patterns step (the dual setup): each pattern's PNG (one value per model pixel,
+        ``/ 255``) lights the scene from the camera's side, and the dual camera images the diffuser:
+        ``yᵀ T`` per channel, as a row is imaged."""
+        import cv2
+
+        H, W, C, Ly, Lx = self.T.shape
+        for it in spec["items"]:
+            y = cv2.imread(str(folder / it["file"]), cv2.IMREAD_GRAYSCALE).astype(np.float64) / 255.0
+            plane = np.einsum("hw,hwcyx->yxc", y, self.T.astype(np.float64))
+            self._write_dual(folder / it["name"], plane, brightest=max(float(plane.max()), 1e-30))
         return len(spec["items"])
 
     def _capture_patterns(self, folder: Path, spec: dict) -> int:

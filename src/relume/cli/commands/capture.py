@@ -30,8 +30,8 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Seeds the light sequence and k-means."),
         max_samples: Optional[int] = typer.Option(None, "--max-samples", help="Stop once r or c reaches N."),
         projector: str = typer.Option("1024x768", "--projector", help="Projector resolution WxH for the pattern images."),
-        patterns: Optional[str] = typer.Option(None, "--patterns", help="Capture under light patterns instead: hadamard or compressive (one step of --images patterns)."),
-        images: Optional[int] = typer.Option(None, "--images", help="With --patterns: every image the session takes (Hadamard's probes included)."),
+        patterns: Optional[str] = typer.Option(None, "--patterns", help="Capture under light patterns instead: hadamard or compressive (one step of --images patterns), or arnoldi (one step per pattern, the dual setup)."),
+        images: Optional[int] = typer.Option(None, "--images", help="With --patterns: every image the session takes (the probes of the estimate included)."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
         """Create a capture session (the adaptive loop's columns and rows, or one step of light patterns)."""
@@ -108,6 +108,8 @@ def register(app: typer.Typer) -> None:
         for it in st["iterations"]:
             typer.echo(f"iteration {it['iteration']}: r={it['rows']} c={it['cols']} gamma={it['gamma']:.4g} "
                        f"e_r={it['rank_factor']:.4g} e_r/min(r,c)={it['ratio']:.4f} (eps {st['eps']:g}) rank f(A)={it['rank_fA']}")
+        if "patterns" in st:
+            typer.echo(f"{st['patterns']['method']}: {st['images']} of {st['patterns']['images']} images captured")
         nxt = st["next"]
         typer.echo(f"next: {'done (' + nxt['stopped'] + ')' if nxt['kind'] == 'done' else 'batch ' + str(nxt['batch']) + ' ' + nxt['kind']}")
 
