@@ -33,6 +33,7 @@ from ..paper_loop import DEFAULT_STOP_GAMMA, iteration_record, next_batch_lights
 from .calibration import dual_positions, footprint_radius, light_gains, sample_at
 from .hdr import CapturedImage, calibrate_response, check_hdr, find_capture, merge_brackets, read_brackets
 from .session import BATCH_FILE, Session, Step
+from .session_arnoldi import LIGHT_PATTERNS, PIXEL_PATTERNS, SAME_PATTERN, PatternNeeded, Record, record_bytes
 
 
 #: Side of the projected dot in projector pixels (the paper: a 5x5 pixel beam).
@@ -49,12 +50,10 @@ def plan(session: Session) -> tuple[Step, Path | None]:
     the batch's pixels (:func:`relume.capture.paper_loop.next_batch_pixels`: k-means on all ingested
     columns), each with its ``(x, y)`` for the lasers. A pattern session: its one step of light
     patterns (:mod:`relume.capture.rigs.session_patterns`); an Arnoldi session: its next pattern
-    (:func:`relume.capture.rigs.session_arnoldi.plan_arnoldi`).
+    (:mod:`relume.capture.rigs.session_arnoldi`).
     """
     if session.patterns is not None and session.patterns["method"] == "arnoldi":
-        from .session_arnoldi import plan_arnoldi
-
-        return plan_arnoldi(session)
+        return _plan_arnoldi(session)
     if session.patterns is not None:
         return _plan_patterns(session)
     step = session.next_step()
@@ -238,9 +237,7 @@ def ingest(session: Session, folder) -> dict:
     if session.patterns is not None:  # light patterns (relume.capture.rigs.session_patterns, session_arnoldi)
         require(isinstance(spec, dict), f"batch file {str(spec_path)!r} must be a JSON object, got {type(spec).__name__}")
         if session.patterns["method"] == "arnoldi":
-            from .session_arnoldi import ingest_arnoldi
-
-            return ingest_arnoldi(session, folder, spec)
+            return _ingest_arnoldi(session, folder, spec)
         return _ingest_patterns(session, folder, spec)
     batch, kind, items = check_batch_header(spec, str(spec_path))
     target = session.data_file(batch, kind)
@@ -321,9 +318,7 @@ def finish(session: Session, out, *, gamma="auto", force: bool = False) -> dict:
     from ...io.models import save_model
 
     if session.patterns is not None and session.patterns["method"] == "arnoldi":
-        from .session_arnoldi import finish_arnoldi
-
-        return finish_arnoldi(session, out, force=force)
+        return _finish_arnoldi(session, out, force=force)
     if session.patterns is not None:  # decoded by its pattern method (relume.capture.rigs.session_patterns)
         return _finish_patterns(session, out, force=force)
     check_output(out, "model", inputs=(("session", session.path),), force=force)
@@ -472,3 +467,170 @@ def _finish_patterns(session: Session, out, *, force: bool = False) -> dict:
     return {"session": str(session.path), "stopped": "patterns ingested", "method": method, "images": int(images),
             "estimated_error": None if est is None or not np.isfinite(est) else float(est), "rows": 0, "cols": 0,
             "model": str(out), "gamma": 1.0, "iterations": [], "seconds": time.perf_counter() - t0}
+
+
+# ---- a session under optical Arnoldi (relume.capture.rigs.session_arnoldi) ---------------------
+def _arnoldi_step_spec(session, batch: int, need: PatternNeeded) -> dict:
+    """The ``batch.json`` of step ``batch`` (what :func:`_plan_arnoldi` writes)."""
+    prefix = "pattern" if need.kind == LIGHT_PATTERNS else "pixel-pattern"
+    items = [{"pattern": k, "name": f"{prefix}-{k:04d}", "file": f"patterns/{prefix}-{k:04d}.png"}
+             for k in range(len(need.patterns))]
+    if need.kind == LIGHT_PATTERNS:
+        how = ("for each pattern, show its file on the projector (or set every light to its value in patterns.npy) "
+               "and save the camera's NAME.exr (HDR) or NAME/ with bracket PNGs and NAME/exposures.json {file: seconds}")
+    else:
+        how = ("for each pattern, show its file (one pixel per model pixel, scaled to the camera's view) on the "
+               "projector beside the camera, or light each surface point at its value in patterns.npy, and save the "
+               "dual camera's image of the diffuser as NAME.exr or NAME/ brackets")
+    return {"batch": int(batch), "kind": need.kind, "method": "arnoldi", "images": len(items), "items": items,
+            "values": "patterns/patterns.npy", "instructions": how}
+
+
+def _arnoldi_pattern_files(session, need: PatternNeeded, spec: dict) -> dict:
+    """``{relative path: bytes}`` of a step's pattern images and ``patterns.npy``."""
+    import cv2
+
+    from .session_patterns import projector_image
+
+    files = {}
+    for it, x in zip(spec["items"], need.patterns):
+        if need.kind == LIGHT_PATTERNS:
+            img = projector_image(x, tuple(session.config["projector"]), DOT_SIDE)
+        else:
+            img = np.round(255.0 * np.clip(x, 0.0, 1.0)).astype(np.uint8)
+        ok, buf = cv2.imencode(".png", img)
+        files[it["file"]] = buf.tobytes()
+    b = io.BytesIO()
+    np.save(b, np.asarray(need.patterns, np.float32))
+    files[spec["values"]] = b.getvalue()
+    return files
+
+
+def _arnoldi_planned_values(folder, spec: dict, need: PatternNeeded, where: str) -> None:
+    """Check that a step's folder holds the patterns the replay asks for (``patterns.npy``, within
+    :data:`SAME_PATTERN`), or :class:`InputError` naming it."""
+    f = folder / spec["values"]
+    try:
+        P = np.load(f, allow_pickle=False)
+    except Exception as exc:  # missing, truncated or foreign
+        raise InputError(f"{where}: {str(f)!r} must hold the step's patterns as relume capture plan wrote them ({exc})") from None
+    X = np.asarray(need.patterns, np.float64)
+    require(P.shape == X.shape and float(np.max(np.abs(P - X))) <= SAME_PATTERN * max(float(np.max(X)), 1e-30),
+            f"{where}: {str(f)!r} must hold the patterns relume capture plan writes for this step, it holds others; "
+            "move the folder out of the session, then run plan again")
+
+
+def _plan_arnoldi(session):
+    """:func:`relume.capture.rigs.session_steps.plan` of an Arnoldi session: the next step's folder
+    (``batch.json``, a PNG per pattern, ``patterns.npy``), idempotent, never over a file relume did not write.
+
+    Returns
+    -------
+    (Step, Path or None)
+        The step and its folder, or ``(done step, None)`` once the capture is complete.
+    """
+    step = session.next_step()
+    if step.kind == "done":
+        return step, None
+    records, need = session.arnoldi_next()
+    folder = session.capture_dir(step.batch, step.kind)
+    spec = _arnoldi_step_spec(session, step.batch, need)
+    target = session_write_path(session, folder / BATCH_FILE)
+    if target.exists():  # planned before: kept when it is this step
+        require(_read_plan(target) == spec, f"batch file {str(target)!r} must be the plan relume capture plan writes "
+                                            f"for Arnoldi step {step.batch}, it holds something else; move it out of "
+                                            "the session, then run plan again")
+        _arnoldi_planned_values(folder, spec, need, f"batch folder {str(folder)!r}")
+        return step, folder
+    for name, data in _arnoldi_pattern_files(session, need, spec).items():
+        f = session_write_path(session, folder / name)
+        if f.exists():  # written by a plan killed before its batch.json: kept when it is the same
+            require(f.is_file() and f.read_bytes() == data,
+                    f"pattern file {str(f)!r} must be the one relume capture plan writes, it holds something else; "
+                    "move it out of the session, then run plan again")
+            continue
+        make_session_folder(session, f.parent)
+        atomic_write_bytes(f, data)
+    atomic_write_json(target, spec)
+    return step, folder
+
+
+def _ingest_arnoldi(session, folder, spec: dict) -> dict:
+    """:func:`relume.capture.rigs.session_steps.ingest` of an Arnoldi session: one step's images into
+    ``data/batch-KKKK-KIND.npz`` (atomic, idempotent; every image checked first).
+
+    Returns
+    -------
+    dict
+        ``{"batch", "kind", "ingested", "images", "iteration": None}``.
+    """
+    folder = Path(folder)
+    where = f"batch file {str(folder / BATCH_FILE)!r}"
+    batch, kind = spec.get("batch"), spec.get("kind")
+    require(kind in (LIGHT_PATTERNS, PIXEL_PATTERNS) and isinstance(batch, int) and batch >= 1,
+            f"{where} must be a step of an Arnoldi session ({LIGHT_PATTERNS} or {PIXEL_PATTERNS}), got {kind!r}")
+    if session.data_file(batch, kind).is_file():
+        return {"batch": batch, "kind": kind, "ingested": False, "images": int(spec.get("images") or 0), "iteration": None}
+    records, need = session.arnoldi_next()
+    require(need is not None and (batch, kind) == (len(records) + 1, need.kind),
+            f"batch folder {str(folder)!r} holds step {batch} {kind}, but the session expects "
+            + ("nothing more (it is done)" if need is None else f"step {len(records) + 1} {need.kind}"))
+    require(spec == _arnoldi_step_spec(session, batch, need), f"{where} must be the plan relume capture plan wrote for this step")
+    _arnoldi_planned_values(folder, spec, need, f"batch folder {str(folder)!r}")
+    for stray in session.data_dir.glob(".*.tmp") if session.data_dir.is_dir() else ():  # left by a killed ingest
+        stray.unlink(missing_ok=True)
+    H, W, C = session.image_shape
+    which = "prime" if kind == LIGHT_PATTERNS else "dual"
+    caps = [find_capture(folder, it["name"]) for it in spec["items"]]
+    pending: dict = {}
+    bracketed = [c for c in caps if c.exr is None]
+    if bracketed and session.response(which) is None:
+        pending[which] = calibrate_response([read_brackets(c) for c in bracketed[:4]], [c.times for c in bracketed[:4]])
+    if kind == LIGHT_PATTERNS:
+        images = np.stack([_read_hdr(c, session, which, (W, H), allow_larger=True, pending_response=pending).reshape(-1)
+                           for c in caps]).astype(np.float32)
+    else:
+        cal = session.calibration()
+        pos = dual_positions(cal, session.light_shape).reshape(-1, 2)
+        footprint = footprint_radius(cal, session.light_shape)
+        images = np.stack([sample_at(_read_hdr(c, session, which, cal.dual_size, allow_larger=False, pending_response=pending),
+                                     pos, footprint).T for c in caps]).astype(np.float32)  # (k, C, n)
+    target = session.data_file(batch, kind)
+    make_session_folder(session, session.data_dir)
+    session_write_path(session, target)
+    if which in pending:
+        b = io.BytesIO()
+        np.save(b, pending[which])
+        atomic_write_bytes(session_write_path(session, session.data_dir / f"response-{which}.npy"), b.getvalue())
+    atomic_write_bytes(target, record_bytes(Record(kind, np.asarray(need.patterns, np.float32), images)))
+    return {"batch": batch, "kind": kind, "ingested": True, "images": len(caps), "iteration": None}
+
+
+def _finish_arnoldi(session, out, *, force: bool = False) -> dict:
+    """:func:`relume.capture.rigs.session_steps.finish` of an Arnoldi session: the whole capture
+    replayed, the dual images aligned, the probes' estimate, the lights' gains divided out
+    (:func:`relume.capture.rigs.session_arnoldi.arnoldi_session_model`), written at ``out``.
+
+    Returns
+    -------
+    dict
+        ``{"session", "stopped", "method", "images", "estimated_error", "dual_scales", "rows": 0,
+        "cols": 0, "model", "gamma": 1.0, "iterations": [], "seconds"}``.
+    """
+    from ...io.atomic import check_output
+    from ...io.models import save_model
+    from .session_arnoldi import arnoldi_session_model
+
+    check_output(out, "model", inputs=(("session", session.path),), force=force)
+    t0 = time.perf_counter()
+    records = session.arnoldi_records()
+    gains = light_gains(session.calibration(), session.light_shape).reshape(-1, session.image_shape[2])
+    model = arnoldi_session_model(records, int(session.patterns["images"]), gains, session.image_shape,
+                                  session.light_shape, seed=session.seed)
+    images, est = int(model.images), float(model.estimated_error)
+    provenance = {"rig": f"session:{session.path}", "session": session.config, "stopped": "patterns ingested",
+                  "rule": "patterns", "method": "arnoldi", "images": images, "truncation": model.truncation}
+    save_model(out, model, history=[], provenance=provenance, force=force)
+    return {"session": str(session.path), "stopped": "patterns ingested", "method": "arnoldi", "images": images,
+            "estimated_error": est if np.isfinite(est) else None, "dual_scales": model.info["dual_scales"],
+            "rows": 0, "cols": 0, "model": str(out), "gamma": 1.0, "iterations": [], "seconds": time.perf_counter() - t0}
