@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from relume.capture.pattern_capture import capture_patterns, capture_patterns_estimated
+from relume.capture.pattern_capture import capture_patterns, capture_patterns_estimated, pattern_probe_estimate
 from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.metrics import model_relative_error
-from relume.core.pattern_models import probe_count, probe_error, probe_patterns
+from relume.core.pattern_models import probe_count, probe_patterns
 from relume.io.datasets import load_dataset, save_dataset
 from relume.io.images import read_exr
 from relume.io.models import load_model, save_model
@@ -96,8 +96,9 @@ def test_pattern_model_store_keeps_its_bound_and_signed_factors(dataset_path, tm
     np.testing.assert_allclose(back.matrix(), model.matrix(), rtol=1e-6, atol=1e-7)
 
 
-def test_probe_error_estimates_eq15_without_the_truth():
-    """Ward (2009): ‖(T̂ - T) s‖ / ‖T s‖ over random ±1 probes is eq 15, up to the probes' spread."""
+def test_probe_estimate_estimates_eq15_without_the_truth():
+    """Ward (2009): ‖(T̂ - T) s‖ over random ±1 probes (each ``2 T b - T 1`` from the images) against
+    ‖T‖ is eq 15, up to the probes' spread."""
     T = _transport(seed=3, rank=4) + 0.3 * np.random.default_rng(4).random((6, 8, 3, 8, 8)).astype(np.float32)
     truth = _flat(T)  # rank 4 plus a full-rank part that neither method captures at these budgets
     rig = MatrixRig(T)
@@ -105,7 +106,8 @@ def test_probe_error_estimates_eq15_without_the_truth():
         model = capture_patterns(rig, method, images)
         true = model_relative_error(model, truth)
         probes = probe_patterns((8, 8), 40, seed=1)
-        est = probe_error(model, probes, rig.patterns(probes))
+        all_on = rig.patterns(np.ones((1, 8, 8))).reshape(-1)
+        est, _ = pattern_probe_estimate(model, probes, rig.patterns(probes).reshape(40, -1), all_on=all_on)
         assert true > 0.01 and abs(np.log(est / true)) < np.log(1.3), (method, est, true)
 
 

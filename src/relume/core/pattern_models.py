@@ -13,7 +13,7 @@ relights a Nyström model relights it; no entry is overwritten as measured (none
 its own), and values are clamped to ``[0, T 1]``'s largest entry: for a non-negative ``T`` no
 entry exceeds its row's sum, the image under every light at once.
 
-A pattern model has no held-out light or pixel to score it by. :func:`probe_error` estimates eq 15
+A pattern model has no held-out light or pixel to score it by. :func:`signed_probe_estimate` estimates eq 15
 by cross-validation on measurements (Ward 2009): images under a few random ±1 probe patterns
 ``s`` that the fit did not use; since ``E[s sᵀ] = I``, ``E‖(T̂ - T) s‖² = ‖T̂ - T‖²_F`` and
 ``E‖T s‖² = ‖T‖²_F``, so their ratio estimates eq 15 without the truth (each ±1 probe is one
@@ -153,7 +153,7 @@ def pattern_model(columns: np.ndarray, coefficients: np.ndarray, image_shape, li
                  truncation=str(method), margin=ALL_ON_MARGIN).with_info(method=str(method), **(info or {}))
 
 
-#: Share of a pattern capture's images spent on probes for the held-out estimate (:func:`probe_error`),
+#: Share of a pattern capture's images spent on probes for the held-out estimate (:func:`signed_probe_estimate`),
 #: and the fewest probes: Ward 2009's estimate with ``h`` probes is within a factor ``1 ± ε`` of the
 #: true error with probability ``1 - 2 exp(-h ε² / 4)`` (per pixel channel; pooled over the image it
 #: is tighter), so a few probes suffice for the 1.5x the default compares by.
@@ -173,34 +173,6 @@ def probe_patterns(light_shape, count: int, *, seed: int = 0) -> np.ndarray:
     return (rng.random((int(count),) + tuple(int(s) for s in light_shape)) < 0.5).astype(np.float64)
 
 
-def probe_error(model: Model, probes: np.ndarray, images: np.ndarray) -> float:
-    """Eq 15 estimated from images under probe patterns the model did not use (module docstring).
-
-    Parameters
-    ----------
-    model : Model
-        A pattern model whose reconstruction of the all-on image is exact (Hadamard's first pattern,
-        Arnoldi's first Krylov vector, compressive sensing's offset): ``T̂ 1`` stands for ``T 1``.
-    probes : ndarray of shape (h,) + light_shape
-        Binary patterns (:func:`probe_patterns`).
-    images : ndarray of shape (h, m) or (h, H, W, C)
-        The rig's images under them.
-
-    Returns
-    -------
-    float
-        ``sqrt(Σ_k ‖T̂ b_k - y_k‖² / Σ_k ‖y_k - T̂ 1 / 2‖²)`` = ``‖(T̂ - T) s‖ / ‖T s‖`` pooled over the probes.
-    """
-    h = int(probes.shape[0])
-    B = np.asarray(probes, dtype=np.float64).reshape(h, model.n)
-    Y = np.asarray(images, dtype=np.float64).reshape(h, model.m)
-    require(h >= 1, f"probes must hold at least one pattern, got {h}")
-    pred = np.asarray(model.relight_flat(np.concatenate([B, np.ones((1, model.n))]).T), dtype=np.float64)  # (m, h + 1)
-    num = float(np.sum((pred[:, :h].T - Y) ** 2))
-    den = float(np.sum((Y - pred[:, h][None] / 2) ** 2))
-    return float(np.sqrt(num / den)) if den > 0 else float("nan")
-
-
 #: The two-sided level of :func:`signed_probe_estimate`'s interval: 90 %, as the held-out estimate's.
 PROBE_INTERVAL_LEVEL = 0.90
 
@@ -213,8 +185,8 @@ def signed_probe_estimate(predicted: np.ndarray, measured: np.ndarray, *, noise_
     Each probe ``s_k = 2 b_k - 1`` is measured as ``z_k = 2 y_k - y_1`` (its binary image and the
     all-on image). With ``E = T̂ - T`` and noise of variance ``σ_z²`` per entry of ``z``,
     ``E‖T̂ s - z‖² = ‖E‖²_F + m σ_z²`` and ``E‖z‖² = ‖T‖²_F + m σ_z²`` (Ward 2009, the noise
-    removed): no entry of ``T̂`` need be exact, unlike :func:`probe_error`'s ``T̂ 1 = T 1`` (a model
-    clamped to ``[0, max T 1]`` moves ``T̂ 1``).
+    removed): no entry of ``T̂`` need be exact, not even ``T̂ 1`` (a model clamped to
+    ``[0, max T 1]`` moves it).
 
     Parameters
     ----------
