@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from relume.capture.checkpoint import Iteration, load_checkpoint, save_checkpoint
-from relume.capture.target_loop import acquire_to_target, target_stop
+from relume.capture.target_loop import acquire_to_target, estimates_stalled, target_stop
 from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
@@ -272,6 +272,11 @@ def test_target_stop_rule():
     assert target_stop(its(0.2, 0.1, 0.1, 0.1, 0.1), **kw) == "no-improvement"
     assert target_stop(its(0.2, 0.1, 0.1, 0.1, 0.098), **kw) is None
     assert target_stop(its(None, None), **{**kw, "at_rig_limit": True}) == "max-samples"
+    # Iterations without an estimate count as iterations: the last three have none below 0.2.
+    assert target_stop(its(0.2, None, 0.3, None), **kw) == "no-improvement"
+    assert target_stop(its(None, None, None, None), **kw) is None  # nothing before the last three to compare with
+    # The pattern captures' rule is the same function on their estimates.
+    assert estimates_stalled([0.2, 0.1, 0.1, 0.1, 0.1]) and not estimates_stalled([0.2, 0.1, 0.1, 0.1, 0.098])
 
 
 def test_acquire_to_target_forced_methods_and_resume(small_T, tmp_path):

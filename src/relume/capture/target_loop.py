@@ -90,14 +90,12 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
         return STOPPED_TARGET
     if images >= max_images:
         return STOPPED_MAX_IMAGES
-    finite = [e if np.isfinite(e) else np.inf for e in est]
     noise = getattr(history[-1], "estimated_noise", None)
     noisy = stall and noise is not None and np.isfinite(noise) and noise > target_error
     if noisy and len(history) >= TREND_ITERATIONS and projected_images(history, target_error)[0] > max_images:
         return STOPPED_NOISE_FLOOR
-    if stall and len(finite) > STALL_ITERATIONS and np.isfinite(min(finite[:-STALL_ITERATIONS])):
-        if min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS]):
-            return STOPPED_NOISE_FLOOR if noisy else STOPPED_NO_IMPROVEMENT
+    if stall and estimates_stalled(est):
+        return STOPPED_NOISE_FLOOR if noisy else STOPPED_NO_IMPROVEMENT
     if at_rig_limit:
         return STOPPED_MAX_SAMPLES
     return None
@@ -108,11 +106,13 @@ def _images(it) -> int:
 
 
 def estimates_stalled(estimates) -> bool:
-    """"Stops improving", on a list of estimates (one per iteration): the best of the last
-    :data:`STALL_ITERATIONS` is not below :data:`IMPROVEMENT` times the best before them."""
-    finite = [float(e) for e in estimates if e is not None and np.isfinite(e)]
-    return (len(finite) > STALL_ITERATIONS
-            and min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS]))
+    """"Stops improving", on a list of estimates (one per iteration, None or NaN where an iteration
+    has none): the best of the last :data:`STALL_ITERATIONS` is not below :data:`IMPROVEMENT` times
+    the best before them (and some iteration before them has an estimate)."""
+    finite = [float(e) if e is not None and np.isfinite(e) else np.inf for e in estimates]
+    if len(finite) <= STALL_ITERATIONS or not np.isfinite(min(finite[:-STALL_ITERATIONS])):
+        return False
+    return min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS])
 
 
 def projected_images(history, target_error: float) -> tuple[float, float]:
