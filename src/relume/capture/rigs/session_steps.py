@@ -137,6 +137,21 @@ def make_session_folder(session: Session, folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
 
 
+def write_plan_files(session: Session, folder: Path, files: dict) -> None:
+    """Write a planned step's files ``{path relative to folder: bytes}`` (pattern PNGs, ``patterns.npy``)
+    atomically; one already there (from an earlier plan, or one killed before its ``batch.json``) is
+    kept when it is the same, else :class:`InputError` naming it: nothing relume did not write is replaced."""
+    for name, data in files.items():
+        f = session_write_path(session, folder / name)
+        if f.exists():
+            require(f.is_file() and f.read_bytes() == data,
+                    f"pattern file {str(f)!r} must be the one relume capture plan writes, it holds something else; "
+                    "move it out of the session, then run plan again")
+            continue
+        make_session_folder(session, f.parent)
+        atomic_write_bytes(f, data)
+
+
 def _write_patterns(session: Session, folder: Path, items: list[dict], projector: tuple[int, int]) -> None:
     import cv2
 
@@ -376,15 +391,7 @@ def _plan_patterns(session: Session) -> tuple[Step, Path | None]:
     b = io.BytesIO()
     np.save(b, plan.patterns)
     files[spec["values"]] = b.getvalue()
-    for name, data in files.items():
-        f = session_write_path(session, folder / name)
-        if f.exists():  # written by an earlier plan: kept when it is the same
-            require(f.is_file() and f.read_bytes() == data,
-                    f"pattern file {str(f)!r} must be the one relume capture plan writes, it holds something else; "
-                    "move it out of the session, then run plan again")
-            continue
-        make_session_folder(session, f.parent)
-        atomic_write_bytes(f, data)
+    write_plan_files(session, folder, files)
     if not planned:
         atomic_write_json(target, spec)
     return step, folder
@@ -542,15 +549,7 @@ def _plan_arnoldi(session):
                                             "the session, then run plan again")
         _arnoldi_planned_values(folder, spec, need, f"batch folder {str(folder)!r}")
         return step, folder
-    for name, data in _arnoldi_pattern_files(session, need, spec).items():
-        f = session_write_path(session, folder / name)
-        if f.exists():  # written by a plan killed before its batch.json: kept when it is the same
-            require(f.is_file() and f.read_bytes() == data,
-                    f"pattern file {str(f)!r} must be the one relume capture plan writes, it holds something else; "
-                    "move it out of the session, then run plan again")
-            continue
-        make_session_folder(session, f.parent)
-        atomic_write_bytes(f, data)
+    write_plan_files(session, folder, _arnoldi_pattern_files(session, need, spec))
     atomic_write_json(target, spec)
     return step, folder
 
