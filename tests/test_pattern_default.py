@@ -1,5 +1,6 @@
 """relume's default on a rig that shows light patterns: the multiplexing check decides between
-Hadamard patterns and columns and rows, every image counted, and a checkpoint keeps the verdict."""
+patterns (optical Arnoldi with the dual setup, Hadamard without) and columns and rows, every image
+counted, and a checkpoint keeps the verdict."""
 
 import numpy as np
 import pytest
@@ -81,7 +82,7 @@ def test_default_multiplexes_under_additive_noise_and_counts_every_image(transpo
     assert model.info["multiplexing"]["gain"] > 1 and lines[0].startswith("multiplexing check")
     err = model_relative_error(model, transport.reshape(-1, 256))
     lo, hi = model.estimated_error_interval
-    assert lo <= model.estimated_error <= hi
+    assert lo < err < hi  # the probes' interval covers the true error (0.057-0.074 around 0.062 here)
     assert 0.5 * err < model.estimated_error < 2.0 * err
 
 
@@ -173,7 +174,8 @@ def test_with_the_dual_setup_the_default_stops_optical_arnoldi_at_the_target(tra
     a = acquire_to_target(rig, max_images=200, target_error=0.2, batch=10, progress=lines.append)
     assert a.model.method == "arnoldi" and a.stopped == "target-error" and a.images < 200
     assert a.model.estimated_error <= 0.2 and a.history[-1].estimated_error == a.model.estimated_error
-    assert a.images == a.model.images and any("optical Arnoldi" in line for line in lines)
+    assert a.images == a.model.images and any("optical Arnoldi" in line for line in lines[1:])
+    assert lines[0].startswith("multiplexing check") and "capturing under optical Arnoldi's patterns" in lines[0]
     err = model_relative_error(a.model, transport.reshape(-1, 256))
     assert err < 0.3  # the target, with room for the estimate's spread over a few probes
 
@@ -185,3 +187,38 @@ def test_the_arnoldi_capture_stops_once_its_estimate_stops_improving(transport):
     assert a.model.method == "arnoldi" and a.stopped == "no-improvement" and a.images < 300
     best = min(it.estimated_error for it in a.history)
     assert a.model.estimated_error <= best * 1.5  # the best-scored steps' model, rescored on every probe
+
+
+def test_a_checkpoint_on_a_noisy_dataset_records_the_noise(transport, tmp_path):
+    from typer.testing import CliRunner
+
+    from relume.capture.checkpoint import check_resume_settings, rig_identity
+    from relume.capture.rigs.registry import open_rig
+    from relume.cli import app
+    from relume.io.datasets import save_dataset
+
+    data = tmp_path / "T.npz"
+    save_dataset(data, transport.astype(np.float32))
+    # --checkpoint on a noisy dataset opens it by its path (the options are not part of it); the
+    # capture multiplexes, a branch that writes no checkpoint (docs/acquisition.md)
+    out = CliRunner().invoke(app, ["acquire", "--rig", f"dataset:{data},noise=0.3", "--max-images", "30",
+                                   "--checkpoint", str(tmp_path / "ck.npz"), "-o", str(tmp_path / "a.zarr")])
+    assert out.exit_code == 0, out.output
+    specs = (f"dataset:{data}", f"dataset:{data},noise=0.3", f"dataset:{data},noise=0.3,noise_seed=4")
+    ids = [rig_identity(spec, open_rig(spec)) for spec in specs]
+    assert "noise" not in ids[0] and ids[1]["noise"] == {"additive_rms_share": 0.3, "seed": 0}
+    assert ids[0]["content"] == ids[1]["content"] == ids[2]["content"]
+    check_resume_settings({"rig": ids[1]}, {"rig": rig_identity(specs[1], open_rig(specs[1]))}, "ck.npz")
+    for saved, now in ((ids[1], ids[2]), (ids[0], ids[1])):
+        with pytest.raises(InputError, match="must resume with the noise it was made with"):
+            check_resume_settings({"rig": saved}, {"rig": now}, "ck.npz")
+
+
+def test_the_check_runs_on_a_rig_of_four_lights():
+    # 2x2 lights: a random probe is all-on or all-off one draw in eight; the check needs one with
+    # some lights on and some off, at every seed
+    rng = np.random.default_rng(3)
+    T = rng.random((4, 4, 3, 2, 2)) + 0.1
+    for seed in range(8):
+        a = acquire_to_target(NoisyRig(T, 0.3, seed=seed), max_images=20, seed=seed, stop_on_estimate=False)
+        assert a.images <= 20 and "multiplexing" in a.model.info

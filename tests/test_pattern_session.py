@@ -236,7 +236,7 @@ def test_an_arnoldi_session_plans_each_pattern_from_the_images_before_it(T, flat
     assert np.all(first == 1)  # the iteration starts from the all-on pattern
     png = cv2.imread(str(session.capture_dir(3, "light-patterns") / "patterns" / "pattern-0000.png"), cv2.IMREAD_GRAYSCALE)
     shown = pattern_values_from_image(png, (8, 8))
-    assert 0 < len(np.unique(shown)) and shown.max() == 1.0 and len(np.unique(shown)) > 2  # a graded pattern at full range
+    assert shown.max() == 1.0 and len(np.unique(shown)) > 2  # a graded pattern at full range
     result = finish(session, tmp_path / "m.zarr")
     err = model_relative_error(load_model(tmp_path / "m.zarr"), flat)
     exact = model_relative_error(capture_patterns_estimated(MatrixRig(T), "arnoldi", 24), flat)
@@ -256,6 +256,10 @@ def test_an_arnoldi_session_refuses_steps_out_of_order_and_data_of_another_plan(
     step, folder = plan(session)
     assert (step.batch, step.kind) == (4, "pixel-patterns")
     assert np.all(np.load(folder / "patterns" / "patterns.npy") == 1)
+    png = folder / "patterns" / "pixel-pattern-0000.png"
+    shown = png.read_bytes()
+    png.unlink()
+    assert plan(session) == (step, folder) and png.read_bytes() == shown  # a removed pattern file is written again
     res = CliRunner().invoke(app, ["capture", "status", str(session.path)])
     assert res.exit_code == 0 and "arnoldi: 3 of 24 images captured" in res.output and "next: batch 4 pixel-patterns" in res.output
     with pytest.raises(InputError, match="not complete: it still has to capture pixel-patterns"):

@@ -95,6 +95,7 @@ def test_budget_default_spends_refuted_rows_on_columns(rough_T):
     clean = run_budget_trial(MatrixRig(rough_T), truth, 100, method="default", gamma=1.0, coordinates=coords)
     assert (clean.rows, clean.cols, clean.method) == (50, 50, "kernel-nystrom") and clean.relative_error < 1e-3
     noisy = run_budget_trial(NoisyRowsRig(rough_T, noise=8.0), truth, 100, method="default", gamma=1.0, coordinates=coords)
-    # 20 rows bought and refuted; the other 30 images went to columns: 20 + 80 = 100 images (and the final
-    # model chosen among every candidate on them).
-    assert (noisy.rows, noisy.cols) == (20, 80) and noisy.method in ("interpolation", "smooth-nystrom", "kernel-nystrom")
+    # 20 rows bought and refuted; the other 30 images went to columns: 20 + 80 = 100 images, and the final
+    # model is chosen among every candidate on them, not the interpolation the loop fell back to.
+    assert (noisy.rows, noisy.cols) == (20, 80)
+    assert noisy.method in ("smooth-nystrom", "kernel-nystrom")  # a row fit, as acquire's capture above ends on

@@ -256,15 +256,19 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
 def rig_identity(rig_spec: str, opened) -> dict:
     """What a checkpoint records to tell the rig it was made on from another of the same shape.
 
-    A dataset: its content hash (:func:`relume.io.datasets.dataset_identity`); a scene: its spec and
+    A dataset: its content hash (:func:`relume.io.datasets.dataset_identity`), and the noise added
+    to its images where the spec asks for it (``noise=S,noise_seed=N``); a scene: its spec and
     the renderer's parameters (scene, size, spp, seed, light plane); a capture session: its folder
     and settings; any other rig: its spec and description.
     """
     scheme, _, rest = str(rig_spec).partition(":")
     if scheme == "dataset":
         from ..io.datasets import dataset_identity
+        from .rigs.specs import split_dataset_spec
 
-        return dataset_identity(rest)
+        identity = dataset_identity(split_dataset_spec(rest, str(rig_spec))[0])
+        noise = (opened.description or {}).get("noise")
+        return identity if noise is None else {**identity, "noise": json.loads(json.dumps(noise, default=str))}
     identity = {"kind": scheme, "spec": str(rig_spec), "description": opened.description}
     if scheme == "session":
         identity["path"] = str(Path(rest).resolve())
@@ -298,6 +302,9 @@ def check_resume_settings(saved: dict, settings: dict, checkpoint) -> None:
     old, new = saved.get("rig"), settings.get("rig")
     if isinstance(new, dict) and comparable({"rig": old}) != comparable({"rig": new}):
         if new.get("kind") == "dataset" and isinstance(old, dict) and old.get("kind") == "dataset":
+            if old.get("content") == new.get("content"):  # the same matrix under other noise (noise=S,noise_seed=N)
+                raise InputError(f"{where} must resume with the noise it was made with, {old.get('noise')}, got "
+                                 f"{new.get('noise')}; use another --checkpoint file")
             raise InputError(f"{where} must resume on the dataset it was made on, {old.get('path')!r} (content "
                              f"{str(old.get('content'))[:12]}), got {new.get('path')!r} (content {new['content'][:12]}); "
                              "use another --checkpoint file")

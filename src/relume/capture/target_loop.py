@@ -251,7 +251,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
       choice still goes to interpolation, no more rows are bought (:func:`rows_refuted`), in
       this run or a resumed one, and the iterations after fit interpolation alone; the model the
       capture ends with is :func:`relume.core.method.relume_default`'s choice among every
-      candidate on all it holds (with the columns added since, the refuted rows' fit can win).
+      candidate on all it holds (with the columns added since, the refuted rows' fit can win),
+      unless the capture stopped on the target and that choice's estimate does not reach it.
     - ``interpolation``: columns only. ``kernel-nystrom``, ``smooth-nystrom``: half rows, half
       columns, from the start.
     - A symmetric rig: columns only (its rows are its columns); default chooses as above.
@@ -333,14 +334,16 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
         lights = next_batch_lights(light_shape, None, 2, seed=seed, light_positions=light_positions)
         checked = run_check(rig, lights, seed=seed)
         two = _columns_only(None, checked.columns, checked.lights, (H, W, C), light_shape, symmetric)
+        # optical Arnoldi, the best pattern method measured, where the rig has its dual setup; else Hadamard
+        dual = has_dual(rig)
         if progress is not None:
             c = checked.check
+            then = ("capturing columns and rows" if not c.multiplex
+                    else "capturing under optical Arnoldi's patterns" if dual else "capturing under Hadamard patterns")
             progress(f"multiplexing check: noise {c.bright_noise:.3g} under half the lights, {c.dim_noise:.3g} under "
-                     f"one or two; gain {c.gain:.3g}: " + ("capturing under Hadamard patterns" if c.multiplex
-                                                           else "capturing columns and rows"))
+                     f"one or two; gain {c.gain:.3g}: {then}")
         if checked.check.multiplex:
-            # optical Arnoldi, the best pattern method measured, where the rig has its dual setup; else Hadamard
-            to_target = arnoldi_to_target if has_dual(rig) else hadamard_to_target
+            to_target = arnoldi_to_target if dual else hadamard_to_target
             pattern_model, history, stopped = to_target(rig, checked, max_images=max_images, target_error=target_error,
                                                         batch=batch, seed=seed, stop_on_estimate=stop_on_estimate,
                                                         progress=progress, stall=estimates_stalled)
@@ -413,9 +416,13 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     if refuted and not symmetric:
         # Rows refuted earlier stopped more rows from being bought, not the fits of those already in:
         # with the columns added since, a row fit may now predict better (caustic and general scenes).
+        # A capture stopped on the target keeps the model that reached it unless the choice also does.
         from ..core.method import relume_default
 
-        model = relume_default(final, coordinates, gamma=gamma, seed=seed)
+        chosen = relume_default(final, coordinates, gamma=gamma, seed=seed)
+        chosen_est = np.inf if chosen.estimated_error is None else float(chosen.estimated_error)
+        if not (stopped == STOPPED_TARGET and model is not None and not chosen_est <= target_error):
+            model = chosen
     elif model is None:  # resumed at a stop, or never fitted
         model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
     require(model is not None, f"the target rule needs at least {coordinates.shape[1] + 1} lights to interpolate from, "

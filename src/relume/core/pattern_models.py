@@ -168,9 +168,17 @@ def probe_count(images: int) -> int:
 
 def probe_patterns(light_shape, count: int, *, seed: int = 0) -> np.ndarray:
     """``count`` random binary probe patterns ``(count,) + light_shape``, float64 (each light on with
-    probability 1/2; ``2 b - 1`` is a Rademacher ±1 vector), seeded apart from every method's patterns."""
+    probability 1/2; ``2 b - 1`` is a Rademacher ±1 vector), seeded apart from every method's patterns.
+
+    A draw with every light on or every light off (likely only with a handful of lights) has its
+    first light flipped: a probe is a pattern with some lights on and some off."""
+    shape = (int(count),) + tuple(int(s) for s in light_shape)
     rng = np.random.default_rng([int(seed), 2930])
-    return (rng.random((int(count),) + tuple(int(s) for s in light_shape)) < 0.5).astype(np.float64)
+    on = (rng.random(shape) < 0.5).reshape(shape[0], -1)
+    if on.shape[1] > 1:
+        constant = on.all(axis=1) | ~on.any(axis=1)
+        on[constant, 0] = ~on[constant, 0]
+    return on.reshape(shape).astype(np.float64)
 
 
 #: The two-sided level of :func:`signed_probe_estimate`'s interval: 90 %, as the held-out estimate's.

@@ -9,13 +9,13 @@ backends (Mitsuba) are imported only when their scheme is opened. New schemes re
 from __future__ import annotations
 
 import json
-import re
 from typing import Callable
 
 import numpy as np
 
 from ...errors import InputError, require
 from .base import OpenedRig
+from .specs import split_dataset_spec
 
 
 #: scheme -> opener(rest_of_spec, spec) -> OpenedRig
@@ -60,18 +60,6 @@ def open_rig(spec: str) -> OpenedRig:
     return _SCHEMES[scheme](rest, text)
 
 
-def parse_options(text: str, spec: str, allowed: tuple[str, ...]) -> tuple[str, dict[str, str]]:
-    """``"NAME,key=value,..."`` -> ``("NAME", {"key": "value"})``, keys checked against ``allowed``."""
-    name, *parts = text.split(",")
-    options: dict[str, str] = {}
-    for part in parts:
-        key, eq, value = part.partition("=")
-        require(bool(eq) and key.strip() in allowed and value.strip() != "",
-                f"rig {spec!r}: options must be key=value with key one of {', '.join(allowed)}, got {part!r}")
-        options[key.strip()] = value.strip()
-    return name.strip(), options
-
-
 def _description(text: str) -> dict:
     try:
         d = json.loads(text) if text else {}
@@ -91,21 +79,12 @@ def dataset_is_symmetric(description: dict, image_shape, light_shape) -> bool:
     return "symmetric" in str(description.get("lights", "")).lower()
 
 
-#: Options of ``dataset:PATH``: ``noise=S``, every image with fresh additive Gaussian noise of
-#: ``S x RMS(T)`` (a camera at a fixed exposure, :class:`~relume.capture.rigs.matrix.NoisyRig`),
-#: and ``noise_seed=N``, its draws' seed.
-DATASET_OPTIONS = ("noise", "noise_seed")
-
-
 def _open_dataset(text: str, spec: str) -> OpenedRig:
-    """``dataset:PATH[,noise=S[,noise_seed=N]]``: options only where the text ends in them (a path may hold commas)."""
+    """``dataset:PATH[,noise=S[,noise_seed=N]]`` (:func:`split_dataset_spec`)."""
     from ...io.datasets import load_dataset
     from .matrix import MatrixRig, NoisyRig
 
-    path, options = text, {}
-    match = re.search(r",(?:%s)=" % "|".join(DATASET_OPTIONS), text)
-    if match is not None:
-        path, options = text[:match.start()], parse_options("x" + text[match.start():], spec, DATASET_OPTIONS)[1]
+    path, options = split_dataset_spec(text, spec)
     require("noise" in options or "noise_seed" not in options, f"rig {spec!r}: noise_seed must be used with noise=S")
     ds = load_dataset(path)
     desc = _description(ds.description)

@@ -477,7 +477,7 @@ def _finish_patterns(session: Session, out, *, force: bool = False) -> dict:
 
 
 # ---- a session under optical Arnoldi (relume.capture.rigs.session_arnoldi) ---------------------
-def _arnoldi_step_spec(session, batch: int, need: PatternNeeded) -> dict:
+def _arnoldi_step_spec(batch: int, need: PatternNeeded) -> dict:
     """The ``batch.json`` of step ``batch`` (what :func:`_plan_arnoldi` writes)."""
     prefix = "pattern" if need.kind == LIGHT_PATTERNS else "pixel-pattern"
     items = [{"pattern": k, "name": f"{prefix}-{k:04d}", "file": f"patterns/{prefix}-{k:04d}.png"}
@@ -541,13 +541,16 @@ def _plan_arnoldi(session):
         return step, None
     records, need = session.arnoldi_next()
     folder = session.capture_dir(step.batch, step.kind)
-    spec = _arnoldi_step_spec(session, step.batch, need)
+    spec = _arnoldi_step_spec(step.batch, need)
     target = session_write_path(session, folder / BATCH_FILE)
-    if target.exists():  # planned before: kept when it is this step
+    if target.exists():  # planned before: kept when it is this step; a file removed since is written again
         require(_read_plan(target) == spec, f"batch file {str(target)!r} must be the plan relume capture plan writes "
                                             f"for Arnoldi step {step.batch}, it holds something else; move it out of "
                                             "the session, then run plan again")
-        _arnoldi_planned_values(folder, spec, need, f"batch folder {str(folder)!r}")
+        files = _arnoldi_pattern_files(session, need, spec)
+        if (folder / spec["values"]).exists():  # the replay's round-off may differ: compared within SAME_PATTERN
+            _arnoldi_planned_values(folder, spec, need, f"batch folder {str(folder)!r}")
+        write_plan_files(session, folder, {name: data for name, data in files.items() if not (folder / name).exists()})
         return step, folder
     write_plan_files(session, folder, _arnoldi_pattern_files(session, need, spec))
     atomic_write_json(target, spec)
@@ -574,7 +577,7 @@ def _ingest_arnoldi(session, folder, spec: dict) -> dict:
     require(need is not None and (batch, kind) == (len(records) + 1, need.kind),
             f"batch folder {str(folder)!r} holds step {batch} {kind}, but the session expects "
             + ("nothing more (it is done)" if need is None else f"step {len(records) + 1} {need.kind}"))
-    require(spec == _arnoldi_step_spec(session, batch, need), f"{where} must be the plan relume capture plan wrote for this step")
+    require(spec == _arnoldi_step_spec(batch, need), f"{where} must be the plan relume capture plan wrote for this step")
     _arnoldi_planned_values(folder, spec, need, f"batch folder {str(folder)!r}")
     for stray in session.data_dir.glob(".*.tmp") if session.data_dir.is_dir() else ():  # left by a killed ingest
         stray.unlink(missing_ok=True)
