@@ -109,7 +109,7 @@ def time_renders(rig, k: int, seed: int = 0) -> dict:
 
 
 def scene_label(name: str) -> str:
-    """``shadow`` from ``scene:shadow,lights=...`` or ``/tmp/shadow.npz + additive noise ...``."""
+    """``shadow`` from ``scene:shadow,lights=...`` or ``shadow.npz + additive noise ...``."""
     import os.path
 
     head = name.split(",")[0].split(" + ")[0]

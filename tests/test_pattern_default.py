@@ -204,6 +204,7 @@ def test_a_checkpoint_on_a_noisy_dataset_records_the_noise(transport, tmp_path):
     out = CliRunner().invoke(app, ["acquire", "--rig", f"dataset:{data},noise=0.3", "--max-images", "30",
                                    "--checkpoint", str(tmp_path / "ck.npz"), "-o", str(tmp_path / "a.zarr")])
     assert out.exit_code == 0, out.output
+    assert "stopped (" in out.output and "images (" in out.output and "under patterns)" in out.output
     specs = (f"dataset:{data}", f"dataset:{data},noise=0.3", f"dataset:{data},noise=0.3,noise_seed=4")
     ids = [rig_identity(spec, open_rig(spec)) for spec in specs]
     assert "noise" not in ids[0] and ids[1]["noise"] == {"additive_rms_share": 0.3, "seed": 0}

@@ -225,7 +225,9 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
     if rule == RULE_TARGET and result.stopped == STOPPED_NOISE_FLOOR:
         floor = noise_floor(result.history, max_images)
     if progress is not None:
-        progress(f"stopped ({result.stopped}) at r={result.rows} c={result.cols}; model gamma={model.gamma:.4g}, writing {out}")
+        taken = (f"{result.images} images ({result.extra_images} under patterns)" if result.extra_images
+                 else f"r={result.rows} c={result.cols}")
+        progress(f"stopped ({result.stopped}) at {taken}; model gamma={model.gamma:.4g}, writing {out}")
         if floor is not None:
             progress(f"noise floor: the target {target_error:g} is below what the captures' noise "
                      f"({float('nan') if model.estimated_noise is None else model.estimated_noise:.3g} per image) allows within {max_images} images; "

@@ -183,8 +183,9 @@ def _path_errors(D: np.ndarray, Y: np.ndarray, held: np.ndarray, fit: np.ndarray
     return err
 
 
-def _dictionary(patterns: np.ndarray, atoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(D, norms)``: the ±1 sensing matrix (the all-on row kept) times ``Ψᵀ``, columns scaled to unit norm."""
+def _dictionary(patterns: np.ndarray, atoms) -> tuple[np.ndarray, np.ndarray]:
+    """``(D, norms)``: the ±1 sensing matrix (the all-on row kept) times ``Ψᵀ`` (``atoms``, the sparse
+    ``(p, n)`` of :func:`wavelet_atoms`), columns scaled to unit norm."""
     S = np.asarray(patterns, dtype=np.float64).copy()
     S[1:] = 2.0 * S[1:] - S[0]
     D = np.asarray((atoms @ S.T).T)

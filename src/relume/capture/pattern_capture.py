@@ -127,7 +127,7 @@ def hadamard_probe_estimate(model, probes: np.ndarray, probe_images: np.ndarray,
     decoded noise energy ``m σ² ‖D‖²_F`` is known (:func:`relume.core.hadamard.decoded_energy`)."""
     M = np.asarray(model.columns, dtype=np.float64)
     D = np.asarray(model.coefficients[0], dtype=np.float64)
-    noise_energy = float(M.shape[0]) * float(noise_variance) * float(np.sum(D * D))  # m σ² ‖D‖²_F
+    noise_energy = decoded_energy(M, D, noise_variance)[1]  # m σ² ‖D‖²_F
     return pattern_probe_estimate(model, probes, probe_images, all_on=M[:, 0], noise_variance=noise_variance,
                                   noise_energy=noise_energy)
 

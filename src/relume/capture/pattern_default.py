@@ -176,7 +176,7 @@ def arnoldi_to_target(rig, checked: CheckImages, *, max_images: int, target_erro
     h_max = probe_count(max_images)
     budget = max_images - 2 - CHECK_PATTERNS - (h_max - 1)
     require(budget >= 2, f"max-images must leave at least 2 images for arnoldi after the check's {2 + CHECK_PATTERNS} "
-                         f"images and {h_max} probes, got {max_images}")
+                         f"images and {h_max - 1} more probes, got {max_images}")
     probes = probe_patterns(light_shape, h_max, seed=seed)
     probe_images = np.empty((h_max, m), np.float64)
     probe_images[0] = checked.images[0]
@@ -285,7 +285,7 @@ def hadamard_to_target(rig, checked: CheckImages, *, max_images: int, target_err
     walsh_max, h_max = hadamard_room(max_images)
     walsh_max = min(walsh_max, full_pattern_count(light_shape))
     require(walsh_max >= 2, f"max-images must leave at least 2 Walsh patterns after the check's {2 + CHECK_PATTERNS} "
-                            f"images and {h_max} probes, got {max_images}")
+                            f"images and {h_max - 1} more probes, got {max_images}")
     hp = hadamard_patterns(light_shape, walsh_max)
     probes = probe_patterns(light_shape, h_max, seed=seed)  # a prefix of one draw, as the capture grows
     probe_images = np.empty((h_max, m), np.float64)

@@ -285,7 +285,8 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
     seed, gamma, symmetric, light_positions, resume, on_iteration, align_rows : keyword-only
         As for :func:`relume.capture.paper_loop.acquire`.
     progress : callable (str) -> None, optional, keyword-only
-        A line per step of a pattern capture the default chose (``on_iteration`` reports the others).
+        The multiplexing check's line (where the default runs it) and a line per step of a pattern
+        capture the default chose (``on_iteration`` reports the column/row iterations).
 
     Returns
     -------

@@ -283,7 +283,8 @@ class Session:
     def next_step(self) -> Step:
         """The loop's next step: the rows of a batch whose columns are in, a new batch, or done
         (:func:`relume.capture.paper_loop.stop_reason` on the last iteration, as ``relume acquire``).
-        A pattern session has one step, its patterns, then is done."""
+        A pattern session has one step, its patterns, then is done; an Arnoldi session one step per
+        pattern, found by replaying the iteration on what is in (:meth:`arnoldi_next`)."""
         if self.patterns is not None and self.patterns["method"] == "arnoldi":
             records, need = self.arnoldi_next()
             return Step(len(records), "done", "patterns ingested") if need is None else Step(len(records) + 1, need.kind)

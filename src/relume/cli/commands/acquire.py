@@ -14,12 +14,12 @@ from . import FORCE_HELP
 def register(app: typer.Typer) -> None:
     @app.command()
     def acquire(
-        rig: str = typer.Option(..., "--rig", help="dataset:PATH, scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N,row_spp=N,independent_noise=1] or session:DIR."),
+        rig: str = typer.Option(..., "--rig", help="dataset:PATH[,noise=S,noise_seed=N] (noise: fresh additive noise of S x RMS(T) per image, a camera at a fixed exposure), scene:NAME[,lights=64x64,size=128x96,spp=N,seed=N,row_spp=N,independent_noise=1] or session:DIR."),
         out: str = typer.Option(..., "-o", "--out", help="The model store to write (exactly at this path)."),
         batch: Optional[int] = typer.Option(None, "--batch", help="Images per iteration (target rule) [default: 20]; with --eps pixels and lights per batch [default: 10, or a session's]."),
         target_error: Optional[float] = typer.Option(None, "--target-error", help="Stop when the held-out estimate of eq 15 reaches E, or stops improving [default: 0.05]."),
         max_images: Optional[int] = typer.Option(None, "--max-images", help="Target rule: stop at N images at most [default: 400]."),
-        method: str = typer.Option("default", "--method", help="Target rule: default (chooses interpolation, kernel Nyström or the smoothed row fit, and rows or columns), interpolation, kernel-nystrom or smooth-nystrom; or a capture under light patterns, --max-images images in one pass: hadamard, arnoldi (needs the dual setup unless symmetric) or compressive."),
+        method: str = typer.Option("default", "--method", help="Target rule: default (chooses interpolation, kernel Nyström or the smoothed row fit, and rows or columns; on a rig that shows light patterns and does not declare its noise, first measures whether multiplexing pays, then captures with optical Arnoldi or Hadamard patterns where it does), interpolation, kernel-nystrom or smooth-nystrom; or a capture under light patterns, --max-images images in one pass: hadamard, arnoldi (needs the dual setup unless symmetric) or compressive."),
         eps: Optional[float] = typer.Option(None, "--eps", help="The paper's rule instead: stop when e_r / min(r, c) < eps (Figure 3) [0.05 is the paper's; a session's rule]."),
         max_samples: Optional[int] = typer.Option(None, "--max-samples", help="The paper's rule: stop once r or c reaches N."),
         seed: Optional[int] = typer.Option(None, "--seed", help="Seeds the light sequence, k-means and held-out folds [default: 0, or a session's]."),
