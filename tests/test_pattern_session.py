@@ -272,3 +272,65 @@ def test_an_arnoldi_session_refuses_steps_out_of_order_and_data_of_another_plan(
     session.data_file(3, "light-patterns").write_bytes(other.data_file(3, "light-patterns").read_bytes())
     with pytest.raises(InputError, match="step 3 of this Arnoldi session holds light-patterns other than"):
         session.next_step()
+
+
+# ---- --patterns auto: the multiplexing check first ---------------------------------------------
+def run_auto_check(session, sim):
+    """Plan, capture and ingest an auto session's check; the step and its folder."""
+    step, folder = plan(session)
+    assert (step.batch, step.kind) == (0, "check") and plan(session) == (step, folder)
+    assert sim.capture(folder) == 6
+    assert ingest(session, folder)["ingested"] and not ingest(session, folder)["ingested"]
+    return step, folder
+
+
+def test_an_auto_session_checks_multiplexing_then_captures_what_pays(T, flat, calibration_file, tmp_path):
+    # The brackets' exposure follows each image's brightness (noise grows with the light): the
+    # check finds no gain and the session goes on with the loop's columns and rows.
+    bracketed = pattern_session(tmp_path, calibration_file, "auto", 30, name="bracketed")
+    assert status(bracketed)["next"]["kind"] == "check"
+    with pytest.raises(InputError, match="still has to capture its multiplexing check"):
+        finish(bracketed, tmp_path / "early.zarr")
+    _, folder = run_auto_check(bracketed, SimulatedCapture(T, seed=3))
+    shown = np.load(folder / "patterns" / "patterns.npy")
+    assert shown.shape == (6, 8, 8) and shown[:2].sum() == 2 and np.all(shown[4] == 1)  # two lights, ..., all-on
+    st = status(bracketed)
+    assert not st["multiplexing"]["multiplex"] and st["multiplexing"]["gain"] < 1  # 0.08 here
+    assert st["next"]["kind"] == "columns" and st["images"] == 6 and "patterns" not in st
+    # A camera at a fixed exposure (read noise): the check finds the gain, and with the dual setup
+    # the session becomes optical Arnoldi's on the images left (30 - 6).
+    fixed = SimulatedCapture(T, seed=4, fixed_noise=0.002)
+    fixed_cal = tmp_path / "fixed-calibration.npz"
+    save_calibration(fixed_cal, fixed.calibration())  # the gains measured by the same camera
+    session = pattern_session(tmp_path, fixed_cal, "auto", 30, name="fixed")
+    run_auto_check(session, fixed)
+    st = status(session)
+    # noise equal in every image: the gain is (n + 1) / (2 √n) = 4.06 at 64 lights (4.31 measured)
+    assert st["multiplexing"]["multiplex"] and st["multiplexing"]["gain"] == pytest.approx(65 / 16, rel=0.2)
+    assert st["patterns"] == {"method": "arnoldi", "images": 24} and st["next"]["kind"] == "light-patterns"
+    res = CliRunner().invoke(app, ["capture", "status", str(session.path)])
+    assert res.exit_code == 0 and "the session captures under optical Arnoldi's patterns" in res.output
+    assert "arnoldi: 0 of 24 images captured" in res.output
+    kinds = run_arnoldi_session(session, fixed)
+    assert kinds[0] == "light-patterns" and len(kinds) == 22
+    result = finish(session, tmp_path / "m.zarr")
+    assert result["method"] == "arnoldi" and result["images"] == 30 and result["multiplexing"]["multiplex"]
+    err = model_relative_error(load_model(tmp_path / "m.zarr"), flat)
+    assert err < 0.02, err  # 0.0056 here: 24 images of a rank-4 transport under read noise
+
+
+def test_an_auto_session_without_the_dual_setup_multiplexes_with_hadamard(T, flat, tmp_path):
+    from dataclasses import replace
+
+    cal = tmp_path / "no-dual.npz"
+    fixed = SimulatedCapture(T, seed=5, fixed_noise=0.002)
+    save_calibration(cal, replace(fixed.calibration(), homography=None, correspondence=None, dual_size=(0, 0)))
+    session = pattern_session(tmp_path, cal, "auto", 40)
+    run_auto_check(session, fixed)
+    assert session.patterns == {"method": "hadamard", "images": 34}
+    folder, out = capture(session, fixed)
+    assert out["ingested"] and out["batch"] == 1
+    result = finish(session, tmp_path / "m.zarr")
+    assert result["method"] == "hadamard" and result["images"] == 40
+    # 31 Walsh patterns of 64 and 3 probes: the low-pass estimate (0.134 here)
+    assert model_relative_error(load_model(tmp_path / "m.zarr"), flat) < 0.2

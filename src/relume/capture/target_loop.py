@@ -28,6 +28,7 @@ from ..core.method import PROBE_MIN_LIGHTS, kernel_nystrom, parse_gamma
 from ..core.nystrom import Model
 from ..core.samples import Samples
 from .checkpoint import AcquisitionState, Iteration, check_resume
+from ..core.multiplexing import MIN_CHECK_IMAGES
 from .pattern_default import arnoldi_to_target, hadamard_to_target, has_dual, needs_check, run_check
 from .paper_loop import STOPPED_MAX_SAMPLES, Acquisition, CaptureClock, next_batch_lights, next_batch_pixels, sample_limits
 from .sample_sets import aligned, merge_samples
@@ -59,11 +60,6 @@ TREND_ITERATIONS = 4
 #: by this factor since the last probe: the probe costs two kernel Nyström fits, and its answer
 #: changes slowly with the budget.
 PROBE_GROWTH = 1.25
-
-#: The fewest ``max_images`` at which the default checks multiplexing on a pattern rig
-#: (:mod:`relume.capture.pattern_default`): the check's four pattern images leave 16 for columns and
-#: rows, and a Hadamard capture its probes and a dozen Walsh patterns.
-MIN_CHECK_IMAGES = 20
 
 #: Methods the target rule can force (``relume acquire --method``); ``default`` chooses.
 TARGET_METHODS = ("default", "interpolation", "kernel-nystrom", "smooth-nystrom")

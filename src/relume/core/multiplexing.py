@@ -42,6 +42,11 @@ from ..errors import require
 #: the two lights together.
 CHECK_PATTERNS = 4
 
+#: The fewest images at which relume's default checks multiplexing (``relume acquire --max-images``,
+#: a capture session's ``--patterns auto --images``): what the check takes leaves at least 14 images
+#: for columns and rows, or for a pattern capture's probes and a dozen patterns.
+MIN_CHECK_IMAGES = 20
+
 #: Noise below this share of the all-on image's RMS is rounding, not noise (float32 images of
 #: exact products differ by about 1e-7 of their values): counted as none.
 ROUNDING = 1e-5

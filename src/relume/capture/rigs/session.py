@@ -82,7 +82,7 @@ class Step:
     """Where a session stands: the next thing to capture, or done."""
 
     batch: int
-    kind: str  # "columns", "rows", "patterns", "light-patterns", "pixel-patterns" or "done"
+    kind: str  # "columns", "rows", "patterns", "light-patterns", "pixel-patterns", "check" or "done"
     reason: str = ""
 
 
@@ -138,9 +138,56 @@ class Session:
         self.eps = float(cfg["eps"])
         self.seed = int(cfg["seed"])
         self.max_samples = cfg.get("max_samples")
-        #: ``{"method", "images"}`` for a session under light patterns (:mod:`.session_patterns`), else None.
-        self.patterns = cfg.get("patterns")
+        self._patterns = cfg.get("patterns")
         self._calibration = None
+        self._check = None
+
+    @property
+    def patterns(self) -> dict | None:
+        """``{"method", "images"}`` for a session under light patterns (:mod:`.session_patterns`), else
+        None. An auto session (``--patterns auto``) is ``{"method": "auto", ...}`` until its check is
+        in, then what the check made it (:func:`~relume.capture.rigs.session_patterns.resolved_patterns`:
+        optical Arnoldi or Hadamard on the images left, or None for the loop's columns and rows)."""
+        from .session_patterns import AUTO, resolved_patterns
+
+        p = self._patterns
+        if p is None or p["method"] != AUTO:
+            return p
+        check = self.multiplexing()
+        if check is None:
+            return p
+        cal = self.calibration()
+        dual = cal is not None and tuple(cal.dual_size) != (0, 0)
+        return resolved_patterns(int(p["images"]), check, dual=dual, light_shape=self.light_shape)
+
+    @property
+    def auto(self) -> bool:
+        """Whether the session was made with ``--patterns auto`` (relume's default: the check decides)."""
+        return self._patterns is not None and self._patterns["method"] == "auto"
+
+    def check_pending(self) -> bool:
+        """Whether an auto session still has to capture its multiplexing check."""
+        return self.auto and self.multiplexing() is None
+
+    def check_plan(self):
+        """An auto session's check step (:func:`~relume.capture.rigs.session_patterns.check_plan`): the
+        two lights the loop's first batch starts with (:func:`relume.capture.paper_loop.next_batch_lights`)."""
+        from ..paper_loop import next_batch_lights
+        from .session_patterns import check_plan
+
+        lights = next_batch_lights(self.light_shape, None, 2, seed=self.seed)
+        return check_plan(self.light_shape, lights, seed=self.seed)
+
+    def multiplexing(self):
+        """An auto session's check (:class:`relume.core.multiplexing.MultiplexingCheck`) from its
+        ingested images, or None before they are in (or in a session that is not auto)."""
+        from .session_patterns import CHECK_KIND, session_check
+
+        if self._check is None and self.auto:
+            M = self._step_images(0, CHECK_KIND, self.check_plan(), "multiplexing check")
+            if M is not None:  # data files are never rewritten: the verdict is kept
+                self._check = session_check(M, int(np.prod(self.light_shape)))
+        return self._check
 
     # -- files
     @property
@@ -213,22 +260,28 @@ class Session:
         from .session_patterns import planned_patterns
 
         require(self.patterns is not None, f"session {str(self.path)!r} is not a session under light patterns")
+        if self.check_pending():
+            return self.check_plan()
         return planned_patterns(self.patterns["method"], self.light_shape, self.patterns["images"], seed=self.seed)
 
     def pattern_images(self) -> np.ndarray | None:
         """The ingested images of a pattern session, ``(m, K)`` float32 (column ``k`` under planned
         pattern ``k``, as captured), checked against the plan; None before they are ingested."""
+        return self._step_images(1, "patterns", self.pattern_plan(), "planned patterns")
+
+    def _step_images(self, batch: int, kind: str, plan, what: str) -> np.ndarray | None:
+        """A planned pattern step's images ``(m, K)`` float32, checked against ``plan``; None before they are in."""
         from ...io.checks import check_values
 
-        f = self.data_file(1, "patterns")
+        f = self.data_file(batch, kind)
         if not f.is_file():
             return None
         d = _read_npz(f, ("images", "keys"))
-        keys = self.pattern_plan().keys
+        keys = plan.keys
         H, W, C = self.image_shape
         where = f"session data {str(f)!r}"
         require(tuple(str(k) for k in np.atleast_1d(d["keys"])) == keys,
-                f"{where} must hold the images of this session's planned patterns, it holds others")
+                f"{where} must hold the images of this session's {what}, it holds others")
         M = d["images"]
         require(M.dtype.kind == "f" and M.shape == (H * W * C, len(keys)),
                 f"{where} must hold images of shape {(H * W * C, len(keys))}, got {M.shape} {M.dtype}")
@@ -285,6 +338,8 @@ class Session:
         (:func:`relume.capture.paper_loop.stop_reason` on the last iteration, as ``relume acquire``).
         A pattern session has one step, its patterns, then is done; an Arnoldi session one step per
         pattern, found by replaying the iteration on what is in (:meth:`arnoldi_next`)."""
+        if self.check_pending():
+            return Step(0, "check")
         if self.patterns is not None and self.patterns["method"] == "arnoldi":
             records, need = self.arnoldi_next()
             return Step(len(records), "done", "patterns ingested") if need is None else Step(len(records) + 1, need.kind)
@@ -443,6 +498,9 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
         require(force, f"session {str(path)!r} already exists with other settings; choose another folder "
                        f"or pass --force to replace it")
     cal = load_calibration(calibration, channels=channels) if calibration else None
+    if patterns == "auto":
+        require(cal is not None, "patterns auto needs --calibration (the lights' colour and intensity, and the dual "
+                                 "camera's setup where the rig has one)")
     if patterns == "arnoldi":
         require(cal is not None and tuple(cal.dual_size) != (0, 0),
                 "patterns arnoldi needs the dual setup (pixel patterns imaged by the dual camera): --calibration must "
@@ -476,9 +534,16 @@ def status(session: Session) -> dict:
     out = {"session": str(session.path), "eps": session.eps, "iterations": session.history(),
            "rows": int(pixels.size), "cols": int(lights.size), "images": int(pixels.size + lights.size),
            "next": {"batch": step.batch, "kind": step.kind, "stopped": step.reason or None}}
-    if session.patterns is not None and session.patterns["method"] == "arnoldi":
+    if step.kind == "check":
+        out.update(patterns=dict(session.patterns), images=0)
+    elif session.patterns is not None and session.patterns["method"] == "arnoldi":
         out.update(patterns=dict(session.patterns), images=sum(len(r.patterns) for r in session.arnoldi_records()))
     elif session.patterns is not None:
         done = session.data_file(1, "patterns").is_file()
         out.update(patterns=dict(session.patterns), images=int(session.patterns["images"]) if done else 0)
+    if session.auto and step.kind != "check":  # the check's images are the session's too
+        from .session_patterns import CHECK_IMAGES
+
+        out.update(multiplexing=session.multiplexing().record(), check_images=CHECK_IMAGES,
+                   images=out["images"] + CHECK_IMAGES)
     return out

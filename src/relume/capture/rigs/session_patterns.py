@@ -49,8 +49,19 @@ SESSION_PATTERN_METHODS = ("hadamard", "compressive")
 #: its session is one step per pattern (:mod:`relume.capture.rigs.session_arnoldi`).
 SESSION_METHODS = SESSION_PATTERN_METHODS + ("arnoldi",)
 
+#: ``--patterns auto``: relume's default on a rig that shows patterns. Its first step (batch 0, kind
+#: :data:`CHECK_KIND`) is the multiplexing check (:mod:`relume.core.multiplexing`), whose verdict
+#: makes the session one of optical Arnoldi (with the dual setup) or Hadamard, or the loop's
+#: columns and rows (:func:`resolved_patterns`).
+AUTO = "auto"
+
 #: The step's kind, in ``batch.json`` and the data file's name.
 PATTERNS_KIND = "patterns"
+
+#: The kind of an auto session's check step, and its images: the two single lights the
+#: column/row loop would start with, then the check's four patterns.
+CHECK_KIND = "check"
+CHECK_IMAGES = 6
 
 
 @dataclass(frozen=True)
@@ -89,10 +100,15 @@ def check_session_patterns(method, images, light_shape) -> tuple[str, int]:
     from ...core.pattern_models import probe_count
     from ...io.checks import is_int
 
-    require(method in SESSION_METHODS, f"patterns must be one of {SESSION_METHODS}, got {method!r}")
+    from ...core.multiplexing import MIN_CHECK_IMAGES
+
+    require(method in SESSION_METHODS + (AUTO,), f"patterns must be one of {SESSION_METHODS + (AUTO,)}, got {method!r}")
     require(is_int(images), f"images must be an integer, got {images!r}")
     images = int(images)
-    if method == "arnoldi":
+    if method == AUTO:
+        require(images >= MIN_CHECK_IMAGES, f"images must be >= {MIN_CHECK_IMAGES} for patterns auto (the check's "
+                                            f"{CHECK_IMAGES} images and a capture after them), got {images}")
+    elif method == "arnoldi":
         h = probe_count(images)
         require(images - h >= 2, f"images must leave at least 2 Arnoldi images (a light and a pixel pattern) beside "
                                  f"the {h} probe images of the estimate, got {images}")
@@ -297,3 +313,58 @@ def pattern_model_from_images(images: np.ndarray, method: str, count: int, image
         columns, Q = divide_light_gains(columns, Q, gains, C)
         all_on = all_on / np.tile(gains.min(axis=0), H * W)  # (T 1)_i <= (T G 1)_i / min_j g_j: the bound stays an upper one
     return pattern_model(columns, Q, (H, W, C), light_shape, all_on=all_on, method=method, info=info)
+
+
+def check_plan(light_shape, lights, *, seed: int = 0) -> PlannedPatterns:
+    """The check step of an auto session: ``e_j``, ``e_k`` (the two lights ``lights`` the column/row
+    loop starts with), then :func:`relume.core.multiplexing.check_patterns` (``b``, ``1 - b``, ``1``,
+    ``e_j + e_k``, the probe ``b`` drawn as the pattern captures' first probe).
+
+    Returns
+    -------
+    PlannedPatterns
+        Six patterns ``(6,) + light_shape``, roles ``"light"``, ``"light"``, ``"probe"``,
+        ``"probe-complement"``, ``"all-on"``, ``"two-lights"``.
+    """
+    from ...core.multiplexing import check_patterns as multiplexing_patterns
+    from ...core.pattern_models import probe_patterns
+
+    light_shape = tuple(int(s) for s in light_shape)
+    lights = np.asarray(lights, dtype=np.int64)
+    require(lights.shape == (2,), f"the check needs two lights, got {lights.tolist()}")
+    single = np.zeros((2, int(np.prod(light_shape))), np.float64)
+    single[[0, 1], lights] = 1.0
+    X = np.concatenate([single.reshape((2,) + light_shape),
+                        multiplexing_patterns(light_shape, lights, probe_patterns(light_shape, 1, seed=seed)[0])])
+    X = X.astype(np.float32)
+    return PlannedPatterns(X, ("light", "light", "probe", "probe-complement", "all-on", "two-lights"),
+                           tuple(pattern_key(x) for x in X))
+
+
+def session_check(images: np.ndarray, lights: int):
+    """The multiplexing check of an auto session's six images ``(m, 6)`` (as :func:`check_plan`
+    orders them, as captured): :func:`relume.core.multiplexing.multiplexing_check`."""
+    from ...core.multiplexing import multiplexing_check
+
+    M = np.asarray(images, dtype=np.float64)
+    return multiplexing_check(M[:, 2:6].T, M[:, 0:2].T, int(lights))
+
+
+def resolved_patterns(images: int, check, *, dual: bool, light_shape) -> dict | None:
+    """What an auto session of ``images`` images becomes after its check: ``{"method", "images"}``
+    of a pattern session with the images left (optical Arnoldi with the dual setup, else Hadamard,
+    its patterns capped at a full set), or None where multiplexing does not pay (the loop's columns
+    and rows, as ``relume acquire``'s default)."""
+    from ...core.hadamard import full_pattern_count
+    from ...core.pattern_models import probe_count
+
+    if not check.multiplex:
+        return None
+    left = int(images) - CHECK_IMAGES
+    if dual:
+        return {"method": "arnoldi", "images": left}
+    full = full_pattern_count(tuple(int(s) for s in light_shape))
+    while left - probe_count(left) > full:
+        left -= 1
+    return {"method": "hadamard", "images": left}
+

@@ -34,6 +34,7 @@ from .calibration import dual_positions, footprint_radius, light_gains, sample_a
 from .hdr import CapturedImage, calibrate_response, check_hdr, find_capture, merge_brackets, read_brackets
 from .session import BATCH_FILE, Session, Step
 from .session_arnoldi import LIGHT_PATTERNS, PIXEL_PATTERNS, SAME_PATTERN, PatternNeeded, Record, record_bytes
+from .session_patterns import CHECK_KIND
 
 
 #: Side of the projected dot in projector pixels (the paper: a 5x5 pixel beam).
@@ -50,8 +51,11 @@ def plan(session: Session) -> tuple[Step, Path | None]:
     the batch's pixels (:func:`relume.capture.paper_loop.next_batch_pixels`: k-means on all ingested
     columns), each with its ``(x, y)`` for the lasers. A pattern session: its one step of light
     patterns (:mod:`relume.capture.rigs.session_patterns`); an Arnoldi session: its next pattern
-    (:mod:`relume.capture.rigs.session_arnoldi`).
+    (:mod:`relume.capture.rigs.session_arnoldi`). An auto session first plans its multiplexing check
+    (batch 0, six light patterns), then what the check made it.
     """
+    if session.check_pending():
+        return _plan_patterns(session)
     if session.patterns is not None and session.patterns["method"] == "arnoldi":
         return _plan_arnoldi(session)
     if session.patterns is not None:
@@ -249,6 +253,8 @@ def ingest(session: Session, folder) -> dict:
     spec_path = folder / BATCH_FILE
     require(spec_path.is_file(), f"batch folder {str(folder)!r} must hold {BATCH_FILE} (written by relume capture plan)")
     spec = read_json_file(spec_path, f"batch file {str(spec_path)!r}")
+    if session.auto and isinstance(spec, dict) and spec.get("kind") == CHECK_KIND:  # an auto session's check
+        return _ingest_patterns(session, folder, spec, batch=0, kind=CHECK_KIND, plan=session.check_plan())
     if session.patterns is not None:  # light patterns (relume.capture.rigs.session_patterns, session_arnoldi)
         require(isinstance(spec, dict), f"batch file {str(spec_path)!r} must be a JSON object, got {type(spec).__name__}")
         if session.patterns["method"] == "arnoldi":
@@ -328,6 +334,19 @@ def finish(session: Session, out, *, gamma="auto", force: bool = False) -> dict:
     dict
         ``{"session", "stopped", "rows", "cols", "images", "gamma", "model", "iterations"}``.
     """
+    if session.auto:  # what the check made it, the check's images counted
+        from .session_patterns import CHECK_IMAGES
+
+        require(not session.check_pending(), f"session {str(session.path)!r} is not complete: it still has to capture "
+                                              "its multiplexing check (relume capture plan, then ingest)")
+        result = _finish_after_check(session, out, gamma=gamma, force=force)
+        return {**result, "images": int(result["images"]) + CHECK_IMAGES, "check_images": CHECK_IMAGES,
+                "multiplexing": session.multiplexing().record()}
+    return _finish_after_check(session, out, gamma=gamma, force=force)
+
+
+def _finish_after_check(session: Session, out, *, gamma="auto", force: bool = False) -> dict:
+    """:func:`finish` of a session as it is (an auto session's: what its check made it)."""
     from ...io.atomic import check_output
     from ...core.method import kernel_nystrom
     from ...io.models import save_model
@@ -362,17 +381,17 @@ def _plan_patterns(session: Session) -> tuple[Step, Path | None]:
     """
     import cv2
 
-    from .session_patterns import PATTERNS_KIND, projector_image
+    from .session_patterns import projector_image
 
     step = session.next_step()
     if step.kind == "done":
         return step, None
     plan = session.pattern_plan()
-    folder = session.capture_dir(step.batch, PATTERNS_KIND)
+    folder = session.capture_dir(step.batch, step.kind)
     items = [{"pattern": k, "name": f"pattern-{k:04d}", "role": role, "lights_on": int(np.count_nonzero(x)),
               "file": f"patterns/pattern-{k:04d}.png", "sha1": key}
              for k, (x, role, key) in enumerate(zip(plan.patterns, plan.roles, plan.keys))]
-    spec = {"batch": step.batch, "kind": PATTERNS_KIND, "method": session.patterns["method"], "images": len(items),
+    spec = {"batch": step.batch, "kind": step.kind, "method": session.patterns["method"], "images": len(items),
             "items": items, "values": "patterns/patterns.npy",
             "instructions": "for each pattern, show its file on the projector (or light every light on in its row of "
                             "patterns.npy at once) and save NAME.exr (HDR) or NAME/ with bracket PNGs and "
@@ -397,8 +416,11 @@ def _plan_patterns(session: Session) -> tuple[Step, Path | None]:
     return step, folder
 
 
-def _ingest_patterns(session: Session, folder, spec: dict) -> dict:
-    """:func:`ingest` of a pattern session: its images into ``data/batch-0001-patterns.npz`` (atomic, idempotent).
+def _ingest_patterns(session: Session, folder, spec: dict, *, batch: int = 1, kind: str | None = None,
+                     plan=None) -> dict:
+    """:func:`ingest` of a pattern session: its images into ``data/batch-0001-patterns.npz`` (atomic,
+    idempotent); of an auto session's check (``batch`` 0, ``kind`` ``"check"``, its ``plan``), into
+    ``data/batch-0000-check.npz``.
 
     Every image is checked first (missing, unreadable, wrong size, NaN, negative: one error naming
     the file; the session unchanged). ``batch.json`` must list the session's own patterns.
@@ -410,18 +432,20 @@ def _ingest_patterns(session: Session, folder, spec: dict) -> dict:
     """
     from .session_patterns import PATTERNS_KIND
 
+    kind = PATTERNS_KIND if kind is None else kind
+    plan = session.pattern_plan() if plan is None else plan
     folder = Path(folder)
     where = str(folder / BATCH_FILE)
-    plan = session.pattern_plan()
     items = spec.get("items")
-    require(spec.get("batch") == 1 and spec.get("kind") == PATTERNS_KIND and isinstance(items, list)
+    require(spec.get("batch") == batch and spec.get("kind") == kind and isinstance(items, list)
             and [it.get("sha1") if isinstance(it, dict) else None for it in items] == list(plan.keys)
             and [it.get("name") for it in items] == [f"pattern-{k:04d}" for k in range(len(plan.keys))],
-            f"batch file {where!r} must list this session's {len(plan.keys)} {session.patterns['method']} patterns "
+            f"batch file {where!r} must list this session's {len(plan.keys)} "
+            f"{'check' if kind == CHECK_KIND else session.patterns['method']} patterns "
             "as relume capture plan wrote them, it lists others")
-    target = session.data_file(1, PATTERNS_KIND)
+    target = session.data_file(batch, kind)
     if target.is_file():
-        return {"batch": 1, "kind": PATTERNS_KIND, "ingested": False, "images": len(items), "iteration": None}
+        return {"batch": batch, "kind": kind, "ingested": False, "images": len(items), "iteration": None}
     for stray in session.data_dir.glob(".*.tmp") if session.data_dir.is_dir() else ():  # left by a killed ingest
         stray.unlink(missing_ok=True)
     H, W, C = session.image_shape
@@ -440,7 +464,7 @@ def _ingest_patterns(session: Session, folder, spec: dict) -> dict:
         np.save(b, pending["prime"])
         atomic_write_bytes(session_write_path(session, session.data_dir / "response-prime.npy"), b.getvalue())
     atomic_save_npz(target, images=images, keys=np.asarray(plan.keys))
-    return {"batch": 1, "kind": PATTERNS_KIND, "ingested": True, "images": len(items), "iteration": None}
+    return {"batch": batch, "kind": kind, "ingested": True, "images": len(items), "iteration": None}
 
 
 def _finish_patterns(session: Session, out, *, force: bool = False) -> dict:

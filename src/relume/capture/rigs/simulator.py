@@ -53,6 +53,11 @@ class SimulatedCapture:
     dual_brackets : bool
         Write the dual camera's images as 8-bit brackets (its response then calibrated by the
         session from the first rows batch) instead of HDR EXR files.
+    fixed_noise : float, optional
+        A prime camera at one fixed exposure instead of brackets, for every image (columns, light
+        patterns, an auto session's check) and for the calibration's gains: an HDR EXR of the
+        radiance plus Gaussian noise of this share of the brightest column value, clipped at 0
+        (read noise, which does not grow with the light: multiplexing pays).
     """
 
     T: np.ndarray
@@ -62,6 +67,7 @@ class SimulatedCapture:
     coarse: int = 5
     seed: int = 0
     dual_brackets: bool = False
+    fixed_noise: float | None = None
 
     def __post_init__(self):
         H, W, C, Ly, Lx = self.T.shape
@@ -90,6 +96,16 @@ class SimulatedCapture:
             images.append(np.clip(np.round(z), 0, 255).astype(np.uint8))
         return images, times
 
+    def _fixed_exposure(self, radiance: np.ndarray) -> np.ndarray:
+        """The fixed-exposure camera's HDR image of ``radiance`` (:attr:`fixed_noise`)."""
+        sigma = float(self.fixed_noise) * self.t_max * float(self.true_gain(np.array([1.0, 0.0])).max())
+        return np.maximum(radiance + sigma * self.rng.standard_normal(radiance.shape), 0.0).astype(np.float32)
+
+    def _write_fixed(self, path: Path, radiance: np.ndarray) -> None:
+        from ...io.images import write_exr
+
+        write_exr(path.with_name(path.name + ".exr"), self._fixed_exposure(radiance))
+
     def _column_t0(self) -> float:
         # The brightest column value just below saturation in the shortest exposure.
         return 0.9 / (self.t_max * float(self.true_gain(np.array([1.0, 0.0])).max()))
@@ -106,6 +122,9 @@ class SimulatedCapture:
             for j, u in enumerate(nodes):
                 g = self.true_gain(np.array([u, v]))
                 patch = np.ones((4, 4, C)) * g  # the diffuser lit by this light, seen from the scene side
+                if self.fixed_noise is not None:  # the same fixed-exposure camera, its noise averaged over the patch
+                    gains[i, j] = self._fixed_exposure(patch).reshape(-1, C).mean(0)
+                    continue
                 imgs, times = self._brackets(patch, 0.3 / float(g.max()))
                 gains[i, j] = merge_brackets(imgs, times, response).reshape(-1, C).mean(0)
         # The dual camera's correspondence: dots at the light centres, located in the dual image.
@@ -133,7 +152,7 @@ class SimulatedCapture:
         spec = json.loads((folder / "batch.json").read_text())
         H, W, C, Ly, Lx = self.T.shape
         f = self.camera_factor
-        if spec["kind"] in ("patterns", "light-patterns"):
+        if spec["kind"] in ("patterns", "light-patterns", "check"):
             return self._capture_patterns(folder, spec)
         if spec["kind"] == "pixel-patterns":
             return self._capture_pixel_patterns(folder, spec)
@@ -142,6 +161,9 @@ class SimulatedCapture:
                 ly, lx = divmod(int(it["light"]), Lx)
                 g = self.true_gain(np.array(it["plane"], float))
                 radiance = np.repeat(np.repeat(self.T[:, :, :, ly, lx] * g, f, axis=0), f, axis=1)
+                if self.fixed_noise is not None:
+                    self._write_fixed(folder / it["name"], radiance)
+                    continue
                 imgs, times = self._brackets(radiance, self._column_t0())
                 self._write_brackets(folder / it["name"], imgs, times)
             else:
@@ -200,6 +222,9 @@ class SimulatedCapture:
             x = pattern_values_from_image(png, (Ly, Lx))
             radiance = np.einsum("hwcyx,yxc->hwc", self.T.astype(np.float64), x[..., None] * g)
             radiance = np.repeat(np.repeat(radiance, f, axis=0), f, axis=1)
+            if self.fixed_noise is not None:
+                self._write_fixed(folder / it["name"], radiance)
+                continue
             imgs, times = self._brackets(radiance, 0.9 / max(float(radiance.max()), 1e-30))
             self._write_brackets(folder / it["name"], imgs, times)
         return len(spec["items"])

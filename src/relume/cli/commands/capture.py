@@ -30,7 +30,7 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Seeds the light sequence and k-means."),
         max_samples: Optional[int] = typer.Option(None, "--max-samples", help="Stop once r or c reaches N."),
         projector: str = typer.Option("1024x768", "--projector", help="Projector resolution WxH for the pattern images."),
-        patterns: Optional[str] = typer.Option(None, "--patterns", help="Capture under light patterns instead: hadamard or compressive (one step of --images patterns), or arnoldi (one step per pattern, the dual setup)."),
+        patterns: Optional[str] = typer.Option(None, "--patterns", help="Capture under light patterns instead: hadamard or compressive (one step of --images patterns), arnoldi (one step per pattern, the dual setup), or auto (relume's default: a first step measures whether multiplexing pays, then arnoldi, hadamard or the loop's columns and rows)."),
         images: Optional[int] = typer.Option(None, "--images", help="With --patterns: every image the session takes (the probes of the estimate included)."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
     ):
@@ -108,8 +108,16 @@ def register(app: typer.Typer) -> None:
         for it in st["iterations"]:
             typer.echo(f"iteration {it['iteration']}: r={it['rows']} c={it['cols']} gamma={it['gamma']:.4g} "
                        f"e_r={it['rank_factor']:.4g} e_r/min(r,c)={it['ratio']:.4f} (eps {st['eps']:g}) rank f(A)={it['rank_fA']}")
+        check = st.get("multiplexing")
+        if check is not None:
+            then = {"arnoldi": "optical Arnoldi's patterns", "hadamard": "Hadamard patterns"}.get(
+                (st.get("patterns") or {}).get("method"), "columns and rows")
+            typer.echo(f"multiplexing check: noise {check['bright_noise']:.3g} under half the lights, "
+                       f"{check['dim_noise']:.3g} under one or two; gain {check['gain']:.3g}: the session captures "
+                       f"under {then} (the check took {st['check_images']} images)")
         if "patterns" in st:
-            typer.echo(f"{st['patterns']['method']}: {st['images']} of {st['patterns']['images']} images captured")
+            own = st["images"] - st.get("check_images", 0)
+            typer.echo(f"{st['patterns']['method']}: {own} of {st['patterns']['images']} images captured")
         nxt = st["next"]
         typer.echo(f"next: {'done (' + nxt['stopped'] + ')' if nxt['kind'] == 'done' else 'batch ' + str(nxt['batch']) + ' ' + nxt['kind']}")
 
