@@ -206,6 +206,8 @@ def test_a_checkpoint_on_a_noisy_dataset_records_the_noise(transport, tmp_path):
     assert out.exit_code == 0, out.output
     assert "stopped (" in out.output and "images (" in out.output and "under patterns)" in out.output
     specs = (f"dataset:{data}", f"dataset:{data},noise=0.3", f"dataset:{data},noise=0.3,noise_seed=4")
+    rms = float(np.sqrt(np.mean(transport.astype(np.float32).astype(np.float64) ** 2)))
+    assert open_rig(specs[1]).rig.sigma == pytest.approx(0.3 * rms, rel=1e-6)  # noise=S is S x RMS(T)
     ids = [rig_identity(spec, open_rig(spec)) for spec in specs]
     assert "noise" not in ids[0] and ids[1]["noise"] == {"additive_rms_share": 0.3, "seed": 0}
     assert ids[0]["content"] == ids[1]["content"] == ids[2]["content"]

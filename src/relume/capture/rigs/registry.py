@@ -99,7 +99,9 @@ def _open_dataset(text: str, spec: str) -> OpenedRig:
         seed = options.get("noise_seed", "0")
         require(seed.isdigit(), f"rig {spec!r}: noise_seed must be a non-negative integer, got {seed!r}")
         T = np.asarray(ds.T, dtype=np.float32)
-        rig = NoisyRig(T, share * float(np.sqrt(np.mean(np.square(T, dtype=np.float64)))), seed=int(seed))
+        # RMS(T) image row by image row: no float64 copy of the whole matrix
+        energy = sum(float(np.sum(np.square(row, dtype=np.float64))) for row in T)
+        rig = NoisyRig(T, share * float(np.sqrt(energy / T.size)), seed=int(seed))
         desc = {**desc, "noise": {"additive_rms_share": share, "seed": int(seed)}}
     return OpenedRig(
         rig=rig, spec=spec,
