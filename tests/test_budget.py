@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from relume.capture.checkpoint import Iteration, load_checkpoint, save_checkpoint
-from relume.capture.target_loop import acquire_to_target, estimates_stalled, target_stop
+from relume.capture.target_loop import acquire_to_target, estimates_stalled, projected_images, target_stop
 from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
@@ -275,6 +275,14 @@ def test_target_stop_rule():
     # Iterations without an estimate count as iterations: the last three have none below 0.2.
     assert target_stop(its(0.2, None, 0.3, None), **kw) == "no-improvement"
     assert target_stop(its(None, None, None, None), **kw) is None  # nothing before the last three to compare with
+    # The noise floor: the estimates' trend against the images left for samples (here 4 went to the
+    # default's multiplexing check, beside the 40 columns)
+    noisy = tuple(Iteration(k + 1, 0, 10 * (k + 1), 1.0, np.nan, np.nan, 0, 0.0, 0.0, estimated_error=e,
+                            estimated_noise=0.2) for k, e in enumerate((0.4, 0.32, 0.27, 0.24)))
+    reach = projected_images(noisy, 0.1)[0]
+    limit = dict(target_error=0.1, max_images=int(np.ceil(reach)) + 2, at_rig_limit=False)
+    assert target_stop(noisy, images=40, **limit) is None
+    assert target_stop(noisy, images=44, **limit) == "noise-floor"
     # The pattern captures' rule is the same function on their estimates.
     assert estimates_stalled([0.2, 0.1, 0.1, 0.1, 0.1]) and not estimates_stalled([0.2, 0.1, 0.1, 0.1, 0.098])
 

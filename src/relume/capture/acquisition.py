@@ -223,7 +223,7 @@ def run_acquire(rig_spec: str, out, *, batch: int | None = None, eps: float | No
         provenance.update({"eps": float(eps), "max_samples": max_samples, "stop_gamma": stop_gamma})
     floor = None
     if rule == RULE_TARGET and result.stopped == STOPPED_NOISE_FLOOR:
-        floor = noise_floor(result.history, max_images)
+        floor = noise_floor(result.history, max_images - result.extra_images)
     if progress is not None:
         taken = (f"{result.images} images ({result.extra_images} under patterns)" if result.extra_images
                  else f"r={result.rows} c={result.cols}")

@@ -88,7 +88,8 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
         return STOPPED_MAX_IMAGES
     noise = getattr(history[-1], "estimated_noise", None)
     noisy = stall and noise is not None and np.isfinite(noise) and noise > target_error
-    if noisy and len(history) >= TREND_ITERATIONS and projected_images(history, target_error)[0] > max_images:
+    extra = max(0, images - _images(history[-1]))  # images beside the samples (the default's multiplexing check)
+    if noisy and len(history) >= TREND_ITERATIONS and projected_images(history, target_error)[0] + extra > max_images:
         return STOPPED_NOISE_FLOOR
     if stall and estimates_stalled(est):
         return STOPPED_NOISE_FLOOR if noisy else STOPPED_NO_IMPROVEMENT
