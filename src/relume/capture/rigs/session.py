@@ -456,10 +456,12 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
         The light grid on the diffuser.
     calibration : str, optional
         A calibration ``.npz`` (:func:`save_calibration`), copied into the session.
-    patterns : {"hadamard", "compressive", "arnoldi"}, optional
+    patterns : {"hadamard", "compressive", "arnoldi", "auto"}, optional
         A session under light patterns (:mod:`relume.capture.rigs.session_patterns`): one step of
         ``images`` patterns instead of the loop's columns and rows; ``arnoldi``: one step per
-        pattern, each chosen from the images before it (:mod:`relume.capture.rigs.session_arnoldi`).
+        pattern, each chosen from the images before it (:mod:`relume.capture.rigs.session_arnoldi`);
+        ``auto``: relume's default, the multiplexing check first, then Arnoldi, Hadamard or the
+        loop's columns and rows (:attr:`Session.patterns`).
     images : int, optional
         With ``patterns``: every image the session takes.
     """

@@ -21,6 +21,10 @@ as ``relume acquire --method`` on a rig), then divides out the lights' colour an
 calibration (:func:`divide_light_gains`): an image under a pattern ``x`` is ``T G x`` with ``G`` the
 lights' gains, so the decoded model is of ``T G`` and ``T = (T G) G⁻¹``, per channel.
 
+``--patterns auto`` (relume's default) first captures the multiplexing check (:func:`check_plan`,
+batch 0), whose verdict makes the session one of optical Arnoldi, Hadamard or the loop's columns
+and rows (:func:`resolved_patterns`).
+
 This module holds the patterns and their decoding; the session's steps are in
 :mod:`relume.capture.rigs.session_steps` (``plan``, ``ingest``, ``finish`` on a pattern session).
 

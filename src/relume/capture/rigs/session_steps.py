@@ -372,7 +372,8 @@ def _finish_after_check(session: Session, out, *, gamma="auto", force: bool = Fa
 def _plan_patterns(session: Session) -> tuple[Step, Path | None]:
     """:func:`plan` of a pattern session: write its one step's folder (idempotent; never over a file
     relume did not write): ``batch.json``, a projector PNG per pattern and ``patterns.npy``
-    (:mod:`relume.capture.rigs.session_patterns`).
+    (:mod:`relume.capture.rigs.session_patterns`); of an auto session before its check, the check's
+    step (batch 0, :meth:`~relume.capture.rigs.session.Session.check_plan`).
 
     Returns
     -------
