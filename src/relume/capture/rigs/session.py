@@ -341,8 +341,7 @@ class Session:
         if self.check_pending():
             return Step(0, "check")
         if self.patterns is not None and self.patterns["method"] == "arnoldi":
-            records, need = self.arnoldi_next()
-            return Step(len(records), "done", "patterns ingested") if need is None else Step(len(records) + 1, need.kind)
+            return arnoldi_step(*self.arnoldi_next())
         if self.patterns is not None:
             done = self.data_file(1, "patterns").is_file()
             return Step(1, "done", "patterns ingested") if done else Step(1, "patterns")
@@ -514,6 +513,11 @@ def init_session(path, *, image: tuple[int, int], lights: tuple[int, int], chann
             save_calibration(tmp / "calibration.npz", cal)
         atomic_write_json(tmp / "session.json", cfg)
     return Session(p)
+
+
+def arnoldi_step(records, need) -> Step:
+    """An Arnoldi session's next step from its replay (:meth:`Session.arnoldi_next`)."""
+    return Step(len(records), "done", "patterns ingested") if need is None else Step(len(records) + 1, need.kind)
 
 
 def _same_session(p: Path, cfg: dict) -> bool:

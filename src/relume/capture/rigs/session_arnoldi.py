@@ -235,16 +235,15 @@ def arnoldi_session_model(records, images: int, gains, image_shape, light_shape,
         An incomplete capture (naming the next step).
     """
     from ...core.pattern_models import pattern_model
-    from ..pattern_capture import capture_patterns_estimated, pattern_probe_estimate
+    from ..pattern_capture import pattern_probe_estimate
     from .session_patterns import divide_light_gains
 
     H, W, C = (int(s) for s in image_shape)
     n = int(np.prod(light_shape))
-    need, _ = next_arnoldi_step(records, images, gains, image_shape, light_shape, seed=seed)
+    need, raw = next_arnoldi_step(records, images, gains, image_shape, light_shape, seed=seed)
     if need is not None:
         raise InputError(f"this Arnoldi session is not complete: it still has to capture {need.kind} "
                          "(relume capture plan, then ingest)")
-    raw = capture_patterns_estimated(RecordsRig(records, gains, image_shape, light_shape), "arnoldi", int(images), seed=seed)
     scales = dual_scales(records, gains, image_shape)
     columns = np.asarray(raw.columns, np.float64)
     Q = np.asarray(raw.coefficients[0], np.float64)
@@ -253,9 +252,9 @@ def arnoldi_session_model(records, images: int, gains, image_shape, light_shape,
         Q[kv + c * ku: kv + (c + 1) * ku] /= scales[c]
     info = {k: v for k, v in raw.info.items() if k not in ("method", "estimated_error", "estimate", "clipped_entries")}
     info.update(images=int(raw.images), estimate=raw.info.get("estimate"))
-    raw = pattern_model(columns, Q, (H, W, C), tuple(light_shape), all_on=columns[:, 0] * np.sqrt(float(n)), method="arnoldi")
-    probes = records[-1]
     all_on = columns[:, 0] * np.sqrt(float(n))  # T G 1: the first pattern is 1 / √n
+    raw = pattern_model(columns, Q, (H, W, C), tuple(light_shape), all_on=all_on, method="arnoldi")
+    probes = records[-1]
     est = pattern_probe_estimate(raw, probes.patterns, probes.images.reshape(len(probes.images), -1), all_on=all_on)[0]
     cols, Q = divide_light_gains(columns, Q, np.asarray(gains, np.float64), C)
     info.update(estimated_error=float(est), dual_scales=[float(s) for s in scales],

@@ -32,7 +32,7 @@ from ...io.durable import atomic_save_npz, atomic_write_bytes, atomic_write_json
 from ..paper_loop import DEFAULT_STOP_GAMMA, iteration_record, next_batch_lights, next_batch_pixels, next_batch_sizes
 from .calibration import dual_positions, footprint_radius, light_gains, sample_at
 from .hdr import CapturedImage, calibrate_response, check_hdr, find_capture, merge_brackets, read_brackets
-from .session import BATCH_FILE, Session, Step
+from .session import BATCH_FILE, Session, Step, arnoldi_step
 from .session_arnoldi import LIGHT_PATTERNS, PIXEL_PATTERNS, SAME_PATTERN, PatternNeeded, Record, record_bytes
 from .session_patterns import CHECK_KIND
 
@@ -561,10 +561,10 @@ def _plan_arnoldi(session):
     (Step, Path or None)
         The step and its folder, or ``(done step, None)`` once the capture is complete.
     """
-    step = session.next_step()
+    records, need = session.arnoldi_next()  # one replay for the step and its patterns
+    step = arnoldi_step(records, need)
     if step.kind == "done":
         return step, None
-    records, need = session.arnoldi_next()
     folder = session.capture_dir(step.batch, step.kind)
     spec = _arnoldi_step_spec(step.batch, need)
     target = session_write_path(session, folder / BATCH_FILE)
