@@ -80,18 +80,20 @@ def render_truth(scene: str, size: str, lights: str | None, spp: int, test_light
 
 
 def load_cache(path: str, cached: CachingRig, *, rows: bool = True) -> None:
-    """Fill ``cached`` with the images a previous run rendered (``c<light>`` and ``r<pixel>`` arrays;
-    ``rows`` False: the columns only)."""
+    """Fill ``cached`` with the images a previous run rendered (``c<light>``, ``r<pixel>`` and the
+    columns' noise variances ``n<light>``; ``rows`` False: the columns only)."""
     if os.path.exists(path):
         with np.load(path) as z:
             cached.preload(columns={int(k[1:]): z[k] for k in z.files if k[0] == "c"},
-                           rows={int(k[1:]): z[k] for k in z.files if k[0] == "r"} if rows else None)
+                           rows={int(k[1:]): z[k] for k in z.files if k[0] == "r"} if rows else None,
+                           noise={int(k[1:]): z[k] for k in z.files if k[0] == "n"})
 
 
 def save_cache(path: str, cached: CachingRig) -> None:
     """Write every image ``cached`` holds, atomically."""
     columns, rows = cached.images()
-    arrays = {f"c{j}": a for j, a in columns.items()} | {f"r{p}": a for p, a in rows.items()}
+    arrays = ({f"c{j}": a for j, a in columns.items()} | {f"r{p}": a for p, a in rows.items()}
+              | {f"n{j}": a for j, a in cached.noise().items()})
     tmp = path + ".tmp"
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
@@ -124,7 +126,7 @@ def open_clean_rig(scene: str, *, spp: int, independent_noise: bool, size: str =
     check_truth_for_rig(truth, opened.rig, where=f"truth {tpath!r}", rig_description=opened.description)
     def cache_file(rows: str) -> str:
         return os.path.join(CLEAN_DIR, f"cache-{scene}-{size}-{lights or 'symmetric'}-{spp}spp{rows}"
-                            f"{'-independent' if independent_noise else ''}.npz")
+                            f"{'-independent-2pass' if independent_noise else ''}.npz")
 
     cached = CachingRig(opened.rig)
     cache_path = cache_file("")

@@ -194,3 +194,20 @@ def test_rows_with_few_paths_per_entry_warn_once():
         warnings.simplefilter("default")
         clean.rows(PIXELS[:1] % 48)
     assert not [w for w in caught if "path(s) per entry" in str(w.message)]
+
+
+def test_a_seed_per_image_measures_each_columns_noise_from_two_passes():
+    """Under independent noise a column is two passes of half the paths: the passes' difference
+    measures its noise at each pixel, which the clean truth's distance confirms."""
+    lights = np.array([3, 14, 21, 30])
+    rig = MitsubaRig("shadow", size=(W, H), lights=(LX, LY), spp=32, seed=0, independent_noise=True)
+    cols = rig.columns(lights)
+    variance = rig.column_noise(lights)
+    assert variance.shape == cols.shape and variance.dtype == np.float32 and variance.min() >= 0
+    assert rig.column_noise([5]) is None  # a light it has not rendered
+    # a reference with 32x the paths and another seed: its own noise is 1/32 of the captures'
+    clean = MitsubaRig("shadow", size=(W, H), lights=(LX, LY), spp=1024, seed=7).columns(lights)
+    actual = float(np.sum((cols.astype(np.float64) - clean) ** 2))
+    assert 0.7 < float(np.sum(variance, dtype=np.float64)) / actual < 1.4
+    # with one seed for every image the noise is alike from light to light: not each image's own
+    assert MitsubaRig("shadow", size=(W, H), lights=(LX, LY), spp=32, seed=0).column_noise(lights) is None

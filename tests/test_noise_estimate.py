@@ -4,10 +4,14 @@ stops on the clean error, or says "noise floor"."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from relume.capture.checkpoint import AcquisitionState, Iteration, load_checkpoint, save_checkpoint
 from relume.capture.rigs import MatrixRig
+from relume.capture.sample_sets import merge_samples
 from relume.capture.sampling import take_samples
 from relume.capture.target_loop import STOPPED_NOISE_FLOOR, STOPPED_TARGET, acquire_to_target, noise_floor
 from relume.core.interpolation import light_coordinates
@@ -77,6 +81,91 @@ def test_kernel_nystrom_estimates_the_clean_error_and_the_noise(smooth_T):
     assert clean / 1.5 <= model.estimated_error <= 1.5 * clean
     lo, hi = model.estimated_error_interval
     assert lo <= model.estimated_error <= hi
+
+
+class TwoPassRig:
+    """A rig over a known transport that measures each column twice, as the virtual rig's two passes
+    (:meth:`relume.scenes.renderer.SceneRenderer.column_and_noise`): a column is the mean of two
+    noisy passes, and ``column_noise`` the passes' squared half-difference; ``fireflies`` is the
+    chance that an entry of a pass carries a Monte Carlo firefly (up to 50x the transport's mean).
+    Rows carry Gaussian noise of ``sigma``."""
+
+    def __init__(self, T, sigma: float, fireflies: float = 0.0, seed: int = 0):
+        self.T = np.asarray(T, np.float64)
+        self.sigma, self.fireflies = sigma, fireflies
+        self.rng = np.random.default_rng(seed)
+        self.image_shape, self.light_shape = self.T.shape[:3], self.T.shape[3:]
+        self._noise = {}
+
+    def _pass(self, x):
+        spikes = self.rng.random(x.shape) < self.fireflies
+        return x + self.sigma * np.sqrt(2) * self.rng.standard_normal(x.shape) + spikes * 50.0 * self.rng.random(x.shape)
+
+    def columns(self, lights):
+        out = []
+        for j in lights:
+            x = self.T.reshape(H, W, C, -1)[..., int(j)]
+            a, b = self._pass(x), self._pass(x)
+            self._noise[int(j)] = ((a - b) ** 2 / 4).astype(np.float32)
+            out.append(np.maximum((a + b) / 2, 0))
+        return np.stack(out).astype(np.float32)
+
+    def column_noise(self, lights):
+        return np.stack([self._noise[int(j)] for j in lights])
+
+    def rows(self, pixels):
+        x = self.T.reshape(H * W, C, *self.light_shape)[np.asarray(pixels)]
+        return np.maximum(x + self.sigma * self.rng.standard_normal(x.shape), 0).astype(np.float32)
+
+
+def _draw(seed: int):
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(H * W, 30, replace=False)), np.sort(rng.choice(L * L, 30, replace=False))
+
+
+def test_a_capture_of_columns_alone_removes_the_noise_its_rig_measured(smooth_T):
+    """Without rows nothing measures ``A`` twice; a rig that measures each column's noise (two
+    passes) gives interpolation's estimate the clean error where the held-out one counts the noise."""
+    sigma = 0.15
+    pixels, lights = _draw(11)
+    s = take_samples(TwoPassRig(smooth_T, sigma, seed=1), pixels, lights)
+    s = replace(s, rows=np.zeros((0, L * L), np.float32), pixels=np.zeros(0, np.int64))  # columns alone
+    assert s.column_noise.shape == s.columns.shape
+    model = relume_default(s, light_coordinates((L, L)), seed=0)
+    clean = model_relative_error(model, smooth_T.reshape(H * W * C, L * L))
+    assert model.estimated_noise == pytest.approx(relative_noise(smooth_T, sigma), rel=0.2)
+    assert clean / 1.25 <= model.estimated_error <= 1.25 * clean
+    unmeasured = relume_default(replace(s, column_noise=None), light_coordinates((L, L)), seed=0)
+    assert unmeasured.estimated_noise == 0.0 and unmeasured.estimated_error > 1.2 * clean  # the noise counted as error
+
+
+def test_fireflies_where_the_rows_do_not_look_are_removed_from_the_estimate(smooth_T):
+    """Fireflies at unsampled pixels are in the held-out columns' targets, never in ``A``: the noise
+    measured on ``A`` misses them and the estimate is pessimistic; each column's measured noise,
+    read where the columns side scores, removes them (4 captures, each its own draw and noise)."""
+    truth = smooth_T.reshape(H * W * C, L * L)
+    measured, unmeasured = [], []
+    for seed in range(4):
+        pixels, lights = _draw(11 + seed)
+        s = take_samples(TwoPassRig(smooth_T, 0.15, fireflies=0.002, seed=seed), pixels, lights)
+        model = kernel_nystrom(s, gamma=1.0, seed=0)
+        clean = model_relative_error(model, truth)
+        measured.append(model.estimated_error / clean)
+        unmeasured.append(kernel_nystrom(replace(s, column_noise=None), gamma=1.0, seed=0).estimated_error / clean)
+    assert all(1 / 1.5 <= r <= 1.5 for r in measured), measured
+    assert np.mean(unmeasured) > 1.5 and sum(r > 1.4 for r in unmeasured) >= 3, unmeasured
+
+
+def test_a_checkpoint_and_a_merge_keep_the_columns_noise(smooth_T, tmp_path):
+    rig = TwoPassRig(smooth_T, 0.15, seed=2)
+    pixels, lights = _draw(12)
+    first, second = take_samples(rig, pixels[:10], lights[:15]), take_samples(rig, pixels[10:], lights[15:])
+    merged = merge_samples(first, second)
+    np.testing.assert_array_equal(merged.column_noise, np.hstack([first.column_noise, second.column_noise]))
+    save_checkpoint(tmp_path / "ck.npz", AcquisitionState(merged, (Iteration(1, 30, 30, 0.1, 1.0, 0.5, 20, 0.0, 0.0),)))
+    state, _ = load_checkpoint(tmp_path / "ck.npz")
+    np.testing.assert_array_equal(state.samples.column_noise, merged.column_noise)
+    assert merge_samples(first, replace(second, column_noise=None)).column_noise is None  # not measured for all
 
 
 def test_a_dataset_whose_rows_and_columns_share_their_noise_keeps_the_held_out_estimate(smooth_T):

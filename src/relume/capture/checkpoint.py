@@ -142,6 +142,8 @@ def save_checkpoint(path, state: AcquisitionState, *, settings: dict | None = No
               "relume_output": marker_array("checkpoint")}
     if not s.symmetric:
         arrays["rows"] = s.rows
+    if s.column_noise is not None:
+        arrays["column_noise"] = s.column_noise
     with publish(p, "checkpoint", force=force, what="--checkpoint") as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
@@ -184,7 +186,7 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     """Read and validate a checkpoint written by :func:`save_checkpoint`.
 
     Checked: the file is an ``.npz`` holding ``meta``, ``columns``, ``pixels``, ``lights`` (and
-    ``rows`` unless symmetric), each member's claimed size against memory before it is read; the
+    ``rows`` unless symmetric; ``column_noise`` where the rig measured it), each member's claimed size against memory before it is read; the
     meta JSON (bounded depth) has this format and version, shapes, a history of iteration records
     numbered 1, 2, ... whose last one counts the samples, and settings; the arrays have integer
     indices in range and distinct, float values finite and non-negative, consistent shapes
@@ -209,7 +211,8 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in ("meta", "columns", "pixels", "lights") if k not in z.files]
             require(not missing, f"{where} must hold arrays meta, columns, pixels and lights, missing {missing}")
-            a = {k: read_npz_member(z, k, where) for k in ("meta", "columns", "pixels", "lights", "rows") if k in z.files}
+            a = {k: read_npz_member(z, k, where) for k in ("meta", "columns", "pixels", "lights", "rows", "column_noise")
+                 if k in z.files}
     except InputError:
         raise
     except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, ValueError
@@ -227,7 +230,7 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     require(isinstance(meta.get("history"), list) and meta["history"], f"{where}: history must be a non-empty list of iterations")
     require(isinstance(meta.get("settings", {}), dict), f"{where}: settings must be a JSON object")
     history = tuple(_iteration_from_record(it, k, where) for k, it in enumerate(meta["history"]))
-    for name, kinds in (("columns", "f"), ("rows", "f"), ("pixels", "iu"), ("lights", "iu")):
+    for name, kinds in (("columns", "f"), ("rows", "f"), ("column_noise", "f"), ("pixels", "iu"), ("lights", "iu")):
         if name in a:
             require(a[name].dtype.kind in kinds, f"{where}: {name} must be {'floating point' if kinds == 'f' else 'integers'}, got dtype {a[name].dtype}")
     require(symmetric or "rows" in a, f"{where} must hold rows (it is not symmetric)")
@@ -236,7 +239,9 @@ def load_checkpoint(path) -> tuple[AcquisitionState, dict]:
     pixels, lights = a["pixels"].astype(np.int64), a["lights"].astype(np.int64)
     try:
         # the target rule's captures start with columns alone (acquire_to_target)
-        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric).validate(rows_required=False)
+        noise = np.asarray(a["column_noise"], dtype=np.float32) if "column_noise" in a else None
+        samples = Samples(columns, rows, pixels, lights, image_shape, light_shape, symmetric,
+                          column_noise=noise).validate(rows_required=False)
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
     last = history[-1]

@@ -42,6 +42,7 @@ from ..core.metrics import rank_at_energy
 from ..core.nystrom import Model
 from ..core.samples import Samples
 from .checkpoint import AcquisitionState, Iteration, check_resume
+from .rigs.base import column_noise_of
 from .sample_sets import aligned, merge_samples
 from .sampling import kmeans_pixels, next_lights, pixel_features
 
@@ -231,7 +232,7 @@ def capture_batch(rig, current: Samples | None, *, rows: int, cols: int, seed: i
     require(measured.shape == (len(pixels), C) + light_shape,
             f"rig rows must have shape (k, C) + light_shape = {(len(pixels), C) + light_shape}, got {measured.shape}")
     batch = Samples(new_columns, np.ascontiguousarray(measured.reshape(len(pixels) * C, n)), pixels, lights,
-                    (H, W, C), light_shape, False)
+                    (H, W, C), light_shape, False, column_noise=column_noise_of(rig, lights))
     return merge_samples(current, batch)
 
 
@@ -413,6 +414,11 @@ class CaptureClock:
             return self._rig.columns(lights)
         finally:
             self.seconds += time.perf_counter() - t0
+
+    def column_noise(self, lights):
+        """The wrapped rig's measure of its last columns' noise, if it has one (:func:`~relume.capture.rigs.base.column_noise_of`)."""
+        measure = getattr(self._rig, "column_noise", None)
+        return measure(lights) if callable(measure) else None
 
     def rows(self, pixels):
         t0 = time.perf_counter()

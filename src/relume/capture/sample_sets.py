@@ -13,6 +13,8 @@ doi:10.1145/1531326.1531335, section 4.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..core.samples import Samples, sampled_rows
@@ -69,8 +71,7 @@ def aligned(samples: Samples) -> Samples:
         return samples
     C = samples.n_channels
     rows = (samples.rows.reshape(len(samples.pixels), C, -1) * scale[None, :, None]).astype(np.float32)
-    return Samples(samples.columns, np.ascontiguousarray(rows.reshape(samples.rows.shape)), samples.pixels,
-                   samples.lights, samples.image_shape, samples.light_shape, samples.symmetric)
+    return replace(samples, rows=np.ascontiguousarray(rows.reshape(samples.rows.shape)))
 
 
 def merge_samples(old: Samples | None, new: Samples) -> Samples:
@@ -89,4 +90,13 @@ def merge_samples(old: Samples | None, new: Samples) -> Samples:
         return Samples(columns, None, lights.copy(), lights, old.image_shape, old.light_shape, True)
     rows = np.concatenate([old.rows, new.rows], axis=0)
     pixels = np.concatenate([old.pixels, new.pixels])
-    return Samples(columns, rows, pixels, lights, old.image_shape, old.light_shape, False)
+    return Samples(columns, rows, pixels, lights, old.image_shape, old.light_shape, False,
+                   column_noise=merged_column_noise(old, new))
+
+
+def merged_column_noise(old: Samples, new: Samples) -> np.ndarray | None:
+    """The columns' noise of :func:`merge_samples`' union, ``(m, c_old + c_new)``: None unless both
+    measured it (a capture resumed on a rig that does not, or from a checkpoint without it)."""
+    if old.column_noise is None or new.column_noise is None:
+        return None
+    return np.concatenate([old.column_noise, new.column_noise], axis=1)

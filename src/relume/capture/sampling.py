@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import require
 from ..core.nystrom import Samples
+from .rigs.base import column_noise_of
 
 
 def take_samples(rig, pixels, lights, *, symmetric: bool = False) -> Samples:
@@ -34,7 +35,8 @@ def take_samples(rig, pixels, lights, *, symmetric: bool = False) -> Samples:
         return Samples(columns, None, lights.copy(), lights, (H, W, C), tuple(rig.light_shape), True)
     pixels = np.asarray(pixels, dtype=np.int64)
     rows = np.asarray(rig.rows(pixels), dtype=np.float32).reshape(len(pixels) * C, -1)
-    return Samples(columns, np.ascontiguousarray(rows), pixels, lights, (H, W, C), tuple(rig.light_shape), False)
+    return Samples(columns, np.ascontiguousarray(rows), pixels, lights, (H, W, C), tuple(rig.light_shape), False,
+                   column_noise=column_noise_of(rig, lights))
 
 
 def random_indices(count: int, size: int, rng: np.random.Generator, name: str) -> np.ndarray:

@@ -19,6 +19,7 @@ doi:10.1145/1531326.1531335, Figure 3 and equation 15.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
@@ -31,6 +32,7 @@ from .checkpoint import AcquisitionState, Iteration, check_resume
 from ..core.multiplexing import MIN_CHECK_IMAGES
 from .pattern_default import arnoldi_to_target, hadamard_to_target, has_dual, needs_check, run_check
 from .paper_loop import STOPPED_MAX_SAMPLES, Acquisition, CaptureClock, next_batch_lights, next_batch_pixels, sample_limits
+from .rigs.base import column_noise_of
 from .sample_sets import aligned, merge_samples
 
 #: The target rule's defaults (``relume acquire`` without ``--eps``): stop once the held-out estimate
@@ -154,17 +156,14 @@ def noise_floor(history, max_images: int | None = None) -> float | None:
 
 
 def _columns_only(current: Samples | None, new_columns: np.ndarray, lights: np.ndarray, image_shape, light_shape,
-                  symmetric: bool) -> Samples:
-    """``current`` extended by columns only (no new rows)."""
+                  symmetric: bool, column_noise: np.ndarray | None = None) -> Samples:
+    """``current`` extended by columns only (no new rows); ``column_noise`` ``(m, k)``: the new columns' noise, if measured."""
     n = int(np.prod(light_shape))
-    if current is None:
-        rows = None if symmetric else np.zeros((0, n), np.float32)
-        pixels = lights.copy() if symmetric else np.zeros(0, np.int64)
-        return Samples(new_columns, rows, pixels, lights, tuple(image_shape), tuple(light_shape), symmetric)
+    noise = None if symmetric else column_noise
     batch = Samples(new_columns, None if symmetric else np.zeros((0, n), np.float32),
                     lights.copy() if symmetric else np.zeros(0, np.int64), lights, tuple(image_shape),
-                    tuple(light_shape), symmetric)
-    return merge_samples(current, batch)
+                    tuple(light_shape), symmetric, column_noise=noise)
+    return batch if current is None else merge_samples(current, batch)
 
 
 def rows_refuted(samples: Samples | None, chosen: str | None, *, method: str) -> bool:
@@ -222,7 +221,8 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
         rows = None if samples.symmetric or not len(samples.pixels) else samples.rows
         pixels = None if rows is None else samples.pixels
         return interpolation_model(samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
-                                   rows=rows, pixels=pixels, seed=seed, gamma="auto" if method == "default" else "plain")
+                                   rows=rows, pixels=pixels, seed=seed, gamma="auto" if method == "default" else "plain",
+                                   column_noise=None if samples.symmetric else samples.column_noise)
     return relume_default(samples, coordinates, gamma=gamma, seed=seed)
 
 
@@ -387,15 +387,15 @@ def acquire_to_target(rig, *, target_error: float = DEFAULT_TARGET_ERROR, max_im
             require(images.shape == (len(lights), H, W, C),
                     f"rig columns must have shape (k, H, W, C) = {(len(lights), H, W, C)}, got {images.shape}")
             samples = _columns_only(current, np.ascontiguousarray(images.reshape(len(lights), H * W * C).T), lights,
-                                    (H, W, C), light_shape, symmetric)
+                                    (H, W, C), light_shape, symmetric, column_noise_of(clock, lights))
         if add_rows:
             pixels = next_batch_pixels(samples.columns, C, samples if len(samples.pixels) else None, add_rows, seed=seed,
                                        iteration=iteration)
             measured = np.asarray(clock.rows(pixels), dtype=np.float32)
             require(measured.shape == (len(pixels), C) + light_shape,
                     f"rig rows must have shape (k, C) + light_shape = {(len(pixels), C) + light_shape}, got {measured.shape}")
-            samples = Samples(samples.columns, np.concatenate([samples.rows, measured.reshape(len(pixels) * C, n)]),
-                              np.concatenate([samples.pixels, pixels]), samples.lights, (H, W, C), light_shape, False)
+            samples = replace(samples, rows=np.concatenate([samples.rows, measured.reshape(len(pixels) * C, n)]),
+                              pixels=np.concatenate([samples.pixels, pixels]))
         final = aligned(samples) if align_rows and not symmetric and len(samples.pixels) else samples
         model = fit_current(final, coordinates, method=method, gamma=gamma, seed=seed, refuted=refuted)
         est = None if model is None else float("nan" if model.estimated_error is None else model.estimated_error)

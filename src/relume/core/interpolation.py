@@ -290,9 +290,10 @@ def kernel_interpolate(columns: np.ndarray, sampled: np.ndarray, targets: np.nda
 
 
 def interpolation_noise(columns: np.ndarray, rows: np.ndarray | None, pixels: np.ndarray, lights: np.ndarray, n_channels: int,
-                        coordinates: np.ndarray, *, seed: int = 0):
+                        coordinates: np.ndarray, *, seed: int = 0, column_noise: np.ndarray | None = None):
     """The captures' noise (:func:`relume.core.noise_estimate.capture_noise`), ``A``'s columns predicted by
-    interpolating each fold of sampled lights from the others over the light plane (``coordinates`` ``(n, d)``).
+    interpolating each fold of sampled lights from the others over the light plane (``coordinates`` ``(n, d)``);
+    ``column_noise`` ``(m, c)``: each column entry's noise variance, where the rig measured it.
 
     Returns
     -------
@@ -303,12 +304,12 @@ def interpolation_noise(columns: np.ndarray, rows: np.ndarray | None, pixels: np
     coordinates = np.asarray(coordinates, dtype=np.float64)
     return capture_noise(columns, rows, pixels, lights, n_channels,
                          lambda cols, sampled, targets: interpolate_lights(cols, sampled, targets, coordinates),
-                         seed=seed, min_kept=coordinates.shape[1] + 1)
+                         seed=seed, min_kept=coordinates.shape[1] + 1, column_noise=column_noise)
 
 
 def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, light_shape, coordinates: np.ndarray, *,
                         rows: np.ndarray | None = None, pixels: np.ndarray | None = None, estimate: bool = True,
-                        seed: int = 0, gamma="plain") -> Model:
+                        seed: int = 0, gamma="plain", column_noise: np.ndarray | None = None) -> Model:
     """The interpolation as a :class:`~relume.core.nystrom.Model`: ``Q = W``, no rows, ``γ = 1`` (or in kernel space).
 
     Parameters
@@ -332,6 +333,9 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
         ``"plain"`` (γ = 1): the interpolation baseline. ``"auto"``: interpolation in kernel space
         with the γ of :data:`INTERPOLATION_GAMMAS` whose held-out estimate is least (the model is then
         ``f⁻¹(f(C) W)``, again a Nyström-form model with ``Q = W``). A number: that γ.
+    column_noise : ndarray of shape (m, c), keyword-only, optional
+        Each column entry's noise variance, where the rig measured it
+        (:attr:`relume.core.samples.Samples.column_noise`): removed from the estimate.
 
     Returns
     -------
@@ -364,7 +368,7 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
         rse = fold_standard_error(sums[:, :1], sums[:, 1:2], overlap=True) / holdout if np.isfinite(holdout) and holdout > 0 else float("nan")
         # the held-out columns carry the columns' own noise: A measured again by the rows, where the capture has them
         noise = interpolation_noise(columns, rows if pixels.size else None, pixels, lights, int(image_shape[2]), coordinates,
-                                    seed=seed)
+                                    seed=seed, column_noise=column_noise)
         with_noise_estimate(info, holdout, rse, noise.for_columns, noise.mean)
         # the estimate of the full capture: the same γ scored with fewer folds, read through a power law
         near_k, far_k = max(2, min(INTERPOLATION_FOLDS, lights.size)), max(2, min(INTERPOLATION_EXTRAPOLATION_FOLDS, lights.size))

@@ -95,18 +95,20 @@ def fit(samples: Samples, *, gamma: float = 1.0, truncation: Truncation = DEFAUL
 
 
 def capture_noise(samples: Samples, coordinates: np.ndarray | None = None, *, seed: int = 0) -> CaptureNoise:
-    """The captures' noise from their two measurements of ``A`` (:func:`relume.core.noise_estimate.capture_noise`):
-    none for a symmetric capture or one without rows (``A`` measured once). ``coordinates``: the
+    """The captures' noise from their two measurements of ``A`` and the columns' measured noise
+    (:func:`relume.core.noise_estimate.capture_noise`): none for a symmetric capture, or one without
+    rows whose rig did not measure its columns' noise (``A`` measured once). ``coordinates``: the
     lights' (default: their grid's, :func:`relume.core.interpolation.light_coordinates`)."""
     none = BlockNoise(0.0, 0.0, 0)
-    if samples.symmetric or samples.rows is None or not len(samples.pixels):
+    no_rows = samples.rows is None or not len(samples.pixels)
+    if samples.symmetric or (no_rows and samples.column_noise is None):
         return CaptureNoise(none, none, none, False)
     from .interpolation import interpolation_noise, light_coordinates
 
     if coordinates is None:
         coordinates = light_coordinates(tuple(samples.light_shape))
-    return interpolation_noise(samples.columns, samples.rows, samples.pixels, samples.lights, samples.n_channels, coordinates,
-                               seed=seed)
+    return interpolation_noise(samples.columns, None if no_rows else samples.rows, samples.pixels, samples.lights,
+                               samples.n_channels, coordinates, seed=seed, column_noise=samples.column_noise)
 
 
 def _sides_noise(noise: CaptureNoise, side_errors) -> BlockNoise:
@@ -384,7 +386,8 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
     candidates = {"interpolation": interpolation_model(
         samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
         rows=None if samples.symmetric or not len(samples.pixels) else samples.rows,
-        pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto")}
+        pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto",
+        column_noise=None if samples.symmetric else samples.column_noise)}
     if not (samples.symmetric or len(samples.pixels)):
         return choose_method(candidates)[1]
     candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed, coordinates=coordinates)

@@ -491,7 +491,8 @@ NOISE_FOLDS = 5
 
 
 def capture_noise(columns: np.ndarray, rows: np.ndarray | None, pixels: np.ndarray, lights: np.ndarray, n_channels: int,
-                  predict, *, seed: int = 0, folds: int = NOISE_FOLDS, min_kept: int = 3) -> CaptureNoise:
+                  predict, *, seed: int = 0, folds: int = NOISE_FOLDS, min_kept: int = 3,
+                  column_noise: np.ndarray | None = None) -> CaptureNoise:
     """The captures' noise, each measurement's, at no image cost: ``A`` measured twice, and predicted.
 
     Parameters
@@ -509,6 +510,9 @@ def capture_noise(columns: np.ndarray, rows: np.ndarray | None, pixels: np.ndarr
         The folds of sampled lights whose columns at the sampled pixels are predicted from the rest.
     min_kept : int, keyword-only
         The fewest lights ``predict`` predicts from (``d + 1`` for interpolation in ``d`` dimensions).
+    column_noise : ndarray of shape (m, c), keyword-only, optional
+        Each column entry's noise variance, where the rig measured it
+        (:attr:`relume.core.samples.Samples.column_noise`).
 
     Returns
     -------
@@ -517,16 +521,28 @@ def capture_noise(columns: np.ndarray, rows: np.ndarray | None, pixels: np.ndarr
         held-out interpolation of ``A_c`` (each fold of lights from the others, at the sampled
         pixels only: ``r·C x c`` entries), scored against both measurements. ``shared`` where the
         predictions are closer to the columns than noise independent between lights allows
-        (``Σ σ_c² <= 0`` before it is clipped).
+        (``Σ σ_c² <= 0`` before it is clipped). With ``column_noise`` the columns' noise is read
+        from it where the held-out scores read the columns, at the unsampled pixels
+        (:func:`measured_column_noise`), and the rows' is what is left of the two measurements'
+        difference at ``A`` (:func:`rows_noise_given_columns`); a capture without rows then has
+        its columns' noise too.
     """
     from .samples import sampled_rows
 
     pixels = np.asarray(pixels, dtype=np.int64)
     lights = np.asarray(lights, dtype=np.int64)
     none = BlockNoise(0.0, 0.0, 0)
-    if rows is None or pixels.size == 0 or np.asarray(rows).shape[0] == 0:
+    has_rows = not (rows is None or pixels.size == 0 or np.asarray(rows).shape[0] == 0)
+    idx = sampled_rows(pixels, int(n_channels)) if has_rows else np.zeros(0, np.int64)
+    if column_noise is not None:
+        cols = measured_column_noise(columns, column_noise, idx)
+        if not has_rows:
+            return CaptureNoise(cols, none, cols, False)
+        mean = block_noise(np.asarray(columns, dtype=np.float64)[idx], np.asarray(rows, dtype=np.float64)[:, lights])
+        at_A = float(np.sum(np.asarray(column_noise, dtype=np.float64)[idx]))
+        return CaptureNoise(cols, rows_noise_given_columns(mean, at_A), mean, False)
+    if not has_rows:
         return CaptureNoise(none, none, none, False)
-    idx = sampled_rows(pixels, int(n_channels))
     Ac = np.asarray(columns, dtype=np.float64)[idx]
     Ar = np.asarray(rows, dtype=np.float64)[:, lights]
     mean = block_noise(Ac, Ar)
@@ -550,6 +566,80 @@ def capture_noise(columns: np.ndarray, rows: np.ndarray | None, pixels: np.ndarr
     rws = BlockNoise(rws.relative, max(rws.standard_error, se_r), rws.entries, rws.noise_energy, rws.clean_energy)
     shared = bool(mean.noise_energy + 0.5 * (S_c - S_r) <= 0.0)
     return CaptureNoise(cols, rws, mean, shared)
+
+
+#: Rows of the columns per pass of :func:`measured_column_noise` (65536 x 150 float64 is 75 MiB).
+NOISE_BLOCK_ROWS = 1 << 16
+
+
+def measured_column_noise(columns: np.ndarray, column_noise: np.ndarray, sampled: np.ndarray) -> BlockNoise:
+    """The columns' noise where the held-out scores read them, from each entry's measured variance.
+
+    Parameters
+    ----------
+    columns : ndarray of shape (m, c)
+        The measured columns ``C``.
+    column_noise : ndarray of shape (m, c)
+        Each entry's noise variance ``v_ij`` (:attr:`relume.core.samples.Samples.column_noise`).
+    sampled : ndarray of int
+        Rows of ``C`` left out: the sampled pixels' (``A``'s), which the held-out columns are not
+        scored at.
+
+    Returns
+    -------
+    BlockNoise
+        ``ρ_c = Σ v / (Σ C² - Σ v)`` over the other rows and every column: the noise energy over the
+        clean energy (``E C² = t² + v``), with the jackknife's standard error over the columns (a
+        firefly is one entry of one column). Every held-out light is one fold's, so the columns
+        side of the held-out score reads exactly these entries (:mod:`relume.core.holdout_scoring`),
+        and interpolation's estimate every pixel of them. 0 where nothing was measured.
+    """
+    C = np.asarray(columns)
+    V = np.asarray(column_noise)
+    m, c = C.shape
+    keep = np.ones(m, bool)
+    keep[np.asarray(sampled, dtype=np.int64)] = False
+    n_j = np.zeros(c)  # per column: noise energy, measured energy
+    e_j = np.zeros(c)
+    for lo in range(0, m, NOISE_BLOCK_ROWS):
+        rows = np.flatnonzero(keep[lo:lo + NOISE_BLOCK_ROWS]) + lo
+        block = np.asarray(C[rows], dtype=np.float64)
+        n_j += np.sum(np.asarray(V[rows], dtype=np.float64), axis=0)
+        e_j += np.einsum("ij,ij->j", block, block)
+    N, E = float(n_j.sum()), float(e_j.sum())
+    entries = int(keep.sum()) * c
+    T = E - N
+    if N <= 0 or T <= 0:
+        return BlockNoise(0.0, 0.0, entries, max(N, 0.0), max(T, 0.0))
+    if c < 2:
+        return BlockNoise(N / T, float("inf"), entries, N, T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        loo = (N - n_j) / (T - (e_j - n_j))
+    se = float(np.sqrt((c - 1) / c * np.sum((loo - loo.mean()) ** 2))) if np.all(np.isfinite(loo)) else float("inf")
+    return BlockNoise(N / T, se, entries, N, T)
+
+
+def rows_noise_given_columns(mean: BlockNoise, columns_at_A: float) -> BlockNoise:
+    """The rows' own noise at ``A`` once the columns' is measured there.
+
+    Parameters
+    ----------
+    mean : BlockNoise
+        :func:`block_noise` of the two measurements of ``A``: ``E Σ|A_c - A_r|² / 2 = (Σ σ_c² + Σ σ_r²) / 2``.
+    columns_at_A : float
+        ``Σ σ_c²`` over ``A``'s entries, measured (:attr:`relume.core.samples.Samples.column_noise` at the sampled rows).
+
+    Returns
+    -------
+    BlockNoise
+        ``Σ σ_r² = 2 N - Σ σ_c²``, kept in ``[0, 2N]``, over ``A``'s clean energy; its standard error
+        :func:`block_noise`'s scaled with the share, as :func:`split_block_noise` scales it.
+    """
+    N, T = mean.noise_energy, mean.clean_energy
+    if N <= 0 or T <= 0:
+        return mean
+    share = float(np.clip(2.0 * N - float(columns_at_A), 0.0, 2.0 * N))
+    return BlockNoise(share / T, mean.standard_error * share / N, mean.entries, share, T)
 
 
 def split_standard_errors(columns_A: np.ndarray, rows_A: np.ndarray, against_columns: np.ndarray,

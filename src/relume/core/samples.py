@@ -71,6 +71,11 @@ class Samples(TransportShape):
     light_shape : (Ly, Lx) or (L,)
     symmetric : bool
         Columns only, ``light_shape == (H, W)``, each channel a symmetric ``(H·W, H·W)`` matrix.
+    column_noise : ndarray of shape (m, c), float32, or None
+        Each column entry's noise variance, where the rig measured it (a second measurement of
+        every entry: :func:`relume.capture.rigs.base.column_noise_of`); the held-out estimate
+        removes it where it scores (:func:`relume.core.noise_estimate.capture_noise`). None: not
+        measured (a dataset's simulated captures, whose truth carries the same noise; a physical rig).
     """
 
     columns: np.ndarray
@@ -80,6 +85,7 @@ class Samples(TransportShape):
     image_shape: tuple[int, int, int]
     light_shape: tuple[int, ...]
     symmetric: bool = False
+    column_noise: np.ndarray | None = None
 
     @property
     def row_index(self) -> np.ndarray:
@@ -150,7 +156,10 @@ class Samples(TransportShape):
             require(r >= 1 or not rows_required, "samples must include at least one pixel (row), got 0")
             require(self.rows is not None and self.rows.shape == (r * C, n),
                     f"rows must have shape (r*C, n) = ({r * C}, {n}), got {None if self.rows is None else self.rows.shape}")
-        for name, a in (("columns", self.columns), ("rows", self.rows)):
+        if self.column_noise is not None:
+            require(self.column_noise.shape == (m, c),
+                    f"column_noise must have shape (m, c) = ({m}, {c}), got {self.column_noise.shape}")
+        for name, a in (("columns", self.columns), ("rows", self.rows), ("column_noise", self.column_noise)):
             if a is None or a.size == 0:
                 continue
             # min and max propagate NaN: two reductions, no (m, c) temporary.

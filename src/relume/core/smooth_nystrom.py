@@ -568,7 +568,7 @@ def smooth_nystrom(samples: Samples, coordinates: np.ndarray, *, gammas=SMOOTH_G
     fA = fR[:, samples.lights] if choice.design == "rows" else _power(column_block(samples), choice.gamma, scale)
     Q = CoefficientSolver(fA, fR, W, lap_eig).coefficients(choice.lam, choice.mu)
     noise = interpolation_noise(samples.columns, samples.rows, samples.pixels, samples.lights, samples.n_channels, coordinates,
-                                seed=seed) if not symmetric else None
+                                seed=seed, column_noise=samples.column_noise) if not symmetric else None
     e, er, ec = choice.holdout_error, choice.rows_error, choice.columns_error
     # the pooled sum's sides weigh as their energies: e² = (w_r e_r² + w_c e_c²) / (w_r + w_c)
     weights = (1.0, 1.0) if abs(er - ec) <= 1e-12 * max(er, ec, 1e-300) else (abs(e * e - ec * ec), abs(er * er - e * e))

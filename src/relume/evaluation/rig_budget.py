@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import check_int, check_seed, require
 from ..core.linalg import DEFAULT_TRUNCATION, Truncation
 from ..core.method import parse_gamma
-from ..capture.rigs.base import check_light_indices, check_patterns, check_pixel_indices
+from ..capture.rigs.base import check_light_indices, check_patterns, check_pixel_indices, column_noise_of
 from ..io.datasets import Dataset, PartialTruth
 from .light_holdout import COLUMN_METHODS, check_column_methods, has_rows, image_scores, is_direction_list
 from .trials import (BUDGET_DEFAULT_METHODS, BUDGET_METHODS, MAX_TRIALS, budget_lights, budget_split, dataset_name,
@@ -69,6 +69,7 @@ class CachingRig:
     _rows: dict = field(default_factory=dict, repr=False)
     _patterns: dict = field(default_factory=dict, repr=False)
     _pixel_patterns: dict = field(default_factory=dict, repr=False)
+    _noise: dict = field(default_factory=dict, repr=False)
 
     @property
     def image_shape(self) -> tuple[int, int, int]:
@@ -117,8 +118,24 @@ class CachingRig:
         """Images under single lights, ``(k, H, W, C)`` float32 (each rendered once)."""
         idx = check_light_indices(lights, int(np.prod(self.light_shape)))
         self.asked_columns += int(idx.size)
-        out = self._fetch(idx, self._columns, self.rig.columns)
+        out = self._fetch(idx, self._columns, self._render_columns)
         return np.zeros((0,) + self.image_shape, np.float32) if out is None else out
+
+    def _render_columns(self, lights: np.ndarray) -> np.ndarray:
+        images = self.rig.columns(lights)
+        noise = column_noise_of(self.rig, lights)  # (m, k) or None
+        if noise is not None:
+            for j, variance in zip(lights, noise.T):
+                self._noise[int(j)] = variance.reshape(self.image_shape)
+        return images
+
+    def column_noise(self, lights) -> np.ndarray | None:
+        """The wrapped rig's noise variance of each held column (its ``column_noise``), ``(k, H, W, C)``,
+        or None where it did not measure one of them."""
+        idx = check_light_indices(lights, int(np.prod(self.light_shape)))
+        if any(int(j) not in self._noise for j in idx):
+            return None
+        return np.stack([self._noise[int(j)] for j in idx]) if idx.size else np.zeros((0,) + self.image_shape, np.float32)
 
     def rows(self, pixels) -> np.ndarray:
         """Responses of single pixels to every light, ``(k, C) + light_shape`` float32 (each rendered once)."""
@@ -172,22 +189,30 @@ class CachingRig:
         """Every image held: ``({light: (H, W, C)}, {pixel: (C,) + light_shape})``, float32 (new dicts, the same arrays)."""
         return dict(self._columns), dict(self._rows)
 
-    def preload(self, columns: dict | None = None, rows: dict | None = None) -> None:
+    def noise(self) -> dict:
+        """Every column's noise variance held (:meth:`column_noise`): ``{light: (H, W, C)}`` (a new dict)."""
+        return dict(self._noise)
+
+    def preload(self, columns: dict | None = None, rows: dict | None = None, noise: dict | None = None) -> None:
         """Hold images rendered before (by :meth:`images` of a rig with the same settings), so they are not rendered again.
 
         Parameters
         ----------
         columns : dict of int to ndarray of shape (H, W, C), optional
         rows : dict of int to ndarray of shape (C,) + light_shape, optional
+        noise : dict of int to ndarray of shape (H, W, C), optional
+            The columns' noise variances (:meth:`noise`).
         """
         H, W, C = self.image_shape
         n = int(np.prod(self.light_shape))
-        for what, images, shape, count in (("column", columns, (H, W, C), n), ("row", rows, (C,) + self.light_shape, H * W)):
+        for what, images, shape, count, store in (("column", columns, (H, W, C), n, self._columns),
+                                                  ("row", rows, (C,) + self.light_shape, H * W, self._rows),
+                                                  ("column noise", noise, (H, W, C), n, self._noise)):
             for i, image in (images or {}).items():
                 image = np.asarray(image, dtype=np.float32)
                 require(0 <= int(i) < count and image.shape == shape,
                         f"preloaded {what} {i} must have an index in [0, {count}) and shape {shape}, got shape {image.shape}")
-                (self._columns if what == "column" else self._rows)[int(i)] = image
+                store[int(i)] = image
 
     def record(self) -> dict:
         """``{"columns", "rows", "patterns", "images", "asked", "seconds"}``: distinct images rendered, requests, time."""
@@ -498,7 +523,8 @@ def evaluate_sweep_on_rig(rig, truth, counts, *, methods=("kernel-nystrom",), ga
                 if m == "interpolation":
                     lights = random_indices(S, n, np.random.default_rng(seed + k), "samples")
                     cols = cached.columns(lights).reshape(S, H * W * C).T
-                    model = interpolation_model(np.ascontiguousarray(cols), lights, (H, W, C), light_shape, coords, seed=seed + k)
+                    model = interpolation_model(np.ascontiguousarray(cols), lights, (H, W, C), light_shape, coords, seed=seed + k,
+                                                column_noise=column_noise_of(cached, lights))
                     fA, used = None, S
                 else:
                     rng = np.random.default_rng(seed + k)

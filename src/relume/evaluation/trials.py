@@ -29,6 +29,7 @@ from ..core.smooth_nystrom import smooth_nystrom
 from ..capture.target_loop import acquire_to_target
 from ..capture.pattern_capture import PATTERN_METHODS, capture_patterns
 from ..capture.rigs import MatrixRig
+from ..capture.rigs.base import column_noise_of
 from ..capture.sampling import take_samples, uniform_random_samples
 from ..io.datasets import Dataset
 from .light_holdout import light_directions
@@ -524,7 +525,8 @@ def run_budget_trial(rig, truth: np.ndarray, images: int, *, method: str, gamma=
         return np.ascontiguousarray(images_.reshape(len(lights), H * W * C).T)
 
     def interpolate(lights, kernel="plain"):
-        model = interpolation_model(columns_at(lights), lights, (H, W, C), light_shape, coordinates, seed=seed, gamma=kernel)
+        model = interpolation_model(columns_at(lights), lights, (H, W, C), light_shape, coordinates, seed=seed, gamma=kernel,
+                                    column_noise=None if symmetric else column_noise_of(rig, lights))
         return model.with_info(method="interpolation" if kernel == "plain" else "kernel-interpolation")
 
     if method in PATTERN_METHODS:  # every image under a light pattern (arnoldi: and pixel patterns)

@@ -61,7 +61,10 @@ Every column (and every row) is rendered with the same sampler seed by default: 
 error is frozen, the same pattern for every light, so it adds no rank. ``independent_noise=True``
 gives light ``j`` the seed ``seed + 1 + j`` (row ``p``: ``seed + 1 + p``), like a real camera, and
 a pattern a seed drawn from its values (:func:`pattern_seed`): another pattern, other noise; the same
-pattern again, the same image (as the same column again).
+pattern again, the same image (as the same column again). Under independent noise a column can also
+be rendered as two passes of half the paths each (:meth:`SceneRenderer.column_and_noise`): the same
+image in distribution, and the passes' difference measures its noise at every pixel, which is what
+the virtual rig gives the held-out estimate (:meth:`relume.capture.rigs.mitsuba.MitsubaRig.column_noise`).
 """
 
 from __future__ import annotations
@@ -99,6 +102,11 @@ MAX_SPP = 2**20
 #: `shadow`), and on `shadow` at 1024x768 lights kernel Nyström from such rows lost to
 #: interpolation at 1 and 16 paths and tied it at 64 (docs/virtual-rig.md).
 FEW_ROW_PATHS = 16
+
+
+#: Added to a column's seed to seed its second pass (:meth:`SceneRenderer.column_and_noise`): past
+#: every light's own seed (``seed + 1 + j`` for the paper's 1024x768 lights and fewer).
+SECOND_PASS_SEED = 1 << 30
 
 
 def pattern_seed(seed: int, weights: np.ndarray) -> int:
@@ -386,14 +394,48 @@ class SceneRenderer:
 
     def column(self, light: int) -> np.ndarray:
         """The image under light ``light`` alone at unit power, ``(H, W, 3)`` float32."""
+        img = self._render_image(self._light_scene(light), self._seed(int(light)))
+        return img + self.ambient_image() if self.spec.ambient is not None else img
+
+    def column_and_noise(self, light: int) -> tuple[np.ndarray, np.ndarray]:
+        """The image under light ``light`` from two passes, and each pixel's noise variance in it.
+
+        The ``spp`` paths per pixel are traced as two passes of ``a = spp // 2`` and ``b = spp - a``
+        paths with independent seeds (``seed + 1 + light`` and that plus :data:`SECOND_PASS_SEED`):
+        the image is their path-weighted mean, distributed as one pass of ``spp`` paths, and the
+        passes' difference measures its Monte Carlo noise where it is, fireflies included:
+        ``E (x_a - x_b)² = σ²/a + σ²/b`` for a per-path variance ``σ²``, and the image's variance
+        is ``σ²/spp``, so ``var = (x_a - x_b)² · a b / spp²``.
+
+        Returns
+        -------
+        image, variance : ndarray of shape (H, W, 3), float32
+            The image as :meth:`column` renders it (its own noise) and the per-entry estimate of
+            its noise variance. Needs ``independent_noise`` (with one seed for every image the
+            noise is alike from light to light, not the image's own) and ``spp >= 2``.
+        """
+        require(self.independent_noise and self.spp >= 2,
+                f"a column's noise is measured with independent_noise and spp >= 2, got independent_noise="
+                f"{self.independent_noise}, spp={self.spp}")
+        scene = self._light_scene(light)
+        a = self.spp // 2
+        b = self.spp - a
+        seed = self._seed(int(light))
+        first = self._render_image(scene, seed, spp=a).astype(np.float64)
+        second = self._render_image(scene, (seed + SECOND_PASS_SEED) % 2**31, spp=b).astype(np.float64)
+        img = ((a * first + b * second) / self.spp).astype(np.float32)
+        variance = ((first - second) ** 2 * (a * b / self.spp**2)).astype(np.float32)
+        return (img + self.ambient_image() if self.spec.ambient is not None else img), variance
+
+    def _light_scene(self, light: int):
+        """The column scene with its dot (or sun) moved to light ``light``."""
         scene, params = self._column_scene()
         if self.directions is not None:
             params["sun.to_world"] = _opaque_transform(self._sun_transform(light))
         else:
             params["dot.to_world"] = _opaque_transform(self._dot_transform(light))
         params.update()
-        img = self._render_image(scene, self._seed(int(light)))
-        return img + self.ambient_image() if self.spec.ambient is not None else img
+        return scene
 
     def ambient_image(self) -> np.ndarray:
         """A scene file's own emitters kept (``keep_emitters``): their image, ``(H, W, 3)``, rendered once
@@ -409,15 +451,17 @@ class SceneRenderer:
             self._ambient = self._render_image(mi.load_dict(d), int(self.seed))
         return self._ambient
 
-    def _render_image(self, scene, seed: int) -> np.ndarray:
-        """One camera image of a column scene, ``(H, W, 3)``, mixing estimators where the scene says."""
+    def _render_image(self, scene, seed: int, spp: int | None = None) -> np.ndarray:
+        """One camera image of a column scene, ``(H, W, 3)``, mixing estimators where the scene says
+        (``spp`` paths per pixel, default :attr:`spp`)."""
         mi = mitsuba()
+        spp = int(self.spp if spp is None else spp)
         self._column_scene()  # the glass mix, if any, is set up with the column scene
         announce()
-        img = _finite_nonneg(np.asarray(mi.render(scene, spp=int(self.spp), seed=seed), dtype=np.float32)[..., :3])
+        img = _finite_nonneg(np.asarray(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)[..., :3])
         if self._glass is not None:  # pixels that see glass: the path tracer (SceneSpec.glass_view_integrator)
             integrator, m = self._glass
-            through = np.asarray(mi.render(scene, integrator=integrator, spp=int(self.spp), seed=seed), dtype=np.float32)
+            through = np.asarray(mi.render(scene, integrator=integrator, spp=spp, seed=seed), dtype=np.float32)
             img = (1 - m) * img + m * _finite_nonneg(through[..., :3])
         return img
 

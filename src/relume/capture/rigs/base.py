@@ -36,6 +36,35 @@ class Rig(Protocol):
     def rows(self, pixels) -> np.ndarray: ...
 
 
+def column_noise_of(rig, lights) -> np.ndarray | None:
+    """The noise variance a rig measured in each of its last images under ``lights``, if it measures one.
+
+    A rig may offer ``column_noise(lights) -> (k, H, W, C)`` or None: each entry's noise variance
+    in the column :meth:`Rig.columns` returned for that light (the virtual rig's two passes,
+    :meth:`relume.capture.rigs.mitsuba.MitsubaRig.column_noise`). The held-out estimate removes it
+    (:func:`relume.core.noise_estimate.capture_noise`).
+
+    Returns
+    -------
+    ndarray of shape (H·W·C, k), float32, or None
+        Flat as :class:`~relume.core.samples.Samples` columns are; None where the rig has no
+        ``column_noise`` or did not measure one of these lights.
+    """
+    measure = getattr(rig, "column_noise", None)
+    if not callable(measure):
+        return None
+    idx = np.asarray(lights, dtype=np.int64)
+    noise = measure(idx)
+    if noise is None:
+        return None
+    noise = np.asarray(noise, dtype=np.float32)
+    H, W, C = rig.image_shape
+    if noise.shape != (idx.size, H, W, C):
+        raise InputError(f"rig {type(rig).__name__}'s column_noise must have shape (k, H, W, C) = "
+                         f"{(idx.size, H, W, C)}, got {noise.shape}")
+    return np.ascontiguousarray(noise.reshape(idx.size, H * W * C).T)
+
+
 @runtime_checkable
 class PatternRig(Protocol):
     """A rig that also images the scene under any non-negative light pattern (optional; issue 29).

@@ -75,6 +75,7 @@ class MitsubaRig:
     directions: object = None
     row_spp: int | None = None
     _renderer: SceneRenderer | None = field(default=None, init=False, repr=False)
+    _column_noise: dict = field(default_factory=dict, init=False, repr=False)
 
     @property
     def renderer(self) -> SceneRenderer:
@@ -147,7 +148,43 @@ class MitsubaRig:
         H, W, C = self.image_shape
         if idx.size == 0:
             return np.zeros((0, H, W, C), np.float32)
-        return np.stack([self.renderer.column(int(j)) for j in idx])
+        if not self.measures_noise:
+            return np.stack([self.renderer.column(int(j)) for j in idx])
+        images = []
+        for j in idx:
+            image, variance = self.renderer.column_and_noise(int(j))
+            self._column_noise[int(j)] = variance
+            images.append(image)
+        return np.stack(images)
+
+    @property
+    def measures_noise(self) -> bool:
+        """Whether :meth:`columns` measures each image's noise (:meth:`column_noise`): with a seed per
+        image (``independent_noise``), ``spp >= 2``, and not symmetric (whose one measurement of
+        each entry is its column and its row alike)."""
+        return bool(self.independent_noise) and int(self.spp) >= 2 and not self.symmetric
+
+    def column_noise(self, lights) -> np.ndarray | None:
+        """The noise variance of each pixel of the columns :meth:`columns` last rendered for ``lights``.
+
+        Each column is rendered as two passes of half the paths
+        (:meth:`relume.scenes.renderer.SceneRenderer.column_and_noise`), whose difference measures
+        its Monte Carlo noise at every pixel: the second measurement of every entry that the
+        held-out estimate removes the captures' noise with, at no image's cost.
+
+        Returns
+        -------
+        ndarray of shape (k, H, W, 3), float32, or None
+            None where the rig does not measure it (:attr:`measures_noise`) or a light's column
+            was not rendered by this rig.
+        """
+        idx = check_light_indices(lights, self.n_lights)
+        if not self.measures_noise or any(int(j) not in self._column_noise for j in idx):
+            return None
+        H, W, C = self.image_shape
+        if idx.size == 0:
+            return np.zeros((0, H, W, C), np.float32)
+        return np.stack([self._column_noise[int(j)] for j in idx])
 
     def rows(self, pixels) -> np.ndarray:
         """Each pixel's response to every light, by reciprocity (one render per pixel).
