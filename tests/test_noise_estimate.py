@@ -14,7 +14,7 @@ from relume.capture.rigs import MatrixRig
 from relume.capture.sample_sets import merge_samples
 from relume.capture.sampling import take_samples
 from relume.capture.target_loop import STOPPED_NOISE_FLOOR, STOPPED_TARGET, acquire_to_target, noise_floor
-from relume.core.interpolation import light_coordinates
+from relume.core.interpolation import interpolation_model, light_coordinates
 from relume.core.method import kernel_nystrom, relume_default
 from relume.core.metrics import model_relative_error
 from relume.evaluation.synthetic import NoisyRig
@@ -154,6 +154,26 @@ def test_fireflies_where_the_rows_do_not_look_are_removed_from_the_estimate(smoo
         unmeasured.append(kernel_nystrom(replace(s, column_noise=None), gamma=1.0, seed=0).estimated_error / clean)
     assert all(1 / 1.5 <= r <= 1.5 for r in measured), measured
     assert np.mean(unmeasured) > 1.5 and sum(r > 1.4 for r in unmeasured) >= 3, unmeasured
+
+
+def test_interpolations_estimate_leaves_out_the_pixels_whose_rows_it_keeps(smooth_T):
+    """Eq 15 leaves out the sampled pixels' rows, which a capture with rows keeps as measured: a
+    handful of pixels that no interpolation over the light plane predicts (here a term that
+    changes sign from light to light, 30x the rest) must not set interpolation's estimate when
+    they are the sampled ones."""
+    rng = np.random.default_rng(6)
+    T = smooth_T.reshape(H * W, C, L * L).astype(np.float64)
+    pixels = np.sort(rng.choice(H * W, 8, replace=False))
+    T[pixels] += 30.0 * (1 + np.cos(np.pi * np.arange(L * L)))[None, None] * rng.random((8, C, 1))
+    T = T.reshape(H, W, C, L, L).astype(np.float32)
+    lights = _draw(13)[1]
+    s = take_samples(MatrixRig(T), pixels, lights)
+    model = interpolation_model(s.columns, s.lights, (H, W, C), (L, L), light_coordinates((L, L)), rows=s.rows,
+                                pixels=s.pixels, seed=0)
+    true = model_relative_error(model, T.reshape(H * W * C, L * L))
+    assert true / 2 <= model.estimated_error <= 2 * true  # (1.6x here, a small error from 30 lights)
+    every_pixel = interpolation_model(s.columns, s.lights, (H, W, C), (L, L), light_coordinates((L, L)), seed=0)
+    assert every_pixel.estimated_error > 20 * true  # the kept pixels scored (90x): not eq 15's block
 
 
 def test_a_checkpoint_and_a_merge_keep_the_columns_noise(smooth_T, tmp_path):

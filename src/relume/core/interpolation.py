@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import require
 from .kernel import sample_scale
 from .nystrom import Model
+from .samples import sampled_rows
 
 #: Directions of the light positions with less spread than this fraction of the largest are
 #: dropped before interpolating: lights on a plane given as 3-D points span 2 dimensions, and a
@@ -213,8 +214,11 @@ def interpolation_holdout_error(columns: np.ndarray, sampled: np.ndarray, coordi
 
 def interpolation_holdout_sums(columns: np.ndarray, sampled: np.ndarray, coordinates: np.ndarray, *,
                                folds: int = INTERPOLATION_FOLDS, seed: int = 0, gamma: float = 1.0,
-                               scale: float | None = None) -> np.ndarray:
+                               scale: float | None = None, skip_rows: np.ndarray | None = None) -> np.ndarray:
     """Per fold, the squared error and squared truth of :func:`interpolation_holdout_error` (same parameters).
+
+    ``skip_rows``: rows of ``columns`` not scored, the sampled pixels' of a capture with rows, which
+    the model keeps as measured (eq 15's block leaves them out, as the truth's score does).
 
     Returns
     -------
@@ -231,6 +235,10 @@ def interpolation_holdout_sums(columns: np.ndarray, sampled: np.ndarray, coordin
     if scale is None:
         scale = float(np.max(columns)) if columns.size else 1.0
     scale = scale if scale > 0 else 1.0
+    if skip_rows is not None and len(skip_rows):
+        scored = np.ones(columns.shape[0], bool)
+        scored[np.asarray(skip_rows, dtype=np.int64)] = False
+        columns = columns[scored]
     mapped = columns if gamma == 1.0 else (np.asarray(columns, dtype=np.float64) / scale) ** gamma
     for held in np.array_split(rng.permutation(c), max(2, min(folds, c))):
         keep = np.setdiff1d(np.arange(c), held)
@@ -362,7 +370,10 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
     if estimate:
         from .noise_estimate import fold_standard_error, with_full_capture_estimate, with_noise_estimate
 
-        sums = interpolation_holdout_sums(columns, lights, coordinates, seed=seed, gamma=float(gamma), scale=scale)
+        # eq 15's block: the sampled pixels' rows are kept as measured, so their entries are not scored
+        measured = sampled_rows(pixels, int(image_shape[2])) if pixels.size else None
+        sums = interpolation_holdout_sums(columns, lights, coordinates, seed=seed, gamma=float(gamma), scale=scale,
+                                          skip_rows=measured)
         se, st = float(sums[:, 0].sum()), float(sums[:, 1].sum())
         holdout = float("nan") if sums.shape[0] == 0 else (float(np.sqrt(se / st)) if st > 0 else 0.0)
         rse = fold_standard_error(sums[:, :1], sums[:, 1:2], overlap=True) / holdout if np.isfinite(holdout) and holdout > 0 else float("nan")
@@ -375,7 +386,7 @@ def interpolation_model(columns: np.ndarray, lights: np.ndarray, image_shape, li
         far = None
         if far_k < near_k and np.isfinite(holdout) and holdout > 0:
             far_sums = interpolation_holdout_sums(columns, lights, coordinates, folds=far_k, seed=seed, gamma=float(gamma),
-                                                  scale=scale)
+                                                  scale=scale, skip_rows=measured)
             if far_sums.shape[0] and far_sums[:, 1].sum() > 0:
                 far = float(np.sqrt(far_sums[:, 0].sum() / far_sums[:, 1].sum()))
         with_full_capture_estimate(info, far, rse, noise.for_columns, 1.0 - 1.0 / near_k, 1.0 - 1.0 / far_k)
