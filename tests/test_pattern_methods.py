@@ -147,6 +147,39 @@ def test_arnoldi_is_exact_at_rank_k_and_counts_its_images():
     assert model.info["light_patterns"] < k + 1  # two images a signed pattern: fewer patterns
 
 
+class EightBitRig(CountingRig):
+    """A matrix rig whose projectors show 8-bit images, ``round(255 x) / 255``, as a capture session's do."""
+
+    pattern_levels = None  # set per test: what the iteration is told
+
+    def patterns(self, X):
+        return super().patterns(np.round(255 * np.asarray(X, np.float64)) / 255)
+
+    def pixel_patterns(self, Y):
+        return super().pixel_patterns(np.round(255 * np.asarray(Y, np.float64)) / 255)
+
+
+@pytest.mark.parametrize("signed", ["offset", "split"])
+def test_arnoldi_builds_its_model_from_the_8_bit_patterns_shown(signed):
+    """A projector shows each Krylov vector rounded to 8 bits: told the levels, the iteration takes
+    the vector shown as the basis's next one, its product exact; not told, it reads each image as
+    the product of a vector that was not shown. Either way the rounded vectors leave the Krylov
+    spaces by about 1/255 of a level, which bounds how exact rank k can be (about 5e-4 here)."""
+    rng = np.random.default_rng(7)
+    k = 4
+    T = (rng.random((8 * 8 * 3, k)) @ rng.random((k, 64))).reshape(8, 8, 3, 8, 8).astype(np.float32)
+    told, untold = EightBitRig(T), EightBitRig(T)
+    told.pattern_levels = 255
+    images = 2 * k + 3 if signed == "offset" else 4 * k + 4
+    err = model_relative_error(capture_patterns(told, "arnoldi", images, signed=signed), _flat(T))
+    err_untold = model_relative_error(capture_patterns(untold, "arnoldi", images, signed=signed), _flat(T))
+    assert err < 0.8 * err_untold and err < 1e-3, (err, err_untold)  # measured: 0.75x (offset), 0.65x (split)
+    products = SignedProducts(lambda X: X @ np.eye(5), 5, levels=4)
+    y = products(np.array([0.3, -0.2, 1.0, 0.05, -1.0]))
+    np.testing.assert_allclose(y, products.applied)  # the product is the applied vector's, exactly
+    assert not np.allclose(products.applied, [0.3, -0.2, 1.0, 0.05, -1.0])
+
+
 def test_lanczos_on_a_symmetric_transport_uses_light_patterns_only():
     rng = np.random.default_rng(8)
     k, C = 5, 3

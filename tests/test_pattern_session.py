@@ -241,7 +241,8 @@ def test_an_arnoldi_session_plans_each_pattern_from_the_images_before_it(T, flat
     err = model_relative_error(load_model(tmp_path / "m.zarr"), flat)
     exact = model_relative_error(capture_patterns_estimated(MatrixRig(T), "arnoldi", 24), flat)
     # On exact products 24 images recover the rank-4 transport (0.002); the session adds the
-    # brackets' noise, the 8-bit patterns and the gains' calibration (0.022 here; the probes' estimate 0.034).
+    # brackets' noise and the gains' calibration (0.023 here; 0.022 when the model read the 8-bit
+    # patterns as the float ones they rounded: the noise, not the rounding, sets it).
     assert exact < err < exact + 0.1, (exact, err)
     assert result["images"] == 24 and err / 3 < result["estimated_error"] < 3 * err
     # The dual camera's units (3.7 the columns') found from the products measured from both sides.

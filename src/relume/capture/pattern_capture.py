@@ -79,7 +79,8 @@ def capture_patterns(rig, method: str, images: int, *, symmetric: bool = False, 
         def adjoint(Y):
             return np.asarray(rig.pixel_patterns(Y.reshape(-1, H, W)), dtype=np.float64).reshape(len(Y), C, -1)
 
-    return arnoldi_model(forward, image_shape, light_shape, images, adjoint=adjoint, symmetric=symmetric, signed=signed)
+    return arnoldi_model(forward, image_shape, light_shape, images, adjoint=adjoint, symmetric=symmetric, signed=signed,
+                         levels=getattr(rig, "pattern_levels", None))
 
 
 def pattern_probe_estimate(model, probes: np.ndarray, probe_images: np.ndarray, *, all_on: np.ndarray,

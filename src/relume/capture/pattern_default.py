@@ -216,7 +216,7 @@ def arnoldi_to_target(rig, checked: CheckImages, *, max_images: int, target_erro
     model = arnoldi_model(lambda X: np.asarray(rig.patterns(X.reshape((-1,) + light_shape)), dtype=np.float64).reshape(len(X), m),
                           (H, W, C), light_shape, budget,
                           adjoint=lambda Y: np.asarray(rig.pixel_patterns(Y.reshape(-1, H, W)), dtype=np.float64).reshape(len(Y), C, -1),
-                          every=int(batch), stop=stop)
+                          every=int(batch), stop=stop, levels=getattr(rig, "pattern_levels", None))
     last = state["last"]
     if last is not None and last[0] is model:
         stopped = state["why"]

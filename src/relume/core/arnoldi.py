@@ -62,8 +62,26 @@ def _orthogonalise(w: np.ndarray, basis: list[np.ndarray]) -> tuple[np.ndarray, 
     return w, (after / before if before > 0 else 0.0)
 
 
+def _shown_step(applied: np.ndarray, product: np.ndarray, basis: list, products: list) -> tuple[np.ndarray, np.ndarray]:
+    """The vector a rig was shown (a Krylov vector rounded to its pattern levels) made the basis's
+    next one, with its product exact: ``w = x̃ - B Bᵀ x̃`` and ``T w = T x̃ - (T B) Bᵀ x̃`` from the
+    products before it, both divided by ``|w|``."""
+    w = np.asarray(applied, dtype=np.float64).copy()
+    p = np.asarray(product, dtype=np.float64).reshape(-1).copy()
+    if basis:
+        B = np.stack(basis, axis=1)
+        PB = np.stack([np.asarray(q).reshape(-1) for q in products], axis=1)
+        for _ in range(REORTHOGONALISE):
+            c = B.T @ w
+            w = w - B @ c
+            p = p - PB @ c
+    norm = float(np.linalg.norm(w))
+    return w / norm, (p / norm).reshape(np.shape(product))
+
+
 def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=None, symmetric: bool = False,
-                  signed: str = "offset", every: int | None = None, stop: Callable | None = None):
+                  signed: str = "offset", every: int | None = None, stop: Callable | None = None,
+                  levels: int | None = None):
     """Capture with the Krylov iteration through ``forward`` (and ``adjoint``) until ``images`` images are taken.
 
     Parameters
@@ -85,6 +103,11 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
         Every ``every`` images (after a whole step), the model so far is made and passed to
         ``stop(model) -> bool``; True ends the iteration there (a target reached). The model returned
         is then that one: the same as a capture with a budget of the images taken.
+    levels : int, keyword-only, optional
+        The values a shown pattern takes (255: an 8-bit projector image). Each Krylov vector is
+        rounded to them as it is shown, and the vector shown, orthonormalised against those
+        before it, takes its place, its product made exact from theirs (:func:`_shown_step`): the
+        model is built from what the scene was shown. None: shown as computed.
 
     Returns
     -------
@@ -108,8 +131,9 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
     require(int(images) >= (1 if symmetric else 2),
             f"arnoldi images must be >= {1 if symmetric else 2}, got {images}")
     budget = int(images)
-    fwd = SignedProducts(lambda X: np.asarray(forward(X), dtype=np.float64), n, signed)
-    dual = None if symmetric else SignedProducts(lambda Y: np.asarray(adjoint(Y), dtype=np.float64).reshape(len(Y), -1), P_, signed)
+    fwd = SignedProducts(lambda X: np.asarray(forward(X), dtype=np.float64), n, signed, levels=levels)
+    dual = None if symmetric else SignedProducts(lambda Y: np.asarray(adjoint(Y), dtype=np.float64).reshape(len(Y), -1), P_,
+                                                 signed, levels=levels)
     taken = lambda: fwd.images + (0 if dual is None else dual.images)  # noqa: E731
 
     V, TV = [], []  # light patterns (n,) orthonormal, and their images (m,)
@@ -134,8 +158,11 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
         # a light pattern
         if taken() + fwd.cost(v) > budget:
             break
+        product = fwd(v)
+        if levels is not None:
+            v, product = _shown_step(fwd.applied, product, V, TV)
         V.append(v)
-        TV.append(fwd(v))
+        TV.append(product)
         g = TV[-1].reshape(P_, C).sum(axis=1)  # G v: the channels' sum (pixel space)
         if symmetric:
             if checkpoint():
@@ -152,8 +179,11 @@ def arnoldi_model(forward, image_shape, light_shape, images: int, *, adjoint=Non
         u = u / np.linalg.norm(u)
         if taken() + dual.cost(u) > budget:
             break
+        product = dual(u).reshape(C, n)
+        if levels is not None:
+            u, product = _shown_step(dual.applied, product, U, UT)
         U.append(u)
-        UT.append(dual(u).reshape(C, n))
+        UT.append(product)
         if checkpoint():
             break
         v, kept = _orthogonalise(UT[-1].sum(axis=0), V)  # Gᵀ u

@@ -55,6 +55,10 @@ class SignedProducts:
     d : int
         The pattern's length.
     signed : {"offset", "split"}
+    levels : int, optional
+        The values a pattern can take between 0 and full range (255 for an 8-bit projector image):
+        each pattern is rounded to them before it is shown, and :attr:`applied` is the vector that
+        was. None: shown as computed.
 
     Attributes
     ----------
@@ -62,6 +66,9 @@ class SignedProducts:
         Images taken so far (the offset image counted once, when first needed).
     offset : ndarray of shape (p,), float64, or None
         The measurement under the all-on pattern, once taken (by a constant pattern or as the offset).
+    applied : ndarray of shape (d,), float64, or None
+        The signed vector whose product the last call returned: its ``x`` with each shown pattern
+        rounded to ``levels`` (``x`` itself without ``levels``).
     """
 
     measure: Callable[[np.ndarray], np.ndarray]
@@ -69,12 +76,16 @@ class SignedProducts:
     signed: str = "offset"
     images: int = 0
     offset: np.ndarray | None = field(default=None, repr=False)
+    levels: int | None = None
+    applied: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         require(self.signed in SIGNED_MODES, f"signed must be one of {SIGNED_MODES}, got {self.signed!r}")
+        require(self.levels is None or int(self.levels) >= 1, f"levels must be an integer >= 1, got {self.levels!r}")
 
-    def _take(self, x: np.ndarray) -> np.ndarray:
-        """One image of the non-negative ``x``, shown at the full range: ``max(x) · T (x / max(x))``.
+    def _take(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One image of the non-negative ``x``, shown at the full range: ``max(x) · T (x / max(x))``,
+        and the vector whose product that is (``x``, or ``x`` with the shown pattern rounded to :attr:`levels`).
 
         A projector's or a light stage's power per light is bounded (at 1, a rig's unit), and a
         pattern that uses a fifth of that range collects a fifth of the light against the same camera
@@ -84,7 +95,10 @@ class SignedProducts:
         x = np.asarray(x, dtype=np.float64)
         top = float(x.max()) if x.size else 0.0
         scale = top if top > 0 else 1.0
-        return scale * np.asarray(self.measure((x / scale)[None]), dtype=np.float64)[0]
+        shown = x / scale
+        if self.levels is not None:
+            shown = np.round(shown * int(self.levels)) / int(self.levels)
+        return scale * np.asarray(self.measure(shown[None]), dtype=np.float64)[0], scale * shown
 
     def cost(self, x: np.ndarray) -> int:
         """Images that :meth:`__call__` would take for ``x``."""
@@ -96,22 +110,30 @@ class SignedProducts:
         return int(x.max() > x.min()) + int(self.offset is None)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """``T x`` for a signed ``x`` ``(d,)``: ``(p,)`` float64."""
+        """``T x̃`` for a signed ``x`` ``(d,)``: ``(p,)`` float64, ``x̃`` = :attr:`applied` (``x``
+        unless its patterns were rounded to :attr:`levels`)."""
         x = np.asarray(x, dtype=np.float64).reshape(self.d)
         lo, hi = float(x.min()), float(x.max())
         if lo >= 0:
-            y = self._take(x)
+            y, self.applied = self._take(x)
             if self.offset is None and hi > 0 and hi == lo:  # a constant pattern is the all-on image, scaled
                 self.offset = y / hi
             return y
         if self.signed == "split":
-            y = -self._take(np.maximum(-x, 0.0))
-            return y + self._take(np.maximum(x, 0.0)) if hi > 0 else y
+            y, minus = self._take(np.maximum(-x, 0.0))
+            y, self.applied = -y, -minus
+            if hi > 0:
+                plus_y, plus = self._take(np.maximum(x, 0.0))
+                y, self.applied = y + plus_y, self.applied + plus
+            return y
         if self.offset is None:
-            self.offset = self._take(np.ones(self.d))
+            self.offset = self._take(np.ones(self.d))[0]  # all on: exact at any levels
         if hi == lo:  # constant and negative
+            self.applied = x.copy()
             return lo * self.offset
-        return self._take(x - lo) + lo * self.offset
+        y, shown = self._take(x - lo)
+        self.applied = shown + lo
+        return y + lo * self.offset
 
 
 def pattern_model(columns: np.ndarray, coefficients: np.ndarray, image_shape, light_shape, *, all_on: np.ndarray,

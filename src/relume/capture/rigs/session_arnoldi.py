@@ -101,7 +101,16 @@ class RecordsRig:
     light_shape : (Ly, Lx)
     scales : ndarray of shape (C,), optional
         The dual camera's units per channel (divided out of its images); ones by default.
+
+    Attributes
+    ----------
+    pattern_levels : int
+        A session's patterns are 8-bit images (the projectors show ``round(255 x) / 255``), so the
+        iteration rounds each Krylov vector to them before it is shown and builds the model from
+        what was (:func:`relume.core.arnoldi.arnoldi_model`'s ``levels``).
     """
+
+    pattern_levels = 255
 
     def __init__(self, records, gains, image_shape, light_shape, scales=None):
         self.image_shape = tuple(int(s) for s in image_shape)
