@@ -592,7 +592,9 @@ def measured_column_noise(columns: np.ndarray, column_noise: np.ndarray, sampled
         clean energy (``E C² = t² + v``), with the jackknife's standard error over the columns (a
         firefly is one entry of one column). Every held-out light is one fold's, so the columns
         side of the held-out score reads exactly these entries (:mod:`relume.core.holdout_scoring`),
-        and interpolation's estimate every pixel of them. 0 where nothing was measured.
+        and so does interpolation's (:func:`relume.core.interpolation.interpolation_holdout_sums`
+        leaves out the sampled pixels' rows; a capture without rows has none). 0 where nothing
+        was measured.
     """
     C = np.asarray(columns)
     V = np.asarray(column_noise)
