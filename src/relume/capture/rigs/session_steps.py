@@ -269,8 +269,6 @@ def ingest(session: Session, folder) -> dict:
             f"batch folder {str(folder)!r} holds batch {batch} {kind}, but the session expects "
             + ("nothing more (it is done)" if step.kind == "done" else f"batch {step.batch} {step.kind}"))
     check_batch_items(session, items, kind, str(spec_path))
-    for stray in session.data_dir.glob(".*.tmp"):  # left by a killed ingest
-        stray.unlink(missing_ok=True)
     H, W, C = session.image_shape
     caps = [find_capture(folder, it["name"]) for it in items]
     which = "prime" if kind == "columns" else "dual"
@@ -447,8 +445,6 @@ def _ingest_patterns(session: Session, folder, spec: dict, *, batch: int = 1, ki
     target = session.data_file(batch, kind)
     if target.is_file():
         return {"batch": batch, "kind": kind, "ingested": False, "images": len(items), "iteration": None}
-    for stray in session.data_dir.glob(".*.tmp") if session.data_dir.is_dir() else ():  # left by a killed ingest
-        stray.unlink(missing_ok=True)
     H, W, C = session.image_shape
     caps = [find_capture(folder, it["name"]) for it in items]
     pending: dict = {}
@@ -604,8 +600,6 @@ def _ingest_arnoldi(session, folder, spec: dict) -> dict:
             + ("nothing more (it is done)" if need is None else f"step {len(records) + 1} {need.kind}"))
     require(spec == _arnoldi_step_spec(batch, need), f"{where} must be the plan relume capture plan wrote for this step")
     _arnoldi_planned_values(folder, spec, need, f"batch folder {str(folder)!r}")
-    for stray in session.data_dir.glob(".*.tmp") if session.data_dir.is_dir() else ():  # left by a killed ingest
-        stray.unlink(missing_ok=True)
     H, W, C = session.image_shape
     which = "prime" if kind == LIGHT_PATTERNS else "dual"
     caps = [find_capture(folder, it["name"]) for it in spec["items"]]
