@@ -156,8 +156,7 @@ class Session:
         check = self.multiplexing()
         if check is None:
             return p
-        cal = self.calibration()
-        dual = cal is not None and tuple(cal.dual_size) != (0, 0)
+        dual = tuple(self.calibration().dual_size) != (0, 0)
         return resolved_patterns(int(p["images"]), check, dual=dual, light_shape=self.light_shape)
 
     @property
