@@ -12,7 +12,9 @@ their lock) are killed at one by one in whole runs.
 
 Kill points per command (seeded): 20 random events of the writing phase (all of them when it has
 fewer), at least 8 random times of it (more when it has fewer than 20 events: the writes inside C
-code, OpenEXR, ffmpeg, zarr's codecs, are no events), every fsync, rename and replace that
+code, OpenEXR, ffmpeg, zarr's codecs, are no events; a time is a fraction of the span from the
+grandchild's start to its last event, and a kill that comes after the writes' end is tried again at
+half the time), every fsync, rename and replace that
 ``relume.io.atomic`` issues (killed just before it), and every event before the first publication.
 After each kill: every output holds nothing (only when it held nothing before), the old or the new,
 each whole (loaded and validated; contents equal to a reference run's where deterministic); an old
@@ -84,6 +86,8 @@ class _State:
     record = None       # list of (event, issued by relume.io.atomic), when recording
     trigger = None      # called once, at the first publication
     grandchild = False
+    last_event = None   # time.monotonic() of the last event, when timing (a grandchild measuring)
+    timing = None       # where a measuring grandchild writes the time of its last event
 
 
 S = _State()
@@ -92,6 +96,8 @@ S = _State()
 def _event(kind: str) -> None:
     if not S.on:
         return
+    if S.timing is not None:
+        S.last_event = time.monotonic()
     mine = kind in _COMMIT_EVENTS and sys._getframe(2).f_globals.get("__name__") in _COMMIT_MODULES
     if S.kill is not None:
         mode, n = S.kill
@@ -241,6 +247,9 @@ def fork_run(args, cwd: Path, *, kill=None, record: bool = False, orchestrate=No
             S.on = False
             if not S.grandchild:
                 send({"final": code, "events": events, "t": time.monotonic()})
+            elif S.timing is not None and S.last_event is not None:
+                with _REAL_OPEN(S.timing, "w") as f:
+                    f.write(repr(S.last_event))
         except BaseException:
             traceback.print_exc()
         finally:
@@ -515,6 +524,26 @@ def _cli_in_process(args, cwd: Path) -> None:
         os.chdir(here)
 
 
+def _fork_grandchild():
+    """Fork; in the parent return (pid, the time.monotonic() at which the grandchild started),
+    read from a pipe (an event, not a guess at the fork's cost); in the grandchild return None."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        os.write(w, repr(time.monotonic()).encode())
+        os.close(w)
+        return None
+    os.close(w)
+    started = os.read(r, 64)
+    os.close(r)
+    return pid, float(started)
+
+
+#: Tries of a timed kill that came after the grandchild ended, each at half the time before.
+TIME_TRIES = 4
+
+
 def _orchestrator(specs, work: Path, sc: Scenario, old: dict, new: dict, saved: Path, save_at: set):
     """What the child does at its first publication (see the module docstring)."""
 
@@ -522,30 +551,41 @@ def _orchestrator(specs, work: Path, sc: Scenario, old: dict, new: dict, saved: 
         S.on = False
         snapshot = work.parent / f"{work.name}.snapshot"
         copy_dir(work, snapshot)
-        # how long a grandchild writes, for the kills at random times: the shorter of two runs, so
-        # one run slowed by a busy machine does not push every timed kill past the writes' end
+        # how long a grandchild writes, for the kills at random times: from its start to its last
+        # event (its last rename or fsync, not the process's exit), the shorter of two runs
         seconds = float("inf")
+        timing = work.parent / f"{work.name}.timing"
         for _ in range(2):
-            t0 = time.monotonic()
-            pid = os.fork()
-            if pid == 0:
-                S.grandchild, S.kill, S.record, S.on = True, None, None, False
+            timing.unlink(missing_ok=True)
+            forked = _fork_grandchild()
+            if forked is None:
+                S.grandchild, S.kill, S.record, S.on, S.timing = True, None, None, True, str(timing)
                 return
+            pid, started = forked
             wait(pid)
-            seconds = min(seconds, time.monotonic() - t0)
+            ended = float(timing.read_text()) if timing.exists() else time.monotonic()
+            seconds = min(seconds, ended - started)
             restore(work, snapshot, sc.needs)
+        timing.unlink(missing_ok=True)
         for i, spec in enumerate(specs):
-            pid = os.fork()
-            if pid == 0:  # the grandchild: carries on, killed at spec
-                S.grandchild, S.count, S.commits, S.record, S.on = True, 0, 0, None, True
-                S.kill = tuple(spec) if spec[0] != "time" else None
-                return
-            if spec[0] == "time":  # killed after a random fraction of the writing phase
-                time.sleep(spec[1] * seconds)
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(pid, signal.SIGKILL)
-            status = wait(pid)
-            killed = status is not None and os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL
+            # a timed kill that came after the writes' end (a faster run than the measured ones)
+            # is tried again at half the time, so that it lands in the writing phase
+            for attempt in range(TIME_TRIES if spec[0] == "time" else 1):
+                forked = _fork_grandchild()
+                if forked is None:  # the grandchild: carries on, killed at spec
+                    S.grandchild, S.count, S.commits, S.record, S.on = True, 0, 0, None, True
+                    S.kill = tuple(spec) if spec[0] != "time" else None
+                    return
+                pid, started = forked
+                if spec[0] == "time":  # killed after a random fraction of the writing phase
+                    time.sleep(max(0.0, started + spec[1] * seconds / 2**attempt - time.monotonic()))
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(pid, signal.SIGKILL)
+                status = wait(pid)
+                killed = status is not None and os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL
+                if killed or attempt == TIME_TRIES - 1 or spec[0] != "time":
+                    break
+                restore(work, snapshot, sc.needs)
             result = check_after_kill(work, sc, old, new, spec, killed, saved / f"{i}" if i in save_at else None)
             if status is None:
                 result["problems"].append(f"hung for {HANG_SECONDS} s")
@@ -603,8 +643,8 @@ def kill_points(n_post: int, n_commit: int) -> list:
     fsync/rename/replace of relume.io.atomic."""
     rng = np.random.default_rng(SEED)
     picks = sorted(rng.choice(n_post, size=min(RANDOM_POINTS, n_post), replace=False).tolist())
-    # the measured time includes the fork and the exit: the writes end at about a third of it
-    times = rng.uniform(0, 0.4, size=max(TIME_POINTS, 2 * (RANDOM_POINTS - len(picks))))
+    # fractions of the time from the fork to the last event of the shortest measured run
+    times = rng.uniform(0, 0.9, size=max(TIME_POINTS, 2 * (RANDOM_POINTS - len(picks))))
     return ([("any", int(k)) for k in picks] + [("time", float(t)) for t in sorted(times)]
             + [("commit", j) for j in range(n_commit)])
 
