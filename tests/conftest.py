@@ -19,14 +19,20 @@ low-rank matrices lack) use :data:`SCENE_JOB`, rendered with relume's own virtua
   renders it again), or ``$XDG_CACHE_HOME/relume/test-data`` when the cache plugin is off, in a file
   named by a hash of the job, the source of :mod:`relume.scenes` and the Mitsuba version and variant,
   so a change to any of them renders a new one. A lock serialises concurrent sessions.
+
+Refusals that must come before anything is allocated (a claimed size of terabytes, a sweep of 10^9
+entries) are checked by the fixture ``allocates_at_most``: the peak of Python's traced memory (numpy's arrays
+included), not the clock, so a busy machine cannot fail them.
 """
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
 import os
+import tracemalloc
 from importlib import metadata
 from pathlib import Path
 
@@ -161,3 +167,27 @@ def pytest_sessionfinish(session, exitstatus):
             reporter.write_line(f"RELUME_NO_SKIPS: skipped {report.nodeid}: {reason}", red=True)
         reporter.write_line(f"RELUME_NO_SKIPS: {len(skipped)} skipped tests fail this run", red=True)
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+@contextlib.contextmanager
+def _allocates_at_most(mib: float):
+    """Assert that the block's peak traced allocation (Python objects and numpy arrays) stays under
+    ``mib`` MiB: a refusal before allocating, checked by memory instead of time."""
+    was_tracing = tracemalloc.is_tracing()
+    if not was_tracing:
+        tracemalloc.start()
+    tracemalloc.reset_peak()
+    base = tracemalloc.get_traced_memory()[0]
+    try:
+        yield
+    finally:
+        peak = tracemalloc.get_traced_memory()[1] - base
+        if not was_tracing:
+            tracemalloc.stop()
+    assert peak < mib * 2**20, f"allocated {peak / 2**20:.1f} MiB at its peak, want < {mib} MiB"
+
+
+@pytest.fixture
+def allocates_at_most():
+    """The context manager :func:`_allocates_at_most` (``with allocates_at_most(64): ...``)."""
+    return _allocates_at_most

@@ -159,12 +159,11 @@ def test_a_dask_port_that_is_not_a_port(capsys, files, tmp_path, address):
     assert os.listdir(tmp_path) == []
 
 
-def test_huge_sweep_and_trials_are_refused_before_anything_is_built(capsys, files):
-    t = time.perf_counter()
-    assert_one_error(run_main(capsys, "evaluate", files / "d.npz", "--sweep", "5:1000000000:1"), "at most 1000",
-                     "999999996")
-    assert_one_error(run_main(capsys, "evaluate", files / "d.npz", "--samples", 5, "--trials", 10**9), "trials")
-    assert time.perf_counter() - t < 5  # measured 0.1 s: no 10^9 list
+def test_huge_sweep_and_trials_are_refused_before_anything_is_built(capsys, files, allocates_at_most):
+    with allocates_at_most(64):  # no list of 10^9 entries
+        assert_one_error(run_main(capsys, "evaluate", files / "d.npz", "--sweep", "5:1000000000:1"), "at most 1000",
+                         "999999996")
+        assert_one_error(run_main(capsys, "evaluate", files / "d.npz", "--samples", 5, "--trials", 10**9), "trials")
 
 
 @pytest.mark.parametrize("pattern", ["f_%d_%d.png", "f_%s.png", "f_%04d_%x.exr"])
@@ -183,14 +182,17 @@ def test_scene_arguments_are_refused_before_rendering(capsys, tmp_path):
     assert os.listdir(tmp_path) == []  # no dataset, no partial store
 
 
-def test_scene_render_into_an_existing_folder_is_refused_before_rendering(capsys, tmp_path):
+def test_scene_render_into_an_existing_folder_is_refused_before_rendering(capsys, tmp_path, monkeypatch):
+    from relume.scenes import ground_truth
+
     folder = tmp_path / "thesis"
     folder.mkdir()
     (folder / "chapter1.txt").write_text("x")
-    t = time.perf_counter()
+    built = []
+    monkeypatch.setattr(ground_truth.RenderJob, "renderer", lambda job: built.append(job))  # a spy: nothing rendered
     assert_one_error(run_main(capsys, "scene", "render", "shadow", "-o", folder, "--size", "8x6", "--lights", "2x2"),
                      str(folder))
-    assert time.perf_counter() - t < 5  # nothing rendered: loading Mitsuba alone takes longer
+    assert built == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["thesis"] and os.listdir(folder) == ["chapter1.txt"]
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -196,12 +195,10 @@ def test_scale_must_be_the_samples_maximum_on_load(damaged):
         load_model(p)
 
 
-def test_huge_claim_is_refused_at_once(damaged):
+def test_huge_claim_is_refused_at_once(damaged, allocates_at_most):
     p = damaged(huge_claim)
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match="10.9 TiB"):
+    with allocates_at_most(64), pytest.raises(InputError, match="10.9 TiB"):  # nothing allocated, nothing read
         load_model(p)
-    assert time.perf_counter() - t0 < 2.0  # nothing allocated, nothing read
 
 
 def test_chunk_damaged_after_open_fails_in_the_streamed_read(damaged):
@@ -274,16 +271,14 @@ ZARR_DATASET_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(ZARR_DATASET_CASES))
-def test_damaged_zarr_dataset_is_refused(tmp_path, case):
+def test_damaged_zarr_dataset_is_refused(tmp_path, case, allocates_at_most):
     damage, words = ZARR_DATASET_CASES[case]
     p = zarr_dataset(tmp_path / "d.zarr")
     load_dataset(p)  # the control: the store loads before it is damaged
     damage(p)
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match="^dataset '") as e:
+    with allocates_at_most(64), pytest.raises(InputError, match="^dataset '") as e:  # the claimed 10^6 rows: not read
         load_dataset(p).matrix()
     assert words in str(e.value)
-    assert time.perf_counter() - t0 < 2.0  # the claimed 10^6 rows: refused at once, not read
 
 
 def test_zarr_chunk_damaged_after_load_fails_in_later_reads(tmp_path):
@@ -757,13 +752,11 @@ SEQUENCE_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(SEQUENCE_CASES))
-def test_bad_sequence_is_refused_before_allocating(tmp_path, case):
+def test_bad_sequence_is_refused_before_allocating(tmp_path, case, allocates_at_most):
     spec, words = SEQUENCE_CASES[case]
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match="^sequence '") as e:
+    with allocates_at_most(64), pytest.raises(InputError, match="^sequence '") as e:
         load_sequence(sequence(tmp_path, spec))
     assert words in str(e.value)
-    assert time.perf_counter() - t0 < 2.0
 
 
 def test_good_sequence_still_loads(tmp_path):
@@ -834,16 +827,14 @@ IMAGE_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(IMAGE_CASES))
-def test_damaged_pattern_image_is_refused_before_decoding(tmp_path, case):
+def test_damaged_pattern_image_is_refused_before_decoding(tmp_path, case, allocates_at_most):
     from relume.io.images import read_image
 
     damage, name, words = IMAGE_CASES[case]
     p = damage(tmp_path / name)
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match=f"^image '{p}'") as e:
+    with allocates_at_most(64), pytest.raises(InputError, match=f"^image '{p}'") as e:  # no 37 GiB allocation
         read_image(p)
     assert words in str(e.value), str(e.value)
-    assert time.perf_counter() - t0 < 2.0  # no 37 GiB allocation (a hang guard)
 
 
 @pytest.mark.parametrize("case", sorted(IMAGE_CASES))
