@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from relume.capture.checkpoint import Iteration, load_checkpoint, save_checkpoint
-from relume.capture.target_loop import acquire_to_target, estimates_stalled, projected_images, target_stop
+from relume.capture.target_loop import TREND_LEVEL, acquire_to_target, estimates_stalled, projected_images, target_stop
 from relume.capture.rigs import MatrixRig
 from relume.cli import app
 from relume.core.interpolation import (interpolation_holdout_error, interpolation_matrix, interpolation_model,
@@ -279,10 +279,21 @@ def test_target_stop_rule():
     # default's multiplexing check, beside the 40 columns)
     noisy = tuple(Iteration(k + 1, 0, 10 * (k + 1), 1.0, np.nan, np.nan, 0, 0.0, 0.0, estimated_error=e,
                             estimated_noise=0.2) for k, e in enumerate((0.4, 0.32, 0.27, 0.24)))
-    reach = projected_images(noisy, 0.1)[0]
+    reach = projected_images(noisy, 0.1, level=TREND_LEVEL)[0]
+    assert reach < projected_images(noisy, 0.1)[0]  # the steepest trend the points allow reaches it sooner
     limit = dict(target_error=0.1, max_images=int(np.ceil(reach)) + 2, at_rig_limit=False)
     assert target_stop(noisy, images=40, **limit) is None
     assert target_stop(noisy, images=44, **limit) == "noise-floor"
+    # Estimates that rise and fall from one batch to the next (noisy held-out scores) say little about
+    # the trend: the fit alone does not reach 0.2 within 400 images, its steepest slope at 95 % does,
+    # so the rule goes on; a smooth plateau above the target stops.
+    def trend(*est):
+        return tuple(Iteration(k + 1, 0, 20 * (k + 1), 1.0, np.nan, np.nan, 0, 0.0, 0.0, estimated_error=e,
+                               estimated_noise=0.5) for k, e in enumerate(est))
+    kw = dict(max_images=400, images=80, at_rig_limit=False)
+    jumpy = trend(0.497, 0.302, 0.368, 0.417)
+    assert projected_images(jumpy, 0.2)[0] > 400 and target_stop(jumpy, target_error=0.2, **kw) is None
+    assert target_stop(trend(0.30, 0.29, 0.285, 0.28), target_error=0.1, **kw) == "noise-floor"
     # The pattern captures' rule is the same function on their estimates.
     assert estimates_stalled([0.2, 0.1, 0.1, 0.1, 0.1]) and not estimates_stalled([0.2, 0.1, 0.1, 0.1, 0.098])
 

@@ -56,6 +56,10 @@ STOPPED_NO_IMPROVEMENT = "no-improvement"
 STOPPED_NOISE_FLOOR = "noise-floor"
 #: Iterations the trend of :func:`projected_images` is fitted to (the last ones).
 TREND_ITERATIONS = 4
+#: The one-sided level at which the noise-floor stop reads the trend: it stops only where even the
+#: steepest exponent the trend's points allow at this level (Student's t over their residuals, the
+#: held-out estimates being noisy from one iteration to the next) does not reach the target in time.
+TREND_LEVEL = 0.95
 
 #: The target rule probes whether rows pay (:func:`relume.core.method.probe_rows`) from
 #: :data:`relume.core.method.PROBE_MIN_LIGHTS` lights on, and again each time the lights have grown
@@ -78,8 +82,8 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
     {"target-error", "max-images", "noise-floor", "no-improvement", "max-samples"} or None
         In that order: the last estimate is at most ``target_error``; ``images`` reached
         ``max_images``; ``"noise-floor"``: the target is below one capture's measured noise
-        (``estimated_noise``) and the trend of the estimates (:func:`projected_images`) does not
-        reach it within ``max_images``, or they stall; ``"no-improvement"``: the best estimate of
+        (``estimated_noise``) and the trend of the estimates (:func:`projected_images`, at its
+        steepest at :data:`TREND_LEVEL`) does not reach it within ``max_images``, or they stall; ``"no-improvement"``: the best estimate of
         the last :data:`STALL_ITERATIONS` iterations is not below :data:`IMPROVEMENT` times the
         best before them; the rig has nothing left to sample.
     """
@@ -91,7 +95,8 @@ def target_stop(history, *, target_error: float, max_images: int, images: int, a
     noise = getattr(history[-1], "estimated_noise", None)
     noisy = stall and noise is not None and np.isfinite(noise) and noise > target_error
     extra = max(0, images - _images(history[-1]))  # images beside the samples (the default's multiplexing check)
-    if noisy and len(history) >= TREND_ITERATIONS and projected_images(history, target_error)[0] + extra > max_images:
+    if (noisy and len(history) >= TREND_ITERATIONS
+            and projected_images(history, target_error, level=TREND_LEVEL)[0] + extra > max_images):
         return STOPPED_NOISE_FLOOR
     if stall and estimates_stalled(est):
         return STOPPED_NOISE_FLOOR if noisy else STOPPED_NO_IMPROVEMENT
@@ -114,10 +119,21 @@ def estimates_stalled(estimates) -> bool:
     return min(finite[-STALL_ITERATIONS:]) > IMPROVEMENT * min(finite[:-STALL_ITERATIONS])
 
 
-def projected_images(history, target_error: float) -> tuple[float, float]:
+def projected_images(history, target_error: float, *, level: float | None = None) -> tuple[float, float]:
     """Where the estimates' trend reaches ``target_error``: a power law ``e ∝ S^-a`` through the last
     :data:`TREND_ITERATIONS` iterations' estimates against their images ``S`` (least squares in logs;
     the estimator's own model of a capture's growth, :func:`relume.core.holdout.extrapolated_error`).
+
+    Parameters
+    ----------
+    history : sequence of Iteration
+    target_error : float
+    level : float in (0, 1), keyword-only, optional
+        Read the trend at its steepest at this one-sided level instead of at its fit: ``a`` plus
+        Student's ``t`` quantile (``len - 2`` degrees of freedom) times the slope's standard error
+        from the residuals. The estimates of successive iterations are noisy (an estimate may rise
+        as images are added), and a fit through four of them says little about where they go;
+        ``(nan, nan)`` with fewer than 3 points (no residual to measure that by).
 
     Returns
     -------
@@ -130,7 +146,16 @@ def projected_images(history, target_error: float) -> tuple[float, float]:
     if len(pts) < 2 or len({p for p, _ in pts}) < 2:
         return float("nan"), float("nan")
     x, y = np.log([p for p, _ in pts]), np.log([e for _, e in pts])
-    a = -float(np.polyfit(x, y, 1)[0])
+    slope, intercept = np.polyfit(x, y, 1)
+    a = -float(slope)
+    if level is not None:
+        from scipy.stats import t as student_t
+
+        if len(pts) < 3:
+            return float("nan"), float("nan")
+        residuals = y - (slope * x + intercept)
+        se = float(np.sqrt(np.sum(residuals**2) / (len(pts) - 2) / np.sum((x - x.mean()) ** 2)))
+        a += float(student_t.ppf(level, len(pts) - 2)) * se
     if a <= 0:
         return float("inf"), a
     S, e = pts[-1]
