@@ -216,27 +216,19 @@ class GridLaplacianBasis:
         from scipy.fft import dctn
 
         M = np.asarray(M, dtype=np.float64)
-        return dctn(M.reshape((-1,) + self.shape), axes=(1, 2), norm="ortho", workers=-1).reshape(M.shape)
+        return dctn(M.reshape((-1,) + self.shape), axes=(1, 2), norm="ortho").reshape(M.shape)
 
     def inverse(self, X: np.ndarray) -> np.ndarray:
         """``X @ Uᵀ`` for ``X`` ``(k, n)``: rows back on the lights, ``(k, n)``."""
         from scipy.fft import idctn
 
         X = np.asarray(X, dtype=np.float64)
-        return idctn(X.reshape((-1,) + self.shape), axes=(1, 2), norm="ortho", workers=-1).reshape(X.shape)
+        return idctn(X.reshape((-1,) + self.shape), axes=(1, 2), norm="ortho").reshape(X.shape)
 
     def rows(self, lights: np.ndarray) -> np.ndarray:
         """``U[lights]``: the eigenvectors' entries at those lights, ``(k, n)``."""
         y, x = np.divmod(np.asarray(lights, dtype=np.int64), self.shape[1])
         return (self._Uy[y][:, :, None] * self._Ux[x][:, None, :]).reshape(y.size, -1)
-
-    def at_lights(self, X: np.ndarray, lights: np.ndarray) -> np.ndarray:
-        """``X @ U[lights]ᵀ`` for ``X`` ``(k, n)``, ``(k, len(lights))``: for more than ``2 log₂ n``
-        lights the whole inverse DCT read at them, else the product with ``U[lights]``."""
-        lights = np.asarray(lights, dtype=np.int64)
-        if lights.size >= 2 * np.log2(max(self.eigenvalues.size, 2)):
-            return self.inverse(X)[:, lights]
-        return np.asarray(X, dtype=np.float64) @ self.rows(lights).T
 
 
 class DenseLaplacianBasis:
@@ -263,10 +255,6 @@ class DenseLaplacianBasis:
     def rows(self, lights: np.ndarray) -> np.ndarray:
         """``U[lights]``, ``(k, n)``."""
         return self.U[np.asarray(lights, dtype=np.int64)]
-
-    def at_lights(self, X: np.ndarray, lights: np.ndarray) -> np.ndarray:
-        """``X @ U[lights]ᵀ``, ``(k, len(lights))``."""
-        return np.asarray(X, dtype=np.float64) @ self.rows(lights).T
 
 
 def laplacian_basis(coordinates: np.ndarray, light_shape=None):
@@ -353,14 +341,10 @@ class CoefficientSolver:
         self.Wt = self.V.T @ self.basis.forward(W)
         self.unit = float(np.sum(fA**2)) / max(fA.shape[1], 1) or 1.0
 
-    def numerator(self, lam: float) -> np.ndarray:
-        """``Vᵀ (f(A)ᵀf(R) + λW) U``, ``(c, n)``, the same for every μ."""
-        return self.G + (lam * self.unit) * self.Wt
-
-    def transformed(self, lam: float, mu: float, numerator: np.ndarray | None = None) -> np.ndarray:
+    def transformed(self, lam: float, mu: float) -> np.ndarray:
         """``X`` with ``Q = V X Uᵀ``, ``(c, n)``; ``lam`` and ``mu`` in units of ``||f(A)||²_F / c``."""
-        num = self.numerator(lam) if numerator is None else numerator
-        return num / (self.d[:, None] + lam * self.unit + (mu * self.unit) * self.lam_L[None, :])
+        lam, mu = lam * self.unit, mu * self.unit
+        return (self.G + lam * self.Wt) / (self.d[:, None] + lam + mu * self.lam_L[None, :])
 
     def coefficients(self, lam: float, mu: float) -> np.ndarray:
         """``Q``, ``(c, n)``."""
@@ -516,11 +500,10 @@ def select_smooth(samples: Samples, coordinates: np.ndarray, laplacian_eig, *, g
                 sol = CoefficientSolver(fA[hk][:, kept_l], fR[hk], Wk, laplacian_eig)
                 left_rows = fAc[hh][:, kept_l] @ sol.V  # as an unsampled pixel: from its columns' entries
                 left_cols = fC[:, kept_l] @ sol.V
-                scored = np.concatenate([unseen, samples.lights[held_l]])  # (u + h,)
+                U_scored = sol.basis.rows(np.concatenate([unseen, samples.lights[held_l]])).T  # (n, u + h)
                 for i, lam in enumerate(lambdas):
-                    num = sol.numerator(lam)
                     for j, mu in enumerate(mus):
-                        XU = sol.basis.at_lights(sol.transformed(lam, mu, num), scored)  # Q' at the scored lights
+                        XU = sol.transformed(lam, mu) @ U_scored  # Q' at the scored lights, in V's basis
                         pred = inverse_kernel_map(left_rows @ XU[:, :unseen.size], g, scale, bound=bound)
                         e_rows = weight * float(np.sum((pred - rows_truth) ** 2))
                         pred = inverse_kernel_map(left_cols @ XU[:, unseen.size:], g, scale, bound=bound)
