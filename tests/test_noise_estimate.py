@@ -9,6 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from relume.core.samples import Samples
+from relume.errors import InputError
 from relume.capture.checkpoint import AcquisitionState, Iteration, load_checkpoint, save_checkpoint
 from relume.capture.rigs import MatrixRig
 from relume.capture.sample_sets import merge_samples
@@ -186,6 +188,12 @@ def test_a_checkpoint_and_a_merge_keep_the_columns_noise(smooth_T, tmp_path):
     state, _ = load_checkpoint(tmp_path / "ck.npz")
     np.testing.assert_array_equal(state.samples.column_noise, merged.column_noise)
     assert merge_samples(first, replace(second, column_noise=None)).column_noise is None  # not measured for all
+    with pytest.raises(InputError, match="column_noise must have shape"):
+        replace(merged, column_noise=merged.column_noise[:, 1:]).validate()
+    points = np.arange(4)
+    columns = np.ones((H * W * C, 4), np.float32)
+    with pytest.raises(InputError, match="symmetric samples have no column_noise"):
+        Samples(columns, None, points, points, (H, W, C), (H, W), True, column_noise=columns).validate()
 
 
 def test_a_dataset_whose_rows_and_columns_share_their_noise_keeps_the_held_out_estimate(smooth_T):

@@ -247,7 +247,7 @@ def fit_current(samples: Samples, coordinates: np.ndarray, *, method: str, gamma
         pixels = None if rows is None else samples.pixels
         return interpolation_model(samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
                                    rows=rows, pixels=pixels, seed=seed, gamma="auto" if method == "default" else "plain",
-                                   column_noise=None if samples.symmetric else samples.column_noise)
+                                   column_noise=samples.column_noise)
     return relume_default(samples, coordinates, gamma=gamma, seed=seed)
 
 

@@ -387,7 +387,7 @@ def relume_default(samples: Samples, coordinates: np.ndarray, *, gamma="auto", s
         samples.columns, samples.lights, samples.image_shape, samples.light_shape, coordinates,
         rows=None if samples.symmetric or not len(samples.pixels) else samples.rows,
         pixels=None if samples.symmetric or not len(samples.pixels) else samples.pixels, seed=seed, gamma="auto",
-        column_noise=None if samples.symmetric else samples.column_noise)}
+        column_noise=samples.column_noise)}
     if not (samples.symmetric or len(samples.pixels)):
         return choose_method(candidates)[1]
     candidates["kernel-nystrom"] = kernel_nystrom(samples, gamma=gamma, seed=seed, coordinates=coordinates)

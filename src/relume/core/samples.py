@@ -75,7 +75,8 @@ class Samples(TransportShape):
         Each column entry's noise variance, where the rig measured it (a second measurement of
         every entry: :func:`relume.capture.rigs.base.column_noise_of`); the held-out estimate
         removes it where it scores (:func:`relume.core.noise_estimate.capture_noise`). None: not
-        measured (a dataset's simulated captures, whose truth carries the same noise; a physical rig).
+        measured (a dataset's simulated captures, whose truth carries the same noise; a physical rig);
+        always None for symmetric samples.
     """
 
     columns: np.ndarray
@@ -157,6 +158,7 @@ class Samples(TransportShape):
             require(self.rows is not None and self.rows.shape == (r * C, n),
                     f"rows must have shape (r*C, n) = ({r * C}, {n}), got {None if self.rows is None else self.rows.shape}")
         if self.column_noise is not None:
+            require(not self.symmetric, "symmetric samples have no column_noise (each entry's one measurement is its column and its row)")
             require(self.column_noise.shape == (m, c),
                     f"column_noise must have shape (m, c) = ({m}, {c}), got {self.column_noise.shape}")
         for name, a in (("columns", self.columns), ("rows", self.rows), ("column_noise", self.column_noise)):
